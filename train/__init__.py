@@ -1,0 +1,1 @@
+"""Stable-Baselines3 training scripts on top of the toro-envs environments."""
