@@ -1,0 +1,1 @@
+"""Primitive shape fitting from point clouds (paper Sec. III-A)."""
