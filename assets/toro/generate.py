@@ -430,7 +430,8 @@ def solve_stand():
 
     sol = least_squares(residual, [-0.3, 0.6, 0.0])
     q = pose(sol.x)
-    print("stand: hip %.4f knee %.4f pelvis_x %.4f residual %s" % (*sol.x, residual(sol.x)))
+    hip, knee, px = sol.x
+    print(f"stand: hip {hip:.4f} knee {knee:.4f} pelvis_x {px:.4f} residual {residual(sol.x)}")
     return np.asarray(q)
 
 
