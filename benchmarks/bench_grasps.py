@@ -190,13 +190,17 @@ def draw_fig5(path: Path, hand: HandSpec) -> None:
         _surface(ax, prim)
         palm = g.poses[:, :3, 3] - hand.tcp_depth * g.approach
         _frames(ax, g, palm, 0.025)
-        regions = ", ".join(f"{r} {c}" for r, c in zip(*np.unique(g.regions, return_counts=True), strict=True))
-        ax.set_title(f"{kind}, size {np.round(prim.size, 3).tolist()} m\n{len(g)} grasps: {regions}", fontsize=8)
+        regions = ", ".join(
+            f"{r} {c}" for r, c in zip(*np.unique(g.regions, return_counts=True), strict=True)
+        )
+        ax.set_title(
+            f"{kind}, size {np.round(prim.size, 3).tolist()} m\n{len(g)} grasps: {regions}", fontsize=8
+        )
         _equal_axes(ax, prim.pose[:3, 3], 0.12)
         ax.view_init(elev=22, azim=-60)
     fig.suptitle(
-        "Parametric grasps (count=60) for the i-limb hand on table-top primitives. Frames at the palm "
-        f"centre ({hand.tcp_depth * 100:.0f} cm behind the TCP): x closing (red), y (green), z approach (blue)",
+        "Parametric grasps (count=60) for the i-limb hand on table-top primitives. Frames at the palm centre "
+        f"({hand.tcp_depth * 100:.0f} cm behind the TCP): x closing (red), y (green), z approach (blue)",
         fontsize=9,
     )
     fig.tight_layout()
@@ -232,7 +236,11 @@ def draw_hand_frame(path: Path, hand: HandSpec) -> None:
         solid_capstyle="round",
     )
     ax.plot(
-        [half_len - 0.02, half_len - 0.02, 0.035 + 0.012], [-d, 0.02, 0.04], lw=7, color="0.4", solid_capstyle="round"
+        [half_len - 0.02, half_len - 0.02, 0.035 + 0.012],
+        [-d, 0.02, 0.04],
+        lw=7,
+        color="0.4",
+        solid_capstyle="round",
     )
     ax.text(-half_len + 0.005, 0.035, "thumb\n(proximal)", fontsize=9, ha="left")
     ax.text(half_len - 0.005, 0.055, "fingers\n(distal)", fontsize=9, ha="right")
@@ -259,9 +267,14 @@ def draw_hand_frame(path: Path, hand: HandSpec) -> None:
     ax.annotate("", xy=(-0.05, 0), xytext=(-0.05, -d), arrowprops={"arrowstyle": "<->", "color": "0.2"})
     ax.text(-0.052, -d / 2, f"tcp_depth\n{d:.3f} m", ha="right", va="center", fontsize=8)
     ax.annotate(
-        "", xy=(-r, -0.055 + 0.1), xytext=(r, -0.055 + 0.1), arrowprops={"arrowstyle": "<->", "color": "tab:red"}
+        "",
+        xy=(-r, -0.055 + 0.1),
+        xytext=(r, -0.055 + 0.1),
+        arrowprops={"arrowstyle": "<->", "color": "tab:red"},
     )
-    ax.text(0, 0.05, f"width <= max_opening {hand.max_opening:.2f} m", ha="center", color="tab:red", fontsize=8)
+    ax.text(
+        0, 0.05, f"width <= max_opening {hand.max_opening:.2f} m", ha="center", color="tab:red", fontsize=8
+    )
     ax.set_xlim(-0.11, 0.11)
     ax.set_ylim(-0.085, 0.09)
     ax.set_aspect("equal")
@@ -284,7 +297,10 @@ def draw_hand_frame(path: Path, hand: HandSpec) -> None:
     x, y, z, tcp = pose[:3, 0], pose[:3, 1], pose[:3, 2], pose[:3, 3]
     palm_c = tcp - hand.tcp_depth * z
     corners = np.array(
-        [palm_c + sx * half_len * x + sy * hand.palm_width / 2 * y for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+        [
+            palm_c + sx * half_len * x + sy * hand.palm_width / 2 * y
+            for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))
+        ]
     )
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
@@ -295,7 +311,9 @@ def draw_hand_frame(path: Path, hand: HandSpec) -> None:
         ax3.quiver(*tcp, *(0.06 * vec), color=color, linewidth=2, arrow_length_ratio=0.2)
         ax3.text(*(tcp + 0.068 * vec), label + "_tcp", color=color, fontsize=10)
     ax3.scatter(*one.contact_points[0], color="tab:purple", s=20)
-    ax3.quiver(*one.contact_points[0], *(-0.04 * z), color="tab:purple", linewidth=1.5, arrow_length_ratio=0.25)
+    ax3.quiver(
+        *one.contact_points[0], *(-0.04 * z), color="tab:purple", linewidth=1.5, arrow_length_ratio=0.25
+    )
     ax3.text(*(one.contact_points[0] - 0.05 * z), "n", color="tab:purple", fontsize=10)
     _equal_axes(ax3, np.array([0.0, 0.0, 0.08]), 0.11)
     ax3.view_init(elev=20, azim=-35)

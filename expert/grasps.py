@@ -713,6 +713,9 @@ def _support_local(
         else:
             lowest = size[0] * math.sqrt(max(0.0, 1.0 - up[2] ** 2)) + 0.5 * size[1] * abs(up[2])
         return up, float(lowest)
+    if hasattr(support_plane, "normal") and hasattr(support_plane, "offset"):
+        # A plane object such as expert.perception.Plane (normal . x + offset = 0).
+        support_plane = [*np.asarray(support_plane.normal, dtype=float).ravel(), float(support_plane.offset)]
     plane = np.asarray(support_plane, dtype=float).ravel()
     if plane.size != 4 or not np.all(np.isfinite(plane)) or np.linalg.norm(plane[:3]) < 1e-12:
         raise ValueError(
@@ -728,7 +731,7 @@ def plan_grasps(
     hand: HandSpec,
     count: int | None = None,
     spacing: tuple[float, float] | None = None,
-    support_plane: np.ndarray | None = None,
+    support_plane: Any = None,
 ) -> GraspSet:
     """Candidate grasps on a primitive for a hand (paper Sec. III-B).
 
@@ -741,8 +744,9 @@ def plan_grasps(
         spacing: (linear [m], angular [rad]) between neighbouring grasps (see the module
             docstring). With neither count nor spacing, ``hand.default_spacing``.
         support_plane: the plane the object rests on, (a, b, c, d) with a x + b y + c z + d = 0
-            in world and (a, b, c) pointing away from the table; None: the horizontal plane
-            (world z up) through the primitive's lowest point.
+            in world and (a, b, c) pointing away from the table, or an object with ``normal``
+            (3,) and ``offset`` of the same meaning (``expert.perception.Plane``); None: the
+            horizontal plane (world z up) through the primitive's lowest point.
 
     Returns:
         The grasps, in sequence order (spacing mode: family, angle, position; count mode: the

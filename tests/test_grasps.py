@@ -391,6 +391,24 @@ def test_support_plane_removes_grasps_from_below() -> None:
     assert len(plan_grasps(sphere, HAND, count=10, support_plane=[0, 0, 1, -1.0])) == 0
 
 
+@dataclass
+class LocalPlane:
+    """Stand-in with the attributes of expert.perception.Plane: normal . x + offset = 0."""
+
+    normal: np.ndarray
+    offset: float
+
+
+def test_support_plane_object_equals_coefficients() -> None:
+    cyl = make("cylinder", random_pose(np.random.default_rng(3)), [0.03, 0.15])
+    normal = np.array([0.2, 0.1, 1.0]) / np.linalg.norm([0.2, 0.1, 1.0])
+    offset = -(normal @ cyl.pose[:3, 3]) + 0.12
+    a = plan_grasps(cyl, HAND, support_plane=LocalPlane(normal, offset))
+    b = plan_grasps(cyl, HAND, support_plane=[*(2 * normal), 2 * offset])  # scale does not matter
+    assert 0 < len(a) == len(b)
+    np.testing.assert_allclose(a.poses, b.poses)
+
+
 def test_small_sphere_is_centred_in_the_hand() -> None:
     pose = np.eye(4)
     pose[:3, 3] = [0.3, -0.2, 0.9]
