@@ -55,16 +55,19 @@ Grasp families
 Finger contacts keep ``safe_edge_distance`` from every edge: the contact patch (``finger_width``
 wide along y_tcp) and the contact depth below the approached face.
 
-Support plane: a grasp is kept only when the palm centre, the pre-grasp palm centre and both
-fingertips (TCP +/- width / 2 along x_tcp) are at least ``support_clearance`` above the plane,
-so no grasp approaches from inside the table nor puts a finger between object and table.
+Support plane: a grasp is kept only when the palm's centre line across its width (palm centre
++/- palm_width / 2 along y_tcp), the same line at the pre-grasp, and both fingertips (TCP +/-
+width / 2 along x_tcp) are at least ``support_clearance`` above the plane. So no grasp approaches
+from inside the table, lays the palm into it, or puts a finger between object and table. This is
+a cheap prefilter, not a collision check: the full hand, wrist and arm against the scene are the
+business of grasp selection (paper Sec. III-C).
 
 Distribution: ``spacing=(linear_m, angular_rad)`` gives a structured set: positions along an
 open interval (cylinder heights, box face positions) exactly ``linear_m`` apart and centred;
 angles around a full circle (rolls, angle around the cylinder axis) ``2 pi / ceil(2 pi /
 angular_rad)`` apart (at most the request, dividing the circle evenly); sphere approach
 directions on a Fibonacci spiral whose neighbours are about ``angular_rad`` apart.
-``count=N`` gives exactly N grasps (fewer only when the valid set is empty), drawn as the first
+``count=N`` gives exactly N grasps (fewer only when under 1 in 200 candidates is valid), drawn as the first
 valid points of a Kronecker low-discrepancy sequence over the families' parameter domain, so
 they are uniformly spread over what remains after the support filter; the families share the
 count in proportion to their sizes in spacing mode at ``HandSpec.default_spacing``.
@@ -75,10 +78,10 @@ from __future__ import annotations
 import importlib.resources
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
@@ -251,10 +254,13 @@ class GraspSet:
     regions: np.ndarray
     kind: str
     reason: str = ""
-    _fields: tuple[str, ...] = field(
-        default=("poses", "widths", "approach", "contact_points", "pregrasp_poses", "regions"),
-        repr=False,
-        compare=False,
+    _ARRAYS: ClassVar[tuple[str, ...]] = (
+        "poses",
+        "widths",
+        "approach",
+        "contact_points",
+        "pregrasp_poses",
+        "regions",
     )
 
     def __len__(self) -> int:
@@ -262,7 +268,7 @@ class GraspSet:
 
     def subset(self, index: np.ndarray | slice) -> GraspSet:
         """The grasps selected by a boolean mask (N,) or integer index array or slice."""
-        picked = {name: getattr(self, name)[index] for name in self._fields}
+        picked = {name: getattr(self, name)[index] for name in self._ARRAYS}
         reason = self.reason if len(picked["widths"]) == 0 and self.reason else ""
         if len(picked["widths"]) == 0 and not reason:
             reason = "no grasp selected"
@@ -633,8 +639,11 @@ def _support_heights(cand: _Candidates, up: np.ndarray, offset: float, hand: Han
     """Least height above the support plane of palm, pre-grasp palm and fingertips, (M,) [m]."""
     h_tcp = cand.tcp @ up + offset
     n_up = cand.normal @ up
-    # The palm sits tcp_depth behind the TCP along +n, the pre-grasp palm a retreat further.
-    palm = h_tcp + hand.tcp_depth * n_up
+    # y_tcp = z_tcp x x_tcp = closing x normal: the direction of the palm's width.
+    y_up = np.cross(cand.closing, cand.normal) @ up
+    # The palm sits tcp_depth behind the TCP along +n, the pre-grasp palm a retreat further;
+    # the lower of its two side edges is what meets a table first.
+    palm = h_tcp + hand.tcp_depth * n_up - 0.5 * hand.palm_width * np.abs(y_up)
     pre = palm + hand.pregrasp_distance * n_up
     tips = h_tcp - 0.5 * cand.width * np.abs(cand.closing @ up)
     return np.minimum(np.minimum(palm, pre), tips)
@@ -740,7 +749,8 @@ def plan_grasps(
             world, and ``size`` (sphere [radius]; box full extents [x, y, z] in its pose frame;
             cylinder [radius, height], axis = pose z), [m].
         hand: the hand, e.g. ``HandSpec.ilimb()``.
-        count: exactly this many grasps, evenly spread (fewer only if none is valid).
+        count: exactly this many grasps, evenly spread (fewer only if under 1 in 200 candidates
+            survives the support filter).
         spacing: (linear [m], angular [rad]) between neighbouring grasps (see the module
             docstring). With neither count nor spacing, ``hand.default_spacing``.
         support_plane: the plane the object rests on, (a, b, c, d) with a x + b y + c z + d = 0

@@ -200,7 +200,9 @@ def check_invariants(
         pre_palm = palm - hand.pregrasp_distance * z
         tips_world = tcp[:, None, :] + 0.5 * g.widths[:, None, None] * np.stack([x, -x], axis=1)
         floor = plane_z + hand.support_clearance - 1e-9
-        assert np.all(palm[:, 2] >= floor) and np.all(pre_palm[:, 2] >= floor)
+        for centre in (palm, pre_palm):  # both side edges of the palm, at grasp and pre-grasp
+            for side in (1, -1):
+                assert np.all((centre + side * 0.5 * hand.palm_width * y)[:, 2] >= floor)
         assert np.all(tips_world[..., 2] >= floor)
 
 
@@ -249,15 +251,29 @@ def test_count_is_exact(cls, kind: str, size, count: int) -> None:
     check_invariants(kind, pose, np.asarray(size), g, HAND, plane_z=lowest_z(kind, pose, np.asarray(size)))
 
 
+def _rotation_gaps(dense: GraspSet, picked: GraspSet) -> np.ndarray:
+    """For each dense grasp, the rotation angle to the nearest picked grasp, (N,) [rad]."""
+    tr = dense.poses[:, :3, :3].reshape(-1, 9) @ picked.poses[:, :3, :3].reshape(-1, 9).T
+    return np.arccos(np.clip((tr.max(axis=1) - 1) / 2, -1, 1))
+
+
 def test_count_spreads_uniformly() -> None:
-    """Count mode covers the valid directions evenly: no big holes, no clumps."""
-    g = plan_grasps(make("sphere", np.eye(4), [0.04]), HAND, count=400)
-    dense = plan_grasps(make("sphere", np.eye(4), [0.04]), HAND, spacing=(0.01, 0.08))
-    # Every valid direction (dense set) has a count-mode grasp direction nearby.
-    cos = np.clip(dense.approach @ g.approach.T, -1, 1)
-    gap = np.arccos(cos.max(axis=1))
-    cell = math.sqrt(2 * math.pi / 400)  # ~ spacing of 400 points on a hemisphere-sized cap
-    assert gap.max() < 2.5 * cell
+    """Count mode covers the valid grasps evenly: no big holes."""
+    # Free sphere: the approach directions cover the whole sphere at the density of 400 points.
+    free = plan_grasps(make("sphere", np.eye(4), [0.04]), HAND, count=400, support_plane=FAR_BELOW)
+    probe = np.random.default_rng(1).normal(size=(20000, 3))
+    probe /= np.linalg.norm(probe, axis=1, keepdims=True)
+    gap = np.arccos(np.clip(probe @ free.approach.T, -1, 1).max(axis=1))
+    assert gap.max() < 2.0 * math.sqrt(4 * math.pi / 400)
+    # Resting sphere (valid set depends on direction and roll): in orientation space, the holes
+    # of the count-mode set are smaller than those of a random subset of the valid grasps.
+    sphere = make("sphere", np.eye(4), [0.04])
+    g = plan_grasps(sphere, HAND, count=400)
+    dense = plan_grasps(sphere, HAND, spacing=(0.01, 0.15))
+    rng = np.random.default_rng(0)
+    random = dense.subset(rng.choice(len(dense), 400, replace=False))
+    ours, theirs = _rotation_gaps(dense, g), _rotation_gaps(dense, random)
+    assert ours.max() < theirs.max() and ours.mean() < theirs.mean()
     # Box: tracks share the count in proportion to their usable lengths.
     box = make("box", np.eye(4), [0.06, 0.06, 0.20])
     g = plan_grasps(box, HAND, count=600, support_plane=FAR_BELOW)
