@@ -358,6 +358,18 @@ def _interval_points(half_span: np.ndarray, linear: float) -> tuple[np.ndarray, 
     return track, (j - (n[track] - 1) / 2) * linear
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (M, 3) arrays (np.cross costs more than the arithmetic here)."""
+    return np.stack(
+        [
+            a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
+            a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+            a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0],
+        ],
+        axis=1,
+    )
+
+
 def _tangent_frame(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Two unit tangents (t1, t2) with t1 x t2 = normal, each (M, 3); roll 0 is along t1."""
     ref = np.zeros_like(normal)
@@ -365,9 +377,9 @@ def _tangent_frame(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     polar = np.abs(normal[:, 2]) > 0.9
     ref[~polar, 2] = 1.0
     ref[polar, 0] = 1.0
-    t1 = np.cross(ref, normal)
+    t1 = _cross(ref, normal)
     t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
-    t2 = np.cross(normal, t1)
+    t2 = _cross(normal, t1)
     return t1, t2
 
 
@@ -640,7 +652,7 @@ def _support_heights(cand: _Candidates, up: np.ndarray, offset: float, hand: Han
     h_tcp = cand.tcp @ up + offset
     n_up = cand.normal @ up
     # y_tcp = z_tcp x x_tcp = closing x normal: the direction of the palm's width.
-    y_up = np.cross(cand.closing, cand.normal) @ up
+    y_up = _cross(cand.closing, cand.normal) @ up
     # The palm sits tcp_depth behind the TCP along +n, the pre-grasp palm a retreat further;
     # the lower of its two side edges is what meets a table first.
     palm = h_tcp + hand.tcp_depth * n_up - 0.5 * hand.palm_width * np.abs(y_up)
@@ -655,7 +667,7 @@ def _to_world(
     m = cand.width.size
     z = -cand.normal
     x = cand.closing
-    y = np.cross(z, x)
+    y = _cross(z, x)
     rot_local = np.stack([x, y, z], axis=2)  # columns x, y, z
     rot = np.matmul(pose[:3, :3], rot_local)
     pos = cand.tcp @ pose[:3, :3].T + pose[:3, 3]
@@ -690,9 +702,9 @@ def _validate_primitive(primitive: PrimitiveLike) -> tuple[str, np.ndarray, np.n
         raise ValueError(f"primitive pose must be a finite 4x4 matrix, got shape {pose.shape}")
     rot = pose[:3, :3]
     if not (
-        np.allclose(rot.T @ rot, np.eye(3), atol=1e-6)
+        np.abs(rot.T @ rot - np.eye(3)).max() < 1e-6
         and np.linalg.det(rot) > 0
-        and np.allclose(pose[3], [0, 0, 0, 1])
+        and np.abs(pose[3] - [0.0, 0.0, 0.0, 1.0]).max() < 1e-9
     ):
         raise ValueError("primitive pose must be a rigid transform (orthonormal rotation, last row 0 0 0 1)")
     size = np.asarray(size, dtype=float).ravel()
@@ -814,7 +826,7 @@ def plan_grasps(
     # Count mode: walk the low-discrepancy sequence in batches (not per grasp), sizing each
     # batch from the valid fraction seen so far, until count valid grasps are found.
     found: list[_Candidates] = []
-    n_found, start, fraction = 0, 0, 1.0
+    n_found, start, fraction = 0, 0, 0.7
     max_samples = max(200 * count, 20000)
     while n_found < count and start < max_samples:
         batch = int(min(max_samples - start, math.ceil((count - n_found) / fraction * 1.2) + 16))
