@@ -11,6 +11,7 @@ error names the bad key and the allowed values.
 
 from __future__ import annotations
 
+import functools
 import re
 from dataclasses import dataclass
 from importlib import resources
@@ -238,6 +239,13 @@ def parse_description(data: Any) -> SceneDescription:
     return SceneDescription(**{**d.__dict__, **kw})
 
 
+@functools.lru_cache(maxsize=1)
+def _default_description() -> SceneDescription:
+    # parsed once: the description is frozen and parse_scene runs at camera rate
+    text = resources.files(__package__).joinpath(DEFAULT_DESCRIPTION).read_text(encoding="utf-8")
+    return parse_description(yaml.safe_load(text))
+
+
 def load_description(source: str | Path | dict | SceneDescription | None = None) -> SceneDescription:
     """Load and validate a scene description.
 
@@ -257,8 +265,8 @@ def load_description(source: str | Path | dict | SceneDescription | None = None)
     if isinstance(source, dict):
         return parse_description(source)
     if source is None:
-        text = resources.files(__package__).joinpath(DEFAULT_DESCRIPTION).read_text(encoding="utf-8")
-    elif isinstance(source, Path) or (isinstance(source, str) and "\n" not in source
+        return _default_description()
+    if isinstance(source, Path) or (isinstance(source, str) and "\n" not in source
                                       and source.endswith((".yaml", ".yml"))):
         text = Path(source).read_text(encoding="utf-8")
     elif isinstance(source, str):

@@ -40,6 +40,8 @@ class FitContext:
         hypotheses: RANSAC hypotheses per kind.
         viewpoint: camera position in the plane frame (3,), or None when unknown.
         rng: random generator of the samples.
+        refine: False returns the best hypothesis without the least-squares refinement (to
+            screen the kinds cheaply).
     """
 
     inlier: float
@@ -50,6 +52,7 @@ class FitContext:
     hypotheses: int
     viewpoint: np.ndarray | None
     rng: np.random.Generator
+    refine: bool = True
 
 
 def _rot_z(theta: float) -> np.ndarray:
@@ -114,7 +117,7 @@ def _robust(fun, x0: np.ndarray, scale: float, jac="2-point", bounds=(-np.inf, n
     """Soft-L1 least squares; returns x0 when the solver cannot improve on it."""
     try:
         res = least_squares(fun, x0, jac=jac, loss="soft_l1", f_scale=scale, max_nfev=30, x_scale="jac",
-                            ftol=1e-6, xtol=1e-6, bounds=bounds)
+                            ftol=1e-8, xtol=1e-6, bounds=bounds)
     except (ValueError, np.linalg.LinAlgError):
         return x0
     return res.x if np.all(np.isfinite(res.x)) else x0
@@ -200,7 +203,7 @@ def fit_sphere(q: np.ndarray, nrm: np.ndarray, ctx: FitContext) -> tuple[np.ndar
         dist = np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
         return np.hstack([-d / dist, -np.ones((len(near), 1))])
 
-    x = _robust(fun, best, 0.5 * ctx.inlier, jac=jac)
+    x = _robust(fun, best, 0.5 * ctx.inlier, jac=jac) if ctx.refine else best
     if not ctx.radius_range[0] * 0.5 <= x[3] <= ctx.radius_range[1] * 2.0:
         return None
     return _pose(np.eye(3), x[:3]), np.array([x[3]])
@@ -326,7 +329,9 @@ def fit_box(q: np.ndarray, nrm: np.ndarray, patches: list[np.ndarray], ctx: FitC
         return np.column_stack([mid, yaw0 + x[:, 4], x[:, 1] - x[:, 0], x[:, 3] - x[:, 2], x[:, 5],
                                 np.full(len(x), bottom)])
 
-    x = _robust_batched(lambda x: _box_sdf_batch(near, to_box(x)), x0, 0.5 * ctx.inlier, bounds=(lo, hi))
+    if ctx.refine:
+        x0 = _robust_batched(lambda x: _box_sdf_batch(near, to_box(x)), x0, 0.5 * ctx.inlier, bounds=(lo, hi))
+    x = x0
     cx, cy, yaw, ex, ey, top, _ = to_box(x[None])[0]
     if ey > ex:  # convention: x is the longer footprint side
         ex, ey, yaw = ey, ex, yaw + 0.5 * np.pi
@@ -395,7 +400,7 @@ def fit_cylinder_upright(q: np.ndarray, nrm: np.ndarray, patches: list[np.ndarra
     def batch(x):
         return _cyl_upright_batch(near, np.column_stack([x, np.full(len(x), bottom)]))
 
-    cx, cy, r, top = _robust_batched(batch, best[:4], 0.5 * ctx.inlier)
+    cx, cy, r, top = _robust_batched(batch, best[:4], 0.5 * ctx.inlier) if ctx.refine else best[:4]
     r = abs(r)
     if top - bottom <= 0.0 or not ctx.radius_range[0] * 0.5 <= r <= ctx.radius_range[1] * 2.0:
         return None
@@ -478,26 +483,40 @@ def fit_cylinder_lying(q: np.ndarray, nrm: np.ndarray, ctx: FitContext) -> tuple
     n_b = c * sn[None, :, 1] - s * sn[None, :, 0]
     agree = np.abs(n_b * across + sn[None, :, 2] * up) > 0.8 * rho
     best = hyp[np.argmax(np.sum((np.abs(rho - hyp[:, 3:4]) < ctx.inlier) & agree, axis=1))]
-    x4 = best
-    inl = q[np.abs(_lying_infinite(q, x4[None])[0]) < 1.5 * ctx.inlier]
-    if len(inl) < 5:
+    near = _near(q, np.abs(_lying_infinite(q, best[None])[0]) < 2.5 * ctx.inlier, ctx.rng)
+    if len(near) < 5:
+        return None
+    x4 = _robust_batched(lambda x: _lying_infinite(near, x), best, 0.5 * ctx.inlier) if ctx.refine else best
+    side = np.abs(_lying_infinite(q, x4[None])[0]) < ctx.inlier
+    if side.sum() < 5:
         return None
     a, _ = _lying_frame(x4[0])
-    # the longest run of inliers along the axis without a gap: keeps a second object on the same
-    # line out of the length
-    order = np.sort(inl @ a)
+    along = q @ a
+    # the longest run of side inliers along the axis without a gap: keeps a second object on the
+    # same line out of the length
+    order = np.sort(along[side])
     runs = np.split(order, np.flatnonzero(np.diff(order) > 0.02) + 1)
     run = max(runs, key=len)
-    x6 = np.array([*x4, run[0], run[-1]])
-    near = _near(q, np.abs(_lying_batch(q, x6[None])[0]) < 2.5 * ctx.inlier, ctx.rng)
-    if len(near) >= 6:
+    # Ends: a visible end cap (normals along the axis, inside the radius) gives its plane by the
+    # median; an unseen end is where the side stops, a high quantile of the side inliers because
+    # the noise spreads the points past it.
+    across = np.hypot(q @ np.array([-a[1], a[0], 0.0]) - x4[1], q[:, 2] - x4[2])
+    cap = (np.abs(nrm @ a) > 0.8) & (across < x4[3])
+    ends = []
+    for edge, qv in ((run[0], 0.01), (run[-1], 0.99)):
+        at = cap & (np.abs(along - edge) < 0.015)
+        ends.append(float(np.median(along[at])) if at.sum() >= 10 else float(np.quantile(run, qv)))
+    x6 = np.array([*x4, min(ends), max(ends)])
+    near = _near(q, np.abs(_lying_batch(q, x6[None])[0]) < 2.5 * ctx.inlier, ctx.rng, cap=400)
+    if len(near) >= 6 and ctx.refine:
         inf = np.inf
-        lo = np.array([x6[0] - 0.3, -inf, -inf, -inf, run[0] - GROW, run[-1] - SHRINK])
-        hi = np.array([x6[0] + 0.3, inf, inf, inf, run[0] + SHRINK, run[-1] + GROW])
+        lo = np.array([x6[0] - 0.3, -inf, -inf, -inf, x6[4] - GROW, x6[5] - SHRINK])
+        hi = np.array([x6[0] + 0.3, inf, inf, inf, x6[4] + SHRINK, x6[5] + GROW])
         x6 = _robust_batched(lambda x: _lying_batch(near, x), x6, 0.5 * ctx.inlier, bounds=(lo, hi))
     phi, s0, z0, r, lo, hi = x6
     r, length = abs(r), abs(hi - lo)
-    if length <= 0.0 or length > 2.0 * ctx.max_extent or not ctx.radius_range[0] * 0.5 <= r <= ctx.radius_range[1] * 2.0:
+    r_ok = ctx.radius_range[0] * 0.5 <= r <= ctx.radius_range[1] * 2.0
+    if length <= 0.0 or length > 2.0 * ctx.max_extent or not r_ok:
         return None
     a, b = _lying_frame(phi)
     center = s0 * b + z0 * _EZ + 0.5 * (lo + hi) * a

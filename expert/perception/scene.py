@@ -22,6 +22,7 @@ seen from one side covers a cap, so only that cap is asked for.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -37,6 +38,15 @@ COVERAGE_WEIGHT = 0.5
 # surface samples facing the camera more obliquely than this are not expected to return points
 _GRAZING_COS = np.cos(np.radians(75.0))
 _MAX_SHAPES_PER_CLUSTER = 8
+# kinds whose unrefined hypothesis costs more than the best one's plus this are not refined
+SCREEN_MARGIN = 0.25
+_FITTERS = {
+    "sphere": lambda q, n, patches, ctx: fitting.fit_sphere(q, n, ctx),
+    "box": fitting.fit_box,
+    "cylinder_upright": fitting.fit_cylinder_upright,
+    "cylinder_lying": lambda q, n, patches, ctx: fitting.fit_cylinder_lying(q, n, ctx),
+}
+_KIND_OF = {"sphere": "sphere", "box": "box", "cylinder_upright": "cylinder", "cylinder_lying": "cylinder"}
 
 
 @dataclass(eq=False)
@@ -110,14 +120,17 @@ def find_plane(points: np.ndarray, desc: SceneDescription, viewpoint: np.ndarray
     if not np.all(np.isfinite(model)) or nn < 1e-12:
         return None, none, "no plane: RANSAC returned no model"
     normal, offset = model[:3] / nn, model[3] / nn
-    inl = np.abs(points @ normal + offset) < desc.plane_distance
+    # refinement, centre and contour from the subsample: as accurate for a plane of thousands of
+    # points, and the full cloud is touched once, for the final inlier mask
     for _ in range(2):  # least squares on the inliers, then the inliers of the refined plane
-        if inl.sum() < 3:
+        sin = np.abs(sub @ normal + offset) < desc.plane_distance
+        if sin.sum() < 3:
             break
-        c = points[inl].mean(axis=0)
-        normal = np.linalg.svd(points[inl] - c, full_matrices=False)[2][2]
+        c = sub[sin].mean(axis=0)
+        d = sub[sin] - c
+        normal = np.linalg.eigh(d.T @ d)[1][:, 0]  # 3x3 scatter: much cheaper than an N x 3 SVD
         offset = -normal @ c
-        inl = np.abs(points @ normal + offset) < desc.plane_distance
+    inl = np.abs(points @ normal + offset) < desc.plane_distance
     count = int(inl.sum())
     if count < desc.plane_min_points:
         return None, none, (f"no plane: the best plane has {count} inliers, fewer than "
@@ -130,14 +143,16 @@ def find_plane(points: np.ndarray, desc: SceneDescription, viewpoint: np.ndarray
         flip = np.sum(points[~inl] @ normal + offset > 0.0) < 0.5 * np.sum(~inl)
     if flip:
         normal, offset = -normal, -offset
-    centroid = points[inl].mean(axis=0)
+    sin = np.abs(sub @ normal + offset) < desc.plane_distance
+    centroid = sub[sin].mean(axis=0)
     pose = _plane_frame(normal, centroid - (centroid @ normal + offset) * normal)
-    q = (points[inl] - pose[:3, 3]) @ pose[:3, :3]
+    q = (sub[sin] - pose[:3, 3]) @ pose[:3, :3]
     try:
-        hull = ConvexHull(q[:, :2])
+        hull = ConvexHull(q[:, :2])  # scipy orders 2-D hull vertices counter-clockwise
     except (QhullError, ValueError) as err:
         return None, none, f"no plane: the inliers have no 2-D contour ({type(err).__name__})"
-    contour = np.column_stack([q[hull.vertices, :2], np.zeros(len(hull.vertices))]) @ pose[:3, :3].T + pose[:3, 3]
+    hull_xy = q[hull.vertices, :2]
+    contour = np.column_stack([hull_xy, np.zeros(len(hull_xy))]) @ pose[:3, :3].T + pose[:3, 3]
     rms = float(np.sqrt(np.mean(q[:, 2] ** 2)))
     plane = Plane(normal=normal, offset=float(offset), pose=pose, contour=contour, inlier_count=count, rms=rms)
     return plane, inl, None
@@ -231,6 +246,7 @@ def _fit_cluster(q: np.ndarray, nrm: np.ndarray, desc: SceneDescription, ctx: fi
     Returns:
         accepted candidates (plane frame) and the mask of points left unexplained.
     """
+    fitters = {name: f for name, f in _FITTERS.items() if _KIND_OF[name] in desc.shapes}
     left = np.ones(len(q), dtype=bool)
     accepted: list[_Candidate] = []
     queue = [np.flatnonzero(left)]
@@ -241,33 +257,38 @@ def _fit_cluster(q: np.ndarray, nrm: np.ndarray, desc: SceneDescription, ctx: fi
         qi, ni = q[idx], nrm[idx]
         tree = cKDTree(qi)
         patches = fitting.horizontal_patches(qi, ni) if {"box", "cylinder"} & set(desc.shapes) else []
+        # Screen: every kind's best RANSAC hypothesis, unrefined, by its MSAC cost; only kinds
+        # within SCREEN_MARGIN of the best are refined, which saves most least-squares runs.
+        screen = dataclasses.replace(ctx, refine=False)
+        costs = {}
+        for name in fitters:
+            f = fitters[name](qi, ni, patches, screen)
+            if f is not None:
+                prim = Primitive(_KIND_OF[name], f[0], f[1])
+                d = np.abs(prim.signed_distance(qi))
+                costs[name] = float(np.mean(np.minimum(d, desc.inlier_distance) ** 2)) / desc.inlier_distance**2
+        floor = min(costs.values(), default=0.0)
         cands: list[_Candidate] = []
-        for kind in desc.shapes:
-            fits = []
-            if kind == "sphere":
-                fits = [fitting.fit_sphere(qi, ni, ctx)]
-            elif kind == "box":
-                fits = [fitting.fit_box(qi, ni, patches, ctx)]
+        for name in [n for n in costs if costs[n] <= floor + SCREEN_MARGIN]:
+            kind = _KIND_OF[name]
+            f = fitters[name](qi, ni, patches, ctx)
+            if f is None:
+                continue
+            prim = Primitive(kind, f[0], f[1])
+            why = _constraint_violation(prim, desc)
+            if why is not None:
+                rejected.append((kind, f"cluster of {len(idx)} points: {why}"))
+                continue
+            cand = _evaluate(prim, qi, tree, desc, ctx.viewpoint)
+            if cand.coverage < desc.min_coverage:
+                why = f"coverage {cand.coverage:.2f} below fitting.min_coverage {desc.min_coverage:.2f}"
+            if why is None and cand.inliers.sum() < desc.precluster_min_points:
+                why = (f"{int(cand.inliers.sum())} inliers, fewer than "
+                       f"object.precluster.min_points={desc.precluster_min_points}")
+            if why is None:
+                cands.append(cand)
             else:
-                fits = [fitting.fit_cylinder_upright(qi, ni, patches, ctx), fitting.fit_cylinder_lying(qi, ni, ctx)]
-            for f in fits:
-                if f is None:
-                    continue
-                prim = Primitive(kind, f[0], f[1])
-                why = _constraint_violation(prim, desc)
-                if why is not None:
-                    rejected.append((kind, f"cluster of {len(idx)} points: {why}"))
-                    continue
-                cand = _evaluate(prim, qi, tree, desc, ctx.viewpoint)
-                if cand.coverage < desc.min_coverage:
-                    why = f"coverage {cand.coverage:.2f} below fitting.min_coverage {desc.min_coverage:.2f}"
-                if why is None and cand.inliers.sum() < desc.precluster_min_points:
-                    why = (f"{int(cand.inliers.sum())} inliers, fewer than "
-                           f"object.precluster.min_points={desc.precluster_min_points}")
-                if why is None:
-                    cands.append(cand)
-                else:
-                    rejected.append((kind, f"cluster of {len(idx)} points: {why}"))
+                rejected.append((kind, f"cluster of {len(idx)} points: {why}"))
         if not cands:
             continue
         best = min(cands, key=lambda c: c.cost)
@@ -413,7 +434,8 @@ def parse_scene(points: np.ndarray, description=None, *, viewpoint: np.ndarray |
     q_all = (pts - pose[:3, 3]) @ pose[:3, :3]
     h = q_all[:, 2]
     cand = np.flatnonzero(~on_plane & (h > desc.clearance) & (h < desc.max_height))
-    vol = cand[plane.inside_contour(pts[cand])]
+    # the contour comes from a subsample of the inliers; the margin covers the gap to the edge
+    vol = cand[plane.inside_contour(pts[cand], margin=desc.plane_distance)]
     rest_mask = ~on_plane
     if len(vol) < desc.precluster_min_points:
         scene = _empty(f"nothing on the plane: {len(vol)} points in volume {desc.volume_name!r}, fewer than "
