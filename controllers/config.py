@@ -1,0 +1,130 @@
+"""Gains and weights of the balancing controller: a validated, frozen configuration object."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+class ControllerConfigError(ValueError):
+    """A gain, weight or frame name of the controller configuration is invalid."""
+
+
+def _vec3(name: str, value) -> np.ndarray:
+    arr = np.broadcast_to(np.asarray(value, dtype=float), (3,)).copy()
+    if not np.all(np.isfinite(arr)):
+        raise ControllerConfigError(f"{name} must be finite, got {value!r}")
+    return arr
+
+
+@dataclass(frozen=True)
+class ContactModel:
+    """Contact model of a flat rectangular foot (paper eq. 8; TORO_SPEC.md "Controller facts").
+
+    Attributes:
+        mu: Coulomb friction used by the controller (below the simulated one for margin).
+        mu_torsion: torsional friction, |tau_z| <= mu_torsion f_z [m].
+        half_length: X, half the sole length along its x axis [m]; |tau_y| <= X f_z.
+        half_width: Y, half the sole width along its y axis [m]; |tau_x| <= Y f_z.
+        f_min: minimum normal force of a foot in contact [N] (unilaterality with margin).
+        cop_margin: fraction of the sole half-sizes kept free of the CoP, in [0, 1).
+    """
+
+    mu: float = 0.7
+    mu_torsion: float = 0.02
+    half_length: float = 0.10
+    half_width: float = 0.05
+    f_min: float = 10.0
+    cop_margin: float = 0.1
+
+    def __post_init__(self) -> None:
+        for name in ("mu", "mu_torsion", "half_length", "half_width"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ControllerConfigError(f"ContactModel.{name} must be positive, got {v!r}")
+        if not (np.isfinite(self.f_min) and self.f_min >= 0):
+            raise ControllerConfigError(f"ContactModel.f_min must be >= 0 N, got {self.f_min!r}")
+        if not 0 <= self.cop_margin < 1:
+            raise ControllerConfigError(f"ContactModel.cop_margin must lie in [0, 1), got {self.cop_margin!r}")
+
+
+@dataclass(frozen=True)
+class BalancingConfig:
+    """Configuration of :class:`controllers.BalancingController`.
+
+    Gains are not published for TORO; the defaults follow the ranges of TORO_SPEC.md
+    ("Controller facts": CoM 1-3 kN/m, pelvis 300-1000 Nm/rad, hand 500-1500 N/m and
+    50-150 Nm/rad, null space 10-50 Nm/rad, damping ratio about 0.7).
+
+    Attributes:
+        actuated_joints: names of the joints the controller drives, in output order.
+        feet: site names of the balancing end-effectors (the soles), right first.
+        hands: site names of the interaction end-effectors (the TCPs).
+        base_frame: the floating base body (the CoM frame takes its orientation).
+        com_stiffness: translational CoM stiffness (3,) [N/m].
+        com_damping: translational CoM damping (3,) [N s/m].
+        base_rot_stiffness: rotational stiffness of the CoM frame (pelvis orientation) (3,) [Nm/rad].
+        base_rot_damping: (3,) [Nm s/rad].
+        hand_stiffness: translational hand stiffness (3,) [N/m].
+        hand_damping: (3,) [N s/m].
+        hand_rot_stiffness: (3,) [Nm/rad].
+        hand_rot_damping: (3,) [Nm s/rad].
+        null_stiffness: null-space posture stiffness [Nm/rad], scalar or per actuated joint.
+        null_damping: null-space damping [Nm s/rad], scalar or per actuated joint.
+        joint_damping: extra joint damping applied outside the null space [Nm s/rad], scalar or
+            per joint; it damps internal motions the Cartesian tasks do not see.
+        force_weight: QP weight of the foot forces (Q, eq. 6).
+        torque_weight: QP weight of the foot torques.
+        soften_weight: weight of the equality residual in the fallback QP (eq. 7 softened).
+        contact: the foot contact model.
+        dynamic_projector: use the dynamically consistent null-space projector (else the static one).
+        max_hand_force: clamp of the hand compliance force (safety) [N].
+    """
+
+    actuated_joints: tuple[str, ...]
+    feet: tuple[str, ...] = ("r_sole", "l_sole")
+    hands: tuple[str, ...] = ("r_hand_tcp",)
+    base_frame: str = "pelvis"
+    com_stiffness: np.ndarray = field(default_factory=lambda: np.array([1500.0, 1500.0, 3000.0]))
+    com_damping: np.ndarray = field(default_factory=lambda: np.array([300.0, 300.0, 500.0]))
+    base_rot_stiffness: np.ndarray = field(default_factory=lambda: np.array([600.0, 600.0, 400.0]))
+    base_rot_damping: np.ndarray = field(default_factory=lambda: np.array([60.0, 60.0, 40.0]))
+    hand_stiffness: np.ndarray = field(default_factory=lambda: np.array([1000.0, 1000.0, 1000.0]))
+    hand_damping: np.ndarray = field(default_factory=lambda: np.array([60.0, 60.0, 60.0]))
+    hand_rot_stiffness: np.ndarray = field(default_factory=lambda: np.array([80.0, 80.0, 80.0]))
+    hand_rot_damping: np.ndarray = field(default_factory=lambda: np.array([4.0, 4.0, 4.0]))
+    null_stiffness: float | np.ndarray = 30.0
+    null_damping: float | np.ndarray = 3.0
+    joint_damping: float | np.ndarray = 0.0
+    force_weight: float = 1.0
+    torque_weight: float = 20.0
+    soften_weight: float = 1e4
+    contact: ContactModel = field(default_factory=ContactModel)
+    dynamic_projector: bool = True
+    max_hand_force: float = 200.0
+
+    def __post_init__(self) -> None:
+        if len(self.actuated_joints) == 0 or len(set(self.actuated_joints)) != len(self.actuated_joints):
+            raise ControllerConfigError("actuated_joints must be a non-empty list of distinct joint names")
+        if len(self.feet) == 0:
+            raise ControllerConfigError("at least one foot (balancing end-effector) is required")
+        for name in ("com_stiffness", "com_damping", "base_rot_stiffness", "base_rot_damping", "hand_stiffness",
+                     "hand_damping", "hand_rot_stiffness", "hand_rot_damping"):
+            arr = _vec3(name, getattr(self, name))
+            if np.any(arr < 0):
+                raise ControllerConfigError(f"{name} must be >= 0, got {arr}")
+            object.__setattr__(self, name, arr)
+        if np.any(self.com_stiffness <= 0) or np.any(self.base_rot_stiffness <= 0):
+            raise ControllerConfigError("com_stiffness and base_rot_stiffness must be > 0: the CoM frame must be held")
+        n = len(self.actuated_joints)
+        for name in ("null_stiffness", "null_damping", "joint_damping"):
+            raw = np.asarray(getattr(self, name), dtype=float)
+            arr = np.full(n, float(raw)) if raw.ndim == 0 else raw.copy()
+            if arr.shape != (n,) or not np.all(np.isfinite(arr)) or np.any(arr < 0):
+                raise ControllerConfigError(f"{name} must be >= 0, scalar or one per actuated joint ({n})")
+            object.__setattr__(self, name, arr)
+        for name in ("force_weight", "torque_weight", "soften_weight", "max_hand_force"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ControllerConfigError(f"{name} must be positive, got {v!r}")

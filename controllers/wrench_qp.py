@@ -1,0 +1,207 @@
+"""The wrench-distribution QP of the balancing controller (paper eqs. 6-8; Henze et al. 2016).
+
+Variables: the stacked wrenches of the feet, each expressed in its sole frame at the sole centre,
+``w_i = (f_x, f_y, f_z, tau_x, tau_y, tau_z)`` [N, N m], wrenches the ground exerts on the robot.
+
+    minimize    (F - F_def)^T Q (F - F_def)                                         (6)
+    subject to  sum_i G_i w_i = rhs      (G_i = Ad_i^T blockdiag(R_i, R_i), at C)     (7)
+                per foot: f_z >= f_min, |f_x|, |f_y| <= mu/sqrt(2) f_z,
+                |tau_x| <= Y f_z, |tau_y| <= X f_z, |tau_z| <= mu_t f_z              (8)
+
+A foot out of contact has its wrench fixed to zero. :func:`build_wrench_qp` builds the problem
+(inspectable in tests); :func:`solve_wrench_qp` solves it: first the equality-constrained
+minimum in closed form (most ticks of quiet standing need nothing more), then piqp, then - if no
+foot wrench can satisfy (7) - the closest feasible distribution with (7) softened.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import piqp
+
+from controllers.config import ContactModel
+
+WRENCH = 6
+
+
+@dataclass
+class WrenchQP:
+    """``min 1/2 x^T P x + c^T x  s.t.  A x = b,  G x <= h,  x_l <= x <= x_u`` (dense).
+
+    Attributes:
+        P: (n, n) cost Hessian (2 Q).
+        c: (n,) cost gradient at zero (-2 Q F_def).
+        A: (6, n) grasp map to the CoM frame (eq. 7).
+        b: (6,) required total wrench at C.
+        G: (m, n) contact inequalities (eq. 8, without the normal-force bounds).
+        h: (m,) right-hand sides (zeros).
+        x_l: (n,) lower bounds (f_z >= f_min in contact, zero wrench out of contact).
+        x_u: (n,) upper bounds.
+        default: (n,) the default distribution F_def.
+        weights: (n,) the diagonal of Q.
+    """
+
+    P: np.ndarray
+    c: np.ndarray
+    A: np.ndarray
+    b: np.ndarray
+    G: np.ndarray
+    h: np.ndarray
+    x_l: np.ndarray
+    x_u: np.ndarray
+    default: np.ndarray
+    weights: np.ndarray
+
+    def violation(self, x: np.ndarray) -> float:
+        """Largest violation of the inequalities and bounds at x [N or N m]."""
+        return float(max(np.max(self.G @ x - self.h, initial=0.0), np.max(self.x_l - x, initial=0.0),
+                         np.max(x - self.x_u, initial=0.0)))
+
+
+@dataclass
+class WrenchSolution:
+    """Result of :func:`solve_wrench_qp`.
+
+    Attributes:
+        x: the stacked foot wrenches, (6 k,).
+        method: ``"closed_form"``, ``"qp"`` or ``"softened"`` (eq. 7 could not be met).
+        residual: norm of ``A x - b`` (non-zero only when softened).
+    """
+
+    x: np.ndarray
+    method: str
+    residual: float
+
+    @property
+    def softened(self) -> bool:
+        return self.method == "softened"
+
+
+def contact_inequalities(contact: ContactModel, in_contact: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Contact model of eq. (8) for k feet: ``(G, h, x_l, x_u)``, G of shape (10 k, 6 k)."""
+    k = len(in_contact)
+    mu = contact.mu / np.sqrt(2.0)  # inner pyramid of the friction cone
+    shrink = 1.0 - contact.cop_margin
+    row = np.zeros((10, WRENCH))
+    for i, (axis, coef) in enumerate(((0, mu), (1, mu), (3, contact.half_width * shrink),
+                                      (4, contact.half_length * shrink), (5, contact.mu_torsion))):
+        row[2 * i, axis], row[2 * i, 2] = 1.0, -coef
+        row[2 * i + 1, axis], row[2 * i + 1, 2] = -1.0, -coef
+    g = np.zeros((10 * k, WRENCH * k))
+    x_l = np.full(WRENCH * k, -np.inf)
+    x_u = np.full(WRENCH * k, np.inf)
+    for i in range(k):
+        g[10 * i : 10 * i + 10, WRENCH * i : WRENCH * i + WRENCH] = row
+        if in_contact[i]:
+            x_l[WRENCH * i + 2] = contact.f_min
+        else:
+            x_l[WRENCH * i : WRENCH * i + WRENCH] = 0.0
+            x_u[WRENCH * i : WRENCH * i + WRENCH] = 0.0
+    return g, np.zeros(10 * k), x_l, x_u
+
+
+_CACHE: dict = {}  # contact pattern -> constant parts of the QP (they change only with the pattern)
+
+
+def build_wrench_qp(grasp_map: np.ndarray, rhs: np.ndarray, default: np.ndarray, weights: np.ndarray,
+                    contact: ContactModel, in_contact: np.ndarray) -> WrenchQP:
+    """Builds the QP of eqs. (6)-(8).
+
+    Args:
+        grasp_map: (6, 6 k) maps the sole-frame foot wrenches to the total wrench at C.
+        rhs: (6,) the wrench the feet must provide at C: ``m g0 - F_c - Ad_int^T F_int``.
+        default: (6 k,) the default distribution F_def.
+        weights: (6 k,) diagonal of Q.
+        contact: the foot contact model.
+        in_contact: (k,) bool, which feet carry load.
+    """
+    key = (contact, tuple(bool(c) for c in in_contact), weights.tobytes())
+    cached = _CACHE.get(key)
+    if cached is None:
+        cached = (*contact_inequalities(contact, np.asarray(in_contact, dtype=bool)), np.diag(2.0 * weights))
+        if len(_CACHE) > 64:
+            _CACHE.clear()
+        _CACHE[key] = cached
+    g, h, x_l, x_u, p = cached
+    return WrenchQP(P=p, c=-2.0 * weights * default, A=grasp_map, b=rhs, G=g, h=h, x_l=x_l, x_u=x_u,
+                    default=default, weights=weights)
+
+
+class WrenchSolver:
+    """Solves :class:`WrenchQP` problems tick after tick, reusing piqp's workspaces.
+
+    Args:
+        tol: accepted constraint violation of a closed-form solution [N or N m].
+        soften_weight: weight of the equality residual when eq. (7) has to be softened.
+    """
+
+    def __init__(self, tol: float = 1e-9, soften_weight: float = 1e4) -> None:
+        self.tol = tol
+        self.soften_weight = soften_weight
+        self._qp: piqp.DenseSolver | None = None
+        self._soft: piqp.DenseSolver | None = None
+        self._shape: tuple[int, int] | None = None
+        self._soft_shape: tuple[int, int] | None = None
+
+    @staticmethod
+    def _new() -> piqp.DenseSolver:
+        s = piqp.DenseSolver()
+        s.settings.eps_abs = 1e-9
+        s.settings.eps_rel = 1e-10
+        s.settings.max_iter = 100
+        return s
+
+    def solve(self, qp: WrenchQP) -> WrenchSolution:
+        """Closed form if it meets the inequalities, else piqp, else the softened problem."""
+        x = self._closed_form(qp)
+        if x is not None and qp.violation(x) <= self.tol:
+            return WrenchSolution(x, "closed_form", 0.0)
+        shape = (qp.A.shape[0], qp.G.shape[0])
+        p, a, g = np.asfortranarray(qp.P), np.asfortranarray(qp.A), np.asfortranarray(qp.G)
+        h_l = np.full_like(qp.h, -np.inf)
+        if self._qp is None or self._shape != shape:
+            self._qp = self._new()
+            self._qp.setup(p, qp.c, a, qp.b, g, h_l, qp.h, qp.x_l, qp.x_u)
+            self._shape = shape
+        else:
+            self._qp.update(P=p, c=qp.c, A=a, b=qp.b, G=g, h_l=h_l, h_u=qp.h, x_l=qp.x_l, x_u=qp.x_u)
+        status = self._qp.solve()
+        if status == piqp.PIQP_SOLVED:
+            return WrenchSolution(np.array(self._qp.result.x), "qp", 0.0)
+        return self._softened(qp, g, h_l)
+
+    def _closed_form(self, qp: WrenchQP) -> np.ndarray | None:
+        """Equality-constrained minimum of eq. (6) s.t. (7) and the zero wrenches of lifted feet."""
+        free = qp.x_l != qp.x_u  # entries not fixed by the bounds
+        if not np.any(free):
+            return None
+        a = qp.A[:, free]
+        winv = 1.0 / qp.weights[free]
+        aw = a * winv
+        x = qp.x_l.copy()
+        x[free] = qp.default[free]
+        r = qp.b - qp.A @ x
+        if a.shape[1] < a.shape[0]:
+            return None  # fewer free entries than equations: leave it to the QP
+        x[free] += winv * (a.T @ np.linalg.solve(aw @ a.T, r))
+        return x
+
+    def _softened(self, qp: WrenchQP, g: np.ndarray, h_l: np.ndarray) -> WrenchSolution:
+        """Closest feasible distribution: eq. (7) moved into the cost with a large weight."""
+        w = self.soften_weight
+        p = np.asfortranarray(qp.P + 2.0 * w * qp.A.T @ qp.A)
+        c = qp.c - 2.0 * w * qp.A.T @ qp.b
+        if self._soft is None or self._soft_shape != g.shape:
+            self._soft = self._new()
+            self._soft.setup(p, c, None, None, g, h_l, qp.h, qp.x_l, qp.x_u)
+            self._soft_shape = g.shape
+        else:
+            self._soft.update(P=p, c=c, G=g, h_l=h_l, h_u=qp.h, x_l=qp.x_l, x_u=qp.x_u)
+        status = self._soft.solve()
+        if status == piqp.PIQP_SOLVED:
+            x = np.array(self._soft.result.x)
+        else:  # even the bounds are contradictory: fall back to the lower bounds (finite by design)
+            x = np.where(np.isfinite(qp.x_l), qp.x_l, 0.0)
+        return WrenchSolution(x, "softened", float(np.linalg.norm(qp.A @ x - qp.b)))

@@ -1,0 +1,272 @@
+"""The balancing controller (paper Sec. V) on the real model: real MuJoCo, pinocchio and piqp."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from controllers import (
+    BalancingConfig,
+    ContactModel,
+    ControllerConfigError,
+    FingerController,
+    Targets,
+    WrenchSolver,
+    build_wrench_qp,
+    com_is_valid,
+    support_margin,
+    support_polygon,
+)
+from toro_envs import constants as C
+from toro_envs.scene import SceneConfig, build_scene
+from toro_envs.wbc import WholeBodyControl, default_config
+
+
+@pytest.fixture(scope="module")
+def floor_model() -> mujoco.MjModel:
+    return build_scene(SceneConfig(table=None)).model
+
+
+def _standing(model: mujoco.MjModel, **config) -> tuple[WholeBodyControl, Targets]:
+    d = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, d, 0)
+    mujoco.mj_forward(model, d)
+    wbc = WholeBodyControl(model, d, default_config(**config) if config else None)
+    return wbc, wbc.hold_targets()
+
+
+def _soles(wbc: WholeBodyControl) -> np.ndarray:
+    return np.array([wbc.data.site(s).xpos.copy() for s in C.SOLE_SITES])
+
+
+# --- the wrench distribution QP ----------------------------------------------------------------
+def _random_problem(rng: np.random.Generator, contacts=(True, True), scale=1.0):
+    """A grasp map of two flat feet at random places around the CoM, and a random required wrench."""
+    grasp = np.zeros((6, 12))
+    for i in range(2):
+        yaw = rng.uniform(-0.5, 0.5)
+        r = pin.rpy.rpyToMatrix(0, 0, yaw)
+        p = np.array([rng.uniform(-0.1, 0.1), (-1) ** i * 0.11, -0.97])
+        grasp[:3, 6 * i : 6 * i + 3] = r
+        grasp[3:, 6 * i + 3 : 6 * i + 6] = r
+        grasp[3:, 6 * i : 6 * i + 3] = pin.skew(p) @ r
+    rhs = np.array([rng.normal(0, 30), rng.normal(0, 30), 750 + rng.normal(0, 50),
+                    rng.normal(0, 20), rng.normal(0, 20), rng.normal(0, 5)]) * scale
+    default = np.tile([0, 0, 375.0, 0, 0, 0], 2) * np.repeat(np.asarray(contacts, float), 6)
+    weights = np.tile([1.0, 1, 1, 20, 20, 20], 2)
+    return build_wrench_qp(grasp, rhs, default, weights, ContactModel(), np.array(contacts))
+
+
+def test_qp_solutions_meet_contact_model_and_equality() -> None:
+    rng = np.random.default_rng(0)
+    solver = WrenchSolver()
+    methods = set()
+    for trial in range(200):
+        contacts = (True, True) if trial % 4 else (True, False)
+        qp = _random_problem(rng, contacts, scale=0.3 if contacts == (True, False) else 1.0)
+        sol = solver.solve(qp)
+        methods.add(sol.method)
+        if sol.softened:
+            continue
+        assert qp.violation(sol.x) <= 1e-6
+        np.testing.assert_allclose(qp.A @ sol.x, qp.b, atol=1e-6)
+        if not contacts[1]:
+            assert np.all(sol.x[6:] == 0.0)
+        # Spelled out: unilateral, friction pyramid, CoP in the sole, torsion (eq. 8).
+        cm = ContactModel()
+        for w in sol.x.reshape(2, 6)[np.array(contacts)]:
+            fz = w[2]
+            assert fz >= cm.f_min - 1e-6
+            assert abs(w[0]) <= cm.mu / np.sqrt(2) * fz + 1e-6 and abs(w[1]) <= cm.mu / np.sqrt(2) * fz + 1e-6
+            assert abs(w[3]) <= cm.half_width * fz + 1e-6 and abs(w[4]) <= cm.half_length * fz + 1e-6
+            assert abs(w[5]) <= cm.mu_torsion * fz + 1e-6
+    assert {"closed_form", "qp"} <= methods  # both paths were exercised
+
+
+def test_qp_closed_form_is_the_qp_optimum() -> None:
+    """Where the closed form is used, piqp finds the same minimum."""
+    rng = np.random.default_rng(5)
+    qp = _random_problem(rng)
+    qp.b[:] = (0, 0, 750, 0, 0, 0)
+    sol = WrenchSolver().solve(qp)
+    assert sol.method == "closed_form"
+    forced = WrenchSolver(tol=-1.0).solve(qp)  # a negative tolerance rejects the closed form
+    assert forced.method == "qp"
+    np.testing.assert_allclose(sol.x, forced.x, atol=1e-5)
+
+
+def test_infeasible_qp_falls_back_and_reports() -> None:
+    rng = np.random.default_rng(1)
+    qp = _random_problem(rng)
+    qp.b[:] = (0, 0, -500.0, 0, 0, 0)  # the floor cannot pull the robot down
+    sol = WrenchSolver().solve(qp)
+    assert sol.softened and sol.residual > 100
+    assert np.all(np.isfinite(sol.x)) and qp.violation(sol.x) <= 1e-6
+
+
+# --- the controller on the robot ----------------------------------------------------------------
+def test_zero_error_is_gravity_compensation(floor_model: mujoco.MjModel) -> None:
+    """With zero errors the torques are the static ones: g(q) - J^T F for the QP's foot wrenches."""
+    wbc, targets = _standing(floor_model)
+    d = wbc.data
+    d.qpos[floor_model.joint("r_elbow").qposadr[0]] = 1.2  # not only the keyframe
+    mujoco.mj_forward(floor_model, d)
+    targets = wbc.hold_targets()
+    ctrl = wbc.controller
+    tau = ctrl.compute(wbc.state(), targets)
+    info = ctrl.last
+    np.testing.assert_allclose(info.f_c, 0.0, atol=1e-9)
+    np.testing.assert_allclose(info.f_int, 0.0, atol=1e-9)
+    q = wbc.state().q
+    pm = ctrl.model
+    pd = pm.createData()
+    g = pin.computeGeneralizedGravity(pm, pd, q)
+    pin.computeJointJacobians(pm, pd, q)
+    pin.updateFramePlacements(pm, pd)
+    jtf = np.zeros(pm.nv)
+    for fid, w in zip(ctrl.foot_ids, info.foot_wrenches, strict=True):
+        r = pd.oMf[fid].rotation
+        jtf += pin.getFrameJacobian(pm, pd, fid, pin.LOCAL_WORLD_ALIGNED).T @ np.concatenate([r @ w[:3], r @ w[3:]])
+    np.testing.assert_allclose((g - jtf)[:6], 0.0, atol=1e-8)  # the feet carry the whole weight
+    np.testing.assert_allclose(tau, (g - jtf)[ctrl.v_idx], atol=1e-8)
+
+
+def test_stands_still_for_10_s(floor_model: mujoco.MjModel) -> None:
+    wbc, targets = _standing(floor_model)
+    soles0 = _soles(wbc)
+    com0 = targets.com.copy()
+    drift = 0.0
+    for _ in range(10):
+        wbc.step(targets, 1000)
+        drift = max(drift, np.linalg.norm(wbc.controller.last.com - com0))
+        assert wbc.contacts().all()
+    assert drift < 0.005
+    assert np.abs(_soles(wbc) - soles0).max() < 1e-3  # no slip, no lift
+    assert all(w.number == 0 for w in wbc.data.warning)
+
+
+def test_com_sway_is_tracked(floor_model: mujoco.MjModel) -> None:
+    wbc, targets = _standing(floor_model)
+    com0 = targets.com.copy()
+    freq, amp = 0.25, 0.03
+    errors, reached = [], []
+    for k in range(4000):
+        t = k * 1e-3
+        targets.com = com0 + (0, amp * np.sin(2 * np.pi * freq * t), 0)
+        targets.com_vel = np.array([0, amp * 2 * np.pi * freq * np.cos(2 * np.pi * freq * t), 0])
+        wbc.step(targets)
+        errors.append(np.linalg.norm(wbc.controller.last.com - targets.com))
+        reached.append(wbc.controller.last.com[1] - com0[1])
+    assert max(errors[500:]) < 0.01
+    assert max(reached) > 0.025 and min(reached) < -0.025  # +/-3 cm really happened
+    assert wbc.contacts().all()
+
+
+def test_hand_reaches_20_cm_while_balancing(floor_model: mujoco.MjModel) -> None:
+    wbc, targets = _standing(floor_model)
+    com0 = targets.com.copy()
+    start = targets.hands[0].copy()
+    goal = start.copy()
+    goal[:3, 3] += np.array((1.0, 1.0, 0.0)) * 0.2 / np.sqrt(2)  # 20 cm forward and inward, in the workspace
+    assert np.linalg.norm(goal[:3, 3] - start[:3, 3]) == pytest.approx(0.20)
+    for k in range(3000):
+        s = min(1.0, k / 1500)
+        s = s * s * (3 - 2 * s)  # smooth 1.5 s motion, then 1.5 s hold
+        pose = start.copy()
+        pose[:3, 3] = start[:3, 3] + s * (goal[:3, 3] - start[:3, 3])
+        targets.hands = (pose,)
+        wbc.step(targets)
+    assert np.linalg.norm(wbc.data.site(C.CHAIN_TIP).xpos - goal[:3, 3]) < 0.01
+    assert np.linalg.norm(wbc.controller.last.com - com0) < 0.01
+
+
+def test_survives_a_hip_push(floor_model: mujoco.MjModel) -> None:
+    """A 15 N s sagittal push (100 ms) at the pelvis, about 60 % of the capture limit."""
+    wbc, targets = _standing(floor_model)
+    soles0 = _soles(wbc)
+    com0 = targets.com.copy()
+    pelvis = floor_model.body("pelvis").id
+    peak = 0.0
+    for k in range(3000):
+        wbc.data.xfrc_applied[pelvis, 0] = 150.0 if 200 <= k < 300 else 0.0
+        wbc.step(targets)
+        peak = max(peak, np.linalg.norm(wbc.controller.last.com[:2] - com0[:2]))
+    assert peak > 0.01  # the push moved the robot
+    assert np.linalg.norm(wbc.controller.last.com - com0) < 0.005  # and it came back
+    assert wbc.data.body("pelvis").xpos[2] > 1.0
+    assert np.abs(_soles(wbc) - soles0).max() < 5e-3
+
+
+def test_bad_targets_and_states_raise(floor_model: mujoco.MjModel) -> None:
+    wbc, targets = _standing(floor_model)
+    ctrl, state = wbc.controller, wbc.state()
+    with pytest.raises(ValueError, match="targets.com contains NaN"):
+        ctrl.compute(state, replace(targets, com=np.array([0.0, np.nan, 1.0])))
+    with pytest.raises(ValueError, match=r"targets.posture must have shape \(25,\)"):
+        ctrl.compute(state, replace(targets, posture=np.zeros(7)))
+    with pytest.raises(ValueError, match=r"hands\[0\] contains NaN"):
+        bad = targets.hands[0].copy()
+        bad[0, 3] = np.inf
+        ctrl.compute(state, replace(targets, hands=(bad,)))
+    with pytest.raises(ValueError, match="targets.hands must hold 1"):
+        ctrl.compute(state, replace(targets, hands=()))
+    bad_state = replace(state, v=state.v * np.nan)
+    with pytest.raises(ValueError, match="state.q must be finite"):
+        ctrl.compute(bad_state, targets)
+
+
+def test_far_targets_give_finite_saturated_torques(floor_model: mujoco.MjModel) -> None:
+    """Targets no foot wrench can realise: the QP softens (7), reports it, torques stay finite."""
+    wbc, targets = _standing(floor_model)
+    far = replace(targets, com=targets.com + (2.0, 0.0, -1.0))
+    tau = wbc.controller.compute(wbc.state(), far)
+    info = wbc.controller.last
+    assert info.solution.softened
+    assert np.all(np.isfinite(tau)) and np.all(np.abs(tau) <= wbc.controller.torque_limits)
+
+
+def test_config_validation() -> None:
+    with pytest.raises(ControllerConfigError, match="com_stiffness"):
+        BalancingConfig(actuated_joints=("a",), com_stiffness=(-1.0, 0, 0))
+    with pytest.raises(ControllerConfigError, match="null_stiffness"):
+        BalancingConfig(actuated_joints=("a", "b"), null_stiffness=np.ones(3))
+    with pytest.raises(ControllerConfigError, match="mu"):
+        ContactModel(mu=0.0)
+    with pytest.raises(ControllerConfigError, match="distinct"):
+        BalancingConfig(actuated_joints=("a", "a"))
+
+
+def test_finger_controller_closes_in_close_time() -> None:
+    fc = FingerController(np.zeros(6), np.full(6, 1.6), close_time=0.8)
+    out = [fc.compute(1.0, 0.2, 0.01) for _ in range(100)]
+    levels = [o[1] / 1.6 for o in out]
+    assert levels[39] == pytest.approx(0.5, abs=1e-9)  # half closed after 0.4 s
+    assert levels[79] == pytest.approx(1.0) and levels[-1] == pytest.approx(1.0)
+    assert all(o[0] == 0.2 for o in out)  # thumb rotation passes through
+    with pytest.raises(ValueError):
+        fc.compute(np.nan, 0.0, 0.01)
+
+
+def test_support_polygon_and_com_validity() -> None:
+    corners = np.array([[0.1, 0.16], [0.1, 0.06], [-0.1, 0.16], [-0.1, 0.06],
+                        [0.1, -0.06], [0.1, -0.16], [-0.1, -0.06], [-0.1, -0.16]])
+    poly = support_polygon(corners)
+    assert len(poly) == 4
+    assert support_margin(np.zeros(2), poly) == pytest.approx(0.1)
+    np.testing.assert_array_equal(com_is_valid(np.array([[0.0, 0.0], [0.095, 0.0], [0.2, 0.0]]), corners, 0.02),
+                                  [True, False, False])
+
+
+def test_pushed_robot_controller_stays_finite(floor_model: mujoco.MjModel) -> None:
+    """A push too hard to survive: torques stay finite and within limits all the way down."""
+    wbc, targets = _standing(floor_model)
+    pelvis = floor_model.body("pelvis").id
+    for k in range(1500):
+        wbc.data.xfrc_applied[pelvis, 0] = 600.0 if 100 <= k < 200 else 0.0
+        wbc.step(targets)
+        assert np.all(np.isfinite(wbc.last_tau))
+    assert np.all(np.abs(wbc.last_tau) <= wbc.controller.torque_limits)

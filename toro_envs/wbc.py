@@ -1,0 +1,102 @@
+"""The action layer: TORO in MuJoCo under the balancing controller, one physics step at a time.
+
+:class:`WholeBodyControl` owns nothing of the simulation loop's policy: it reads the MuJoCo state,
+converts it to pinocchio's convention (:mod:`toro_envs.robot`), asks the pure controller of
+:mod:`controllers` for torques, drives the finger and neck servos, and calls ``mj_step``. The
+environments call :meth:`WholeBodyControl.step` every physics step (1 kHz), between the policy's
+action and the simulator (the seam dm_control calls ``before_step``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import mujoco
+import numpy as np
+
+from controllers import BalancingConfig, BalancingController, FingerController, RobotState, Targets
+from toro_envs import constants as C
+from toro_envs.robot import Robot
+
+
+def default_config(**overrides) -> BalancingConfig:
+    """The controller configuration for TORO (gains: TORO_SPEC.md ranges, damping ratio ~0.7)."""
+    return replace(BalancingConfig(actuated_joints=C.BODY_JOINTS, feet=C.SOLE_SITES, hands=(C.CHAIN_TIP,),
+                                   base_frame=C.BASE_BODY), **overrides)
+
+
+class WholeBodyControl:
+    """TORO's MuJoCo model and data under the balancing controller.
+
+    Args:
+        model: a compiled model that contains TORO (see :func:`toro_envs.scene.build_scene`).
+        data: its data.
+        config: controller configuration; None: :func:`default_config`.
+    """
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, config: BalancingConfig | None = None) -> None:
+        self.model, self.data = model, data
+        self.robot = Robot(model)
+        self.pin_model = self.robot.pin_model(lock_fingers=True)
+        self.smap = self.robot.state_map(self.pin_model)
+        self.controller = BalancingController(self.pin_model, config or default_config(),
+                                              torque_limits=self.robot.torque_limits)
+        act = self.robot.finger_actuator_ids
+        self.fingers = {s: FingerController(np.zeros(6), model.actuator_ctrlrange[act[s], 1]) for s in C.SIDES}
+        self.foot_geoms = np.array([model.geom(f"{s}_foot_col").id for s in C.SIDES])
+        self.corner_sites = np.array([[model.site(f"{s}_sole_{c}").id for c in ("fl", "fr", "br", "bl")]
+                                      for s in C.SIDES])
+        self.dt = float(model.opt.timestep)
+        self.neck_target = np.zeros(2)
+        self.grip = {s: 0.0 for s in C.SIDES}
+        self.thumb_rot = {s: 0.0 for s in C.SIDES}
+        self.last_tau = np.zeros(len(C.BODY_JOINTS))
+
+    # --- reading the simulator ----------------------------------------------------------------
+    def contacts(self) -> np.ndarray:
+        """Which soles touch anything, (2,) bool (right, left)."""
+        geoms = self.data.contact.geom[: self.data.ncon]
+        return np.array([np.any(geoms == g) for g in self.foot_geoms])
+
+    def state(self) -> RobotState:
+        """The robot state in pinocchio's convention."""
+        d = self.data
+        return RobotState(self.smap.q_from_mj(d.qpos), self.smap.v_from_mj(d.qpos, d.qvel), self.contacts())
+
+    def support_corners(self) -> np.ndarray:
+        """xy of the sole corners of the feet in contact, (4 k, 2) [m]."""
+        contacts = self.contacts()
+        sites = self.corner_sites[contacts].ravel() if np.any(contacts) else self.corner_sites.ravel()
+        return self.data.site_xpos[sites, :2].copy()
+
+    def hold_targets(self) -> Targets:
+        """Targets that hold the current CoM, pelvis orientation, hand pose and posture."""
+        ctrl = self.controller
+        st = self.state()
+        ctrl.kinematics(st.q)
+        d = ctrl.data
+        return Targets(com=d.com[0].copy(), base_rot=d.oMi[1].rotation.copy(),
+                       hands=tuple(d.oMf[f].homogeneous.copy() for f in ctrl.hand_ids),
+                       posture=st.q[ctrl.q_idx].copy())
+
+    # --- one physics step ---------------------------------------------------------------------
+    def apply(self, targets: Targets) -> np.ndarray:
+        """Computes and writes the actuator controls for the current state (no stepping).
+
+        Returns:
+            the body-joint torques (25,) [N m].
+        """
+        d, act = self.data, self.robot
+        tau = self.controller.compute(self.state(), targets)
+        d.ctrl[act.body_actuator_ids] = tau
+        d.ctrl[act.neck_actuator_ids] = self.neck_target
+        for s in C.SIDES:
+            d.ctrl[act.finger_actuator_ids[s]] = self.fingers[s].compute(self.grip[s], self.thumb_rot[s], self.dt)
+        self.last_tau = tau
+        return tau
+
+    def step(self, targets: Targets, n: int = 1) -> None:
+        """``n`` physics steps with the controller in the loop at every step."""
+        for _ in range(n):
+            self.apply(targets)
+            mujoco.mj_step(self.model, self.data)
