@@ -333,12 +333,58 @@ def fit_box(q: np.ndarray, nrm: np.ndarray, patches: list[np.ndarray], ctx: FitC
         x0 = _robust_batched(lambda x: _box_sdf_batch(near, to_box(x)), x0, 0.5 * ctx.inlier, bounds=(lo, hi))
     x = x0
     cx, cy, yaw, ex, ey, top, _ = to_box(x[None])[0]
+    if ctx.refine:
+        cx, cy, ex, ey = _unseen_sides(q, np.array([cx, cy]), yaw, np.array([ex, ey]), top, bottom, ctx)
     if ey > ex:  # convention: x is the longer footprint side
         ex, ey, yaw = ey, ex, yaw + 0.5 * np.pi
     yaw = float(np.mod(yaw + 0.5 * np.pi, np.pi) - 0.5 * np.pi)
     if top - bottom <= 0.0:
         return None
     return _pose(_rot_z(yaw), np.array([cx, cy, 0.5 * (top + bottom)])), np.array([ex, ey, top - bottom])
+
+
+def _unseen_sides(q: np.ndarray, center: np.ndarray, yaw: float, ext: np.ndarray, top: float, bottom: float,
+                  ctx: FitContext) -> tuple[float, float, float, float]:
+    """Place the footprint sides that the camera did not see by the top face's point mass.
+
+    A side without face points is bounded only by where the top face's points stop, and the
+    least squares pull it out to the outermost, noisiest of them (nothing pulls it in). Blur
+    keeps mass, though: with the point density rho of the band just inside, the edge lies at
+    ``a + N(u > a) / rho`` for a line ``a`` inside it, whatever the noise.
+
+    Returns:
+        centre x, y and extents x, y of the corrected footprint, [m].
+    """
+    rot = _rot_z(yaw)[:2, :2]
+    local = (q[:, :2] - center) @ rot
+    on_top = np.abs(q[:, 2] - top) < ctx.inlier
+    on_side = (q[:, 2] < top - 2.0 * ctx.inlier) & (q[:, 2] > bottom)
+    lo, hi = -0.5 * ext.copy(), 0.5 * ext.copy()
+    for axis in (0, 1):
+        other = 1 - axis
+        # away from the corners, where the perpendicular sides' blur would count too
+        mid = np.abs(local[:, other]) < 0.5 * ext[other] - 0.01
+        for sign in (-1.0, 1.0):
+            edge = 0.5 * ext[axis]
+            u = sign * local[:, axis]
+            if np.sum(on_side & mid & (np.abs(u - edge) < ctx.inlier)) >= 15 or ext[axis] < 0.05:
+                continue  # a seen side face pins this side already; narrow tops have no band
+            # a: inside the true edge even after the largest growth GROW, past the blur; the
+            # density varies with perspective, so the band stays close to a
+            a = edge - GROW - 0.004
+            pts = on_top & mid
+            band = np.sum(pts & (u > a - 0.01) & (u <= a))
+            if band < 8:
+                continue
+            new = a + np.sum(pts & (u > a)) / (band / 0.01)
+            new = float(np.clip(new, edge - SHRINK, edge + GROW))
+            if sign > 0:
+                hi[axis] = new
+            else:
+                lo[axis] = -new
+    mid_local = 0.5 * (lo + hi)
+    c = center + rot @ mid_local
+    return float(c[0]), float(c[1]), float(hi[0] - lo[0]), float(hi[1] - lo[1])
 
 
 # ------------------------------------------------------------------------------------- cylinders
