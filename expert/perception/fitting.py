@@ -367,16 +367,18 @@ def _unseen_sides(q: np.ndarray, center: np.ndarray, yaw: float, ext: np.ndarray
         for sign in (-1.0, 1.0):
             edge = 0.5 * ext[axis]
             u = sign * local[:, axis]
-            if np.sum(on_side & mid & (np.abs(u - edge) < ctx.inlier)) >= 15 or ext[axis] < 0.05:
+            if np.sum(on_side & mid & (np.abs(u - edge) < ctx.inlier)) >= 15 or ext[axis] < 0.03:
                 continue  # a seen side face pins this side already; narrow tops have no band
-            # a: inside the true edge even after the largest growth GROW, past the blur; the
-            # density varies with perspective, so the band stays close to a
+            # a: inside the true edge even after the largest growth GROW, past the blur. The band
+            # spans several of the iso-depth stripes that disparity quantisation makes on a
+            # slanted top (about 4 mm apart at 1 m), which would bias a narrower one.
             a = edge - GROW - 0.004
             pts = on_top & mid
-            band = np.sum(pts & (u > a - 0.01) & (u <= a))
+            band_width = min(0.025, ext[axis] - GROW - 0.004)
+            band = np.sum(pts & (u > a - band_width) & (u <= a))
             if band < 8:
                 continue
-            new = a + np.sum(pts & (u > a)) / (band / 0.01)
+            new = a + np.sum(pts & (u > a)) / (band / band_width)
             new = float(np.clip(new, edge - SHRINK, edge + GROW))
             if sign > 0:
                 hi[axis] = new

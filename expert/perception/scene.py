@@ -206,6 +206,7 @@ class _Candidate:
     assigned: np.ndarray  # bool over the cluster's points
     coverage: float
     rms: float
+    fitter: str = ""
 
 
 def _evaluate(prim: Primitive, q: np.ndarray, tree: cKDTree, desc: SceneDescription,
@@ -286,6 +287,7 @@ def _fit_cluster(q: np.ndarray, nrm: np.ndarray, desc: SceneDescription, ctx: fi
                 why = (f"{int(cand.inliers.sum())} inliers, fewer than "
                        f"object.precluster.min_points={desc.precluster_min_points}")
             if why is None:
+                cand.fitter = name
                 cands.append(cand)
             else:
                 rejected.append((kind, f"cluster of {len(idx)} points: {why}"))
@@ -302,7 +304,47 @@ def _fit_cluster(q: np.ndarray, nrm: np.ndarray, desc: SceneDescription, ctx: fi
             labels = _dbscan(q[rest], desc.precluster_distance)
             for lab in range(labels.max() + 1 if len(labels) else 0):
                 queue.append(rest[labels == lab])
+    if len(accepted) > 1:
+        left = _refit_touching(q, nrm, accepted, desc, ctx)
     return accepted, left
+
+
+def _refit_touching(q: np.ndarray, nrm: np.ndarray, accepted: list[_Candidate], desc: SceneDescription,
+                    ctx: fitting.FitContext) -> np.ndarray:
+    """Refit shapes of one cluster to the points nearer to each than to the others.
+
+    Each shape was fitted while its neighbours' points were still there, and a neighbour within
+    the inlier distance of an unseen side pulls that side out. Updates ``accepted`` in place.
+
+    Returns:
+        the mask of the cluster's points that no shape explains.
+    """
+    t = desc.inlier_distance
+    dist = np.stack([np.abs(c.prim.signed_distance(q)) for c in accepted])
+    owner = np.argmin(dist, axis=0)
+    for k, c in enumerate(accepted):
+        own = np.flatnonzero((owner == k) & (dist[k] < 2.5 * t))
+        if len(own) < desc.precluster_min_points:
+            continue
+        qi, ni = q[own], nrm[own]
+        patches = fitting.horizontal_patches(qi, ni) if c.prim.kind != "sphere" else []
+        f = _FITTERS[c.fitter](qi, ni, patches, ctx)
+        if f is None:
+            continue
+        prim = Primitive(c.prim.kind, f[0], f[1])
+        if _constraint_violation(prim, desc) is not None:
+            continue
+        new = _evaluate(prim, qi, cKDTree(qi), desc, ctx.viewpoint)
+        if new.coverage >= desc.min_coverage:
+            c.prim, c.coverage, c.rms = prim, new.coverage, new.rms
+    dist = np.stack([np.abs(c.prim.signed_distance(q)) for c in accepted])
+    owner = np.argmin(dist, axis=0)
+    left = np.ones(len(q), dtype=bool)
+    for k, c in enumerate(accepted):
+        c.inliers = (owner == k) & (dist[k] < t)
+        c.assigned = (owner == k) & (dist[k] < 1.5 * t)
+        left &= ~c.assigned
+    return left
 
 
 def _lift(mask: np.ndarray, idx: np.ndarray, n: int) -> np.ndarray:
