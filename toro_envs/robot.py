@@ -14,7 +14,7 @@ Conventions (DESIGN.md):
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import cached_property
+from functools import cache
 from importlib.resources import files
 from pathlib import Path
 
@@ -149,6 +149,18 @@ class StateMap:
         return t
 
 
+@cache
+def _pin_full() -> pin.Model:
+    return pin.buildModelFromMJCF(str(TORO_XML))
+
+
+@cache
+def _pin_reduced() -> pin.Model:
+    full = _pin_full()
+    lock = [full.getJointId(j) for s in C.SIDES for j in C.FINGER_JOINTS[s]]
+    return pin.buildReducedModel(full, lock, pin.neutral(full))
+
+
 class Robot:
     """TORO's description, loaded once: MuJoCo scene model, pinocchio models and name maps.
 
@@ -173,18 +185,17 @@ class Robot:
         self.torque_limits = m.actuator_ctrlrange[self.body_actuator_ids, 1].copy()
         self.stand_key = m.key(C.KEYFRAME).id
 
-    @cached_property
+    @property
     def pin_full(self) -> pin.Model:
-        """pinocchio model of the whole robot (fingers as free revolute joints)."""
-        return pin.buildModelFromMJCF(str(TORO_XML))
+        """pinocchio model of the whole robot (fingers as free revolute joints); parsed once per process."""
+        return _pin_full()
 
     def pin_model(self, lock_fingers: bool = True) -> pin.Model:
-        """pinocchio model; with ``lock_fingers`` the finger joints are locked open (reference 0)."""
-        full = self.pin_full
-        if not lock_fingers:
-            return full
-        lock = [full.getJointId(j) for s in C.SIDES for j in C.FINGER_JOINTS[s]]
-        return pin.buildReducedModel(full, lock, pin.neutral(full))
+        """pinocchio model; with ``lock_fingers`` the finger joints are locked open (reference 0).
+
+        The models are shared (built once per process): treat them as read-only.
+        """
+        return _pin_reduced() if lock_fingers else _pin_full()
 
     def state_map(self, pin_model: pin.Model) -> StateMap:
         """The conversion between this MuJoCo model and ``pin_model``."""

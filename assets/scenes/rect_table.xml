@@ -15,11 +15,11 @@
       <geom name="leg_bl" type="box" size="0.025 0.025 0.44" pos="-0.3 0.55 -0.48" material="wood"/>
       <geom name="leg_br" type="box" size="0.025 0.025 0.44" pos="-0.3 -0.55 -0.48" material="wood"/>
       <!-- AprilTag analogue: the marker the robot localises the table by (paper Sec. II). -->
-      <geom name="tag_border" type="box" size="0.06 0.06 0.0005" pos="0.25 0.45 0.0005" material="tag_border"
+      <geom name="tag_border" type="box" size="0.06 0.06 0.0005" pos="0 0 0.0005" material="tag_border"
         contype="0" conaffinity="0"/>
-      <geom name="tag" type="box" size="0.045 0.045 0.0007" pos="0.25 0.45 0.0007" material="tag"
+      <geom name="tag" type="box" size="0.045 0.045 0.0007" pos="0 0 0.0007" material="tag"
         contype="0" conaffinity="0"/>
-      <site name="marker" pos="0.25 0.45 0.001" size="0.01"/>
+      <site name="marker" pos="0 0 0.001" size="0.01"/>
     </body>
   </worldbody>
 </mujoco>

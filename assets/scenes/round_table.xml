@@ -11,11 +11,11 @@
       <geom name="top" type="cylinder" size="0.4 0.02" pos="0 0 -0.02" material="wood" friction="0.8 0.02 0.001"/>
       <geom name="column" type="cylinder" size="0.04 0.44" pos="0 0 -0.48" material="wood"/>
       <geom name="base" type="cylinder" size="0.25 0.01" pos="0 0 -0.91" material="wood"/>
-      <geom name="tag_border" type="box" size="0.06 0.06 0.0005" pos="0.28 0 0.0005" material="tag_border"
+      <geom name="tag_border" type="box" size="0.06 0.06 0.0005" pos="0 0 0.0005" material="tag_border"
         contype="0" conaffinity="0"/>
-      <geom name="tag" type="box" size="0.045 0.045 0.0007" pos="0.28 0 0.0007" material="tag"
+      <geom name="tag" type="box" size="0.045 0.045 0.0007" pos="0 0 0.0007" material="tag"
         contype="0" conaffinity="0"/>
-      <site name="marker" pos="0.28 0 0.001" size="0.01"/>
+      <site name="marker" pos="0 0 0.001" size="0.01"/>
     </body>
   </worldbody>
 </mujoco>

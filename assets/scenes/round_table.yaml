@@ -7,7 +7,7 @@ top:
   shape: cylinder
   size: [0.40]          # radius [m]
 marker:
-  xyz: [0.28, 0.0, 0.001]
+  xyz: [0.0, 0.0, 0.001]
   yaw: 0.0
 # Pelvis [x, y, yaw] in the table frame: 16 poses on a circle of 0.65 m, facing the centre.
 base_candidates:

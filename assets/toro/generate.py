@@ -357,7 +357,7 @@ def build() -> ET.ElementTree:
     for jn, torque in actuators:
         if torque is not None:
             ET.SubElement(act, "motor", name=jn, joint=jn, ctrlrange=fmt((-torque, torque)))
-    for jn, kp, kv, f in (("neck_yaw", 40, 4, 8.4), ("neck_pitch", 40, 4, 8.4)):
+    for jn, kp, kv, f in (("neck_yaw", 40, 1.5, 8.4), ("neck_pitch", 40, 1.5, 8.4)):
         ET.SubElement(act, "position", name=jn, joint=jn, kp=fmt(kp), kv=fmt(kv), forcerange=fmt((-f, f)),
                       ctrlrange="-1.571 1.571" if jn == "neck_yaw" else "-0.524 1.571")
     for jn, torque in actuators:

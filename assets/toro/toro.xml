@@ -400,8 +400,8 @@
     <motor name="l_elbow" joint="l_elbow" ctrlrange="-40 40" />
     <motor name="l_forearm_rot" joint="l_forearm_rot" ctrlrange="-40 40" />
     <motor name="l_wrist" joint="l_wrist" ctrlrange="-40 40" />
-    <position name="neck_yaw" joint="neck_yaw" kp="40" kv="4" forcerange="-8.4 8.4" ctrlrange="-1.571 1.571" />
-    <position name="neck_pitch" joint="neck_pitch" kp="40" kv="4" forcerange="-8.4 8.4" ctrlrange="-0.524 1.571" />
+    <position name="neck_yaw" joint="neck_yaw" kp="40" kv="1.5" forcerange="-8.4 8.4" ctrlrange="-1.571 1.571" />
+    <position name="neck_pitch" joint="neck_pitch" kp="40" kv="1.5" forcerange="-8.4 8.4" ctrlrange="-0.524 1.571" />
     <position name="r_thumb_rot" joint="r_thumb_rot" kp="4" kv="0.15" forcerange="-1.5 1.5" ctrlrange="0 1.4" />
     <position name="r_thumb_flex" joint="r_thumb_flex" kp="4" kv="0.15" forcerange="-1.5 1.5" ctrlrange="0 1.3" />
     <position name="r_index_flex" joint="r_index_flex" kp="4" kv="0.15" forcerange="-1.2 1.2" ctrlrange="0 1.6" />
