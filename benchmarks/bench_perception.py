@@ -1,11 +1,11 @@
 """Benchmark of the primitive shape fitting (expert.perception) beside pyransac3d.
 
-A fixed set of tabletop scenes is rendered by ray casting from a head camera 1.05-1.2 m from the table centre, with the
-Xtion noise model (``expert.perception.synthetic``): perfect spheres, boxes and cylinders (upright
-and lying) and imperfect ones (ellipsoid-like fruit, slightly bent cylinders, rounded boxes), one
-to three objects per scene. For each scene ``parse_scene`` runs on the full 320x240 cloud; then
-pyransac3d fits sphere, cuboid and cylinder to the same pre-clusters in the same process and
-keeps the shape with the most inliers (its own criterion).
+A fixed set of tabletop scenes is rendered by ray casting from a head camera 1.05-1.2 m from the
+table centre, with the Xtion noise model (``expert.perception.synthetic``): perfect spheres, boxes
+and cylinders (upright and lying) and imperfect ones (ellipsoid-like fruit, slightly bent
+cylinders, rounded boxes), one to three objects per scene. For each scene ``parse_scene`` runs on
+the full 320x240 cloud; then pyransac3d fits sphere, cuboid and cylinder to the same pre-clusters
+in the same process and keeps the shape with the most inliers (its own criterion).
 
 Measured per object: the kind (right or not; a missed object counts as wrong) and the size error:
 the largest absolute difference of the size vector to the nominal size of the generating shape
@@ -51,13 +51,20 @@ def make_scenes(count: int, seed: int = 2024) -> list[syn.SyntheticScene]:
             shape = SHAPE_CYCLE[(k + len(objects)) % len(SHAPE_CYCLE)]
             xy = rng.uniform([-0.12, -0.22], [0.12, 0.22])
             obj = syn.random_object(rng, shape, xy, TABLE_Z)
-            rad = 0.5 * np.linalg.norm(obj.truth().extents[:2]) if obj.kind != "cylinder" else 0.5 * max(
-                obj.truth().extents)
+            rad = (
+                0.5 * np.linalg.norm(obj.truth().extents[:2])
+                if obj.kind != "cylinder"
+                else 0.5 * max(obj.truth().extents)
+            )
             if all(np.linalg.norm(xy - o.pose[:2, 3]) > rad + _radius(o) + 0.05 for o in objects):
                 objects.append(obj)
         # 1.05-1.2 m to the table centre keeps every object beyond the Xtion's 0.8 m minimum range
-        cam = syn.head_camera(np.array([0.0, 0.0, TABLE_Z]), distance=rng.uniform(1.05, 1.2),
-                              pitch_deg=rng.uniform(45.0, 60.0), yaw_deg=rng.uniform(-30.0, 30.0))
+        cam = syn.head_camera(
+            np.array([0.0, 0.0, TABLE_Z]),
+            distance=rng.uniform(1.05, 1.2),
+            pitch_deg=rng.uniform(45.0, 60.0),
+            yaw_deg=rng.uniform(-30.0, 30.0),
+        )
         scenes.append(syn.make_scene(objects, rng=int(rng.integers(1 << 31)), camera=cam, table_z=TABLE_Z))
     return scenes
 
@@ -113,7 +120,10 @@ def pyransac_fit(points: np.ndarray, thresh: float, iterations: int) -> tuple[st
         if len(inl) > 1:
             along = points[inl] @ axis
             h = float(along.max() - along.min())
-            center = np.asarray(c, float) + (0.5 * (along.max() + along.min()) - np.asarray(c, float) @ axis) * axis
+            center = (
+                np.asarray(c, float)
+                + (0.5 * (along.max() + along.min()) - np.asarray(c, float) @ axis) * axis
+            )
             results.append((len(inl), "cylinder", np.array([r, h]), center))
     except (ValueError, np.linalg.LinAlgError, ZeroDivisionError):
         pass
@@ -138,23 +148,36 @@ def run(count: int, baseline: bool, iterations: int) -> dict:
             random.seed(si)
             fits = []
             t1 = time.perf_counter()
-            for cl in res.clusters:
-                fits.append(pyransac_fit(cl, 0.006, iterations))
+            with np.errstate(all="ignore"):  # its degenerate samples divide by zero; it copes
+                for cl in res.clusters:
+                    fits.append(pyransac_fit(cl, 0.006, iterations))
             base_time = time.perf_counter() - t1
             centers = np.array([cl.mean(axis=0) for cl in res.clusters]).reshape(-1, 3)
             for i, j in enumerate(_match(sc.objects, centers, max_dist=0.1)):
                 base[i] = None if j is None else fits[j]
         for i, obj in enumerate(sc.objects):
-            row = {"scene": si, "shape": obj.shape, "kind": obj.kind, "true_size": obj.size.tolist(),
-                   "points": int(np.sum(sc.labels == i)), "time_scene": t_scene, "time_fit": res.timings.get("fit", 0.0),
-                   "n_objects": len(sc.objects), "n_found": len(res.objects), "time_baseline": base_time}
+            row = {
+                "scene": si,
+                "shape": obj.shape,
+                "kind": obj.kind,
+                "true_size": obj.size.tolist(),
+                "points": int(np.sum(sc.labels == i)),
+                "time_scene": t_scene,
+                "time_fit": res.timings.get("fit", 0.0),
+                "n_objects": len(sc.objects),
+                "n_found": len(res.objects),
+                "time_baseline": base_time,
+            }
             j = found[i]
             if j is None:
                 row.update(found_kind=None, size_error=None)
             else:
                 o = res.objects[j]
-                row.update(found_kind=o.kind, size=o.size.tolist(), size_error=size_error(o.kind, o.size, obj.size)
-                           if o.kind == obj.kind else None)
+                row.update(
+                    found_kind=o.kind,
+                    size=o.size.tolist(),
+                    size_error=size_error(o.kind, o.size, obj.size) if o.kind == obj.kind else None,
+                )
             if baseline:
                 b = base[i]
                 if b is None:
@@ -174,16 +197,25 @@ def _stats(values: list[float]) -> dict:
     v = np.array([x for x in values if x is not None], float)
     if len(v) == 0:
         return {"n": 0}
-    return {"n": int(len(v)), "median": float(np.median(v)), "p90": float(np.quantile(v, 0.9)),
-            "max": float(v.max()), "mean": float(v.mean())}
+    return {
+        "n": int(len(v)),
+        "median": float(np.median(v)),
+        "p90": float(np.quantile(v, 0.9)),
+        "max": float(v.max()),
+        "mean": float(v.mean()),
+    }
 
 
 def summarize(rows: list[dict], scenes, baseline: bool, iterations: int) -> dict:
     per_scene = {r["scene"]: r for r in rows}.values()
     out = {
         "command": "benchmarks/bench_perception.py",
-        "machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine()},
-        "scenes": len(scenes), "objects": len(rows),
+        "machine": {
+            "python": platform.python_version(),
+            "processor": platform.processor() or platform.machine(),
+        },
+        "scenes": len(scenes),
+        "objects": len(rows),
         "camera": "320x240, 58x45 deg, 1.05-1.2 m to table centre, pitch 45-60 deg, Xtion noise",
         "ours": {
             "kind_accuracy": float(np.mean([r["found_kind"] == r["kind"] for r in rows])),
@@ -198,8 +230,11 @@ def summarize(rows: list[dict], scenes, baseline: bool, iterations: int) -> dict
     for shape in SHAPE_CYCLE:
         sub = [r for r in rows if r["shape"] == shape]
         if sub:
-            entry = {"n": len(sub), "kind_accuracy": float(np.mean([r["found_kind"] == r["kind"] for r in sub])),
-                     "size_error_m": _stats([r["size_error"] for r in sub])}
+            entry = {
+                "n": len(sub),
+                "kind_accuracy": float(np.mean([r["found_kind"] == r["kind"] for r in sub])),
+                "size_error_m": _stats([r["size_error"] for r in sub]),
+            }
             if baseline:
                 entry["pyransac3d_kind_accuracy"] = float(np.mean([r["base_kind"] == r["kind"] for r in sub]))
                 entry["pyransac3d_size_error_m"] = _stats([r["base_size_error"] for r in sub])
@@ -208,7 +243,8 @@ def summarize(rows: list[dict], scenes, baseline: bool, iterations: int) -> dict
         t_base = np.array([r["time_baseline"] for r in per_scene])
         t_fit = np.array([r["time_fit"] for r in per_scene])
         out["pyransac3d"] = {
-            "iterations": iterations, "thresh_m": 0.006,
+            "iterations": iterations,
+            "thresh_m": 0.006,
             "kind_accuracy": float(np.mean([r["base_kind"] == r["kind"] for r in rows])),
             "size_error_m": _stats([r["base_size_error"] for r in rows]),
             "time_fit_s": _stats(list(t_base)),
@@ -233,25 +269,33 @@ def print_table(res: dict) -> None:
         return f"{1000 * s['p90']:.2f}" if s.get("n") else "-"
 
     for shape, e in res["by_shape"].items():
-        line = f"{shape:14s} {e['n']:3d} {100 * e['kind_accuracy']:7.1f}% {mm(e['size_error_m']):>10s} " \
-               f"{mm90(e['size_error_m']):>7s}"
+        line = (
+            f"{shape:14s} {e['n']:3d} {100 * e['kind_accuracy']:7.1f}% {mm(e['size_error_m']):>10s} "
+            f"{mm90(e['size_error_m']):>7s}"
+        )
         if "pyransac3d" in res:
             line += f" | {100 * e['pyransac3d_kind_accuracy']:7.1f}% {mm(e['pyransac3d_size_error_m']):>7s}"
         print(line)
-    line = f"{'all':14s} {res['objects']:3d} {100 * o['kind_accuracy']:7.1f}% {mm(o['size_error_m']):>10s} " \
-           f"{mm90(o['size_error_m']):>7s}"
+    line = (
+        f"{'all':14s} {res['objects']:3d} {100 * o['kind_accuracy']:7.1f}% {mm(o['size_error_m']):>10s} "
+        f"{mm90(o['size_error_m']):>7s}"
+    )
     if "pyransac3d" in res:
         b = res["pyransac3d"]
         line += f" | {100 * b['kind_accuracy']:7.1f}% {mm(b['size_error_m']):>7s}"
     print(line)
-    print(f"parse_scene per scene: median {1000 * o['time_scene_s']['median']:.1f} ms, "
-          f"p90 {1000 * o['time_scene_s']['p90']:.1f} ms, max {1000 * o['time_scene_s']['max']:.1f} ms; "
-          f"false positives {o['false_positives']}")
+    print(
+        f"parse_scene per scene: median {1000 * o['time_scene_s']['median']:.1f} ms, "
+        f"p90 {1000 * o['time_scene_s']['p90']:.1f} ms, max {1000 * o['time_scene_s']['max']:.1f} ms; "
+        f"false positives {o['false_positives']}"
+    )
     if "pyransac3d" in res:
-        print(f"fitting per scene, same clusters: ours median {1000 * o['time_fit_s']['median']:.1f} ms, "
-              f"pyransac3d ({res['pyransac3d']['iterations']} iterations per shape) median "
-              f"{1000 * res['pyransac3d']['time_fit_s']['median']:.1f} ms; speed-up median "
-              f"{res['speedup_fit_median']:.1f}x, total {res['speedup_fit_total']:.1f}x")
+        print(
+            f"fitting per scene, same clusters: ours median {1000 * o['time_fit_s']['median']:.1f} ms, "
+            f"pyransac3d ({res['pyransac3d']['iterations']} iterations per shape) median "
+            f"{1000 * res['pyransac3d']['time_fit_s']['median']:.1f} ms; speed-up median "
+            f"{res['speedup_fit_median']:.1f}x, total {res['speedup_fit_total']:.1f}x"
+        )
 
 
 def main() -> None:

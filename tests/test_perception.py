@@ -89,8 +89,10 @@ def test_organized_cloud_with_holes_and_nans() -> None:
 
 
 def test_two_objects_side_by_side() -> None:
-    objs = [syn.on_table("sphere", [0.035], [0.0, -0.07], TZ),
-            syn.on_table("box", [0.08, 0.06, 0.10], [0.0, 0.05], TZ, yaw=0.2)]
+    objs = [
+        syn.on_table("sphere", [0.035], [0.0, -0.07], TZ),
+        syn.on_table("box", [0.08, 0.06, 0.10], [0.0, 0.05], TZ, yaw=0.2),
+    ]
     sc = _render(objs, 11, target=[0.0, 0.0, TZ])
     res = parse_scene(sc.points, viewpoint=sc.camera.position)
     assert sorted(o.kind for o in res.objects) == ["box", "sphere"]
@@ -103,9 +105,11 @@ def test_two_objects_side_by_side() -> None:
 def test_three_touching_objects_are_separated() -> None:
     # gaps of 1 cm are below the 3 cm pre-clustering distance: one cluster, separated by fitting
     # one shape after the other
-    objs = [syn.on_table("cylinder", [0.03, 0.10], [0.0, -0.095], TZ),
-            syn.on_table("sphere", [0.035], [0.0, -0.02], TZ),
-            syn.on_table("box", [0.07, 0.06, 0.08], [0.0, 0.06], TZ)]
+    objs = [
+        syn.on_table("cylinder", [0.03, 0.10], [0.0, -0.095], TZ),
+        syn.on_table("sphere", [0.035], [0.0, -0.02], TZ),
+        syn.on_table("box", [0.07, 0.06, 0.08], [0.0, 0.06], TZ),
+    ]
     sc = _render(objs, 12, target=[0.0, 0.0, TZ])
     res = parse_scene(sc.points, viewpoint=sc.camera.position)
     assert len(res.clusters) < 3  # the pre-clustering alone did not separate them
@@ -142,8 +146,7 @@ def test_too_large_object_is_rejected_by_the_constraints() -> None:
     assert any("bs_diameter" in why or "extent" in why for _, why in res.rejected)
     assert len(res.obstacles) >= int(np.sum(sc.labels == 0)) * 0.9  # its points stay as obstacles
     # the same cloud with constraints that admit it: the constraint was what refused the box
-    loose = {"object": {"constraints": {"bs_diameter": ["2cm", "80cm"],
-                                        "extents": {"x": ["2cm", "50cm"]}}}}
+    loose = {"object": {"constraints": {"bs_diameter": ["2cm", "80cm"], "extents": {"x": ["2cm", "50cm"]}}}}
     res = parse_scene(sc.points, loose, viewpoint=sc.camera.position)
     assert [o.kind for o in res.objects] == ["box"]
     assert _size_error(res.objects[0], big) < 0.01
@@ -192,11 +195,14 @@ def test_no_plane() -> None:
     assert res.plane is None and res.objects == [] and res.reason.startswith("no plane")
 
 
-@pytest.mark.parametrize("cloud", [
-    np.tile([[0.1, 0.2, 0.3]], (2000, 1)),  # one point repeated
-    np.column_stack([np.linspace(0, 1, 2000), np.zeros(2000), np.zeros(2000)]),  # a line
-    np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]),  # two points
-])
+@pytest.mark.parametrize(
+    "cloud",
+    [
+        np.tile([[0.1, 0.2, 0.3]], (2000, 1)),  # one point repeated
+        np.column_stack([np.linspace(0, 1, 2000), np.zeros(2000), np.zeros(2000)]),  # a line
+        np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]),  # two points
+    ],
+)
 def test_degenerate_clouds_give_a_reason(cloud: np.ndarray) -> None:
     res = parse_scene(cloud)
     assert res.objects == [] and isinstance(res.reason, str) and res.reason

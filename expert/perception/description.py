@@ -24,7 +24,7 @@ from .primitives import KINDS
 
 DEFAULT_DESCRIPTION = "tabletop.yaml"
 
-_UNITS = {"m": 1.0, "cm": 1e-2, "mm": 1e-3}
+_UNITS = {"m": 1.0, "cm": 100.0, "mm": 1000.0}  # divisors: 35 / 100 is 0.35 exactly, 35 * 0.01 is not
 _LENGTH = re.compile(r"^\s*([-+]?\d*\.?\d+(?:[eE][-+]?\d+)?)\s*(m|cm|mm)?\s*$")
 
 _SCHEMA: dict[str, tuple[str, ...]] = {
@@ -98,8 +98,10 @@ def _check_keys(section: str, mapping: Any) -> dict:
     allowed = _SCHEMA[section]
     where = section or "the top level"
     if not isinstance(mapping, dict):
-        raise ValueError(f"scene description: {where} must be a mapping with keys {list(allowed)}, "
-                         f"got {type(mapping).__name__}")
+        raise ValueError(
+            f"scene description: {where} must be a mapping with keys {list(allowed)}, "
+            f"got {type(mapping).__name__}"
+        )
     for key in mapping:
         if key not in allowed:
             name = f"{section}.{key}" if section else str(key)
@@ -114,10 +116,12 @@ def _length(key: str, value: Any, positive: bool = True) -> float:
     if isinstance(value, (int, float)):
         out = float(value)
     elif isinstance(value, str) and (m := _LENGTH.match(value)):
-        out = float(m.group(1)) * _UNITS[m.group(2) or "m"]
+        out = float(m.group(1)) / _UNITS[m.group(2) or "m"]
     else:
-        raise ValueError(f"scene description: {key} must be a length (a number in m, or a string "
-                         f"with a unit in {list(_UNITS)}, e.g. '3cm'), got {value!r}")
+        raise ValueError(
+            f"scene description: {key} must be a length (a number in m, or a string "
+            f"with a unit in {list(_UNITS)}, e.g. '3cm'), got {value!r}"
+        )
     if not out == out or out in (float("inf"), float("-inf")) or (positive and out <= 0.0):
         raise ValueError(f"scene description: {key} must be a finite length > 0, got {value!r}")
     return out
@@ -180,8 +184,10 @@ def parse_description(data: Any) -> SceneDescription:
     if "name" in volume:
         kw["volume_name"] = _name("volume.name", volume["name"])
     if "outside_of" in volume and volume["outside_of"] != plane_name:
-        raise ValueError(f"scene description: volume.outside_of must name a plane; allowed values: "
-                         f"[{plane_name!r}], got {volume['outside_of']!r}")
+        raise ValueError(
+            f"scene description: volume.outside_of must name a plane; allowed values: "
+            f"[{plane_name!r}], got {volume['outside_of']!r}"
+        )
     if "clearance" in volume:
         kw["clearance"] = _length("volume.clearance", volume["clearance"], positive=False)
         if kw["clearance"] < 0.0:
@@ -200,16 +206,21 @@ def parse_description(data: Any) -> SceneDescription:
         if isinstance(shapes, str):
             shapes = shapes.split()  # Listing 1 writes them as words: "sphere box cylinder"
         if not isinstance(shapes, (list, tuple)) or not shapes:
-            raise ValueError(f"scene description: object.shapes must be a non-empty list of shapes; "
-                             f"allowed values: {list(KINDS)}, got {obj['shapes']!r}")
+            raise ValueError(
+                f"scene description: object.shapes must be a non-empty list of shapes; "
+                f"allowed values: {list(KINDS)}, got {obj['shapes']!r}"
+            )
         for s in shapes:
             if s not in KINDS:
-                raise ValueError(f"scene description: object.shapes has unknown shape {s!r}; "
-                                 f"allowed values: {list(KINDS)}")
+                raise ValueError(
+                    f"scene description: object.shapes has unknown shape {s!r}; allowed values: {list(KINDS)}"
+                )
         kw["shapes"] = tuple(dict.fromkeys(shapes))  # keep order, drop repeats
     if "in" in obj and obj["in"] != volume_name:
-        raise ValueError(f"scene description: object.in must name a volume; allowed values: "
-                         f"[{volume_name!r}], got {obj['in']!r}")
+        raise ValueError(
+            f"scene description: object.in must name a volume; allowed values: "
+            f"[{volume_name!r}], got {obj['in']!r}"
+        )
     pre = _check_keys("object.precluster", obj.get("precluster", {}))
     if "distance" in pre:
         kw["precluster_distance"] = _length("object.precluster.distance", pre["distance"])
@@ -266,14 +277,17 @@ def load_description(source: str | Path | dict | SceneDescription | None = None)
         return parse_description(source)
     if source is None:
         return _default_description()
-    if isinstance(source, Path) or (isinstance(source, str) and "\n" not in source
-                                      and source.endswith((".yaml", ".yml"))):
+    if isinstance(source, Path) or (
+        isinstance(source, str) and "\n" not in source and source.endswith((".yaml", ".yml"))
+    ):
         text = Path(source).read_text(encoding="utf-8")
     elif isinstance(source, str):
         text = source
     else:
-        raise ValueError(f"scene description: expected None, a path, YAML text, a mapping or a "
-                         f"SceneDescription, got {type(source).__name__}")
+        raise ValueError(
+            f"scene description: expected None, a path, YAML text, a mapping or a "
+            f"SceneDescription, got {type(source).__name__}"
+        )
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as err:

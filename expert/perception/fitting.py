@@ -71,7 +71,9 @@ def _subsample(n: int, m: int, rng: np.random.Generator) -> np.ndarray:
     return np.arange(n) if n <= m else np.sort(rng.choice(n, m, replace=False))
 
 
-def _pairs(points: np.ndarray, count: int, max_dist: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+def _pairs(
+    points: np.ndarray, count: int, max_dist: float, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
     """Random index pairs of distinct points closer than ``max_dist`` and farther than 5 mm."""
     n = len(points)
     i = rng.integers(0, n, 4 * count)
@@ -81,7 +83,9 @@ def _pairs(points: np.ndarray, count: int, max_dist: float, rng: np.random.Gener
     return i[keep][:count], j[keep][:count]
 
 
-def _line_meet(p1: np.ndarray, n1: np.ndarray, p2: np.ndarray, n2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _line_meet(
+    p1: np.ndarray, n1: np.ndarray, p2: np.ndarray, n2: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Midpoints of the closest points of lines p + s n (batched, any dimension), and conditioning.
 
     The normals' signs do not matter, so unoriented normals work.
@@ -98,8 +102,9 @@ def _line_meet(p1: np.ndarray, n1: np.ndarray, p2: np.ndarray, n2: np.ndarray) -
     return 0.5 * (p1 + s[:, None] * n1 + p2 + u[:, None] * n2), den
 
 
-def _circle_hypotheses(p2: np.ndarray, n2: np.ndarray, i: np.ndarray, j: np.ndarray, ctx: FitContext,
-                       view2: np.ndarray | None) -> np.ndarray:
+def _circle_hypotheses(
+    p2: np.ndarray, n2: np.ndarray, i: np.ndarray, j: np.ndarray, ctx: FitContext, view2: np.ndarray | None
+) -> np.ndarray:
     """Circles (cx, cy, r) from pairs of 2-D points with normals, (K, 3); invalid ones dropped."""
     nn = n2 / np.maximum(np.linalg.norm(n2, axis=1, keepdims=True), 1e-12)
     c, den = _line_meet(p2[i], nn[i], p2[j], nn[j])
@@ -116,15 +121,26 @@ def _circle_hypotheses(p2: np.ndarray, n2: np.ndarray, i: np.ndarray, j: np.ndar
 def _robust(fun, x0: np.ndarray, scale: float, jac="2-point", bounds=(-np.inf, np.inf)) -> np.ndarray:
     """Soft-L1 least squares; returns x0 when the solver cannot improve on it."""
     try:
-        res = least_squares(fun, x0, jac=jac, loss="soft_l1", f_scale=scale, max_nfev=30, x_scale="jac",
-                            ftol=1e-8, xtol=1e-6, bounds=bounds)
+        res = least_squares(
+            fun,
+            x0,
+            jac=jac,
+            loss="soft_l1",
+            f_scale=scale,
+            max_nfev=30,
+            x_scale="jac",
+            ftol=1e-8,
+            xtol=1e-6,
+            bounds=bounds,
+        )
     except (ValueError, np.linalg.LinAlgError):
         return x0
     return res.x if np.all(np.isfinite(res.x)) else x0
 
 
-def _robust_batched(batch, x0: np.ndarray, scale: float, step: float = 1e-6,
-                    bounds=(-np.inf, np.inf)) -> np.ndarray:
+def _robust_batched(
+    batch, x0: np.ndarray, scale: float, step: float = 1e-6, bounds=(-np.inf, np.inf)
+) -> np.ndarray:
     """``_robust`` for a residual ``batch(X (K, P)) -> (K, S)`` that evaluates many parameter sets.
 
     The forward-difference Jacobian then costs one vectorized call instead of P + 1 calls.
@@ -265,14 +281,16 @@ def _box_sdf_batch(sub: np.ndarray, hyp: np.ndarray) -> np.ndarray:
     """Box SDF of points (S, 3) for hypotheses (K, 7) = (cx, cy, yaw, ex, ey, top, bottom): (K, S)."""
     c, s = np.cos(hyp[:, 2:3]), np.sin(hyp[:, 2:3])
     dx, dy = sub[None, :, 0] - hyp[:, 0:1], sub[None, :, 1] - hyp[:, 1:2]
-    local = np.stack([c * dx + s * dy, -s * dx + c * dy,
-                      sub[None, :, 2] - 0.5 * (hyp[:, 5:6] + hyp[:, 6:7])], axis=-1)
+    local = np.stack(
+        [c * dx + s * dy, -s * dx + c * dy, sub[None, :, 2] - 0.5 * (hyp[:, 5:6] + hyp[:, 6:7])], axis=-1
+    )
     ext = np.stack([hyp[:, 3], hyp[:, 4], hyp[:, 5] - hyp[:, 6]], axis=-1)[:, None, :]
     return sdf_box(local, ext)
 
 
-def fit_box(q: np.ndarray, nrm: np.ndarray, patches: list[np.ndarray], ctx: FitContext
-            ) -> tuple[np.ndarray, np.ndarray] | None:
+def fit_box(
+    q: np.ndarray, nrm: np.ndarray, patches: list[np.ndarray], ctx: FitContext
+) -> tuple[np.ndarray, np.ndarray] | None:
     """Plane-aligned box: footprint rectangle of a top patch (or of the cluster) + height.
 
     Args:
@@ -297,7 +315,8 @@ def fit_box(q: np.ndarray, nrm: np.ndarray, patches: list[np.ndarray], ctx: FitC
         c, s = np.cos(yaw), np.sin(yaw)
         d = q[:, :2] - center
         inside = (np.abs(c * d[:, 0] + s * d[:, 1]) < 0.5 * ext[0] + ctx.inlier) & (
-            np.abs(-s * d[:, 0] + c * d[:, 1]) < 0.5 * ext[1] + ctx.inlier)
+            np.abs(-s * d[:, 0] + c * d[:, 1]) < 0.5 * ext[1] + ctx.inlier
+        )
         if not inside.any():
             continue
         bottom = support_height(float(q[inside, 2].min()), ctx)
@@ -326,8 +345,9 @@ def fit_box(q: np.ndarray, nrm: np.ndarray, patches: list[np.ndarray], ctx: FitC
 
     def to_box(x):
         mid = np.column_stack([0.5 * (x[:, 0] + x[:, 1]), 0.5 * (x[:, 2] + x[:, 3])]) @ rot0.T + c0
-        return np.column_stack([mid, yaw0 + x[:, 4], x[:, 1] - x[:, 0], x[:, 3] - x[:, 2], x[:, 5],
-                                np.full(len(x), bottom)])
+        return np.column_stack(
+            [mid, yaw0 + x[:, 4], x[:, 1] - x[:, 0], x[:, 3] - x[:, 2], x[:, 5], np.full(len(x), bottom)]
+        )
 
     if ctx.refine:
         x0 = _robust_batched(lambda x: _box_sdf_batch(near, to_box(x)), x0, 0.5 * ctx.inlier, bounds=(lo, hi))
@@ -343,8 +363,9 @@ def fit_box(q: np.ndarray, nrm: np.ndarray, patches: list[np.ndarray], ctx: FitC
     return _pose(_rot_z(yaw), np.array([cx, cy, 0.5 * (top + bottom)])), np.array([ex, ey, top - bottom])
 
 
-def _unseen_sides(q: np.ndarray, center: np.ndarray, yaw: float, ext: np.ndarray, top: float, bottom: float,
-                  ctx: FitContext) -> tuple[float, float, float, float]:
+def _unseen_sides(
+    q: np.ndarray, center: np.ndarray, yaw: float, ext: np.ndarray, top: float, bottom: float, ctx: FitContext
+) -> tuple[float, float, float, float]:
     """Place the footprint sides that the camera did not see by the top face's point mass.
 
     A side without face points is bounded only by where the top face's points stop, and the
@@ -393,15 +414,17 @@ def _unseen_sides(q: np.ndarray, center: np.ndarray, yaw: float, ext: np.ndarray
 def _cyl_upright_batch(sub: np.ndarray, hyp: np.ndarray) -> np.ndarray:
     """Upright cylinder SDF for hypotheses (K, 5) = (cx, cy, r, top, bottom): (K, S)."""
     mid = 0.5 * (hyp[:, 3:4] + hyp[:, 4:5])
-    local = np.stack([sub[None, :, 0] - hyp[:, 0:1], sub[None, :, 1] - hyp[:, 1:2],
-                      sub[None, :, 2] - mid], axis=-1)
+    local = np.stack(
+        [sub[None, :, 0] - hyp[:, 0:1], sub[None, :, 1] - hyp[:, 1:2], sub[None, :, 2] - mid], axis=-1
+    )
     rho = np.hypot(local[..., 0], local[..., 1])
     d = np.stack([rho - hyp[:, 2:3], np.abs(local[..., 2]) - 0.5 * (hyp[:, 3:4] - hyp[:, 4:5])], axis=-1)
     return np.linalg.norm(np.maximum(d, 0.0), axis=-1) + np.minimum(d.max(axis=-1), 0.0)
 
 
-def fit_cylinder_upright(q: np.ndarray, nrm: np.ndarray, patches: list[np.ndarray], ctx: FitContext
-                         ) -> tuple[np.ndarray, np.ndarray] | None:
+def fit_cylinder_upright(
+    q: np.ndarray, nrm: np.ndarray, patches: list[np.ndarray], ctx: FitContext
+) -> tuple[np.ndarray, np.ndarray] | None:
     """Upright cylinder: circle from side points with normals or from a cap patch, then height.
 
     Returns:
@@ -482,7 +505,9 @@ def _lying_infinite(pts: np.ndarray, x: np.ndarray) -> np.ndarray:
     return np.hypot(across, pts[None, :, 2] - x[:, 2:3]) - x[:, 3:4]
 
 
-def fit_cylinder_lying(q: np.ndarray, nrm: np.ndarray, ctx: FitContext) -> tuple[np.ndarray, np.ndarray] | None:
+def fit_cylinder_lying(
+    q: np.ndarray, nrm: np.ndarray, ctx: FitContext
+) -> tuple[np.ndarray, np.ndarray] | None:
     """Lying cylinder: the axis from the cross product of two normals, the circle in the section.
 
     Returns:

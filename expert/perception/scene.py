@@ -75,9 +75,17 @@ class ParsedScene:
     timings: dict[str, float] = field(default_factory=dict)
 
 
-def _empty(reason: str, points: np.ndarray, dropped: int, t0: float, plane: Plane | None = None) -> ParsedScene:
-    return ParsedScene(plane=plane, objects=[], obstacles=points, reason=reason, dropped=dropped,
-                       timings={"total": time.perf_counter() - t0})
+def _empty(
+    reason: str, points: np.ndarray, dropped: int, t0: float, plane: Plane | None = None
+) -> ParsedScene:
+    return ParsedScene(
+        plane=plane,
+        objects=[],
+        obstacles=points,
+        reason=reason,
+        dropped=dropped,
+        timings={"total": time.perf_counter() - t0},
+    )
 
 
 def _plane_frame(normal: np.ndarray, origin: np.ndarray) -> np.ndarray:
@@ -90,8 +98,9 @@ def _plane_frame(normal: np.ndarray, origin: np.ndarray) -> np.ndarray:
     return pose
 
 
-def find_plane(points: np.ndarray, desc: SceneDescription, viewpoint: np.ndarray | None,
-               rng: np.random.Generator) -> tuple[Plane | None, np.ndarray, str | None]:
+def find_plane(
+    points: np.ndarray, desc: SceneDescription, viewpoint: np.ndarray | None, rng: np.random.Generator
+) -> tuple[Plane | None, np.ndarray, str | None]:
     """Dominant plane with its contour.
 
     Args:
@@ -106,7 +115,11 @@ def find_plane(points: np.ndarray, desc: SceneDescription, viewpoint: np.ndarray
     """
     none = np.zeros(len(points), dtype=bool)
     if len(points) < max(3, desc.plane_min_points):
-        return None, none, f"no plane: {len(points)} points, fewer than plane.min_points={desc.plane_min_points}"
+        return (
+            None,
+            none,
+            f"no plane: {len(points)} points, fewer than plane.min_points={desc.plane_min_points}",
+        )
     # RANSAC on a subsample is enough to find the plane; the inliers are then counted on all points
     sub = points[rng.choice(len(points), 8000, replace=False)] if len(points) > 8000 else points
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(sub))
@@ -133,8 +146,14 @@ def find_plane(points: np.ndarray, desc: SceneDescription, viewpoint: np.ndarray
     inl = np.abs(points @ normal + offset) < desc.plane_distance
     count = int(inl.sum())
     if count < desc.plane_min_points:
-        return None, none, (f"no plane: the best plane has {count} inliers, fewer than "
-                            f"plane.min_points={desc.plane_min_points}")
+        return (
+            None,
+            none,
+            (
+                f"no plane: the best plane has {count} inliers, fewer than "
+                f"plane.min_points={desc.plane_min_points}"
+            ),
+        )
     if viewpoint is not None:
         flip = viewpoint @ normal + offset < 0.0
     elif abs(normal[2]) > 0.3:
@@ -154,7 +173,9 @@ def find_plane(points: np.ndarray, desc: SceneDescription, viewpoint: np.ndarray
     hull_xy = q[hull.vertices, :2]
     contour = np.column_stack([hull_xy, np.zeros(len(hull_xy))]) @ pose[:3, :3].T + pose[:3, 3]
     rms = float(np.sqrt(np.mean(q[:, 2] ** 2)))
-    plane = Plane(normal=normal, offset=float(offset), pose=pose, contour=contour, inlier_count=count, rms=rms)
+    plane = Plane(
+        normal=normal, offset=float(offset), pose=pose, contour=contour, inlier_count=count, rms=rms
+    )
     return plane, inl, None
 
 
@@ -189,12 +210,16 @@ def _constraint_violation(prim: Primitive, desc: SceneDescription) -> str | None
     if not np.all(np.isfinite(prim.size)) or not np.all(np.isfinite(prim.pose)):
         return "non-finite fit"
     if bs not in desc.bs_diameter:
-        return (f"bs_diameter {bs:.3f} m outside object.constraints.bs_diameter "
-                f"[{desc.bs_diameter.lo:.3f}, {desc.bs_diameter.hi:.3f}] m")
+        return (
+            f"bs_diameter {bs:.3f} m outside object.constraints.bs_diameter "
+            f"[{desc.bs_diameter.lo:.3f}, {desc.bs_diameter.hi:.3f}] m"
+        )
     for axis, value, rng in zip("xyz", prim.extents, desc.extents, strict=True):
         if value not in rng:
-            return (f"extent {axis} {value:.3f} m outside object.constraints.extents.{axis} "
-                    f"[{rng.lo:.3f}, {rng.hi:.3f}] m")
+            return (
+                f"extent {axis} {value:.3f} m outside object.constraints.extents.{axis} "
+                f"[{rng.lo:.3f}, {rng.hi:.3f}] m"
+            )
     return None
 
 
@@ -209,8 +234,9 @@ class _Candidate:
     fitter: str = ""
 
 
-def _evaluate(prim: Primitive, q: np.ndarray, tree: cKDTree, desc: SceneDescription,
-              viewpoint: np.ndarray | None) -> _Candidate:
+def _evaluate(
+    prim: Primitive, q: np.ndarray, tree: cKDTree, desc: SceneDescription, viewpoint: np.ndarray | None
+) -> _Candidate:
     t = desc.inlier_distance
     d = np.abs(prim.signed_distance(q))
     inl = d < t
@@ -240,8 +266,13 @@ def _evaluate(prim: Primitive, q: np.ndarray, tree: cKDTree, desc: SceneDescript
     return _Candidate(prim, cost, inl, d < 1.5 * t, coverage, rms)
 
 
-def _fit_cluster(q: np.ndarray, nrm: np.ndarray, desc: SceneDescription, ctx: fitting.FitContext,
-                 rejected: list[tuple[str, str]]) -> tuple[list[_Candidate], np.ndarray]:
+def _fit_cluster(
+    q: np.ndarray,
+    nrm: np.ndarray,
+    desc: SceneDescription,
+    ctx: fitting.FitContext,
+    rejected: list[tuple[str, str]],
+) -> tuple[list[_Candidate], np.ndarray]:
     """Fit shapes to one cluster until no acceptable fit is left.
 
     Returns:
@@ -267,7 +298,9 @@ def _fit_cluster(q: np.ndarray, nrm: np.ndarray, desc: SceneDescription, ctx: fi
             if f is not None:
                 prim = Primitive(_KIND_OF[name], f[0], f[1])
                 d = np.abs(prim.signed_distance(qi))
-                costs[name] = float(np.mean(np.minimum(d, desc.inlier_distance) ** 2)) / desc.inlier_distance**2
+                costs[name] = (
+                    float(np.mean(np.minimum(d, desc.inlier_distance) ** 2)) / desc.inlier_distance**2
+                )
         floor = min(costs.values(), default=0.0)
         cands: list[_Candidate] = []
         for name in [n for n in costs if costs[n] <= floor + SCREEN_MARGIN]:
@@ -284,8 +317,10 @@ def _fit_cluster(q: np.ndarray, nrm: np.ndarray, desc: SceneDescription, ctx: fi
             if cand.coverage < desc.min_coverage:
                 why = f"coverage {cand.coverage:.2f} below fitting.min_coverage {desc.min_coverage:.2f}"
             if why is None and cand.inliers.sum() < desc.precluster_min_points:
-                why = (f"{int(cand.inliers.sum())} inliers, fewer than "
-                       f"object.precluster.min_points={desc.precluster_min_points}")
+                why = (
+                    f"{int(cand.inliers.sum())} inliers, fewer than "
+                    f"object.precluster.min_points={desc.precluster_min_points}"
+                )
             if why is None:
                 cand.fitter = name
                 cands.append(cand)
@@ -309,8 +344,13 @@ def _fit_cluster(q: np.ndarray, nrm: np.ndarray, desc: SceneDescription, ctx: fi
     return accepted, left
 
 
-def _refit_touching(q: np.ndarray, nrm: np.ndarray, accepted: list[_Candidate], desc: SceneDescription,
-                    ctx: fitting.FitContext) -> np.ndarray:
+def _refit_touching(
+    q: np.ndarray,
+    nrm: np.ndarray,
+    accepted: list[_Candidate],
+    desc: SceneDescription,
+    ctx: fitting.FitContext,
+) -> np.ndarray:
     """Refit shapes of one cluster to the points nearer to each than to the others.
 
     Each shape was fitted while its neighbours' points were still there, and a neighbour within
@@ -374,18 +414,24 @@ def interpenetration(a: Primitive, b: Primitive, tol: float) -> float:
     return float(np.mean(b.signed_distance(pts) < -tol))
 
 
-def _plausible(cands: list[_Candidate], desc: SceneDescription, snap: float,
-               rejected: list[tuple[str, str]]) -> list[_Candidate]:
+def _plausible(
+    cands: list[_Candidate], desc: SceneDescription, snap: float, rejected: list[tuple[str, str]]
+) -> list[_Candidate]:
     """Drop interpenetrating and unsupported shapes; snap resting bottoms onto their support."""
     t = desc.inlier_distance
     order = sorted(range(len(cands)), key=lambda k: -int(cands[k].inliers.sum()))
     keep: list[int] = []
     for k in order:
         a = cands[k].prim
-        clash = [j for j in keep if max(interpenetration(a, cands[j].prim, t),
-                                        interpenetration(cands[j].prim, a, t)) > 0.15]
+        clash = [
+            j
+            for j in keep
+            if max(interpenetration(a, cands[j].prim, t), interpenetration(cands[j].prim, a, t)) > 0.15
+        ]
         if clash:
-            rejected.append((a.kind, f"interpenetrates a {cands[clash[0]].prim.kind} that explains more points"))
+            rejected.append(
+                (a.kind, f"interpenetrates a {cands[clash[0]].prim.kind} that explains more points")
+            )
         else:
             keep.append(k)
     eye = np.eye(4)
@@ -402,8 +448,11 @@ def _plausible(cands: list[_Candidate], desc: SceneDescription, snap: float,
                 continue
             if bottom <= snap:
                 continue
-            tops = [cands[j].prim.height_range(eye)[1] for j in keep
-                    if j != k and _footprints_overlap(a, cands[j].prim)]
+            tops = [
+                cands[j].prim.height_range(eye)[1]
+                for j in keep
+                if j != k and _footprints_overlap(a, cands[j].prim)
+            ]
             close = [h for h in tops if abs(h - bottom) <= snap]
             if not close:
                 rejected.append((a.kind, f"floats {bottom:.3f} m above the plane with no shape under it"))
@@ -459,8 +508,12 @@ def parse_scene(points: np.ndarray, description=None, *, viewpoint: np.ndarray |
     dropped = int((~finite).sum())
     pts = pts[finite]
     if len(pts) == 0:
-        return _empty("empty cloud: no points" if dropped == 0 else f"empty cloud: all {dropped} points are not finite",
-                      pts, dropped, t0)
+        return _empty(
+            "empty cloud: no points" if dropped == 0 else f"empty cloud: all {dropped} points are not finite",
+            pts,
+            dropped,
+            t0,
+        )
     vp = None
     if viewpoint is not None:
         vp = np.asarray(viewpoint, dtype=float).reshape(3)
@@ -480,8 +533,14 @@ def parse_scene(points: np.ndarray, description=None, *, viewpoint: np.ndarray |
     vol = cand[plane.inside_contour(pts[cand], margin=desc.plane_distance)]
     rest_mask = ~on_plane
     if len(vol) < desc.precluster_min_points:
-        scene = _empty(f"nothing on the plane: {len(vol)} points in volume {desc.volume_name!r}, fewer than "
-                       f"object.precluster.min_points={desc.precluster_min_points}", pts[rest_mask], dropped, t0, plane)
+        scene = _empty(
+            f"nothing on the plane: {len(vol)} points in volume {desc.volume_name!r}, fewer than "
+            f"object.precluster.min_points={desc.precluster_min_points}",
+            pts[rest_mask],
+            dropped,
+            t0,
+            plane,
+        )
         return scene
     q = q_all[vol]
     labels = _dbscan(q, desc.precluster_distance)
@@ -492,9 +551,16 @@ def parse_scene(points: np.ndarray, description=None, *, viewpoint: np.ndarray |
     max_ext = max(e[0].hi, e[1].hi, e[2].hi)
     rmax = min(0.5 * desc.bs_diameter.hi, 0.5 * max(e[0].hi, e[1].hi))
     rmin = max(0.5 * desc.bs_diameter.lo / np.sqrt(3.0), 0.5 * min(e[0].lo, e[1].lo)) * 0.5
-    ctx = fitting.FitContext(inlier=desc.inlier_distance, radius_range=(rmin, rmax), max_extent=max_ext,
-                             clearance=desc.clearance, snap=max(2.0 * desc.inlier_distance, 0.015),
-                             hypotheses=desc.hypotheses, viewpoint=vp_plane, rng=rng)
+    ctx = fitting.FitContext(
+        inlier=desc.inlier_distance,
+        radius_range=(rmin, rmax),
+        max_extent=max_ext,
+        clearance=desc.clearance,
+        snap=max(2.0 * desc.inlier_distance, 0.015),
+        hypotheses=desc.hypotheses,
+        viewpoint=vp_plane,
+        rng=rng,
+    )
     rejected: list[tuple[str, str]] = []
     clusters, accepted = [], []
     assigned = np.zeros(len(vol), dtype=bool)
@@ -513,21 +579,42 @@ def parse_scene(points: np.ndarray, description=None, *, viewpoint: np.ndarray |
     objects = []
     for c in accepted:
         assigned |= c.assigned
-        prim = Primitive(c.prim.kind, pose @ c.prim.pose, c.prim.size, residual=c.rms,
-                         inlier_ratio=float(c.inliers.sum() / max(c.assigned.sum(), 1)),
-                         coverage=c.coverage, score=c.cost, points=pts[vol[c.assigned]])
+        prim = Primitive(
+            c.prim.kind,
+            pose @ c.prim.pose,
+            c.prim.size,
+            residual=c.rms,
+            inlier_ratio=float(c.inliers.sum() / max(c.assigned.sum(), 1)),
+            coverage=c.coverage,
+            score=c.cost,
+            points=pts[vol[c.assigned]],
+        )
         objects.append(prim)
     rest_mask[vol[assigned]] = False
     t_end = time.perf_counter()
     reason = None
     if not objects:
         if not clusters:
-            reason = (f"nothing on the plane: no cluster of at least object.precluster.min_points="
-                      f"{desc.precluster_min_points} points in volume {desc.volume_name!r}")
+            reason = (
+                f"nothing on the plane: no cluster of at least object.precluster.min_points="
+                f"{desc.precluster_min_points} points in volume {desc.volume_name!r}"
+            )
         else:
             reason = f"no acceptable shape in {len(clusters)} cluster(s)" + (
-                f"; e.g. {rejected[0][0]}: {rejected[0][1]}" if rejected else "")
-    return ParsedScene(plane=plane, objects=objects, obstacles=pts[rest_mask], reason=reason, rejected=rejected,
-                       clusters=clusters, dropped=dropped,
-                       timings={"plane": t_plane - t0, "cluster": t_cluster - t_plane, "fit": t_end - t_cluster,
-                                "total": t_end - t0})
+                f"; e.g. {rejected[0][0]}: {rejected[0][1]}" if rejected else ""
+            )
+    return ParsedScene(
+        plane=plane,
+        objects=objects,
+        obstacles=pts[rest_mask],
+        reason=reason,
+        rejected=rejected,
+        clusters=clusters,
+        dropped=dropped,
+        timings={
+            "plane": t_plane - t0,
+            "cluster": t_cluster - t_plane,
+            "fit": t_end - t_cluster,
+            "total": t_end - t0,
+        },
+    )

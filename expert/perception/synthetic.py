@@ -79,8 +79,9 @@ def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray = (0.0, 0.0, 1.0
     return pose
 
 
-def head_camera(target: np.ndarray, distance: float = 1.0, pitch_deg: float = 50.0,
-                yaw_deg: float = 0.0, **kwargs) -> Camera:
+def head_camera(
+    target: np.ndarray, distance: float = 1.0, pitch_deg: float = 50.0, yaw_deg: float = 0.0, **kwargs
+) -> Camera:
     """A camera looking down at ``target`` from ``distance``, like TORO's head at a table.
 
     Args:
@@ -173,8 +174,7 @@ class ObjectSpec:
             n = np.asarray(m.vertices)
             v = np.sign(n) * (0.5 * s - rr) + rr * n
         elif self.shape in ("cylinder", "bent_cylinder"):
-            m = o3d.geometry.TriangleMesh.create_cylinder(radius=s[0], height=s[1], resolution=96,
-                                                          split=24)
+            m = o3d.geometry.TriangleMesh.create_cylinder(radius=s[0], height=s[1], resolution=96, split=24)
             v = np.asarray(m.vertices).copy()
             if self.shape == "bent_cylinder":
                 # parabolic bend of the axis in the y-z plane, sagitta deform[0] at mid-height; y
@@ -191,13 +191,23 @@ def _pose(center: np.ndarray, yaw: float = 0.0, lying: bool = False) -> np.ndarr
     rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     pose = np.eye(4)
     # lying: the shape's z (cylinder axis) goes along the world x before the yaw
-    pose[:3, :3] = rz @ (np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]) if lying else np.eye(3))
+    pose[:3, :3] = rz @ (
+        np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]) if lying else np.eye(3)
+    )
     pose[:3, 3] = center
     return pose
 
 
-def on_table(shape: str, size: np.ndarray, xy: np.ndarray, table_z: float, yaw: float = 0.0,
-             lying: bool = False, deform: np.ndarray | None = None, base: float | None = None) -> ObjectSpec:
+def on_table(
+    shape: str,
+    size: np.ndarray,
+    xy: np.ndarray,
+    table_z: float,
+    yaw: float = 0.0,
+    lying: bool = False,
+    deform: np.ndarray | None = None,
+    base: float | None = None,
+) -> ObjectSpec:
     """An object resting on a horizontal surface.
 
     Args:
@@ -247,8 +257,12 @@ class SyntheticScene:
     table_z: float
 
 
-def render(camera: Camera, meshes: list[o3d.geometry.TriangleMesh], rng: np.random.Generator | None,
-           noise: XtionNoise | None = XtionNoise()) -> tuple[np.ndarray, np.ndarray]:
+def render(
+    camera: Camera,
+    meshes: list[o3d.geometry.TriangleMesh],
+    rng: np.random.Generator | None,
+    noise: XtionNoise | None = XtionNoise(),
+) -> tuple[np.ndarray, np.ndarray]:
     """Cast one ray per pixel and return the noisy hits.
 
     Args:
@@ -284,8 +298,9 @@ def render(camera: Camera, meshes: list[o3d.geometry.TriangleMesh], rng: np.rand
         ok &= theta < np.radians(noise.max_angle_deg)
         zs = np.where(ok, z, 1.0)
         sl = noise.lateral_sigma(zs) / zs  # lateral noise in normalised image coordinates
-        ray_c = ray_c + np.column_stack([rng.normal(size=len(zs)) * sl, rng.normal(size=len(zs)) * sl,
-                                         np.zeros(len(zs))])
+        ray_c = ray_c + np.column_stack(
+            [rng.normal(size=len(zs)) * sl, rng.normal(size=len(zs)) * sl, np.zeros(len(zs))]
+        )
         zs = noise.quantize(zs + rng.normal(size=len(zs)) * noise.axial_sigma(zs, theta))
         z = np.where(ok, zs, np.nan)
     ok &= (z >= camera.near) & (z <= camera.far)
@@ -295,18 +310,26 @@ def render(camera: Camera, meshes: list[o3d.geometry.TriangleMesh], rng: np.rand
     return pts.reshape(camera.height, camera.width, 3), gid.reshape(camera.height, camera.width)
 
 
-def table_mesh(table_z: float, size: tuple[float, float] = (1.2, 0.8), center_xy: tuple[float, float] = (0.0, 0.0),
-               thickness: float = 0.04) -> o3d.geometry.TriangleMesh:
+def table_mesh(
+    table_z: float,
+    size: tuple[float, float] = (1.2, 0.8),
+    center_xy: tuple[float, float] = (0.0, 0.0),
+    thickness: float = 0.04,
+) -> o3d.geometry.TriangleMesh:
     """A table top as a box whose upper face is at ``table_z``."""
     m = o3d.geometry.TriangleMesh.create_box(size[0], size[1], thickness)
     m.translate([center_xy[0] - 0.5 * size[0], center_xy[1] - 0.5 * size[1], table_z - thickness])
     return m
 
 
-def make_scene(objects: list[ObjectSpec], rng: np.random.Generator | int | None = 0,
-               camera: Camera | None = None, table_z: float = 0.75,
-               table_size: tuple[float, float] | None = (1.2, 0.8), noise: XtionNoise | None = XtionNoise()
-               ) -> SyntheticScene:
+def make_scene(
+    objects: list[ObjectSpec],
+    rng: np.random.Generator | int | None = 0,
+    camera: Camera | None = None,
+    table_z: float = 0.75,
+    table_size: tuple[float, float] | None = (1.2, 0.8),
+    noise: XtionNoise | None = XtionNoise(),
+) -> SyntheticScene:
     """Render a tabletop scene.
 
     Args:
@@ -330,8 +353,14 @@ def make_scene(objects: list[ObjectSpec], rng: np.random.Generator | int | None 
     organized, gid = render(camera, meshes, rng, None if rng is None else noise)
     gid = np.where(gid == len(objects), -1, gid)  # the table was added last
     valid = np.isfinite(organized[..., 0])
-    return SyntheticScene(points=organized[valid], labels=gid[valid], organized=organized, camera=camera,
-                          objects=list(objects), table_z=table_z)
+    return SyntheticScene(
+        points=organized[valid],
+        labels=gid[valid],
+        organized=organized,
+        camera=camera,
+        objects=list(objects),
+        table_z=table_z,
+    )
 
 
 def random_object(rng: np.random.Generator, shape: str, xy: np.ndarray, table_z: float) -> ObjectSpec:
