@@ -1,0 +1,534 @@
+"""Base class of the TORO environments: scene, action layer, observations, rendering.
+
+Follows Gymnasium's ``MujocoEnv`` conventions (``reset_model``-like hooks, ``render_mode``,
+``EzPickle``) but compiles a new scene at every reset, because the object kind, the table and its
+height are randomized per episode. Physics runs at 1 kHz with the balancing controller in the loop
+at every physics step (DESIGN.md "Time"); one env step is ``control_dt`` (20 ms by default).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import EzPickle
+
+from controllers import Targets
+from toro_envs import constants as C
+from toro_envs.scene import Scene, SceneConfig, build_scene, matrix_to_se2, se2_to_matrix
+from toro_envs.sensors import DepthNoise, HeadCamera, fixed_size
+from toro_envs.wbc import WholeBodyControl
+
+OBS_MODES = ("state", "pointcloud", "rgbd")
+ACTION_MODES = ("hand_delta", "wbc_setpoint")
+RENDER_MODES = ("human", "rgb_array", "depth_array")
+
+#: Bound of the flat observation entries (finite, far beyond physical values).
+OBS_BOUND = 1e4
+#: Size of the proprioceptive part of every observation (see ToroEnv docs).
+PROPRIO_DIM = 25 + 2 + 25 + 13 + 6 + 10 + 7 + 3
+
+
+def _check_choice(name: str, value: Any, valid: tuple) -> None:
+    if value not in valid:
+        raise ValueError(f"{name}={value!r} is not valid; valid values: {', '.join(map(repr, valid))}")
+
+
+def quat_wxyz(rot: np.ndarray) -> np.ndarray:
+    """Rotation matrix (3, 3) -> quaternion (w, x, y, z), w >= 0."""
+    q = np.empty(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(rot).flatten())
+    return q if q[0] >= 0 else -q
+
+
+def quat_to_mat(q: np.ndarray) -> np.ndarray:
+    """Quaternion (w, x, y, z) -> rotation matrix (3, 3); the quaternion is normalised first."""
+    q = np.asarray(q, dtype=float)
+    norm = np.linalg.norm(q)
+    if not norm > 1e-9:
+        raise ValueError("a target quaternion must not be zero")
+    out = np.empty(9)
+    mujoco.mju_quat2Mat(out, q / norm)
+    return out.reshape(3, 3)
+
+
+def rotvec_to_mat(r: np.ndarray) -> np.ndarray:
+    """Rotation vector (3,) [rad] -> matrix (3, 3)."""
+    q = np.empty(4)
+    angle = float(np.linalg.norm(r))
+    mujoco.mju_axisAngle2Quat(q, r / angle if angle > 1e-12 else np.array([1.0, 0, 0]), angle)
+    return quat_to_mat(q)
+
+
+@dataclass
+class EpisodeState:
+    """Per-episode bookkeeping of a :class:`ToroEnv`."""
+
+    scene: Scene
+    base_se2: np.ndarray  # the pelvis pose the episode started from (x, y, yaw)
+    stand_posture: np.ndarray  # (25,) null-space posture of the stand keyframe
+    com0: np.ndarray  # CoM target of quiet standing (3,)
+    steps: int = 0
+
+
+class ToroEnv(gym.Env, EzPickle):
+    """TORO standing under the balancing controller; subclasses add the task.
+
+    Observations (``obs_mode``):
+        * ``"state"``: flat Box = proprioception (below) + the task's goal + the task's privileged
+          state (e.g. the object's pose and size).
+        * ``"pointcloud"``: Dict(state = proprioception + goal, points = (N, 3) float32 world-frame
+          head-camera cloud with the Xtion noise model, mask = (N,) valid points), no object pose.
+        * ``"rgbd"``: Dict(state = proprioception + goal, rgb = (240, 320, 3) uint8,
+          depth = (240, 320) float32 [m]), no object pose.
+
+    Proprioception (``PROPRIO_DIM`` = 91): body joint angles (25) and neck angles (2) [rad]; body
+    joint velocities (25) [rad/s]; pelvis position (3) [m], quaternion (w, x, y, z) (4), linear
+    (3) [m/s] and angular (3) [rad/s] velocity in world; CoM position and velocity (6); right TCP
+    position (3), quaternion (4) and linear velocity (3); the controller's hand target position and
+    quaternion (7); grip level in [0, 1] and the two foot contacts (3).
+
+    Actions (``action_mode``):
+        * ``"hand_delta"``: Box[-1, 1]^7 float32: (dx, dy, dz) x ``hand_step`` [m] and
+          (rx, ry, rz) x ``hand_rot_step`` [rad] in world, increments of the right hand's
+          compliance target, and a grip command (-1 open, +1 closed). Values outside [-1, 1] are
+          clipped; the target stays within ``target_leash`` of the actual TCP and inside a box
+          around the pelvis.
+        * ``"wbc_setpoint"``: Dict of absolute targets (the paper's planner-controller interface,
+          Sec. V-C): ``com`` (3) [m], ``com_quat`` (4, w-first) CoM-frame orientation, ``hand_pos``
+          (3), ``hand_quat`` (4), ``hand_vel`` (6) feed-forward twist, ``posture`` (7) null-space
+          angles of the chain (waist + right arm), ``grip`` (1) in [0, 1], ``gaze`` (3) world point
+          the head looks at. ``grip`` is clipped to [0, 1] and ``posture`` to the joint ranges.
+
+    Arguments:
+        obs_mode, action_mode, render_mode: see above; render modes ``rgb_array``,
+            ``depth_array`` (EGL offscreen) and ``human`` (MuJoCo's viewer; needs a display).
+        control_dt: env step [s] (multiple of the 1 ms physics step).
+        pointcloud_size: N of the fixed-size cloud.
+        sensor_noise: scale of the Xtion noise model (0: noiseless).
+        width, height: size of rendered frames [px].
+        settle_time: simulated time the robot stands under the controller at reset [s].
+        hand_step, hand_rot_step: scale of the ``hand_delta`` increments [m], [rad] per step.
+        target_leash: largest distance of the hand target from the actual TCP [m].
+        reset_noise_scale: uniform perturbation of the waist and arm angles at reset [rad].
+    """
+
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 50}
+    #: Subclasses: size of the goal part of the observation (always visible).
+    goal_dim = 0
+    #: Subclasses: size of the privileged part (``state`` mode only).
+    privileged_dim = 0
+    #: Subclasses: extra entries of the hand_delta action (e.g. base relocation).
+    extra_action_dim = 0
+
+    def __init__(self, obs_mode: str = "state", action_mode: str = "hand_delta", render_mode: str | None = None,
+                 control_dt: float = 0.02, pointcloud_size: int = 8192, sensor_noise: float = 1.0,
+                 width: int = 480, height: int = 360, settle_time: float = 0.1, hand_step: float = 0.01,
+                 hand_rot_step: float = 0.05, target_leash: float = 0.15, reset_noise_scale: float = 0.005) -> None:
+        # Subclasses call EzPickle.__init__ again with all their arguments (pickling re-creates them).
+        EzPickle.__init__(self, obs_mode=obs_mode, action_mode=action_mode, render_mode=render_mode,
+                          control_dt=control_dt, pointcloud_size=pointcloud_size, sensor_noise=sensor_noise,
+                          width=width, height=height, settle_time=settle_time, hand_step=hand_step,
+                          hand_rot_step=hand_rot_step, target_leash=target_leash,
+                          reset_noise_scale=reset_noise_scale)
+        _check_choice("obs_mode", obs_mode, OBS_MODES)
+        _check_choice("action_mode", action_mode, self.action_modes())
+        if render_mode is not None:
+            _check_choice("render_mode", render_mode, RENDER_MODES)
+            if render_mode == "human" and not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
+                raise ValueError("render_mode='human' needs a display (DISPLAY is not set); use 'rgb_array'")
+        self.frame_skip = int(round(control_dt / 1e-3))
+        if self.frame_skip < 1 or abs(self.frame_skip * 1e-3 - control_dt) > 1e-9:
+            raise ValueError(f"control_dt must be a positive multiple of the 1 ms physics step, got {control_dt!r}")
+        if pointcloud_size < 1:
+            raise ValueError(f"pointcloud_size must be >= 1, got {pointcloud_size!r}")
+        if not (np.isfinite(sensor_noise) and sensor_noise >= 0):
+            raise ValueError(f"sensor_noise must be >= 0, got {sensor_noise!r}")
+        self.obs_mode, self.action_mode, self.render_mode = obs_mode, action_mode, render_mode
+        self.control_dt = control_dt
+        self.pointcloud_size = pointcloud_size
+        self.noise = DepthNoise(scale=sensor_noise)
+        self.width, self.height = width, height
+        self.settle_time = settle_time
+        self.hand_step, self.hand_rot_step, self.target_leash = hand_step, hand_rot_step, target_leash
+        if not (np.isfinite(reset_noise_scale) and 0 <= reset_noise_scale <= 0.05):
+            raise ValueError(f"reset_noise_scale must lie in [0, 0.05] rad, got {reset_noise_scale!r}")
+        self.reset_noise_scale = reset_noise_scale
+        self.observation_space = self._make_observation_space()
+        self.action_space = self._make_action_space()
+        self.model: mujoco.MjModel | None = None
+        self.data: mujoco.MjData | None = None
+        self.wbc: WholeBodyControl | None = None
+        self.targets: Targets | None = None
+        self.episode: EpisodeState | None = None
+        self._camera: HeadCamera | None = None
+        self._renderer: mujoco.Renderer | None = None
+        self._viewer = None
+        self._sensor_rng = np.random.default_rng()
+
+    # --- spaces ---------------------------------------------------------------------------------
+    @classmethod
+    def action_modes(cls) -> tuple[str, ...]:
+        return ACTION_MODES
+
+    def _make_observation_space(self) -> spaces.Space:
+        # Finite bounds far beyond anything physical (positions in m, velocities in m/s or rad/s).
+        visible = PROPRIO_DIM + self.goal_dim
+        if self.obs_mode == "state":
+            n = visible + self.privileged_dim
+            return spaces.Box(-OBS_BOUND, OBS_BOUND, (n,), dtype=np.float64)
+        state = spaces.Box(-OBS_BOUND, OBS_BOUND, (visible,), dtype=np.float64)
+        if self.obs_mode == "pointcloud":
+            n = self.pointcloud_size
+            return spaces.Dict({"state": state, "points": spaces.Box(-100.0, 100.0, (n, 3), dtype=np.float32),
+                                "mask": spaces.MultiBinary(n)})
+        return spaces.Dict({"state": state, "rgb": spaces.Box(0, 255, (240, 320, 3), dtype=np.uint8),
+                            "depth": spaces.Box(0.0, 10.0, (240, 320), dtype=np.float32)})
+
+    def _setpoint_space(self) -> dict[str, spaces.Space]:
+        inf = np.inf
+        return {"com": spaces.Box(-inf, inf, (3,), np.float64), "com_quat": spaces.Box(-1, 1, (4,), np.float64),
+                "hand_pos": spaces.Box(-inf, inf, (3,), np.float64),
+                "hand_quat": spaces.Box(-1, 1, (4,), np.float64),
+                "hand_vel": spaces.Box(-inf, inf, (6,), np.float64),
+                "posture": spaces.Box(-np.pi, np.pi, (7,), np.float64),
+                "grip": spaces.Box(0.0, 1.0, (1,), np.float64), "gaze": spaces.Box(-inf, inf, (3,), np.float64)}
+
+    def _make_action_space(self) -> spaces.Space:
+        if self.action_mode == "wbc_setpoint":
+            return spaces.Dict(self._setpoint_space())
+        return spaces.Box(-1.0, 1.0, (7 + self.extra_action_dim,), dtype=np.float32)
+
+    # --- task hooks (subclasses) ------------------------------------------------------------------
+    def _scene_config(self, rng: np.random.Generator) -> tuple[SceneConfig, np.ndarray]:
+        """The episode's scene and the pelvis start pose (x, y, yaw) in world."""
+        return SceneConfig(table=None), np.zeros(3)
+
+    def _reset_task(self, rng: np.random.Generator) -> None:
+        """Called after the scene is built and the robot settled."""
+
+    def _goal_obs(self) -> np.ndarray:
+        return np.zeros(0)
+
+    def _privileged_obs(self) -> np.ndarray:
+        return np.zeros(0)
+
+    def _before_substep(self, k: int) -> None:
+        """Called before each physics step of an env step (e.g. to apply pushes)."""
+
+    def _extra_action(self, extra: np.ndarray | dict) -> None:
+        """Handles the task-specific part of the action."""
+
+    def _reward(self, action: Any) -> tuple[float, dict[str, float]]:
+        return 0.0, {}
+
+    def _evaluate(self) -> dict[str, Any]:
+        """Task success and friends, computed once per step (used by reward and info)."""
+        return {"success": False}
+
+    #: Default gaze point in the pelvis frame (x ahead, y left) [m]: the right hand's work area.
+    gaze_xy = (0.38, -0.12)
+
+    def gaze_point(self) -> np.ndarray:
+        """Where the head looks by default: the table top in front of the right hand (where the
+        paper's robot looks for the object after localising the table by its marker), or the floor
+        1 m ahead without a table. ``wbc_setpoint`` actions set the gaze explicitly."""
+        sc = self.episode.scene
+        base = se2_to_matrix(*self.base_se2())
+        if sc.table is None:
+            return base[:3, 3] * (1, 1, 0) + base[:3, 0] * 1.0
+        point = base[:3, :3] @ np.array([*self.gaze_xy, 0.0]) + base[:3, 3]
+        point[2] = sc.table_height
+        return point
+
+    # --- reset ----------------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        rng = self.np_random
+        self._sensor_rng = np.random.default_rng(rng.integers(2**63))
+        config, base = self._scene_config(rng)
+        scene = build_scene(config)
+        self._load_scene(scene, base, rng)
+        self._reset_task(rng)
+        self._evaluation = self._evaluate()
+        return self._get_obs(), self._get_reset_info()
+
+    def _get_reset_info(self) -> dict[str, Any]:
+        return {"table": self.table_info(), "base_se2": self.episode.base_se2.copy()}
+
+    def _load_scene(self, scene: Scene, base_se2: np.ndarray, rng: np.random.Generator) -> None:
+        """Compiles, places the robot at ``base_se2`` in ``stand`` (arm and waist angles perturbed by
+        up to ``reset_noise_scale``) and lets it settle."""
+        if self._camera is not None:
+            self._camera.close()
+            self._camera = None
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        self.model = m = scene.model
+        self.data = d = mujoco.MjData(m)
+        mujoco.mj_resetDataKeyframe(m, d, m.key(C.KEYFRAME).id)
+        self._place_robot(base_se2)
+        self.wbc = WholeBodyControl(m, d)
+        self._body_qpos = np.array([m.joint(j).qposadr[0] for j in C.BODY_JOINTS])
+        self._body_qvel = np.array([m.joint(j).dofadr[0] for j in C.BODY_JOINTS])
+        self._neck_qpos = np.array([m.joint(j).qposadr[0] for j in C.NECK_JOINTS])
+        self._chain_idx = np.array([C.BODY_JOINTS.index(j) for j in C.CHAIN_JOINTS])
+        self._chain_ranges = m.jnt_range[[m.joint(j).id for j in C.CHAIN_JOINTS]].copy()
+        self.robot_geoms = np.flatnonzero(m.body_rootid[m.geom_bodyid] == m.body(C.BASE_BODY).id)
+        self.foot_geoms = self.wbc.foot_geoms
+        self.floor_geom = m.geom("floor").id
+        stand = m.key_qpos[m.key(C.KEYFRAME).id]
+        posture = stand[self._body_qpos].copy()
+        upper = self._body_qpos[12:]  # waist and arms: the legs stay as they are so the feet stay flat
+        d.qpos[upper] += rng.uniform(-1, 1, len(upper)) * self.reset_noise_scale
+        mujoco.mj_forward(m, d)
+        self.wbc.neck_target = np.zeros(2)
+        targets = self.wbc.hold_targets()
+        targets.posture = posture.copy()
+        self.targets = targets
+        self.episode = EpisodeState(scene=scene, base_se2=np.asarray(base_se2, float).copy(),
+                                    stand_posture=posture.copy(), com0=targets.com.copy())
+        self._look_at(self.gaze_point())
+        d.qpos[self._neck_qpos] = self.wbc.neck_target  # start already looking there
+        mujoco.mj_forward(m, d)
+        self.wbc.step(self.targets, int(round(self.settle_time / 1e-3)))
+
+    def _place_robot(self, base_se2: np.ndarray) -> None:
+        """Moves the robot's free joint so that the ``stand`` pelvis pose is at ``base_se2``."""
+        m, d = self.model, self.data
+        adr = m.joint(C.FREE_JOINT).qposadr[0]
+        stand = m.key_qpos[m.key(C.KEYFRAME).id]
+        local = np.eye(4)
+        local[:3, 3] = stand[adr : adr + 3]
+        rot = np.empty(9)
+        mujoco.mju_quat2Mat(rot, stand[adr + 3 : adr + 7])
+        local[:3, :3] = rot.reshape(3, 3)
+        local[:2, 3] = 0.0  # the base pose is the pelvis pose (the feet stand 2.7 cm ahead of it)
+        world = se2_to_matrix(*base_se2) @ local
+        d.qpos[adr : adr + 3] = world[:3, 3]
+        d.qpos[adr + 3 : adr + 7] = quat_wxyz(world[:3, :3])
+        d.qvel[:] = 0.0
+        mujoco.mj_forward(m, d)
+
+    def base_se2(self) -> np.ndarray:
+        """Current pelvis pose (x, y, yaw) in world."""
+        d = self.data
+        t = np.eye(4)
+        t[:3, :3] = d.xmat[self.model.body(C.BASE_BODY).id].reshape(3, 3)
+        t[:3, 3] = d.xpos[self.model.body(C.BASE_BODY).id]
+        return matrix_to_se2(t)
+
+    def table_info(self) -> dict[str, Any] | None:
+        """The table's stored semantic information in world (what the paper stores offline)."""
+        sc = self.episode.scene
+        if sc.table is None:
+            return None
+        return {"name": sc.table.name, "frame": sc.table_frame.copy(), "marker": sc.marker_world.copy(),
+                "height": sc.table_height, "base_candidates": sc.base_candidates_world(),
+                "top_shape": sc.table.top_shape, "top_size": sc.table.top_size}
+
+    # --- step -----------------------------------------------------------------------------------
+    def step(self, action: Any):
+        if self.data is None:
+            raise RuntimeError("call reset() before step()")
+        self._apply_action(action)
+        for k in range(self.frame_skip):
+            self._before_substep(k)
+            self.wbc.apply(self.targets)
+            mujoco.mj_step(self.model, self.data)
+        self.episode.steps += 1
+        self._evaluation = self._evaluate()
+        reward, terms = self._reward(action)
+        termination = self._termination()
+        info = {"reward_terms": terms, "is_success": bool(self._evaluation["success"]), "termination": termination,
+                **{k: v for k, v in self._evaluation.items() if k != "success"}}
+        if self.render_mode == "human":
+            self.render()
+        return self._get_obs(), reward, termination is not None, False, info
+
+    def _termination(self) -> str | None:
+        """Why the episode ends (a fall), or None."""
+        d = self.data
+        if d.xpos[self.model.body(C.BASE_BODY).id][2] < 0.7:
+            return "fall_pelvis_height"
+        geoms = d.contact.geom[: d.ncon]
+        on_floor = geoms[(geoms == self.floor_geom).any(axis=1)].ravel()
+        touching = np.setdiff1d(np.intersect1d(on_floor, self.robot_geoms), self.foot_geoms)
+        if len(touching):
+            return "fall_body_contact"
+        return None
+
+    def _apply_action(self, action: Any) -> None:
+        if self.action_mode == "wbc_setpoint":
+            self._apply_setpoint(action)
+        else:
+            self._apply_hand_delta(action)
+
+    def _validated_box_action(self, action: Any) -> np.ndarray:
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError("action contains NaN or inf")
+        return np.clip(a, -1.0, 1.0)
+
+    def _apply_hand_delta(self, action: Any) -> None:
+        a = self._validated_box_action(action)
+        target = self.targets.hands[0].copy()
+        tcp = self.data.site(C.CHAIN_TIP)
+        pos = target[:3, 3] + a[:3] * self.hand_step
+        offset = pos - tcp.xpos
+        dist = np.linalg.norm(offset)
+        if dist > self.target_leash:  # no wind-up far from where the hand really is
+            pos = tcp.xpos + offset * (self.target_leash / dist)
+        target[:3, 3] = self._clip_to_workspace(pos)
+        target[:3, :3] = rotvec_to_mat(a[3:6] * self.hand_rot_step) @ target[:3, :3]
+        self.targets.hands = (target,)
+        self.wbc.grip["r"] = 0.5 * (a[6] + 1.0)
+        self._extra_action(a[7:])
+
+    def _clip_to_workspace(self, pos: np.ndarray) -> np.ndarray:
+        """Keeps a hand target in a box around the pelvis (pelvis yaw frame) [m]."""
+        base = se2_to_matrix(*self.base_se2())
+        local = base[:3, :3].T @ (pos - base[:3, 3])
+        pelvis_z = self.data.xpos[self.model.body(C.BASE_BODY).id][2] - base[2, 3]
+        lo = np.array([-0.2, -0.9, -0.7 + pelvis_z])
+        hi = np.array([0.9, 0.5, 0.7 + pelvis_z])
+        return base[:3, :3] @ np.clip(local, lo, hi) + base[:3, 3]
+
+    def _apply_setpoint(self, action: Any) -> None:
+        if not isinstance(action, dict):
+            raise ValueError(f"wbc_setpoint actions are dicts with keys {sorted(self.action_space.spaces)}")
+        missing = set(self.action_space.spaces) - set(action)
+        if missing:
+            raise ValueError(f"wbc_setpoint action misses keys {sorted(missing)}")
+        vals = {}
+        for key, space in self.action_space.spaces.items():
+            v = np.asarray(action[key], dtype=np.float64)
+            if v.shape != space.shape:
+                raise ValueError(f"action[{key!r}] must have shape {space.shape}, got {v.shape}")
+            if not np.all(np.isfinite(v)):
+                raise ValueError(f"action[{key!r}] contains NaN or inf")
+            vals[key] = v
+        t = self.targets
+        t.com = vals["com"].copy()
+        t.base_rot = quat_to_mat(vals["com_quat"])
+        hand = np.eye(4)
+        hand[:3, :3] = quat_to_mat(vals["hand_quat"])
+        hand[:3, 3] = vals["hand_pos"]
+        t.hands = (hand,)
+        t.hand_vels = (vals["hand_vel"].copy(),)
+        posture = self.episode.stand_posture.copy()
+        lo, hi = self._chain_ranges.T
+        posture[self._chain_idx] = np.clip(vals["posture"], lo, hi)
+        t.posture = posture
+        self.wbc.grip["r"] = float(np.clip(vals["grip"][0], 0.0, 1.0))
+        self._look_at(vals["gaze"])
+        self._extra_action(vals)
+
+    def _look_at(self, point: np.ndarray) -> None:
+        """Neck servo targets that point the head camera at a world point (yaw, then pitch)."""
+        m, d = self.model, self.data
+        neck = d.xpos[m.body("neck").id]
+        torso = d.xmat[m.body(C.TORSO_BODY).id].reshape(3, 3)
+        rel = torso.T @ (np.asarray(point, float) - neck)
+        yaw = np.arctan2(rel[1], rel[0])
+        pitch = np.arctan2(-rel[2], np.hypot(rel[0], rel[1]))
+        self.wbc.neck_target = np.clip([yaw, pitch], m.jnt_range[[m.joint(j).id for j in C.NECK_JOINTS], 0],
+                                       m.jnt_range[[m.joint(j).id for j in C.NECK_JOINTS], 1])
+
+    # --- observations -----------------------------------------------------------------------------
+    def _proprio(self) -> np.ndarray:
+        m, d, w = self.model, self.data, self.wbc
+        pel = m.body(C.BASE_BODY).id
+        adr = m.joint(C.FREE_JOINT).qposadr[0]
+        vadr = m.joint(C.FREE_JOINT).dofadr[0]
+        rot = d.xmat[pel].reshape(3, 3)
+        tcp = m.site(C.CHAIN_TIP).id
+        jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+        mujoco.mj_jacSite(m, d, jp, jr, tcp)
+        com = d.subtree_com[pel]
+        jc = np.zeros((3, m.nv))
+        mujoco.mj_jacSubtreeCom(m, d, jc, pel)
+        target = self.targets.hands[0]
+        return np.concatenate([
+            d.qpos[self._body_qpos], d.qpos[self._neck_qpos], d.qvel[self._body_qvel],
+            d.qpos[adr : adr + 3], d.qpos[adr + 3 : adr + 7], d.qvel[vadr : vadr + 3], rot @ d.qvel[vadr + 3 : vadr + 6],
+            com, jc @ d.qvel,
+            d.site_xpos[tcp], quat_wxyz(d.site_xmat[tcp].reshape(3, 3)), jp @ d.qvel,
+            target[:3, 3], quat_wxyz(target[:3, :3]),
+            [w.fingers["r"].level], w.contacts().astype(float),
+        ])
+
+    def _get_obs(self):
+        visible = np.concatenate([self._proprio(), self._goal_obs()])
+        if self.obs_mode == "state":
+            return np.concatenate([visible, self._privileged_obs()])
+        if self._camera is None:
+            self._camera = HeadCamera(self.model, C.HEAD_CAMERA)
+        if self.obs_mode == "pointcloud":
+            points, mask = self.head_pointcloud(self.pointcloud_size)
+            return {"state": visible, "points": points, "mask": mask.astype(np.int8)}
+        depth = self._camera.depth(self.data, self.noise, self._sensor_rng)
+        return {"state": visible, "rgb": self._camera.rgb(self.data), "depth": depth}
+
+    def head_pointcloud(self, n: int | None = None, min_height: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
+        """The head camera's cloud in world [m], floor removed (z > ``min_height``).
+
+        Args:
+            n: fixed size (seeded subsampling / zero padding); None: all valid points.
+
+        Returns:
+            points (n or M, 3) float32 and the validity mask (n or M,) bool.
+        """
+        if self._camera is None:
+            self._camera = HeadCamera(self.model, C.HEAD_CAMERA)
+        depth = self._camera.depth(self.data, self.noise, self._sensor_rng)
+        pts = self._camera.points(self.data, depth, self.noise, self._sensor_rng)
+        pts = pts[pts[:, 2] > min_height]
+        if n is None:
+            return pts.astype(np.float32), np.ones(len(pts), dtype=bool)
+        return fixed_size(pts, n, self._sensor_rng)
+
+    # --- rendering --------------------------------------------------------------------------------
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' to make()")
+            return None
+        if self.render_mode == "human":
+            if self._viewer is None:
+                from mujoco import viewer  # imported here: it needs a display
+
+                self._viewer = viewer.launch_passive(self.model, self.data)
+            self._viewer.sync()
+            return None
+        if self._renderer is None:
+            self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, self.width)
+            self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, self.height)
+            self._renderer = mujoco.Renderer(self.model, self.height, self.width)
+        cam = mujoco.MjvCamera()
+        base = se2_to_matrix(*self.base_se2())
+        cam.lookat[:] = base[:3, 3] + base[:3, :3] @ np.array([0.3, 0.0, 0.0]) + np.array([0, 0, 0.9])
+        cam.distance, cam.elevation = 2.6, -18.0
+        cam.azimuth = np.degrees(self.base_se2()[2]) + 150.0
+        if self.render_mode == "depth_array":
+            self._renderer.enable_depth_rendering()
+        else:
+            self._renderer.disable_depth_rendering()
+        self._renderer.update_scene(self.data, cam)
+        return self._renderer.render().copy()
+
+    def close(self) -> None:
+        for r in (self._camera, self._renderer):
+            if r is not None:
+                r.close()
+        self._camera = self._renderer = None
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None

@@ -1,0 +1,414 @@
+"""Table-top tasks: TORO/Reach-v0, TORO/Grasp-v0, TORO/GraspReposition-v0."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import mujoco
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import EzPickle
+
+from toro_envs import constants as C
+from toro_envs.envs.base import ToroEnv, quat_to_mat, quat_wxyz
+from toro_envs.scene import (
+    OBJECT_KINDS,
+    TABLES,
+    ObjectSpec,
+    SceneConfig,
+    TableInfo,
+    load_table,
+    matrix_to_se2,
+    place_on_table,
+    se2_to_matrix,
+)
+
+#: Where the right hand works well at table height, in the pelvis frame [m] (x ahead, y left).
+REACH_ZONE = ((0.30, 0.45), (-0.30, -0.08))
+#: Randomization ranges of the objects: sizes [m] per kind, mass [kg], friction.
+SIZE_RANGES = {"sphere": ((0.030, 0.045),), "box": ((0.04, 0.07), (0.04, 0.07), (0.05, 0.10)),
+               "cylinder": ((0.025, 0.040), (0.08, 0.15))}
+
+
+class TableTopEnv(ToroEnv):
+    """Common part of the table-top tasks: the table, its stored semantic information, the start."""
+
+    def __init__(self, table: str | None = None, table_height: tuple[float, float] = (0.85, 0.95),
+                 **kwargs: Any) -> None:
+        if table is not None and table not in TABLES:
+            raise ValueError(f"table={table!r} is not valid; valid values: None (random), {', '.join(TABLES)}")
+        if not (0.5 <= table_height[0] <= table_height[1] <= 1.2):
+            raise ValueError(f"table_height must be (min, max) within [0.5, 1.2] m, got {table_height!r}")
+        self.table_choice, self.table_height_range = table, table_height
+        super().__init__(**kwargs)
+
+    def _sample_table(self, rng: np.random.Generator) -> tuple[str, float, tuple[float, float, float]]:
+        name = self.table_choice or TABLES[int(rng.integers(len(TABLES)))]
+        height = float(rng.uniform(*self.table_height_range))
+        return name, height, (0.0, 0.0, 0.0)
+
+    @staticmethod
+    def _pelvis_to_table(table_frame: np.ndarray, base_local: np.ndarray, xy_pelvis: np.ndarray) -> np.ndarray:
+        """A point given in a candidate pelvis frame (table frame coordinates of the base) -> table frame xy."""
+        c, s = np.cos(base_local[2]), np.sin(base_local[2])
+        return base_local[:2] + np.array([[c, -s], [s, c]]) @ xy_pelvis
+
+    def _sample_object(self, rng: np.random.Generator, table_info, table_frame: np.ndarray,
+                       base_local: np.ndarray) -> ObjectSpec:
+        """An object resting in the reach zone of the candidate base ``base_local`` (table frame)."""
+        kind = OBJECT_KINDS[int(rng.integers(len(OBJECT_KINDS)))]
+        size = tuple(float(rng.uniform(*r)) for r in SIZE_RANGES[kind])
+        for _ in range(100):
+            xy_p = np.array([rng.uniform(*REACH_ZONE[0]), rng.uniform(*REACH_ZONE[1])])
+            xy = self._pelvis_to_table(table_frame, base_local, xy_p)
+            if table_info.contains_xy(xy[None], margin=0.06)[0]:
+                break
+        else:
+            raise RuntimeError("no object position on the table inside the reach zone (check the table data)")
+        lying = kind == "cylinder" and rng.uniform() < 0.3
+        return place_on_table(kind, size, table_frame, xy, yaw=float(rng.uniform(-np.pi, np.pi)), lying=lying,
+                              mass=float(rng.uniform(0.1, 0.4)), friction=float(rng.uniform(0.6, 1.2)))
+
+
+class ReachEnv(TableTopEnv):
+    """## Description
+    Bring TORO's right hand (TCP ``r_hand_tcp``) to a random target pose above the table, in the
+    table's height band, while the balancing controller keeps the robot standing.
+
+    ## Action space
+    ``hand_delta`` (default) or ``wbc_setpoint``, see :class:`ToroEnv`.
+
+    ## Observation space
+    Proprioception (91) + goal: target position (3) and quaternion (w, x, y, z) (4).
+
+    ## Rewards
+    ``reward = distance + orientation + success + alive`` with ``distance = -w_dist * |p - p*|``
+    [m], ``orientation = -w_rot * angle(R, R*)`` [rad], ``success = w_success`` inside the tolerance
+    (``pos_tol`` = 0.02 m and ``rot_tol`` = 0.2 rad), ``alive = w_alive``.
+
+    ## Starting state
+    ``stand`` at the table's first candidate base (facing it); rectangular or round table, height
+    in ``table_height``; target: position in the pelvis frame x in [0.30, 0.45] m, y in
+    [-0.30, -0.08] m, 5-25 cm above the table; palm down, random yaw of +/-0.6 rad.
+
+    ## Episode end
+    Terminated on a fall; truncated after 150 steps (3 s). ``info["is_success"]`` inside the tolerance.
+
+    ## Arguments
+    ``table`` (None: random), ``table_height``, ``pos_tol``, ``rot_tol``, ``w_dist`` = 1,
+    ``w_rot`` = 0.1, ``w_success`` = 1, ``w_alive`` = 0.1; and those of :class:`ToroEnv`.
+
+    ## Version history
+    * v0: first version.
+    """
+
+    goal_dim = 7
+
+    def __init__(self, pos_tol: float = 0.02, rot_tol: float = 0.2, w_dist: float = 1.0, w_rot: float = 0.1,
+                 w_success: float = 1.0, w_alive: float = 0.1, **kwargs: Any) -> None:
+        self.pos_tol, self.rot_tol = pos_tol, rot_tol
+        self.w_dist, self.w_rot, self.w_success, self.w_alive = w_dist, w_rot, w_success, w_alive
+        super().__init__(**kwargs)
+        EzPickle.__init__(self, pos_tol=pos_tol, rot_tol=rot_tol, w_dist=w_dist, w_rot=w_rot, w_success=w_success,
+                          w_alive=w_alive, **kwargs)
+
+    def _scene_config(self, rng: np.random.Generator) -> tuple[SceneConfig, np.ndarray]:
+        name, height, pose = self._sample_table(rng)
+        frame = se2_to_matrix(*pose, z=height)
+        base = matrix_to_se2(frame @ se2_to_matrix(*load_table(name).base_candidates[0]))
+        return SceneConfig(table=name, table_pose=pose, table_height=height), base
+
+    def _reset_task(self, rng: np.random.Generator) -> None:
+        base = se2_to_matrix(*self.episode.base_se2)
+        xy = np.array([rng.uniform(*REACH_ZONE[0]), rng.uniform(*REACH_ZONE[1])])
+        pos = base[:3, :3] @ np.array([xy[0], xy[1], 0.0]) + base[:3, 3]
+        pos[2] = self.episode.scene.table_height + rng.uniform(0.05, 0.25)
+        yaw = self.episode.base_se2[2] + rng.uniform(-0.6, 0.6)
+        # Palm down (TCP z toward the floor), closing direction x horizontal.
+        rot = np.array([[np.cos(yaw), np.sin(yaw), 0.0], [np.sin(yaw), -np.cos(yaw), 0.0], [0.0, 0.0, -1.0]])
+        self.goal = np.eye(4)
+        self.goal[:3, :3], self.goal[:3, 3] = rot, pos
+
+    def _goal_obs(self) -> np.ndarray:
+        return np.concatenate([self.goal[:3, 3], quat_wxyz(self.goal[:3, :3])])
+
+    def _errors(self) -> tuple[float, float]:
+        tcp = self.data.site(C.CHAIN_TIP)
+        dist = float(np.linalg.norm(tcp.xpos - self.goal[:3, 3]))
+        rel = tcp.xmat.reshape(3, 3) @ self.goal[:3, :3].T
+        angle = float(np.arccos(np.clip((np.trace(rel) - 1) / 2, -1.0, 1.0)))
+        return dist, angle
+
+    def _evaluate(self) -> dict[str, Any]:
+        dist, angle = self._errors()
+        return {"success": dist < self.pos_tol and angle < self.rot_tol, "distance": dist, "angle": angle}
+
+    def _reward(self, action: Any) -> tuple[float, dict[str, float]]:
+        ev = self._evaluation
+        terms = {"distance": -self.w_dist * ev["distance"], "orientation": -self.w_rot * ev["angle"],
+                 "success": self.w_success * float(ev["success"]), "alive": self.w_alive}
+        return sum(terms.values()), terms
+
+
+class GraspEnv(TableTopEnv):
+    """## Description
+    A table (rectangular or round) with one object on it: a sphere (apple-like), a box or a
+    cylinder of random size, mass, friction and pose, within reach of TORO's right hand. Pick it
+    up: success is the object lifted 10 cm above the table and held for 1 s.
+
+    ## Action space
+    ``hand_delta`` (default) or ``wbc_setpoint``, see :class:`ToroEnv`.
+
+    ## Observation space
+    ``state``: proprioception (91) + the object's privileged state (19): position (3), quaternion
+    (w, x, y, z) (4), linear and angular velocity (6), size (3, Primitive convention, zero-padded),
+    kind one-hot (sphere, box, cylinder) (3). ``pointcloud`` / ``rgbd``: proprioception only plus
+    the head camera; the object's pose is never given. The table's stored semantic information
+    (frame, marker, candidate base poses) is in ``info["table"]`` at reset and in
+    :meth:`table_info`.
+
+    ## Rewards
+    ``reward = reach + grasp + lift + success`` with ``reach = -w_reach * |p_tcp - p_obj|`` [m],
+    ``grasp = w_grasp`` when the thumb and at least one finger touch the object, ``lift = w_lift *
+    clip(h / 0.1, 0, 1)`` with h [m] the lift of the object above its resting height (only while
+    grasped), ``success = w_success`` once held for ``hold_time``.
+
+    ## Randomizations
+    Table kind and height (0.85-0.95 m); object kind; size (sphere r 3-4.5 cm; box 4-7 x 4-7 x
+    5-10 cm; cylinder r 2.5-4 cm, h 8-15 cm, 30 % lying); mass 0.1-0.4 kg; friction 0.6-1.2;
+    position in the reach zone and yaw; head-camera noise (``sensor_noise``).
+
+    ## Success conditions
+    The object's lift above its resting height >= ``lift_height`` (0.10 m) while grasped, for
+    ``hold_time`` (1 s) in a row.
+
+    ## Episode end
+    Terminated on a fall (``fall_pelvis_height``, ``fall_body_contact``) or when the object falls
+    off the table (``object_dropped``); truncated after 500 steps (10 s).
+
+    ## Arguments
+    ``table``, ``table_height``, ``lift_height``, ``hold_time``, ``w_reach`` = 1, ``w_grasp`` =
+    0.5, ``w_lift`` = 2, ``w_success`` = 5, ``terminate_on_success`` = False; and those of
+    :class:`ToroEnv`.
+
+    ## Version history
+    * v0: first version.
+    """
+
+    privileged_dim = 19
+    #: Whether the object may lie at any candidate base's reach zone (else the first one's).
+    random_object_base = False
+
+    def __init__(self, lift_height: float = 0.10, hold_time: float = 1.0, w_reach: float = 1.0,
+                 w_grasp: float = 0.5, w_lift: float = 2.0, w_success: float = 5.0,
+                 terminate_on_success: bool = False, **kwargs: Any) -> None:
+        self.lift_height, self.hold_time = lift_height, hold_time
+        self.w_reach, self.w_grasp, self.w_lift, self.w_success = w_reach, w_grasp, w_lift, w_success
+        self.terminate_on_success = terminate_on_success
+        super().__init__(**kwargs)
+        EzPickle.__init__(self, lift_height=lift_height, hold_time=hold_time, w_reach=w_reach, w_grasp=w_grasp,
+                          w_lift=w_lift, w_success=w_success, terminate_on_success=terminate_on_success, **kwargs)
+
+    # --- scene ----------------------------------------------------------------------------------
+    def _choose_start(self, rng: np.random.Generator, bases_world: np.ndarray, object_base: int) -> int:
+        """Index of the candidate base the robot starts at: the one the object was placed for."""
+        return object_base
+
+    def _scene_config(self, rng: np.random.Generator) -> tuple[SceneConfig, np.ndarray]:
+        name, height, pose = self._sample_table(rng)
+        info: TableInfo = load_table(name)
+        frame = se2_to_matrix(*pose, z=height)
+        object_base = int(rng.integers(len(info.base_candidates))) if self.random_object_base else 0
+        self.object_spec = self._sample_object(rng, info, frame, info.base_candidates[object_base])
+        bases = np.array([matrix_to_se2(frame @ se2_to_matrix(*b)) for b in info.base_candidates])
+        start = self._choose_start(rng, bases, object_base)
+        config = SceneConfig(table=name, table_pose=pose, table_height=height, objects=(self.object_spec,))
+        return config, bases[start]
+
+    def _reset_task(self, rng: np.random.Generator) -> None:
+        m = self.model
+        self.object_body = m.body(self.episode.scene.object_bodies[0]).id
+        self.object_geom = m.geom(f"{self.episode.scene.object_bodies[0]}_geom").id
+        self.rest_height = float(self.data.xpos[self.object_body][2])
+        self.thumb_geoms = np.array([m.geom(f"r_thumb_{p}_col").id for p in ("prox", "dist")])
+        self.finger_geoms = np.array([m.geom(f"r_{f}_{p}_col").id for f in C.FINGERS[1:] for p in ("prox", "dist")]
+                                     + [m.geom("r_palm_pad").id])
+        self._held_steps = 0
+
+    # --- evaluation -----------------------------------------------------------------------------
+    def _object_contacts(self) -> tuple[bool, bool]:
+        geoms = self.data.contact.geom[: self.data.ncon]
+        other = geoms[(geoms == self.object_geom).any(axis=1)].ravel()
+        return bool(np.isin(self.thumb_geoms, other).any()), bool(np.isin(self.finger_geoms, other).any())
+
+    def _evaluate(self) -> dict[str, Any]:
+        thumb, finger = self._object_contacts()
+        grasped = thumb and finger
+        lift = float(self.data.xpos[self.object_body][2] - self.rest_height)
+        self._held_steps = self._held_steps + 1 if (grasped and lift >= self.lift_height) else 0
+        success = self._held_steps * self.control_dt >= self.hold_time - 1e-9
+        tcp = self.data.site(C.CHAIN_TIP).xpos
+        return {"success": success, "grasped": grasped, "lift": lift,
+                "tcp_to_object": float(np.linalg.norm(tcp - self.data.xpos[self.object_body]))}
+
+    def _reward(self, action: Any) -> tuple[float, dict[str, float]]:
+        ev = self._evaluation
+        terms = {"reach": -self.w_reach * ev["tcp_to_object"], "grasp": self.w_grasp * float(ev["grasped"]),
+                 "lift": self.w_lift * float(np.clip(ev["lift"] / self.lift_height, 0.0, 1.0)) * float(ev["grasped"]),
+                 "success": self.w_success * float(ev["success"])}
+        return sum(terms.values()), terms
+
+    def _termination(self) -> str | None:
+        reason = super()._termination()
+        if reason is None and self.data.xpos[self.object_body][2] < self.episode.scene.table_height - 0.05:
+            reason = "object_dropped"
+        if reason is None and self.terminate_on_success and self._evaluation["success"]:
+            reason = "success"
+        return reason
+
+    def _privileged_obs(self) -> np.ndarray:
+        d, b = self.data, self.object_body
+        size = np.zeros(3)
+        size[: len(self.object_spec.size)] = self.object_spec.size
+        onehot = np.zeros(3)
+        onehot[OBJECT_KINDS.index(self.object_spec.kind)] = 1.0
+        vel = np.zeros(6)
+        mujoco.mj_objectVelocity(self.model, d, mujoco.mjtObj.mjOBJ_BODY, b, vel, 0)
+        return np.concatenate([d.xpos[b], d.xquat[b], vel[3:], vel[:3], size, onehot])
+
+
+class GraspRepositionEnv(GraspEnv):
+    """## Description
+    Like :class:`GraspEnv`, but TORO starts at a candidate base of the table from where the
+    object is not graspable (out of the right hand's reach zone). The action adds a base
+    relocation request: a target pelvis SE(2) pose and a trigger. It is executed by the locomotion
+    layer's ``relocate`` mode: the robot is moved to the requested pose with a positioning error
+    drawn uniformly from a cube of side ``positioning_error`` (x, y) and +/- ``yaw_error``, then it
+    settles under the balancing controller for ``relocate_settle`` s before control returns. This
+    mode does not walk (walking comes in a later version); ``info["locomotion"]`` says
+    ``"relocate"``. A request whose pose would put the robot into the table is refused
+    (``info["relocation"] = "refused"``).
+
+    ## Action space
+    ``hand_delta``: Box[-1, 1]^11 = the 7 hand entries of :class:`ToroEnv` + base request
+    (x, y, yaw) normalized to the table centre +/- ``base_range`` m and +/- pi + trigger
+    (> 0.5 relocates; at most once per ``relocate_cooldown`` steps). ``wbc_setpoint``: the Dict of
+    :class:`ToroEnv` + ``base_pose`` (3) absolute (x, y, yaw) in world + ``relocate`` (1) > 0.5.
+
+    ## Rewards
+    Those of :class:`GraspEnv` + ``relocation = -w_relocation`` for each executed relocation.
+
+    ## Episode end
+    As :class:`GraspEnv`; truncated after 1000 steps (20 s).
+
+    ## Arguments
+    ``positioning_error`` = 0.2 m (the paper's cube), ``yaw_error`` = 0.1 rad, ``relocate_settle``
+    = 0.5 s, ``base_range`` = 1.2 m, ``relocate_cooldown`` = 25, ``w_relocation`` = 0.5; and those
+    of :class:`GraspEnv`.
+
+    ## Version history
+    * v0: first version (``relocate`` locomotion mode).
+    """
+
+    extra_action_dim = 4
+
+    def __init__(self, positioning_error: float = 0.2, yaw_error: float = 0.1, relocate_settle: float = 0.5,
+                 base_range: float = 1.2, relocate_cooldown: int = 25, w_relocation: float = 0.5,
+                 **kwargs: Any) -> None:
+        if positioning_error < 0 or yaw_error < 0 or relocate_settle < 0:
+            raise ValueError("positioning_error, yaw_error and relocate_settle must be >= 0")
+        self.positioning_error, self.yaw_error = positioning_error, yaw_error
+        self.relocate_settle, self.base_range = relocate_settle, base_range
+        self.relocate_cooldown, self.w_relocation = relocate_cooldown, w_relocation
+        super().__init__(**kwargs)
+        EzPickle.__init__(self, positioning_error=positioning_error, yaw_error=yaw_error,
+                          relocate_settle=relocate_settle, base_range=base_range,
+                          relocate_cooldown=relocate_cooldown, w_relocation=w_relocation, **kwargs)
+
+    def _setpoint_space(self) -> dict[str, spaces.Space]:
+        sp = super()._setpoint_space()
+        sp["base_pose"] = spaces.Box(-np.inf, np.inf, (3,), np.float64)
+        sp["relocate"] = spaces.Box(0.0, 1.0, (1,), np.float64)
+        return sp
+
+    random_object_base = True
+
+    def _choose_start(self, rng: np.random.Generator, bases_world: np.ndarray, object_base: int) -> int:
+        """A candidate from where the object is out of reach: more than 0.8 m from it, at random."""
+        dist = np.linalg.norm(bases_world[:, :2] - self.object_spec.pose[:2, 3], axis=1)
+        far = np.flatnonzero(dist > 0.8)
+        return int(rng.choice(far)) if len(far) else int(np.argmax(dist))
+
+    def _reset_task(self, rng: np.random.Generator) -> None:
+        super()._reset_task(rng)
+        self._relocations, self._cooldown, self._step_relocated, self._last_relocation = 0, 0, False, None
+
+    def _extra_action(self, extra: np.ndarray | dict) -> None:
+        self._step_relocated = False
+        self._cooldown = max(self._cooldown - 1, 0)
+        if isinstance(extra, dict):
+            request, trigger = extra["base_pose"], float(extra["relocate"][0]) > 0.5
+        else:
+            centre = self.episode.scene.table_frame[:2, 3]
+            request = np.array([centre[0] + extra[0] * self.base_range, centre[1] + extra[1] * self.base_range,
+                                extra[2] * np.pi])
+            trigger = extra[3] > 0.5 and self._cooldown == 0
+        if trigger:
+            self.relocate(request)
+
+    def relocate(self, base_se2: np.ndarray) -> str:
+        """The ``relocate`` locomotion mode: move the pelvis to ``base_se2`` (x, y, yaw) in world
+        with a positioning error, settle, and return ``"done"`` or ``"refused"``."""
+        rng = self.np_random
+        err = np.array([rng.uniform(-0.5, 0.5) * self.positioning_error, rng.uniform(-0.5, 0.5)
+                        * self.positioning_error, rng.uniform(-1, 1) * self.yaw_error])
+        goal = np.asarray(base_se2, dtype=float) + err
+        saved = (self.data.qpos.copy(), self.data.qvel.copy())
+        adr = self.model.joint(C.FREE_JOINT).qposadr[0]
+        robot_q = np.ones(self.model.nq, dtype=bool)
+        obj_adr = self.model.joint(f"{self.episode.scene.object_bodies[0]}_free").qposadr[0]
+        robot_q[obj_adr : obj_adr + 7] = False
+        stand = self.model.key_qpos[self.model.key(C.KEYFRAME).id]
+        self.data.qpos[robot_q] = stand[robot_q]
+        self._place_robot(goal)
+        geoms = self.data.contact.geom[: self.data.ncon]
+        robot = np.isin(geoms, self.robot_geoms)
+        # Robot geoms never touch each other; anything but the floor touching the robot is a clash.
+        clash = bool(np.any(robot.any(axis=1) & ~(geoms == self.floor_geom).any(axis=1)))
+        self._cooldown = self.relocate_cooldown
+        if clash:  # the robot would stand in the table or on the object: refuse, restore
+            self.data.qpos[:], self.data.qvel[:] = saved
+            mujoco.mj_forward(self.model, self.data)
+            self._last_relocation = "refused"
+            return "refused"
+        self.wbc.grip["r"] = 0.0
+        self.wbc.fingers["r"].reset(0.0)
+        targets = self.wbc.hold_targets()
+        targets.posture = self.episode.stand_posture.copy()
+        self.targets = targets
+        self.episode.com0 = targets.com.copy()
+        self._look_at(self.gaze_point())
+        self.wbc.step(self.targets, int(round(self.relocate_settle / 1e-3)))
+        self._relocations += 1
+        self._step_relocated = True
+        self._last_relocation = "done"
+        return "done"
+
+    def _evaluate(self) -> dict[str, Any]:
+        ev = super()._evaluate()
+        ev.update({"locomotion": "relocate", "relocations": getattr(self, "_relocations", 0),
+                   "relocation": getattr(self, "_last_relocation", None)})
+        return ev
+
+    def _reward(self, action: Any) -> tuple[float, dict[str, float]]:
+        _, terms = super()._reward(action)
+        terms["relocation"] = -self.w_relocation * float(getattr(self, "_step_relocated", False))
+        return sum(terms.values()), terms
+
+
+def hand_setpoint_from_pose(pose: np.ndarray) -> dict[str, np.ndarray]:
+    """The ``hand_pos`` / ``hand_quat`` entries of a ``wbc_setpoint`` action for a 4x4 TCP pose."""
+    return {"hand_pos": np.asarray(pose)[:3, 3].copy(), "hand_quat": quat_wxyz(np.asarray(pose)[:3, :3])}
+
+
+__all__ = ["GraspEnv", "GraspRepositionEnv", "ReachEnv", "hand_setpoint_from_pose", "quat_to_mat"]
