@@ -459,7 +459,8 @@ class ToroEnv(gym.Env, EzPickle):
         target = self.targets.hands[0]
         return np.concatenate([
             d.qpos[self._body_qpos], d.qpos[self._neck_qpos], d.qvel[self._body_qvel],
-            d.qpos[adr : adr + 3], d.qpos[adr + 3 : adr + 7], d.qvel[vadr : vadr + 3], rot @ d.qvel[vadr + 3 : vadr + 6],
+            d.qpos[adr : adr + 3], d.qpos[adr + 3 : adr + 7], d.qvel[vadr : vadr + 3],
+            rot @ d.qvel[vadr + 3 : vadr + 6],
             com, jc @ d.qvel,
             d.site_xpos[tcp], quat_wxyz(d.site_xmat[tcp].reshape(3, 3)), jp @ d.qvel,
             target[:3, 3], quat_wxyz(target[:3, :3]),

@@ -364,7 +364,6 @@ class GraspRepositionEnv(GraspEnv):
                         * self.positioning_error, rng.uniform(-1, 1) * self.yaw_error])
         goal = np.asarray(base_se2, dtype=float) + err
         saved = (self.data.qpos.copy(), self.data.qvel.copy())
-        adr = self.model.joint(C.FREE_JOINT).qposadr[0]
         robot_q = np.ones(self.model.nq, dtype=bool)
         obj_adr = self.model.joint(f"{self.episode.scene.object_bodies[0]}_free").qposadr[0]
         robot_q[obj_adr : obj_adr + 7] = False
