@@ -216,3 +216,16 @@ def _quat(pose: np.ndarray) -> np.ndarray:
 
 def _quat_rot(rot: np.ndarray) -> np.ndarray:
     return quat_wxyz(rot)
+
+
+def test_record_video(tmp_path) -> None:
+    from gymnasium.wrappers import RecordVideo
+
+    env = RecordVideo(gym.make("TORO/Balance-v0", render_mode="rgb_array", width=160, height=120), str(tmp_path),
+                      episode_trigger=lambda episode: True)
+    env.reset(seed=0)
+    for _ in range(20):
+        env.step(env.action_space.sample())
+    env.close()
+    videos = list(tmp_path.glob("*.mp4"))
+    assert videos and videos[0].stat().st_size > 1000
