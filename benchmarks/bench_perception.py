@@ -10,14 +10,18 @@ in the same process and keeps the shape with the most inliers (its own criterion
 Measured per object: the kind (right or not; a missed object counts as wrong) and the size error:
 the largest absolute difference of the size vector to the nominal size of the generating shape
 (sphere [r]; box extents with the footprint sorted; cylinder [r, height]). For pyransac3d, whose
-cuboid axes have no order, box extents are compared sorted, and its (infinite) cylinder's height is
-the extent of its inliers along the axis. Time: ``parse_scene`` per scene, and the fitting time
-per scene of both methods on the same clusters (ours: the "fit" stage, which includes normals,
-all candidates and the plausibility checks).
+cuboid axes have no order, box extents are compared sorted, and its (infinite) cylinder's height
+is the extent of its inliers along the axis.
+
+Time: ``parse_scene`` per scene, best of ``--repeats`` runs (the machine may be shared, and other
+load only ever adds time); and the fitting time per scene of both methods on the same clusters,
+each measured once, one after the other (ours: the "fit" stage of the first run, which includes
+normals, all candidates and the plausibility checks). The speed-up is the ratio of the medians
+over the scenes.
 
 Usage:
     .venv/bin/python benchmarks/bench_perception.py [--scenes 60] [--out benchmarks/results/perception.json]
-        [--figure benchmarks/results/perception_fig3.png] [--no-baseline]
+        [--figure benchmarks/results/perception_fig3.png] [--no-baseline] [--repeats 3]
 """
 
 from __future__ import annotations
@@ -133,7 +137,7 @@ def pyransac_fit(points: np.ndarray, thresh: float, iterations: int) -> tuple[st
     return kind, size, center
 
 
-def run(count: int, baseline: bool, iterations: int) -> dict:
+def run(count: int, baseline: bool, iterations: int, repeats: int = 3) -> dict:
     scenes = make_scenes(count)
     parse_scene(scenes[0].points, viewpoint=scenes[0].camera.position)  # warm-up (imports, threads)
     rows = []
@@ -141,6 +145,11 @@ def run(count: int, baseline: bool, iterations: int) -> dict:
         t0 = time.perf_counter()
         res = parse_scene(sc.points, viewpoint=sc.camera.position)
         t_scene = time.perf_counter() - t0
+        # best of a few runs: the machine is shared, and the others' load only ever adds time
+        for _ in range(repeats - 1):
+            t0 = time.perf_counter()
+            parse_scene(sc.points, viewpoint=sc.camera.position)
+            t_scene = min(t_scene, time.perf_counter() - t0)
         found = _match(sc.objects, np.array([o.center for o in res.objects]).reshape(-1, 3))
         base_time = 0.0
         base = [None] * len(sc.objects)
@@ -251,6 +260,19 @@ def summarize(rows: list[dict], scenes, baseline: bool, iterations: int) -> dict
         }
         out["speedup_fit_median"] = float(np.median(t_base) / np.median(t_fit))
         out["speedup_fit_total"] = float(t_base.sum() / t_fit.sum())
+    ours = out["ours"]
+    goals = {
+        "kinds >= 95 %": ours["kind_accuracy"] >= 0.95,
+        "median size error <= 3 mm": ours["size_error_m"].get("median", np.inf) <= 0.003,
+        "median time per scene <= 100 ms": ours["time_scene_s"]["median"] <= 0.1,
+        "p90 time per scene <= 100 ms": ours["time_scene_s"]["p90"] <= 0.1,
+    }
+    if baseline:
+        goals[">= 10x faster than pyransac3d"] = out["speedup_fit_median"] >= 10.0
+        goals["smaller median size error than pyransac3d"] = ours["size_error_m"].get("median", np.inf) < out[
+            "pyransac3d"
+        ]["size_error_m"].get("median", np.inf)
+    out["goals"] = {k: bool(v) for k, v in goals.items()}
     return out
 
 
@@ -298,6 +320,10 @@ def print_table(res: dict) -> None:
         )
 
 
+def print_goals(res: dict) -> None:
+    print("goals: " + "; ".join(f"{k}: {'met' if v else 'NOT met'}" for k, v in res["goals"].items()))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--scenes", type=int, default=60)
@@ -305,9 +331,11 @@ def main() -> None:
     ap.add_argument("--figure", default="benchmarks/results/perception_fig3.png")
     ap.add_argument("--iterations", type=int, default=1000, help="pyransac3d RANSAC iterations per shape")
     ap.add_argument("--no-baseline", action="store_true", help="skip pyransac3d")
+    ap.add_argument("--repeats", type=int, default=3, help="parse_scene runs per scene; the best is kept")
     args = ap.parse_args()
-    res = run(args.scenes, not args.no_baseline, args.iterations)
+    res = run(args.scenes, not args.no_baseline, args.iterations, max(1, args.repeats))
     print_table(res)
+    print_goals(res)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(res, indent=1))

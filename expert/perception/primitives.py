@@ -188,8 +188,8 @@ class Primitive:
         pose: frame of the shape in world, (4, 4) (see module docstring for the conventions).
         size: sphere [radius]; box full extents [x, y, z]; cylinder [radius, height]; [m].
         residual: RMS distance of the inlier points to the surface, [m].
-        inlier_ratio: fraction of the points assigned to this shape that lie within the inlier
-            distance of its surface.
+        inlier_ratio: fraction of the points around the shape (within its bounding sphere plus
+            1 cm) that lie within the inlier distance of its surface.
         coverage: fraction of the surface that the camera should see which has points near it.
         score: selection cost (lower is better); comparable only among fits of the same points.
         points: the points assigned to this shape, (N, 3) world [m].

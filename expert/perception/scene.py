@@ -2,14 +2,17 @@
 
 ``parse_scene`` runs the pipeline of a scene description (``description.py``):
 
-1. dominant plane by RANSAC (open3d), refined by least squares on all its inliers;
-2. its contour: the convex hull of the inliers projected on the plane;
+1. dominant plane by RANSAC (open3d) on a subsample of at most 8000 points, refined by least
+   squares on the subsample's inliers; the inliers are then counted on all points;
+2. its contour: the convex hull of the (subsample's) inliers projected on the plane;
 3. the volume: points above the plane (between ``clearance`` and ``max_height``) inside the contour;
 4. pre-clustering with DBSCAN (open3d), eps = ``precluster.distance``; clusters smaller than
    ``precluster.min_points`` are obstacles;
-5. per cluster, each candidate shape is fitted (``fitting.py``) and the best one by score is kept;
+5. per cluster, each candidate shape is fitted (``fitting.py``; kinds whose best hypothesis is
+   clearly worse are screened out before the least squares) and the best one by score is kept;
    its points are removed and the rest of the cluster is fitted again, so that touching objects
-   (side by side or stacked) are separated;
+   (side by side or stacked) are separated; shapes that share a cluster are then refitted to the
+   points nearer to each than to the others;
 6. constraints (bounding-sphere diameter, extents) and single-view coverage gate each fit; then
    physical plausibility: a shape rests on the plane or on another shape, and shapes do not
    interpenetrate.
@@ -55,7 +58,7 @@ class ParsedScene:
 
     Attributes:
         plane: the dominant plane, or None.
-        objects: the primitives found, largest cluster first.
+        objects: the primitives found, the one explaining most points first.
         obstacles: input points that are neither plane inliers nor assigned to a primitive,
             (K, 3) world [m].
         reason: why ``objects`` is empty (None when something was found).
@@ -123,6 +126,8 @@ def find_plane(
     # RANSAC on a subsample is enough to find the plane; the inliers are then counted on all points
     sub = points[rng.choice(len(points), 8000, replace=False)] if len(points) > 8000 else points
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(sub))
+    # open3d's RANSAC draws from its global generator: seeding it makes the plane repeatable (and
+    # is a global side effect, which is why the seed comes from the description)
     o3d.utility.random.seed(int(desc.seed))
     try:
         model, _ = pcd.segment_plane(desc.plane_distance, 3, 500)
@@ -376,7 +381,7 @@ def _refit_touching(
             continue
         new = _evaluate(prim, qi, cKDTree(qi), desc, ctx.viewpoint)
         if new.coverage >= desc.min_coverage:
-            c.prim, c.coverage, c.rms = prim, new.coverage, new.rms
+            c.prim, c.coverage, c.rms, c.cost = prim, new.coverage, new.rms, new.cost
     dist = np.stack([np.abs(c.prim.signed_distance(q)) for c in accepted])
     owner = np.argmin(dist, axis=0)
     left = np.ones(len(q), dtype=bool)
@@ -385,6 +390,13 @@ def _refit_touching(
         c.assigned = (owner == k) & (dist[k] < 1.5 * t)
         left &= ~c.assigned
     return left
+
+
+def _inlier_ratio(c: _Candidate, q: np.ndarray) -> float:
+    """Fraction of the volume's points around the shape (within its bounding sphere + 1 cm) that
+    are its inliers: what it explains of its neighbourhood, not of a cluster shared with others."""
+    local = np.linalg.norm(q - c.prim.center, axis=1) < 0.5 * c.prim.bounding_sphere_diameter + 0.01
+    return float((c.inliers & local).sum() / max(local.sum(), 1))
 
 
 def _lift(mask: np.ndarray, idx: np.ndarray, n: int) -> np.ndarray:
@@ -584,7 +596,7 @@ def parse_scene(points: np.ndarray, description=None, *, viewpoint: np.ndarray |
             pose @ c.prim.pose,
             c.prim.size,
             residual=c.rms,
-            inlier_ratio=float(c.inliers.sum() / max(c.assigned.sum(), 1)),
+            inlier_ratio=_inlier_ratio(c, q),
             coverage=c.coverage,
             score=c.cost,
             points=pts[vol[c.assigned]],
