@@ -57,6 +57,11 @@ class HeadCamera:
         self.cam_id = model.camera(camera).id
         self.width, self.height = width, height
         self._renderer = mujoco.Renderer(model, height, width)
+        # Software (Mesa) rendering spends most of its time on shadows and the floor's reflection,
+        # which a depth sensor's colour stream does not need.
+        flags = self._renderer.scene.flags
+        flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
+        flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
         fovy = np.radians(model.cam_fovy[self.cam_id])
         self.focal = 0.5 * height / np.tan(0.5 * fovy)  # square pixels [px]
         u = np.arange(width) + 0.5 - width / 2
@@ -96,10 +101,12 @@ class HeadCamera:
         if noise is not None and noise.scale > 0:  # lateral noise in pixels
             u = u + rng.normal(size=u.shape) * XTION_LATERAL_PX * noise.scale
             v = v + rng.normal(size=v.shape) * XTION_LATERAL_PX * noise.scale
-        # MuJoCo cameras look along -z with x right and y up.
-        local = np.stack([u * z / self.focal, -v * z / self.focal, -z], axis=1)
+        # MuJoCo cameras look along -z with x right and y up. The rotation is written out per axis:
+        # a tall (M, 3) @ (3, 3) BLAS call goes multi-threaded and is ten times slower on a busy machine.
         rot = data.cam_xmat[self.cam_id].reshape(3, 3)
-        return local @ rot.T + data.cam_xpos[self.cam_id]
+        x, y = u * (z / self.focal), -v * (z / self.focal)
+        return (x[:, None] * rot[:, 0] - z[:, None] * rot[:, 2] + y[:, None] * rot[:, 1]
+                + data.cam_xpos[self.cam_id])
 
     def intrinsics(self) -> np.ndarray:
         """Pinhole matrix K (3, 3) [px] of the image (principal point at the centre)."""
