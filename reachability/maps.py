@@ -1,0 +1,525 @@
+r"""The reachability / capability map of one chain: storage, loading and vectorized queries.
+
+Layout (Zacharias et al. 2007, Porges et al. 2014)
+--------------------------------------------------
+The workspace around the chain is cut into cubic voxels (5 cm by default) of an axis-aligned grid
+in the chain's base frame (``pelvis`` for TORO). Every voxel carries the same
+:class:`~reachability.orientations.OrientationSet` (200 approach directions x 12 roll bins of
+30 deg = 2400 orientations). One bit per (voxel, orientation) says whether a TCP pose in that voxel
+with an orientation in that bin was reached by a collision-free configuration of the chain:
+
+* **reachability** of a pose = the bit of its voxel and orientation bin;
+* **capability** of a voxel = the fraction of its 2400 orientation bins that are reachable, in
+  [0, 1] (the paper's dexterity index).
+
+Which point the map describes
+-----------------------------
+The map is built for the TCP (``r_hand_tcp``, the grasp centre of ``expert.grasps``) directly,
+not for the flange as in the paper (whose Fig. 6 shows arm-end voxels "without considering the
+hand"). Grasp poses are TCP poses, so they are queried as they are, with no hand offset to
+subtract and no error from binning a point 12 cm away from the one that matters.
+
+Queries are vectorized over poses (or points) and run in chunks that stay in cache. Poses and
+points are in the base frame, poses as 4x4 homogeneous matrices (DESIGN.md).
+
+File format
+-----------
+One ``.npz`` (read with ``allow_pickle=False``; no code in data files) with the keys of
+:data:`FILE_KEYS`: the format version, the grid (origin of voxel (0, 0, 0)'s lower corner, shape,
+resolution), the bits of the voxels that have any (row ``r`` of ``bits`` belongs to voxel
+``voxels[r]``, packed little-endian along the orientation index), the orientation set (its
+directions and roll count), the chain (base, tip, joint names), the SHA-256 of the model file it
+was built from, and the build settings as JSON text.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import zipfile
+from dataclasses import dataclass
+from importlib.resources import files
+from pathlib import Path
+
+import numpy as np
+
+from reachability.kinematics import Chain
+from reachability.orientations import OrientationSet
+
+FORMAT_VERSION = 1
+FILE_KEYS = (
+    "format_version",
+    "origin",
+    "shape",
+    "resolution",
+    "voxels",
+    "bits",
+    "directions",
+    "n_rolls",
+    "chain",
+    "model_sha256",
+    "model_name",
+    "build_info",
+)
+
+#: TORO's manipulation chain (DESIGN.md): waist + right arm, base ``pelvis``, tip ``r_hand_tcp``.
+TORO_CHAIN = Chain(
+    joints=("waist", "r_shoulder_pitch", "r_shoulder_abd", "r_upperarm_rot", "r_elbow", "r_forearm_rot", "r_wrist"),
+    base="pelvis",
+    tip="r_hand_tcp",
+)
+SHIPPED_MAP_NAME = "toro_waist_right_arm_tcp.npz"
+BUILD_COMMAND = "python -m reachability.build"
+
+# Poses per chunk in the queries: small enough that a chunk's temporaries stay in the L2 cache.
+_CHUNK = 8192
+
+
+class MapError(Exception):
+    """A map file that cannot be used; the message says why and how to rebuild it."""
+
+
+class MapNotFoundError(MapError, FileNotFoundError):
+    """The map file does not exist."""
+
+
+class MapFileError(MapError, ValueError):
+    """The file is not a map of this format (corrupt, truncated, wrong keys or shapes)."""
+
+
+class StaleMapError(MapError, ValueError):
+    """The map was built from a different model file (hash mismatch)."""
+
+
+class ChainMismatchError(MapError, ValueError):
+    """The map was built for a different chain."""
+
+
+def toro_model_path() -> Path:
+    """The TORO model file shipped in the ``toro_assets`` package (``assets/toro/toro.xml``)."""
+    return Path(str(files("toro_assets"))) / "toro" / "toro.xml"
+
+
+def shipped_map_path() -> Path:
+    """The prebuilt map for :data:`TORO_CHAIN` in ``assets/maps/``."""
+    return Path(str(files("toro_assets"))) / "maps" / SHIPPED_MAP_NAME
+
+
+def file_sha256(path: str | Path) -> str:
+    """Hex SHA-256 of a file's bytes."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _rebuild_hint(path: Path | None) -> str:
+    out = "" if path is None or path == shipped_map_path() else f" --out {path}"
+    return f"rebuild it with `{BUILD_COMMAND}{out}`"
+
+
+@dataclass(frozen=True)
+class CubeQuery:
+    """What the voxels of a cube around each target offer (paper Sec. IV, Algorithm 1).
+
+    Attributes:
+        reachable: number of voxels in the cube reachable with the target's orientation, (M,).
+        capability: average capability of the cube's voxels (voxels outside the map count as 0),
+            (M,), in [0, 1].
+        voxels: number of voxel centres inside the cube, (M,).
+    """
+
+    reachable: np.ndarray
+    capability: np.ndarray
+    voxels: np.ndarray
+
+    @property
+    def dexterity(self) -> np.ndarray:
+        """Base dexterity per target ``d_i = r_i * c_i`` (paper eq. 1), (M,)."""
+        return self.reachable * self.capability
+
+
+class CapabilityMap:
+    """Reachability and capability map of a chain (see the module docstring).
+
+    Args:
+        origin: lower corner of voxel (0, 0, 0) in the base frame, (3,), [m].
+        shape: number of voxels along x, y, z.
+        resolution: voxel edge, [m].
+        packed: reachability bits packed little-endian along the orientation index,
+            (nx, ny, nz, ceil(n_orientations / 8)) uint8 (see :meth:`from_bits` for unpacked bits).
+        orientations: the orientation set of every voxel.
+        chain: the chain the map was built for.
+        model_sha256: hash of the model file it was built from.
+        model_name: file name of that model (for messages).
+        build_info: build settings and statistics (JSON-serializable).
+    """
+
+    def __init__(
+        self,
+        origin: np.ndarray,
+        shape: tuple[int, int, int],
+        resolution: float,
+        packed: np.ndarray,
+        orientations: OrientationSet,
+        chain: Chain,
+        model_sha256: str,
+        model_name: str = "",
+        build_info: dict | None = None,
+    ) -> None:
+        shape = tuple(int(v) for v in shape)
+        bpv = (orientations.size + 7) // 8
+        packed = np.asarray(packed, dtype=np.uint8).reshape(*shape, bpv)
+        # Queries clamp voxel indices into the grid, so every border voxel must be empty: then a
+        # point outside the grid lands on an empty voxel with no masking. Pad where needed.
+        occ = packed.any(axis=3)
+        if occ[[0, -1]].any() or occ[:, [0, -1]].any() or occ[:, :, [0, -1]].any():
+            packed = np.pad(packed, ((1, 1), (1, 1), (1, 1), (0, 0)))
+            origin = np.asarray(origin, dtype=float) - resolution
+        self.origin = np.asarray(origin, dtype=float).reshape(3).copy()
+        self.shape = tuple(int(v) for v in packed.shape[:3])
+        self.resolution = float(resolution)
+        self.orientations = orientations
+        self.chain = chain
+        self.model_sha256 = model_sha256
+        self.model_name = model_name
+        self.build_info = dict(build_info or {})
+        self.source: Path | None = None
+        self._bytes_per_voxel = bpv
+        self._bits = np.ascontiguousarray(packed).ravel()
+        counts = _popcount_rows(packed.reshape(-1, bpv))
+        self._capability = (counts / orientations.size).astype(np.float32)
+        self._strides = (self.shape[1] * self.shape[2], self.shape[2], 1)
+        self._inv_res = 1.0 / self.resolution
+
+    @classmethod
+    def from_bits(
+        cls,
+        origin: np.ndarray,
+        resolution: float,
+        bits: np.ndarray,
+        orientations: OrientationSet,
+        chain: Chain,
+        model_sha256: str,
+        model_name: str = "",
+        build_info: dict | None = None,
+    ) -> CapabilityMap:
+        """A map from unpacked bits (nx, ny, nz, n_orientations) bool (see the class arguments)."""
+        bits = np.asarray(bits, dtype=bool)
+        if bits.ndim != 4 or bits.shape[3] != orientations.size:
+            raise ValueError(f"bits must have shape (nx, ny, nz, {orientations.size}), got {bits.shape}")
+        packed = np.packbits(bits, axis=3, bitorder="little")
+        return cls(origin, bits.shape[:3], resolution, packed, orientations, chain, model_sha256, model_name,
+                   build_info)
+
+    # ------------------------------------------------------------------ properties
+
+    @property
+    def n_voxels(self) -> int:
+        """Number of voxels of the grid (including empty ones)."""
+        return int(np.prod(self.shape))
+
+    def bits(self) -> np.ndarray:
+        """Reachability bits, (nx, ny, nz, n_orientations) bool (a new array)."""
+        packed = self._bits.reshape(self.n_voxels, self._bytes_per_voxel)
+        out = np.unpackbits(packed, axis=1, count=self.orientations.size, bitorder="little")
+        return out.reshape(*self.shape, self.orientations.size).astype(bool)
+
+    def capability_grid(self) -> np.ndarray:
+        """Capability of every voxel, (nx, ny, nz), in [0, 1]."""
+        return self._capability.reshape(self.shape).astype(float)
+
+    def voxel_centers(self) -> np.ndarray:
+        """Centres of all voxels in the base frame, (nx, ny, nz, 3), [m]."""
+        axes = [self.origin[a] + (np.arange(self.shape[a]) + 0.5) * self.resolution for a in range(3)]
+        return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1)
+
+    def workspace_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper corners (3,) of the box around all voxels with some reachable pose, [m]."""
+        occ = np.argwhere(self._capability.reshape(self.shape) > 0)
+        if occ.size == 0:
+            raise ValueError("the map is empty")
+        return self.origin + occ.min(axis=0) * self.resolution, self.origin + (occ.max(axis=0) + 1) * self.resolution
+
+    # ------------------------------------------------------------------ queries
+
+    def _voxel_index(self, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """Flat voxel index (N,) int32 of points, clamped into the grid (borders are empty)."""
+        out = None
+        for a, c in enumerate((x, y, z)):
+            i = ((c - self.origin[a]) * self._inv_res).astype(np.int32)
+            np.clip(i, 0, self.shape[a] - 1, out=i)
+            if self._strides[a] != 1:
+                i *= self._strides[a]
+            out = i if out is None else out + i
+        return out
+
+    def voxel_index(self, points: np.ndarray) -> np.ndarray:
+        """Grid index (N, 3) of the voxel of each point (N, 3), clamped into the grid."""
+        p = _points(points)
+        i = np.floor((p - self.origin) * self._inv_res).astype(np.int64)
+        return np.clip(i, 0, np.array(self.shape) - 1)
+
+    def orientation_bins(self, rotations_or_poses: np.ndarray) -> np.ndarray:
+        """Orientation bin (N,) of rotations (N, 3, 3) or poses (N, 4, 4)."""
+        r = np.asarray(rotations_or_poses, dtype=float)
+        if r.ndim == 2:
+            r = r[None]
+        _check_finite(r)
+        return self.orientations.bins(r[:, :3, :3])
+
+    def is_reachable(self, poses_in_base: np.ndarray) -> np.ndarray:
+        """Whether TCP poses are reachable, by their voxel and orientation bin.
+
+        Args:
+            poses_in_base: TCP poses in the base frame, (N, 4, 4) (or one (4, 4)), [m].
+
+        Returns:
+            (N,) bool ((1,) for a single pose). Poses outside the map are unreachable.
+
+        Raises:
+            ValueError: wrong shape, or NaN / inf entries.
+        """
+        flat = _poses(poses_in_base)
+        out = np.empty(flat.shape[0], dtype=bool)
+        bpv = self._bytes_per_voxel
+        for s in range(0, flat.shape[0], _CHUNK):
+            f = flat[s : s + _CHUNK]
+            vox = self._voxel_index(f[:, 3], f[:, 7], f[:, 11])
+            o = self.orientations.bins_from_entries((f[:, 2], f[:, 6], f[:, 10]), f[:, 0], f[:, 1], f[:, 4], f[:, 5])
+            vox *= bpv
+            vox += o >> 3
+            byte = np.take(self._bits, vox)
+            byte >>= (o & 7).astype(np.uint8)
+            np.bitwise_and(byte, 1, out=byte)
+            out[s : s + _CHUNK] = byte.view(bool)
+        return out
+
+    def capability(self, points_in_base: np.ndarray) -> np.ndarray:
+        """Capability of the voxels of points, in [0, 1].
+
+        Args:
+            points_in_base: positions (N, 3) (or one (3,)), or poses (N, 4, 4) whose positions are
+                used, in the base frame, [m].
+
+        Returns:
+            (N,) float; 0 outside the map.
+
+        Raises:
+            ValueError: wrong shape, or NaN / inf entries.
+        """
+        p = _points(points_in_base)
+        vox = self._voxel_index(p[:, 0], p[:, 1], p[:, 2])
+        return np.take(self._capability, vox).astype(float)
+
+    def cube_query(self, poses_in_base: np.ndarray, cube: float = 0.20) -> CubeQuery:
+        """Reachable voxels and average capability in a cube around each target (paper Sec. IV).
+
+        The grasping region of a target is the axis-aligned cube of side ``cube`` centred at its
+        position; its voxels are those whose centres lie inside. ``reachable`` counts the voxels
+        in which the target's orientation bin is reachable (a base placement error translates the
+        grasp but keeps its orientation); ``capability`` averages the capability over all voxels
+        of the cube, so that a region that sticks out of the workspace scores lower.
+
+        Args:
+            poses_in_base: target TCP poses in the base frame, (M, 4, 4) (or one (4, 4)), [m].
+            cube: side of the cube, [m] (0.20 in the paper's Experiment I).
+
+        Returns:
+            :class:`CubeQuery` with arrays of shape (M,).
+
+        Raises:
+            ValueError: wrong shape, NaN / inf entries, or a cube side that is not positive.
+        """
+        if not (np.isfinite(cube) and cube > 0):
+            raise ValueError(f"cube side must be positive, got {cube}")
+        flat = _poses(poses_in_base)
+        m = flat.shape[0]
+        p = flat[:, [3, 7, 11]]
+        o = self.orientations.bins_from_entries((flat[:, 2], flat[:, 6], flat[:, 10]), flat[:, 0], flat[:, 1],
+                                                flat[:, 4], flat[:, 5])
+        rel = (p - self.origin) * self._inv_res - 0.5  # in voxel-centre units
+        half = 0.5 * cube * self._inv_res
+        # A tiny tolerance keeps centres exactly on a face inside despite rounding.
+        lo = np.ceil(rel - half - 1e-9).astype(np.int64)
+        hi = np.floor(rel + half + 1e-9).astype(np.int64)
+        k = int(np.floor(cube * self._inv_res + 2e-9)) + 1
+        off = np.arange(k)
+        idx, ok = [], []
+        for a in range(3):
+            i = lo[:, a, None] + off  # (M, k)
+            ok.append(off <= (hi[:, a] - lo[:, a])[:, None])
+            idx.append(np.clip(i, 0, self.shape[a] - 1) * self._strides[a])
+        vox = idx[0][:, :, None, None] + idx[1][:, None, :, None] + idx[2][:, None, None, :]
+        valid = ok[0][:, :, None, None] & ok[1][:, None, :, None] & ok[2][:, None, None, :]
+        vox = vox.reshape(m, -1)
+        valid = valid.reshape(m, -1)
+        count = valid.sum(axis=1)
+        cap = (np.take(self._capability, vox) * valid).sum(axis=1)
+        byte_idx = vox * self._bytes_per_voxel + (o >> 3)[:, None]
+        bit = (np.take(self._bits, byte_idx) >> (o & 7).astype(np.uint8)[:, None]) & 1
+        reach = (bit.astype(bool) & valid).sum(axis=1)
+        return CubeQuery(reachable=reach, capability=cap / np.maximum(count, 1), voxels=count)
+
+    def reachable_voxels(self, rotation: np.ndarray) -> np.ndarray:
+        """Centres (K, 3) of the voxels in which the bin of ``rotation`` (3, 3) is reachable, [m]."""
+        o = int(self.orientation_bins(np.asarray(rotation)[None, :3, :3])[0])
+        packed = self._bits.reshape(self.n_voxels, self._bytes_per_voxel)[:, o >> 3]
+        hit = ((packed >> (o & 7)) & 1).astype(bool)
+        return self.voxel_centers().reshape(-1, 3)[hit]
+
+    # ------------------------------------------------------------------ files
+
+    def save(self, path: str | Path) -> Path:
+        """Writes the map to one compressed ``.npz`` (see the module docstring); returns the path."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        packed = self._bits.reshape(self.n_voxels, self._bytes_per_voxel)
+        voxels = np.flatnonzero(self._capability > 0).astype(np.int32)
+        tmp = path.with_name(path.name + ".tmp.npz")
+        np.savez_compressed(
+            tmp,
+            format_version=np.int64(FORMAT_VERSION),
+            origin=self.origin,
+            shape=np.array(self.shape, dtype=np.int64),
+            resolution=np.float64(self.resolution),
+            voxels=voxels,
+            bits=packed[voxels],
+            directions=self.orientations.directions,
+            n_rolls=np.int64(self.orientations.n_rolls),
+            chain=self.chain.as_strings(),
+            model_sha256=np.str_(self.model_sha256),
+            model_name=np.str_(self.model_name),
+            build_info=np.str_(json.dumps(self.build_info, sort_keys=True)),
+        )
+        tmp.replace(path)  # a crash mid-write never leaves a half-written map under the real name
+        return path
+
+    @classmethod
+    def load(
+        cls,
+        path: str | Path | None = None,
+        *,
+        model_path: str | Path | None = None,
+        chain: Chain | None = None,
+        check_model: bool = True,
+    ) -> CapabilityMap:
+        """Loads a map file and checks that it fits the model and the chain.
+
+        Args:
+            path: the ``.npz``; None loads the map shipped in ``assets/maps/`` for
+                :data:`TORO_CHAIN`.
+            model_path: the model file the map must have been built from; None: TORO's
+                ``assets/toro/toro.xml``.
+            chain: the chain the map must be for; None: :data:`TORO_CHAIN`.
+            check_model: compare the model file's hash (turn off only to inspect old maps).
+
+        Returns:
+            the map.
+
+        Raises:
+            MapNotFoundError: no file at ``path``.
+            MapFileError: not a readable map of this format.
+            StaleMapError: built from a different model file.
+            ChainMismatchError: built for a different chain.
+        """
+        path = shipped_map_path() if path is None else Path(path)
+        if not path.is_file():
+            raise MapNotFoundError(f"no reachability map at {path}; build it with `{BUILD_COMMAND} --out {path}`")
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                missing = [k for k in FILE_KEYS if k not in z.files]
+                if missing:
+                    raise MapFileError(f"map file {path} lacks {missing}; {_rebuild_hint(path)}")
+                data = {k: z[k] for k in FILE_KEYS}
+        except MapError:
+            raise
+        except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError) as exc:
+            raise MapFileError(f"map file {path} is corrupt or not a map ({exc}); {_rebuild_hint(path)}") from exc
+        try:
+            version = int(data["format_version"])
+            if version != FORMAT_VERSION:
+                raise MapFileError(f"map file {path} has format {version}, this code reads {FORMAT_VERSION}; "
+                                   f"{_rebuild_hint(path)}")
+            shape = tuple(int(s) for s in data["shape"])
+            origin = np.asarray(data["origin"], dtype=float).reshape(3)
+            resolution = float(data["resolution"])
+            directions = np.asarray(data["directions"], dtype=float)
+            n_rolls = int(data["n_rolls"])
+            voxels = np.asarray(data["voxels"])
+            packed = np.asarray(data["bits"])
+            file_chain = Chain.from_strings(data["chain"])
+            sha, name = str(data["model_sha256"]), str(data["model_name"])
+            info = json.loads(str(data["build_info"]))
+            orient = OrientationSet.from_directions(directions, n_rolls)
+            n_vox = int(np.prod(shape))
+            bpv = (orient.size + 7) // 8
+            if (len(shape) != 3 or min(shape) < 1 or not resolution > 0 or voxels.ndim != 1
+                    or packed.shape != (voxels.size, bpv) or packed.dtype != np.uint8
+                    or (voxels.size and (voxels.min() < 0 or voxels.max() >= n_vox))):
+                raise MapFileError(f"map file {path} has inconsistent arrays; {_rebuild_hint(path)}")
+        except MapError:
+            raise
+        except (ValueError, TypeError, IndexError, json.JSONDecodeError) as exc:
+            raise MapFileError(f"map file {path} is corrupt ({exc}); {_rebuild_hint(path)}") from exc
+
+        want_chain = TORO_CHAIN if chain is None else chain
+        if file_chain != want_chain:
+            raise ChainMismatchError(
+                f"map file {path} was built for chain {file_chain} but {want_chain} was asked for; "
+                f"build a map for that chain with `{BUILD_COMMAND} --out {path}` (see --help for the chain options)"
+            )
+        if check_model:
+            mpath = toro_model_path() if model_path is None else Path(model_path)
+            current = file_sha256(mpath)
+            if current != sha:
+                raise StaleMapError(
+                    f"map file {path} was built from a different model file ({name}, sha256 {sha[:12]}...) "
+                    f"than {mpath} (sha256 {current[:12]}...): the map is stale; {_rebuild_hint(path)}"
+                )
+        full = np.zeros((n_vox, bpv), dtype=np.uint8)
+        full[voxels] = packed
+        out = cls(origin, shape, resolution, full, orient, file_chain, sha, name, info)
+        out.source = path
+        return out
+
+
+_POPCOUNT = np.array([bin(i).count("1") for i in range(256)], dtype=np.uint8)
+
+
+def _popcount_rows(packed: np.ndarray) -> np.ndarray:
+    """Number of set bits per row of a (n, b) uint8 array, (n,) int64."""
+    if hasattr(np, "bitwise_count"):  # numpy >= 2.0
+        return np.bitwise_count(packed).sum(axis=1, dtype=np.int64)
+    return _POPCOUNT[packed].sum(axis=1, dtype=np.int64)
+
+
+def _poses(poses: np.ndarray) -> np.ndarray:
+    """Poses (N, 4, 4) or (4, 4) as a (N, 16) float array; raises on bad shapes and non-finite values."""
+    p = np.asarray(poses, dtype=float)
+    if p.ndim == 2:
+        p = p[None]
+    if p.ndim != 3 or p.shape[1:] != (4, 4):
+        raise ValueError(f"poses must have shape (N, 4, 4), got {np.shape(poses)}")
+    flat = p.reshape(-1, 16)
+    _check_finite(flat)
+    return flat
+
+
+def _points(points: np.ndarray) -> np.ndarray:
+    """Points (N, 3), (3,) or poses (N, 4, 4) as (N, 3) positions; raises on bad shapes and NaN."""
+    p = np.asarray(points, dtype=float)
+    if p.ndim == 3 and p.shape[1:] == (4, 4):
+        p = p[:, :3, 3]
+    elif p.ndim == 1:
+        p = p[None]
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"points must have shape (N, 3) (or poses (N, 4, 4)), got {np.shape(points)}")
+    _check_finite(p)
+    return p
+
+
+def _check_finite(a: np.ndarray) -> None:
+    # One reduction instead of an elementwise test: NaN and inf propagate through the sum.
+    if a.size and not np.isfinite(np.add.reduce(a, axis=None)):
+        bad = np.flatnonzero(~np.isfinite(a.reshape(a.shape[0], -1)).all(axis=1))
+        if bad.size:
+            raise ValueError(f"non-finite (NaN or inf) entries in {bad.size} of {a.shape[0]} inputs, "
+                             f"e.g. at index {bad[:5]}")

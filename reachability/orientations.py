@@ -1,0 +1,206 @@
+r"""The orientation set of a map voxel: approach directions on the sphere times roll bins.
+
+Following Zacharias et al. and Porges et al., every voxel carries the same discrete set of TCP
+orientations. An orientation ``R`` (columns x, y, z of the TCP frame in the base frame) is split
+into
+
+* the approach direction ``a = z_tcp`` (out of the palm; see ``expert.grasps``), binned to the
+  nearest of ``n_directions`` unit vectors ``d_i`` spread evenly on the sphere (a Fibonacci
+  spiral), and
+* the roll about the approach: the angle ``theta`` of the TCP's x axis (the closing direction)
+  from the reference axis ``e1(a)``, binned into ``n_rolls`` equal sectors from ``-pi``.
+
+The roll reference is a helper axis ``h`` (world x, or world y for the directions within 26 deg of
++/-x, a per-direction flag) projected onto the plane normal to ``a``:
+``e1 = (h - (h.a) a) / |...|``, ``e2 = a x e1``. Because ``x`` is normal to ``a``, the roll needs no
+projection at all: ``theta = atan2(x.e2, x.e1) = atan2(-R[h, 1], R[h, 0])``, two matrix entries and
+one arctangent per pose (no per-bin gathers); this is what makes 20,000 queries per millisecond
+possible in numpy.
+
+The bin of orientation ``(i, k)`` is ``i * n_rolls + k``; its representative rotation has
+``z = d_i`` and ``x = cos(theta_k) e1(d_i) + sin(theta_k) e2(d_i)`` with ``theta_k`` the sector
+centre.
+
+Nearest-direction search is a table lookup: each hemisphere is flattened onto the square by the
+octahedral projection ``(u, v) = (a_x, a_y) / (|a_x| + |a_y| + |a_z|)``; a ``lut_size`` x
+``lut_size`` table per hemisphere stores the direction nearest to each cell centre. That costs a
+dozen elementwise operations per query instead of 200 dot products, and differs from the exact
+nearest direction only near a bin border, by at most 1.5 deg at the default size 256 (3 % of
+directions get a neighbour of the nearest).
+Builder and queries use the same function, so map bins and query bins agree exactly.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+#: The issue's orientation set: 200 approach directions x 12 roll bins of 30 degrees.
+N_DIRECTIONS = 200
+N_ROLLS = 12
+LUT_SIZE = 256
+
+
+def fibonacci_sphere(n: int) -> np.ndarray:
+    """``n`` unit vectors spread evenly on the sphere (golden-angle spiral), (n, 3)."""
+    i = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * i / n
+    r = np.sqrt(1.0 - z * z)
+    phi = i * math.pi * (3.0 - math.sqrt(5.0))
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+
+
+def helper_axis(directions: np.ndarray) -> np.ndarray:
+    """Index (n,) of the roll helper axis per direction: 0 (world x), or 1 (world y) near +/-x."""
+    return (np.abs(directions[:, 0]) > 0.9).astype(np.int8)
+
+
+def reference_axes(directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Roll reference axes ``e1`` (n, 3) and ``e2 = d x e1`` (n, 3) for unit ``directions`` (n, 3)."""
+    helper = np.eye(3)[helper_axis(directions)]
+    e1 = helper - np.sum(helper * directions, axis=1, keepdims=True) * directions
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    return e1, np.cross(directions, e1)
+
+
+def _hemisphere_cells(x: np.ndarray, y: np.ndarray, z: np.ndarray, size: int) -> np.ndarray:
+    """Cell index (N,) int32 of directions (components (N,) each) in the two hemisphere tables.
+
+    The tables have ``size + 1`` cells per side (the last row and column repeat their
+    neighbours) so that ``u = +1`` exactly needs no clamping.
+    """
+    half = 0.5 * size
+    scale = half / (np.abs(x) + np.abs(y) + np.abs(z))
+    iu = (x * scale + half).astype(np.int32)
+    iv = (y * scale + half).astype(np.int32)
+    iu *= size + 1
+    iu += iv
+    iu += np.signbit(z) * np.int32((size + 1) ** 2)
+    return iu
+
+
+@dataclass
+class OrientationSet:
+    """The discrete TCP orientations of every voxel (see the module docstring).
+
+    Attributes:
+        directions: approach directions d_i, unit, (n_directions, 3).
+        e1: roll reference axes, unit, normal to d_i, (n_directions, 3).
+        e2: ``d_i x e1_i``, (n_directions, 3).
+        n_rolls: number of roll sectors about each direction.
+        lut_size: side of the octahedral lookup table.
+    """
+
+    directions: np.ndarray
+    e1: np.ndarray
+    e2: np.ndarray
+    n_rolls: int = N_ROLLS
+    lut_size: int = LUT_SIZE
+    lut: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        s = self.lut_size
+        c = (np.arange(s) + 0.5) / s * 2.0 - 1.0
+        u, v = (g.ravel() for g in np.meshgrid(c, c, indexing="ij"))
+        # Cell centres outside the diamond |u| + |v| <= 1 are never hit except at its border:
+        # project them onto the border (the equator).
+        l1 = np.maximum(np.abs(u) + np.abs(v), 1.0)
+        u, v = u / l1, v / l1
+        w = 1.0 - np.abs(u) - np.abs(v)
+        tables = []
+        for sign in (1.0, -1.0):
+            pts = np.stack([u, v, sign * w], axis=1)
+            pts /= np.linalg.norm(pts, axis=1, keepdims=True)
+            t = np.argmax(pts @ self.directions.T, axis=1).reshape(s, s)
+            tables.append(np.pad(t, ((0, 1), (0, 1)), mode="edge"))
+        #: nearest direction per cell of the two (lut_size + 1)^2 hemisphere tables.
+        self.lut = np.concatenate([t.ravel() for t in tables]).astype(np.int32)
+        self.helper = helper_axis(self.directions)
+        # Per cell: the first bin of its direction, and its roll helper axis (0. or 1.).
+        self._lut_first_bin = self.lut * np.int32(self.n_rolls)
+        self._lut_helper = self.helper[self.lut].astype(np.float64)
+        # Roll sector scale, a hair under n_rolls / 2 pi so that theta = pi exactly (e.g. an
+        # axis-aligned pose) stays in the last sector without a clamp.
+        self._roll_scale = self.n_rolls / (2.0 * math.pi) * (1.0 - 1e-6)
+
+    @classmethod
+    def default(cls, n_directions: int = N_DIRECTIONS, n_rolls: int = N_ROLLS) -> OrientationSet:
+        """The evenly spread set: Fibonacci directions and :func:`reference_axes`."""
+        d = fibonacci_sphere(n_directions)
+        e1, e2 = reference_axes(d)
+        return cls(d, e1, e2, n_rolls)
+
+    @classmethod
+    def from_directions(cls, directions: np.ndarray, n_rolls: int = N_ROLLS) -> OrientationSet:
+        """The set for given unit ``directions`` (n, 3) (e.g. read from a map file).
+
+        Raises:
+            ValueError: directions not of shape (n, 3) and unit length, or ``n_rolls < 1``.
+        """
+        d = np.asarray(directions, dtype=float)
+        if d.ndim != 2 or d.shape[1] != 3 or d.shape[0] < 1 or not np.allclose(np.linalg.norm(d, axis=1), 1.0):
+            raise ValueError(f"orientation directions must be unit vectors (n, 3), got shape {d.shape}")
+        if int(n_rolls) < 1:
+            raise ValueError(f"n_rolls must be positive, got {n_rolls}")
+        e1, e2 = reference_axes(d)
+        return cls(d, e1, e2, int(n_rolls))
+
+    @property
+    def n_directions(self) -> int:
+        """Number of approach directions."""
+        return self.directions.shape[0]
+
+    @property
+    def size(self) -> int:
+        """Number of orientation bins, ``n_directions * n_rolls``."""
+        return self.n_directions * self.n_rolls
+
+    def direction_bins(self, a: tuple[np.ndarray, np.ndarray, np.ndarray]) -> np.ndarray:
+        """Nearest direction index (N,) int16 of approach vectors given as components (N,) each."""
+        return np.take(self.lut, _hemisphere_cells(a[0], a[1], a[2], self.lut_size)).astype(np.int16)
+
+    def bins_from_entries(
+        self, z: tuple[np.ndarray, np.ndarray, np.ndarray], r00: np.ndarray, r01: np.ndarray, r10: np.ndarray,
+        r11: np.ndarray,
+    ) -> np.ndarray:
+        """Orientation bin (N,) int32 from the entries of the TCP rotations that it depends on.
+
+        Args:
+            z: components of the TCP z axis (approach) in the base frame, 3 arrays (N,).
+            r00, r01, r10, r11: entries ``R[0, 0], R[0, 1], R[1, 0], R[1, 1]`` of the rotations, (N,).
+        """
+        cell = _hemisphere_cells(z[0], z[1], z[2], self.lut_size)
+        f = np.take(self._lut_helper, cell)
+        # theta = atan2(-R[h, 1], R[h, 0]) with h = 0 or 1 picked arithmetically (no np.where);
+        # theta + pi = pi - atan2(R[h, 1], R[h, 0]).
+        c = r10 - r00
+        c *= f
+        c += r00
+        s = r11 - r01
+        s *= f
+        s += r01
+        t = np.arctan2(s, c, out=s)
+        np.subtract(math.pi, t, out=t)
+        t *= self._roll_scale
+        k = t.astype(np.int32)
+        k += np.take(self._lut_first_bin, cell)
+        return k
+
+    def bins(self, rotations: np.ndarray) -> np.ndarray:
+        """Orientation bin (N,) of TCP rotations (N, 3, 3) (columns x, y, z in the base frame)."""
+        r = np.asarray(rotations)
+        return self.bins_from_entries(
+            (r[:, 0, 2], r[:, 1, 2], r[:, 2, 2]), r[:, 0, 0], r[:, 0, 1], r[:, 1, 0], r[:, 1, 1]
+        )
+
+    def rotations(self) -> np.ndarray:
+        """Representative rotation of every bin, (size, 3, 3): z = d_i, x at the roll sector centre."""
+        theta = -math.pi + (np.arange(self.n_rolls) + 0.5) * (2.0 * math.pi / self.n_rolls)
+        d = np.repeat(self.directions, self.n_rolls, axis=0)
+        e1 = np.repeat(self.e1, self.n_rolls, axis=0)
+        e2 = np.repeat(self.e2, self.n_rolls, axis=0)
+        th = np.tile(theta, self.n_directions)[:, None]
+        x = np.cos(th) * e1 + np.sin(th) * e2
+        return np.stack([x, np.cross(d, x), d], axis=2)

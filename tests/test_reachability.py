@@ -1,0 +1,403 @@
+"""Reachability and capability maps of TORO's waist + right arm (reachability/, issue 7).
+
+Two maps are used: the prebuilt one shipped in ``assets/maps/`` (the one ``CapabilityMap.load()``
+gives, checked against forward kinematics, pinocchio IK and the paper's observation), and a small
+one built here on a coarse grid (builder determinism, files, errors).
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+import pytest
+from scipy.spatial.transform import Rotation
+
+import reachability
+from reachability import (
+    BuildSettings,
+    CapabilityMap,
+    ChainIK,
+    ChainKinematics,
+    ChainMismatchError,
+    MapFileError,
+    MapNotFoundError,
+    StaleMapError,
+    body_model_from_mjcf,
+    build_map,
+)
+from reachability.build import TORO_LINKS, TORO_OBSTACLES
+from reachability.kinematics import Chain
+from reachability.maps import TORO_CHAIN, shipped_map_path, toro_model_path
+from reachability.orientations import OrientationSet
+
+MODEL = toro_model_path()
+SMALL = BuildSettings(resolution=0.10, samples=400_000, copies=8, seed=3)
+
+
+@pytest.fixture(scope="module")
+def pm() -> pin.Model:
+    return pin.buildModelFromMJCF(str(MODEL))
+
+
+@pytest.fixture(scope="module")
+def kin(pm) -> ChainKinematics:
+    return ChainKinematics(pm, TORO_CHAIN)
+
+
+@pytest.fixture(scope="module")
+def body(pm, kin):
+    return body_model_from_mjcf(str(MODEL), pm, kin, TORO_LINKS, TORO_OBSTACLES)
+
+
+@pytest.fixture(scope="module")
+def shipped() -> CapabilityMap:
+    return CapabilityMap.load()
+
+
+@pytest.fixture(scope="module")
+def small(pm) -> CapabilityMap:
+    return build_map(pm, TORO_CHAIN, MODEL, settings=SMALL, workers=1, progress=False)
+
+
+def random_poses(rng: np.random.Generator, n: int, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    out = np.zeros((n, 4, 4))
+    out[:, :3, :3] = Rotation.random(n, random_state=int(rng.integers(2**31))).as_matrix()
+    out[:, :3, 3] = rng.uniform(lo, hi, size=(n, 3))
+    out[:, 3, 3] = 1.0
+    return out
+
+
+def collision_free_samples(kin, body, rng, n):
+    q = kin.sample(rng, 2 * n)
+    q = q[~body.collides(kin.joint_frames(q))]
+    assert len(q) >= n
+    return q[:n]
+
+
+# ----------------------------------------------------------------------------- building blocks
+
+
+def test_package_imports_neither_toro_envs_nor_expert():
+    code = "import sys, reachability.build, reachability.plots, reachability.ik; " \
+           "bad = [m for m in sys.modules if m.split('.')[0] in ('toro_envs', 'expert')]; print(bad); " \
+           "raise SystemExit(1 if bad else 0)"
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True).returncode == 0
+    assert reachability.CapabilityMap is CapabilityMap
+
+
+def test_vectorized_fk_matches_pinocchio(pm, kin):
+    rng = np.random.default_rng(11)
+    q = kin.sample(rng, 30)
+    poses = kin.fk(q)
+    data = pm.createData()
+    base, tip = pm.getFrameId(TORO_CHAIN.base), pm.getFrameId(TORO_CHAIN.tip)
+    for i in range(len(q)):
+        qf = pin.randomConfiguration(pm)  # every other joint anywhere: they must not matter
+        qf[kin.idx_q] = q[i]
+        pin.framesForwardKinematics(pm, data, qf)
+        ref = data.oMf[base].actInv(data.oMf[tip]).homogeneous
+        np.testing.assert_allclose(poses[i], ref, atol=1e-12)
+
+
+def test_chain_must_be_the_path_from_base_to_tip(pm):
+    with pytest.raises(ValueError, match="not the chain"):
+        ChainKinematics(pm, Chain(TORO_CHAIN.joints[1:], "pelvis", "r_hand_tcp"))
+    with pytest.raises(ValueError, match="not in the pinocchio model"):
+        ChainKinematics(pm, Chain(("nope",), "pelvis", "r_hand_tcp"))
+
+
+def test_orientation_bins_are_nearest_direction_and_roll_sector():
+    o = OrientationSet.default()
+    assert o.size == 2400 and o.n_directions == 200 and o.n_rolls == 12
+    np.testing.assert_array_equal(o.bins(o.rotations()), np.arange(o.size))
+    rot = Rotation.random(20000, random_state=5).as_matrix()
+    b = o.bins(rot)
+    a, x = rot[:, :, 2], rot[:, :, 0]
+    d = b // o.n_rolls
+    # Direction: the table's pick is the nearest direction up to its cell size (<= 1.5 deg).
+    best = np.max(a @ o.directions.T, axis=1)
+    got = np.sum(a * o.directions[d], axis=1)
+    assert np.all(np.arccos(np.clip(got, -1, 1)) - np.arccos(np.clip(best, -1, 1)) < math.radians(1.6))
+    assert np.mean(got >= best - 1e-12) > 0.95
+    # Roll: recomputed from the definition e1 = normalize(h - (h.a) a), theta = atan2(x.e2, x.e1).
+    h = np.eye(3)[o.helper[d]]
+    e1 = h - np.sum(h * a, axis=1, keepdims=True) * a
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(a, e1)
+    theta = np.arctan2(np.sum(x * e2, axis=1), np.sum(x * e1, axis=1))
+    sector = np.floor((theta + math.pi) / (2 * math.pi / o.n_rolls)).astype(int) % o.n_rolls
+    edge = np.abs(((theta + math.pi) / (2 * math.pi / o.n_rolls)) % 1.0 - 0.5) > 0.5 - 1e-6
+    np.testing.assert_array_equal((b % o.n_rolls)[~edge], sector[~edge])
+
+
+def test_body_model_is_placed_like_mujoco(pm, kin, body):
+    mj = mujoco.MjModel.from_xml_path(str(MODEL))
+    data = mujoco.MjData(mj)
+    stand = mj.key("stand").id
+    rng = np.random.default_rng(2)
+    pel = mj.body("pelvis").id
+    for _ in range(5):
+        q = kin.sample(rng, 1)[0]
+        data.qpos[:] = mj.key_qpos[stand]
+        for name, v in zip(TORO_CHAIN.joints, q, strict=True):
+            data.qpos[mj.joint(name).qposadr[0]] = v
+        mujoco.mj_kinematics(mj, data)
+        frames = kin.joint_frames(q[None])
+        shapes = list(body.obstacles) + [p for lk in body.links for p in lk.primitives]
+        for shape in shapes:
+            c = shape.center if shape.anchor < 0 else frames[shape.anchor][0][:, :, 0] @ shape.center + \
+                frames[shape.anchor][1][:, 0]
+            g = mj.geom(shape.name).id
+            ref = data.xmat[pel].reshape(3, 3).T @ (data.geom_xpos[g] - data.xpos[pel])
+            np.testing.assert_allclose(c, ref, atol=1e-9, err_msg=shape.name)
+
+
+def test_body_model_flags_arm_through_the_body(pm, kin, body):
+    stand = np.array(pm.referenceConfigurations["stand"])[kin.idx_q]
+    assert not body.collides(kin.joint_frames(stand[None]))[0]
+    rng = np.random.default_rng(4)
+    q = kin.sample(rng, 20000)
+    frames = kin.joint_frames(q)
+    hit = body.collides(frames)
+    assert 0.05 < hit.mean() < 0.5  # the arm is mostly free, but not always
+    # Every configuration that puts the TCP deep inside the torso box (so the palm, 6 cm from
+    # the TCP, is inside too) is flagged. The torso turns with the waist (chain joint 0).
+    torso = next(o for o in body.obstacles if o.name == "torso_col")
+    assert torso.anchor == 0
+    tips = kin.fk(q)[:, :3, 3]
+    rot0, pos0 = frames[0][0].transpose(2, 0, 1), frames[0][1].T
+    loc = (np.einsum("nji,nj->ni", rot0, tips - pos0) - torso.center) @ torso.rotation
+    deep = np.all(np.abs(loc) < torso.half - 0.07, axis=1)
+    assert deep.sum() > 0 and hit[deep].all()
+    # Excluding the body changes the verdicts of exactly those configurations.
+    free = body_model_from_mjcf(str(MODEL), pm, kin, TORO_LINKS, ())
+    assert free.collides(frames).sum() < hit.sum()
+
+
+# ----------------------------------------------------------------------------- the shipped map
+
+
+def test_shipped_map_is_for_the_chain_and_model(shipped):
+    assert shipped.chain == TORO_CHAIN
+    assert shipped.resolution == pytest.approx(0.05)
+    assert shipped.orientations.size == 2400
+    assert shipped.source == shipped_map_path()
+    assert shipped_map_path().stat().st_size < 8e6
+
+
+def test_fk_poses_of_fresh_samples_are_reachable(shipped, kin, body):
+    rng = np.random.default_rng(20240607)  # not the build seed stream
+    q = collision_free_samples(kin, body, rng, 20000)
+    frac = shipped.is_reachable(kin.fk(q)).mean()
+    assert frac >= 0.95, frac
+
+
+def test_poses_three_metres_away_are_never_reachable(shipped):
+    rng = np.random.default_rng(1)
+    n = 5000
+    poses = random_poses(rng, n, -np.ones(3), np.ones(3))
+    d = rng.normal(size=(n, 3))
+    poses[:, :3, 3] = 3.0 * d / np.linalg.norm(d, axis=1, keepdims=True)
+    assert not shipped.is_reachable(poses).any()
+    assert np.all(shipped.capability(poses[:, :3, 3]) == 0.0)
+    assert np.all(shipped.cube_query(poses[:200]).reachable == 0)
+
+
+def test_map_agrees_with_pinocchio_ik(shipped, pm, kin, body):
+    rng = np.random.default_rng(99)
+    lo, hi = shipped.workspace_bounds()
+    n = 150  # the benchmark runs 1000
+    poses = random_poses(rng, n, lo, hi)
+    ik = ChainIK(pm, kin, body)
+    ik_ok = ik.reachable(poses, rng)
+    map_ok = shipped.is_reachable(poses)
+    assert np.mean(ik_ok == map_ok) >= 0.95, (ik_ok.sum(), map_ok.sum(), (ik_ok & map_ok).sum())
+    # Random poses are mostly out of reach; check the map's positives separately, so that a map
+    # that says "no" everywhere fails: a pose at a random point of a reachable bin's voxel with
+    # the bin's representative orientation is confirmed by IK in most cases (not all: a bin is
+    # reachable when some pose in it is).
+    b = shipped.bits()
+    idx = np.argwhere(b)
+    sel = idx[rng.choice(len(idx), 40, replace=False)]
+    pos = np.zeros((40, 4, 4))
+    pos[:, :3, :3] = shipped.orientations.rotations()[sel[:, 3]]
+    pos[:, :3, 3] = shipped.origin + (sel[:, :3] + rng.uniform(0.1, 0.9, (40, 3))) * shipped.resolution
+    pos[:, 3, 3] = 1.0
+    assert shipped.is_reachable(pos).all()
+    assert ik.reachable(pos, rng).mean() >= 0.6
+
+
+def test_capability_higher_at_chest_than_at_hip_height(shipped):
+    # In front of the robot, on the right arm's side; chest = 0.30 m above the pelvis origin.
+    xs, ys = np.meshgrid([0.30, 0.35, 0.40, 0.45], [-0.30, -0.20, -0.10])
+    front = np.stack([xs.ravel(), ys.ravel()], axis=1)
+    hip = np.column_stack([front, np.zeros(len(front))])
+    chest = np.column_stack([front, np.full(len(front), 0.30)])
+    c_hip, c_chest = shipped.capability(hip), shipped.capability(chest)
+    assert np.all((c_hip >= 0) & (c_hip <= 1)) and np.all((c_chest >= 0) & (c_chest <= 1))
+    assert c_hip.mean() > 0.2  # hip height is reachable, with medium dexterity
+    assert c_chest.mean() > c_hip.mean() + 0.05
+
+
+def test_queries_match_a_per_pose_loop(shipped):
+    rng = np.random.default_rng(8)
+    lo, hi = shipped.workspace_bounds()
+    poses = random_poses(rng, 300, lo, hi)
+    bits, cap = shipped.bits(), shipped.capability_grid()
+    o = shipped.orientations
+    for p in poses:
+        v = np.floor((p[:3, 3] - shipped.origin) / shipped.resolution).astype(int)
+        b = int(o.bins(p[None, :3, :3])[0])
+        assert shipped.is_reachable(p)[0] == bits[tuple(v) + (b,)]
+        assert shipped.capability(p[:3, 3])[0] == pytest.approx(cap[tuple(v)])
+    # A vectorized call equals single calls.
+    many = shipped.is_reachable(poses)
+    assert [shipped.is_reachable(p)[0] for p in poses] == many.tolist()
+
+
+def test_cube_query_matches_brute_force(shipped):
+    rng = np.random.default_rng(9)
+    targets = random_poses(rng, 25, np.array([0.1, -0.5, -0.2]), np.array([0.6, 0.1, 0.5]))
+    cube = 0.20
+    res = shipped.cube_query(targets, cube)
+    centers = shipped.voxel_centers().reshape(-1, 3)
+    bits = shipped.bits().reshape(len(centers), -1)
+    cap = shipped.capability_grid().ravel()
+    for i, t in enumerate(targets):
+        inside = np.all(np.abs(centers - t[:3, 3]) <= cube / 2, axis=1)
+        b = int(shipped.orientations.bins(t[None, :3, :3])[0])
+        # Voxel centres beyond the grid count with capability 0: a 20 cm cube spans 4-5 per axis.
+        n_all = np.prod([len(np.arange(np.ceil((t[a, 3] - cube / 2 - shipped.origin[a]) / shipped.resolution - 0.5),
+                                       np.floor((t[a, 3] + cube / 2 - shipped.origin[a]) / shipped.resolution - 0.5)
+                                       + 1)) for a in range(3)])
+        assert res.voxels[i] == n_all
+        assert res.reachable[i] == bits[inside, b].sum()
+        assert res.capability[i] == pytest.approx(cap[inside].sum() / n_all, abs=1e-6)
+    assert np.all(res.dexterity == res.reachable * res.capability)
+    assert res.reachable.max() > 0
+
+
+def test_nan_and_bad_shapes_raise(shipped):
+    pose = np.eye(4)
+    pose[:3, 3] = [0.4, -0.2, 0.1]
+    bad = pose.copy()
+    bad[0, 3] = np.nan
+    for fn in (shipped.is_reachable, shipped.cube_query):
+        with pytest.raises(ValueError, match="NaN"):
+            fn(np.stack([pose, bad]))
+    bad_rot = pose.copy()
+    bad_rot[1, 1] = np.inf
+    with pytest.raises(ValueError):
+        shipped.is_reachable(bad_rot)
+    with pytest.raises(ValueError, match="NaN"):
+        shipped.capability(np.array([[0.4, np.nan, 0.0]]))
+    with pytest.raises(ValueError, match="shape"):
+        shipped.is_reachable(np.eye(3))
+    with pytest.raises(ValueError, match="shape"):
+        shipped.capability(np.zeros((4, 2)))
+
+
+def test_pictures(shipped, tmp_path):
+    from reachability.plots import write_figures
+
+    paths = write_figures(shipped, tmp_path)
+    assert len(paths) == 3
+    for p in paths:
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 20_000
+
+
+# ----------------------------------------------------------------------------- building, files, errors
+
+
+def test_build_is_deterministic_and_independent_of_workers(pm, small):
+    tiny = BuildSettings(resolution=0.10, samples=100_000, copies=4, seed=5, chunk=2048)
+    a = build_map(pm, TORO_CHAIN, MODEL, settings=tiny, workers=1, progress=False)
+    b = build_map(pm, TORO_CHAIN, MODEL, settings=tiny, workers=2, progress=False)
+    assert a.shape == b.shape and np.array_equal(a.origin, b.origin)
+    assert np.array_equal(a.bits(), b.bits())
+    other = build_map(pm, TORO_CHAIN, MODEL, settings=BuildSettings(**{**tiny.__dict__, "seed": 6}), workers=1,
+                      progress=False)
+    assert not (other.shape == a.shape and np.array_equal(other.bits(), a.bits()))
+    # The small map: a coarse grid still shows capability falling off towards the boundary.
+    assert 0 < small.capability_grid().max() <= 1
+    assert 0.1 < small.build_info["coverage"] <= 1.0
+
+
+def test_save_load_round_trip(small, tmp_path):
+    path = small.save(tmp_path / "m.npz")
+    back = CapabilityMap.load(path)
+    assert back.shape == small.shape and back.resolution == small.resolution
+    np.testing.assert_array_equal(back.origin, small.origin)
+    np.testing.assert_array_equal(back.bits(), small.bits())
+    np.testing.assert_array_equal(back.orientations.directions, small.orientations.directions)
+    assert back.chain == small.chain and back.model_sha256 == small.model_sha256
+    assert back.build_info == small.build_info
+    rng = np.random.default_rng(3)
+    poses = random_poses(rng, 2000, *small.workspace_bounds())
+    np.testing.assert_array_equal(back.is_reachable(poses), small.is_reachable(poses))
+    np.testing.assert_array_equal(back.capability(poses[:, :3, 3]), small.capability(poses[:, :3, 3]))
+    with np.load(path, allow_pickle=False) as z:  # plain arrays only
+        assert set(z.files) >= {"origin", "bits", "directions", "chain", "model_sha256"}
+
+
+def test_stale_hash_gives_an_error_naming_the_build_command(small, tmp_path):
+    path = small.save(tmp_path / "m.npz")
+    edited = tmp_path / "toro_edited.xml"
+    shutil.copy(MODEL, edited)
+    with edited.open("a") as f:
+        f.write("<!-- edited -->\n")
+    with pytest.raises(StaleMapError, match="python -m reachability.build") as err:
+        CapabilityMap.load(path, model_path=edited)
+    assert "stale" in str(err.value) and str(path) in str(err.value)
+    assert CapabilityMap.load(path, model_path=edited, check_model=False).shape == small.shape
+
+
+def test_other_chain_gives_an_error(small, tmp_path):
+    path = small.save(tmp_path / "m.npz")
+    left = Chain(("waist",) + tuple(j.replace("r_", "l_") for j in TORO_CHAIN.joints[1:]), "pelvis", "l_hand_tcp")
+    with pytest.raises(ChainMismatchError, match="chain"):
+        CapabilityMap.load(path, chain=left)
+
+
+def test_corrupt_and_missing_files_give_clear_errors(small, tmp_path):
+    with pytest.raises(MapNotFoundError, match="python -m reachability.build"):
+        CapabilityMap.load(tmp_path / "absent.npz")
+    with pytest.raises(FileNotFoundError):
+        CapabilityMap.load(tmp_path / "absent.npz")
+    good = small.save(tmp_path / "m.npz").read_bytes()
+    truncated = tmp_path / "truncated.npz"
+    truncated.write_bytes(good[: len(good) // 2])
+    garbage = tmp_path / "garbage.npz"
+    garbage.write_bytes(b"not a map at all" * 100)
+    for p in (truncated, garbage):
+        with pytest.raises(MapFileError, match="python -m reachability.build"):
+            CapabilityMap.load(p)
+    # A well-formed npz with the wrong content.
+    wrong = tmp_path / "wrong.npz"
+    np.savez(wrong, origin=np.zeros(3))
+    with pytest.raises(MapFileError, match="lacks"):
+        CapabilityMap.load(wrong)
+    with np.load(tmp_path / "m.npz", allow_pickle=False) as z:
+        fields = {k: z[k] for k in z.files}
+    fields["bits"] = fields["bits"][:, :10]
+    inconsistent = tmp_path / "inconsistent.npz"
+    np.savez(inconsistent, **fields)
+    with pytest.raises(MapFileError, match="inconsistent"):
+        CapabilityMap.load(inconsistent)
+
+
+def test_cli_builds_a_loadable_map(tmp_path):
+    out = tmp_path / "cli.npz"
+    cmd = [sys.executable, "-m", "reachability.build", "--samples", "50000", "--copies", "4", "--resolution", "0.1",
+           "--workers", "1", "--quiet", "--out", str(out)]
+    run = subprocess.run(cmd, capture_output=True, text=True, cwd=Path(__file__).resolve().parents[1])
+    assert run.returncode == 0, run.stderr
+    assert '"coverage"' in run.stdout
+    assert CapabilityMap.load(out).resolution == pytest.approx(0.1)
