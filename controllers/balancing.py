@@ -29,10 +29,13 @@ Control law.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg.blas import dsymm
+from scipy.linalg.lapack import dposv
 
 from controllers.config import BalancingConfig
 from controllers.wrench_qp import WRENCH, WrenchQP, WrenchSolution, WrenchSolver, build_wrench_qp
@@ -90,6 +93,36 @@ class Targets:
 
     def validate(self, n_hands: int, n_joints: int) -> None:
         """Raises ValueError naming the first target of wrong shape or with NaN/inf."""
+        # Fast path, every tick: numpy arrays of the right shapes whose sum is finite (NaN or inf
+        # anywhere makes the sum non-finite). Anything else goes through the full check, which
+        # names the offending target.
+        hands, vels = self.hands, self.hand_vels
+        if len(hands) == n_hands and (vels is None or len(vels) == n_hands):
+            total = 0.0
+            ok = True
+            for value, shape in ((self.com, _S3), (self.base_rot, _S33), (self.posture, (n_joints,)),
+                                 (self.com_vel, _S3), (self.base_omega, _S3)):
+                if type(value) is not np.ndarray or value.shape != shape:
+                    ok = False
+                    break
+                total += _SUM(value, None)
+            if ok:
+                for value in hands:
+                    if type(value) is not np.ndarray or value.shape != _S44:
+                        ok = False
+                        break
+                    total += _SUM(value, None)
+            if ok and vels is not None:
+                for value in vels:
+                    if type(value) is not np.ndarray or value.shape != _S6:
+                        ok = False
+                        break
+                    total += _SUM(value, None)
+            if ok and math.isfinite(total):
+                return
+        self._validate_full(n_hands, n_joints)
+
+    def _validate_full(self, n_hands: int, n_joints: int) -> None:
         if len(self.hands) != n_hands:
             raise ValueError(f"targets.hands must hold {n_hands} pose(s), got {len(self.hands)}")
         if self.hand_vels is not None and len(self.hand_vels) != n_hands:
@@ -108,6 +141,10 @@ class Targets:
                 if not np.all(np.isfinite(value)):
                     raise ValueError(f"targets.{name} contains NaN or inf")
             raise ValueError("targets overflow: their entries are too large to be finite")
+
+
+_S3, _S6, _S33, _S44 = (3,), (6,), (3, 3), (4, 4)
+_SUM = np.add.reduce  # without ndarray.sum's Python wrapper (called every tick)
 
 
 @dataclass
@@ -175,6 +212,20 @@ class BalancingController:
         self._block = np.ix_(self.v_idx, self.v_idx)
         self._lower = np.tril_indices(self.n, -1)
         self.last: ControllerInfo | None = None
+        # Preallocated buffers and per-pattern constants of the fast path in compute().
+        self._k, self._h = k, len(self.hand_ids)
+        self._ee_ids = (*self.foot_ids, *self.hand_ids)
+        self._j6 = np.zeros((WRENCH * len(self._ee_ids), model.nv))
+        self._rot_t = np.zeros((k, 3, 3))  # R_i^T of the soles
+        self._sole_pos = np.zeros((k, 3))
+        self._skew = np.zeros((k, 3, 3))
+        self._nq, self._nv = model.nq, model.nv
+        self._wrench = np.zeros(WRENCH * len(self._ee_ids))
+        self._null_buf = np.zeros((model.nv, WRENCH * len(self._ee_ids)), order="F")
+        self._tau_full = np.zeros(model.nv)
+        self._mg0 = self.mass * self.g0
+        self._neg_limits = -self.torque_limits
+        self._patterns: dict[bytes, dict] = {}
 
     def _frame(self, name: str) -> int:
         if not self.model.existFrame(name):
@@ -188,8 +239,9 @@ class BalancingController:
         Only the frames the controller uses are updated (one joint-Jacobian pass in all).
         """
         m, d = self.model, self.data
-        pin.computeJointJacobians(m, d, q)
-        pin.jacobianCenterOfMass(m, d, False)
+        # jacobianCenterOfMass(q) runs the forward kinematics and fills the joint Jacobians (data.J)
+        # on its way: the same as computeJointJacobians + jacobianCenterOfMass, in one pass.
+        pin.jacobianCenterOfMass(m, d, q, False)
         for fid in (*self.foot_ids, *self.hand_ids):
             pin.updateFramePlacement(m, d, fid)
 
@@ -212,21 +264,24 @@ class BalancingController:
                    t: Targets) -> np.ndarray:
         """F_c (6,): the CoM-frame spring-damper wrench."""
         c = self.config
-        return np.concatenate([c.com_stiffness * (com - t.com) + c.com_damping * (com_vel - t.com_vel),
-                               c.base_rot_stiffness * rotation_error(rot, t.base_rot)
-                               + c.base_rot_damping * (omega - t.base_omega)])
+        out = np.empty(6)
+        out[:3] = c.com_stiffness * (com - t.com) + c.com_damping * (com_vel - t.com_vel)
+        out[3:] = c.base_rot_stiffness * rotation_error(rot, t.base_rot) + c.base_rot_damping * (omega - t.base_omega)
+        return out
 
     def hand_wrench(self, pose: pin.SE3, twist: np.ndarray, target: np.ndarray,
                     target_twist: np.ndarray) -> np.ndarray:
         """F_int (6,) of one interaction end-effector (world axes, at its origin)."""
         c = self.config
-        f = c.hand_stiffness * (pose.translation - target[:3, 3]) + c.hand_damping * (twist[:3] - target_twist[:3])
-        norm = np.sqrt(f @ f)
+        out = np.empty(6)
+        f = out[:3]
+        f[:] = c.hand_stiffness * (pose.translation - target[:3, 3]) + c.hand_damping * (twist[:3] - target_twist[:3])
+        norm = math.sqrt(f @ f)
         if norm > c.max_hand_force:
             f *= c.max_hand_force / norm
-        tau = c.hand_rot_stiffness * rotation_error(pose.rotation, target[:3, :3]) \
+        out[3:] = c.hand_rot_stiffness * rotation_error(pose.rotation, target[:3, :3]) \
             + c.hand_rot_damping * (twist[3:] - target_twist[3:])
-        return np.concatenate([f, tau])
+        return out
 
     # --- step 4: wrench distribution ----------------------------------------------------------
     def wrench_problem(self, rhs: np.ndarray, contacts: np.ndarray) -> WrenchQP:
@@ -253,85 +308,188 @@ class BalancingController:
         """N tau0 (n,) of eq. (9) for the stacked J (r, n), without forming N.
 
         Dynamically consistent: N = I - J^T (J W J^T)^-1 J W with W the actuated block of M^-1
-        (the joint accelerations a joint torque causes on the floating base); static: W = I.
-        Both leave no static wrench at the end-effectors (J^+T N = 0 in their metric).
+        (the joint accelerations a joint torque causes on the floating base), M^-1 of the last
+        :meth:`compute` (or :meth:`_update_minv`); static: W = I. Both leave no static wrench at
+        the end-effectors (J^+T N = 0 in their metric). This is the reference form;
+        :meth:`compute` evaluates the same expression with fewer operations.
         """
         if self.config.dynamic_projector:
-            w = self._minv
-            wt = w @ tau0
-            wjt = w @ jac.T
+            minv = self.data.Minv[self._block]  # upper triangle is valid
+            minv[self._lower] = minv.T[self._lower]
+            wt = minv @ tau0
+            wjt = minv @ jac.T
             return tau0 - jac.T @ np.linalg.solve(jac @ wjt, jac @ wt)
         return tau0 - jac.T @ np.linalg.solve(jac @ jac.T, jac @ tau0)
 
     def _update_minv(self, q: np.ndarray) -> None:
-        minv = pin.computeMinverse(self.model, self.data, q)[self._block]  # upper triangle is valid
-        minv[self._lower] = minv.T[self._lower]
-        self._minv = minv
+        """M^-1 at q into ``self.data.Minv`` (upper triangle) for :meth:`project_null`."""
+        pin.computeMinverse(self.model, self.data, q)
 
     def compute(self, state: RobotState, targets: Targets) -> np.ndarray:
         """Joint torques of the actuated joints, (n,) [N m], always finite and within the limits.
+
+        The steps are those of the methods above (kinematics, :meth:`com_wrench`,
+        :meth:`hand_wrench`, :meth:`wrench_problem`, eq. 9 with :meth:`project_null`), assembled
+        with the end-effector Jacobians stacked once: rows ``6 i : 6 i + 6`` of the stack are the
+        feet, then the hands. Every foot has a row block, whether its wrench comes from the QP (in
+        contact) or from its pose-holding compliance (lifted), so eq. (9) is one product
+        ``tau = -J^T F`` over the stack and the null-space projector always sees the same J.
 
         Raises:
             ValueError: a state or target of wrong shape or with NaN/inf.
         """
         m, d, c = self.model, self.data, self.config
         q, v = state.q, state.v
-        contacts = np.asarray(state.contacts, dtype=bool)
-        if q.shape != (m.nq,) or v.shape != (m.nv,) or not np.isfinite(q.sum() + v.sum()):
+        contacts = state.contacts
+        if not (isinstance(contacts, np.ndarray) and contacts.dtype == bool):
+            contacts = np.asarray(contacts, dtype=bool)
+        if q.shape != (self._nq,) or v.shape != (self._nv,) or not math.isfinite(q.sum() + v.sum()):
             raise ValueError(f"state.q must be finite with shape ({m.nq},) and state.v with shape ({m.nv},)")
-        if contacts.shape != (len(self.foot_ids),):
-            raise ValueError(f"state.contacts must have shape ({len(self.foot_ids)},)")
-        targets.validate(len(self.hand_ids), self.n)
+        if contacts.shape != (self._k,):
+            raise ValueError(f"state.contacts must have shape ({self._k},)")
+        targets.validate(self._h, self.n)
 
         self.kinematics(q)
         if c.dynamic_projector:
-            self._update_minv(q)
+            pin.computeMinverse(m, d, q)  # upper triangle only; read through dsymm below
+        k, h = self._k, self._h
+        jb, twists = self._stacked_jacobians(v)
         com = d.com[0].copy()
         com_vel = d.Jcom @ v
         base_rot = d.oMi[1].rotation
         f_c = self.com_wrench(com, com_vel, base_rot, base_rot @ v[3:6], targets)
 
-        rhs = self.mass * self.g0 - f_c
-        comp_rows, comp_wrenches, contact_rows = [], [], []
-        hand_vels = targets.hand_vels or (None,) * len(self.hand_ids)
-        for fid, target, tvel in zip(self.hand_ids, targets.hands, hand_vels, strict=True):
-            j6, ji = self.ee_jacobians(fid)
-            w = self.hand_wrench(d.oMf[fid], j6 @ v, target, _ZERO6 if tvel is None else tvel)
-            rhs -= self.adjoint_transpose(d.oMf[fid].translation) @ w
-            comp_rows.append(ji)
-            comp_wrenches.append(w)
-        f_int = np.array(comp_wrenches).reshape(-1, 6)
-        for i, fid in enumerate(self.foot_ids):
-            j6, ji = self.ee_jacobians(fid)
+        # Wrenches of the compliances (hands, lifted feet), stacked like the Jacobian rows; each
+        # is moved to C (Ad_i^T w = (f, tau + (p_i - x_c) x f)) and taken off the feet's share (7).
+        wrench = self._wrench  # (6 (k + h),) world-axes wrenches at the end-effectors
+        rhs = self._mg0 - f_c
+        hand_vels = targets.hand_vels
+        for j in range(h):
+            fid = self.hand_ids[j]
+            row = WRENCH * (k + j)
+            pose = d.oMf[fid]
+            w = self.hand_wrench(pose, twists[row : row + WRENCH], targets.hands[j],
+                                 _ZERO6 if hand_vels is None else hand_vels[j])
+            wrench[row : row + WRENCH] = w
+            _subtract_transported(rhs, w, pose.translation - com)
+        f_int = wrench[WRENCH * k :].reshape(h, WRENCH).copy()
+        pattern = self._pattern(contacts)
+        for i in range(k):
             if contacts[i]:
                 self._foot_hold[i] = None
-                contact_rows.append((i, ji))
-            else:  # a foot out of contact holds the pose where it left the ground, like a hand
-                if self._foot_hold[i] is None:
-                    self._foot_hold[i] = d.oMf[fid].homogeneous.copy()
-                w = self.hand_wrench(d.oMf[fid], j6 @ v, self._foot_hold[i], _ZERO6)
-                rhs -= self.adjoint_transpose(d.oMf[fid].translation) @ w
-                comp_rows.append(ji)
-                comp_wrenches.append(w)
+                continue
+            fid = self.foot_ids[i]  # a lifted foot holds the pose where it left the ground, like a hand
+            pose = d.oMf[fid]
+            if self._foot_hold[i] is None:
+                self._foot_hold[i] = pose.homogeneous.copy()
+            row = WRENCH * i
+            w = self.hand_wrench(pose, twists[row : row + WRENCH], self._foot_hold[i], _ZERO6)
+            wrench[row : row + WRENCH] = w
+            _subtract_transported(rhs, w, pose.translation - com)
 
-        qp = self.wrench_problem(rhs, contacts)
+        qp = self._wrench_problem_fast(rhs, com, pattern)
         sol = self.solver.solve(qp)
         foot_w = sol.x.reshape(-1, WRENCH)
-        tau = np.zeros(self.n)
-        for i, ji in contact_rows:
-            r = d.oMf[self.foot_ids[i]].rotation
-            tau -= ji.T @ np.concatenate([r @ foot_w[i, :3], r @ foot_w[i, 3:]])
-        for ji, w in zip(comp_rows, comp_wrenches, strict=True):
-            tau -= ji.T @ w
+        # QP wrenches are in the sole frames: rotate (f, tau) of each foot to world axes at once.
+        world = np.matmul(foot_w.reshape(k, 2, 3), self._rot_t)  # row @ R^T == R @ row
+        lifted = pattern["lifted"]
+        if lifted.size:
+            world = world.reshape(k, WRENCH)
+            world[lifted] = wrench[:WRENCH * k].reshape(k, WRENCH)[lifted]
+        wrench[: WRENCH * k] = world.ravel()
+        tau = -(wrench @ jb)  # eq. (9): -J^T F over all end-effectors
 
-        jac = np.vstack([ji for _, ji in contact_rows] + comp_rows)
         dq = v[self.v_idx]
         tau_null = c.null_stiffness * (q[self.q_idx] - targets.posture) + c.null_damping * dq
-        tau -= self.project_null(jac, tau_null) + c.joint_damping * dq
-        clipped = np.clip(tau, -self.torque_limits, self.torque_limits)
+        tau -= self._project_null_fast(jb, tau_null)
+        tau -= c.joint_damping * dq
+        clipped = np.minimum(np.maximum(tau, self._neg_limits), self.torque_limits)  # np.clip's wrapper costs more
         self.last = ControllerInfo(com=com, com_vel=com_vel, f_c=f_c, f_int=f_int, foot_wrenches=foot_w, qp=qp,
-                                   solution=sol, tau_unclipped=tau, saturated=bool(np.any(clipped != tau)))
+                                   solution=sol, tau_unclipped=tau, saturated=bool((clipped != tau).any()))
         return clipped
+
+    # --- the fast assembly of compute(): same maths as the methods above, fewer numpy calls ----
+    def _stacked_jacobians(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(J, twists): the stacked joint parts in the CoM frame (6 (k + h), n) of eq. (5), and the
+        world-aligned end-effector twists (6 (k + h),) [m/s, rad/s]; one pass over the frames.
+
+        Also stores the sole rotations R_i^T (k, 3, 3) and positions (k, 3) for the grasp map.
+        """
+        m, d, j6 = self.model, self.data, self._j6
+        for i, fid in enumerate(self._ee_ids):
+            j6[WRENCH * i : WRENCH * i + WRENCH] = pin.getFrameJacobian(m, d, fid, LWA)
+        for i, fid in enumerate(self.foot_ids):
+            pose = d.oMf[fid]  # one SE3 copy per foot: pinocchio's accessors are the slow part here
+            self._rot_t[i] = pose.rotation.T
+            self._sole_pos[i] = pose.translation
+        twists = j6 @ v
+        j6.reshape(-1, 2, 3, m.nv)[:, 0] -= d.Jcom  # linear rows relative to the CoM (full width, no gather)
+        return j6[:, self.v_idx], twists
+
+    def _pattern(self, contacts: np.ndarray) -> dict:
+        """Constant parts of the wrench QP for one contact pattern (they change only with it)."""
+        key = contacts.tobytes()
+        pattern = self._patterns.get(key)
+        if pattern is None:
+            n_contact = max(int(np.count_nonzero(contacts)), 1)
+            qp0 = build_wrench_qp(np.zeros((6, WRENCH * self._k)), np.zeros(6), np.zeros(WRENCH * self._k),
+                                  self.qp_weights, self.config.contact, contacts)
+            # F_def: each foot in contact carries m g / n_contact as a pure normal force, which in
+            # its sole frame is R_i^T (0, 0, m g / n) = (m g / n) (row 3 of R_i)
+            share = np.where(contacts, self.mass * self.g0[2] / n_contact, 0.0)[:, None]
+            pattern = {"contacts": contacts.copy(), "lifted": np.flatnonzero(~contacts), "qp0": qp0,
+                       "share": share}
+            self._patterns[key] = pattern
+        return pattern
+
+    def _wrench_problem_fast(self, rhs: np.ndarray, com: np.ndarray, pattern: dict) -> WrenchQP:
+        """:meth:`wrench_problem` with the pattern's constant parts reused and the blocks of the
+        grasp map ``[[R, 0], [[p - c]x R, R]]`` written for all feet at once."""
+        k = self._k
+        rot = self._rot_t.transpose(0, 2, 1)  # R_i, (k, 3, 3)
+        skew_buf = self._skew
+        arm = self._sole_pos - com
+        skew_buf[:, 0, 1], skew_buf[:, 0, 2], skew_buf[:, 1, 2] = -arm[:, 2], arm[:, 1], -arm[:, 0]
+        skew_buf[:, 1, 0], skew_buf[:, 2, 0], skew_buf[:, 2, 1] = arm[:, 2], -arm[:, 1], arm[:, 0]
+        grasp = np.zeros((6, WRENCH * k))
+        blocks = grasp.reshape(2, 3, k, 2, 3)  # (row: force/torque, i, foot, col: force/torque, j)
+        rt = rot.transpose(1, 0, 2)
+        blocks[0, :, :, 0] = rt
+        blocks[1, :, :, 1] = rt
+        blocks[1, :, :, 0] = np.matmul(skew_buf, rot).transpose(1, 0, 2)
+        default = np.zeros(WRENCH * k)
+        default.reshape(k, 2, 3)[:, 0] = pattern["share"] * self._rot_t[:, :, 2]
+        qp0 = pattern["qp0"]
+        return WrenchQP(P=qp0.P, c=-2.0 * self.qp_weights * default, A=grasp, b=rhs, G=qp0.G, h=qp0.h, x_l=qp0.x_l,
+                        x_u=qp0.x_u, default=default, weights=self.qp_weights, stacked=qp0.stacked)
+
+    def _project_null_fast(self, jac: np.ndarray, tau0: np.ndarray) -> np.ndarray:
+        """:meth:`project_null` in one symmetric product and one Cholesky solve.
+
+        ``B = J^T`` and ``tau0`` are embedded in the full velocity space (zero rows for the base
+        and the passive joints), so ``W B = S M^-1 S^T B`` is one ``dsymm`` on pinocchio's
+        upper-triangular M^-1, ``J W J^T = B^T (W B)`` and ``J W tau0 = tau0^T (W B)``.
+        """
+        buf, tau_full = self._null_buf, self._tau_full
+        buf[self.v_idx] = jac.T
+        tau_full[self.v_idx] = tau0
+        if self.config.dynamic_projector:
+            wb = dsymm(1.0, self.data.Minv.T, buf, lower=1)  # .T: pinocchio's upper is numpy's lower in F order
+        else:
+            wb = buf
+        gram = buf.T @ wb  # J W J^T, symmetric: its transpose is the F-ordered array LAPACK wants, no copy
+        _, y, info = dposv(gram.T, tau_full @ wb, lower=1, overwrite_a=1, overwrite_b=1)
+        if info != 0:  # singular J (never for two feet and a hand): fall back to the general solve
+            y = np.linalg.lstsq(gram, tau_full @ wb, rcond=None)[0]
+        return tau0 - y @ jac
+
+
+def _subtract_transported(rhs: np.ndarray, w: np.ndarray, arm: np.ndarray) -> None:
+    """rhs -= Ad^T w: a world-axes wrench w (6,) acting at ``arm`` (3,) [m] from C, moved to C,
+    Ad^T w = (f, tau + arm x f); the cross product in plain floats (np.cross costs ~10x more)."""
+    ax, ay, az = arm.tolist()
+    fx, fy, fz, tx, ty, tz = w.tolist()
+    rhs -= (fx, fy, fz, tx + ay * fz - az * fy, ty + az * fx - ax * fz, tz + ax * fy - ay * fx)
 
 
 _ZERO6 = np.zeros(6)

@@ -7,6 +7,8 @@ motors, rate-limited so that a full close takes ``close_time`` (about 0.8 s on t
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -30,6 +32,7 @@ class FingerController:
             raise ValueError(f"close_time must be positive, got {close_time!r}")
         self.rate = 1.0 / close_time
         self.level = 0.0
+        self._span = self.closed - self.open
 
     def reset(self, level: float = 0.0) -> None:
         """Sets the closure level in [0, 1] (0 open)."""
@@ -43,10 +46,11 @@ class FingerController:
             thumb_rot: thumb rotation target [rad] (0: opposition).
             dt: time since the last call [s].
         """
-        if not (np.isfinite(grip) and np.isfinite(thumb_rot)):
+        grip, thumb_rot = float(grip), float(thumb_rot)  # plain floats: math instead of numpy per tick
+        if not (math.isfinite(grip) and math.isfinite(thumb_rot)):
             raise ValueError("grip and thumb_rot must be finite")
         step = self.rate * dt
-        self.level += float(np.clip(np.clip(grip, 0.0, 1.0) - self.level, -step, step))
-        out = self.open + self.level * (self.closed - self.open)
+        self.level += min(max(min(max(grip, 0.0), 1.0) - self.level, -step), step)
+        out = self.open + self.level * self._span
         out[0] = thumb_rot
         return out

@@ -16,14 +16,16 @@ foot wrench can satisfy (7) - the closest feasible distribution with (7) softene
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import piqp
+from scipy.linalg.lapack import dposv
 
 from controllers.config import ContactModel
 
 WRENCH = 6
+_MAX = np.maximum.reduce  # without ndarray.max's Python wrapper (called every tick)
 
 
 @dataclass
@@ -41,6 +43,10 @@ class WrenchQP:
         x_u: (n,) upper bounds.
         default: (n,) the default distribution F_def.
         weights: (n,) the diagonal of Q.
+        stacked: optional ``(G_all, h_all)``: G and the finite bounds stacked into one inequality
+            system ``G_all x <= h_all``, derived from G, h, x_l, x_u by :func:`build_wrench_qp` so
+            that :meth:`violation` is one product per tick. Derived data: build a new problem
+            rather than editing G or the bounds of one in place.
     """
 
     P: np.ndarray
@@ -53,11 +59,15 @@ class WrenchQP:
     x_u: np.ndarray
     default: np.ndarray
     weights: np.ndarray
+    stacked: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
 
     def violation(self, x: np.ndarray) -> float:
-        """Largest violation of the inequalities and bounds at x [N or N m]."""
-        return float(max(np.max(self.G @ x - self.h, initial=0.0), np.max(self.x_l - x, initial=0.0),
-                         np.max(x - self.x_u, initial=0.0)))
+        """Largest violation of the inequalities and bounds at x [N or N m] (0 when all hold)."""
+        if self.stacked is not None:
+            g_all, h_all = self.stacked
+            return max(float(_MAX(g_all @ x - h_all)), 0.0)
+        g = (self.G @ x - self.h).max() if self.h.size else 0.0  # ndarray.max: no np.max wrapper per tick
+        return float(max(g, (self.x_l - x).max(), (x - self.x_u).max(), 0.0))
 
 
 @dataclass
@@ -120,13 +130,17 @@ def build_wrench_qp(grasp_map: np.ndarray, rhs: np.ndarray, default: np.ndarray,
     key = (contact, tuple(bool(c) for c in in_contact), weights.tobytes())
     cached = _CACHE.get(key)
     if cached is None:
-        cached = (*contact_inequalities(contact, np.asarray(in_contact, dtype=bool)), np.diag(2.0 * weights))
+        g, h, x_l, x_u = contact_inequalities(contact, np.asarray(in_contact, dtype=bool))
+        eye = np.eye(len(x_l))
+        lo, up = np.isfinite(x_l), np.isfinite(x_u)
+        stacked = (np.vstack([g, -eye[lo], eye[up]]), np.concatenate([h, -x_l[lo], x_u[up]]))
+        cached = (g, h, x_l, x_u, np.diag(2.0 * weights), stacked)
         if len(_CACHE) > 64:
             _CACHE.clear()
         _CACHE[key] = cached
-    g, h, x_l, x_u, p = cached
+    g, h, x_l, x_u, p, stacked = cached
     return WrenchQP(P=p, c=-2.0 * weights * default, A=grasp_map, b=rhs, G=g, h=h, x_l=x_l, x_u=x_u,
-                    default=default, weights=weights)
+                    default=default, weights=weights, stacked=stacked)
 
 
 class WrenchSolver:
@@ -144,6 +158,9 @@ class WrenchSolver:
         self._soft: piqp.DenseSolver | None = None
         self._shape: tuple[int, int] | None = None
         self._soft_shape: tuple[int, int] | None = None
+        # free-entry mask of the last bounds seen: build_wrench_qp reuses the bound arrays of a
+        # contact pattern, so the mask changes only with the pattern
+        self._free: tuple | None = None
 
     @staticmethod
     def _new() -> piqp.DenseSolver:
@@ -173,19 +190,37 @@ class WrenchSolver:
         return self._softened(qp, g, h_l)
 
     def _closed_form(self, qp: WrenchQP) -> np.ndarray | None:
-        """Equality-constrained minimum of eq. (6) s.t. (7) and the zero wrenches of lifted feet."""
-        free = qp.x_l != qp.x_u  # entries not fixed by the bounds
-        if not np.any(free):
-            return None
-        a = qp.A[:, free]
-        winv = 1.0 / qp.weights[free]
-        aw = a * winv
-        x = qp.x_l.copy()
-        x[free] = qp.default[free]
+        """Equality-constrained minimum of eq. (6) s.t. (7) and the zero wrenches of lifted feet.
+
+        With W = Q^-1 on the free entries a (those not fixed by the bounds) and x0 the default
+        distribution (fixed entries at their bound): x = x0 + W a^T (a W a^T)^-1 (b - A x0).
+        None when there are fewer free entries than equations or a W a^T is singular.
+        """
+        cache = self._free
+        if cache is not None and cache[0] is qp.x_l and cache[1] is qp.x_u:  # same bound arrays as last tick
+            free, n_free = cache[2], cache[3]
+        else:
+            free = qp.x_l != qp.x_u  # entries not fixed by the bounds
+            n_free = int(np.count_nonzero(free))
+            self._free = (qp.x_l, qp.x_u, free, n_free)  # holding the arrays keeps their identity unique
+        if n_free == 0 or n_free < qp.A.shape[0]:
+            return None  # nothing free, or fewer free entries than equations: leave it to the QP
+        if n_free == free.size:  # both feet in contact: no fancy indexing
+            a, winv = qp.A, 1.0 / qp.weights
+            x = qp.default.copy()
+        else:
+            a, winv = qp.A[:, free], 1.0 / qp.weights[free]
+            x = qp.x_l.copy()
+            x[free] = qp.default[free]
         r = qp.b - qp.A @ x
-        if a.shape[1] < a.shape[0]:
-            return None  # fewer free entries than equations: leave it to the QP
-        x[free] += winv * (a.T @ np.linalg.solve(aw @ a.T, r))
+        # a W a^T is 6x6 SPD: LAPACK's Cholesky solve directly (np.linalg.solve's wrapper costs more)
+        _, y, info = dposv(((a * winv) @ a.T).T, r, lower=1, overwrite_a=1)  # symmetric: .T is F-ordered
+        if info != 0:
+            return None
+        if n_free == free.size:
+            x += winv * (y @ a)
+        else:
+            x[free] += winv * (y @ a)
         return x
 
     def _softened(self, qp: WrenchQP, g: np.ndarray, h_l: np.ndarray) -> WrenchSolution:

@@ -51,12 +51,17 @@ class WholeBodyControl:
         self.grip = {s: 0.0 for s in C.SIDES}
         self.thumb_rot = {s: 0.0 for s in C.SIDES}
         self.last_tau = np.zeros(len(C.BODY_JOINTS))
+        # geom id -> which sole it is, so that contacts() is one lookup over the contact list
+        self._sole_of_geom = np.zeros((model.ngeom, len(C.SIDES)), dtype=bool)
+        self._sole_of_geom[self.foot_geoms, np.arange(len(C.SIDES))] = True
 
     # --- reading the simulator ----------------------------------------------------------------
     def contacts(self) -> np.ndarray:
         """Which soles touch anything, (2,) bool (right, left)."""
-        geoms = self.data.contact.geom[: self.data.ncon]
-        return np.array([np.any(geoms == g) for g in self.foot_geoms])
+        n = self.data.ncon
+        if n == 0:
+            return np.zeros(len(self.foot_geoms), dtype=bool)
+        return self._sole_of_geom[self.data.contact.geom[:n]].any(axis=(0, 1))
 
     def state(self) -> RobotState:
         """The robot state in pinocchio's convention."""

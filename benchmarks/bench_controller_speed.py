@@ -1,0 +1,155 @@
+"""Speed of the balancing controller against the physics step it runs beside (DESIGN.md "Time").
+
+The controller runs at every 1 ms physics step, so its cost is stated as a ratio to MuJoCo's own
+step on the same scene, measured in the same process and interleaved (other processes load this
+machine at times; only a ratio of interleaved blocks means anything):
+
+- ``bare``: ``mj_step`` alone, the torques held, from the same state as the controlled block;
+- ``wbc.step``: :meth:`toro_envs.wbc.WholeBodyControl.step`: MuJoCo -> pinocchio state
+  conversion and contact detection, the controller, writing ``ctrl``, and ``mj_step``;
+- ``compute``: :meth:`controllers.BalancingController.compute` alone (the controller tick);
+- ``ratio = wbc.step / bare`` per block; the medians over blocks are reported. Goal: <= 2.0.
+
+Each scene is measured in quiet standing and in the second after a 15 N s hip push (where the
+closed-form wrench distribution may not suffice and piqp runs). ``--profile`` prints the cProfile
+table of the controlled loop.
+
+Usage::
+
+    python benchmarks/bench_controller_speed.py [--out benchmarks/results/controller_speed.json]
+                                                [--blocks 40] [--steps 200] [--profile]
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import json
+import platform
+import pstats
+import sys
+import time
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from toro_envs import constants as C  # noqa: E402
+from toro_envs.scene import SceneConfig, build_scene  # noqa: E402
+from toro_envs.wbc import WholeBodyControl  # noqa: E402
+
+GOAL_RATIO = 2.0
+SCENES = {"rect_table": SceneConfig(table="rect_table"), "floor": SceneConfig(table=None)}
+
+
+def _standing(model: mujoco.MjModel) -> tuple[WholeBodyControl, object]:
+    d = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, d, model.key(C.KEYFRAME).id)
+    mujoco.mj_forward(model, d)
+    wbc = WholeBodyControl(model, d)
+    return wbc, wbc.hold_targets()
+
+
+def measure(model: mujoco.MjModel, blocks: int, steps: int, push: bool) -> dict:
+    """Interleaved blocks of bare and controlled steps; per-step times [us] and their ratio."""
+    wbc, targets = _standing(model)
+    d, ctrl = wbc.data, wbc.controller
+    bare = mujoco.MjData(model)
+    pelvis = model.body(C.BASE_BODY).id
+    wbc.step(targets, 300)  # settle, and warm every cache
+    t_bare, t_step, t_compute, ratios, methods = [], [], [], [], []
+    for b in range(blocks):
+        if push and b % 5 == 0:  # a 15 N s push every fifth block, so the blocks after it recover
+            d.xfrc_applied[pelvis, 0] = 150.0
+            wbc.step(targets, 100)
+            d.xfrc_applied[pelvis, 0] = 0.0
+        mujoco.mj_copyData(bare, model, d)
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            mujoco.mj_step(model, bare)
+        tb = (time.perf_counter() - t0) / steps
+        t0 = time.perf_counter()
+        wbc.step(targets, steps)
+        ts = (time.perf_counter() - t0) / steps
+        state = wbc.state()
+        t0 = time.perf_counter()
+        for _ in range(steps // 4):
+            ctrl.compute(state, targets)
+        tc = (time.perf_counter() - t0) / (steps // 4)
+        methods.append(ctrl.last.solution.method)
+        t_bare.append(tb)
+        t_step.append(ts)
+        t_compute.append(tc)
+        ratios.append(ts / tb)
+    us = 1e6
+    return {"bare_mj_step_us": float(np.median(t_bare) * us), "wbc_step_us": float(np.median(t_step) * us),
+            "compute_us": float(np.median(t_compute) * us), "ratio_median": float(np.median(ratios)),
+            "ratio_min": float(np.min(ratios)), "ratio_max": float(np.max(ratios)),
+            "ratio_of_min_times": float(np.min(t_step) / np.min(t_bare)), "blocks": blocks, "steps": steps,
+            "qp_method_counts": {m: methods.count(m) for m in sorted(set(methods))}}
+
+
+def qp_usage(model: mujoco.MjModel) -> dict:
+    """Which wrench-distribution path each tick took: quiet standing and 1 s after a 15 N s push."""
+    wbc, targets = _standing(model)
+    pelvis = model.body(C.BASE_BODY).id
+    out = {}
+    for name, force in (("standing", 0.0), ("after_push", 150.0)):
+        counts: dict[str, int] = {}
+        for k in range(1100):
+            wbc.data.xfrc_applied[pelvis, 0] = force if k < 100 else 0.0
+            wbc.step(targets)
+            m = wbc.controller.last.solution.method
+            counts[m] = counts.get(m, 0) + 1
+        out[name] = counts
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "controller_speed.json")
+    parser.add_argument("--blocks", type=int, default=40)
+    parser.add_argument("--steps", type=int, default=200)
+    parser.add_argument("--profile", action="store_true", help="print the cProfile table of the controlled loop")
+    args = parser.parse_args()
+
+    results: dict = {"goal_ratio": GOAL_RATIO, "scenes": {},
+                     "platform": {"python": platform.python_version(), "mujoco": mujoco.__version__,
+                                  "numpy": np.__version__, "machine": platform.machine(),
+                                  "processor": platform.processor()}}
+    for name, cfg in SCENES.items():
+        model = build_scene(cfg).model
+        results["scenes"][name] = {
+            "nv": int(model.nv),
+            "standing": measure(model, args.blocks, args.steps, push=False),
+            "pushed": measure(model, args.blocks, args.steps, push=True),
+            "qp_usage": qp_usage(model),
+        }
+    print("Controller speed (medians over interleaved blocks; ratio = wbc.step / bare mj_step, goal <= 2.0)")
+    print(f"{'scene':<11} {'case':<9} {'bare [us]':>10} {'wbc.step [us]':>14} {'compute [us]':>13} "
+          f"{'ratio':>6} {'ratio range':>13}")
+    for name, r in results["scenes"].items():
+        for case in ("standing", "pushed"):
+            x = r[case]
+            print(f"{name:<11} {case:<9} {x['bare_mj_step_us']:>10.1f} {x['wbc_step_us']:>14.1f} "
+                  f"{x['compute_us']:>13.1f} {x['ratio_median']:>6.2f} "
+                  f"{x['ratio_min']:>6.2f}-{x['ratio_max']:<6.2f}")
+        print(f"{'':<11} wrench-distribution paths per tick: {r['qp_usage']}")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(results, indent=2))
+    print(f"wrote {args.out}")
+
+    if args.profile:
+        model = build_scene(SCENES["rect_table"]).model
+        wbc, targets = _standing(model)
+        wbc.step(targets, 300)
+        prof = cProfile.Profile()
+        prof.runcall(wbc.step, targets, 3000)
+        pstats.Stats(prof).sort_stats("tottime").print_stats(20)
+
+
+if __name__ == "__main__":
+    main()
