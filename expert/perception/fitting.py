@@ -16,6 +16,7 @@ upright (axis along the normal, resting on a support) or lying (axis parallel to
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import open3d as o3d
@@ -25,6 +26,14 @@ from scipy.spatial import ConvexHull, QhullError
 from .primitives import sdf_box
 
 _EZ = np.array([0.0, 0.0, 1.0])
+
+
+class Fit(NamedTuple):
+    """A fitted shape in the plane frame."""
+
+    pose: np.ndarray  # (4, 4)
+    size: np.ndarray  # as Primitive.size, [m]
+    params: np.ndarray  # the RANSAC hypothesis it was refined from (pass as ``init`` to redo)
 
 
 @dataclass(frozen=True)
@@ -177,17 +186,27 @@ def support_height(z_min: float, ctx: FitContext) -> float:
 
 
 # --------------------------------------------------------------------------------------- sphere
-def fit_sphere(q: np.ndarray, nrm: np.ndarray, ctx: FitContext) -> tuple[np.ndarray, np.ndarray] | None:
+def fit_sphere(q: np.ndarray, nrm: np.ndarray, ctx: FitContext, init: np.ndarray | None = None) -> Fit | None:
     """Sphere hypotheses from point pairs with normals, then least squares of |p - c| - r.
 
     Args:
         q: points in the plane frame, (M, 3) [m].
         nrm: their unit normals (any sign), (M, 3).
         ctx: fit parameters.
+        init: a hypothesis from an earlier call (``Fit.params``): skips the RANSAC stage.
 
     Returns:
-        (pose (4, 4) in the plane frame, size [radius]) or None.
+        ``Fit`` with pose (4, 4) in the plane frame and size [radius], or None.
     """
+    best = _hyp_sphere(q, nrm, ctx) if init is None else np.asarray(init, dtype=float)
+    if best is None:
+        return None
+    out = _refine_sphere(q, nrm, best, ctx)
+    return None if out is None else Fit(out[0], out[1], best)
+
+
+def _hyp_sphere(q: np.ndarray, nrm: np.ndarray, ctx: FitContext) -> np.ndarray | None:
+    """The best RANSAC hypothesis of ``fit_sphere``, or None."""
     i, j = _pairs(q, ctx.hypotheses, 2.0 * ctx.radius_range[1], ctx.rng)
     if len(i) == 0:
         return None
@@ -206,7 +225,13 @@ def fit_sphere(q: np.ndarray, nrm: np.ndarray, ctx: FitContext) -> tuple[np.ndar
     dist = np.linalg.norm(rel, axis=2)
     # an inlier must also face the right way: its normal along the radius (cos > 0.8)
     agree = np.abs(np.sum(rel * sn[None], axis=2)) > 0.8 * dist
-    best = hyp[np.argmax(np.sum((np.abs(dist - hyp[:, 3:4]) < ctx.inlier) & agree, axis=1))]
+    return hyp[np.argmax(np.sum((np.abs(dist - hyp[:, 3:4]) < ctx.inlier) & agree, axis=1))]
+
+
+def _refine_sphere(
+    q: np.ndarray, nrm: np.ndarray, best: np.ndarray, ctx: FitContext
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Least-squares refinement of a ``fit_sphere`` hypothesis: (pose, size) or None."""
     near = _near(q, np.abs(np.linalg.norm(q - best[:3], axis=1) - best[3]) < 2.5 * ctx.inlier, ctx.rng)
     if len(near) < 4:
         return None
@@ -289,8 +314,8 @@ def _box_sdf_batch(sub: np.ndarray, hyp: np.ndarray) -> np.ndarray:
 
 
 def fit_box(
-    q: np.ndarray, nrm: np.ndarray, patches: list[np.ndarray], ctx: FitContext
-) -> tuple[np.ndarray, np.ndarray] | None:
+    q: np.ndarray, nrm: np.ndarray, patches: list[np.ndarray], ctx: FitContext, init: np.ndarray | None = None
+) -> Fit | None:
     """Plane-aligned box: footprint rectangle of a top patch (or of the cluster) + height.
 
     Args:
@@ -298,10 +323,20 @@ def fit_box(
         nrm: their unit normals, (M, 3).
         patches: horizontal patches of ``q`` (see ``horizontal_patches``).
         ctx: fit parameters.
+        init: a hypothesis from an earlier call (``Fit.params``): skips the RANSAC stage.
 
     Returns:
-        (pose (4, 4) in the plane frame, full extents [x, y, z] with x >= y) or None.
+        ``Fit`` with pose (4, 4) in the plane frame and full extents [x, y, z], x >= y, or None.
     """
+    best = _hyp_box(q, nrm, patches, ctx) if init is None else np.asarray(init, dtype=float)
+    if best is None:
+        return None
+    out = _refine_box(q, nrm, best, ctx)
+    return None if out is None else Fit(out[0], out[1], best)
+
+
+def _hyp_box(q: np.ndarray, nrm: np.ndarray, patches: list[np.ndarray], ctx: FitContext) -> np.ndarray | None:
+    """The best RANSAC hypothesis of ``fit_box``, or None."""
     hyps = []
     sources = [(p, float(np.median(q[p, 2]))) for p in patches[:6]]
     sources.append((np.arange(len(q)), float(np.quantile(q[:, 2], 0.98))))
@@ -328,7 +363,13 @@ def fit_box(
     sub = q[_subsample(len(q), 400, ctx.rng)]
     res = np.abs(_box_sdf_batch(sub, hyp))
     cost = np.minimum(res, ctx.inlier) ** 2
-    best = hyp[np.argmin(cost.sum(axis=1))]
+    return hyp[np.argmin(cost.sum(axis=1))]
+
+
+def _refine_box(
+    q: np.ndarray, nrm: np.ndarray, best: np.ndarray, ctx: FitContext
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Least-squares refinement of a ``fit_box`` hypothesis: (pose, size) or None."""
     bottom = best[6]
     near = _near(q, np.abs(_box_sdf_batch(q, best[None]))[0] < 2.5 * ctx.inlier, ctx.rng)
     if len(near) < 6:
@@ -423,13 +464,28 @@ def _cyl_upright_batch(sub: np.ndarray, hyp: np.ndarray) -> np.ndarray:
 
 
 def fit_cylinder_upright(
-    q: np.ndarray, nrm: np.ndarray, patches: list[np.ndarray], ctx: FitContext
-) -> tuple[np.ndarray, np.ndarray] | None:
+    q: np.ndarray, nrm: np.ndarray, patches: list[np.ndarray], ctx: FitContext, init: np.ndarray | None = None
+) -> Fit | None:
     """Upright cylinder: circle from side points with normals or from a cap patch, then height.
 
+    Args:
+        q, nrm, patches, ctx: as for ``fit_box``.
+        init: a hypothesis from an earlier call (``Fit.params``): skips the RANSAC stage.
+
     Returns:
-        (pose (4, 4) in the plane frame, size [radius, height]) or None.
+        ``Fit`` with pose (4, 4) in the plane frame and size [radius, height], or None.
     """
+    best = _hyp_cylinder_upright(q, nrm, patches, ctx) if init is None else np.asarray(init, dtype=float)
+    if best is None:
+        return None
+    out = _refine_cylinder_upright(q, nrm, best, ctx)
+    return None if out is None else Fit(out[0], out[1], best)
+
+
+def _hyp_cylinder_upright(
+    q: np.ndarray, nrm: np.ndarray, patches: list[np.ndarray], ctx: FitContext
+) -> np.ndarray | None:
+    """The best RANSAC hypothesis of ``fit_cylinder_upright``, or None."""
     side = np.flatnonzero(np.abs(nrm[:, 2]) < 0.5)
     circles = []
     if len(side) >= 10:
@@ -462,7 +518,13 @@ def fit_cylinder_upright(
     if len(hyp) == 0:
         return None
     cost = np.minimum(np.abs(_cyl_upright_batch(sub, hyp)), ctx.inlier) ** 2
-    best = hyp[np.argmin(cost.sum(axis=1))]
+    return hyp[np.argmin(cost.sum(axis=1))]
+
+
+def _refine_cylinder_upright(
+    q: np.ndarray, nrm: np.ndarray, best: np.ndarray, ctx: FitContext
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Least-squares refinement of a ``fit_cylinder_upright`` hypothesis: (pose, size) or None."""
     bottom = best[4]
     near = _near(q, np.abs(_cyl_upright_batch(q, best[None]))[0] < 2.5 * ctx.inlier, ctx.rng)
     if len(near) < 5:
@@ -506,14 +568,27 @@ def _lying_infinite(pts: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 
 def fit_cylinder_lying(
-    q: np.ndarray, nrm: np.ndarray, ctx: FitContext
-) -> tuple[np.ndarray, np.ndarray] | None:
+    q: np.ndarray, nrm: np.ndarray, ctx: FitContext, init: np.ndarray | None = None
+) -> Fit | None:
     """Lying cylinder: the axis from the cross product of two normals, the circle in the section.
 
+    Args:
+        q, nrm, patches, ctx: as for ``fit_box``.
+        init: a hypothesis from an earlier call (``Fit.params``): skips the RANSAC stage.
+
     Returns:
-        (pose (4, 4) in the plane frame, size [radius, length]) or None. Pose x is the plane
-        normal, pose z the axis.
+        ``Fit`` with pose (4, 4) in the plane frame (x the plane normal, z the axis) and size
+        [radius, length], or None.
     """
+    best = _hyp_cylinder_lying(q, nrm, ctx) if init is None else np.asarray(init, dtype=float)
+    if best is None:
+        return None
+    out = _refine_cylinder_lying(q, nrm, best, ctx)
+    return None if out is None else Fit(out[0], out[1], best)
+
+
+def _hyp_cylinder_lying(q: np.ndarray, nrm: np.ndarray, ctx: FitContext) -> np.ndarray | None:
+    """The best RANSAC hypothesis of ``fit_cylinder_lying``, or None."""
     i, j = _pairs(q, 2 * ctx.hypotheses, max(2.0 * ctx.radius_range[1], ctx.max_extent), ctx.rng)
     if len(i) == 0:
         return None
@@ -555,7 +630,13 @@ def fit_cylinder_lying(
     # the normal must point along the section radius (b * across + z * up) / rho, cos > 0.8
     n_b = c * sn[None, :, 1] - s * sn[None, :, 0]
     agree = np.abs(n_b * across + sn[None, :, 2] * up) > 0.8 * rho
-    best = hyp[np.argmax(np.sum((np.abs(rho - hyp[:, 3:4]) < ctx.inlier) & agree, axis=1))]
+    return hyp[np.argmax(np.sum((np.abs(rho - hyp[:, 3:4]) < ctx.inlier) & agree, axis=1))]
+
+
+def _refine_cylinder_lying(
+    q: np.ndarray, nrm: np.ndarray, best: np.ndarray, ctx: FitContext
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Least-squares refinement of a ``fit_cylinder_lying`` hypothesis: (pose, size) or None."""
     near = _near(q, np.abs(_lying_infinite(q, best[None])[0]) < 2.5 * ctx.inlier, ctx.rng)
     if len(near) < 5:
         return None

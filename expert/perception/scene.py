@@ -44,10 +44,10 @@ _MAX_SHAPES_PER_CLUSTER = 8
 # kinds whose unrefined hypothesis costs more than the best one's plus this are not refined
 SCREEN_MARGIN = 0.25
 _FITTERS = {
-    "sphere": lambda q, n, patches, ctx: fitting.fit_sphere(q, n, ctx),
+    "sphere": lambda q, n, patches, ctx, init=None: fitting.fit_sphere(q, n, ctx, init),
     "box": fitting.fit_box,
     "cylinder_upright": fitting.fit_cylinder_upright,
-    "cylinder_lying": lambda q, n, patches, ctx: fitting.fit_cylinder_lying(q, n, ctx),
+    "cylinder_lying": lambda q, n, patches, ctx, init=None: fitting.fit_cylinder_lying(q, n, ctx, init),
 }
 _KIND_OF = {"sphere": "sphere", "box": "box", "cylinder_upright": "cylinder", "cylinder_lying": "cylinder"}
 
@@ -297,20 +297,21 @@ def _fit_cluster(
         # Screen: every kind's best RANSAC hypothesis, unrefined, by its MSAC cost; only kinds
         # within SCREEN_MARGIN of the best are refined, which saves most least-squares runs.
         screen = dataclasses.replace(ctx, refine=False)
-        costs = {}
+        costs, hyps = {}, {}
         for name in fitters:
             f = fitters[name](qi, ni, patches, screen)
             if f is not None:
-                prim = Primitive(_KIND_OF[name], f[0], f[1])
+                prim = Primitive(_KIND_OF[name], f.pose, f.size)
                 d = np.abs(prim.signed_distance(qi))
                 costs[name] = (
                     float(np.mean(np.minimum(d, desc.inlier_distance) ** 2)) / desc.inlier_distance**2
                 )
+                hyps[name] = f.params
         floor = min(costs.values(), default=0.0)
         cands: list[_Candidate] = []
         for name in [n for n in costs if costs[n] <= floor + SCREEN_MARGIN]:
             kind = _KIND_OF[name]
-            f = fitters[name](qi, ni, patches, ctx)
+            f = fitters[name](qi, ni, patches, ctx, init=hyps[name])
             if f is None:
                 continue
             prim = Primitive(kind, f[0], f[1])
