@@ -18,12 +18,18 @@ the trust radius, grown on good steps and shrunk on bad ones.
 
 Why no threads: TRAC-IK races the two solvers in two threads. In Python the work per iteration is
 a few microseconds of pinocchio/numpy calls under the GIL, so two threads would only contend for
-it, and a process pool costs more in IPC than the whole 1 ms budget. So the race runs in one
-thread as two coroutines (generators) stepped alternately, always advancing the one that has used
-less wall time so far: the same share of time each would get from two threads on one core. The
-first to reach the tolerance wins; each restarts from random configurations on its own. On a
-problem the Newton solver handles (most), this costs about twice its bare time; on problems near
-the joint limits the SQP solver wins.
+it, and a process pool costs more in IPC than the whole 1 ms budget (and the 2 cores are shared
+with the simulation). So the race runs in one thread as two coroutines (generators) stepped in
+turn: the attempt from the seed goes first and alone (from a good seed Newton converges in a
+few iterations, and racing there would only double the time); from the first restart on, the
+solver furthest behind its share of the time so far goes next, the share TRAC-IK's two threads
+would give each. The first to reach the tolerance wins; each restarts on its own.
+
+What the race buys on one core (``benchmarks/bench_ik.py`` measures both solvers alone and the
+race): on this chain the SQP solves about twice as many hard (near-limit) poses per attempt as
+Newton, but an SQP iteration costs about 1.5 times a Newton iteration, so on one core the race
+and Newton alone end up within noise of each other; with two cores the race would be the
+better. Newton here also handles limits better than KDL's clamping (see :meth:`_newton`).
 
 The chain is FK'd with a reduced pinocchio model that keeps only the chain joints (everything
 else, the floating base included, locked), so one FK + Jacobian costs about 1.5 us.
@@ -33,7 +39,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Generator, Sequence
+from collections.abc import Callable, Generator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,7 +49,7 @@ from scipy.linalg import lapack
 
 #: Largest joint step of the Newton solver [rad]: its pseudo-inverse step is unbounded near
 #: singularities; this keeps one bad step from throwing the chain across its range.
-_NEWTON_MAX_STEP = 0.6
+_NEWTON_MAX_STEP = 1.0
 #: Damping of the Newton step and regularization of the SQP step, times the squared error.
 _NEWTON_DAMPING = 0.1
 _SQP_DAMPING = 1e-3
@@ -51,9 +57,12 @@ _SQP_DAMPING = 1e-3
 _SQP_RADIUS = (0.3, 1.0, 1e-7)
 #: A solver restarts from a random configuration after this many iterations without a 30 %
 #: fall of the error, or after this many iterations in one attempt: from a good start both
-#: converge in about 8 iterations, so a longer attempt is most likely in a local minimum.
-_PATIENCE = 4
-_ATTEMPT_ITERS = 25
+#: converge in about 8 iterations (90 % within 12), so a stalled attempt is most likely in a
+#: local minimum at the joint limits. Tuned on the benchmark (3-5 and 15-40 are all within 0.5 %).
+_PATIENCE = 3
+_ATTEMPT_ITERS = 40
+#: Shares of the wall time of the two solvers in the race.
+_SHARE = {"newton": 0.5, "sqp": 0.5}
 
 
 def _limit_step(dq: np.ndarray) -> np.ndarray:
@@ -201,9 +210,13 @@ class IKSolver:
         return pin.log6(i_m_d).vector, i_m_d
 
     def _error_jacobian(self, data: pin.Data, q_model: np.ndarray, i_m_d: pin.SE3) -> np.ndarray:
-        """de/dq (6, n) in model order at ``q`` (the error transform from :meth:`_error` there)."""
-        j = pin.computeFrameJacobian(self.model, data, q_model, self.tip_id, pin.LOCAL)
-        return -pin.Jlog6(i_m_d.inverse()) @ j
+        """de/dq (6, n) in model order at ``q`` (the error transform from :meth:`_error` there).
+
+        The exact derivative is ``-Jlog6(i_m_d^-1) J_local``; ``Jlog6 = I + O(e)``, so dropping it
+        keeps Newton's convergence quadratic (the step's error stays O(e^2)) and saves a tenth of
+        an iteration.
+        """
+        return -pin.computeFrameJacobian(self.model, data, q_model, self.tip_id, pin.LOCAL)
 
     # ------------------------------------------------------------------ the two solvers
     def _newton(self, q0: np.ndarray, o_m_des: pin.SE3, tol: float, rng: np.random.Generator,
@@ -314,7 +327,8 @@ class IKSolver:
     # ------------------------------------------------------------------ public API
     def solve(self, target: np.ndarray, q_seed: np.ndarray | None = None, tol: float = 1e-5,
               timeout: float = 0.005, rng: np.random.Generator | None = None,
-              base_pose: np.ndarray | None = None, methods: Sequence[str] = ("newton", "sqp")) -> IKResult:
+              base_pose: np.ndarray | None = None, methods: Sequence[str] = ("newton", "sqp"),
+              clock: Callable[[], float] = time.perf_counter) -> IKResult:
         """Joint angles that put the tip at ``target``.
 
         Args:
@@ -327,6 +341,9 @@ class IKSolver:
             base_pose: pose of the base frame in world, (4, 4), if ``target`` is in world.
             methods: the solvers that race, a non-empty subset of ``("newton", "sqp")`` (one
                 alone is for comparisons).
+            clock: the clock of the timeout and of the time share [s]; wall time by default (as
+                TRAC-IK). ``time.thread_time`` measures the solver's own CPU time, which makes
+                benchmarks on a loaded machine comparable.
 
         Returns:
             The :class:`IKResult`.
@@ -335,7 +352,7 @@ class IKSolver:
             ValueError: a target or base pose that is not a finite rigid transform, a seed of the
                 wrong shape or with NaN, non-positive ``tol`` or ``timeout``.
         """
-        t_start = time.perf_counter()
+        t_start = clock()
         t_des = _check_pose(target, "target")
         if base_pose is not None:
             b = _check_pose(base_pose, "base_pose")
@@ -359,14 +376,21 @@ class IKSolver:
         make = {"newton": self._newton, "sqp": self._sqp}
         solvers = {m: make[m](q0, o_m_des, tol, rng, stats) for m in methods}
         used = dict.fromkeys(solvers, 0.0)
+        share = {m: _SHARE[m] for m in solvers}
         best_err, best_q = math.inf, q0
         deadline = t_start + timeout
-        now = time.perf_counter()
+        now = clock()
         while now < deadline:
-            name = min(used, key=used.__getitem__)  # the one with less time so far: a fair race
+            # The seed's own attempt goes first and alone: from a good seed Newton converges in a
+            # few iterations, and racing there would only double the time. From the first restart
+            # on, the solver furthest behind its share of the time so far goes next.
+            if stats[1] == 0 and "newton" in solvers:
+                name = "newton"
+            else:
+                name = min(used, key=lambda m: used[m] / share[m])
             err, q = next(solvers[name])
             stats[0] += 1
-            after = time.perf_counter()
+            after = clock()
             used[name] += after - now
             now = after
             if err < best_err:
@@ -375,4 +399,4 @@ class IKSolver:
                 return IKResult(q=q[self._perm].copy(), success=True, error=err, iterations=stats[0],
                                 time=now - t_start, solver=name, restarts=stats[1])
         return IKResult(q=best_q[self._perm].copy(), success=False, error=best_err, iterations=stats[0],
-                        time=time.perf_counter() - t_start, solver="", restarts=stats[1])
+                        time=clock() - t_start, solver="", restarts=stats[1])
