@@ -1,0 +1,197 @@
+"""Grasp selection (paper Sec. III-C): drop colliding and unreachable grasps, rank the rest.
+
+    quality = w_c * capability + w_d * closeness          (w_c = 0.7, w_d = 0.3 as in the paper)
+
+``capability`` is the capability-map index of the grasp's voxel; ``closeness`` measures how little
+the hand has to move from its current pose: ``0.5 exp(-d / d0) + 0.5 (1 - theta / pi)`` with d
+the TCP distance [m] (d0 = 0.25 m) and theta the rotation angle [rad] between the current and
+the grasp TCP poses (the paper names the two factors, not the formula; this one is ours, in
+[0, 1]).
+
+Collisions are checked with a sphere model of the open hand (built once from the MuJoCo model's
+hand collision geoms, in the TCP frame) at the grasp and at the pre-grasp pose, against the
+support plane inside its contour, the object's neighbours (their signed distance) and the points
+perception left unmodelled (obstacles).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+from scipy.spatial import cKDTree
+
+from toro_envs.robot import TORO_XML
+
+#: The right hand's collision geoms (open hand) that the sphere model covers.
+_HAND_BODIES_PREFIX = ("r_hand", "r_thumb", "r_index", "r_middle", "r_ring", "r_little")
+
+
+@dataclass(frozen=True)
+class SelectionWeights:
+    """Weights of the grasp quality (paper: 0.7 capability, 0.3 closeness)."""
+
+    capability: float = 0.7
+    closeness: float = 0.3
+    distance_scale: float = 0.25  # d0 of the closeness term [m]
+
+    def __post_init__(self) -> None:
+        if self.capability < 0 or self.closeness < 0 or self.capability + self.closeness <= 0:
+            raise ValueError("selection weights must be >= 0 and not both zero")
+        if not self.distance_scale > 0:
+            raise ValueError("distance_scale must be positive")
+
+
+@dataclass(frozen=True)
+class HandSpheres:
+    """Sphere model of the open right hand in its TCP frame.
+
+    Attributes:
+        centers: (S, 3) [m] in the TCP frame.
+        radii: (S,) [m].
+    """
+
+    centers: np.ndarray
+    radii: np.ndarray
+
+    @classmethod
+    def from_model(cls, model: mujoco.MjModel | None = None, margin: float = 0.005) -> HandSpheres:
+        """Covers the right hand's collision geoms (fingers open) with spheres, plus ``margin``."""
+        m = model if model is not None else mujoco.MjModel.from_xml_path(str(TORO_XML))
+        d = mujoco.MjData(m)
+        mujoco.mj_kinematics(m, d)  # qpos0: fingers open
+        tcp = m.site("r_hand_tcp").id
+        r_t, p_t = d.site_xmat[tcp].reshape(3, 3), d.site_xpos[tcp]
+        centers, radii = [], []
+        for g in range(m.ngeom):
+            body = m.body(m.geom_bodyid[g]).name
+            if m.geom_contype[g] == 0 or not body.startswith(_HAND_BODIES_PREFIX):
+                continue
+            rot, pos, size = d.geom_xmat[g].reshape(3, 3), d.geom_xpos[g], m.geom_size[g]
+            if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE:
+                n = max(2, int(np.ceil(2 * size[1] / size[0])) + 1)
+                ts = np.linspace(-size[1], size[1], n)
+                pts = pos + ts[:, None] * rot[:, 2]
+                rs = np.full(n, size[0])
+            elif m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX and min(size) >= 0.005:  # the thin pad is in the palm
+                r = float(min(size))
+                nx, ny = (max(1, int(np.ceil(size[k] / r))) for k in (0, 1))
+                gx = np.linspace(-size[0] + r, size[0] - r, nx) if nx > 1 else np.zeros(1)
+                gy = np.linspace(-size[1] + r, size[1] - r, ny) if ny > 1 else np.zeros(1)
+                local = np.stack(np.meshgrid(gx, gy, [0.0]), axis=-1).reshape(-1, 3)
+                pts = pos + local @ rot.T
+                rs = np.full(len(pts), r * np.sqrt(2))  # a sphere per square cell covers its corners
+            else:
+                continue
+            centers.append((pts - p_t) @ r_t)
+            radii.append(rs + margin)
+        return cls(np.concatenate(centers), np.concatenate(radii))
+
+    def in_world(self, poses: np.ndarray) -> np.ndarray:
+        """Sphere centres for TCP poses (N, 4, 4) -> (N, S, 3) [m]."""
+        return np.einsum("nij,sj->nsi", poses[:, :3, :3], self.centers) + poses[:, None, :3, 3]
+
+
+@dataclass
+class Selection:
+    """Result of :func:`select_grasps`, arrays over the input grasps (N,).
+
+    Attributes:
+        collision_free: the hand clears the scene at the grasp and pre-grasp pose.
+        reachable: the reachability map accepts the grasp pose (in the base frame).
+        capability: capability index of the grasp's voxel, [0, 1].
+        closeness: closeness to the current hand pose, [0, 1].
+        quality: ``w_c capability + w_d closeness`` (NaN where not collision-free and reachable).
+        order: indices of the valid grasps, best first.
+        reason: why ``order`` is empty ("" otherwise).
+    """
+
+    collision_free: np.ndarray
+    reachable: np.ndarray
+    capability: np.ndarray
+    closeness: np.ndarray
+    quality: np.ndarray
+    order: np.ndarray
+    reason: str = ""
+    collisions: dict[str, int] = field(default_factory=dict)
+
+
+def hand_collisions(spheres: HandSpheres, poses: np.ndarray, plane=None, neighbours=(),
+                    obstacles: np.ndarray | None = None, plane_margin: float = 0.03) -> dict[str, np.ndarray]:
+    """Which TCP poses (N, 4, 4) make the open hand collide, per cause, each (N,) bool.
+
+    Args:
+        spheres: the hand model.
+        poses: TCP poses in world.
+        plane: ``expert.perception.Plane`` (normal, offset, ``inside_contour``), or None.
+        neighbours: primitives with ``signed_distance(points)`` (other objects, not the target).
+        obstacles: unmodelled points (K, 3) [m].
+        plane_margin: the contour is grown by this much (the table edge is not sharp) [m].
+    """
+    n = len(poses)
+    pts = spheres.in_world(poses).reshape(-1, 3)
+    r = np.tile(spheres.radii, n)
+    out = {}
+    if plane is not None:
+        below = plane.height(pts) < r
+        out["table"] = (below & plane.inside_contour(pts, plane_margin)).reshape(n, -1).any(axis=1)
+    else:
+        out["table"] = np.zeros(n, dtype=bool)
+    hit = np.zeros(n, dtype=bool)
+    for prim in neighbours:
+        hit |= (prim.signed_distance(pts) < r).reshape(n, -1).any(axis=1)
+    out["neighbours"] = hit
+    if obstacles is not None and len(obstacles):
+        dist, _ = cKDTree(obstacles).query(pts, k=1, distance_upper_bound=float(r.max()))
+        out["obstacles"] = (dist < r).reshape(n, -1).any(axis=1)
+    else:
+        out["obstacles"] = np.zeros(n, dtype=bool)
+    return out
+
+
+def closeness(current_tcp: np.ndarray, poses: np.ndarray, distance_scale: float = 0.25) -> np.ndarray:
+    """Closeness (N,) in [0, 1] of TCP poses (N, 4, 4) to the current TCP pose (4, 4)."""
+    d = np.linalg.norm(poses[:, :3, 3] - current_tcp[:3, 3], axis=1)
+    rel = np.einsum("ji,njk->nik", current_tcp[:3, :3], poses[:, :3, :3])
+    cos = np.clip((np.trace(rel, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+    return 0.5 * np.exp(-d / distance_scale) + 0.5 * (1.0 - np.arccos(cos) / np.pi)
+
+
+def select_grasps(grasps, cmap, base_pose: np.ndarray, current_tcp: np.ndarray, spheres: HandSpheres,
+                  plane=None, neighbours=(), obstacles: np.ndarray | None = None,
+                  weights: SelectionWeights = SelectionWeights()) -> Selection:
+    """Filters and ranks grasps (paper Sec. III-C).
+
+    Args:
+        grasps: ``expert.grasps.GraspSet`` (poses and pregrasp_poses in world).
+        cmap: ``reachability.CapabilityMap`` of the chain, in the base (pelvis) frame.
+        base_pose: the pelvis pose in world, (4, 4).
+        current_tcp: the current TCP pose in world, (4, 4).
+        spheres: the hand model; plane, neighbours, obstacles: the scene (see :func:`hand_collisions`).
+        weights: quality weights.
+    """
+    n = len(grasps)
+    if n == 0:
+        empty = np.zeros(0)
+        return Selection(empty.astype(bool), empty.astype(bool), empty, empty, empty, np.zeros(0, int),
+                         reason=grasps.reason or "no grasps")
+    at_grasp = hand_collisions(spheres, grasps.poses, plane, neighbours, obstacles)
+    at_pre = hand_collisions(spheres, grasps.pregrasp_poses, plane, neighbours, obstacles)
+    causes = {k: at_grasp[k] | at_pre[k] for k in at_grasp}
+    free = ~np.any(np.stack(list(causes.values())), axis=0)
+    inv = np.linalg.inv(base_pose)
+    in_base = np.einsum("ij,njk->nik", inv, grasps.poses)
+    reachable = cmap.is_reachable(in_base)
+    cap = cmap.capability(in_base)
+    close = closeness(current_tcp, grasps.poses, weights.distance_scale)
+    quality = weights.capability * cap + weights.closeness * close
+    valid = free & reachable
+    quality = np.where(valid, quality, np.nan)
+    order = np.flatnonzero(valid)
+    order = order[np.argsort(-quality[order], kind="stable")]
+    reason = ""
+    if len(order) == 0:
+        reason = "every grasp collides" if not free.any() else "no collision-free grasp is reachable"
+    return Selection(free, reachable, cap, close, quality, order, reason,
+                     collisions={k: int(v.sum()) for k, v in causes.items()})
