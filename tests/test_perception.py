@@ -251,3 +251,17 @@ def test_interpenetration() -> None:
     far[0, 3] = 0.2
     assert interpenetration(a, b, 0.003) == pytest.approx(0.5, abs=0.1)
     assert interpenetration(a, Primitive("sphere", far, [0.05]), 0.003) == 0.0
+
+
+def test_a_failing_fitter_drops_only_its_candidate(monkeypatch) -> None:
+    from expert.perception import scene
+
+    def broken(*args, **kwargs):
+        raise np.linalg.LinAlgError("singular matrix")
+
+    monkeypatch.setitem(scene._FITTERS, "box", broken)
+    obj = SINGLE["sphere"]()
+    sc = _render([obj], 18)
+    res = parse_scene(sc.points, viewpoint=sc.camera.position)
+    assert [o.kind for o in res.objects] == ["sphere"]
+    assert any("box fit failed: LinAlgError" in why for _, why in res.rejected)

@@ -299,7 +299,7 @@ def _fit_cluster(
         screen = dataclasses.replace(ctx, refine=False)
         costs, hyps = {}, {}
         for name in fitters:
-            f = fitters[name](qi, ni, patches, screen)
+            f = _guarded(fitters[name], rejected, name, qi, ni, patches, screen)
             if f is not None:
                 prim = Primitive(_KIND_OF[name], f.pose, f.size)
                 d = np.abs(prim.signed_distance(qi))
@@ -311,7 +311,7 @@ def _fit_cluster(
         cands: list[_Candidate] = []
         for name in [n for n in costs if costs[n] <= floor + SCREEN_MARGIN]:
             kind = _KIND_OF[name]
-            f = fitters[name](qi, ni, patches, ctx, init=hyps[name])
+            f = _guarded(fitters[name], rejected, name, qi, ni, patches, ctx, init=hyps[name])
             if f is None:
                 continue
             prim = Primitive(kind, f[0], f[1])
@@ -350,6 +350,19 @@ def _fit_cluster(
     return accepted, left
 
 
+def _guarded(fit, rejected: list[tuple[str, str]], name: str, *args, **kwargs) -> fitting.Fit | None:
+    """Run a fitter; a numerical failure inside numpy, scipy or open3d drops that candidate only.
+
+    The fitters guard the cases we know (too few points, degenerate hulls, solver failures); this
+    keeps an unforeseen one in an odd cluster from ending the whole scene.
+    """
+    try:
+        return fit(*args, **kwargs)
+    except (ValueError, np.linalg.LinAlgError, QhullError, RuntimeError, FloatingPointError) as err:
+        rejected.append((_KIND_OF[name], f"{name} fit failed: {type(err).__name__}: {err}"))
+        return None
+
+
 def _refit_touching(
     q: np.ndarray,
     nrm: np.ndarray,
@@ -374,7 +387,7 @@ def _refit_touching(
             continue
         qi, ni = q[own], nrm[own]
         patches = fitting.horizontal_patches(qi, ni) if c.prim.kind != "sphere" else []
-        f = _FITTERS[c.fitter](qi, ni, patches, ctx)
+        f = _guarded(_FITTERS[c.fitter], [], c.fitter, qi, ni, patches, ctx)
         if f is None:
             continue
         prim = Primitive(c.prim.kind, f[0], f[1])
