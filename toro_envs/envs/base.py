@@ -116,6 +116,10 @@ class ToroEnv(gym.Env, EzPickle):
         hand_step, hand_rot_step: scale of the ``hand_delta`` increments [m], [rad] per step.
         target_leash: largest distance of the hand target from the actual TCP [m].
         reset_noise_scale: uniform perturbation of the waist and arm angles at reset [rad].
+        camera_period: the head camera is rendered every this many env steps (and at reset); in
+            between, ``pointcloud``/``rgbd`` observations repeat the last images (the state part is
+            always fresh). 1 renders every step; a scripted policy that perceives now and then
+            can run much faster with a larger period.
     """
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 50}
@@ -129,13 +133,14 @@ class ToroEnv(gym.Env, EzPickle):
     def __init__(self, obs_mode: str = "state", action_mode: str = "hand_delta", render_mode: str | None = None,
                  control_dt: float = 0.02, pointcloud_size: int = 8192, sensor_noise: float = 1.0,
                  width: int = 480, height: int = 360, settle_time: float = 0.1, hand_step: float = 0.01,
-                 hand_rot_step: float = 0.05, target_leash: float = 0.15, reset_noise_scale: float = 0.005) -> None:
+                 hand_rot_step: float = 0.05, target_leash: float = 0.15, reset_noise_scale: float = 0.005,
+                 camera_period: int = 1) -> None:
         # Subclasses call EzPickle.__init__ again with all their arguments (pickling re-creates them).
         EzPickle.__init__(self, obs_mode=obs_mode, action_mode=action_mode, render_mode=render_mode,
                           control_dt=control_dt, pointcloud_size=pointcloud_size, sensor_noise=sensor_noise,
                           width=width, height=height, settle_time=settle_time, hand_step=hand_step,
                           hand_rot_step=hand_rot_step, target_leash=target_leash,
-                          reset_noise_scale=reset_noise_scale)
+                          reset_noise_scale=reset_noise_scale, camera_period=camera_period)
         _check_choice("obs_mode", obs_mode, OBS_MODES)
         _check_choice("action_mode", action_mode, self.action_modes())
         if render_mode is not None:
@@ -159,6 +164,10 @@ class ToroEnv(gym.Env, EzPickle):
         if not (np.isfinite(reset_noise_scale) and 0 <= reset_noise_scale <= 0.05):
             raise ValueError(f"reset_noise_scale must lie in [0, 0.05] rad, got {reset_noise_scale!r}")
         self.reset_noise_scale = reset_noise_scale
+        if int(camera_period) != camera_period or camera_period < 1:
+            raise ValueError(f"camera_period must be an integer >= 1, got {camera_period!r}")
+        self.camera_period = int(camera_period)
+        self._camera_obs: dict | None = None
         self.observation_space = self._make_observation_space()
         self.action_space = self._make_action_space()
         self.model: mujoco.MjModel | None = None
@@ -471,13 +480,19 @@ class ToroEnv(gym.Env, EzPickle):
         visible = np.concatenate([self._proprio(), self._goal_obs()])
         if self.obs_mode == "state":
             return np.concatenate([visible, self._privileged_obs()])
+        steps = self.episode.steps
+        if self._camera_obs is None or steps == 0 or steps % self.camera_period == 0:
+            self._camera_obs = self._render_camera_obs()
+        return {"state": visible, **{k: v.copy() for k, v in self._camera_obs.items()}}
+
+    def _render_camera_obs(self) -> dict[str, np.ndarray]:
         if self._camera is None:
             self._camera = HeadCamera(self.model, C.HEAD_CAMERA)
         if self.obs_mode == "pointcloud":
             points, mask = self.head_pointcloud(self.pointcloud_size)
-            return {"state": visible, "points": points, "mask": mask.astype(np.int8)}
+            return {"points": points, "mask": mask.astype(np.int8)}
         depth = self._camera.depth(self.data, self.noise, self._sensor_rng)
-        return {"state": visible, "rgb": self._camera.rgb(self.data), "depth": depth}
+        return {"rgb": self._camera.rgb(self.data), "depth": depth}
 
     def head_pointcloud(self, n: int | None = None, min_height: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
         """The head camera's cloud in world [m], floor removed (z > ``min_height``).

@@ -390,6 +390,7 @@ class GraspRepositionEnv(GraspEnv):
         self.wbc.step(self.targets, int(round(self.relocate_settle / 1e-3)))
         self._relocations += 1
         self._step_relocated = True
+        self._camera_obs = None  # the next observation shows the view from the new place
         self._last_relocation = "done"
         return "done"
 
