@@ -194,7 +194,7 @@ class IKSolver:
         """Tip pose in the base frame, (4, 4), for chain angles ``q`` (n,) [rad]."""
         q = np.asarray(q, dtype=float)
         if q.shape != (self.n,) or not np.all(np.isfinite(q)):
-            raise ValueError(f"q must be finite with shape ({self.n},)")
+            raise ValueError(f"q must be finite (no NaN or inf) with shape ({self.n},)")
         pin.forwardKinematics(self.model, self.data, self._to_model_q(q))
         return (self._base_m_o * pin.updateFramePlacement(self.model, self.data, self.tip_id)).homogeneous
 
@@ -362,7 +362,7 @@ class IKSolver:
         else:
             seed = np.asarray(q_seed, dtype=float)
             if seed.shape != (self.n,) or not np.all(np.isfinite(seed)):
-                raise ValueError(f"q_seed must be finite with shape ({self.n},)")
+                raise ValueError(f"q_seed must be finite (no NaN or inf) with shape ({self.n},)")
         if not (tol > 0 and math.isfinite(tol)):
             raise ValueError(f"tol must be positive, got {tol!r}")
         if not (timeout > 0 and math.isfinite(timeout)):

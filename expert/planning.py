@@ -25,6 +25,7 @@ from __future__ import annotations
 import copy
 import math
 import time
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -84,6 +85,12 @@ class SceneCollisionChecker:
 
     Contacts that the chain cannot change (feet on the floor, objects on the table) are ignored.
 
+    Attributes:
+        arm_geoms: mask (ngeom,) of the arm/hand collision geoms.
+        body_geoms: mask (ngeom,) of the robot's other collision geoms.
+        forbidden: (ngeom, ngeom) table of the geom pairs that count as a collision.
+        checks: number of configurations checked so far.
+
     Args:
         mj_model: compiled scene model that contains TORO.
         chain: the chain (joints, base, tip).
@@ -120,10 +127,17 @@ class SceneCollisionChecker:
         g_body = g_robot & ~g_arm
         m.geom_contype[g_arm] |= _SELF_BIT
         m.geom_conaffinity[g_body] |= _SELF_BIT
+        # The broad phase filters body pairs first, by the OR of their geoms' bits, compiled into
+        # body_contype / body_conaffinity: those must follow, or the new pairs never get there.
+        for b in range(m.nbody):
+            geoms = gb == b
+            m.body_contype[b] = np.bitwise_or.reduce(m.geom_contype[geoms], initial=0)
+            m.body_conaffinity[b] = np.bitwise_or.reduce(m.geom_conaffinity[geoms], initial=0)
         # Margin on the chain's geoms only: MuJoCo takes the larger margin of a pair, so every pair
         # that involves them reports contacts closer than the clearance.
         m.geom_margin[g_moving] = np.maximum(m.geom_margin[g_moving], self.clearance)
         m.geom_gap[g_moving] = 0.0
+        self.arm_geoms, self.body_geoms = g_arm, g_body
         world_side = collides & ~g_robot & ~ignored[gb]
         forbid = (g_moving[:, None] & world_side[None, :]) | (g_arm[:, None] & g_body[None, :])
         self.forbidden = forbid | forbid.T
@@ -229,7 +243,10 @@ class ChainPlanner:
             bounds.setHigh(i, float(checker.upper[i]))
         self.space.setBounds(bounds)
         self.si = ob.SpaceInformation(self.space)
-        self.si.setStateValidityChecker(self._valid)
+        # The checker callback reaches the planner through a weak reference: a bound method would
+        # make a cycle through OMPL's C++ objects that Python's collector cannot see (it leaks).
+        self_ref = weakref.ref(self)
+        self.si.setStateValidityChecker(lambda state: self_ref()._valid(state))
         self.resolution = float(resolution)
         self.si.setStateValidityCheckingResolution(min(1.0, self.resolution / self.space.getMaximumExtent()))
         self.si.setup()
@@ -278,7 +295,7 @@ class ChainPlanner:
         q_goal = np.asarray(q_goal, dtype=float)
         for name, q in (("q_start", q_start), ("q_goal", q_goal)):
             if q.shape != (self.n,) or not np.all(np.isfinite(q)):
-                raise ValueError(f"{name} must be finite with shape ({self.n},)")
+                raise ValueError(f"{name} must be finite (no NaN or inf) with shape ({self.n},)")
         empty = np.zeros((0, self.n))
         for name, q in (("start", q_start), ("goal", q_goal)):
             if not self.checker.is_valid(q):
