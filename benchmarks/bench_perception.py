@@ -22,6 +22,7 @@ over the scenes.
 Usage:
     .venv/bin/python benchmarks/bench_perception.py [--scenes 60] [--out benchmarks/results/perception.json]
         [--figure benchmarks/results/perception_fig3.png] [--no-baseline] [--repeats 3]
+        [--keep 1.0] [--description expert/perception/tabletop_sparse.yaml]
 """
 
 from __future__ import annotations
@@ -137,18 +138,30 @@ def pyransac_fit(points: np.ndarray, thresh: float, iterations: int) -> tuple[st
     return kind, size, center
 
 
-def run(count: int, baseline: bool, iterations: int, repeats: int = 3) -> dict:
+def run(
+    count: int,
+    baseline: bool,
+    iterations: int,
+    repeats: int = 3,
+    keep: float = 1.0,
+    description: str | None = None,
+) -> dict:
     scenes = make_scenes(count)
+    if keep < 1.0:  # decimated clouds, like fixed-size observation clouds
+        pick = np.random.default_rng(7)
+        for sc in scenes:
+            mask = pick.random(len(sc.points)) < keep
+            sc.points, sc.labels = sc.points[mask], sc.labels[mask]
     parse_scene(scenes[0].points, viewpoint=scenes[0].camera.position)  # warm-up (imports, threads)
     rows = []
     for si, sc in enumerate(scenes):
         t0 = time.perf_counter()
-        res = parse_scene(sc.points, viewpoint=sc.camera.position)
+        res = parse_scene(sc.points, description, viewpoint=sc.camera.position)
         t_scene = time.perf_counter() - t0
         # best of a few runs: the machine is shared, and the others' load only ever adds time
         for _ in range(repeats - 1):
             t0 = time.perf_counter()
-            parse_scene(sc.points, viewpoint=sc.camera.position)
+            parse_scene(sc.points, description, viewpoint=sc.camera.position)
             t_scene = min(t_scene, time.perf_counter() - t0)
         found = _match(sc.objects, np.array([o.center for o in res.objects]).reshape(-1, 3))
         base_time = 0.0
@@ -332,8 +345,15 @@ def main() -> None:
     ap.add_argument("--iterations", type=int, default=1000, help="pyransac3d RANSAC iterations per shape")
     ap.add_argument("--no-baseline", action="store_true", help="skip pyransac3d")
     ap.add_argument("--repeats", type=int, default=3, help="parse_scene runs per scene; the best is kept")
+    ap.add_argument(
+        "--keep", type=float, default=1.0, help="fraction of each cloud's points kept (decimation)"
+    )
+    ap.add_argument("--description", default=None, help="scene description YAML (default: tabletop.yaml)")
     args = ap.parse_args()
-    res = run(args.scenes, not args.no_baseline, args.iterations, max(1, args.repeats))
+    res = run(
+        args.scenes, not args.no_baseline, args.iterations, max(1, args.repeats), args.keep, args.description
+    )
+    res["keep"], res["description"] = args.keep, args.description or "tabletop.yaml"
     print_table(res)
     print_goals(res)
     out = Path(args.out)

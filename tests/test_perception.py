@@ -265,3 +265,14 @@ def test_a_failing_fitter_drops_only_its_candidate(monkeypatch) -> None:
     res = parse_scene(sc.points, viewpoint=sc.camera.position)
     assert [o.kind for o in res.objects] == ["sphere"]
     assert any("box fit failed: LinAlgError" in why for _, why in res.rejected)
+
+
+def test_sparse_cloud_with_the_sparse_description() -> None:
+    from expert.perception.description import SPARSE_DESCRIPTION, packaged
+
+    obj = SINGLE["box"]()
+    sc = _render([obj], 19)
+    keep = np.random.default_rng(0).random(len(sc.points)) < 0.1  # about 4000 points
+    res = parse_scene(sc.points[keep], packaged(SPARSE_DESCRIPTION), viewpoint=sc.camera.position)
+    assert [o.kind for o in res.objects] == ["box"]
+    assert _size_error(res.objects[0], obj) < 0.008

@@ -92,3 +92,13 @@ def test_not_a_mapping_or_not_yaml() -> None:
         load_description("object: {shapes: [sphere\n")
     with pytest.raises(ValueError, match="expected None, a path"):
         load_description(42)
+
+
+def test_packaged_sparse_description() -> None:
+    from expert.perception.description import SPARSE_DESCRIPTION, packaged
+
+    d = load_description(packaged(SPARSE_DESCRIPTION))
+    assert d.precluster_min_points == 15 and d.coverage_distance == pytest.approx(0.025)
+    assert d.shapes == load_description().shapes
+    with pytest.raises(ValueError, match="allowed values"):
+        packaged("shelf.yaml")

@@ -23,6 +23,8 @@ import yaml
 from .primitives import KINDS
 
 DEFAULT_DESCRIPTION = "tabletop.yaml"
+# the default tuned for clouds decimated to about 4000 points per view
+SPARSE_DESCRIPTION = "tabletop_sparse.yaml"
 
 _UNITS = {"m": 1.0, "cm": 100.0, "mm": 1000.0}  # divisors: 35 / 100 is 0.35 exactly, 35 * 0.01 is not
 _LENGTH = re.compile(r"^\s*([-+]?\d*\.?\d+(?:[eE][-+]?\d+)?)\s*(m|cm|mm)?\s*$")
@@ -255,6 +257,17 @@ def _default_description() -> SceneDescription:
     # parsed once: the description is frozen and parse_scene runs at camera rate
     text = resources.files(__package__).joinpath(DEFAULT_DESCRIPTION).read_text(encoding="utf-8")
     return parse_description(yaml.safe_load(text))
+
+
+def packaged(name: str = DEFAULT_DESCRIPTION) -> Path:
+    """Path of a description shipped in this package (``tabletop.yaml``, ``tabletop_sparse.yaml``)."""
+    path = Path(str(resources.files(__package__).joinpath(name)))
+    if not path.is_file():
+        raise ValueError(
+            f"scene description: no packaged description {name!r}; allowed values: "
+            f"{[DEFAULT_DESCRIPTION, SPARSE_DESCRIPTION]}"
+        )
+    return path
 
 
 def load_description(source: str | Path | dict | SceneDescription | None = None) -> SceneDescription:
