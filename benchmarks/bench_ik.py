@@ -4,8 +4,9 @@ The protocol of Beeson & Ames 2015 (TRAC-IK): random joint samples of the chain,
 the joint limits, give reachable tip poses by forward kinematics; each pose is solved from the
 nominal configuration (the middle of the joint limits) with a 1e-5 tolerance and a 5 ms timeout.
 Reported: solve rate and mean / median time per pose, for the race of both solvers (the default
-of ``expert.ik.IKSolver``) and for each solver alone. Goals (issue 8): >= 99.5 % solved and
-<= 1 ms mean. The TRAC-IK paper reports 99.99 % in 0.27 ms on a KUKA LWR 4+ (C++).
+of ``expert.ik.IKSolver``), for each solver alone, and for the race timed by the thread's CPU
+clock (timeout and times exclude preemption by other processes: what a quiet machine would see).
+Goals (issue 8): >= 99.5 % solved and <= 1 ms mean. The TRAC-IK paper reports 99.99 % in 0.27 ms on a KUKA LWR 4+ (C++).
 
 Then one RRT-Connect plan in the rectangular-table scene, from the ``stand`` posture to a hand
 pose above a box on the table (planning, simplification, timing and FK separately).
@@ -50,8 +51,10 @@ def bench_ik(ik: IKSolver, n: int, seed: int, tol: float, timeout: float) -> dic
     for t in targets[:50]:  # warm-up
         ik.solve(t, nominal, tol=tol, timeout=timeout, rng=rng)
     out = {}
-    for name, methods in (("race (newton + sqp)", ("newton", "sqp")), ("newton alone", ("newton",)),
-                          ("sqp alone", ("sqp",))):
+    wall, cpu = time.perf_counter, time.thread_time
+    runs = (("race (newton + sqp)", ("newton", "sqp"), wall), ("newton alone", ("newton",), wall),
+            ("sqp alone", ("sqp",), wall), ("race, CPU-time clock", ("newton", "sqp"), cpu))
+    for name, methods, clock in runs:
         rng = np.random.default_rng(seed + 1)
         ok = np.zeros(n, dtype=bool)
         times = np.empty(n)
@@ -59,7 +62,7 @@ def bench_ik(ik: IKSolver, n: int, seed: int, tol: float, timeout: float) -> dic
         winners = {"newton": 0, "sqp": 0}
         worst_limit = 0.0
         for i, t in enumerate(targets):
-            res = ik.solve(t, nominal, tol=tol, timeout=timeout, rng=rng, methods=methods)
+            res = ik.solve(t, nominal, tol=tol, timeout=timeout, rng=rng, methods=methods, clock=clock)
             ok[i], times[i], iters[i] = res.success, res.time, res.iterations
             if res.success:
                 winners[res.solver] += 1

@@ -22,14 +22,16 @@ it, and a process pool costs more in IPC than the whole 1 ms budget (and the 2 c
 with the simulation). So the race runs in one thread as two coroutines (generators) stepped in
 turn: the attempt from the seed goes first and alone (from a good seed Newton converges in a
 few iterations, and racing there would only double the time); from the first restart on, the
-solver furthest behind its share of the time so far goes next, the share TRAC-IK's two threads
-would give each. The first to reach the tolerance wins; each restarts on its own.
+solver furthest behind its share of the time so far (``_SHARE``) goes next. The first to reach
+the tolerance wins; each restarts on its own.
 
-What the race buys on one core (``benchmarks/bench_ik.py`` measures both solvers alone and the
-race): on this chain the SQP solves about twice as many hard (near-limit) poses per attempt as
-Newton, but an SQP iteration costs about 1.5 times a Newton iteration, so on one core the race
-and Newton alone end up within noise of each other; with two cores the race would be the
-better. Newton here also handles limits better than KDL's clamping (see :meth:`_newton`).
+What the race buys on one core (``benchmarks/bench_ik.py`` measures the race and each solver
+alone on the same poses): on this chain the SQP solves about twice as many hard (near-limit)
+poses per attempt as Newton, but its iterations cost more and its attempts are longer, and this
+Newton already handles the limits better than KDL's clamping (see :meth:`_newton`). Measured on
+a loaded 2-core machine, Newton alone solved slightly more poses within 5 ms than the race
+(about 99.3 % vs 98.3 %, CPU-time clock): pass ``methods=("newton",)`` where every microsecond
+counts. With two free cores and a compiled implementation the race would be the better.
 
 The chain is FK'd with a reduced pinocchio model that keeps only the chain joints (everything
 else, the floating base included, locked), so one FK + Jacobian costs about 1.5 us.
@@ -61,8 +63,10 @@ _SQP_RADIUS = (0.3, 1.0, 1e-7)
 #: local minimum at the joint limits. Tuned on the benchmark (3-5 and 15-40 are all within 0.5 %).
 _PATIENCE = 3
 _ATTEMPT_ITERS = 40
-#: Shares of the wall time of the two solvers in the race.
-_SHARE = {"newton": 0.5, "sqp": 0.5}
+#: Shares of the time of the two solvers in the race after the seed's attempt. Two threads would
+#: give 0.5 each; on one core the SQP pays for less than its time (module docstring), and a
+#: quarter measured better than a half (98.3 % vs 97.9 % solved on 2000 benchmark poses).
+_SHARE = {"newton": 0.75, "sqp": 0.25}
 
 
 def _limit_step(dq: np.ndarray) -> np.ndarray:
@@ -298,15 +302,19 @@ class IKSolver:
             c = a.T @ e
             x_l = np.maximum(lo - q, -radius)
             x_u = np.minimum(hi - q, radius)
-            if is_setup:
-                solver.update(P=p, c=c, x_l=x_l, x_u=x_u)
-            else:
-                solver.setup(p, c, x_l=x_l, x_u=x_u)
-                is_setup = True
-            if solver.solve() != piqp.PIQP_SOLVED:
-                radius *= 0.25
-                continue
-            dq = solver.result.x
+            # The unconstrained minimizer first (one Cholesky solve): when it respects the bounds
+            # it is the QP's solution, and piqp is only needed when a bound is active.
+            dq, info = lapack.dposv(p, -c)[1:]
+            if info != 0 or np.any(dq < x_l) or np.any(dq > x_u):
+                if is_setup:
+                    solver.update(P=p, c=c, x_l=x_l, x_u=x_u)
+                else:
+                    solver.setup(p, c, x_l=x_l, x_u=x_u)
+                    is_setup = True
+                if solver.solve() != piqp.PIQP_SOLVED:
+                    radius *= 0.25
+                    continue
+                dq = solver.result.x
             q_new = np.minimum(np.maximum(q + dq, lo), hi)
             e_new, i_m_d_new = self._error(data, q_new, o_m_des)
             err_new = math.sqrt(e_new @ e_new)

@@ -318,10 +318,7 @@ class ChainPlanner:
         if simplify:
             og.PathSimplifier(self.si).simplifyMax(path)
         t_simp = time.perf_counter() - t1
-        out = self._to_array(path)
-        # The simplifier's B-spline step can pull the ends; pin them to the request exactly.
-        out[0], out[-1] = q_start, q_goal
-        return PlanResult(True, out, raw, t_plan, t_simp, status.asString())
+        return PlanResult(True, self._to_array(path), raw, t_plan, t_simp, status.asString())
 
 
 # ====================================================================== time parametrization
@@ -434,7 +431,9 @@ class ChainKinematics:
     """
 
     def __init__(self, robot: Robot, chain: Chain = MANIPULATION_CHAIN) -> None:
-        self.model = robot.pin_model(lock_fingers=True)
+        # The full model, fingers included, so that the CoM matches the simulation with the hand
+        # closed too (the finger angles come from qpos like every other non-chain joint).
+        self.model = robot.pin_full
         self.data = self.model.createData()
         self.smap = robot.state_map(self.model)
         self.chain = chain
