@@ -171,7 +171,7 @@ def test_hand_reaches_20_cm_while_balancing(floor_model: mujoco.MjModel) -> None
     com0 = targets.com.copy()
     start = targets.hands[0].copy()
     goal = start.copy()
-    goal[:3, 3] += np.array((1.0, 1.0, 0.0)) * 0.2 / np.sqrt(2)  # 20 cm forward and inward, in the workspace
+    goal[:3, 3] += (0.20, 0.0, 0.0)  # 20 cm forward, inside the joint limits from the stand posture
     assert np.linalg.norm(goal[:3, 3] - start[:3, 3]) == pytest.approx(0.20)
     for k in range(3000):
         s = min(1.0, k / 1500)

@@ -404,7 +404,7 @@ def solve_stand():
     m = mujoco.MjModel.from_xml_path(str(HERE / "toro.xml"))
     d = mujoco.MjData(m)
     adr = {m.joint(i).name: m.jnt_qposadr[i] for i in range(m.njnt)}
-    arm = {"shoulder_pitch": -0.15, "shoulder_abd": 0.12, "upperarm_rot": 0.0, "elbow": 0.55,
+    arm = {"shoulder_pitch": 0.05, "shoulder_abd": 0.15, "upperarm_rot": 0.0, "elbow": 0.3,
            "forearm_rot": 0.0, "wrist": 0.0}
 
     def pose(x):
