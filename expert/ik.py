@@ -71,6 +71,8 @@ _SHARE = {"newton": 0.75, "sqp": 0.25}
 
 def _limit_step(dq: np.ndarray) -> np.ndarray:
     """``dq`` scaled down so that no joint moves more than ``_NEWTON_MAX_STEP`` [rad]."""
+    if dq @ dq <= _NEWTON_MAX_STEP * _NEWTON_MAX_STEP:  # cheap test first: |dq|_inf <= |dq|_2
+        return dq
     step = float(np.abs(dq).max())
     return dq * (_NEWTON_MAX_STEP / step) if step > _NEWTON_MAX_STEP else dq
 
@@ -83,11 +85,15 @@ def _dls_step(a: np.ndarray, e: np.ndarray, damp: float) -> np.ndarray:
     """
     m, k = a.shape
     if k >= m:
-        x, info = lapack.dposv(a @ a.T + damp * np.eye(m), e)[1:]
+        h = a @ a.T
+        h.flat[:: m + 1] += damp  # + damp * I without allocating I
+        x, info = lapack.dposv(h, e)[1:]
         if info == 0:
             return -a.T @ x
     else:
-        x, info = lapack.dposv(a.T @ a + damp * np.eye(k), a.T @ e)[1:]
+        h = a.T @ a
+        h.flat[:: k + 1] += damp
+        x, info = lapack.dposv(h, a.T @ e)[1:]
         if info == 0:
             return -x
     return -np.linalg.lstsq(a, e, rcond=1e-10)[0]

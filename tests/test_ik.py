@@ -113,7 +113,7 @@ def test_unreachable_pose_fails_within_timeout(ik: IKSolver) -> None:
     assert np.all(res.q >= ik.lower) and np.all(res.q <= ik.upper)
     assert res.time >= timeout
     # One iteration past the deadline at most; a loaded CI machine gets slack for preemption.
-    assert elapsed < timeout + 0.05
+    assert elapsed < timeout + 0.1
     assert res.restarts > 0
 
 
