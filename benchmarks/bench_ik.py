@@ -4,8 +4,9 @@ The protocol of Beeson & Ames 2015 (TRAC-IK): random joint samples of the chain,
 the joint limits, give reachable tip poses by forward kinematics; each pose is solved from the
 nominal configuration (the middle of the joint limits) with a 1e-5 tolerance and a 5 ms timeout.
 Reported: solve rate and mean / median time per pose, for the race of both solvers (the default
-of ``expert.ik.IKSolver``), for each solver alone, and for the race timed by the thread's CPU
-clock (timeout and times exclude preemption by other processes: what a quiet machine would see).
+of ``expert.ik.IKSolver``), for each solver alone, and for the race and Newton alone timed by the
+thread's CPU clock (timeout and times exclude preemption by other processes: closer to what a
+quiet machine would see).
 Goals (issue 8): >= 99.5 % solved and <= 1 ms mean. The TRAC-IK paper reports 99.99 % in 0.27 ms on a KUKA LWR 4+ (C++).
 
 Then one RRT-Connect plan in the rectangular-table scene, from the ``stand`` posture to a hand
@@ -53,7 +54,8 @@ def bench_ik(ik: IKSolver, n: int, seed: int, tol: float, timeout: float) -> dic
     out = {}
     wall, cpu = time.perf_counter, time.thread_time
     runs = (("race (newton + sqp)", ("newton", "sqp"), wall), ("newton alone", ("newton",), wall),
-            ("sqp alone", ("sqp",), wall), ("race, CPU-time clock", ("newton", "sqp"), cpu))
+            ("sqp alone", ("sqp",), wall), ("race, CPU-time clock", ("newton", "sqp"), cpu),
+            ("newton, CPU-time clock", ("newton",), cpu))
     for name, methods, clock in runs:
         rng = np.random.default_rng(seed + 1)
         ok = np.zeros(n, dtype=bool)
