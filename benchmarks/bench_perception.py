@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import random
 import time
@@ -350,12 +351,16 @@ def main() -> None:
     )
     ap.add_argument("--description", default=None, help="scene description YAML (default: tabletop.yaml)")
     args = ap.parse_args()
+    load_before = os.getloadavg()[0]
     res = run(
         args.scenes, not args.no_baseline, args.iterations, max(1, args.repeats), args.keep, args.description
     )
     res["keep"], res["description"] = args.keep, args.description or "tabletop.yaml"
+    res["machine"]["load_average_1min"] = [load_before, os.getloadavg()[0]]
     print_table(res)
     print_goals(res)
+    print(f"machine load (1-min average, {os.cpu_count()} CPUs) before/after: "
+          f"{res['machine']['load_average_1min'][0]:.1f}/{res['machine']['load_average_1min'][1]:.1f}")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(res, indent=1))

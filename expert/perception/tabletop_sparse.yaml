@@ -5,7 +5,7 @@
 #   .venv/bin/python benchmarks/bench_perception.py --no-baseline --figure "" --keep 0.1 \
 #       --description expert/perception/tabletop_sparse.yaml --out /tmp/sparse.json
 #
-# Default scene description: search a sphere, box or cylinder on a table.
+# Search a sphere, box or cylinder on a table.
 # The analogue of Listing 1 of the paper (Sec. III-A):
 #
 #   plane "table"
