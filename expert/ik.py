@@ -360,7 +360,8 @@ class IKSolver:
                 benchmarks on a loaded machine comparable.
 
         Returns:
-            The :class:`IKResult`.
+            The :class:`IKResult`. With a seeded ``rng`` and one method the result is
+            deterministic; the race's turns depend on measured time, so its answer can vary.
 
         Raises:
             ValueError: a target or base pose that is not a finite rigid transform, a seed of the

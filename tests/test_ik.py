@@ -12,6 +12,10 @@ import pytest
 from expert.ik import IKSolver
 from toro_envs.robot import MANIPULATION_CHAIN, Robot
 
+#: Correctness tests time the solver by its own CPU time, so that a loaded machine's preemption
+#: cannot make them fail (speed is measured in benchmarks/bench_ik.py).
+CPU = time.thread_time
+
 
 @pytest.fixture(scope="module")
 def robot() -> Robot:
@@ -57,7 +61,7 @@ def test_round_trips_from_other_seeds(ik: IKSolver) -> None:
     for q, seed in zip(samples, seeds, strict=True):
         target = ik.fk(q)
         # A generous timeout: this checks correctness, not speed (benchmarks/bench_ik.py does).
-        res = ik.solve(target, seed, tol=1e-5, timeout=0.1, rng=rng)
+        res = ik.solve(target, seed, tol=1e-5, timeout=0.1, rng=rng, clock=CPU)
         assert np.all(res.q >= ik.lower) and np.all(res.q <= ik.upper)
         if res.success:
             solved += 1
@@ -74,7 +78,7 @@ def test_each_solver_alone_solves(ik: IKSolver, method: str) -> None:
     samples = ik.random_configuration(rng, 15)
     ok = 0
     for q in samples:
-        res = ik.solve(ik.fk(q), None, timeout=0.1, rng=rng, methods=(method,))
+        res = ik.solve(ik.fk(q), None, timeout=0.1, rng=rng, methods=(method,), clock=CPU)
         ok += res.success
         if res.success:
             assert res.solver == method and res.error < 1e-5
@@ -85,7 +89,7 @@ def test_solution_near_a_limit(ik: IKSolver) -> None:
     """A pose whose joint sample sits on several limits is still solved inside the limits."""
     q = 0.5 * (ik.lower + ik.upper)
     q[[2, 4, 6]] = ik.upper[[2, 4, 6]]
-    res = ik.solve(ik.fk(q), None, timeout=0.2, rng=np.random.default_rng(2))
+    res = ik.solve(ik.fk(q), None, timeout=0.2, rng=np.random.default_rng(2), clock=CPU)
     assert res.success
     assert np.all(res.q >= ik.lower) and np.all(res.q <= ik.upper)
 
@@ -95,7 +99,7 @@ def test_world_target_with_base_pose(ik: IKSolver) -> None:
     rng = np.random.default_rng(4)
     q = ik.random_configuration(rng)
     base = pin.SE3(pin.exp3(np.array([0.1, -0.2, 0.7])), np.array([1.0, -0.5, 1.09])).homogeneous
-    res = ik.solve(base @ ik.fk(q), q + 0.05, timeout=0.1, rng=rng, base_pose=base)
+    res = ik.solve(base @ ik.fk(q), q + 0.05, timeout=0.1, rng=rng, base_pose=base, clock=CPU)
     assert res.success
     assert _pose_error(base @ ik.fk(res.q), base @ ik.fk(q)) < 1e-5
 

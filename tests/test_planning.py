@@ -6,6 +6,8 @@ built once per module.
 
 from __future__ import annotations
 
+import time
+
 import mujoco
 import numpy as np
 import pytest
@@ -48,18 +50,27 @@ def _pelvis(data: mujoco.MjData) -> np.ndarray:
     return t
 
 
-def _goal_above_box(setup) -> tuple[np.ndarray, np.ndarray]:
-    """A collision-free IK solution with the TCP 18 cm above the box, approach (z_tcp) down."""
+def _goal_above_box(setup, straight_line_collides: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """A collision-free IK solution with the TCP 18 cm above the box, approach (z_tcp) down; with
+    ``straight_line_collides`` one that the straight joint-space line from the stand cannot reach.
+
+    Newton alone, seeded, is deterministic (the race's schedule depends on measured time).
+    """
     target = np.eye(4)
     target[:3, :3] = [[1, 0, 0], [0, -1, 0], [0, 0, -1]]
     target[:3, 3] = setup["box"].pose[:3, 3] + (0.0, 0.0, 0.18)
     rng = np.random.default_rng(0)
     ik, checker = setup["ik"], setup["planner"].checker
-    for _ in range(50):
-        res = ik.solve(target, ik.random_configuration(rng), rng=rng, base_pose=_pelvis(setup["data"]), timeout=0.05)
-        if res.success and checker.is_valid(res.q):
-            return res.q, target
-    raise AssertionError("no collision-free IK solution above the box")
+    q_start = setup["planner"].current_chain()
+    for _ in range(100):
+        res = ik.solve(target, ik.random_configuration(rng), rng=rng, base_pose=_pelvis(setup["data"]), timeout=0.05,
+                       clock=time.thread_time, methods=("newton",))
+        if not (res.success and checker.is_valid(res.q)):
+            continue
+        if straight_line_collides and all(checker.is_valid(q) for q in np.linspace(q_start, res.q, 400)):
+            continue
+        return res.q, target
+    raise AssertionError("no suitable collision-free IK solution above the box")
 
 
 # ---------------------------------------------------------------------- collision checking
@@ -138,11 +149,8 @@ def test_clearance_inflates(setup) -> None:
 def test_planned_path_is_collision_free_at_finer_resolution(setup) -> None:
     planner = setup["planner"]
     q_start = planner.current_chain()
-    q_goal, target = _goal_above_box(setup)
-    checker = planner.checker
-    # The straight line must collide, or the test would not exercise the planner.
-    straight = np.linspace(q_start, q_goal, 400)
-    assert not all(checker.is_valid(q) for q in straight)
+    # The straight line collides: the planner has to go around the table.
+    q_goal, target = _goal_above_box(setup, straight_line_collides=True)
     result, motion = planner.plan(q_goal, timeout=10.0)
     assert result.success, result.status
     np.testing.assert_allclose(result.path[0], q_start)
