@@ -78,6 +78,8 @@ class BuildSettings:
         chunk: configurations of the later joints per chunk (times ``copies`` poses).
         n_directions: approach directions of the orientation set.
         n_rolls: roll bins per direction.
+        min_hits: samples a bin needs to count as reachable (1: any; more drops the thinly hit
+            bins at the workspace's boundary, where only a sliver of the bin is reachable).
     """
 
     resolution: float = 0.05
@@ -88,12 +90,15 @@ class BuildSettings:
     chunk: int = 4096
     n_directions: int = N_DIRECTIONS
     n_rolls: int = N_ROLLS
+    min_hits: int = 1
 
     def __post_init__(self) -> None:
         if not self.resolution > 0:
             raise ValueError(f"resolution must be positive, got {self.resolution}")
         if self.samples < 1 or self.copies < 1 or self.chunk < 1:
             raise ValueError("samples, copies and chunk must be positive")
+        if not 1 <= self.min_hits <= 255:
+            raise ValueError(f"min_hits must be in [1, 255], got {self.min_hits}")
         if self.margin < 0:
             raise ValueError(f"margin must be >= 0, got {self.margin}")
 
@@ -201,17 +206,41 @@ class _Sampler:
         return vox * self.orientations.size + o
 
     def run_chunks(self, chunks: list[int], on_chunk: Callable[[], None] | None = None) -> np.ndarray:
-        """ORs the bins of ``chunks`` into a new (n_voxels * n_orientations,) bool array."""
+        """The bins hit by the samples of ``chunks``, (n_voxels * n_orientations,).
+
+        Returns:
+            bool hits when ``settings.min_hits == 1``, else uint8 hit counts saturating at 255
+            (several hits of one bin within one chunk count once: they matter only for bins hit
+            often anyway).
+        """
         s = self.settings
-        hit = np.zeros(int(np.prod(self.grid.shape)) * self.orientations.size, dtype=bool)
+        size = int(np.prod(self.grid.shape)) * self.orientations.size
+        counting = s.min_hits > 1
+        hit = np.zeros(size, dtype=np.uint8 if counting else bool)
         for c in chunks:
             rng = np.random.default_rng(np.random.SeedSequence(s.seed, spawn_key=(c,)))
             entries, valid = self.poses(rng, s.chunk, s.copies)
-            idx = self.flat_bins(entries)
-            hit[idx[valid]] = True
+            idx = self.flat_bins(entries)[valid]
+            if counting:
+                cnt = hit[idx]
+                hit[idx] = cnt + (cnt < 255)
+            else:
+                hit[idx] = True
             if on_chunk is not None:
                 on_chunk()
         return hit
+
+
+def _merge(total: np.ndarray | None, part: np.ndarray, counting: bool) -> np.ndarray:
+    """Combines the results of two workers: saturating sum of counts, or OR of packed bits."""
+    if total is None:
+        return part
+    if not counting:
+        return np.bitwise_or(total, part, out=total)
+    step = 1 << 24  # in slices: a uint16 copy of 300 M counts would double the memory
+    for a in range(0, total.size, step):
+        total[a : a + step] = np.minimum(total[a : a + step].astype(np.uint16) + part[a : a + step], 255)
+    return total
 
 
 def _worker(sampler: _Sampler, chunks: list[int], counter, results) -> None:
@@ -219,7 +248,8 @@ def _worker(sampler: _Sampler, chunks: list[int], counter, results) -> None:
         with counter.get_lock():
             counter.value += 1
 
-    results.put(np.packbits(sampler.run_chunks(chunks, tick)))
+    out = sampler.run_chunks(chunks, tick)
+    results.put(out if out.dtype == np.uint8 else np.packbits(out))
 
 
 def build_map(
@@ -260,8 +290,9 @@ def build_map(
     chunks = list(range(s.n_chunks))
     workers = max(1, min(int(workers), len(chunks)))
     bar = tqdm(total=len(chunks), desc="sampling", unit="chunk", disable=not progress, file=sys.stderr)
+    counting = s.min_hits > 1
     if workers == 1:
-        packed = np.packbits(sampler.run_chunks(chunks, lambda: bar.update(1)))
+        merged = sampler.run_chunks(chunks, lambda: bar.update(1))
     else:
         ctx = mp.get_context("fork")
         counter = ctx.Value("q", 0)
@@ -270,7 +301,7 @@ def build_map(
                  for w in range(workers)]
         for p in procs:
             p.start()
-        packed, got = None, 0
+        merged, got = None, 0
         while got < workers:
             try:
                 part = results.get(timeout=0.2)
@@ -279,7 +310,7 @@ def build_map(
                 if not any(p.is_alive() for p in procs) and results.empty():
                     raise RuntimeError("a map build worker died") from None
             if part is not None:
-                packed = part if packed is None else np.bitwise_or(packed, part, out=packed)
+                merged = _merge(merged, part, counting)
                 got += 1
             bar.update(counter.value - bar.n)
         for p in procs:
@@ -288,10 +319,15 @@ def build_map(
     bar.close()
 
     g = sampler.grid
-    # The workers pack the flat (voxel, orientation) bits big-endian; the map packs each voxel's
-    # row little-endian. Only the occupied box is unpacked and repacked.
-    vox_bytes = packed.reshape(-1)
-    bits_flat = np.unpackbits(vox_bytes, count=int(np.prod(g.shape)) * orient.size).reshape(*g.shape, orient.size)
+    n_bins = int(np.prod(g.shape)) * orient.size
+    if counting:
+        bits_flat = merged >= s.min_hits
+    elif merged.dtype == bool:
+        bits_flat = merged
+    else:  # packed by the workers (flat, big-endian)
+        bits_flat = np.unpackbits(merged, count=n_bins).view(bool)
+    del merged
+    bits_flat = bits_flat.reshape(*g.shape, orient.size)
     occ = np.argwhere(bits_flat.any(axis=3))
     if occ.size == 0:
         raise RuntimeError("no collision-free sample: check the chain, the limits and the body model")

@@ -1,0 +1,196 @@
+"""Reachability / capability map benchmark (issue 7): build time, file size, query rates, accuracy.
+
+Measured in one run, each vectorized query beside a plain per-query Python loop:
+
+* build: the shipped map's settings rebuilt into a temporary file (goal <= 3 min on 2 cores),
+  and whether the result is bit-identical to the shipped map (the build is deterministic);
+* file size of the shipped map;
+* single-pose reachability (goal >= 20,000 queries per ms; the paper reports about 2,000), for
+  random poses in the workspace's bounding box (cache-unfriendly) and for grasp-like poses in a
+  20 cm region, vectorized vs. ``is_reachable`` called once per pose;
+* capability per point, vectorized vs. looped;
+* the cube query of base placement (20 cm cube), vectorized vs. looped;
+* accuracy: coverage (fresh FK poses reported reachable) and agreement with pinocchio IK on
+  1000 random poses in the workspace's bounding box;
+* the Fig. 6-like pictures.
+
+Usage: ``python benchmarks/bench_reachability.py [--out benchmarks/results/reachability.json]
+[--skip-build] [--ik-poses 1000]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+from scipy.spatial.transform import Rotation
+
+from reachability import CapabilityMap, ChainIK, ChainKinematics, body_model_from_mjcf
+from reachability.build import TORO_LINKS, TORO_OBSTACLES, BuildSettings, build_map
+from reachability.maps import TORO_CHAIN, shipped_map_path, toro_model_path
+from reachability.plots import write_figures
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def random_poses(rng: np.random.Generator, n: int, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    out = np.zeros((n, 4, 4))
+    out[:, :3, :3] = Rotation.random(n, random_state=int(rng.integers(2**31))).as_matrix()
+    out[:, :3, 3] = rng.uniform(lo, hi, size=(n, 3))
+    out[:, 3, 3] = 1.0
+    return out
+
+
+def best_of(fn, repeats: int = 5) -> float:
+    """Shortest wall time of ``repeats`` calls, [s] (the least disturbed by other processes)."""
+    best = float("inf")
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def rate_pair(name: str, vectorized, looped, n_vec: int, n_loop: int) -> dict:
+    """Queries per ms of a vectorized call over n_vec items and of a loop over n_loop items."""
+    t_vec = best_of(vectorized)
+    t_loop = best_of(looped, repeats=2)
+    row = {
+        "query": name,
+        "vectorized_per_ms": n_vec / t_vec / 1e3,
+        "loop_per_ms": n_loop / t_loop / 1e3,
+        "vectorized_n": n_vec,
+        "loop_n": n_loop,
+    }
+    row["speedup"] = row["vectorized_per_ms"] / row["loop_per_ms"]
+    return row
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "reachability.json")
+    p.add_argument("--figures", type=Path, default=ROOT / "benchmarks" / "results", help="folder for the PNGs")
+    p.add_argument("--skip-build", action="store_true", help="do not time the map build")
+    p.add_argument("--workers", type=int, default=2, help="processes for the timed build")
+    p.add_argument("--ik-poses", type=int, default=1000)
+    p.add_argument("--seed", type=int, default=2024)
+    args = p.parse_args(argv)
+    rng = np.random.default_rng(args.seed)
+    result: dict = {
+        "machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0], "numpy": np.__version__,
+                    "platform": platform.platform()},
+    }
+
+    cmap = CapabilityMap.load()
+    shipped = shipped_map_path()
+    result["map"] = {
+        "file": str(shipped.relative_to(ROOT)) if shipped.is_relative_to(ROOT) else str(shipped),
+        "bytes": shipped.stat().st_size,
+        "grid": list(cmap.shape),
+        "resolution_m": cmap.resolution,
+        "orientations": cmap.orientations.size,
+        "occupied_voxels": int((cmap.capability_grid() > 0).sum()),
+        "build_info": cmap.build_info,
+    }
+
+    # ---------------------------------------------------------------- build
+    model_path = toro_model_path()
+    model = pin.buildModelFromMJCF(str(model_path))
+    if not args.skip_build:
+        settings = BuildSettings(**cmap.build_info["settings"])
+        t = time.perf_counter()
+        built = build_map(model, TORO_CHAIN, model_path, TORO_LINKS, TORO_OBSTACLES, settings,
+                          workers=args.workers, progress=False)
+        seconds = time.perf_counter() - t
+        with tempfile.TemporaryDirectory() as tmp:
+            size = built.save(Path(tmp) / "m.npz").stat().st_size
+        same = built.shape == cmap.shape and np.array_equal(built.bits(), cmap.bits())
+        result["build"] = {"seconds": seconds, "workers": args.workers, "samples": built.build_info["samples"],
+                           "bytes": size, "identical_to_shipped": bool(same), "goal_seconds": 180,
+                           "coverage": built.build_info["coverage"]}
+        del built
+
+    # ---------------------------------------------------------------- query rates
+    lo, hi = cmap.workspace_bounds()
+    n = 1_000_000
+    poses = random_poses(rng, n, lo, hi)
+    centre = np.array([0.45, -0.25, 0.05])
+    local = random_poses(rng, n, centre - 0.10, centre + 0.10)
+    loop_n = 20_000
+    rows = [
+        rate_pair("is_reachable, random poses in workspace box",
+                  lambda: cmap.is_reachable(poses), lambda: [cmap.is_reachable(q) for q in poses[:loop_n]], n, loop_n),
+        rate_pair("is_reachable, grasp-like poses in a 20 cm region",
+                  lambda: cmap.is_reachable(local), lambda: [cmap.is_reachable(q) for q in local[:loop_n]], n, loop_n),
+        rate_pair("capability, random points in workspace box",
+                  lambda: cmap.capability(poses[:, :3, 3]),
+                  lambda: [cmap.capability(q[:3, 3]) for q in poses[:loop_n]], n, loop_n),
+    ]
+    m = 20_000
+    targets = local[:m]
+    rows.append(rate_pair("cube_query (20 cm cube), grasp targets",
+                          lambda: cmap.cube_query(targets, 0.20),
+                          lambda: [cmap.cube_query(t, 0.20) for t in targets[:5000]], m, 5000))
+    result["queries"] = rows
+    result["query_goal_per_ms"] = 20_000
+    result["paper_per_ms"] = 2_000
+
+    # ---------------------------------------------------------------- accuracy
+    kin = ChainKinematics(model, TORO_CHAIN)
+    body = body_model_from_mjcf(str(model_path), model, kin, TORO_LINKS, TORO_OBSTACLES)
+    q = kin.sample(rng, 400_000)
+    q = q[~body.collides(kin.joint_frames(q))][:200_000]
+    fk_cov = float(cmap.is_reachable(kin.fk(q)).mean())
+    ik = ChainIK(model, kin, body)
+    ik_poses = random_poses(rng, args.ik_poses, lo, hi)
+    t = time.perf_counter()
+    ik_ok = ik.reachable(ik_poses, rng)
+    ik_seconds = time.perf_counter() - t
+    map_ok = cmap.is_reachable(ik_poses)
+    result["accuracy"] = {
+        "fk_poses": len(q),
+        "fk_reported_reachable": fk_cov,
+        "ik_poses": args.ik_poses,
+        "ik_settings": ik.settings.__dict__,
+        "ik_seconds": ik_seconds,
+        "agreement_with_ik": float(np.mean(ik_ok == map_ok)),
+        "ik_reachable": int(ik_ok.sum()),
+        "map_reachable": int(map_ok.sum()),
+        "both_reachable": int((ik_ok & map_ok).sum()),
+        "map_only": int((map_ok & ~ik_ok).sum()),
+        "ik_only": int((ik_ok & ~map_ok).sum()),
+    }
+
+    figures = write_figures(cmap, args.figures / "reachability_fig6")
+    result["figures"] = [str(f.relative_to(ROOT)) if f.is_relative_to(ROOT) else str(f) for f in figures]
+
+    # ---------------------------------------------------------------- report
+    print(f"shipped map: {result['map']['file']}, {result['map']['bytes'] / 1e6:.2f} MB, grid {cmap.shape}, "
+          f"{cmap.orientations.size} orientations, {result['map']['occupied_voxels']} occupied voxels")
+    if "build" in result:
+        b = result["build"]
+        print(f"build: {b['seconds']:.1f} s with {b['workers']} workers for {b['samples'] / 1e6:.0f} M samples "
+              f"(goal <= 180 s), identical to shipped: {b['identical_to_shipped']}")
+    print(f"\n{'query':52s} {'vectorized/ms':>14s} {'loop/ms':>10s} {'speedup':>9s}")
+    for r in rows:
+        print(f"{r['query']:52s} {r['vectorized_per_ms']:14,.0f} {r['loop_per_ms']:10,.1f} {r['speedup']:8,.0f}x")
+    a = result["accuracy"]
+    print(f"\nfresh FK poses reported reachable: {a['fk_reported_reachable']:.4f} of {a['fk_poses']}")
+    print(f"agreement with pinocchio IK on {a['ik_poses']} random poses: {a['agreement_with_ik']:.4f} "
+          f"(IK {a['ik_reachable']}, map {a['map_reachable']}, both {a['both_reachable']}; {a['ik_seconds']:.0f} s)")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=2, default=float) + "\n")
+    print(f"\nwrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
