@@ -156,14 +156,16 @@ def run(
     parse_scene(scenes[0].points, viewpoint=scenes[0].camera.position)  # warm-up (imports, threads)
     rows = []
     for si, sc in enumerate(scenes):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = parse_scene(sc.points, description, viewpoint=sc.camera.position)
-        t_scene = time.perf_counter() - t0
-        # best of a few runs: the machine is shared, and the others' load only ever adds time
+        t_scene, cpu_scene = time.perf_counter() - t0, time.process_time() - c0
+        # best of a few runs: the machine is shared, and the others' load only ever adds time;
+        # CPU time (all threads of this process) is less sensitive to it than wall time
         for _ in range(repeats - 1):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             parse_scene(sc.points, description, viewpoint=sc.camera.position)
             t_scene = min(t_scene, time.perf_counter() - t0)
+            cpu_scene = min(cpu_scene, time.process_time() - c0)
         found = _match(sc.objects, np.array([o.center for o in res.objects]).reshape(-1, 3))
         base_time = 0.0
         base = [None] * len(sc.objects)
@@ -186,6 +188,7 @@ def run(
                 "true_size": obj.size.tolist(),
                 "points": int(np.sum(sc.labels == i)),
                 "time_scene": t_scene,
+                "cpu_time_scene": cpu_scene,
                 "time_fit": res.timings.get("fit", 0.0),
                 "n_objects": len(sc.objects),
                 "n_found": len(res.objects),
@@ -244,6 +247,7 @@ def summarize(rows: list[dict], scenes, baseline: bool, iterations: int) -> dict
             "kind_accuracy": float(np.mean([r["found_kind"] == r["kind"] for r in rows])),
             "size_error_m": _stats([r["size_error"] for r in rows]),
             "time_scene_s": _stats([r["time_scene"] for r in per_scene]),
+            "cpu_time_scene_s": _stats([r["cpu_time_scene"] for r in per_scene]),
             "time_fit_s": _stats([r["time_fit"] for r in per_scene]),
             "false_positives": int(sum(max(0, r["n_found"] - r["n_objects"]) for r in per_scene)),
         },
@@ -325,6 +329,11 @@ def print_table(res: dict) -> None:
         f"p90 {1000 * o['time_scene_s']['p90']:.1f} ms, max {1000 * o['time_scene_s']['max']:.1f} ms; "
         f"false positives {o['false_positives']}"
     )
+    print(
+        "parse_scene CPU time per scene (all threads): "
+        f"median {1000 * o['cpu_time_scene_s']['median']:.1f} ms, "
+        f"p90 {1000 * o['cpu_time_scene_s']['p90']:.1f} ms"
+    )
     if "pyransac3d" in res:
         print(
             f"fitting per scene, same clusters: ours median {1000 * o['time_fit_s']['median']:.1f} ms, "
@@ -359,8 +368,10 @@ def main() -> None:
     res["machine"]["load_average_1min"] = [load_before, os.getloadavg()[0]]
     print_table(res)
     print_goals(res)
-    print(f"machine load (1-min average, {os.cpu_count()} CPUs) before/after: "
-          f"{res['machine']['load_average_1min'][0]:.1f}/{res['machine']['load_average_1min'][1]:.1f}")
+    print(
+        f"machine load (1-min average, {os.cpu_count()} CPUs) before/after: "
+        f"{res['machine']['load_average_1min'][0]:.1f}/{res['machine']['load_average_1min'][1]:.1f}"
+    )
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(res, indent=1))
