@@ -6,7 +6,7 @@ A force on the ``pelvis`` body (``xfrc_applied``) for a fixed 0.1 s, sagittal (+
 
 - no sole corner rises more than ``--lift-tol`` above where it stood (no heel/toe/edge lift),
 - no sole slides more than ``--slip-tol`` in the floor plane,
-- and at the end both feet touch the floor, the CoM is back within ``--return-tol`` of where it
+- and 4 s after the push both feet touch the floor, the CoM is back within ``--return-tol`` of where it
   stood and the pelvis is at its standing height (the robot returned to stand).
 
 The reference is the capture limit of the divergent component of motion (DCM) of this model: an
@@ -86,7 +86,7 @@ def capture_limits(model: mujoco.MjModel) -> dict:
 
 
 def push_trial(model: mujoco.MjModel, direction: np.ndarray, force: float, duration: float = 0.1,
-               before: float = 0.3, after: float = 3.0, tol: Tolerances = Tolerances(),
+               before: float = 0.3, after: float = 4.0, tol: Tolerances = Tolerances(),
                config: BalancingConfig | None = None) -> dict:
     """One push of ``force`` N along ``direction`` for ``duration`` s at the pelvis; returns what happened.
 

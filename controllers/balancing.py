@@ -207,7 +207,8 @@ class BalancingController:
         self.torque_limits = limits
         k = len(self.foot_ids)
         self.qp_weights = np.tile([config.force_weight] * 3 + [config.torque_weight] * 3, k)
-        self.solver = WrenchSolver(soften_weight=config.soften_weight)
+        self.solver = WrenchSolver(soften_weight=config.soften_weight,
+                                   soften_moment_weights=config.soften_moment_weights)
         self._foot_hold: list[pin.SE3 | None] = [None] * k
         self._block = np.ix_(self.v_idx, self.v_idx)
         self._lower = np.tril_indices(self.n, -1)

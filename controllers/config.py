@@ -23,19 +23,23 @@ class ContactModel:
     """Contact model of a flat rectangular foot (paper eq. 8; TORO_SPEC.md "Controller facts").
 
     Attributes:
-        mu: Coulomb friction used by the controller (below the simulated one for margin).
+        mu: Coulomb friction used by the controller (half the simulated 1.0, for margin: the
+            controller is quasi-static and the real tangential forces overshoot the planned
+            ones while the robot moves).
         mu_torsion: torsional friction, |tau_z| <= mu_torsion f_z [m].
         half_length: X, half the sole length along its x axis [m]; |tau_y| <= X f_z.
         half_width: Y, half the sole width along its y axis [m]; |tau_x| <= Y f_z.
-        f_min: minimum normal force of a foot in contact [N] (unilaterality with margin).
+        f_min: minimum normal force of a foot in contact [N] (unilaterality with margin). About
+            10 % of the weight per foot: a foot the QP unloads to near zero slid and lifted
+            under lateral pushes (benchmarks/bench_push_limit.py: 26 -> 30 N s survived).
         cop_margin: fraction of the sole half-sizes kept free of the CoP, in [0, 1).
     """
 
-    mu: float = 0.7
+    mu: float = 0.5
     mu_torsion: float = 0.02
     half_length: float = 0.10
     half_width: float = 0.05
-    f_min: float = 10.0
+    f_min: float = 80.0
     cop_margin: float = 0.1
 
     def __post_init__(self) -> None:
@@ -77,6 +81,12 @@ class BalancingConfig:
         force_weight: QP weight of the foot forces (Q, eq. 6).
         torque_weight: QP weight of the foot torques.
         soften_weight: weight of the equality residual in the fallback QP (eq. 7 softened).
+        soften_moment_weights: relative weights (3,) of the moment rows (world x, y, z) of that
+            residual, each in (0, 1]: when a push asks more of the feet than the contact model
+            allows, the CoM force is kept and the pitch moment about C gives way (the trunk
+            bends, a hip strategy) rather than both giving way alike. 0.01 about y raised the
+            survived sagittal push by about 10 %; giving way in roll (about x) made lateral
+            pushes fail earlier, hence 1 there (benchmarks/bench_push_limit.py).
         contact: the foot contact model.
         dynamic_projector: use the dynamically consistent null-space projector (else the static one).
         max_hand_force: clamp of the hand compliance force (safety) [N].
@@ -100,6 +110,7 @@ class BalancingConfig:
     force_weight: float = 1.0
     torque_weight: float = 20.0
     soften_weight: float = 1e4
+    soften_moment_weights: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.01, 1.0]))
     contact: ContactModel = field(default_factory=ContactModel)
     dynamic_projector: bool = True
     max_hand_force: float = 200.0
@@ -128,3 +139,7 @@ class BalancingConfig:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ControllerConfigError(f"{name} must be positive, got {v!r}")
+        smw = _vec3("soften_moment_weights", self.soften_moment_weights)
+        if np.any(smw <= 0) or np.any(smw > 1):
+            raise ControllerConfigError(f"soften_moment_weights must lie in (0, 1], got {smw}")
+        object.__setattr__(self, "soften_moment_weights", smw)

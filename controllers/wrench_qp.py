@@ -149,11 +149,17 @@ class WrenchSolver:
     Args:
         tol: accepted constraint violation of a closed-form solution [N or N m].
         soften_weight: weight of the equality residual when eq. (7) has to be softened.
+        soften_moment_weights: relative weight of the three moment rows of that residual, scalar or
+            (3,) (the force rows have 1). Below 1, a demand that the contacts cannot meet is met in
+            its force (the CoM is caught) at the cost of its moment (the trunk rotates: a hip
+            strategy).
     """
 
-    def __init__(self, tol: float = 1e-9, soften_weight: float = 1e4) -> None:
+    def __init__(self, tol: float = 1e-9, soften_weight: float = 1e4,
+                 soften_moment_weights: float | np.ndarray = 1.0) -> None:
         self.tol = tol
         self.soften_weight = soften_weight
+        self.soften_moment_weights = np.broadcast_to(np.asarray(soften_moment_weights, dtype=float), (3,)).copy()
         self._qp: piqp.DenseSolver | None = None
         self._soft: piqp.DenseSolver | None = None
         self._shape: tuple[int, int] | None = None
@@ -224,10 +230,13 @@ class WrenchSolver:
         return x
 
     def _softened(self, qp: WrenchQP, g: np.ndarray, h_l: np.ndarray) -> WrenchSolution:
-        """Closest feasible distribution: eq. (7) moved into the cost with a large weight."""
-        w = self.soften_weight
-        p = np.asfortranarray(qp.P + 2.0 * w * qp.A.T @ qp.A)
-        c = qp.c - 2.0 * w * qp.A.T @ qp.b
+        """Closest feasible distribution: eq. (7) moved into the cost with a large weight,
+        ``min (6) + (A x - b)^T S (A x - b)``, S = soften_weight diag(1, 1, 1, m_x, m_y, m_z)."""
+        rows = np.full(qp.A.shape[0], self.soften_weight)
+        rows[3:] *= self.soften_moment_weights
+        ats = qp.A.T * rows
+        p = np.asfortranarray(qp.P + 2.0 * ats @ qp.A)
+        c = qp.c - 2.0 * ats @ qp.b
         if self._soft is None or self._soft_shape != g.shape:
             self._soft = self._new()
             self._soft.setup(p, c, None, None, g, h_l, qp.h, qp.x_l, qp.x_u)

@@ -270,3 +270,100 @@ def test_pushed_robot_controller_stays_finite(floor_model: mujoco.MjModel) -> No
         wbc.step(targets)
         assert np.all(np.isfinite(wbc.last_tau))
     assert np.all(np.abs(wbc.last_tau) <= wbc.controller.torque_limits)
+
+
+# --- the fast assembly of compute() against the step-by-step methods -----------------------------
+def _reference_tau(ctrl, state, targets) -> np.ndarray:
+    """Eq. (9) assembled from the public step functions, one end-effector at a time (the
+    controller's first, unoptimised form): what compute() must reproduce."""
+    d, c = ctrl.data, ctrl.config
+    ctrl.kinematics(state.q)
+    ctrl._update_minv(state.q)
+    com = d.com[0].copy()
+    base_rot = d.oMi[1].rotation
+    f_c = ctrl.com_wrench(com, d.Jcom @ state.v, base_rot, base_rot @ state.v[3:6], targets)
+    rhs = ctrl.mass * ctrl.g0 - f_c
+    rows, wrenches = [], []
+    vels = targets.hand_vels or (np.zeros(6),) * len(ctrl.hand_ids)
+    for fid, target, tvel in zip(ctrl.hand_ids, targets.hands, vels, strict=True):
+        j6, ji = ctrl.ee_jacobians(fid)
+        w = ctrl.hand_wrench(d.oMf[fid], j6 @ state.v, target, tvel)
+        rhs -= ctrl.adjoint_transpose(d.oMf[fid].translation) @ w
+        rows.append(ji)
+        wrenches.append(w)
+    contact_rows = []
+    for i, fid in enumerate(ctrl.foot_ids):
+        j6, ji = ctrl.ee_jacobians(fid)
+        if state.contacts[i]:
+            contact_rows.append((i, ji))
+        else:
+            w = ctrl.hand_wrench(d.oMf[fid], j6 @ state.v, ctrl._foot_hold[i], np.zeros(6))
+            rhs -= ctrl.adjoint_transpose(d.oMf[fid].translation) @ w
+            rows.append(ji)
+            wrenches.append(w)
+    sol = WrenchSolver(soften_weight=c.soften_weight, soften_moment_weights=c.soften_moment_weights).solve(
+        ctrl.wrench_problem(rhs, state.contacts))
+    foot_w = sol.x.reshape(-1, 6)
+    tau = np.zeros(ctrl.n)
+    for i, ji in contact_rows:
+        r = d.oMf[ctrl.foot_ids[i]].rotation
+        tau -= ji.T @ np.concatenate([r @ foot_w[i, :3], r @ foot_w[i, 3:]])
+    for ji, w in zip(rows, wrenches, strict=True):
+        tau -= ji.T @ w
+    jac = np.vstack([ji for _, ji in contact_rows] + rows)
+    dq = state.v[ctrl.v_idx]
+    tau_null = c.null_stiffness * (state.q[ctrl.q_idx] - targets.posture) + c.null_damping * dq
+    tau -= ctrl.project_null(jac, tau_null) + c.joint_damping * dq
+    return np.clip(tau, -ctrl.torque_limits, ctrl.torque_limits)
+
+
+@pytest.mark.parametrize("dynamic", [True, False])
+def test_compute_matches_the_step_by_step_form(floor_model: mujoco.MjModel, dynamic: bool) -> None:
+    wbc, targets = _standing(floor_model, dynamic_projector=dynamic)
+    ctrl = wbc.controller
+    rng = np.random.default_rng(3)
+    methods = set()
+    for trial in range(40):
+        state = wbc.state()
+        state.q[7:] += rng.normal(0, 0.05, state.q.size - 7)
+        state.v[:] = rng.normal(0, 0.3, state.v.size)
+        state.contacts = np.array([trial % 3 != 1, trial % 5 != 2])
+        t = replace(targets, com=targets.com + rng.normal(0, 0.03, 3),
+                    hand_vels=(rng.normal(0, 0.1, 6),) if trial % 2 else None)
+        tau = ctrl.compute(state, t)  # also sets the hold pose of a foot that just lifted
+        methods.add(ctrl.last.solution.method)
+        np.testing.assert_allclose(tau, _reference_tau(ctrl, state, t), rtol=1e-6, atol=1e-6)
+    assert len(methods) >= 2  # more than the closed-form path was compared
+
+
+def test_softening_keeps_the_force_and_gives_up_the_moment() -> None:
+    """An infeasible demand: with the moment rows weighted down, the force rows are met better."""
+    rng = np.random.default_rng(2)
+    qp = _random_problem(rng)
+    qp.b[:] = (400.0, 0, 750, 0, 0, 0)  # more horizontal force than friction gives
+    res = {}
+    for m in (1.0, 0.01):
+        sol = WrenchSolver(soften_moment_weights=m).solve(qp)
+        assert sol.softened and qp.violation(sol.x) <= 1e-6
+        r = qp.A @ sol.x - qp.b
+        res[m] = (np.linalg.norm(r[:3]), np.linalg.norm(r[3:]))
+    assert res[0.01][0] < res[1.0][0]
+    with pytest.raises(ControllerConfigError, match="soften_moment_weights"):
+        BalancingConfig(actuated_joints=("a",), soften_moment_weights=(1.0, 0.0, 1.0))
+
+
+def test_targets_as_lists_and_contact_flags(floor_model: mujoco.MjModel) -> None:
+    """Targets given as lists pass the (slow-path) validation; contacts() equals a brute-force scan."""
+    wbc, targets = _standing(floor_model)
+    listed = replace(targets, com=targets.com.tolist(), posture=list(targets.posture))
+    listed.validate(1, 25)
+    with pytest.raises(ValueError, match="targets.com contains NaN"):
+        replace(targets, com=[0.0, float("nan"), 1.0]).validate(1, 25)
+    for _ in range(3):
+        wbc.step(targets, 50)
+        geoms = wbc.data.contact.geom[: wbc.data.ncon]
+        brute = np.array([np.any(geoms == floor_model.geom(f"{s}_foot_col").id) for s in C.SIDES])
+        np.testing.assert_array_equal(wbc.contacts(), brute)
+    wbc.data.qpos[2] += 0.2  # lifted clear of the floor: no contact at all
+    mujoco.mj_forward(floor_model, wbc.data)
+    assert not wbc.contacts().any()
