@@ -84,7 +84,9 @@ FINGERS = [  # name, y in H (right hand; the thumb side is -y), proximal, distal
     ("ring", 0.0095, 0.045, 0.035),
     ("little", 0.0285, 0.038, 0.030),
 ]
-THUMB = dict(pos=(FLANGE + 0.004, -0.032, 0.015), prox=0.045, dist=0.035, tilt=-0.30)
+# The open thumb leans back by `tilt` so that it does not reach past the TCP along the approach (a
+# top grasp of a small object would put it into the table) and the opening reaches HAND_MAX_OPENING.
+THUMB = dict(pos=(FLANGE + 0.004, -0.032, 0.015), prox=0.040, dist=0.030, tilt=-1.0, flex_max=1.8, pip_ratio=0.5)
 PHALANX_MASS = 0.015
 FINGER_RADIUS = 0.009
 HAND_MAX_OPENING = 0.11
@@ -231,7 +233,7 @@ def add_hand(wrist, side, actuators, equalities, speeds):
                 material="toro_hand")
         dist.findall("geom")[-1].set("class", "finger")
         actuators.append((f"{side}_{name}_flex", None))
-        equalities.append((f"{side}_{name}_pip", f"{side}_{name}_flex"))
+        equalities.append((f"{side}_{name}_pip", f"{side}_{name}_flex", 1.0))
         speeds.append((f"{side}_{name}_flex", FINGER_SPEED))
     # Thumb: base at the proximal end of the palm, opposing the fingers along x_H.
     t = THUMB
@@ -240,25 +242,25 @@ def add_hand(wrist, side, actuators, equalities, speeds):
     inertial(base, (0, 0, 0.01), PHALANX_MASS, (0.02, 0.02, 0.02))
     ET.SubElement(base, "joint", name=f"{side}_thumb_rot", axis=fmt((sy, 0, 0)), range="0 1.4",
                   armature="0.002", damping="0.02")
-    # The open thumb leans back (toward the wrist) by `tilt` so the opening reaches HAND_MAX_OPENING.
     prox = ET.SubElement(base, "body", name=f"{side}_thumb_prox", pos="0 0 0",
                          quat=fmt((math.cos(t["tilt"] / 2), 0, math.sin(t["tilt"] / 2), 0)))
     inertial(prox, (0, 0, t["prox"] / 2), PHALANX_MASS, (0.018, 0.018, t["prox"]))
-    ET.SubElement(prox, "joint", name=f"{side}_thumb_flex", axis="0 1 0", range="0 1.3",
+    ET.SubElement(prox, "joint", name=f"{side}_thumb_flex", axis="0 1 0", range=fmt((0, t["flex_max"])),
                   armature="0.002", damping="0.02")
     capsule(prox, (0, 0, 0), (0, 0, t["prox"]), FINGER_RADIUS * 1.1, name=f"{side}_thumb_prox_col",
             material="toro_hand")
     prox.findall("geom")[-1].set("class", "finger")
     dist = ET.SubElement(prox, "body", name=f"{side}_thumb_dist", pos=fmt((0, 0, t["prox"])))
     inertial(dist, (0, 0, t["dist"] / 2), PHALANX_MASS, (0.016, 0.016, t["dist"]))
-    ET.SubElement(dist, "joint", name=f"{side}_thumb_pip", axis="0 1 0", range="0 1.3",
+    ET.SubElement(dist, "joint", name=f"{side}_thumb_pip", axis="0 1 0",
+                  range=fmt((0, t["flex_max"] * t["pip_ratio"])),
                   armature="0.002", damping="0.02")
     capsule(dist, (0, 0, 0), (0, 0, t["dist"]), FINGER_RADIUS, name=f"{side}_thumb_dist_col",
             material="toro_hand")
     dist.findall("geom")[-1].set("class", "finger")
     actuators.insert(len(actuators) - 4, (f"{side}_thumb_rot", None))
     actuators.insert(len(actuators) - 4, (f"{side}_thumb_flex", None))
-    equalities.append((f"{side}_thumb_pip", f"{side}_thumb_flex"))
+    equalities.append((f"{side}_thumb_pip", f"{side}_thumb_flex", t["pip_ratio"]))
     speeds.append((f"{side}_thumb_rot", FINGER_SPEED))
     speeds.append((f"{side}_thumb_flex", FINGER_SPEED))
 
@@ -363,13 +365,13 @@ def build() -> ET.ElementTree:
     for jn, torque in actuators:
         if torque is None:
             f = THUMB_TORQUE if "thumb" in jn else FINGER_TORQUE
-            hi = 1.4 if jn.endswith("thumb_rot") else (1.3 if "thumb" in jn else 1.6)
+            hi = 1.4 if jn.endswith("thumb_rot") else (THUMB["flex_max"] if "thumb" in jn else 1.6)
             ET.SubElement(act, "position", name=jn, joint=jn, kp="4", kv="0.15",
                           forcerange=fmt((-f, f)), ctrlrange=fmt((0, hi)))
     eq = ET.SubElement(root, "equality")
-    for j1, j2 in equalities:
-        # Underactuated finger: the distal joint follows the proximal one 1:1.
-        ET.SubElement(eq, "joint", joint1=j1, joint2=j2, polycoef="0 1 0 0 0", solref="0.005 1")
+    for j1, j2, ratio in equalities:
+        # Underactuated finger: the distal joint follows the proximal one (fingers 1:1, thumb 1:2).
+        ET.SubElement(eq, "joint", joint1=j1, joint2=j2, polycoef=fmt((0, ratio, 0, 0, 0)), solref="0.005 1")
     sens = ET.SubElement(root, "sensor")
     for site in ("imu_torso", "imu_head"):
         pre = site.replace("imu_", "")

@@ -249,16 +249,16 @@
                       <body name="r_thumb_base" pos="0.06 -0.032 0.015">
                         <inertial pos="0 0 0.01" mass="0.015" diaginertia="1e-06 1e-06 1e-06" />
                         <joint name="r_thumb_rot" axis="1 0 0" range="0 1.4" armature="0.002" damping="0.02" />
-                        <body name="r_thumb_prox" pos="0 0 0" quat="0.988771 0 -0.149438 0">
-                          <inertial pos="0 0 0.0225" mass="0.015" diaginertia="2.93625e-06 2.93625e-06 8.1e-07" />
-                          <joint name="r_thumb_flex" axis="0 1 0" range="0 1.3" armature="0.002" damping="0.02" />
-                          <geom class="visual" material="toro_hand" type="capsule" fromto="0 0 0 0 0 0.045" size="0.0099" />
-                          <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.045" size="0.0099" name="r_thumb_prox_col" />
-                          <body name="r_thumb_dist" pos="0 0 0.045">
-                            <inertial pos="0 0 0.0175" mass="0.015" diaginertia="1.85125e-06 1.85125e-06 6.4e-07" />
-                            <joint name="r_thumb_pip" axis="0 1 0" range="0 1.3" armature="0.002" damping="0.02" />
-                            <geom class="visual" material="toro_hand" type="capsule" fromto="0 0 0 0 0 0.035" size="0.009" />
-                            <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.035" size="0.009" name="r_thumb_dist_col" />
+                        <body name="r_thumb_prox" pos="0 0 0" quat="0.877583 0 -0.479426 0">
+                          <inertial pos="0 0 0.02" mass="0.015" diaginertia="2.405e-06 2.405e-06 8.1e-07" />
+                          <joint name="r_thumb_flex" axis="0 1 0" range="0 1.8" armature="0.002" damping="0.02" />
+                          <geom class="visual" material="toro_hand" type="capsule" fromto="0 0 0 0 0 0.04" size="0.0099" />
+                          <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.04" size="0.0099" name="r_thumb_prox_col" />
+                          <body name="r_thumb_dist" pos="0 0 0.04">
+                            <inertial pos="0 0 0.015" mass="0.015" diaginertia="1.445e-06 1.445e-06 6.4e-07" />
+                            <joint name="r_thumb_pip" axis="0 1 0" range="0 0.9" armature="0.002" damping="0.02" />
+                            <geom class="visual" material="toro_hand" type="capsule" fromto="0 0 0 0 0 0.03" size="0.009" />
+                            <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.03" size="0.009" name="r_thumb_dist_col" />
                           </body>
                         </body>
                       </body>
@@ -351,16 +351,16 @@
                       <body name="l_thumb_base" pos="0.06 0.032 0.015">
                         <inertial pos="0 0 0.01" mass="0.015" diaginertia="1e-06 1e-06 1e-06" />
                         <joint name="l_thumb_rot" axis="-1 0 0" range="0 1.4" armature="0.002" damping="0.02" />
-                        <body name="l_thumb_prox" pos="0 0 0" quat="0.988771 0 -0.149438 0">
-                          <inertial pos="0 0 0.0225" mass="0.015" diaginertia="2.93625e-06 2.93625e-06 8.1e-07" />
-                          <joint name="l_thumb_flex" axis="0 1 0" range="0 1.3" armature="0.002" damping="0.02" />
-                          <geom class="visual" material="toro_hand" type="capsule" fromto="0 0 0 0 0 0.045" size="0.0099" />
-                          <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.045" size="0.0099" name="l_thumb_prox_col" />
-                          <body name="l_thumb_dist" pos="0 0 0.045">
-                            <inertial pos="0 0 0.0175" mass="0.015" diaginertia="1.85125e-06 1.85125e-06 6.4e-07" />
-                            <joint name="l_thumb_pip" axis="0 1 0" range="0 1.3" armature="0.002" damping="0.02" />
-                            <geom class="visual" material="toro_hand" type="capsule" fromto="0 0 0 0 0 0.035" size="0.009" />
-                            <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.035" size="0.009" name="l_thumb_dist_col" />
+                        <body name="l_thumb_prox" pos="0 0 0" quat="0.877583 0 -0.479426 0">
+                          <inertial pos="0 0 0.02" mass="0.015" diaginertia="2.405e-06 2.405e-06 8.1e-07" />
+                          <joint name="l_thumb_flex" axis="0 1 0" range="0 1.8" armature="0.002" damping="0.02" />
+                          <geom class="visual" material="toro_hand" type="capsule" fromto="0 0 0 0 0 0.04" size="0.0099" />
+                          <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.04" size="0.0099" name="l_thumb_prox_col" />
+                          <body name="l_thumb_dist" pos="0 0 0.04">
+                            <inertial pos="0 0 0.015" mass="0.015" diaginertia="1.445e-06 1.445e-06 6.4e-07" />
+                            <joint name="l_thumb_pip" axis="0 1 0" range="0 0.9" armature="0.002" damping="0.02" />
+                            <geom class="visual" material="toro_hand" type="capsule" fromto="0 0 0 0 0 0.03" size="0.009" />
+                            <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.03" size="0.009" name="l_thumb_dist_col" />
                           </body>
                         </body>
                       </body>
@@ -403,13 +403,13 @@
     <position name="neck_yaw" joint="neck_yaw" kp="40" kv="1.5" forcerange="-8.4 8.4" ctrlrange="-1.571 1.571" />
     <position name="neck_pitch" joint="neck_pitch" kp="40" kv="1.5" forcerange="-8.4 8.4" ctrlrange="-0.524 1.571" />
     <position name="r_thumb_rot" joint="r_thumb_rot" kp="4" kv="0.15" forcerange="-1.5 1.5" ctrlrange="0 1.4" />
-    <position name="r_thumb_flex" joint="r_thumb_flex" kp="4" kv="0.15" forcerange="-1.5 1.5" ctrlrange="0 1.3" />
+    <position name="r_thumb_flex" joint="r_thumb_flex" kp="4" kv="0.15" forcerange="-1.5 1.5" ctrlrange="0 1.8" />
     <position name="r_index_flex" joint="r_index_flex" kp="4" kv="0.15" forcerange="-1.2 1.2" ctrlrange="0 1.6" />
     <position name="r_middle_flex" joint="r_middle_flex" kp="4" kv="0.15" forcerange="-1.2 1.2" ctrlrange="0 1.6" />
     <position name="r_ring_flex" joint="r_ring_flex" kp="4" kv="0.15" forcerange="-1.2 1.2" ctrlrange="0 1.6" />
     <position name="r_little_flex" joint="r_little_flex" kp="4" kv="0.15" forcerange="-1.2 1.2" ctrlrange="0 1.6" />
     <position name="l_thumb_rot" joint="l_thumb_rot" kp="4" kv="0.15" forcerange="-1.5 1.5" ctrlrange="0 1.4" />
-    <position name="l_thumb_flex" joint="l_thumb_flex" kp="4" kv="0.15" forcerange="-1.5 1.5" ctrlrange="0 1.3" />
+    <position name="l_thumb_flex" joint="l_thumb_flex" kp="4" kv="0.15" forcerange="-1.5 1.5" ctrlrange="0 1.8" />
     <position name="l_index_flex" joint="l_index_flex" kp="4" kv="0.15" forcerange="-1.2 1.2" ctrlrange="0 1.6" />
     <position name="l_middle_flex" joint="l_middle_flex" kp="4" kv="0.15" forcerange="-1.2 1.2" ctrlrange="0 1.6" />
     <position name="l_ring_flex" joint="l_ring_flex" kp="4" kv="0.15" forcerange="-1.2 1.2" ctrlrange="0 1.6" />
@@ -420,12 +420,12 @@
     <joint joint1="r_middle_pip" joint2="r_middle_flex" polycoef="0 1 0 0 0" solref="0.005 1" />
     <joint joint1="r_ring_pip" joint2="r_ring_flex" polycoef="0 1 0 0 0" solref="0.005 1" />
     <joint joint1="r_little_pip" joint2="r_little_flex" polycoef="0 1 0 0 0" solref="0.005 1" />
-    <joint joint1="r_thumb_pip" joint2="r_thumb_flex" polycoef="0 1 0 0 0" solref="0.005 1" />
+    <joint joint1="r_thumb_pip" joint2="r_thumb_flex" polycoef="0 0.5 0 0 0" solref="0.005 1" />
     <joint joint1="l_index_pip" joint2="l_index_flex" polycoef="0 1 0 0 0" solref="0.005 1" />
     <joint joint1="l_middle_pip" joint2="l_middle_flex" polycoef="0 1 0 0 0" solref="0.005 1" />
     <joint joint1="l_ring_pip" joint2="l_ring_flex" polycoef="0 1 0 0 0" solref="0.005 1" />
     <joint joint1="l_little_pip" joint2="l_little_flex" polycoef="0 1 0 0 0" solref="0.005 1" />
-    <joint joint1="l_thumb_pip" joint2="l_thumb_flex" polycoef="0 1 0 0 0" solref="0.005 1" />
+    <joint joint1="l_thumb_pip" joint2="l_thumb_flex" polycoef="0 0.5 0 0 0" solref="0.005 1" />
   </equality>
   <sensor>
     <accelerometer name="torso_acc" site="imu_torso" />
@@ -440,6 +440,6 @@
     <torque name="l_ankle_torque" site="l_ankle_ft" />
   </sensor>
   <keyframe>
-    <key name="stand" qpos="-0.0168526 0 1.09 1 0 0 0 0 -0.347847 0 0.737291 0 -0.389444 0 -0.347847 0 0.737291 0 -0.389444 0 0 0 0.05 0.15 0 0.3 0 0 0 0 0 0 0 0 0 0 0 0 0 0.05 0.15 0 0.3 0 0 0 0 0 0 0 0 0 0 0 0 0" />
+    <key name="stand" qpos="-0.0168485 0 1.09 1 0 0 0 0 -0.347841 0 0.73729 0 -0.389449 0 -0.347841 0 0.73729 0 -0.389449 0 0 0 0.05 0.15 0 0.3 0 0 0 0 0 0 0 0 0 0 0 0 0 0.05 0.15 0 0.3 0 0 0 0 0 0 0 0 0 0 0 0 0" />
   </keyframe>
 </mujoco>
