@@ -1,0 +1,171 @@
+"""Evaluation CLI: runs the scripted expert for N seeded episodes and writes benchmark tables.
+
+    python -m expert.evaluate --env TORO/GraspReposition-v0 --episodes 100 --seed 0 --out runs/eval \\
+        [--baseline full|no_reposition|single_grasp|no_cube|all] [--video]
+
+Writes into ``--out``: ``results.csv`` (one row per finished episode, appended as it goes, so an
+interrupted run keeps what finished and a re-run resumes), ``summary.json``, ``table.md`` (success
+rate with a 95 % Wilson interval by object kind and by baseline) and ``success_by_kind.png``.
+The referee (this CLI, not the expert) reads the true object kind from the env for the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import json
+import os
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import gymnasium as gym  # noqa: E402
+import numpy as np  # noqa: E402
+from tqdm import tqdm  # noqa: E402
+
+import toro_envs  # noqa: E402
+from expert.policy import BASELINES, EpisodeLog, ExpertConfig, GraspExpert  # noqa: E402
+
+FIELDS = ["baseline", "true_kind"] + [f.name for f in dataclasses.fields(EpisodeLog)]
+
+
+def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95 % Wilson score interval of a success rate."""
+    if n == 0:
+        return 0.0, 0.0
+    p = successes / n
+    den = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / den
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return float(max(0.0, centre - half)), float(min(1.0, centre + half))
+
+
+def _first_episode(episode: int) -> bool:
+    return episode == 0
+
+
+def read_rows(path: Path) -> list[dict]:
+    if not path.exists():
+        return []
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def run(env_id: str, episodes: int, seed: int, out: Path, baselines: list[str], video: bool) -> list[dict]:
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "results.csv"
+    rows = read_rows(path)
+    done = {(r["baseline"], int(r["seed"])) for r in rows}
+    new_file = not path.exists()
+    with open(path, "a", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=FIELDS)
+        if new_file:
+            writer.writeheader()
+        for baseline in baselines:
+            kwargs = dict(obs_mode="pointcloud", action_mode="wbc_setpoint", camera_period=10_000)
+            env = gym.make(env_id, **kwargs, **({"render_mode": "rgb_array"} if video else {}))
+            if video:
+                env = gym.wrappers.RecordVideo(env, str(out / f"video_{baseline}"), episode_trigger=_first_episode,
+                                               disable_logger=True)
+            expert = GraspExpert(env, ExpertConfig(baseline=baseline))
+            todo = [s for s in range(seed, seed + episodes) if (baseline, s) not in done]
+            for s in tqdm(todo, desc=f"{env_id} [{baseline}]", unit="episode"):
+                log = expert.run(s)
+                row = {"baseline": baseline, "true_kind": env.unwrapped.object_spec.kind, **dataclasses.asdict(log)}
+                row["plan_failures"] = json.dumps(row["plan_failures"])
+                writer.writerow(row)
+                f.flush()  # an interrupted run keeps every finished episode
+                rows.append({k: str(v) for k, v in row.items()})
+            env.close()
+    return rows
+
+
+def summarize(rows: list[dict], env_id: str, out: Path) -> dict:
+    def rate(sel: list[dict]) -> dict:
+        n = len(sel)
+        k = sum(r["success"] == "True" for r in sel)
+        lo, hi = wilson(k, n)
+        return {"episodes": n, "successes": k, "rate": k / n if n else 0.0, "ci95": [lo, hi]}
+
+    summary: dict = {"env": env_id, "by_baseline": {}, "by_kind": {}}
+    for b in sorted({r["baseline"] for r in rows}, key=lambda b: BASELINES.index(b)):
+        sel = [r for r in rows if r["baseline"] == b]
+        entry = rate(sel)
+        f = lambda key: [float(r[key]) for r in sel]  # noqa: E731
+        entry.update({
+            "fall_rate": float(np.mean([r["fell"] == "True" for r in sel])),
+            "mean_relocations": float(np.mean(f("relocations"))),
+            "mean_planning_s": float(np.mean(f("planning_s"))),
+            "mean_rank_bases_ms": 1000 * float(np.mean(f("rank_bases_s"))),
+            "wall_over_sim": float(np.sum(f("wall_s")) / max(np.sum(f("sim_s")), 1e-9)),
+            "failures": {k: sum(r["failure"] == k for r in sel) for k in sorted({r["failure"] for r in sel}) if k},
+        })
+        summary["by_baseline"][b] = entry
+        summary["by_kind"][b] = {k: rate([r for r in sel if r["true_kind"] == k])
+                                 for k in sorted({r["true_kind"] for r in sel})}
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    lines = [f"# Expert on {env_id}", "",
+             "| baseline | episodes | success | 95 % CI | falls | relocations | planning [s] | wall / sim |",
+             "|---|---|---|---|---|---|---|---|"]
+    for b, e in summary["by_baseline"].items():
+        lines.append(f"| {b} | {e['episodes']} | {100 * e['rate']:.1f} % | {100 * e['ci95'][0]:.1f}-"
+                     f"{100 * e['ci95'][1]:.1f} % | {100 * e['fall_rate']:.1f} % | {e['mean_relocations']:.2f} | "
+                     f"{e['mean_planning_s']:.2f} | {e['wall_over_sim']:.2f} |")
+    lines += ["", "| baseline | object | episodes | success | 95 % CI |", "|---|---|---|---|---|"]
+    for b, kinds in summary["by_kind"].items():
+        for k, e in kinds.items():
+            lines.append(f"| {b} | {k} | {e['episodes']} | {100 * e['rate']:.1f} % | "
+                         f"{100 * e['ci95'][0]:.1f}-{100 * e['ci95'][1]:.1f} % |")
+    (out / "table.md").write_text("\n".join(lines) + "\n")
+    _plot(summary, out / "success_by_kind.png")
+    return summary
+
+
+def _plot(summary: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    baselines = list(summary["by_kind"])
+    kinds = sorted({k for v in summary["by_kind"].values() for k in v})
+    width = 0.8 / max(len(baselines), 1)
+    for i, b in enumerate(baselines):
+        rates = [summary["by_kind"][b].get(k, {"rate": 0, "ci95": [0, 0]}) for k in kinds]
+        x = np.arange(len(kinds)) + i * width
+        y = [100 * r["rate"] for r in rates]
+        err = [[100 * (r["rate"] - r["ci95"][0]) for r in rates], [100 * (r["ci95"][1] - r["rate"]) for r in rates]]
+        ax.bar(x, y, width, yerr=err, capsize=3, label=b)
+    ax.set_xticks(np.arange(len(kinds)) + 0.4 - width / 2, kinds)
+    ax.set_ylabel("success [%]")
+    ax.set_ylim(0, 105)
+    ax.legend(fontsize=8)
+    ax.set_title(f"Expert on {summary['env']} (95 % Wilson intervals)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description="Run the scripted expert and write benchmark tables.")
+    ap.add_argument("--env", default="TORO/GraspReposition-v0", choices=list(toro_envs.ENV_IDS)[2:])
+    ap.add_argument("--episodes", type=int, default=10)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", type=Path, default=Path("runs/eval"))
+    ap.add_argument("--baseline", default="full", choices=[*BASELINES, "all"])
+    ap.add_argument("--video", action="store_true", help="record the first episode of each baseline")
+    args = ap.parse_args(argv)
+    if args.episodes < 1:
+        ap.error("--episodes must be >= 1")
+    baselines = list(BASELINES) if args.baseline == "all" else [args.baseline]
+    rows = run(args.env, args.episodes, args.seed, args.out, baselines, args.video)
+    summary = summarize([r for r in rows if r["baseline"] in baselines], args.env, args.out)
+    print((args.out / "table.md").read_text())
+    print(f"wrote {args.out / 'results.csv'}, summary.json, table.md, success_by_kind.png")
+    _ = summary
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,528 @@
+"""The paper's pipeline (Fig. 2) as a scripted policy: perceive, plan, act; reposition when needed.
+
+The expert acts only through the env's public interface: ``wbc_setpoint`` actions, the
+``pointcloud`` observation (plus :meth:`ToroEnv.head_pointcloud` for a full-resolution cloud),
+the table's stored semantic information (``info["table"]``) and the robot's own proprioception
+(its joint angles, the pelvis and camera poses). It never reads the object's true pose.
+
+Stages of one episode (banner-marked in :meth:`GraspExpert.run`):
+
+1. PERCEIVE: look at the table's work area (then around the table top if nothing is found), fit
+   primitives to the cloud (:func:`expert.perception.parse_scene`) with the robot's own body
+   filtered out; the target is the object nearest the right hand's work area.
+2. PLAN: parametric grasps (:func:`expert.grasps.plan_grasps`), selection (collisions, the
+   reachability map, 0.7 capability + 0.3 closeness), then for the best grasps IK
+   (:mod:`expert.ik`) at the pre-grasp and grasp poses and an RRT-Connect path to the pre-grasp
+   (:mod:`expert.planning`); the CoM of the planned motion is checked against the support polygon.
+3. REPOSITION (no reachable or no executable grasp): rank the table's candidate hip frames with
+   Algorithm 1 (:func:`expert.base_placement.rank_bases`) over all non-colliding grasps, ask the
+   env to relocate there, and perceive again (bounded).
+4. ACT: follow the planned motion to the pre-grasp, move in, close the hand (one synchronized
+   closure), lift, hold. A grasp that closes on nothing is detected from the finger angles and
+   the next grasp is tried (the paper's future work, here done).
+
+Baselines (``ExpertConfig.baseline``): ``"full"``; ``"no_reposition"``; ``"single_grasp"`` (the
+base is chosen for the single best grasp only, inverse-reachability style as in Vahrenkamp 2013 /
+Burget 2015); ``"no_cube"`` (Algorithm 1 with the cube shrunk to one voxel).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from expert.base_placement import hip_frames, rank_bases
+from expert.grasps import HandSpec, plan_grasps
+from expert.ik import IKSolver
+from expert.perception import parse_scene
+from expert.planning import (
+    ChainKinematics,
+    ChainPlanner,
+    ExecutionRefused,
+    PlannedMotion,
+    SceneCollisionChecker,
+    cartesian_trajectory,
+    ensure_com_valid,
+    sole_corners_xy,
+    time_parametrize,
+)
+from expert.selection import HandSpheres, SelectionWeights, hand_collisions, select_grasps
+from reachability import CapabilityMap
+from toro_envs import constants as C
+from toro_envs.envs.base import quat_wxyz
+from toro_envs.robot import MANIPULATION_CHAIN, Robot, joint_speed_limits
+from toro_envs.scene import se2_to_matrix
+
+BASELINES = ("full", "no_reposition", "single_grasp", "no_cube")
+
+
+@dataclass(frozen=True)
+class ExpertConfig:
+    """Settings of the scripted expert.
+
+    Attributes:
+        baseline: one of :data:`BASELINES`.
+        weights: grasp quality weights (paper: 0.7 capability, 0.3 closeness).
+        cube: side of the grasping region of Algorithm 1, the positioning uncertainty [m].
+        max_relocations: repositionings per episode before giving up.
+        max_attempts: grasp executions per episode before giving up.
+        candidates: best-ranked grasps that get IK and motion planning per attempt.
+        plan_timeout: RRT-Connect time budget per plan [s].
+        ik_timeout: IK time budget per pose [s].
+        lift: lift of the hand after closing [m].
+        close_time: time given to the hand to close [s].
+        hold_time: time the object is held up [s].
+        camera_settle: env steps to wait for a fresh camera frame.
+        press: how far the hand moves past the grasp pose along a downward approach before
+            closing, so the palm pins the object to the table while the fingers close [m].
+    """
+
+    baseline: str = "full"
+    weights: SelectionWeights = field(default_factory=SelectionWeights)
+    cube: float = 0.20
+    max_relocations: int = 3
+    max_attempts: int = 3
+    candidates: int = 6
+    plan_timeout: float = 1.0
+    ik_timeout: float = 0.01
+    lift: float = 0.15
+    close_time: float = 0.9
+    hold_time: float = 1.3
+    camera_settle: int = 1
+    press: float = 0.015
+
+    def __post_init__(self) -> None:
+        if self.baseline not in BASELINES:
+            raise ValueError(f"baseline={self.baseline!r} is not valid; valid values: {', '.join(BASELINES)}")
+        if not self.cube > 0:
+            raise ValueError("cube must be positive")
+
+
+@dataclass
+class EpisodeLog:
+    """What one episode did; one row of ``results.csv``."""
+
+    seed: int
+    success: bool = False
+    failure: str = ""
+    object_kind: str = ""  # the kind perception found (the true kind is not known to the expert)
+    relocations: int = 0
+    attempts: int = 0
+    grasps_generated: int = 0
+    grasps_collision_free: int = 0
+    grasps_reachable: int = 0
+    grasps_executable: int = 0
+    perception_s: float = 0.0
+    planning_s: float = 0.0
+    rank_bases_s: float = 0.0
+    wall_s: float = 0.0
+    sim_s: float = 0.0
+    fell: bool = False
+    termination: str = ""
+    plan_failures: dict = field(default_factory=dict)  # why candidate grasps were not executable
+    outcomes: list = field(default_factory=list)  # outcome of each grasp execution
+
+
+@dataclass
+class GraspPlan:
+    """An executable grasp: the motion to the pre-grasp and the joint angles at the grasp."""
+
+    index: int
+    motion: PlannedMotion
+    q_pre: np.ndarray
+    q_grasp: np.ndarray
+    grasp_pose: np.ndarray
+    pre_pose: np.ndarray
+
+
+class GraspExpert:
+    """The scripted expert for ``TORO/Grasp-v0`` and ``TORO/GraspReposition-v0``.
+
+    Args:
+        env: the environment, made with ``action_mode="wbc_setpoint"`` and
+            ``obs_mode="pointcloud"`` (wrappers allowed).
+        config: settings.
+        cmap: the capability map (None: the shipped one).
+    """
+
+    def __init__(self, env, config: ExpertConfig = ExpertConfig(), cmap: CapabilityMap | None = None) -> None:
+        self.env = env
+        self.u = env.unwrapped
+        if self.u.action_mode != "wbc_setpoint" or self.u.obs_mode != "pointcloud":
+            raise ValueError("the expert needs an env made with action_mode='wbc_setpoint', obs_mode='pointcloud'")
+        self.config = config
+        self.cmap = cmap if cmap is not None else CapabilityMap.load()
+        self.hand = HandSpec.ilimb()
+        self.spheres = HandSpheres.from_model()
+        self.rng = np.random.default_rng(0)
+        self._setup_done_for: Any = None
+
+    # ---------------------------------------------------------------- the robot's own state
+    def _per_scene_setup(self) -> None:
+        """Planning structures for the current scene model (rebuilt when the env compiles a new one)."""
+        u = self.u
+        if self._setup_done_for is u.model:
+            return
+        m = u.model
+        self.robot = Robot(m)
+        objects = [m.body(i).name for i in range(m.nbody) if m.body(i).name.startswith("object")]
+        # Objects are not known to the planner from the simulator: the target is checked against
+        # its perceived primitive instead (see _path_clear_of).
+        self.checker = SceneCollisionChecker(m, MANIPULATION_CHAIN, clearance=0.01, ignore_bodies=objects)
+        self.rrt = ChainPlanner(self.checker, resolution=0.03)
+        self.kin = ChainKinematics(self.robot, MANIPULATION_CHAIN)
+        self.ik = IKSolver(self.robot.pin_full, MANIPULATION_CHAIN.joints, MANIPULATION_CHAIN.tip, C.CHAIN_BASE)
+        self.vmax = joint_speed_limits(m, MANIPULATION_CHAIN.joints)
+        self.chain_qpos = np.array([m.joint(j).qposadr[0] for j in MANIPULATION_CHAIN.joints])
+        self.chain_in_body = np.array([C.BODY_JOINTS.index(j) for j in MANIPULATION_CHAIN.joints])
+        self.robot_geoms = np.flatnonzero((m.body_rootid[m.geom_bodyid] == m.body(C.BASE_BODY).id)
+                                          & (m.geom_contype != 0))
+        self._setup_done_for = m
+
+    def pelvis_pose(self) -> np.ndarray:
+        d, b = self.u.data, self.u.model.body(C.BASE_BODY).id
+        t = np.eye(4)
+        t[:3, :3], t[:3, 3] = d.xmat[b].reshape(3, 3), d.xpos[b]
+        return t
+
+    def tcp_pose(self) -> np.ndarray:
+        s = self.u.data.site(C.CHAIN_TIP)
+        t = np.eye(4)
+        t[:3, :3], t[:3, 3] = s.xmat.reshape(3, 3), s.xpos
+        return t
+
+    def chain_q(self) -> np.ndarray:
+        return self.u.data.qpos[self.chain_qpos].copy()
+
+    def finger_closure(self) -> float:
+        """Mean flexion of the four fingers relative to their closed limit, in [0, 1]."""
+        m, d = self.u.model, self.u.data
+        q = [d.qpos[m.joint(f"r_{f}_flex").qposadr[0]] / m.jnt_range[m.joint(f"r_{f}_flex").id, 1]
+             for f in C.FINGERS[1:]]
+        return float(np.mean(q))
+
+    # ---------------------------------------------------------------- acting
+    def _setpoint(self, hand: np.ndarray, posture: np.ndarray, com: np.ndarray | None = None,
+                  grip: float = 0.0, gaze: np.ndarray | None = None, hand_vel: np.ndarray | None = None,
+                  relocate: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        t = self.u.targets
+        a = {"com": (t.com if com is None else com).copy(), "com_quat": quat_wxyz(t.base_rot),
+             "hand_pos": hand[:3, 3].copy(), "hand_quat": quat_wxyz(hand[:3, :3]),
+             "hand_vel": np.zeros(6) if hand_vel is None else hand_vel, "posture": np.asarray(posture, float),
+             "grip": np.array([grip]), "gaze": self._gaze if gaze is None else gaze}
+        if "base_pose" in self.u.action_space.spaces:
+            a["base_pose"] = self.u.base_se2() if relocate is None else relocate
+            a["relocate"] = np.array([0.0 if relocate is None else 1.0])
+        return a
+
+    def _step(self, action: dict) -> bool:
+        """One env step; False once the episode is over."""
+        self.obs, _, terminated, truncated, self.info = self.env.step(action)
+        self.sim_time += self.u.control_dt
+        if self.info.get("relocation") == "done" and action.get("relocate", [0])[0] > 0.5:
+            self.sim_time += self.u.relocate_settle
+        self.done = terminated or truncated
+        return not self.done
+
+    def _hold(self, steps: int, grip: float = 0.0) -> bool:
+        hand, posture = self.u.targets.hands[0].copy(), self.chain_q()
+        for _ in range(steps):
+            if not self._step(self._setpoint(hand, posture, grip=grip)):
+                return False
+        return True
+
+    def _follow(self, motion: PlannedMotion, grip: float = 0.0) -> bool:
+        """Streams a planned motion, one setpoint per env step (its dt is the env step)."""
+        hand = motion.hand
+        vel = np.zeros((len(hand), 6))
+        dt = max(float(motion.t[1] - motion.t[0]), 1e-6) if len(motion.t) > 1 else 1.0
+        vel[1:, :3] = np.diff(hand[:, :3, 3], axis=0) / dt
+        for k in range(len(motion.t)):
+            if not self._step(self._setpoint(hand[k], motion.q[k], com=motion.com[k], grip=grip, hand_vel=vel[k])):
+                return False
+        return True
+
+    def _cartesian(self, start: np.ndarray, goal: np.ndarray, q_goal: np.ndarray, duration: float,
+                   grip: float) -> bool:
+        """A straight hand motion start -> goal in ``duration`` s, posture blending to ``q_goal``."""
+        steps = max(int(round(duration / self.u.control_dt)), 1)
+        q0 = self.chain_q()
+        r0, r1 = start[:3, :3], goal[:3, :3]
+        rel = pin.log3(r0.T @ r1)
+        for k in range(1, steps + 1):
+            s = k / steps
+            s = s * s * (3 - 2 * s)
+            pose = np.eye(4)
+            pose[:3, 3] = start[:3, 3] + s * (goal[:3, 3] - start[:3, 3])
+            pose[:3, :3] = r0 @ pin.exp3(s * rel)
+            if not self._step(self._setpoint(pose, q0 + s * (q_goal - q0), grip=grip)):
+                return False
+        return True
+
+    # ---------------------------------------------------------------- 1. perceive
+    def _self_filter(self, points: np.ndarray, margin: float = 0.03) -> np.ndarray:
+        """Drops points on the robot's own body (its collision geoms' bounding spheres; proprioception)."""
+        d, m = self.u.data, self.u.model
+        keep = np.ones(len(points), dtype=bool)
+        for g in self.robot_geoms:
+            keep &= np.linalg.norm(points - d.geom_xpos[g], axis=1) > m.geom_rbound[g] + margin
+        return points[keep]
+
+    def work_point(self) -> np.ndarray:
+        """The table top in front of the right hand (where the env's head looks by default)."""
+        base = se2_to_matrix(*self.u.base_se2())
+        p = base[:3, :3] @ np.array([*self.u.gaze_xy, 0.0]) + base[:3, 3]
+        p[2] = self.table["height"]
+        return p
+
+    def _gaze_points(self) -> list[np.ndarray]:
+        """The work area, then the table centre and points around the table top."""
+        t = self.table
+        centre = t["frame"][:3, 3]
+        pts = [self.work_point(), centre.copy()]
+        r = 0.5 * (min(t["top_size"]) if t["top_shape"] == "box" else t["top_size"][0])
+        for a in np.linspace(0, 2 * np.pi, 6, endpoint=False):
+            pts.append(centre + t["frame"][:3, :3] @ np.array([r * np.cos(a), r * np.sin(a), 0.0]))
+        return pts
+
+    def perceive(self, log: EpisodeLog):
+        """Finds the target primitive; returns (primitive, parsed scene) or (None, last result)."""
+        best, best_res = None, None
+        for gaze in self._gaze_points():
+            self._gaze = gaze
+            if not self._hold(self.config.camera_settle + 2):
+                return None, None
+            t0 = time.perf_counter()
+            pts, _ = self.u.head_pointcloud(None)
+            pts = self._self_filter(pts)
+            cam = self.u.data.cam_xpos[self.u.model.camera(C.HEAD_CAMERA).id].copy()
+            res = parse_scene(pts, viewpoint=cam)
+            log.perception_s += time.perf_counter() - t0
+            best_res = res
+            if res.objects:
+                work = self.work_point()
+                best = min(res.objects, key=lambda o: np.linalg.norm(o.pose[:2, 3] - work[:2]))
+                return best, res
+        return best, best_res
+
+    # ---------------------------------------------------------------- 2. plan
+    def _path_clear_of(self, motion: PlannedMotion, primitive) -> bool:
+        """The hand along the transit (all but its last samples) keeps clear of the target."""
+        poses = motion.hand[: max(len(motion.hand) - 3, 1)]
+        centres = self.spheres.in_world(poses).reshape(-1, 3)
+        radii = np.tile(self.spheres.radii, len(poses))
+        return bool(np.all(primitive.signed_distance(centres) > radii))
+
+    def plan_grasp(self, grasps, selection, primitive, log: EpisodeLog) -> GraspPlan | None:
+        """IK and RRT for the best-ranked grasps; the first executable one."""
+        self._per_scene_setup()
+        base = self.pelvis_pose()
+        qpos = self.u.data.qpos.copy()
+        self.checker.set_state(qpos)
+        q_now = self.chain_q()
+        corners = sole_corners_xy(self.u.model, self.u.data)
+        t0 = time.perf_counter()
+        found = None
+        tried = 0
+        for idx in selection.order:
+            if tried >= self.config.candidates:
+                break
+            if idx in self._failed:
+                continue
+            tried += 1
+            pre, grasp = grasps.pregrasp_poses[idx], grasps.poses[idx]
+            fail = log.plan_failures
+            ik_pre = self.ik.solve(pre, q_now, timeout=self.config.ik_timeout, rng=self.rng, base_pose=base)
+            if not ik_pre.success:
+                fail["ik_pregrasp"] = fail.get("ik_pregrasp", 0) + 1
+                continue
+            if not self.checker.is_valid(ik_pre.q):
+                fail["pregrasp_collides"] = fail.get("pregrasp_collides", 0) + 1
+                continue
+            ik_g = self.ik.solve(grasp, ik_pre.q, timeout=self.config.ik_timeout, rng=self.rng, base_pose=base)
+            if not ik_g.success:
+                fail["ik_grasp"] = fail.get("ik_grasp", 0) + 1
+                continue
+            result = self.rrt.plan(q_now, ik_pre.q, timeout=self.config.plan_timeout)
+            if not result.success:
+                fail["rrt"] = fail.get("rrt", 0) + 1
+                continue
+            traj = time_parametrize(result.path, self.vmax, dt=self.u.control_dt, speed_scale=0.8)
+            motion = cartesian_trajectory(self.kin, qpos, traj, path=result.path)
+            try:
+                ensure_com_valid(motion, corners)
+            except ExecutionRefused:
+                fail["com_invalid"] = fail.get("com_invalid", 0) + 1
+                continue
+            if not self._path_clear_of(motion, primitive):
+                fail["path_hits_object"] = fail.get("path_hits_object", 0) + 1
+                continue
+            found = GraspPlan(int(idx), motion, ik_pre.q, ik_g.q, grasp, pre)
+            break
+        log.planning_s += time.perf_counter() - t0
+        return found
+
+    # ---------------------------------------------------------------- 3. reposition
+    def choose_base(self, grasps, selection, log: EpisodeLog) -> np.ndarray | None:
+        """The candidate base of the table to go to (Algorithm 1, or a baseline's rule)."""
+        cfg = self.config
+        cands = np.asarray(self.table["base_candidates"])
+        hips = hip_frames(cands, self.pelvis_pose()[2, 3])
+        free = grasps.poses[selection.collision_free]
+        if len(free) == 0:
+            return None
+        t0 = time.perf_counter()
+        if cfg.baseline == "single_grasp":
+            # Inverse reachability for one grasp: the best single (grasp, base) pair by the map.
+            inv = np.linalg.inv(hips)
+            in_base = np.einsum("mij,njk->mnik", inv, free)
+            score = (self.cmap.is_reachable(in_base.reshape(-1, 4, 4))
+                     * self.cmap.capability(in_base.reshape(-1, 4, 4))).reshape(len(hips), len(free))
+            d = score.max(axis=1)
+        else:
+            cube = self.cmap.resolution if cfg.baseline == "no_cube" else cfg.cube
+            d = rank_bases(self.cmap, free, hips, cube=cube)
+        log.rank_bases_s += time.perf_counter() - t0
+        order = np.argsort(-d)
+        here = self.u.base_se2()
+        for j in order:  # the best frame that is not where the robot already stands
+            if d[j] <= 0:
+                return None
+            if np.linalg.norm(cands[j, :2] - here[:2]) > 0.05 or abs(np.cos(cands[j, 2] - here[2]) - 1) > 0.01:
+                return cands[j]
+        return None
+
+    def relocate(self, base: np.ndarray) -> bool:
+        self._gaze = self.work_point()
+        hand, posture = self.u.targets.hands[0].copy(), self.chain_q()
+        return self._step(self._setpoint(hand, posture, relocate=np.asarray(base, float)))
+
+    # ---------------------------------------------------------------- 4. act
+    def execute(self, plan: GraspPlan) -> str:
+        """Transit, approach, close, lift, hold. Returns "success", "empty_grasp", "dropped" or "ended"."""
+        cfg = self.config
+        self._gaze = plan.grasp_pose[:3, 3].copy()
+        if not self._follow(plan.motion):
+            return "ended"
+        if not self._cartesian(self.u.targets.hands[0].copy(), plan.grasp_pose, plan.q_grasp, 0.6, grip=0.0):
+            return "ended"
+        hand = self._pressed(plan.grasp_pose)
+        if not self._cartesian(self.u.targets.hands[0].copy(), hand, plan.q_grasp, 0.3, grip=0.0):
+            return "ended"
+        steps = int(round(cfg.close_time / self.u.control_dt))
+        for _ in range(steps):
+            if not self._step(self._setpoint(hand, plan.q_grasp, grip=1.0)):
+                return "ended"
+        if self.finger_closure() > 0.93:
+            return "empty_grasp"
+        lifted = hand.copy()
+        lifted[2, 3] += cfg.lift
+        if not self._cartesian(hand, lifted, plan.q_grasp, 0.7, grip=1.0):
+            return "ended" if not self.info.get("termination") == "object_dropped" else "dropped"
+        steps = int(round(cfg.hold_time / self.u.control_dt))
+        for _ in range(steps):
+            if not self._step(self._setpoint(lifted, plan.q_grasp, grip=1.0)):
+                break
+            if self.info.get("is_success"):
+                return "success"
+        if self.info.get("is_success"):
+            return "success"
+        return "dropped" if self.finger_closure() > 0.93 else "not_lifted"
+
+    def _pressed(self, grasp: np.ndarray) -> np.ndarray:
+        """The grasp pose moved up to ``press`` further along a downward approach, as far as the
+        hand stays clear of the table plane."""
+        if grasp[2, 2] > -0.7 or self._plane is None:  # not a top grasp: pressing would push it away
+            return grasp
+        for press in np.linspace(self.config.press, 0.0, 4):
+            pose = grasp.copy()
+            pose[:3, 3] += press * grasp[:3, 2]
+            if not hand_collisions(self.spheres, pose[None], plane=self._plane)["table"][0]:
+                return pose
+        return grasp
+
+    def _recover(self, plan: GraspPlan) -> bool:
+        """Opens the hand and backs off to the pre-grasp before the next attempt."""
+        for _ in range(15):
+            if not self._step(self._setpoint(self.u.targets.hands[0], plan.q_grasp, grip=0.0)):
+                return False
+        return self._cartesian(self.u.targets.hands[0].copy(), plan.pre_pose, plan.q_pre, 0.6, grip=0.0)
+
+    # ---------------------------------------------------------------- the episode
+    def run(self, seed: int) -> EpisodeLog:
+        """One episode from ``env.reset(seed=seed)``."""
+        log = EpisodeLog(seed=seed)
+        t_wall = time.perf_counter()
+        self.obs, info = self.env.reset(seed=seed)
+        self.info, self.done, self.sim_time = info, False, 0.0
+        self.table = info["table"]
+        self.rng = np.random.default_rng(seed)
+        self._failed: set[int] = set()
+        self._plane = None
+        self._per_scene_setup()
+        self._gaze = self.work_point()
+        cfg = self.config
+        while not self.done:
+            # ============================== PERCEIVE ==============================
+            primitive, scene = self.perceive(log)
+            if self.done:
+                break
+            if primitive is None:
+                log.failure = "perception: " + (scene.reason if scene is not None else "no cloud")
+                break
+            log.object_kind = primitive.kind
+            self._plane = scene.plane
+            # ============================== PLAN ==================================
+            grasps = plan_grasps(primitive, self.hand, support_plane=scene.plane)
+            others = [o for o in scene.objects if o is not primitive]
+            selection = select_grasps(grasps, self.cmap, self.pelvis_pose(), self.tcp_pose(), self.spheres,
+                                      plane=scene.plane, neighbours=others, obstacles=scene.obstacles,
+                                      weights=cfg.weights)
+            log.grasps_generated = len(grasps)
+            log.grasps_collision_free = int(selection.collision_free.sum())
+            log.grasps_reachable = int((selection.collision_free & selection.reachable).sum())
+            plan = self.plan_grasp(grasps, selection, primitive, log) if len(selection.order) else None
+            log.grasps_executable = int(plan is not None)
+            if plan is None:
+                # ========================== REPOSITION ============================
+                if cfg.baseline == "no_reposition" or "base_pose" not in self.u.action_space.spaces:
+                    log.failure = "no reachable grasp" if not len(selection.order) else "no executable grasp"
+                    break
+                if log.relocations >= cfg.max_relocations:
+                    log.failure = "no executable grasp after repositioning"
+                    break
+                base = self.choose_base(grasps, selection, log)
+                if base is None:
+                    log.failure = "no base with reachable grasps"
+                    break
+                log.relocations += 1
+                self._failed.clear()
+                if not self.relocate(base):
+                    break
+                continue
+            # ============================== ACT ===================================
+            log.attempts += 1
+            outcome = self.execute(plan)
+            log.outcomes.append(outcome)
+            if outcome == "success":
+                log.success = True
+                break
+            if outcome == "ended":
+                break
+            self._failed.add(plan.index)
+            if log.attempts >= cfg.max_attempts:
+                log.failure = f"grasp failed ({outcome})"
+                break
+            if not self._recover(plan):
+                break
+        log.termination = str(self.info.get("termination") or "")
+        log.fell = log.termination.startswith("fall")
+        if not log.success and not log.failure:
+            log.failure = log.termination or "time limit"
+        log.sim_s = self.sim_time
+        log.wall_s = time.perf_counter() - t_wall
+        return log
