@@ -92,7 +92,9 @@ def summarize(rows: list[dict], env_id: str, out: Path) -> dict:
     for b in sorted({r["baseline"] for r in rows}, key=lambda b: BASELINES.index(b)):
         sel = [r for r in rows if r["baseline"] == b]
         entry = rate(sel)
-        f = lambda key: [float(r[key]) for r in sel]  # noqa: E731
+        def f(key: str, sel: list[dict] = sel) -> list[float]:
+            return [float(r[key]) for r in sel]
+
         entry.update({
             "fall_rate": float(np.mean([r["fell"] == "True" for r in sel])),
             "mean_relocations": float(np.mean(f("relocations"))),
