@@ -22,6 +22,18 @@ subtract and no error from binning a point 12 cm away from the one that matters.
 Queries are vectorized over poses (or points) and run in chunks that stay in cache. Poses and
 points are in the base frame, poses as 4x4 homogeneous matrices (DESIGN.md).
 
+Accuracy (what a bin verdict means)
+-----------------------------------
+A bin is reachable when some collision-free sample fell into it, so the verdict for one exact
+pose can be wrong in two ways: a rare bin no sample hit (a false "no"; the builder reports the
+fraction of fresh random FK poses the map accepts, 0.99 for the shipped map), and a pose in a bin
+of which only a part is reachable (a false "yes", at the workspace's boundary in position or,
+mostly, in the 30 deg roll sectors). Against pinocchio IK on random poses in the workspace's box
+(about 11 % of which are reachable) the shipped map agrees on about 92 %
+(``benchmarks/bench_reachability.py``). Requiring more hits per bin (``min_hits``) or the
+neighbouring roll sector as well trades false "yes" for false "no" without passing 95 % on both
+measures; finer roll bins would.
+
 File format
 -----------
 One ``.npz`` (read with ``allow_pickle=False``; no code in data files) with the keys of
@@ -73,6 +85,9 @@ BUILD_COMMAND = "python -m reachability.build"
 
 # Poses per chunk in the queries: small enough that a chunk's temporaries stay in the L2 cache.
 _CHUNK = 8192
+# Flat indices (into a row-major 4x4 pose) of what a reachability verdict reads: the position,
+# the z column (approach), and R[0, 0], R[0, 1], R[1, 0], R[1, 1] (the roll).
+_POSE_ENTRIES = (3, 7, 11, 2, 6, 10, 0, 1, 4, 5)
 
 
 class MapError(Exception):
@@ -275,15 +290,29 @@ class CapabilityMap:
             (N,) bool ((1,) for a single pose). Poses outside the map are unreachable.
 
         Raises:
-            ValueError: wrong shape, or NaN / inf entries.
+            ValueError: wrong shape, or NaN / inf in the entries a verdict reads (position, z
+                column, and ``R[0:2, 0:2]``; the others do not change the answer).
         """
-        flat = _poses(poses_in_base)
+        flat = _poses(poses_in_base, check=False)
         out = np.empty(flat.shape[0], dtype=bool)
         bpv = self._bytes_per_voxel
+        # The entries the verdict depends on, copied once per chunk into contiguous float32 rows:
+        # every later operation then reads a short contiguous vector instead of a strided column
+        # of a (N, 16) float64 array (about 20 % faster on 1 M poses). float32 is exact enough
+        # for 5 cm voxels and degree-sized bins (the builder bins float32 poses too).
+        buf = np.empty((len(_POSE_ENTRIES), min(_CHUNK, flat.shape[0])), dtype=np.float32)
         for s in range(0, flat.shape[0], _CHUNK):
             f = flat[s : s + _CHUNK]
-            vox = self._voxel_index(f[:, 3], f[:, 7], f[:, 11])
-            o = self.orientations.bins_from_entries((f[:, 2], f[:, 6], f[:, 10]), f[:, 0], f[:, 1], f[:, 4], f[:, 5])
+            b = buf[:, : f.shape[0]]
+            for k, c in enumerate(_POSE_ENTRIES):
+                b[k] = f[:, c]
+            # NaN / inf in the entries read (a float64 overflow of float32 becomes inf too);
+            # checking these in cache costs 1 ns a pose, a pass over all 16 entries of every
+            # pose 13 ns (the poses stream from memory twice).
+            if not np.isfinite(np.add.reduce(b, axis=None)):
+                _check_finite(b.T, offset=s)
+            vox = self._voxel_index(b[0], b[1], b[2])
+            o = self.orientations.bins_from_entries((b[3], b[4], b[5]), b[6], b[7], b[8], b[9])
             vox *= bpv
             vox += o >> 3
             byte = np.take(self._bits, vox)
@@ -305,7 +334,7 @@ class CapabilityMap:
         Raises:
             ValueError: wrong shape, or NaN / inf entries.
         """
-        p = _points(points_in_base)
+        p = _points(points_in_base).astype(np.float32)  # the same rounding as is_reachable
         vox = self._voxel_index(p[:, 0], p[:, 1], p[:, 2])
         return np.take(self._capability, vox).astype(float)
 
@@ -491,15 +520,17 @@ def _popcount_rows(packed: np.ndarray) -> np.ndarray:
     return _POPCOUNT[packed].sum(axis=1, dtype=np.int64)
 
 
-def _poses(poses: np.ndarray) -> np.ndarray:
-    """Poses (N, 4, 4) or (4, 4) as a (N, 16) float array; raises on bad shapes and non-finite values."""
+def _poses(poses: np.ndarray, check: bool = True) -> np.ndarray:
+    """Poses (N, 4, 4) or (4, 4) as a (N, 16) float array; raises on bad shapes (and, with
+    ``check``, on non-finite values)."""
     p = np.asarray(poses, dtype=float)
     if p.ndim == 2:
         p = p[None]
     if p.ndim != 3 or p.shape[1:] != (4, 4):
         raise ValueError(f"poses must have shape (N, 4, 4), got {np.shape(poses)}")
     flat = p.reshape(-1, 16)
-    _check_finite(flat)
+    if check:
+        _check_finite(flat)
     return flat
 
 
@@ -516,10 +547,11 @@ def _points(points: np.ndarray) -> np.ndarray:
     return p
 
 
-def _check_finite(a: np.ndarray) -> None:
+def _check_finite(a: np.ndarray, offset: int = 0) -> None:
+    """Raises ValueError if ``a`` (N, ...) has NaN or inf entries; ``offset`` shifts the reported indices."""
     # One reduction instead of an elementwise test: NaN and inf propagate through the sum.
     if a.size and not np.isfinite(np.add.reduce(a, axis=None)):
         bad = np.flatnonzero(~np.isfinite(a.reshape(a.shape[0], -1)).all(axis=1))
         if bad.size:
             raise ValueError(f"non-finite (NaN or inf) entries in {bad.size} of {a.shape[0]} inputs, "
-                             f"e.g. at index {bad[:5]}")
+                             f"e.g. at index {bad[:5] + offset}")

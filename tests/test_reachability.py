@@ -230,7 +230,7 @@ def test_map_agrees_with_pinocchio_ik(shipped, pm, kin, body):
     # that says "no" everywhere fails: a pose at a random point of a reachable bin's voxel with
     # the bin's representative orientation is confirmed by IK in about 60 % of the bins (many
     # set bins lie at the boundary, where only part of a bin is reachable; a map with random
-    # bits gets about 10 %).
+    # bits would be confirmed far less often).
     b = shipped.bits()
     idx = np.argwhere(b)
     sel = idx[rng.choice(len(idx), 40, replace=False)]
