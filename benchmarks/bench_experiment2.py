@@ -1,7 +1,7 @@
 """Experiment II of the paper (Sec. VI-B, Figs. 8-9): a hip push during a hand motion, then the hand held back.
 
-TORO stands in front of the rectangular table (top at 0.72 m, below the hanging hand) and moves its
-right hand along a smooth path to a point above the table (20 cm forward and inward, 11 cm above
+TORO stands in front of the rectangular table (top at 0.65 m, below the hanging hand) and moves its
+right hand along a smooth path to a point above the table (20 cm forward and inward, 18 cm above
 the top),
 under the balancing controller (targets: CoM and pelvis orientation held, the hand on its path
 with its velocity as feed-forward, the posture for the null space). Two disturbances, as in the
@@ -46,8 +46,8 @@ from toro_envs.scene import SceneConfig, build_scene  # noqa: E402
 from toro_envs.wbc import WholeBodyControl  # noqa: E402
 
 PAPER_CM = {"com_push": 3.6, "hand_hold": 3.4}
-#: The rectangular table in front of the robot, its top (0.72 m) below the hanging hand (0.83 m).
-SCENE = SceneConfig(table="rect_table", table_pose=(0.60, 0.0, 0.0), table_height=0.72)
+#: The rectangular table in front of the robot, its top (0.65 m) clear of the hanging fingertips.
+SCENE = SceneConfig(table="rect_table", table_pose=(0.60, 0.0, 0.0), table_height=0.65)
 #: Hand goal relative to the standing TCP [m]: 20 cm forward and inward, over the table top.
 GOAL = (0.14, 0.14, 0.0)
 GOAL_CM = {"hand_push": 1.0, "com_hold": 1.0}

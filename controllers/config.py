@@ -67,7 +67,10 @@ class BalancingConfig:
         hands: site names of the interaction end-effectors (the TCPs).
         base_frame: the floating base body (the CoM frame takes its orientation).
         com_stiffness: translational CoM stiffness (3,) [N/m].
-        com_damping: translational CoM damping (3,) [N s/m].
+        com_damping: translational CoM damping (3,) [N s/m]. 400 in x and y (damping ratio 0.6 with
+            the 76 kg robot): against 300 it raised the survived hip push from 22 to 23 N s
+            sagittal and from 31 to 33 N s lateral (benchmarks/bench_push_limit.py) - damping
+            acts on the DCM's velocity part, which a push changes at once.
         base_rot_stiffness: rotational stiffness of the CoM frame (pelvis orientation) (3,) [Nm/rad].
         base_rot_damping: (3,) [Nm s/rad].
         hand_stiffness: translational hand stiffness (3,) [N/m].
@@ -97,7 +100,7 @@ class BalancingConfig:
     hands: tuple[str, ...] = ("r_hand_tcp",)
     base_frame: str = "pelvis"
     com_stiffness: np.ndarray = field(default_factory=lambda: np.array([1500.0, 1500.0, 3000.0]))
-    com_damping: np.ndarray = field(default_factory=lambda: np.array([300.0, 300.0, 500.0]))
+    com_damping: np.ndarray = field(default_factory=lambda: np.array([400.0, 400.0, 500.0]))
     base_rot_stiffness: np.ndarray = field(default_factory=lambda: np.array([600.0, 600.0, 400.0]))
     base_rot_damping: np.ndarray = field(default_factory=lambda: np.array([60.0, 60.0, 40.0]))
     hand_stiffness: np.ndarray = field(default_factory=lambda: np.array([1000.0, 1000.0, 1000.0]))
