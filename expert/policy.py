@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
+from ompl import util as ou
 
 from expert.base_placement import hip_frames, rank_bases
 from expert.grasps import HandSpec, plan_grasps
@@ -58,6 +59,10 @@ from toro_envs.robot import MANIPULATION_CHAIN, Robot, joint_speed_limits
 from toro_envs.scene import se2_to_matrix
 
 BASELINES = ("full", "no_reposition", "single_grasp", "no_cube")
+
+# OMPL's global seed can be set only before its first random number: set it at import so that a
+# fresh process running the same episodes in the same order plans the same paths.
+ou.RNG.setSeed(1)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,59 @@
+"""The scripted expert end to end (real MuJoCo, pinocchio, piqp, open3d, OMPL), and the evaluation CLI."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import toro_envs  # noqa: F401
+from expert.evaluate import main as evaluate_main
+from expert.evaluate import wilson
+from expert.policy import ExpertConfig, GraspExpert
+
+
+def test_expert_grasps_a_sphere_in_reach() -> None:
+    """Seed 2 of TORO/Grasp-v0: an apple-like sphere on the rectangular table, within reach."""
+    env = gym.make("TORO/Grasp-v0", obs_mode="pointcloud", action_mode="wbc_setpoint", camera_period=10_000)
+    expert = GraspExpert(env)
+    log = expert.run(2)
+    assert env.unwrapped.object_spec.kind == "sphere"
+    assert log.success, (log.failure, log.outcomes, log.plan_failures)
+    assert log.object_kind == "sphere" and log.relocations == 0
+    assert log.grasps_generated > log.grasps_collision_free >= log.grasps_reachable > 0
+    assert not log.fell
+    assert log.wall_s > 0 and log.sim_s > 2.0
+    env.close()
+
+
+def test_expert_needs_the_setpoint_interface() -> None:
+    env = gym.make("TORO/Grasp-v0")
+    with pytest.raises(ValueError, match="wbc_setpoint"):
+        GraspExpert(env)
+    with pytest.raises(ValueError, match="baseline"):
+        ExpertConfig(baseline="oracle")
+
+
+def test_wilson_interval() -> None:
+    lo, hi = wilson(9, 10)
+    assert lo < 0.9 < hi and 0.55 < lo < 0.6 and hi > 0.98
+    assert wilson(0, 0) == (0.0, 0.0)
+
+
+def test_evaluate_cli_writes_tables_and_resumes(tmp_path) -> None:
+    out = tmp_path / "eval"
+    evaluate_main(["--env", "TORO/Grasp-v0", "--episodes", "1", "--seed", "3", "--out", str(out)])
+    rows = list(csv.DictReader(open(out / "results.csv")))
+    assert len(rows) == 1 and rows[0]["seed"] == "3" and rows[0]["baseline"] == "full"
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["by_baseline"]["full"]["episodes"] == 1
+    assert "| full |" in (out / "table.md").read_text()
+    assert (out / "success_by_kind.png").stat().st_size > 1000
+    # A second run with one more episode keeps the finished one and adds only the new seed.
+    evaluate_main(["--env", "TORO/Grasp-v0", "--episodes", "2", "--seed", "3", "--out", str(out)])
+    rows = list(csv.DictReader(open(out / "results.csv")))
+    assert [r["seed"] for r in rows] == ["3", "4"]
+    assert np.isfinite(float(rows[1]["wall_s"]))
