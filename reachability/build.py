@@ -23,6 +23,12 @@ Determinism
 Chunk ``c`` draws from ``SeedSequence(seed, spawn_key=(c,))`` and the map is the OR over all
 chunks, so the result depends on the seed and the settings, not on the number of worker processes.
 
+IK completion (optional, ``--ik-fill N``)
+-----------------------------------------
+After sampling, up to N empty bins that are surrounded by reachable ones (holes left by the
+finite sampling, see :func:`ik_complete`) are tried with pinocchio IK; it costs milliseconds per
+bin, so the shipped map (whose 400 M samples already cover 99 % of the pose mass) does without.
+
 The map's coverage is checked at the end: the fraction of TCP poses of fresh collision-free
 random configurations (a seed stream the build never uses) that the map reports reachable; it is
 printed and stored in ``build_info["coverage"]``.
@@ -46,6 +52,7 @@ import pinocchio as pin
 from tqdm import tqdm
 
 from reachability.collision import BodyModel, body_model_from_mjcf
+from reachability.ik import ChainIK
 from reachability.kinematics import Chain, ChainKinematics
 from reachability.maps import TORO_CHAIN, CapabilityMap, file_sha256, shipped_map_path, toro_model_path
 from reachability.orientations import N_DIRECTIONS, N_ROLLS, OrientationSet
@@ -80,6 +87,10 @@ class BuildSettings:
         n_rolls: roll bins per direction.
         min_hits: samples a bin needs to count as reachable (1: any; more drops the thinly hit
             bins at the workspace's boundary, where only a sliver of the bin is reachable).
+        ik_fill: at most this many empty bins are tried with IK after sampling (0: none); see
+            :func:`ik_complete`.
+        ik_fill_neighbours: an empty bin is a candidate when at least this many of the 6 voxels
+            next to it have the same orientation bin set.
     """
 
     resolution: float = 0.05
@@ -91,12 +102,16 @@ class BuildSettings:
     n_directions: int = N_DIRECTIONS
     n_rolls: int = N_ROLLS
     min_hits: int = 1
+    ik_fill: int = 0
+    ik_fill_neighbours: int = 4
 
     def __post_init__(self) -> None:
         if not self.resolution > 0:
             raise ValueError(f"resolution must be positive, got {self.resolution}")
         if self.samples < 1 or self.copies < 1 or self.chunk < 1:
             raise ValueError("samples, copies and chunk must be positive")
+        if self.ik_fill < 0 or not 1 <= self.ik_fill_neighbours <= 6:
+            raise ValueError("ik_fill must be >= 0 and ik_fill_neighbours in [1, 6]")
         if not 1 <= self.min_hits <= 255:
             raise ValueError(f"min_hits must be in [1, 255], got {self.min_hits}")
         if self.margin < 0:
@@ -334,21 +349,91 @@ def build_map(
     lo = np.maximum(occ.min(axis=0) - 1, 0)
     hi = np.minimum(occ.max(axis=0) + 2, g.shape)
     bits = bits_flat[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]]
+    origin = g.origin + lo * g.resolution
+    fill = None
+    if s.ik_fill > 0:
+        ik = ChainIK(model, kin, body)
+        bits = np.ascontiguousarray(bits)
+        fill = ik_complete(bits, origin, g.resolution, orient, ik, s.ik_fill, s.ik_fill_neighbours, s.seed,
+                           progress)
     info = {
         "settings": asdict(s),
         "samples": s.n_chunks * s.chunk * s.copies,
         "links": list(link_bodies),
         "obstacles": list(obstacle_bodies),
         "workers": workers,
+        "ik_fill": fill,
         "build_seconds": None,
     }
     cmap = CapabilityMap.from_bits(
-        g.origin + lo * g.resolution, g.resolution, bits, orient, chain, file_sha256(model_path),
-        Path(model_path).name, info,
+        origin, g.resolution, bits, orient, chain, file_sha256(model_path), Path(model_path).name, info,
     )
     cmap.build_info["build_seconds"] = round(time.perf_counter() - t0, 2)
     cmap.build_info["coverage"] = round(float(coverage(cmap, sampler)), 5)
     return cmap
+
+
+def ik_complete(
+    bits: np.ndarray,
+    origin: np.ndarray,
+    resolution: float,
+    orientations: OrientationSet,
+    ik: ChainIK,
+    max_bins: int,
+    min_neighbours: int = 4,
+    seed: int = 0,
+    progress: bool = False,
+) -> dict:
+    """Completes a sampled map by IK: sets empty bins that IK reaches (in place).
+
+    Forward sampling misses bins of low probability; inside the workspace these show as holes:
+    an empty bin whose orientation is reachable in most of the 6 neighbouring voxels. Those
+    candidates (the most surrounded first, ties in grid order) are tried with IK at the voxel
+    centre and the bin's representative orientation; a collision-free solution sets the bin.
+
+    Args:
+        bits: the map's bits, (nx, ny, nz, n_orientations) bool, modified in place.
+        origin: lower corner of voxel (0, 0, 0), (3,), [m].
+        resolution: voxel edge, [m].
+        orientations: the orientation set.
+        ik: the chain's IK (with its body model).
+        max_bins: most candidates to try.
+        min_neighbours: set neighbours a candidate needs (1-6).
+        seed: seed of the IK restarts.
+        progress: show a progress bar.
+
+    Returns:
+        ``{"candidates": ..., "tried": ..., "solved": ...}``.
+    """
+    count = np.zeros(bits.shape, dtype=np.uint8)
+    for axis in range(3):
+        for shift in (1, -1):
+            src = [slice(None)] * 4
+            dst = [slice(None)] * 4
+            src[axis] = slice(0, -1) if shift == 1 else slice(1, None)
+            dst[axis] = slice(1, None) if shift == 1 else slice(0, -1)
+            count[tuple(dst)] += bits[tuple(src)]
+    count[bits] = 0
+    cand = np.flatnonzero(count.ravel() >= min_neighbours)
+    n_cand = int(cand.size)
+    if n_cand > max_bins:
+        # Most surrounded first; a stable sort keeps grid order among equals (deterministic).
+        order = np.argsort(-count.ravel()[cand].astype(np.int16), kind="stable")
+        cand = cand[order[:max_bins]]
+    del count
+    rotations = orientations.rotations()
+    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(_COVERAGE_KEY - 1,)))
+    idx = np.unravel_index(cand, bits.shape)
+    solved = 0
+    for i, j, k, o in tqdm(zip(*idx, strict=True), total=len(cand), desc="IK completion", disable=not progress,
+                           file=sys.stderr):
+        target = np.eye(4)
+        target[:3, :3] = rotations[o]
+        target[:3, 3] = origin + (np.array([i, j, k]) + 0.5) * resolution
+        if ik.solve(target, rng) is not None:
+            bits[i, j, k, o] = True
+            solved += 1
+    return {"candidates": n_cand, "tried": int(len(cand)), "solved": solved}
 
 
 def coverage(cmap: CapabilityMap, sampler: _Sampler, n: int = _COVERAGE_SAMPLES) -> float:
@@ -384,6 +469,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--copies", type=int, default=d.copies, help="first-joint angles per configuration")
     p.add_argument("--seed", type=int, default=d.seed)
     p.add_argument("--margin", type=float, default=d.margin, help="arm-body clearance [m]")
+    p.add_argument("--min-hits", type=int, default=d.min_hits, help="samples a bin needs to count as reachable")
+    p.add_argument("--ik-fill", type=int, default=d.ik_fill,
+                   help="empty bins surrounded by reachable ones to try with IK after sampling (0: none)")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="sampling processes")
     p.add_argument("--plots", type=Path, default=None, help="also write the PNG pictures into this folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -397,7 +485,8 @@ def main(argv: list[str] | None = None) -> int:
     chain = Chain(tuple(args.joints), args.base, args.tip)
     out = args.out if args.out is not None else shipped_map_path()
     settings = BuildSettings(
-        resolution=args.resolution, samples=int(args.samples), copies=args.copies, seed=args.seed, margin=args.margin
+        resolution=args.resolution, samples=int(args.samples), copies=args.copies, seed=args.seed, margin=args.margin,
+        min_hits=args.min_hits, ik_fill=args.ik_fill,
     )
     model = pin.buildModelFromMJCF(str(model_path))
     cmap = build_map(model, chain, model_path, tuple(args.links), tuple(args.obstacles), settings,

@@ -26,6 +26,7 @@ from reachability import (
     ChainIK,
     ChainKinematics,
     ChainMismatchError,
+    IKSettings,
     MapFileError,
     MapNotFoundError,
     StaleMapError,
@@ -336,6 +337,27 @@ def test_build_is_deterministic_and_independent_of_workers(pm, small):
     # The small map: a coarse grid still shows capability falling off towards the boundary.
     assert 0 < small.capability_grid().max() <= 1
     assert 0.1 < small.build_info["coverage"] <= 1.0
+
+
+def test_ik_completion_fills_holes_that_ik_reaches(pm, kin, body, small):
+    filled = build_map(pm, TORO_CHAIN, MODEL, settings=BuildSettings(**{**SMALL.__dict__, "ik_fill": 20}),
+                       workers=1, progress=False)
+    info = filled.build_info["ik_fill"]
+    assert info["tried"] == 20 and info["candidates"] > 20 and 0 < info["solved"] <= 20
+    assert filled.shape == small.shape
+    new = filled.bits() & ~small.bits()
+    assert np.all(filled.bits() >= small.bits()) and new.sum() == info["solved"]
+    # Every added bin holds a collision-free IK solution at its voxel centre and representative
+    # orientation (found again here from other random starts, so with more of them).
+    ik = ChainIK(pm, kin, body, settings=IKSettings(restarts=40))
+    rng = np.random.default_rng(0)
+    for i, j, k, o in np.argwhere(new)[:5]:
+        target = np.eye(4)
+        target[:3, :3] = filled.orientations.rotations()[o]
+        target[:3, 3] = filled.origin + (np.array([i, j, k]) + 0.5) * filled.resolution
+        q = ik.solve(target, rng)
+        assert q is not None
+        np.testing.assert_allclose(kin.fk(q[None])[0][:3, 3], target[:3, 3], atol=2e-3)
 
 
 def test_save_load_round_trip(small, tmp_path):
