@@ -25,4 +25,4 @@ test: $(STAMP) lint
 	$(PY) -m pytest -q
 
 demo: $(STAMP)
-	$(PY) -m toro_envs.demo
+	$(PY) -m expert.demo
