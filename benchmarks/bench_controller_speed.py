@@ -10,6 +10,10 @@ machine at times; only a ratio of interleaved blocks means anything):
 - ``compute``: :meth:`controllers.BalancingController.compute` alone (the controller tick);
 - ``ratio = wbc.step / bare`` per block; the medians over blocks are reported. Goal: <= 2.0.
 
+Each time is taken by the wall clock and by this process's CPU time (``time.process_time``):
+the latter leaves out the time other processes hold the core, so it is the steadier one on a
+loaded machine; both ratios are written.
+
 Each scene is measured in quiet standing and in the second after a 15 N s hip push (where the
 closed-form wrench distribution may not suffice and piqp runs). ``--profile`` prints the cProfile
 table of the controlled loop.
@@ -53,6 +57,24 @@ def _standing(model: mujoco.MjModel) -> tuple[WholeBodyControl, object]:
     return wbc, wbc.hold_targets()
 
 
+def _timed(fn, *args) -> tuple[float, float]:
+    """(wall, CPU) seconds of one call. The CPU time of this process leaves out the time the OS
+    gives to other processes, which the wall clock of a shared 2-core machine does not."""
+    w0, c0 = time.perf_counter(), time.process_time()
+    fn(*args)
+    return time.perf_counter() - w0, time.process_time() - c0
+
+
+def _bare_steps(model: mujoco.MjModel, data: mujoco.MjData, n: int) -> None:
+    for _ in range(n):
+        mujoco.mj_step(model, data)
+
+
+def _computes(ctrl, state, targets, n: int) -> None:
+    for _ in range(n):
+        ctrl.compute(state, targets)
+
+
 def measure(model: mujoco.MjModel, blocks: int, steps: int, push: bool) -> dict:
     """Interleaved blocks of bare and controlled steps; per-step times [us] and their ratio."""
     wbc, targets = _standing(model)
@@ -60,36 +82,29 @@ def measure(model: mujoco.MjModel, blocks: int, steps: int, push: bool) -> dict:
     bare = mujoco.MjData(model)
     pelvis = model.body(C.BASE_BODY).id
     wbc.step(targets, 300)  # settle, and warm every cache
-    t_bare, t_step, t_compute, ratios, methods = [], [], [], [], []
+    rows = {k: [] for k in ("bare_wall", "bare_cpu", "step_wall", "step_cpu", "compute_wall", "compute_cpu")}
+    methods = []
     for b in range(blocks):
         if push and b % 5 == 0:  # a 15 N s push every fifth block, so the blocks after it recover
             d.xfrc_applied[pelvis, 0] = 150.0
             wbc.step(targets, 100)
             d.xfrc_applied[pelvis, 0] = 0.0
         mujoco.mj_copyData(bare, model, d)
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            mujoco.mj_step(model, bare)
-        tb = (time.perf_counter() - t0) / steps
-        t0 = time.perf_counter()
-        wbc.step(targets, steps)
-        ts = (time.perf_counter() - t0) / steps
-        state = wbc.state()
-        t0 = time.perf_counter()
-        for _ in range(steps // 4):
-            ctrl.compute(state, targets)
-        tc = (time.perf_counter() - t0) / (steps // 4)
+        for key, (wall, cpu), n in (("bare", _timed(_bare_steps, model, bare, steps), steps),
+                                    ("step", _timed(wbc.step, targets, steps), steps),
+                                    ("compute", _timed(_computes, ctrl, wbc.state(), targets, steps // 4), steps // 4)):
+            rows[f"{key}_wall"].append(wall / n)
+            rows[f"{key}_cpu"].append(cpu / n)
         methods.append(ctrl.last.solution.method)
-        t_bare.append(tb)
-        t_step.append(ts)
-        t_compute.append(tc)
-        ratios.append(ts / tb)
+    r = {k: np.array(v) for k, v in rows.items()}
     us = 1e6
-    return {"bare_mj_step_us": float(np.median(t_bare) * us), "wbc_step_us": float(np.median(t_step) * us),
-            "compute_us": float(np.median(t_compute) * us), "ratio_median": float(np.median(ratios)),
-            "ratio_min": float(np.min(ratios)), "ratio_max": float(np.max(ratios)),
-            "ratio_of_min_times": float(np.min(t_step) / np.min(t_bare)), "blocks": blocks, "steps": steps,
-            "qp_method_counts": {m: methods.count(m) for m in sorted(set(methods))}}
+    out = {f"{k}_us": float(np.median(v) * us) for k, v in r.items()}
+    for clock in ("wall", "cpu"):
+        ratios = r[f"step_{clock}"] / r[f"bare_{clock}"]
+        out[f"ratio_{clock}_median"] = float(np.median(ratios))
+        out[f"ratio_{clock}_iqr"] = [float(np.percentile(ratios, 25)), float(np.percentile(ratios, 75))]
+    out.update(blocks=blocks, steps=steps, qp_method_counts={m: methods.count(m) for m in sorted(set(methods))})
+    return out
 
 
 def qp_usage(model: mujoco.MjModel) -> dict:
@@ -128,16 +143,19 @@ def main() -> None:
             "pushed": measure(model, args.blocks, args.steps, push=True),
             "qp_usage": qp_usage(model),
         }
-    print("Controller speed (medians over interleaved blocks; ratio = wbc.step / bare mj_step, goal <= 2.0)")
+    print("Controller speed: medians over interleaved blocks, per physics step; ratio = wbc.step / bare mj_step "
+          "(goal <= 2.0), by wall clock and by this process's CPU time")
     print(f"{'scene':<11} {'case':<9} {'bare [us]':>10} {'wbc.step [us]':>14} {'compute [us]':>13} "
-          f"{'ratio':>6} {'ratio range':>13}")
+          f"{'ratio wall':>11} {'ratio CPU':>10} {'CPU-ratio IQR':>14}")
     for name, r in results["scenes"].items():
         for case in ("standing", "pushed"):
             x = r[case]
-            print(f"{name:<11} {case:<9} {x['bare_mj_step_us']:>10.1f} {x['wbc_step_us']:>14.1f} "
-                  f"{x['compute_us']:>13.1f} {x['ratio_median']:>6.2f} "
-                  f"{x['ratio_min']:>6.2f}-{x['ratio_max']:<6.2f}")
+            iqr = x["ratio_cpu_iqr"]
+            print(f"{name:<11} {case:<9} {x['bare_cpu_us']:>10.1f} {x['step_cpu_us']:>14.1f} "
+                  f"{x['compute_cpu_us']:>13.1f} {x['ratio_wall_median']:>11.2f} {x['ratio_cpu_median']:>10.2f} "
+                  f"{iqr[0]:>7.2f}-{iqr[1]:<6.2f}")
         print(f"{'':<11} wrench-distribution paths per tick: {r['qp_usage']}")
+    print("(times: CPU time per step)")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=2))
     print(f"wrote {args.out}")
