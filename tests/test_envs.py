@@ -229,3 +229,20 @@ def test_record_video(tmp_path) -> None:
     env.close()
     videos = list(tmp_path.glob("*.mp4"))
     assert videos and videos[0].stat().st_size > 1000
+
+
+def test_reset_options_fix_the_scene() -> None:
+    env = gym.make("TORO/GraspReposition-v0")
+    obj = {"kind": "box", "size": (0.05, 0.06, 0.08), "xy": (0.1, -0.1), "yaw": 0.3}
+    _, info = env.reset(seed=0, options={"table": "round_table", "table_height": 0.9, "object": obj,
+                                         "start_base": 4})
+    u = env.unwrapped
+    assert info["table"]["name"] == "round_table" and info["table"]["height"] == pytest.approx(0.9)
+    assert u.object_spec.kind == "box"
+    np.testing.assert_allclose(u.object_spec.pose[:2, 3], u.episode.scene.table_frame[:2, 3] + (0.1, -0.1))
+    np.testing.assert_allclose(u.episode.base_se2, info["table"]["base_candidates"][4])
+    with pytest.raises(ValueError, match="unknown reset options"):
+        env.reset(options={"colour": "red"})
+    with pytest.raises(ValueError, match="start_base"):
+        env.reset(options={"start_base": 99})
+    env.close()

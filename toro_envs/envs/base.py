@@ -129,6 +129,8 @@ class ToroEnv(gym.Env, EzPickle):
     privileged_dim = 0
     #: Subclasses: extra entries of the hand_delta action (e.g. base relocation).
     extra_action_dim = 0
+    #: Subclasses: the keys ``reset(options=...)`` accepts (they fix what is otherwise randomized).
+    reset_options: tuple[str, ...] = ()
 
     def __init__(self, obs_mode: str = "state", action_mode: str = "hand_delta", render_mode: str | None = None,
                  control_dt: float = 0.02, pointcloud_size: int = 8192, sensor_noise: float = 1.0,
@@ -258,6 +260,10 @@ class ToroEnv(gym.Env, EzPickle):
     # --- reset ----------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
+        self._options = dict(options or {})
+        unknown = set(self._options) - set(self.reset_options)
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(unknown)}; valid options: {list(self.reset_options)}")
         rng = self.np_random
         self._sensor_rng = np.random.default_rng(rng.integers(2**63))
         config, base = self._scene_config(rng)

@@ -42,9 +42,14 @@ class TableTopEnv(ToroEnv):
         self.table_choice, self.table_height_range = table, table_height
         super().__init__(**kwargs)
 
+    reset_options = ("table", "table_height")
+
     def _sample_table(self, rng: np.random.Generator) -> tuple[str, float, tuple[float, float, float]]:
-        name = self.table_choice or TABLES[int(rng.integers(len(TABLES)))]
+        name = self._options.get("table") or self.table_choice or TABLES[int(rng.integers(len(TABLES)))]
+        if name not in TABLES:
+            raise ValueError(f"options['table']={name!r} is not valid; valid values: {', '.join(TABLES)}")
         height = float(rng.uniform(*self.table_height_range))
+        height = float(self._options.get("table_height", height))
         return name, height, (0.0, 0.0, 0.0)
 
     @staticmethod
@@ -55,7 +60,17 @@ class TableTopEnv(ToroEnv):
 
     def _sample_object(self, rng: np.random.Generator, table_info, table_frame: np.ndarray,
                        base_local: np.ndarray) -> ObjectSpec:
-        """An object resting in the reach zone of the candidate base ``base_local`` (table frame)."""
+        """An object resting in the reach zone of the candidate base ``base_local`` (table frame),
+        or the one of ``options["object"]``: a dict with ``kind``, ``size`` and ``xy`` (table frame)
+        and optionally ``yaw``, ``lying``, ``mass``, ``friction``."""
+        fixed = self._options.get("object")
+        if fixed is not None:
+            missing = {"kind", "size", "xy"} - set(fixed)
+            if missing:
+                raise ValueError(f"options['object'] misses keys {sorted(missing)}")
+            return place_on_table(fixed["kind"], tuple(fixed["size"]), table_frame, np.asarray(fixed["xy"], float),
+                                  yaw=float(fixed.get("yaw", 0.0)), lying=bool(fixed.get("lying", False)),
+                                  mass=float(fixed.get("mass", 0.2)), friction=float(fixed.get("friction", 1.0)))
         kind = OBJECT_KINDS[int(rng.integers(len(OBJECT_KINDS)))]
         size = tuple(float(rng.uniform(*r)) for r in SIZE_RANGES[kind])
         for _ in range(100):
@@ -186,6 +201,12 @@ class GraspEnv(TableTopEnv):
     Terminated on a fall (``fall_pelvis_height``, ``fall_body_contact``) or when the object falls
     off the table (``object_dropped``); truncated after 500 steps (10 s).
 
+    ## Reset options
+    ``env.reset(options=...)`` fixes what is otherwise random: ``table`` (name), ``table_height``
+    [m], ``object`` (dict: ``kind``, ``size``, ``xy`` in the table frame [m], optional ``yaw``,
+    ``lying``, ``mass``, ``friction``), ``start_base`` (index of the candidate base to start at).
+    Unknown keys raise ValueError.
+
     ## Arguments
     ``table``, ``table_height``, ``lift_height``, ``hold_time``, ``w_reach`` = 1, ``w_grasp`` =
     0.5, ``w_lift`` = 2, ``w_success`` = 5, ``terminate_on_success`` = False; and those of
@@ -196,6 +217,7 @@ class GraspEnv(TableTopEnv):
     """
 
     privileged_dim = 19
+    reset_options = ("table", "table_height", "object", "start_base")
     #: Whether the object may lie at any candidate base's reach zone (else the first one's).
     random_object_base = False
 
@@ -222,6 +244,10 @@ class GraspEnv(TableTopEnv):
         self.object_spec = self._sample_object(rng, info, frame, info.base_candidates[object_base])
         bases = np.array([matrix_to_se2(frame @ se2_to_matrix(*b)) for b in info.base_candidates])
         start = self._choose_start(rng, bases, object_base)
+        if "start_base" in self._options:
+            start = int(self._options["start_base"])
+            if not 0 <= start < len(bases):
+                raise ValueError(f"options['start_base'] must be a candidate index in [0, {len(bases) - 1}]")
         config = SceneConfig(table=name, table_pose=pose, table_height=height, objects=(self.object_spec,))
         return config, bases[start]
 
