@@ -156,7 +156,7 @@ class _Sampler:
         s = self.grid.shape
         self._strides = (s[1] * s[2], s[2], 1)
 
-    def poses(self, rng: np.random.Generator, n: int, copies: int) -> tuple[list, np.ndarray]:
+    def poses(self, rng: np.random.Generator, n: int, copies: int) -> tuple[dict, np.ndarray]:
         """Collision-free TCP samples: rotation entries and positions (see :meth:`flat_bins`).
 
         Returns:
@@ -194,7 +194,7 @@ class _Sampler:
             sub = [[e if isinstance(e, float) else e[:, cand] for e in row] for row in j0]
             base_frames: list = [None] * kin.nq
             for a in {lk.anchor for lk in body.links}:
-                r, p = rel[a - 1]
+                r, p = frames[a]  # in the first joint's frame
                 r, p = r[:, :, cand], p[:, cand]
                 rb = np.empty((3, 3, copies, cand.size), dtype=dt)
                 pb = np.empty((3, copies, cand.size), dtype=dt)
