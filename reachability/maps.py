@@ -29,7 +29,7 @@ pose can be wrong in two ways: a rare bin no sample hit (a false "no"; the build
 fraction of fresh random FK poses the map accepts, 0.99 for the shipped map), and a pose in a bin
 of which only a part is reachable (a false "yes", at the workspace's boundary in position or,
 mostly, in the 30 deg roll sectors). Against pinocchio IK on random poses in the workspace's box
-(about 11 % of which are reachable) the shipped map agrees on about 92 %
+(about 11 % of which are reachable) the shipped map agrees on 92-94 %
 (``benchmarks/bench_reachability.py``). Requiring more hits per bin (``min_hits``) or the
 neighbouring roll sector as well trades false "yes" for false "no" without passing 95 % on both
 measures; finer roll bins would.

@@ -36,6 +36,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 #: The issue's orientation set: 200 approach directions x 12 roll bins of 30 degrees.
 N_DIRECTIONS = 200
@@ -110,10 +111,13 @@ class OrientationSet:
         u, v = u / l1, v / l1
         w = 1.0 - np.abs(u) - np.abs(v)
         tables = []
+        # Nearest by Euclidean distance between unit vectors = largest dot product; a k-d tree
+        # answers the 2 x 65536 cell centres in milliseconds where a dense product takes 0.2 s.
+        tree = cKDTree(self.directions)
         for sign in (1.0, -1.0):
             pts = np.stack([u, v, sign * w], axis=1)
             pts /= np.linalg.norm(pts, axis=1, keepdims=True)
-            t = np.argmax(pts @ self.directions.T, axis=1).reshape(s, s)
+            t = tree.query(pts)[1].reshape(s, s)
             tables.append(np.pad(t, ((0, 1), (0, 1)), mode="edge"))
         #: nearest direction per cell of the two (lut_size + 1)^2 hemisphere tables.
         self.lut = np.concatenate([t.ravel() for t in tables]).astype(np.int32)

@@ -221,8 +221,8 @@ def test_map_agrees_with_pinocchio_ik(shipped, pm, kin, body):
     map_ok = shipped.is_reachable(poses)
     # The map answers for a bin (5 cm voxel x 14 deg direction cell x 30 deg roll sector): a bin
     # is reachable when some pose in it is, so exact poses near the workspace's boundary in a
-    # reachable bin can be out of reach. That costs about 8 % of random box poses (the benchmark
-    # measures 0.92 on 1000; the goal of 0.95 needs finer roll bins, see maps.py).
+    # reachable bin can be out of reach. That costs 6-8 % of random box poses (the benchmark
+    # measures 0.936 on 1000; the goal of 0.95 needs finer roll bins, see maps.py).
     agreement = np.mean(ik_ok == map_ok)
     assert agreement >= 0.90, (agreement, ik_ok.sum(), map_ok.sum(), (ik_ok & map_ok).sum())
     # Most IK-reachable poses are reported reachable (misses come from the finite sampling).
