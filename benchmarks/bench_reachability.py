@@ -49,24 +49,30 @@ def random_poses(rng: np.random.Generator, n: int, lo: np.ndarray, hi: np.ndarra
     return out
 
 
-def best_of(fn, repeats: int = 5) -> float:
-    """Shortest wall time of ``repeats`` calls, [s] (the least disturbed by other processes)."""
-    best = float("inf")
+def best_of(fn, repeats: int = 5) -> tuple[float, float]:
+    """Shortest wall time and shortest CPU time of ``repeats`` calls, [s].
+
+    The minimum is the run least disturbed by other processes; CPU time (this process only)
+    discounts the time the scheduler gave to others on a shared machine.
+    """
+    wall = cpu = float("inf")
     for _ in range(repeats):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         fn()
-        best = min(best, time.perf_counter() - t)
-    return best
+        wall, cpu = min(wall, time.perf_counter() - t), min(cpu, time.process_time() - c)
+    return wall, cpu
 
 
 def rate_pair(name: str, vectorized, looped, n_vec: int, n_loop: int) -> dict:
     """Queries per ms of a vectorized call over n_vec items and of a loop over n_loop items."""
-    t_vec = best_of(vectorized)
-    t_loop = best_of(looped, repeats=2)
+    w_vec, c_vec = best_of(vectorized)
+    w_loop, c_loop = best_of(looped, repeats=2)
     row = {
         "query": name,
-        "vectorized_per_ms": n_vec / t_vec / 1e3,
-        "loop_per_ms": n_loop / t_loop / 1e3,
+        "vectorized_per_ms": n_vec / w_vec / 1e3,
+        "vectorized_per_ms_cpu": n_vec / c_vec / 1e3,
+        "loop_per_ms": n_loop / w_loop / 1e3,
+        "loop_per_ms_cpu": n_loop / c_loop / 1e3,
         "vectorized_n": n_vec,
         "loop_n": n_loop,
     }
@@ -125,6 +131,7 @@ def main(argv: list[str] | None = None) -> int:
     centre = np.array([0.45, -0.25, 0.05])
     local = random_poses(rng, n, centre - 0.10, centre + 0.10)
     loop_n = 20_000
+    load_before = f"{os.getloadavg()[0]:.2f}"
     rows = [
         rate_pair("is_reachable, random poses in workspace box",
                   lambda: cmap.is_reachable(poses), lambda: [cmap.is_reachable(q) for q in poses[:loop_n]], n, loop_n),
@@ -140,6 +147,7 @@ def main(argv: list[str] | None = None) -> int:
                           lambda: cmap.cube_query(targets, 0.20),
                           lambda: [cmap.cube_query(t, 0.20) for t in targets[:5000]], m, 5000))
     result["queries"] = rows
+    result["load_average_during_queries"] = [float(load_before), os.getloadavg()[0]]
     result["query_goal_per_ms"] = 20_000
     result["paper_per_ms"] = 2_000
 
@@ -179,9 +187,12 @@ def main(argv: list[str] | None = None) -> int:
         b = result["build"]
         print(f"build: {b['seconds']:.1f} s with {b['workers']} workers for {b['samples'] / 1e6:.0f} M samples "
               f"(goal <= 180 s), identical to shipped: {b['identical_to_shipped']}")
-    print(f"\n{'query':52s} {'vectorized/ms':>14s} {'loop/ms':>10s} {'speedup':>9s}")
+    print(f"\nload average before/after the query timing: {load_before} / {os.getloadavg()[0]:.2f} "
+          f"on {os.cpu_count()} CPUs (wall-clock rates suffer when other processes run; CPU-time rates less)")
+    print(f"{'query':52s} {'vectorized/ms':>14s} {'(CPU time)':>11s} {'loop/ms':>9s} {'speedup':>8s}")
     for r in rows:
-        print(f"{r['query']:52s} {r['vectorized_per_ms']:14,.0f} {r['loop_per_ms']:10,.1f} {r['speedup']:8,.0f}x")
+        print(f"{r['query']:52s} {r['vectorized_per_ms']:14,.0f} {r['vectorized_per_ms_cpu']:11,.0f} "
+              f"{r['loop_per_ms']:9,.1f} {r['speedup']:7,.0f}x")
     a = result["accuracy"]
     print(f"\nfresh FK poses reported reachable: {a['fk_reported_reachable']:.4f} of {a['fk_poses']}")
     print(f"agreement with pinocchio IK on {a['ik_poses']} random poses: {a['agreement_with_ik']:.4f} "
