@@ -219,13 +219,13 @@ class BalancingController:
         self._j6 = np.zeros((WRENCH * len(self._ee_ids), model.nv))
         self._rot_t = np.zeros((k, 3, 3))  # R_i^T of the soles
         self._sole_pos = np.zeros((k, 3))
-        self._skew = np.zeros((k, 3, 3))
         self._nq, self._nv = model.nq, model.nv
         self._wrench = np.zeros(WRENCH * len(self._ee_ids))
         self._null_buf = np.zeros((model.nv, WRENCH * len(self._ee_ids)), order="F")
         self._tau_full = np.zeros(model.nv)
         self._mg0 = self.mass * self.g0
         self._neg_limits = -self.torque_limits
+        self._joint_damping = bool(np.any(config.joint_damping))
         self._patterns: dict[bytes, dict] = {}
 
     def _frame(self, name: str) -> int:
@@ -403,7 +403,8 @@ class BalancingController:
         dq = v[self.v_idx]
         tau_null = c.null_stiffness * (q[self.q_idx] - targets.posture) + c.null_damping * dq
         tau -= self._project_null_fast(jb, tau_null)
-        tau -= c.joint_damping * dq
+        if self._joint_damping:  # zero by default: skip the two array operations
+            tau -= c.joint_damping * dq
         clipped = np.minimum(np.maximum(tau, self._neg_limits), self.torque_limits)  # np.clip's wrapper costs more
         self.last = ControllerInfo(com=com, com_vel=com_vel, f_c=f_c, f_int=f_int, foot_wrenches=foot_w, qp=qp,
                                    solution=sol, tau_unclipped=tau, saturated=bool((clipped != tau).any()))
@@ -448,16 +449,13 @@ class BalancingController:
         grasp map ``[[R, 0], [[p - c]x R, R]]`` written for all feet at once."""
         k = self._k
         rot = self._rot_t.transpose(0, 2, 1)  # R_i, (k, 3, 3)
-        skew_buf = self._skew
-        arm = self._sole_pos - com
-        skew_buf[:, 0, 1], skew_buf[:, 0, 2], skew_buf[:, 1, 2] = -arm[:, 2], arm[:, 1], -arm[:, 0]
-        skew_buf[:, 1, 0], skew_buf[:, 2, 0], skew_buf[:, 2, 1] = arm[:, 2], -arm[:, 1], arm[:, 0]
+        skews = ((self._sole_pos - com) @ _SKEW_BASIS).reshape(k, 3, 3)  # [p_i - c]x for all feet, one product
         grasp = np.zeros((6, WRENCH * k))
         blocks = grasp.reshape(2, 3, k, 2, 3)  # (row: force/torque, i, foot, col: force/torque, j)
         rt = rot.transpose(1, 0, 2)
         blocks[0, :, :, 0] = rt
         blocks[1, :, :, 1] = rt
-        blocks[1, :, :, 0] = np.matmul(skew_buf, rot).transpose(1, 0, 2)
+        blocks[1, :, :, 0] = np.matmul(skews, rot).transpose(1, 0, 2)
         default = np.zeros(WRENCH * k)
         default.reshape(k, 2, 3)[:, 0] = pattern["share"] * self._rot_t[:, :, 2]
         qp0 = pattern["qp0"]
@@ -494,3 +492,5 @@ def _subtract_transported(rhs: np.ndarray, w: np.ndarray, arm: np.ndarray) -> No
 
 
 _ZERO6 = np.zeros(6)
+#: p @ _SKEW_BASIS, reshaped (3, 3), is the cross-product matrix [p]x (row a: the matrix [e_a]x).
+_SKEW_BASIS = np.array([skew(e).ravel() for e in np.eye(3)])

@@ -367,3 +367,23 @@ def test_targets_as_lists_and_contact_flags(floor_model: mujoco.MjModel) -> None
     wbc.data.qpos[2] += 0.2  # lifted clear of the floor: no contact at all
     mujoco.mj_forward(floor_model, wbc.data)
     assert not wbc.contacts().any()
+
+
+@pytest.mark.parametrize(("axis", "impulse"), [(0, 20.0), (1, 30.0)])
+def test_survives_pushes_near_the_capture_limit(floor_model: mujoco.MjModel, axis: int, impulse: float) -> None:
+    """Sagittal 20 N s and lateral 30 N s hip pushes (about 80 % of the DCM capture limits, 24 and
+    40 N s for this model): the feet stay flat and in place and the CoM comes back."""
+    wbc, targets = _standing(floor_model)
+    corners = wbc.corner_sites.ravel()
+    corners0 = wbc.data.site_xpos[corners].copy()
+    com0 = targets.com.copy()
+    pelvis = floor_model.body("pelvis").id
+    lift = 0.0
+    for k in range(3500):
+        wbc.data.xfrc_applied[pelvis, axis] = impulse / 0.1 if 100 <= k < 200 else 0.0
+        wbc.step(targets)
+        lift = max(lift, float(np.max(wbc.data.site_xpos[corners, 2] - corners0[:, 2])))
+    assert lift < 5e-3
+    assert np.abs(wbc.data.site_xpos[corners, :2] - corners0[:, :2]).max() < 5e-3
+    assert np.linalg.norm(wbc.controller.last.com - com0) < 0.01
+    assert wbc.contacts().all()
