@@ -46,8 +46,8 @@ def test_table_collisions_by_height_and_contour(spheres: HandSpheres) -> None:
     plane = _table_plane()
     down = np.diag([1.0, -1.0, -1.0])  # palm facing down (z_tcp = -z)
     above = _pose([0.0, 0.0, 1.05], down)
-    into = _pose([0.0, 0.0, 0.93], down)  # the palm 4 cm above the TCP: at the table top
-    beside = _pose([0.0, 0.8, 0.93], down)  # same height, but off the table's contour
+    into = _pose([0.0, 0.0, 0.905], down)  # TCP at the table top: the open thumb is in it
+    beside = _pose([0.0, 0.8, 0.905], down)  # same height, but off the table's contour
     hit = hand_collisions(spheres, np.stack([above, into, beside]), plane=plane)["table"]
     np.testing.assert_array_equal(hit, [False, True, False])
 
