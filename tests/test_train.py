@@ -1,0 +1,28 @@
+"""SB3 training smoke tests with tiny budgets (the scripts run; they are not learning curves)."""
+
+from __future__ import annotations
+
+import pytest
+import yaml
+
+import toro_envs
+from train.train import load_hyperparams, main
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_train_smoke(algo: str, tmp_path) -> None:
+    main(["--env", "TORO/Reach-v0", "--algo", algo, "--timesteps", "64", "--out", str(tmp_path),
+          "--checkpoint-every", "32", "--env-kwargs", '{"control_dt": 0.02}'])
+    run = tmp_path / "TORO_Reach-v0" / f"{algo}_seed0"
+    assert (run / "model.zip").stat().st_size > 1000
+    config = yaml.safe_load((run / "config.yml").read_text())
+    assert config["n_timesteps"] == 64 and config["env_kwargs"]["obs_mode"] == "state"
+    assert list((run / "checkpoints").glob("*.zip"))
+
+
+def test_hyperparams_cover_every_env() -> None:
+    for algo in ("ppo", "sac"):
+        for env_id in toro_envs.ENV_IDS:
+            assert "policy" in load_hyperparams(algo, env_id)
+    with pytest.raises(ValueError, match="valid values"):
+        load_hyperparams("dqn", "TORO/Reach-v0")

@@ -1,0 +1,36 @@
+# PPO hyperparameters keyed by env id (rl-baselines3-zoo style). Starting points, not tuned
+# results: no benchmark table comes from them yet.
+TORO/Balance-v0:
+  policy: MlpPolicy
+  n_timesteps: 1000000
+  n_steps: 1024
+  batch_size: 256
+  learning_rate: 3.0e-4
+  gamma: 0.99
+  gae_lambda: 0.95
+  ent_coef: 0.0
+  env_kwargs: {}
+TORO/Reach-v0:
+  policy: MlpPolicy
+  n_timesteps: 1000000
+  n_steps: 1024
+  batch_size: 256
+  learning_rate: 3.0e-4
+  gamma: 0.98
+  env_kwargs: {}
+TORO/Grasp-v0:
+  policy: MlpPolicy
+  n_timesteps: 3000000
+  n_steps: 2048
+  batch_size: 256
+  learning_rate: 3.0e-4
+  gamma: 0.99
+  env_kwargs: {terminate_on_success: true}
+TORO/GraspReposition-v0:
+  policy: MlpPolicy
+  n_timesteps: 5000000
+  n_steps: 2048
+  batch_size: 256
+  learning_rate: 3.0e-4
+  gamma: 0.99
+  env_kwargs: {terminate_on_success: true}

@@ -1,0 +1,33 @@
+# SAC hyperparameters keyed by env id (rl-baselines3-zoo style). Starting points, not tuned results.
+TORO/Balance-v0:
+  policy: MlpPolicy
+  n_timesteps: 300000
+  learning_rate: 3.0e-4
+  buffer_size: 300000
+  batch_size: 256
+  learning_starts: 5000
+  env_kwargs: {}
+TORO/Reach-v0:
+  policy: MlpPolicy
+  n_timesteps: 300000
+  learning_rate: 3.0e-4
+  buffer_size: 300000
+  batch_size: 256
+  learning_starts: 5000
+  env_kwargs: {}
+TORO/Grasp-v0:
+  policy: MlpPolicy
+  n_timesteps: 1000000
+  learning_rate: 3.0e-4
+  buffer_size: 1000000
+  batch_size: 256
+  learning_starts: 10000
+  env_kwargs: {terminate_on_success: true}
+TORO/GraspReposition-v0:
+  policy: MlpPolicy
+  n_timesteps: 1000000
+  learning_rate: 3.0e-4
+  buffer_size: 1000000
+  batch_size: 256
+  learning_starts: 10000
+  env_kwargs: {terminate_on_success: true}
