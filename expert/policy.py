@@ -314,6 +314,14 @@ class GraspExpert:
                 return best, res
         return best, best_res
 
+    @staticmethod
+    def _obstacles_apart_from(obstacles: np.ndarray, primitive, margin: float = 0.03) -> np.ndarray:
+        """Unmodelled points without those hugging the target: a single view leaves parts of the
+        target unexplained (its far side fitted short), and they must not block its own grasps."""
+        if obstacles is None or len(obstacles) == 0:
+            return obstacles
+        return obstacles[primitive.signed_distance(obstacles) > margin]
+
     # ---------------------------------------------------------------- 2. plan
     def _path_clear_of(self, motion: PlannedMotion, primitive) -> bool:
         """The hand along the transit (all but its last samples) keeps clear of the target."""
@@ -379,7 +387,7 @@ class GraspExpert:
         hips = hip_frames(cands, self.pelvis_pose()[2, 3])
         free = grasps.poses[selection.collision_free]
         if len(free) == 0:
-            return None
+            return self._closer_look(cands)
         t0 = time.perf_counter()
         if cfg.baseline == "single_grasp":
             # Inverse reachability for one grasp: the best single (grasp, base) pair by the map.
@@ -398,6 +406,19 @@ class GraspExpert:
             if d[j] <= 0:
                 return None
             if np.linalg.norm(cands[j, :2] - here[:2]) > 0.05 or abs(np.cos(cands[j, 2] - here[2]) - 1) > 0.01:
+                return cands[j]
+        return None
+
+    def _closer_look(self, cands: np.ndarray) -> np.ndarray | None:
+        """No usable grasp from here (a far, single view fits the object poorly): go to the
+        candidate base whose work area is nearest the perceived object and look again."""
+        if self._target is None:
+            return None
+        here = self.u.base_se2()
+        work = np.array([se2_to_matrix(*c)[:2, :2] @ np.array(self.u.gaze_xy) + c[:2] for c in cands])
+        dist = np.linalg.norm(work - self._target.pose[:2, 3], axis=1)
+        for j in np.argsort(dist):
+            if np.linalg.norm(cands[j, :2] - here[:2]) > 0.05:
                 return cands[j]
         return None
 
@@ -467,7 +488,7 @@ class GraspExpert:
         self.table = info["table"]
         self.rng = np.random.default_rng(seed)
         self._failed: set[int] = set()
-        self._plane = None
+        self._plane, self._target = None, None
         self._per_scene_setup()
         self._gaze = self.work_point()
         cfg = self.config
@@ -480,12 +501,13 @@ class GraspExpert:
                 log.failure = "perception: " + (scene.reason if scene is not None else "no cloud")
                 break
             log.object_kind = primitive.kind
-            self._plane = scene.plane
+            self._plane, self._target = scene.plane, primitive
             # ============================== PLAN ==================================
             grasps = plan_grasps(primitive, self.hand, support_plane=scene.plane)
             others = [o for o in scene.objects if o is not primitive]
             selection = select_grasps(grasps, self.cmap, self.pelvis_pose(), self.tcp_pose(), self.spheres,
-                                      plane=scene.plane, neighbours=others, obstacles=scene.obstacles,
+                                      plane=scene.plane, neighbours=others,
+                                      obstacles=self._obstacles_apart_from(scene.obstacles, primitive),
                                       weights=cfg.weights)
             log.grasps_generated = len(grasps)
             log.grasps_collision_free = int(selection.collision_free.sum())
