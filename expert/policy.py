@@ -84,6 +84,8 @@ class ExpertConfig:
         camera_settle: env steps to wait for a fresh camera frame.
         press: how far the hand moves past the grasp pose along a downward approach before
             closing, so the palm pins the object to the table while the fingers close [m].
+        approach_time: duration of the straight move from the pre-grasp to the grasp [s].
+        settle_steps: env steps the hand rests at the grasp pose before closing.
     """
 
     baseline: str = "full"
@@ -99,6 +101,8 @@ class ExpertConfig:
     hold_time: float = 1.3
     camera_settle: int = 1
     press: float = 0.015
+    approach_time: float = 0.6
+    settle_steps: int = 0
 
     def __post_init__(self) -> None:
         if self.baseline not in BASELINES:
@@ -434,10 +438,13 @@ class GraspExpert:
         self._gaze = plan.grasp_pose[:3, 3].copy()
         if not self._follow(plan.motion):
             return "ended"
-        if not self._cartesian(self.u.targets.hands[0].copy(), plan.grasp_pose, plan.q_grasp, 0.6, grip=0.0):
+        if not self._cartesian(self.u.targets.hands[0].copy(), plan.grasp_pose, plan.q_grasp, cfg.approach_time,
+                               grip=0.0):
             return "ended"
         hand = self._pressed(plan.grasp_pose)
         if not self._cartesian(self.u.targets.hands[0].copy(), hand, plan.q_grasp, 0.3, grip=0.0):
+            return "ended"
+        if cfg.settle_steps and not self._hold(cfg.settle_steps):
             return "ended"
         steps = int(round(cfg.close_time / self.u.control_dt))
         for _ in range(steps):
