@@ -86,6 +86,9 @@ class ExpertConfig:
             closing, so the palm pins the object to the table while the fingers close [m].
         approach_time: duration of the straight move from the pre-grasp to the grasp [s].
         settle_steps: env steps the hand rests at the grasp pose before closing.
+        spacing: grasp spacing (linear [m], angular [rad]) for ``plan_grasps``; None: the hand's default.
+        retreat: after a failed grasp, take the arm back to its start posture before looking again
+            (off by default: in a 25-episode trial it caused falls).
     """
 
     baseline: str = "full"
@@ -103,6 +106,8 @@ class ExpertConfig:
     press: float = 0.015
     approach_time: float = 0.6
     settle_steps: int = 0
+    spacing: tuple[float, float] | None = None
+    retreat: bool = False
 
     def __post_init__(self) -> None:
         if self.baseline not in BASELINES:
@@ -479,11 +484,22 @@ class GraspExpert:
         return grasp
 
     def _recover(self, plan: GraspPlan) -> bool:
-        """Opens the hand and backs off to the pre-grasp before the next attempt."""
+        """Opens the hand, backs off to the pre-grasp, and (``retreat``) takes the arm back to where
+        it started, out of the camera's view, before the next look."""
         for _ in range(15):
             if not self._step(self._setpoint(self.u.targets.hands[0], plan.q_grasp, grip=0.0)):
                 return False
-        return self._cartesian(self.u.targets.hands[0].copy(), plan.pre_pose, plan.q_pre, 0.6, grip=0.0)
+        if not self._cartesian(self.u.targets.hands[0].copy(), plan.pre_pose, plan.q_pre, 0.6, grip=0.0):
+            return False
+        if not self.config.retreat:
+            return True
+        self.checker.set_state(self.u.data.qpos.copy())
+        back = self.rrt.plan(self.chain_q(), self._home_q, timeout=self.config.plan_timeout) \
+            if self.checker.is_valid(self.chain_q()) else None
+        if back is None or not back.success:
+            return True
+        traj = time_parametrize(back.path, self.vmax, dt=self.u.control_dt, speed_scale=0.8)
+        return self._follow(cartesian_trajectory(self.kin, self.u.data.qpos.copy(), traj, path=back.path))
 
     # ---------------------------------------------------------------- the episode
     def run(self, seed: int) -> EpisodeLog:
@@ -498,6 +514,7 @@ class GraspExpert:
         self._plane, self._target = None, None
         self._per_scene_setup()
         self._gaze = self.work_point()
+        self._home_q = self.chain_q()
         cfg = self.config
         while not self.done:
             # ============================== PERCEIVE ==============================
@@ -510,7 +527,7 @@ class GraspExpert:
             log.object_kind = primitive.kind
             self._plane, self._target = scene.plane, primitive
             # ============================== PLAN ==================================
-            grasps = plan_grasps(primitive, self.hand, support_plane=scene.plane)
+            grasps = plan_grasps(primitive, self.hand, spacing=cfg.spacing, support_plane=scene.plane)
             others = [o for o in scene.objects if o is not primitive]
             selection = select_grasps(grasps, self.cmap, self.pelvis_pose(), self.tcp_pose(), self.spheres,
                                       plane=scene.plane, neighbours=others,
