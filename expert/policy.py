@@ -89,6 +89,9 @@ class ExpertConfig:
         spacing: grasp spacing (linear [m], angular [rad]) for ``plan_grasps``; None: the hand's default.
         retreat: after a failed grasp, take the arm back to its start posture before looking again
             (off by default: in a 25-episode trial it caused falls).
+        safe_edge_distance: the grasp planner's least distance of a finger from an object edge [m]
+            (0.015 leaves no top grasp on boxes under about 5 cm; 0.008 did not raise the success
+            rate in a 50-episode trial).
     """
 
     baseline: str = "full"
@@ -108,6 +111,7 @@ class ExpertConfig:
     settle_steps: int = 0
     spacing: tuple[float, float] | None = None
     retreat: bool = False
+    safe_edge_distance: float = 0.015
 
     def __post_init__(self) -> None:
         if self.baseline not in BASELINES:
@@ -170,7 +174,7 @@ class GraspExpert:
             raise ValueError("the expert needs an env made with action_mode='wbc_setpoint', obs_mode='pointcloud'")
         self.config = config
         self.cmap = cmap if cmap is not None else CapabilityMap.load()
-        self.hand = HandSpec.ilimb()
+        self.hand = HandSpec.ilimb(safe_edge_distance=config.safe_edge_distance)
         self.spheres = HandSpheres.from_model()
         self.rng = np.random.default_rng(0)
         self._setup_done_for: Any = None
