@@ -1,0 +1,72 @@
+"""Env steps per second and real-time factor of every env in every observation mode, beside
+Gymnasium's Humanoid-v5 measured in the same run.
+
+    python benchmarks/bench_envs.py [--steps 200] [--out benchmarks/results/envs.json]
+
+Real-time factor (RTF) = simulated seconds per wall-clock second; the ratio column is
+RTF(env) / RTF(Humanoid-v5). Random actions; resets are excluded from the timing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import gymnasium as gym  # noqa: E402
+import numpy as np  # noqa: E402
+
+import toro_envs  # noqa: E402, F401
+
+
+def measure(env_id: str, steps: int, seed: int = 0, **kwargs) -> dict:
+    env = gym.make(env_id, **kwargs)
+    env.reset(seed=seed)
+    env.action_space.seed(seed)
+    actions = [env.action_space.sample() for _ in range(steps)]
+    wall, done_steps = 0.0, 0
+    for a in actions:
+        t0 = time.perf_counter()
+        _, _, terminated, truncated, _ = env.step(a)
+        wall += time.perf_counter() - t0
+        done_steps += 1
+        if terminated or truncated:
+            env.reset()
+    dt = env.unwrapped.dt if hasattr(env.unwrapped, "dt") else env.unwrapped.control_dt
+    env.close()
+    sps = done_steps / wall
+    return {"env": env_id, "obs_mode": kwargs.get("obs_mode", "-"), "steps": done_steps, "steps_per_s": sps,
+            "dt": dt, "rtf": sps * dt}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=200)
+    ap.add_argument("--out", type=Path, default=Path("benchmarks/results/envs.json"))
+    args = ap.parse_args()
+    ref = measure("Humanoid-v5", args.steps * 10)
+    rows = []
+    for env_id in toro_envs.ENV_IDS:
+        for mode in ("state", "pointcloud", "rgbd"):
+            rows.append(measure(env_id, args.steps, obs_mode=mode))
+    ref_after = measure("Humanoid-v5", args.steps * 10)  # load may change during the run: bracket it
+    ref_rtf = float(np.mean([ref["rtf"], ref_after["rtf"]]))
+    print(f"{'env':28s} {'obs':11s} {'steps/s':>9s} {'RTF':>7s} {'RTF / Humanoid-v5':>18s}")
+    print(f"{'Humanoid-v5':28s} {'-':11s} {ref['steps_per_s']:9.0f} {ref_rtf:7.1f} {1.0:18.3f}")
+    for r in rows:
+        r["rtf_ratio"] = r["rtf"] / ref_rtf
+        print(f"{r['env']:28s} {r['obs_mode']:11s} {r['steps_per_s']:9.1f} {r['rtf']:7.2f} {r['rtf_ratio']:18.3f}")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps({"reference": {"env": "Humanoid-v5", "rtf": ref_rtf, "runs": [ref, ref_after]},
+                                    "rows": rows, "machine": platform.processor() or platform.machine(),
+                                    "cpus": os.cpu_count()}, indent=2))
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
