@@ -514,7 +514,6 @@ def test_subset_keeps_fields_together() -> None:
 # ------------------------------- the hand of the model --------------------------------------
 
 
-@pytest.mark.skipif(not MODEL.is_file(), reason="assets/toro/toro.xml not present")
 def test_ilimb_reads_the_model() -> None:
     hand = HandSpec.ilimb()
     model = mujoco.MjModel.from_xml_path(str(MODEL))
@@ -526,7 +525,6 @@ def test_ilimb_reads_the_model() -> None:
         HandSpec.ilimb(max_opening=0.5)
 
 
-@pytest.mark.skipif(not MODEL.is_file(), reason="assets/toro/toro.xml not present")
 def test_model_hand_follows_the_frame_convention() -> None:
     """The TCP site of the model is the frame the planner assumes (palm, thumb, fingers)."""
     hand = HandSpec.ilimb()
