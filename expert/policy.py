@@ -92,9 +92,10 @@ class ExpertConfig:
         safe_edge_distance: the grasp planner's least distance of a finger from an object edge [m]
             (0.015 leaves no top grasp on boxes under about 5 cm; 0.008 did not raise the success
             rate in a 50-episode trial).
-        min_tcp_height: a top grasp whose TCP is lower above the table plane is raised to this
-            height [m], so that the closing thumb's arc (it reaches about 3 cm past the TCP) stays
-            above the table; 0 disables (over 75 trial episodes 0.04 raised the success from 71 % to 80 %).
+        min_tcp_height: a top grasp of a box whose TCP is lower above the table plane is raised to
+            this height [m], so that the closing thumb's arc (it reaches about 3 cm past the TCP)
+            stays above the table; 0 disables. Round objects are not raised: they squeeze out of a
+            grasp above their middle (a sphere in reach dropped).
     """
 
     baseline: str = "full"
@@ -485,7 +486,8 @@ class GraspExpert:
         if grasp[2, 2] > -0.7 or self._plane is None:  # not a top grasp: pressing would push it away
             return grasp
         height = float(self._plane.height(grasp[:3, 3][None])[0])
-        if height < self.config.min_tcp_height:
+        # Flat-sided boxes stay held when grasped above their middle; round objects squeeze out.
+        if self._target is not None and self._target.kind == "box" and height < self.config.min_tcp_height:
             pose = grasp.copy()
             pose[:3, 3] -= (self.config.min_tcp_height - height) * grasp[:3, 2]
             return pose
