@@ -297,10 +297,7 @@ class GraspExpert:
 
     def work_point(self) -> np.ndarray:
         """The table top in front of the right hand (where the env's head looks by default)."""
-        base = se2_to_matrix(*self.u.base_se2())
-        p = base[:3, :3] @ np.array([*self.u.gaze_xy, 0.0]) + base[:3, 3]
-        p[2] = self.table["height"]
-        return p
+        return self.u.gaze_point()
 
     def _gaze_points(self) -> list[np.ndarray]:
         """The work area, then the table centre and points around the table top."""

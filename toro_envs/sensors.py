@@ -13,11 +13,14 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+#: Axial noise sigma_z = A + B (z - Z0)^2 [m] (Nguyen et al. 2012, TORO_SPEC.md).
+XTION_AXIAL_A, XTION_AXIAL_B, XTION_AXIAL_Z0 = 0.0012, 0.0019, 0.4
+
 
 def xtion_axial_sigma(z: np.ndarray) -> np.ndarray:
     """Axial depth noise of the Xtion at range z [m] -> sigma [m] (Nguyen et al. 2012)."""
     z = np.asarray(z, dtype=float)
-    return 0.0012 + 0.0019 * (z - 0.4) ** 2
+    return XTION_AXIAL_A + XTION_AXIAL_B * (z - XTION_AXIAL_Z0) ** 2
 
 
 #: Disparity quantisation: depth steps grow with z^2, about 3 mm at 1 m.

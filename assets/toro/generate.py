@@ -141,16 +141,23 @@ def capsule(body, p0, p1, r, name=None, collide=True, material="toro_dark"):
         geom(body, "collision", **kw)
 
 
-def add_leg(parent, side, actuators, sensors, speeds):
+def chain_links(parent, side, table, inertias, actuators, speeds):
+    """Builds a serial chain from a data-sheet table (mirrored for the left side); yields
+    (joint name, body) per link so the caller can add the link's geoms."""
     body = parent
-    for name, axis, off, rng, torque, speed, mass in LEG:
+    for name, axis, off, rng, torque, speed, mass in table:
         jn = f"{side}_{name}"
         body = ET.SubElement(body, "body", name=f"{side}_{name}_link", pos=fmt(mirror_pos(off, side)))
-        com, ext = LEG_INERTIA[name]
+        com, ext = inertias[name]
         inertial(body, mirror_pos(com, side), mass, ext)
         joint(body, jn, mirror_axis(axis, side), rng, name)
         actuators.append((jn, torque))
         speeds.append((jn, speed))
+        yield name, body
+
+
+def add_leg(parent, side, actuators, sensors, speeds):
+    for name, body in chain_links(parent, side, LEG, LEG_INERTIA, actuators, speeds):
         if name == "hip_roll":
             geom(body, "visual", type="box", size="0.05 0.045 0.06", pos=fmt(mirror_pos((0, -0.018, -0.06),
                                                                                   side)), material="toro_grey")
@@ -266,15 +273,7 @@ def add_hand(wrist, side, actuators, equalities, speeds):
 
 
 def add_arm(torso, side, actuators, equalities, sensors, speeds):
-    body = torso
-    for name, axis, off, rng, torque, speed, mass in ARM:
-        jn = f"{side}_{name}"
-        body = ET.SubElement(body, "body", name=f"{side}_{name}_link", pos=fmt(mirror_pos(off, side)))
-        com, ext = ARM_INERTIA[name]
-        inertial(body, mirror_pos(com, side), mass, ext)
-        joint(body, jn, mirror_axis(axis, side), rng, name)
-        actuators.append((jn, torque))
-        speeds.append((jn, speed))
+    for name, body in chain_links(torso, side, ARM, ARM_INERTIA, actuators, speeds):
         if name == "shoulder_pitch":
             geom(body, "visual", type="sphere", size="0.06", material="toro_grey")
         elif name == "upperarm_rot":

@@ -25,6 +25,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import open3d as o3d
 
+from toro_envs.sensors import XTION_AXIAL_A, XTION_AXIAL_B, XTION_AXIAL_Z0, XTION_LATERAL_PX, XTION_QUANT_AT_1M
+
 from .primitives import Primitive
 
 SHAPES = ("sphere", "box", "cylinder", "ellipsoid", "bent_cylinder", "rounded_box")
@@ -101,13 +103,14 @@ def head_camera(
 class XtionNoise:
     """Depth noise of the Asus Xtion Pro Live (TORO_SPEC.md). All lengths in m."""
 
-    axial_a: float = 0.0012
-    axial_b: float = 0.0019
-    axial_z0: float = 0.4
+    # The sensor's figures live in one place, toro_envs.sensors (the env's head camera uses them too).
+    axial_a: float = XTION_AXIAL_A
+    axial_b: float = XTION_AXIAL_B
+    axial_z0: float = XTION_AXIAL_Z0
     angle_c: float = 0.0001
-    lateral_px: float = 0.8
+    lateral_px: float = XTION_LATERAL_PX
     lateral_focal_px: float = 577.0
-    quant_step_1m: float = 0.003
+    quant_step_1m: float = XTION_QUANT_AT_1M
     max_angle_deg: float = 80.0
 
     def axial_sigma(self, z: np.ndarray, theta: np.ndarray | float = 0.0) -> np.ndarray:
