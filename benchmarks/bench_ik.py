@@ -6,8 +6,10 @@ nominal configuration (the middle of the joint limits) with a 1e-5 tolerance and
 Reported: solve rate and mean / median time per pose, for the race of both solvers (the default
 of ``expert.ik.IKSolver``), for each solver alone, and for the race and Newton alone timed by the
 thread's CPU clock (timeout and times exclude preemption by other processes: closer to what a
-quiet machine would see).
-Goals (issue 8): >= 99.5 % solved and <= 1 ms mean. The TRAC-IK paper reports 99.99 % in 0.27 ms on a KUKA LWR 4+ (C++).
+quiet machine would see). For each run, the unsolved poses are described by how close their
+joint sample is to a limit (the share with a joint within 2 % of its range, against all poses).
+Goals (issue 8): >= 99.5 % solved and <= 1 ms mean, checked for the race by both clocks.
+The TRAC-IK paper reports 99.99 % in 0.27 ms on a KUKA LWR 4+ (C++).
 
 Then one RRT-Connect plan in the rectangular-table scene, from the ``stand`` posture to a hand
 pose above a box on the table (planning, simplification, timing and FK separately).
@@ -49,6 +51,8 @@ def bench_ik(ik: IKSolver, n: int, seed: int, tol: float, timeout: float) -> dic
     samples = ik.random_configuration(rng, n)
     targets = [ik.fk(q) for q in samples]
     nominal = 0.5 * (ik.lower + ik.upper)
+    span = ik.upper - ik.lower
+    near_limit = (np.minimum(samples - ik.lower, ik.upper - samples) / span).min(axis=1) < 0.02
     for t in targets[:50]:  # warm-up
         ik.solve(t, nominal, tol=tol, timeout=timeout, rng=rng)
     out = {}
@@ -78,6 +82,9 @@ def bench_ik(ik: IKSolver, n: int, seed: int, tol: float, timeout: float) -> dic
             "mean_iterations": float(iters.mean()),
             "wins": winners,
             "max_limit_violation_rad": worst_limit,
+            "unsolved": int((~ok).sum()),
+            "unsolved_near_limit_share": float(near_limit[~ok].mean()) if (~ok).any() else None,
+            "all_near_limit_share": float(near_limit.mean()),
         }
     return out
 
@@ -169,9 +176,12 @@ def main(argv: list[str] | None = None) -> int:
     for name, r in ik_results.items():
         print(f"{name:<22}{100 * r['solve_rate']:>10.2f}{r['mean_ms']:>10.3f}{r['median_ms']:>11.3f}"
               f"{r['p99_ms']:>9.3f}{r['mean_iterations']:>8.1f}  {r['wins']}")
-    race = ik_results["race (newton + sqp)"]
-    print(f"goals: >= {100 * GOAL_RATE:.1f} % -> {'met' if race['solve_rate'] >= GOAL_RATE else 'NOT met'}; "
-          f"<= {GOAL_MEAN_MS} ms mean -> {'met' if race['mean_ms'] <= GOAL_MEAN_MS else 'NOT met'}")
+    for name in ("race (newton + sqp)", "race, CPU-time clock"):
+        race = ik_results[name]
+        print(f"goals, {name}: >= {100 * GOAL_RATE:.1f} % -> {'met' if race['solve_rate'] >= GOAL_RATE else 'NOT met'}"
+              f"; <= {GOAL_MEAN_MS} ms mean -> {'met' if race['mean_ms'] <= GOAL_MEAN_MS else 'NOT met'}")
+        report["goals"][name] = {"solve_rate_met": race["solve_rate"] >= GOAL_RATE,
+                                 "mean_ms_met": race["mean_ms"] <= GOAL_MEAN_MS}
     if plan is not None:
         print("RRT-Connect in the rect-table scene:")
         for k, v in plan.items():

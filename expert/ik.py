@@ -9,29 +9,43 @@ TRAC-IK (Beeson & Ames 2015) runs two solvers on the same problem and takes the 
   moves *along* a limit instead of sticking to it, also with random restarts.
 
 Here both work on the pose error ``e = log6(T(q)^-1 T_des)`` (6,) [m, rad] of the tip in its own
-frame. The "SQP" is a bounded Gauss-Newton/trust-region method: each step solves the box QP
+frame. The Newton step is a damped pseudo-inverse; joints that would leave their range stop at
+the limit and the other joints take over the rest of the error (KDL's plain clamping would stall
+there). The "SQP" is a bounded Gauss-Newton/trust-region method: each step solves the box QP
 
     min_dq 1/2 ||A dq + e||^2 + 1/2 mu ||dq||^2   s.t.  max(q_lo - q, -r) <= dq <= min(q_hi - q, r)
 
-with piqp, where ``A = de/dq = -Jlog6(T_des^-1 T) J_local`` is the exact error Jacobian and ``r``
-the trust radius, grown on good steps and shrunk on bad ones.
+where ``A = de/dq ~ -J_local`` is the error Jacobian and ``r`` the trust radius, grown on good
+steps and shrunk on bad ones.
+
+What fails, and the design that follows from it. With the old solver (one attempt at a time)
+about 77 % of the benchmark poses are solved by the attempt from the nominal seed; the rest need
+random restarts, and the ~1 % not solved within 5 ms were the poses whose joint sample lies near
+a limit (a joint within 2 % of its range in half of them, against a quarter of all poses; mostly
+the waist and the forearm rotation), not singular ones: their solutions are a small part of the
+joint space, and one restart in 10-20 finds them. So what counts is restarts per millisecond.
+An iteration is ~2 us of pinocchio and ~15 us of Python/numpy overhead, so the restarts run as a
+*batch* of ``_BATCH`` attempts stepped in lockstep: the pinocchio calls per attempt, the linear
+algebra on stacks (K, 6, n), each attempt with its own stall test and its own random restart.
+One attempt-iteration then costs ~7 us (Newton) / ~15 us (SQP) instead of ~18 / ~40 us. The
+attempt from the seed stays a single, scalar one (it solves most poses in ~8 iterations, where a
+batch would cost K times more). The batched SQP solves its box QPs with a vectorized active-set
+method (:func:`_box_qp`); its seed attempt uses piqp, cheaper for one problem.
 
 Why no threads: TRAC-IK races the two solvers in two threads. In Python the work per iteration is
-a few microseconds of pinocchio/numpy calls under the GIL, so two threads would only contend for
-it, and a process pool costs more in IPC than the whole 1 ms budget (and the 2 cores are shared
-with the simulation). So the race runs in one thread as two coroutines (generators) stepped in
-turn: the attempt from the seed goes first and alone (from a good seed Newton converges in a
-few iterations, and racing there would only double the time); from the first restart on, the
-solver furthest behind its share of the time so far (``_SHARE``) goes next. The first to reach
-the tolerance wins; each restarts on its own.
+pinocchio/numpy calls under the GIL, so two threads would only contend for it, and a process pool
+costs more in IPC than the whole 1 ms budget (and the 2 cores are shared with the simulation).
+So the race runs in one thread as two coroutines (generators) stepped in turn: Newton's attempt
+from the seed goes first and alone (racing there would only double the time of the easy poses);
+when it stalls, the solver furthest behind its share of the time so far (``_SHARE``) goes next:
+the SQP's own attempt from the seed (often where Newton stalled at a limit) and Newton's batch,
+then both batches. The first to reach the tolerance wins.
 
-What the race buys on one core (``benchmarks/bench_ik.py`` measures the race and each solver
-alone on the same poses): on this chain the SQP solves about twice as many hard (near-limit)
-poses per attempt as Newton, but its iterations cost more and its attempts are longer, and this
-Newton already handles the limits better than KDL's clamping (see :meth:`_newton`). Measured on
-a loaded 2-core machine, Newton alone solved slightly more poses within 5 ms than the race
-(about 99.3 % vs 98.3 %, CPU-time clock): pass ``methods=("newton",)`` where every microsecond
-counts. With two free cores and a compiled implementation the race would be the better.
+What the race buys (``benchmarks/bench_ik.py`` measures the race and each solver alone on the
+same poses, by wall and by CPU-time clock): the SQP wins a few percent of the poses that need
+more than the seed attempt, and the race solves about as many poses as Newton alone; on a loaded
+2-core machine the difference between the two is within the run-to-run noise. With two free
+cores and a compiled implementation the race would be the better.
 
 The chain is FK'd with a reduced pinocchio model that keeps only the chain joints (everything
 else, the floating base included, locked), so one FK + Jacobian costs about 1.5 us.
@@ -63,9 +77,18 @@ _SQP_RADIUS = (0.3, 1.0, 1e-7)
 #: local minimum at the joint limits. Tuned on the benchmark (3-5 and 15-40 are all within 0.5 %).
 _PATIENCE = 3
 _ATTEMPT_ITERS = 40
+#: Random restarts stepped together by each solver (:meth:`IKSolver._newton_batch`, ``_sqp_batch``):
+#: more amortize the overhead better, but a batch iteration takes K times longer, and a converging
+#: attempt needs ~8 of them (32 -> about 2 ms; 16 and 32 measured within noise of each other).
+_BATCH = 32
+#: Solves of the active-set box-QP solver (:func:`_box_qp`) per SQP step. Its answer is exact when
+#: the active set settles within them, else a feasible, inexact step that the trust region's ratio
+#: test accepts or rejects; 4 measured better than 8 (98.9 % vs 96.9 % solved by the SQP alone on
+#: 1000 benchmark poses): the cheaper steps pay for the inexact ones.
+_QP_ITERS = 4
 #: Shares of the time of the two solvers in the race after the seed's attempt. Two threads would
-#: give 0.5 each; on one core the SQP pays for less than its time (module docstring), and a
-#: quarter measured better than a half (98.3 % vs 97.9 % solved on 2000 benchmark poses).
+#: give 0.5 each; on one core a quarter measured better than a half (99.8 % vs 95.5 % solved in
+#: 5 ms on 3000 benchmark poses, CPU-time clock) and than a tenth (the SQP then never wins).
 _SHARE = {"newton": 0.75, "sqp": 0.25}
 
 
@@ -97,6 +120,49 @@ def _dls_step(a: np.ndarray, e: np.ndarray, damp: float) -> np.ndarray:
         if info == 0:
             return -x
     return -np.linalg.lstsq(a, e, rcond=1e-10)[0]
+
+
+def _box_qp(p: np.ndarray, c: np.ndarray, x_l: np.ndarray, x_u: np.ndarray) -> np.ndarray:
+    """Minimizers of ``1/2 x^T P x + c^T x`` subject to ``x_l <= x <= x_u``, for a stack of problems.
+
+    An active-set method, vectorized over the stack: from the unconstrained minimizer, fix the
+    free variables that leave their box at the bound they cross and solve again with them fixed;
+    when the iterate is inside, free the fixed ones whose multiplier has the wrong sign; stop when
+    neither happens (the KKT point) or after ``_QP_ITERS`` solves, returning the last iterate
+    clipped into the box: feasible if not optimal, which the trust region around it tolerates.
+
+    Args:
+        p: Hessians (k, n, n), positive definite.
+        c: linear terms (k, n).
+        x_l, x_u: bounds (k, n), ``x_l <= 0 <= x_u`` (so x = 0 is feasible).
+
+    Returns:
+        The solutions (k, n), inside the bounds.
+    """
+    eye = np.eye(c.shape[1], dtype=bool)
+    at_l = np.zeros(c.shape, dtype=bool)
+    at_u = np.zeros(c.shape, dtype=bool)
+    x = np.linalg.solve(p, -c[..., None])[..., 0]
+    for i in range(_QP_ITERS):
+        if i:
+            free = ~(at_l | at_u)
+            x_fix = np.where(at_l, x_l, np.where(at_u, x_u, 0.0))
+            rhs = np.where(free, -(c + np.einsum("kij,kj->ki", p, x_fix)), x_fix)
+            m = np.where(free[:, :, None] & free[:, None, :], p, eye)  # identity rows/columns for the fixed
+            x = np.linalg.solve(m, rhs[..., None])[..., 0]
+        free = ~(at_l | at_u)
+        low, high = free & (x < x_l), free & (x > x_u)
+        if low.any() or high.any():
+            at_l |= low
+            at_u |= high
+            continue
+        g = np.einsum("kij,kj->ki", p, x) + c  # = -multipliers: >= 0 where at x_l, <= 0 where at x_u
+        wrong_l, wrong_u = at_l & (g < 0), at_u & (g > 0)
+        if not (wrong_l.any() or wrong_u.any()):
+            return x
+        at_l &= ~wrong_l
+        at_u &= ~wrong_u
+    return np.minimum(np.maximum(x, x_l), x_u)
 
 
 @dataclass(frozen=True)
@@ -231,30 +297,38 @@ class IKSolver:
     # ------------------------------------------------------------------ the two solvers
     def _newton(self, q0: np.ndarray, o_m_des: pin.SE3, tol: float, rng: np.random.Generator,
                 stats: list[int]) -> Generator[tuple[float, np.ndarray], None, None]:
-        """Newton steps with clamping at the limits and random restarts; yields (error, q) per step."""
+        """Newton steps within the limits, then batched random restarts; yields (error, q) per step.
+
+        The attempt from the seed runs alone (:meth:`_newton_seed`); when it stalls, the random
+        restarts run as a batch of ``_BATCH`` attempts stepped in lockstep (:meth:`_newton_batch`),
+        each with its own stall test and restart. Each yield is one iteration of the seed attempt or
+        of the whole batch, with the least error in it and its q (model order).
+        """
+        yield from self._newton_seed(q0, o_m_des, tol, stats)
+        yield from self._newton_batch(o_m_des, tol, rng, stats)
+
+    def _newton_seed(self, q0: np.ndarray, o_m_des: pin.SE3, tol: float,
+                     stats: list[int]) -> Generator[tuple[float, np.ndarray], None, None]:
+        """One Newton attempt from ``q0`` (model order), until it converges or stalls."""
         lo, hi = self.model.lowerPositionLimit, self.model.upperPositionLimit
-        data = self.model.createData()  # own scratch data: the two solvers interleave
+        model, data, tip = self.model, self.model.createData(), self.tip_id  # own data: the solvers interleave
         q = np.minimum(np.maximum(q0, lo), hi)
-        best_here, stall, k = math.inf, 0, 0
-        while True:
-            e, i_m_d = self._error(data, q, o_m_des)
+        best_here, stall = math.inf, 0
+        for _ in range(_ATTEMPT_ITERS):
+            pin.computeJointJacobians(model, data, q)  # FK (oMi) and the joint Jacobians in one pass
+            e = pin.log6(pin.updateFramePlacement(model, data, tip).actInv(o_m_des)).vector
             err = math.sqrt(e @ e)
             yield err, q
             if err < tol:
                 return
-            # Restart when the error stopped falling (a local minimum, or stuck at a clamped
-            # limit) or the attempt is long: a fresh random start is cheaper than waiting.
+            # Give up when the error stopped falling (a local minimum, or stuck at a limit).
             if err < 0.7 * best_here:
                 best_here, stall = err, 0
             else:
                 stall += 1
-            k += 1
-            if stall >= _PATIENCE or k >= _ATTEMPT_ITERS:
-                q = lo + rng.random(self.n) * (hi - lo)
-                best_here, stall, k = math.inf, 0, 0
-                stats[1] += 1
-                continue
-            a = self._error_jacobian(data, q, i_m_d)
+                if stall >= _PATIENCE:
+                    break
+            a = -pin.getFrameJacobian(model, data, tip, pin.LOCAL)  # de/dq, see _error_jacobian
             # Damped pseudo-inverse: the damping ~ error^2 vanishes at the solution (quadratic
             # convergence) and regularizes far from it, where the linearization is poor anyway.
             damp = 1e-10 + _NEWTON_DAMPING * err * err
@@ -269,11 +343,94 @@ class IKSolver:
                 if free.any():
                     q_new[free] = q[free] + _limit_step(_dls_step(a[:, free], e + a[:, out] @ (q_new[out] - q[out]),
                                                                   damp))
-            q = np.minimum(np.maximum(q_new, lo), hi)
+                q = np.minimum(np.maximum(q_new, lo), hi)
+            else:
+                q = q_new
+
+    def _newton_batch(self, o_m_des: pin.SE3, tol: float, rng: np.random.Generator,
+                      stats: list[int]) -> Generator[tuple[float, np.ndarray], None, None]:
+        """``_BATCH`` Newton attempts from uniform random starts, stepped together, each restarting alone.
+
+        The same step as :meth:`_newton_seed`, vectorized: the pinocchio calls run per attempt, the
+        linear algebra on stacks (K, 6, n). Joints that leave their range stop at the limit and the
+        other columns (the clamped ones zeroed) solve for the rest of the error.
+        """
+        lo, hi = self.model.lowerPositionLimit, self.model.upperPositionLimit
+        model, data, tip, n, k_n = self.model, self.model.createData(), self.tip_id, self.n, _BATCH
+        cjj, ufp, gfj, log6, local = (pin.computeJointJacobians, pin.updateFramePlacement, pin.getFrameJacobian,
+                                      pin.log6, pin.LOCAL)
+        eye6 = np.eye(6)
+        qs = lo + rng.random((k_n, n)) * (hi - lo)
+        a = np.empty((k_n, 6, n))  # de/dq of each attempt
+        e = np.empty((k_n, 6))
+        best = np.full(k_n, np.inf)
+        stall = np.zeros(k_n, dtype=int)
+        iters = np.zeros(k_n, dtype=int)
+        stats[1] += k_n
+        while True:
+            for k in range(k_n):
+                q = qs[k]
+                cjj(model, data, q)
+                e[k] = log6(ufp(model, data, tip).actInv(o_m_des)).vector
+                a[k] = gfj(model, data, tip, local)
+            a *= -1.0
+            err = np.sqrt(np.einsum("ki,ki->k", e, e))
+            i_best = int(err.argmin())
+            stats[0] += k_n - 1  # the caller counts one per yield
+            yield float(err[i_best]), qs[i_best]
+            if err[i_best] < tol:
+                return
+            improved = err < 0.7 * best
+            best = np.where(improved, err, best)
+            stall = np.where(improved, 0, stall + 1)
+            iters += 1
+            damp = 1e-10 + _NEWTON_DAMPING * err * err
+            a_t = a.transpose(0, 2, 1)
+            h = a @ a_t
+            h += damp[:, None, None] * eye6
+            dq = -(a_t @ np.linalg.solve(h, e[..., None]))[..., 0]
+            dq *= np.minimum(1.0, _NEWTON_MAX_STEP / np.abs(dq).max(axis=1))[:, None]
+            q_new = qs + dq
+            out = (q_new < lo) | (q_new > hi)
+            hit = out.any(axis=1)
+            if hit.any():
+                clamped = np.minimum(np.maximum(q_new, lo), hi)
+                a_f = a * ~out[:, None, :]
+                a_f_t = a_f.transpose(0, 2, 1)
+                e_f = e + np.einsum("kij,kj->ki", a, np.where(out, clamped - qs, 0.0))
+                h = a_f @ a_f_t
+                h += damp[:, None, None] * eye6
+                dq = -(a_f_t @ np.linalg.solve(h, e_f[..., None]))[..., 0]
+                dq *= np.minimum(1.0, _NEWTON_MAX_STEP / np.maximum(np.abs(dq).max(axis=1), 1e-300))[:, None]
+                q_new = np.where(hit[:, None], np.where(out, clamped, qs + dq), q_new)
+            qs = np.minimum(np.maximum(q_new, lo), hi)
+            restart = (stall >= _PATIENCE) | (iters >= _ATTEMPT_ITERS)
+            if restart.any():
+                m = int(restart.sum())
+                qs[restart] = lo + rng.random((m, n)) * (hi - lo)
+                best[restart] = np.inf
+                stall[restart] = 0
+                iters[restart] = 0
+                stats[1] += m
 
     def _sqp(self, q0: np.ndarray, o_m_des: pin.SE3, tol: float, rng: np.random.Generator,
              stats: list[int]) -> Generator[tuple[float, np.ndarray], None, None]:
-        """Bounded Gauss-Newton QP steps in a trust region with restarts; yields (error, q) per step."""
+        """The SQP solver: the attempt from the seed alone, then batched random restarts.
+
+        As :meth:`_newton`: :meth:`_sqp_seed` from ``q0`` (model order), then :meth:`_sqp_batch`.
+        Yields (error, q) per iteration of the seed attempt or of the whole batch.
+        """
+        yield from self._sqp_seed(q0, o_m_des, tol)
+        yield from self._sqp_batch(o_m_des, tol, rng, stats)
+
+    def _sqp_seed(self, q0: np.ndarray, o_m_des: pin.SE3,
+                  tol: float) -> Generator[tuple[float, np.ndarray], None, None]:
+        """One bounded Gauss-Newton attempt from ``q0`` (model order), until it converges or stalls.
+
+        Each step solves the box QP of the module docstring: the unconstrained minimizer (one
+        Cholesky solve) when it respects the bounds, else piqp (which, warm, costs less than the
+        batched active-set solver for a single problem).
+        """
         lo, hi = self.model.lowerPositionLimit, self.model.upperPositionLimit
         r0, r_max, r_min = _SQP_RADIUS
         data = self.model.createData()  # own scratch data: the two solvers interleave
@@ -297,12 +454,7 @@ class IKSolver:
                 stall += 1
             k += 1
             if radius < r_min or stall >= _PATIENCE or k >= _ATTEMPT_ITERS:
-                q = lo + rng.random(self.n) * (hi - lo)
-                e, i_m_d = self._error(data, q, o_m_des)
-                err = math.sqrt(e @ e)
-                radius, best_here, stall, k = r0, math.inf, 0, 0
-                stats[1] += 1
-                continue
+                return
             a = self._error_jacobian(data, q, i_m_d)
             p = np.asfortranarray(a.T @ a + (1e-12 + _SQP_DAMPING * err * err) * eye)
             c = a.T @ e
@@ -337,6 +489,84 @@ class IKSolver:
                     radius *= 0.5
             else:
                 radius *= 0.25
+
+
+    def _sqp_batch(self, o_m_des: pin.SE3, tol: float, rng: np.random.Generator,
+                   stats: list[int]) -> Generator[tuple[float, np.ndarray], None, None]:
+        """Bounded Gauss-Newton QP steps in trust regions, ``_BATCH`` attempts stepped together.
+
+        The attempts start from uniform random configurations; each restarts from a new one on its
+        own when its trust region collapses, its error stalls or it runs long. Each step solves the
+        box QP of the module docstring with :func:`_box_qp` for all attempts at once, then one
+        pinocchio pass per attempt gives the error and the Jacobian at the trial point (kept when
+        the trial is accepted). Yields the least error of the batch and its q per iteration.
+        """
+        lo, hi = self.model.lowerPositionLimit, self.model.upperPositionLimit
+        r0, r_max, r_min = _SQP_RADIUS
+        model, data, tip, n, k_n = self.model, self.model.createData(), self.tip_id, self.n, _BATCH
+        cjj, ufp, gfj, log6, local = (pin.computeJointJacobians, pin.updateFramePlacement, pin.getFrameJacobian,
+                                      pin.log6, pin.LOCAL)
+        eye = np.eye(n)
+
+        def evaluate(qs: np.ndarray, e: np.ndarray, a: np.ndarray) -> np.ndarray:
+            """Errors (k, 6) and de/dq (k, 6, n) at qs (k, n), written into e and a; returns ||e|| (k,)."""
+            for k in range(qs.shape[0]):
+                cjj(model, data, qs[k])
+                e[k] = log6(ufp(model, data, tip).actInv(o_m_des)).vector
+                a[k] = gfj(model, data, tip, local)
+            a *= -1.0
+            return np.sqrt(np.einsum("ki,ki->k", e, e))
+
+        qs = lo + rng.random((k_n, n)) * (hi - lo)
+        stats[1] += k_n
+        e, a = np.empty((k_n, 6)), np.empty((k_n, 6, n))
+        err = evaluate(qs, e, a)
+        e_new, a_new = np.empty_like(e), np.empty_like(a)
+        radius = np.full(k_n, r0)
+        best = np.full(k_n, np.inf)
+        stall = np.zeros(k_n, dtype=int)
+        iters = np.zeros(k_n, dtype=int)
+        while True:
+            i_best = int(err.argmin())
+            stats[0] += k_n - 1  # the caller counts one per yield
+            yield float(err[i_best]), qs[i_best]
+            if err[i_best] < tol:
+                return
+            improved = err < 0.7 * best
+            best = np.where(improved, err, best)
+            stall = np.where(improved, 0, stall + 1)
+            iters += 1
+            a_t = a.transpose(0, 2, 1)
+            p = a_t @ a
+            p += (1e-12 + _SQP_DAMPING * err * err)[:, None, None] * eye
+            c = np.einsum("kji,kj->ki", a, e)  # A^T e
+            dq = _box_qp(p, c, np.maximum(lo - qs, -radius[:, None]), np.minimum(hi - qs, radius[:, None]))
+            q_new = np.minimum(np.maximum(qs + dq, lo), hi)
+            err_new = evaluate(q_new, e_new, a_new)
+            # Trust-region ratio: actual vs predicted decrease of 1/2 ||e||^2.
+            res = np.einsum("kij,kj->ki", a, dq) + e
+            predicted = 0.5 * (err * err - np.einsum("ki,ki->k", res, res))
+            actual = 0.5 * (err * err - err_new * err_new)
+            ratio = np.where(predicted > 0, actual / np.where(predicted > 0, predicted, 1.0), -1.0)
+            accept = ratio > 0.0
+            qs = np.where(accept[:, None], q_new, qs)
+            e = np.where(accept[:, None], e_new, e)
+            a = np.where(accept[:, None, None], a_new, a)
+            err = np.where(accept, err_new, err)
+            radius = np.where(ratio > 0.75, np.minimum(2.0 * radius, r_max),
+                              np.where(ratio < 0.25, radius * np.where(accept, 0.5, 0.25), radius))
+            restart = (radius < r_min) | (stall >= _PATIENCE) | (iters >= _ATTEMPT_ITERS)
+            if restart.any():
+                m = int(restart.sum())
+                q_r = lo + rng.random((m, n)) * (hi - lo)
+                e_r, a_r = np.empty((m, 6)), np.empty((m, 6, n))
+                err_r = evaluate(q_r, e_r, a_r)
+                qs[restart], e[restart], a[restart], err[restart] = q_r, e_r, a_r, err_r
+                radius[restart] = r0
+                best[restart] = np.inf
+                stall[restart] = 0
+                iters[restart] = 0
+                stats[1] += m
 
     # ------------------------------------------------------------------ public API
     def solve(self, target: np.ndarray, q_seed: np.ndarray | None = None, tol: float = 1e-5,

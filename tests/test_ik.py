@@ -7,8 +7,10 @@ import time
 import mujoco
 import numpy as np
 import pinocchio as pin
+import piqp
 import pytest
 
+import expert.ik as ik_module
 from expert.ik import IKSolver
 from toro_envs.robot import MANIPULATION_CHAIN, Robot
 
@@ -92,6 +94,56 @@ def test_solution_near_a_limit(ik: IKSolver) -> None:
     res = ik.solve(ik.fk(q), None, timeout=0.2, rng=np.random.default_rng(2), clock=CPU)
     assert res.success
     assert np.all(res.q >= ik.lower) and np.all(res.q <= ik.upper)
+
+
+def test_random_restarts_solve_what_the_seed_does_not(ik: IKSolver) -> None:
+    """Poses Newton's attempt from the nominal seed does not solve: each solver alone solves them.
+
+    Newton needs its batched random restarts for them; the SQP's own attempt from the seed moves
+    along the limits and solves some of them without restarts.
+    """
+    rng = np.random.default_rng(6)
+    hard = []
+    for q in ik.random_configuration(rng, 200):
+        res = ik.solve(ik.fk(q), None, timeout=0.1, rng=rng, methods=("newton",), clock=CPU)
+        if res.restarts > 0:
+            hard.append(q)
+        if len(hard) == 4:
+            break
+    assert len(hard) == 4  # about a quarter of the poses need restarts
+    for method in ("newton", "sqp"):
+        for q in hard:
+            target = ik.fk(q)
+            res = ik.solve(target, None, timeout=0.2, rng=rng, methods=(method,), clock=CPU)
+            assert res.success and res.solver == method
+            if method == "newton":
+                assert res.restarts >= ik_module._BATCH  # the batch's random starts count as restarts
+            assert np.all(res.q >= ik.lower) and np.all(res.q <= ik.upper)
+            assert _pose_error(ik.fk(res.q), target) < 1e-5
+
+
+def test_box_qp_matches_piqp(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The batched active-set box QP of the SQP: always feasible; with enough rounds, piqp's optimum."""
+    rng = np.random.default_rng(7)
+    k, n = 60, 7
+    a = rng.normal(size=(k, 6, n))
+    p = a.transpose(0, 2, 1) @ a + 1e-3 * np.eye(n)  # rank 6 + regularization, as in the IK
+    c = rng.normal(size=(k, n))
+    x_l, x_u = -rng.uniform(0.2, 1.0, (k, n)), rng.uniform(0.2, 1.0, (k, n))
+    x = ik_module._box_qp(p, c, x_l, x_u)
+    assert np.all((x >= x_l) & (x <= x_u))
+    monkeypatch.setattr(ik_module, "_QP_ITERS", 30)
+    x = ik_module._box_qp(p, c, x_l, x_u)
+    assert np.all((x >= x_l) & (x <= x_u))
+    exact = 0
+    for i in range(k):
+        solver = piqp.DenseSolver()
+        solver.settings.verbose = False
+        solver.settings.eps_abs = solver.settings.eps_rel = 1e-10
+        solver.setup(p[i], c[i], x_l=x_l[i], x_u=x_u[i])
+        assert solver.solve() == piqp.PIQP_SOLVED
+        exact += np.abs(solver.result.x - x[i]).max() < 1e-6
+    assert exact >= 0.9 * k
 
 
 def test_world_target_with_base_pose(ik: IKSolver) -> None:
