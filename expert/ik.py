@@ -42,10 +42,12 @@ the SQP's own attempt from the seed (often where Newton stalled at a limit) and 
 then both batches. The first to reach the tolerance wins.
 
 What the race buys (``benchmarks/bench_ik.py`` measures the race and each solver alone on the
-same poses, by wall and by CPU-time clock): the SQP wins a few percent of the poses that need
-more than the seed attempt, and the race solves about as many poses as Newton alone; on a loaded
-2-core machine the difference between the two is within the run-to-run noise. With two free
-cores and a compiled implementation the race would be the better.
+same poses, by wall and by CPU-time clock): the SQP wins about 9 % of the poses that need more
+than Newton's seed attempt (200 of 10,000), some of them by its own attempt from the seed, but on
+one core its time is taken from Newton's batch, and Newton alone still solved a little more
+(CPU-time clock, 10,000 poses: 99.9 % in 0.60 ms mean vs 99.6 % in 0.79 ms for the race). Pass
+``methods=("newton",)`` where every microsecond counts; with two free cores and a compiled
+implementation the race would be the better.
 
 The chain is FK'd with a reduced pinocchio model that keeps only the chain joints (everything
 else, the floating base included, locked), so one FK + Jacobian costs about 1.5 us.
