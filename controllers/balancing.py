@@ -34,9 +34,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
-from scipy.linalg.blas import dsymm
-from scipy.linalg.lapack import dposv
 
+from controllers import _kernels
 from controllers.config import BalancingConfig
 from controllers.wrench_qp import WRENCH, WrenchQP, WrenchSolution, WrenchSolver, build_wrench_qp
 
@@ -209,24 +208,32 @@ class BalancingController:
         self.qp_weights = np.tile([config.force_weight] * 3 + [config.torque_weight] * 3, k)
         self.solver = WrenchSolver(soften_weight=config.soften_weight,
                                    soften_moment_weights=config.soften_moment_weights)
-        self._foot_hold: list[pin.SE3 | None] = [None] * k
         self._block = np.ix_(self.v_idx, self.v_idx)
         self._lower = np.tril_indices(self.n, -1)
-        self.last: ControllerInfo | None = None
-        # Preallocated buffers and per-pattern constants of the fast path in compute().
+        # Buffers of the compiled tick (controllers._kernels), allocated once.
         self._k, self._h = k, len(self.hand_ids)
+        n_ee = k + self._h
         self._ee_ids = (*self.foot_ids, *self.hand_ids)
-        self._j6 = np.zeros((WRENCH * len(self._ee_ids), model.nv))
-        self._rot_t = np.zeros((k, 3, 3))  # R_i^T of the soles
-        self._sole_pos = np.zeros((k, 3))
         self._nq, self._nv = model.nq, model.nv
-        self._wrench = np.zeros(WRENCH * len(self._ee_ids))
-        self._null_buf = np.zeros((model.nv, WRENCH * len(self._ee_ids)), order="F")
-        self._tau_full = np.zeros(model.nv)
-        self._mg0 = self.mass * self.g0
-        self._neg_limits = -self.torque_limits
-        self._joint_damping = bool(np.any(config.joint_damping))
+        self._ws = np.zeros(_kernels.ws_size(self.n, k, n_ee, model.nv))
+        self._views = _kernels.ws_views(self._ws, self.n, k, n_ee, model.nv)
+        (self._tau, _, _, _, self._x, _, _, _, _, lo, up, mg0, gains, self._foot_hold, _, _, _) = self._views
+        lo[:], up[:], mg0[:] = -self.torque_limits, self.torque_limits, self.mass * self.g0
+        gains[:] = _kernels.pack_gains(config, self.solver.tol)
+        self._iws = np.zeros(2 * self.n + n_ee * model.nv, dtype=np.int64)
+        idx, masks = _kernels.iws_views(self._iws, self.n, n_ee, model.nv)
+        idx[:] = np.concatenate([self.v_idx, self.q_idx])
+        for e, fid in enumerate(self._ee_ids):  # the velocity entries that move each end-effector
+            for jid in model.supports[model.frames[fid].parentJoint]:
+                if jid > 0:
+                    joint = model.joints[jid]
+                    masks[e, joint.idx_v : joint.idx_v + joint.nv] = 1
+        self._poses = np.zeros((n_ee, 4, 4))
+        self._zero_vels = np.zeros((self._h, WRENCH))
+        self._target_shapes = ((3,), (3,), (3, 3), (3,), (self.n,))
         self._patterns: dict[bytes, dict] = {}
+        self._tick: tuple | None = None
+        self._last: ControllerInfo | None = None
 
     def _frame(self, name: str) -> int:
         if not self.model.existFrame(name):
@@ -336,6 +343,10 @@ class BalancingController:
         contact) or from its pose-holding compliance (lifted), so eq. (9) is one product
         ``tau = -J^T F`` over the stack and the null-space projector always sees the same J.
 
+        pinocchio computes the kinematics, M^-1 and the Jacobians; the arithmetic between them is
+        one compiled call (:mod:`controllers._kernels`), and piqp solves the wrench QP on the ticks
+        where its closed-form minimum violates the contact model.
+
         Raises:
             ValueError: a state or target of wrong shape or with NaN/inf.
         """
@@ -344,89 +355,94 @@ class BalancingController:
         contacts = state.contacts
         if not (isinstance(contacts, np.ndarray) and contacts.dtype == bool):
             contacts = np.asarray(contacts, dtype=bool)
-        if q.shape != (self._nq,) or v.shape != (self._nv,) or not math.isfinite(q.sum() + v.sum()):
-            raise ValueError(f"state.q must be finite with shape ({m.nq},) and state.v with shape ({m.nv},)")
+        if (type(q) is not np.ndarray or type(v) is not np.ndarray or q.shape != (self._nq,)
+                or v.shape != (self._nv,) or q.dtype != np.float64 or v.dtype != np.float64):
+            q, v = np.asarray(q, dtype=float), np.asarray(v, dtype=float)
+            if q.shape != (self._nq,) or v.shape != (self._nv,):
+                raise ValueError(f"state.q must be finite with shape ({m.nq},) and state.v with shape ({m.nv},)")
         if contacts.shape != (self._k,):
             raise ValueError(f"state.contacts must have shape ({self._k},)")
-        targets.validate(self._h, self.n)
+        t = self._kernel_targets(targets)
 
-        self.kinematics(q)
-        if c.dynamic_projector:
-            pin.computeMinverse(m, d, q)  # upper triangle only; read through dsymm below
-        k, h = self._k, self._h
-        jb, twists = self._stacked_jacobians(v)
-        com = d.com[0].copy()
-        com_vel = d.Jcom @ v
-        base_rot = d.oMi[1].rotation
-        f_c = self.com_wrench(com, com_vel, base_rot, base_rot @ v[3:6], targets)
-
-        # Wrenches of the compliances (hands, lifted feet), stacked like the Jacobian rows; each
-        # is moved to C (Ad_i^T w = (f, tau + (p_i - x_c) x f)) and taken off the feet's share (7).
-        wrench = self._wrench  # (6 (k + h),) world-axes wrenches at the end-effectors
-        rhs = self._mg0 - f_c
-        hand_vels = targets.hand_vels
-        for j in range(h):
-            fid = self.hand_ids[j]
-            row = WRENCH * (k + j)
-            pose = d.oMf[fid]
-            w = self.hand_wrench(pose, twists[row : row + WRENCH], targets.hands[j],
-                                 _ZERO6 if hand_vels is None else hand_vels[j])
-            wrench[row : row + WRENCH] = w
-            _subtract_transported(rhs, w, pose.translation - com)
-        f_int = wrench[WRENCH * k :].reshape(h, WRENCH).copy()
-        pattern = self._pattern(contacts)
-        for i in range(k):
-            if contacts[i]:
-                self._foot_hold[i] = None
-                continue
-            fid = self.foot_ids[i]  # a lifted foot holds the pose where it left the ground, like a hand
-            pose = d.oMf[fid]
-            if self._foot_hold[i] is None:
-                self._foot_hold[i] = pose.homogeneous.copy()
-            row = WRENCH * i
-            w = self.hand_wrench(pose, twists[row : row + WRENCH], self._foot_hold[i], _ZERO6)
-            wrench[row : row + WRENCH] = w
-            _subtract_transported(rhs, w, pose.translation - com)
-
-        qp = self._wrench_problem_fast(rhs, com, pattern)
-        sol = self.solver.solve(qp)
-        foot_w = sol.x.reshape(-1, WRENCH)
-        # QP wrenches are in the sole frames: rotate (f, tau) of each foot to world axes at once.
-        world = np.matmul(foot_w.reshape(k, 2, 3), self._rot_t)  # row @ R^T == R @ row
-        lifted = pattern["lifted"]
-        if lifted.size:
-            world = world.reshape(k, WRENCH)
-            world[lifted] = wrench[:WRENCH * k].reshape(k, WRENCH)[lifted]
-        wrench[: WRENCH * k] = world.ravel()
-        tau = -(wrench @ jb)  # eq. (9): -J^T F over all end-effectors
-
-        dq = v[self.v_idx]
-        tau_null = c.null_stiffness * (q[self.q_idx] - targets.posture) + c.null_damping * dq
-        tau -= self._project_null_fast(jb, tau_null)
-        if self._joint_damping:  # zero by default: skip the two array operations
-            tau -= c.joint_damping * dq
-        clipped = np.minimum(np.maximum(tau, self._neg_limits), self.torque_limits)  # np.clip's wrapper costs more
-        self.last = ControllerInfo(com=com, com_vel=com_vel, f_c=f_c, f_int=f_int, foot_wrenches=foot_w, qp=qp,
-                                   solution=sol, tau_unclipped=tau, saturated=bool((clipped != tau).any()))
-        return clipped
-
-    # --- the fast assembly of compute(): same maths as the methods above, fewer numpy calls ----
-    def _stacked_jacobians(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(J, twists): the stacked joint parts in the CoM frame (6 (k + h), n) of eq. (5), and the
-        world-aligned end-effector twists (6 (k + h),) [m/s, rad/s]; one pass over the frames.
-
-        Also stores the sole rotations R_i^T (k, 3, 3) and positions (k, 3) for the grasp map.
-        """
-        m, d, j6 = self.model, self.data, self._j6
+        pin.jacobianCenterOfMass(m, d, q, False)  # :meth:`kinematics`, with the placements kept
+        poses = self._poses
         for i, fid in enumerate(self._ee_ids):
-            j6[WRENCH * i : WRENCH * i + WRENCH] = pin.getFrameJacobian(m, d, fid, LWA)
-        for i, fid in enumerate(self.foot_ids):
-            pose = d.oMf[fid]  # one SE3 copy per foot: pinocchio's accessors are the slow part here
-            self._rot_t[i] = pose.rotation.T
-            self._sole_pos[i] = pose.translation
-        twists = j6 @ v
-        j6.reshape(-1, 2, 3, m.nv)[:, 0] -= d.Jcom  # linear rows relative to the CoM (full width, no gather)
-        return j6[:, self.v_idx], twists
+            poses[i] = pin.updateFramePlacement(m, d, fid).homogeneous
+        if c.dynamic_projector:
+            pin.computeMinverse(m, d, q)  # upper triangle only; the kernel reads it so
+        pattern = self._patterns.get(contacts.tobytes()) or self._pattern(contacts)
+        com = d.com[0]
+        minv = d.Minv
+        code = _kernels.tick(q, v, contacts, d.J, d.Jcom, com, poses, minv, *t, self._ws, self._iws, pattern["pat"])
+        if code == _kernels.TICK_NEEDS_QP:
+            qp = self._qp_from_buffers(pattern)
+            solution = self.solver.solve(qp, closed_form=False)
+            self._x[:] = solution.x
+            _kernels.finish(q, v, contacts, poses, minv, t[-1], self._ws, self._iws)
+        elif code == _kernels.TICK_BAD_STATE:
+            raise ValueError(f"state.q must be finite with shape ({m.nq},) and state.v with shape ({m.nv},)")
+        elif code == _kernels.TICK_BAD_TARGETS:
+            targets._validate_full(self._h, self.n)  # names the target
+            raise ValueError("targets contain NaN or inf")
+        else:
+            solution = None
+        self._tick = (com.copy(), pattern, solution)
+        self._last = None
+        return self._tau.copy()
+
+    def _kernel_targets(self, t: Targets) -> tuple[np.ndarray, ...]:
+        """The targets as the kernel's float arrays, shapes checked (finiteness: in the kernel).
+
+        Returns: (com, com_vel, base_rot, base_omega, hands (h, 4, 4), hand_vels (h, 6), posture).
+        """
+        hands, vels = t.hands, t.hand_vels
+        arrays = (t.com, t.com_vel, t.base_rot, t.base_omega, t.posture)
+        ok = len(hands) == self._h and (vels is None or len(vels) == self._h)
+        if ok:
+            for value, shape in zip(arrays, self._target_shapes, strict=True):
+                if type(value) is not np.ndarray or value.shape != shape or value.dtype != np.float64:
+                    ok = False
+                    break
+        if ok:
+            for value in hands:
+                if type(value) is not np.ndarray or value.shape != _S44 or value.dtype != np.float64:
+                    ok = False
+                    break
+        if ok and vels is not None:
+            for value in vels:
+                if type(value) is not np.ndarray or value.shape != _S6 or value.dtype != np.float64:
+                    ok = False
+                    break
+        if not ok:  # lists, other dtypes or wrong shapes: the full check names a wrong one
+            t.validate(self._h, self.n)
+            arrays = tuple(np.asarray(a, dtype=float) for a in arrays)
+            hands = tuple(np.asarray(a, dtype=float) for a in hands)
+            vels = None if vels is None else tuple(np.asarray(a, dtype=float) for a in vels)
+        hand_arr = hands[0][None] if self._h == 1 else np.stack(hands)
+        if vels is None:
+            vel_arr = self._zero_vels
+        else:
+            vel_arr = vels[0][None] if self._h == 1 else np.stack(vels)
+        com, com_vel, base_rot, base_omega, posture = arrays
+        return com, com_vel, base_rot, base_omega, hand_arr, vel_arr, posture
+
+    @property
+    def last(self) -> ControllerInfo | None:
+        """Diagnostics of the last :meth:`compute` (copies; None before the first)."""
+        if self._tick is None:
+            return None
+        if self._last is None:
+            com, pattern, solution = self._tick
+            tau, raw, f_c, wrench, x, _, _, _, com_vel = self._views[:9]
+            if solution is None:
+                solution = WrenchSolution(x.copy(), "closed_form", 0.0)
+            k = self._k
+            self._last = ControllerInfo(com=com, com_vel=com_vel.copy(), f_c=f_c.copy(),
+                                        f_int=wrench[WRENCH * k :].reshape(self._h, WRENCH).copy(),
+                                        foot_wrenches=x.reshape(k, WRENCH).copy(), qp=self._qp_from_buffers(pattern),
+                                        solution=solution, tau_unclipped=raw.copy(),
+                                        saturated=bool((raw != tau).any()))
+        return self._last
 
     def _pattern(self, contacts: np.ndarray) -> dict:
         """Constant parts of the wrench QP for one contact pattern (they change only with it)."""
@@ -438,59 +454,27 @@ class BalancingController:
                                   self.qp_weights, self.config.contact, contacts)
             # F_def: each foot in contact carries m g / n_contact as a pure normal force, which in
             # its sole frame is R_i^T (0, 0, m g / n) = (m g / n) (row 3 of R_i)
-            share = np.where(contacts, self.mass * self.g0[2] / n_contact, 0.0)[:, None]
-            pattern = {"contacts": contacts.copy(), "lifted": np.flatnonzero(~contacts), "qp0": qp0,
-                       "share": share}
+            share = np.where(contacts, self.mass * self.g0[2] / n_contact, 0.0)
+            g_all, h_all = qp0.stacked
+            m = WRENCH * self._k
+            pat = np.zeros((3 + len(h_all), m + 1))  # layout: controllers._kernels.pattern_views
+            pat[0, :m] = self.qp_weights
+            pat[1, :m] = qp0.x_l != qp0.x_u  # free entries (a lifted foot's are fixed to zero)
+            pat[2, :m] = np.repeat(share, WRENCH)
+            pat[3:, :m], pat[3:, m] = g_all, h_all
+            pattern = {"contacts": contacts.copy(), "qp0": qp0, "pat": pat}
             self._patterns[key] = pattern
         return pattern
 
-    def _wrench_problem_fast(self, rhs: np.ndarray, com: np.ndarray, pattern: dict) -> WrenchQP:
-        """:meth:`wrench_problem` with the pattern's constant parts reused and the blocks of the
-        grasp map ``[[R, 0], [[p - c]x R, R]]`` written for all feet at once."""
-        k = self._k
-        rot = self._rot_t.transpose(0, 2, 1)  # R_i, (k, 3, 3)
-        skews = ((self._sole_pos - com) @ _SKEW_BASIS).reshape(k, 3, 3)  # [p_i - c]x for all feet, one product
-        grasp = np.zeros((6, WRENCH * k))
-        blocks = grasp.reshape(2, 3, k, 2, 3)  # (row: force/torque, i, foot, col: force/torque, j)
-        rt = rot.transpose(1, 0, 2)
-        blocks[0, :, :, 0] = rt
-        blocks[1, :, :, 1] = rt
-        blocks[1, :, :, 0] = np.matmul(skews, rot).transpose(1, 0, 2)
-        default = np.zeros(WRENCH * k)
-        default.reshape(k, 2, 3)[:, 0] = pattern["share"] * self._rot_t[:, :, 2]
+    def _qp_from_buffers(self, pattern: dict) -> WrenchQP:
+        """The wrench QP of the last tick (grasp map, right-hand side and default distribution of
+        the kernel, constant parts of the contact pattern), copied."""
+        grasp, rhs, default = self._views[5:8]
         qp0 = pattern["qp0"]
-        return WrenchQP(P=qp0.P, c=-2.0 * self.qp_weights * default, A=grasp, b=rhs, G=qp0.G, h=qp0.h, x_l=qp0.x_l,
-                        x_u=qp0.x_u, default=default, weights=self.qp_weights, stacked=qp0.stacked)
-
-    def _project_null_fast(self, jac: np.ndarray, tau0: np.ndarray) -> np.ndarray:
-        """:meth:`project_null` in one symmetric product and one Cholesky solve.
-
-        ``B = J^T`` and ``tau0`` are embedded in the full velocity space (zero rows for the base
-        and the passive joints), so ``W B = S M^-1 S^T B`` is one ``dsymm`` on pinocchio's
-        upper-triangular M^-1, ``J W J^T = B^T (W B)`` and ``J W tau0 = tau0^T (W B)``.
-        """
-        buf, tau_full = self._null_buf, self._tau_full
-        buf[self.v_idx] = jac.T
-        tau_full[self.v_idx] = tau0
-        if self.config.dynamic_projector:
-            wb = dsymm(1.0, self.data.Minv.T, buf, lower=1)  # .T: pinocchio's upper is numpy's lower in F order
-        else:
-            wb = buf
-        gram = buf.T @ wb  # J W J^T, symmetric: its transpose is the F-ordered array LAPACK wants, no copy
-        _, y, info = dposv(gram.T, tau_full @ wb, lower=1, overwrite_a=1, overwrite_b=1)
-        if info != 0:  # singular J (never for two feet and a hand): fall back to the general solve
-            y = np.linalg.lstsq(gram, tau_full @ wb, rcond=None)[0]
-        return tau0 - y @ jac
+        default = default.copy()
+        return WrenchQP(P=qp0.P, c=-2.0 * self.qp_weights * default, A=grasp.copy(), b=rhs.copy(), G=qp0.G,
+                        h=qp0.h, x_l=qp0.x_l, x_u=qp0.x_u, default=default, weights=self.qp_weights,
+                        stacked=qp0.stacked)
 
 
-def _subtract_transported(rhs: np.ndarray, w: np.ndarray, arm: np.ndarray) -> None:
-    """rhs -= Ad^T w: a world-axes wrench w (6,) acting at ``arm`` (3,) [m] from C, moved to C,
-    Ad^T w = (f, tau + arm x f); the cross product in plain floats (np.cross costs ~10x more)."""
-    ax, ay, az = arm.tolist()
-    fx, fy, fz, tx, ty, tz = w.tolist()
-    rhs -= (fx, fy, fz, tx + ay * fz - az * fy, ty + az * fx - ax * fz, tz + ax * fy - ay * fx)
-
-
-_ZERO6 = np.zeros(6)
-#: p @ _SKEW_BASIS, reshaped (3, 3), is the cross-product matrix [p]x (row a: the matrix [e_a]x).
-_SKEW_BASIS = np.array([skew(e).ravel() for e in np.eye(3)])
+_S6, _S44 = (6,), (4, 4)

@@ -33,10 +33,13 @@ class FingerController:
         self.rate = 1.0 / close_time
         self.level = 0.0
         self._span = self.closed - self.open
+        self._thumb = 0.0
+        self._out: np.ndarray | None = None  # targets of the last call
 
     def reset(self, level: float = 0.0) -> None:
         """Sets the closure level in [0, 1] (0 open)."""
         self.level = float(np.clip(level, 0.0, 1.0))
+        self._out = None
 
     def compute(self, grip: float, thumb_rot: float, dt: float) -> np.ndarray:
         """Motor targets (6,) after ``dt`` seconds toward ``grip`` in [0, 1] (clipped).
@@ -50,7 +53,11 @@ class FingerController:
         if not (math.isfinite(grip) and math.isfinite(thumb_rot)):
             raise ValueError("grip and thumb_rot must be finite")
         step = self.rate * dt
-        self.level += min(max(min(max(grip, 0.0), 1.0) - self.level, -step), step)
-        out = self.open + self.level * self._span
+        level = self.level + min(max(min(max(grip, 0.0), 1.0) - self.level, -step), step)
+        if level == self.level and thumb_rot == self._thumb and self._out is not None:
+            return self._out.copy()  # holding: the same targets as last call (most ticks)
+        self.level, self._thumb = level, thumb_rot
+        out = self.open + level * self._span
         out[0] = thumb_rot
-        return out
+        self._out = out
+        return out.copy()

@@ -143,6 +143,11 @@ def build_wrench_qp(grasp_map: np.ndarray, rhs: np.ndarray, default: np.ndarray,
                     default=default, weights=weights, stacked=stacked)
 
 
+def _same(a: tuple | None, b: tuple | None) -> bool:
+    """Whether two tuples hold the very same objects (identity, not equality)."""
+    return a is not None and b is not None and all(x is y for x, y in zip(a, b, strict=True))
+
+
 class WrenchSolver:
     """Solves :class:`WrenchQP` problems tick after tick, reusing piqp's workspaces.
 
@@ -167,6 +172,11 @@ class WrenchSolver:
         # free-entry mask of the last bounds seen: build_wrench_qp reuses the bound arrays of a
         # contact pattern, so the mask changes only with the pattern
         self._free: tuple | None = None
+        # the arrays of the problem piqp holds (P, G, h, bounds): while the same ones come (one
+        # contact pattern), an update passes only what changes tick by tick
+        self._fixed: tuple | None = None
+        self._soft_fixed: tuple | None = None
+        self._minus_inf = np.zeros(0)
 
     @staticmethod
     def _new() -> piqp.DenseSolver:
@@ -176,24 +186,41 @@ class WrenchSolver:
         s.settings.max_iter = 100
         return s
 
-    def solve(self, qp: WrenchQP) -> WrenchSolution:
-        """Closed form if it meets the inequalities, else piqp, else the softened problem."""
-        x = self._closed_form(qp)
-        if x is not None and qp.violation(x) <= self.tol:
-            return WrenchSolution(x, "closed_form", 0.0)
+    def solve(self, qp: WrenchQP, closed_form: bool = True) -> WrenchSolution:
+        """Closed form if it meets the inequalities, else piqp, else the softened problem.
+
+        Args:
+            qp: the problem.
+            closed_form: False skips the closed-form try (the caller already found it infeasible).
+        """
+        if closed_form:
+            x = self._closed_form(qp)
+            if x is not None and qp.violation(x) <= self.tol:
+                return WrenchSolution(x, "closed_form", 0.0)
         shape = (qp.A.shape[0], qp.G.shape[0])
-        p, a, g = np.asfortranarray(qp.P), np.asfortranarray(qp.A), np.asfortranarray(qp.G)
-        h_l = np.full_like(qp.h, -np.inf)
+        a = np.asfortranarray(qp.A)
+        fixed = (qp.P, qp.G, qp.h, qp.x_l, qp.x_u)
         if self._qp is None or self._shape != shape:
             self._qp = self._new()
-            self._qp.setup(p, qp.c, a, qp.b, g, h_l, qp.h, qp.x_l, qp.x_u)
+            self._qp.setup(np.asfortranarray(qp.P), qp.c, a, qp.b, np.asfortranarray(qp.G), self._h_l(qp), qp.h,
+                           qp.x_l, qp.x_u)
             self._shape = shape
+        elif _same(fixed, self._fixed):  # the contact pattern's arrays: only the grasp map and demand changed
+            self._qp.update(c=qp.c, A=a, b=qp.b)
         else:
-            self._qp.update(P=p, c=qp.c, A=a, b=qp.b, G=g, h_l=h_l, h_u=qp.h, x_l=qp.x_l, x_u=qp.x_u)
+            self._qp.update(P=np.asfortranarray(qp.P), c=qp.c, A=a, b=qp.b, G=np.asfortranarray(qp.G),
+                            h_l=self._h_l(qp), h_u=qp.h, x_l=qp.x_l, x_u=qp.x_u)
+        self._fixed = fixed  # holding the arrays keeps their identities unique
         status = self._qp.solve()
         if status == piqp.PIQP_SOLVED:
             return WrenchSolution(np.array(self._qp.result.x), "qp", 0.0)
-        return self._softened(qp, g, h_l)
+        return self._softened(qp)
+
+    def _h_l(self, qp: WrenchQP) -> np.ndarray:
+        """The (absent) lower bounds of G x <= h: -inf, one array per length."""
+        if self._minus_inf.shape != qp.h.shape:
+            self._minus_inf = np.full_like(qp.h, -np.inf)
+        return self._minus_inf
 
     def _closed_form(self, qp: WrenchQP) -> np.ndarray | None:
         """Equality-constrained minimum of eq. (6) s.t. (7) and the zero wrenches of lifted feet.
@@ -229,7 +256,7 @@ class WrenchSolver:
             x[free] += winv * (y @ a)
         return x
 
-    def _softened(self, qp: WrenchQP, g: np.ndarray, h_l: np.ndarray) -> WrenchSolution:
+    def _softened(self, qp: WrenchQP) -> WrenchSolution:
         """Closest feasible distribution: eq. (7) moved into the cost with a large weight,
         ``min (6) + (A x - b)^T S (A x - b)``, S = soften_weight diag(1, 1, 1, m_x, m_y, m_z)."""
         rows = np.full(qp.A.shape[0], self.soften_weight)
@@ -237,12 +264,17 @@ class WrenchSolver:
         ats = qp.A.T * rows
         p = np.asfortranarray(qp.P + 2.0 * ats @ qp.A)
         c = qp.c - 2.0 * ats @ qp.b
-        if self._soft is None or self._soft_shape != g.shape:
+        fixed = (qp.G, qp.h, qp.x_l, qp.x_u)
+        if self._soft is None or self._soft_shape != qp.G.shape:
             self._soft = self._new()
-            self._soft.setup(p, c, None, None, g, h_l, qp.h, qp.x_l, qp.x_u)
-            self._soft_shape = g.shape
+            self._soft.setup(p, c, None, None, np.asfortranarray(qp.G), self._h_l(qp), qp.h, qp.x_l, qp.x_u)
+            self._soft_shape = qp.G.shape
+        elif _same(fixed, self._soft_fixed):
+            self._soft.update(P=p, c=c)
         else:
-            self._soft.update(P=p, c=c, G=g, h_l=h_l, h_u=qp.h, x_l=qp.x_l, x_u=qp.x_u)
+            self._soft.update(P=p, c=c, G=np.asfortranarray(qp.G), h_l=self._h_l(qp), h_u=qp.h, x_l=qp.x_l,
+                              x_u=qp.x_u)
+        self._soft_fixed = fixed
         status = self._soft.solve()
         if status == piqp.PIQP_SOLVED:
             x = np.array(self._soft.result.x)

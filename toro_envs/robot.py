@@ -21,6 +21,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
 from toro_envs import constants as C
 
@@ -110,6 +111,14 @@ class StateMap:
         q[6] = qpos[a + 3]
         q[7:] = qpos[self.qpos_idx]
         return q
+
+    def from_mj(self, qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(q, v) in pinocchio's convention from MuJoCo ``qpos``, ``qvel``: :meth:`q_from_mj` and
+        :meth:`v_from_mj` in one compiled call (the controller reads the state every 1 ms)."""
+        q = np.empty(self.pin_model.nq)
+        v = np.empty(self.pin_model.nv)
+        _mj_to_pin(qpos, qvel, self.qpos_root, self.qvel_root, self.qpos_idx, self.qvel_idx, q, v)
+        return q, v
 
     def v_from_mj(self, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
         """pinocchio velocity (nv_pin,) from MuJoCo ``qpos``, ``qvel`` (linear part to the body frame)."""
@@ -204,3 +213,25 @@ class Robot:
     def stand_qpos(self) -> np.ndarray:
         """``qpos`` of the ``stand`` keyframe, (nq_mj,)."""
         return self.mj_model.key_qpos[self.stand_key].copy()
+
+
+@njit(cache=True, nogil=True)
+def _mj_to_pin(qpos: np.ndarray, qvel: np.ndarray, a: int, b: int, qpos_idx: np.ndarray, qvel_idx: np.ndarray,
+               q: np.ndarray, v: np.ndarray) -> None:
+    """:meth:`StateMap.from_mj` into q (nq,), v (nv,): quaternion to (x, y, z, w) last, and the
+    free joint's world-frame linear velocity to the body frame (R^T of the unit quaternion)."""
+    w, x, y, z = qpos[a + 3], qpos[a + 4], qpos[a + 5], qpos[a + 6]
+    q[0], q[1], q[2] = qpos[a], qpos[a + 1], qpos[a + 2]
+    q[3], q[4], q[5], q[6] = x, y, z, w
+    for i in range(qpos_idx.shape[0]):
+        q[7 + i] = qpos[qpos_idx[i]]
+    r00, r01, r02 = 1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)
+    r10, r11, r12 = 2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)
+    r20, r21, r22 = 2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)
+    lx, ly, lz = qvel[b], qvel[b + 1], qvel[b + 2]
+    v[0] = r00 * lx + r10 * ly + r20 * lz
+    v[1] = r01 * lx + r11 * ly + r21 * lz
+    v[2] = r02 * lx + r12 * ly + r22 * lz
+    v[3], v[4], v[5] = qvel[b + 3], qvel[b + 4], qvel[b + 5]
+    for i in range(qvel_idx.shape[0]):
+        v[6 + i] = qvel[qvel_idx[i]]

@@ -13,6 +13,7 @@ from dataclasses import replace
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from controllers import BalancingConfig, BalancingController, FingerController, RobotState, Targets
 from toro_envs import constants as C
@@ -51,6 +52,10 @@ class WholeBodyControl:
         self.grip = {s: 0.0 for s in C.SIDES}
         self.thumb_rot = {s: 0.0 for s in C.SIDES}
         self.last_tau = np.zeros(len(C.BODY_JOINTS))
+        # actuator addresses in ctrl: slices where contiguous (cheaper to write every tick)
+        self._body_ctrl = _as_slice(self.robot.body_actuator_ids)
+        self._neck_ctrl = _as_slice(self.robot.neck_actuator_ids)
+        self._finger_ctrl = {s: _as_slice(act[s]) for s in C.SIDES}
         # geom id -> which sole it is, so that contacts() is one lookup over the contact list
         self._sole_of_geom = np.zeros((model.ngeom, len(C.SIDES)), dtype=bool)
         self._sole_of_geom[self.foot_geoms, np.arange(len(C.SIDES))] = True
@@ -58,15 +63,16 @@ class WholeBodyControl:
     # --- reading the simulator ----------------------------------------------------------------
     def contacts(self) -> np.ndarray:
         """Which soles touch anything, (2,) bool (right, left)."""
+        out = np.zeros(len(self.foot_geoms), dtype=bool)
         n = self.data.ncon
-        if n == 0:
-            return np.zeros(len(self.foot_geoms), dtype=bool)
-        return self._sole_of_geom[self.data.contact.geom[:n]].any(axis=(0, 1))
+        if n:
+            _sole_contacts(self.data.contact.geom, n, self._sole_of_geom, out)
+        return out
 
     def state(self) -> RobotState:
         """The robot state in pinocchio's convention."""
         d = self.data
-        return RobotState(self.smap.q_from_mj(d.qpos), self.smap.v_from_mj(d.qpos, d.qvel), self.contacts())
+        return RobotState(*self.smap.from_mj(d.qpos, d.qvel), self.contacts())
 
     def support_corners(self) -> np.ndarray:
         """xy of the sole corners of the feet in contact, (4 k, 2) [m]."""
@@ -91,12 +97,13 @@ class WholeBodyControl:
         Returns:
             the body-joint torques (25,) [N m].
         """
-        d, act = self.data, self.robot
+        d = self.data
         tau = self.controller.compute(self.state(), targets)
-        d.ctrl[act.body_actuator_ids] = tau
-        d.ctrl[act.neck_actuator_ids] = self.neck_target
+        ctrl = d.ctrl
+        ctrl[self._body_ctrl] = tau
+        ctrl[self._neck_ctrl] = self.neck_target
         for s in C.SIDES:
-            d.ctrl[act.finger_actuator_ids[s]] = self.fingers[s].compute(self.grip[s], self.thumb_rot[s], self.dt)
+            ctrl[self._finger_ctrl[s]] = self.fingers[s].compute(self.grip[s], self.thumb_rot[s], self.dt)
         self.last_tau = tau
         return tau
 
@@ -105,3 +112,20 @@ class WholeBodyControl:
         for _ in range(n):
             self.apply(targets)
             mujoco.mj_step(self.model, self.data)
+
+
+def _as_slice(ids: np.ndarray) -> slice | np.ndarray:
+    """A slice equal to the index array ids when they are consecutive, else ids."""
+    if len(ids) and np.array_equal(ids, np.arange(ids[0], ids[0] + len(ids))):
+        return slice(int(ids[0]), int(ids[0]) + len(ids))
+    return ids
+
+
+@njit(cache=True, nogil=True)
+def _sole_contacts(geom: np.ndarray, n: int, sole_of_geom: np.ndarray, out: np.ndarray) -> None:
+    """out[s] |= any of the first n contacts (geom pairs, (ncon, 2)) involves sole s's geom."""
+    for c in range(n):
+        for g in (geom[c, 0], geom[c, 1]):
+            for s in range(out.shape[0]):
+                if sole_of_geom[g, s]:
+                    out[s] = True

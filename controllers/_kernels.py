@@ -1,0 +1,421 @@
+"""Compiled inner loop of :meth:`controllers.BalancingController.compute` (numba).
+
+The controller runs at every 1 ms physics step, and its numerics are many small products
+(6-vectors, 3x3 rotations, an 18 x 25 Jacobian stack): in numpy each costs a microsecond of call
+overhead, more than its arithmetic. These kernels do the same maths in one compiled call per
+tick; pinocchio still computes the kinematics, M^-1 and the Jacobians, and piqp still solves the
+wrench QP when the closed form does not meet the contact model. The reference form of every step
+is the method of the same name in :mod:`controllers.balancing` (tests compare the two).
+
+The kernels take their buffers, constants and state packed in two workspaces (:func:`ws_views`,
+:func:`iws_views`) and one array per contact pattern (:func:`pattern_views`): a numba call costs
+about 0.1 us per argument. Layout of the packed gains (float64), see :func:`pack_gains`::
+
+    [0:3] com_stiffness   [3:6] com_damping   [6:9] base_rot_stiffness  [9:12] base_rot_damping
+    [12:15] hand_stiffness [15:18] hand_damping [18:21] hand_rot_stiffness [21:24] hand_rot_damping
+    [24] max_hand_force  [25] dynamic projector (1/0)  [26] closed-form tolerance
+    [27 : 27 + n] null_stiffness, then null_damping (n), then joint_damping (n)
+
+Return codes of :func:`tick`: ``TICK_DONE`` (closed form met the contact model; torques written),
+``TICK_NEEDS_QP`` (call a QP solver, then :func:`finish`), ``TICK_BAD_STATE``, ``TICK_BAD_TARGETS``
+(non-finite input; nothing was written).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+TICK_DONE, TICK_NEEDS_QP, TICK_BAD_STATE, TICK_BAD_TARGETS = 0, 1, 2, 3
+N_GAINS_FIXED = 27
+_JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
+
+
+def pack_gains(config, closed_form_tol: float) -> np.ndarray:
+    """The configuration's gains in the layout of the module docstring, (27 + 3 n,)."""
+    c = config
+    return np.concatenate([c.com_stiffness, c.com_damping, c.base_rot_stiffness, c.base_rot_damping,
+                           c.hand_stiffness, c.hand_damping, c.hand_rot_stiffness, c.hand_rot_damping,
+                           [c.max_hand_force, 1.0 if c.dynamic_projector else 0.0, closed_form_tol],
+                           c.null_stiffness, c.null_damping, c.joint_damping]).astype(np.float64)
+
+
+@njit(**_JIT)
+def log3(rot: np.ndarray, out: np.ndarray) -> None:
+    """out (3,) = log(rot), the rotation vector of a rotation matrix (3, 3) [rad]."""
+    vx = rot[2, 1] - rot[1, 2]
+    vy = rot[0, 2] - rot[2, 0]
+    vz = rot[1, 0] - rot[0, 1]
+    s2 = math.sqrt(vx * vx + vy * vy + vz * vz)  # 2 sin(theta)
+    cos = 0.5 * (rot[0, 0] + rot[1, 1] + rot[2, 2] - 1.0)
+    theta = math.atan2(0.5 * s2, cos)  # accurate at both ends, unlike acos near 0
+    if theta < math.pi - 1e-3:
+        # theta / (2 sin theta), its Taylor series near 0 where the quotient loses digits
+        f = 0.5 + theta * theta / 12.0 if theta < 1e-4 else theta / s2
+        out[0], out[1], out[2] = f * vx, f * vy, f * vz
+        return
+    # near pi the skew part vanishes: the axis from the symmetric part (1 - cos) a a^T
+    one_c = 1.0 - cos
+    best = 0
+    for i in range(1, 3):
+        if rot[i, i] > rot[best, best]:
+            best = i
+    ab = math.sqrt(max((rot[best, best] - cos) / one_c, 0.0))
+    axis = np.empty(3)
+    for i in range(3):
+        axis[i] = ab if i == best else 0.5 * (rot[i, best] + rot[best, i]) / (one_c * ab)
+    if axis[0] * vx + axis[1] * vy + axis[2] * vz < 0.0:  # the skew part's sign picks the direction
+        theta = -theta
+    for i in range(3):
+        out[i] = theta * axis[i]
+
+
+@njit(**_JIT)
+def chol_solve(a: np.ndarray, b: np.ndarray) -> bool:
+    """Solves a x = b for a symmetric positive definite a (n, n) in place: b (n,) becomes x.
+
+    Only the lower triangle of a is read; a is overwritten by its Cholesky factor. False (and b
+    unusable) when a is not positive definite, as LAPACK's dposv reports.
+    """
+    n = a.shape[0]
+    for j in range(n):
+        s = a[j, j]
+        for k in range(j):
+            s -= a[j, k] * a[j, k]
+        if not s > 0.0:
+            return False
+        d = math.sqrt(s)
+        a[j, j] = d
+        for i in range(j + 1, n):
+            t = a[i, j]
+            for k in range(j):
+                t -= a[i, k] * a[j, k]
+            a[i, j] = t / d
+    for i in range(n):
+        t = b[i]
+        for k in range(i):
+            t -= a[i, k] * b[k]
+        b[i] = t / a[i, i]
+    for i in range(n - 1, -1, -1):
+        t = b[i]
+        for k in range(i + 1, n):
+            t -= a[k, i] * b[k]
+        b[i] = t / a[i, i]
+    return True
+
+
+@njit(**_JIT)
+def _compliance(pose: np.ndarray, twist: np.ndarray, target: np.ndarray, target_twist: np.ndarray,
+                gains: np.ndarray, out: np.ndarray) -> None:
+    """out (6,): the spring-damper wrench of an end-effector at its origin, world axes
+    (:meth:`BalancingController.hand_wrench`); the force clamped to ``max_hand_force``."""
+    for a in range(3):
+        out[a] = gains[12 + a] * (pose[a, 3] - target[a, 3]) + gains[15 + a] * (twist[a] - target_twist[a])
+    norm = math.sqrt(out[0] * out[0] + out[1] * out[1] + out[2] * out[2])
+    if norm > gains[24]:
+        scale = gains[24] / norm
+        for a in range(3):
+            out[a] *= scale
+    err = np.empty((3, 3))
+    for r in range(3):  # R R_d^T
+        for s in range(3):
+            err[r, s] = pose[r, 0] * target[s, 0] + pose[r, 1] * target[s, 1] + pose[r, 2] * target[s, 2]
+    e = np.empty(3)
+    log3(err, e)
+    for a in range(3):
+        out[3 + a] = gains[18 + a] * e[a] + gains[21 + a] * (twist[3 + a] - target_twist[3 + a])
+
+
+@njit(**_JIT)
+def _take_off(rhs: np.ndarray, w: np.ndarray, pose: np.ndarray, com: np.ndarray) -> None:
+    """rhs -= Ad^T w: a world-axes wrench w (6,) at the frame origin moved to the CoM."""
+    ax, ay, az = pose[0, 3] - com[0], pose[1, 3] - com[1], pose[2, 3] - com[2]
+    fx, fy, fz = w[0], w[1], w[2]
+    rhs[0] -= fx
+    rhs[1] -= fy
+    rhs[2] -= fz
+    rhs[3] -= w[3] + ay * fz - az * fy
+    rhs[4] -= w[4] + az * fx - ax * fz
+    rhs[5] -= w[5] + ax * fy - ay * fx
+
+
+@njit(**_JIT)
+def tick(q: np.ndarray, v: np.ndarray, contacts: np.ndarray, jfull: np.ndarray, jcom: np.ndarray, com: np.ndarray,
+         poses: np.ndarray, minv: np.ndarray, t_com: np.ndarray, t_com_vel: np.ndarray, t_base_rot: np.ndarray,
+         t_base_omega: np.ndarray, t_hands: np.ndarray, t_hand_vels: np.ndarray, t_posture: np.ndarray,
+         ws: np.ndarray, iws: np.ndarray, pat: np.ndarray) -> int:
+    """One controller tick up to the wrench distribution, and the torques when the closed form holds.
+
+    Args:
+        q, v: pinocchio state (nq,), (nv,).
+        contacts: (k,) bool, the feet in contact.
+        jfull: pinocchio's joint Jacobians in world (data.J), (6, nv).
+        jcom: CoM Jacobian (3, nv); com: CoM (3,) [m].
+        poses: frame placements (E, 4, 4) of the E = k + h end-effectors, feet then hands.
+        minv: M^-1 (nv, nv), upper triangle valid (pinocchio's computeMinverse).
+        t_*: the targets; t_hands (h, 4, 4), t_hand_vels (h, 6), t_posture (n,).
+        ws: the float workspace, :func:`ws_views` (outputs, gains, foot holds, Jacobian buffers).
+        iws: the int workspace, :func:`iws_views` (joint indices, end-effector supports).
+        pat: the contact pattern's constants, :func:`pattern_views` (Q, free entries, default
+            shares, stacked inequalities).
+    """
+    k = contacts.shape[0]
+    e_count = poses.shape[0]
+    h = e_count - k
+    n = t_posture.shape[0]
+    nv = v.shape[0]
+    s = 0.0
+    for i in range(q.shape[0]):
+        s += q[i]
+    for i in range(nv):
+        s += v[i]
+    if not math.isfinite(s):
+        return TICK_BAD_STATE
+    s = t_posture.sum() + t_com.sum() + t_com_vel.sum() + t_base_rot.sum() + t_base_omega.sum()
+    s += t_hands.sum() + t_hand_vels.sum()
+    if not math.isfinite(s):
+        return TICK_BAD_TARGETS
+    (o_tau, o_raw, o_fc, o_w, o_x, o_grasp, o_rhs, o_def, o_cv, lo, up, mg0, gains, hold, hold_valid, jb,
+     j6) = ws_views(ws, n, k, e_count, nv)
+    idx, masks = iws_views(iws, n, e_count, nv)
+    pattern, g_all, h_all = pattern_views(pat, k)
+
+    # step 1: end-effector Jacobians, twists, and the joint part relative to the CoM (eq. 5)
+    for e in range(e_count):
+        px, py, pz = poses[e, 0, 3], poses[e, 1, 3], poses[e, 2, 3]
+        for c in range(nv):
+            if masks[e, c] == 0:
+                for r in range(6):
+                    j6[6 * e + r, c] = 0.0
+                continue
+            wx, wy, wz = jfull[3, c], jfull[4, c], jfull[5, c]
+            j6[6 * e, c] = jfull[0, c] + wy * pz - wz * py
+            j6[6 * e + 1, c] = jfull[1, c] + wz * px - wx * pz
+            j6[6 * e + 2, c] = jfull[2, c] + wx * py - wy * px
+            j6[6 * e + 3, c] = wx
+            j6[6 * e + 4, c] = wy
+            j6[6 * e + 5, c] = wz
+    twists = np.zeros(6 * e_count)
+    for r in range(6 * e_count):
+        t = 0.0
+        for c in range(nv):
+            t += j6[r, c] * v[c]
+        twists[r] = t
+        lin = r % 6
+        for a in range(n):
+            col = idx[a]
+            jb[r, a] = j6[r, col] - jcom[lin, col] if lin < 3 else j6[r, col]
+    for a in range(3):
+        t = 0.0
+        for c in range(nv):
+            t += jcom[a, c] * v[c]
+        o_cv[a] = t
+    # pelvis rotation from the free-flyer quaternion (x, y, z, w)
+    qx, qy, qz, qw = q[3], q[4], q[5], q[6]
+    rot = np.empty((3, 3))
+    rot[0, 0] = 1 - 2 * (qy * qy + qz * qz)
+    rot[0, 1] = 2 * (qx * qy - qz * qw)
+    rot[0, 2] = 2 * (qx * qz + qy * qw)
+    rot[1, 0] = 2 * (qx * qy + qz * qw)
+    rot[1, 1] = 1 - 2 * (qx * qx + qz * qz)
+    rot[1, 2] = 2 * (qy * qz - qx * qw)
+    rot[2, 0] = 2 * (qx * qz - qy * qw)
+    rot[2, 1] = 2 * (qy * qz + qx * qw)
+    rot[2, 2] = 1 - 2 * (qx * qx + qy * qy)
+
+    # step 2: CoM compliance F_c, and the feet's share m g0 - F_c
+    err = np.empty((3, 3))
+    for r in range(3):
+        for c in range(3):
+            err[r, c] = rot[r, 0] * t_base_rot[c, 0] + rot[r, 1] * t_base_rot[c, 1] + rot[r, 2] * t_base_rot[c, 2]
+    e = np.empty(3)
+    log3(err, e)
+    for a in range(3):
+        omega = rot[a, 0] * v[3] + rot[a, 1] * v[4] + rot[a, 2] * v[5]
+        o_fc[a] = gains[a] * (com[a] - t_com[a]) + gains[3 + a] * (o_cv[a] - t_com_vel[a])
+        o_fc[3 + a] = gains[6 + a] * e[a] + gains[9 + a] * (omega - t_base_omega[a])
+    for a in range(6):
+        o_rhs[a] = mg0[a] - o_fc[a]
+
+    # step 3: hand compliances, and lifted feet that hold the pose where they left the ground
+    zero6 = np.zeros(6)
+    for j in range(h):
+        row = 6 * (k + j)
+        _compliance(poses[k + j], twists[row : row + 6], t_hands[j], t_hand_vels[j], gains, o_w[row : row + 6])
+        _take_off(o_rhs, o_w[row : row + 6], poses[k + j], com)
+    for i in range(k):
+        if contacts[i]:
+            hold_valid[i] = 0.0
+            continue
+        if hold_valid[i] == 0.0:
+            hold[i] = poses[i]
+            hold_valid[i] = 1.0
+        row = 6 * i
+        _compliance(poses[i], twists[row : row + 6], hold[i], zero6, gains, o_w[row : row + 6])
+        _take_off(o_rhs, o_w[row : row + 6], poses[i], com)
+
+    # step 4: grasp map [[R, 0], [[p - c]x R, R]] of the soles, default distribution, closed form
+    o_grasp[:] = 0.0
+    for i in range(k):
+        col = 6 * i
+        p0, p1, p2 = poses[i, 0, 3] - com[0], poses[i, 1, 3] - com[1], poses[i, 2, 3] - com[2]
+        for c in range(3):
+            r0, r1, r2 = poses[i, 0, c], poses[i, 1, c], poses[i, 2, c]
+            for a in range(3):
+                o_grasp[a, col + c] = poses[i, a, c]
+                o_grasp[3 + a, col + 3 + c] = poses[i, a, c]
+            o_grasp[3, col + c] = p1 * r2 - p2 * r1
+            o_grasp[4, col + c] = p2 * r0 - p0 * r2
+            o_grasp[5, col + c] = p0 * r1 - p1 * r0
+            o_def[col + c] = pattern[2, col + c] * poses[i, 2, c]  # R^T (0, 0, share): row 3 of R
+            o_def[col + 3 + c] = 0.0
+    m = 6 * k
+    n_free = 0
+    for c in range(m):
+        if pattern[1, c] != 0.0:
+            n_free += 1
+    if n_free < 6:
+        return TICK_NEEDS_QP
+    x = o_x
+    x[:] = o_def
+    res = o_rhs.copy()
+    for a in range(6):
+        for c in range(m):
+            res[a] -= o_grasp[a, c] * x[c]
+    gram = np.zeros((6, 6))
+    for a in range(6):
+        for b in range(a + 1):
+            t = 0.0
+            for c in range(m):
+                if pattern[1, c] != 0.0:
+                    t += o_grasp[a, c] * o_grasp[b, c] / pattern[0, c]
+            gram[a, b] = t
+    if not chol_solve(gram, res):
+        return TICK_NEEDS_QP
+    for c in range(m):
+        if pattern[1, c] != 0.0:
+            t = 0.0
+            for a in range(6):
+                t += o_grasp[a, c] * res[a]
+            x[c] += t / pattern[0, c]
+    worst = 0.0
+    for r in range(g_all.shape[0]):
+        t = -h_all[r]
+        for c in range(m):
+            t += g_all[r, c] * x[c]
+        worst = max(worst, t)
+    if worst > gains[26]:
+        return TICK_NEEDS_QP
+    finish(q, v, contacts, poses, minv, t_posture, ws, iws)
+    return TICK_DONE
+
+
+@njit(**_JIT)
+def finish(q: np.ndarray, v: np.ndarray, contacts: np.ndarray, poses: np.ndarray, minv: np.ndarray,
+           t_posture: np.ndarray, ws: np.ndarray, iws: np.ndarray) -> None:
+    """Eq. (9) from the sole-frame foot wrenches in the workspace: tau = -J^T F - N tau_null, clipped.
+
+    Arguments as in :func:`tick`, whose Jacobian stack and wrenches of this tick it reads.
+    """
+    k = contacts.shape[0]
+    e_count = poses.shape[0]
+    n = t_posture.shape[0]
+    rows = 6 * e_count
+    (o_tau, o_raw, o_fc, o_w, o_x, o_grasp, o_rhs, o_def, o_cv, lo, up, mg0, gains, hold, hold_valid, jb,
+     j6) = ws_views(ws, n, k, e_count, v.shape[0])
+    idx, masks = iws_views(iws, n, e_count, v.shape[0])
+    for i in range(k):  # sole-frame (f, tau) of the feet in contact to world axes
+        if not contacts[i]:
+            continue
+        for a in range(3):
+            f = 0.0
+            t = 0.0
+            for c in range(3):
+                f += poses[i, a, c] * o_x[6 * i + c]
+                t += poses[i, a, c] * o_x[6 * i + 3 + c]
+            o_w[6 * i + a] = f
+            o_w[6 * i + 3 + a] = t
+    nul = gains[N_GAINS_FIXED : N_GAINS_FIXED + n]
+    dmp = gains[N_GAINS_FIXED + n : N_GAINS_FIXED + 2 * n]
+    jdmp = gains[N_GAINS_FIXED + 2 * n : N_GAINS_FIXED + 3 * n]
+    tau0 = np.empty(n)
+    for a in range(n):
+        t = 0.0
+        for r in range(rows):
+            t -= o_w[r] * jb[r, a]
+        o_raw[a] = t
+        dq = v[idx[a]]
+        tau0[a] = nul[a] * (q[idx[n + a]] - t_posture[a]) + dmp[a] * dq
+    # N tau0 = tau0 - J^T (J W J^T)^-1 J W tau0, W the actuated block of M^-1 (or I)
+    jbt = np.ascontiguousarray(jb.T)
+    if gains[25] != 0.0:
+        w = np.empty((n, n))
+        for a in range(n):
+            ia = idx[a]
+            for b in range(n):
+                ib = idx[b]
+                w[a, b] = minv[ia, ib] if ia <= ib else minv[ib, ia]
+        wb = np.dot(w, jbt)  # (n, 6 E); BLAS beats loops here (measured)
+    else:
+        wb = jbt
+    gram = np.dot(jb, wb)  # (6 E, 6 E)
+    y = np.dot(tau0, wb)  # (6 E,) = J W tau0
+    if not chol_solve(gram, y):  # a singular stack: least squares
+        y = np.linalg.lstsq(np.dot(jb, wb), np.dot(tau0, wb))[0]
+    for a in range(n):
+        t = 0.0
+        for r in range(rows):
+            t += y[r] * jb[r, a]
+        raw = o_raw[a] - (tau0[a] - t) - jdmp[a] * v[idx[a]]
+        o_raw[a] = raw
+        o_tau[a] = min(max(raw, lo[a]), up[a])
+
+
+def ws_size(n: int, k: int, e_count: int, nv: int) -> int:
+    """Length of the float workspace for n joints, k feet, e_count end-effectors, nv velocities."""
+    return (2 * n + 6 + 6 * e_count + 6 * k + 36 * k + 6 + 6 * k + 3 + 2 * n + 6 + N_GAINS_FIXED + 3 * n + 16 * k + k
+            + 6 * e_count * n + 6 * e_count * nv)
+
+
+@njit(**_JIT)
+def ws_views(ws: np.ndarray, n: int, k: int, e_count: int, nv: int):
+    """Views of the float workspace, in this order:
+
+    outputs of a tick: tau (n), tau_unclipped (n), F_c (6), the stacked world-axes end-effector
+    wrenches (6 E), the sole-frame foot wrenches (6 k), the grasp map (6, 6 k), the QP's
+    right-hand side (6), the default distribution (6 k), the CoM velocity (3);
+    constants written once: the torque limits (lower n, upper n), m g0 (6), the gains
+    (:func:`pack_gains`);
+    state: the hold poses of lifted feet (k, 4, 4) and whether each is set (k, 1.0/0.0);
+    buffers: the joint part of the stacked Jacobians in the CoM frame (6 E, n) and the
+    world-aligned end-effector Jacobians (6 E, nv) (getFrameJacobian's LOCAL_WORLD_ALIGNED).
+    """
+    sizes = (n, n, 6, 6 * e_count, 6 * k, 36 * k, 6, 6 * k, 3, n, n, 6, N_GAINS_FIXED + 3 * n, 16 * k, k,
+             6 * e_count * n, 6 * e_count * nv)
+    offs = np.zeros(len(sizes) + 1, dtype=np.int64)
+    for i in range(len(sizes)):
+        offs[i + 1] = offs[i] + sizes[i]
+    return (ws[offs[0] : offs[1]], ws[offs[1] : offs[2]], ws[offs[2] : offs[3]], ws[offs[3] : offs[4]],
+            ws[offs[4] : offs[5]], ws[offs[5] : offs[6]].reshape((6, 6 * k)), ws[offs[6] : offs[7]],
+            ws[offs[7] : offs[8]], ws[offs[8] : offs[9]], ws[offs[9] : offs[10]], ws[offs[10] : offs[11]],
+            ws[offs[11] : offs[12]], ws[offs[12] : offs[13]], ws[offs[13] : offs[14]].reshape((k, 4, 4)),
+            ws[offs[14] : offs[15]], ws[offs[15] : offs[16]].reshape((6 * e_count, n)),
+            ws[offs[16] : offs[17]].reshape((6 * e_count, nv)))
+
+
+@njit(**_JIT)
+def iws_views(iws: np.ndarray, n: int, e_count: int, nv: int):
+    """Views of the int workspace: the actuated joints' indices (2 n: velocity, then
+    configuration), and the end-effectors' supports (E, nv): 1 where a velocity entry moves it."""
+    return iws[: 2 * n], iws[2 * n : 2 * n + e_count * nv].reshape((e_count, nv))
+
+
+@njit(**_JIT)
+def pattern_views(pat: np.ndarray, k: int):
+    """Views of a contact pattern's constants (3 + m, 6 k + 1): rows 0-2 the weights of Q, the
+    free-entry mask (1/0) and the default share per entry (m g / n_contact on each loaded foot's
+    normal force); then the m stacked inequalities ``g_all x <= h_all`` as rows [g_all | h_all]."""
+    m = 6 * k
+    return pat[:3, :m], pat[3:, :m], pat[3:, m]
