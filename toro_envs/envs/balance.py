@@ -9,7 +9,6 @@ from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
 from controllers import support_margin, support_polygon
-from toro_envs import constants as C
 from toro_envs.envs.base import ToroEnv
 from toro_envs.scene import SceneConfig
 
@@ -89,11 +88,11 @@ class BalanceEnv(ToroEnv):
         return int(rng.uniform(*self.push_interval) / 1e-3)
 
     def _before_substep(self, k: int) -> None:
-        d, pel = self.data, self.model.body(C.BASE_BODY).id
         if self._push_left > 0:
             self._push_left -= 1
             if self._push_left == 0:
                 self._push_force = np.zeros(3)
+                self.data.xfrc_applied[self._pelvis, :3] = self._push_force
         else:
             self._next_push -= 1
             if self._next_push <= 0:
@@ -103,7 +102,7 @@ class BalanceEnv(ToroEnv):
                 self._push_force = force * np.array([np.cos(angle), np.sin(angle), 0.0])
                 self._push_left = int(round(self.push_duration / 1e-3))
                 self._next_push = self._draw_interval(rng)
-        d.xfrc_applied[pel, :3] = self._push_force
+                self.data.xfrc_applied[self._pelvis, :3] = self._push_force
 
     def _apply_action(self, action: Any) -> None:
         if self.action_mode != "com_offset":
@@ -113,18 +112,18 @@ class BalanceEnv(ToroEnv):
 
     def _support_center_and_margin(self) -> tuple[np.ndarray, float]:
         corners = self.wbc.support_corners()
-        com = self.data.subtree_com[self.model.body(C.BASE_BODY).id][:2]
+        com = self.data.subtree_com[self._pelvis][:2]
         return corners.mean(axis=0), float(support_margin(com, support_polygon(corners)))
 
     def _evaluate(self) -> dict[str, Any]:
-        centre, margin = self._support_center_and_margin()
-        upright = self.data.xpos[self.model.body(C.BASE_BODY).id][2] > 0.9
+        centre, margin = self._support = self._support_center_and_margin()  # _reward reads it this step
+        upright = self.data.xpos[self._pelvis][2] > 0.9
         return {"success": bool(upright and margin > 0), "support_margin": margin,
                 "push_force": float(np.linalg.norm(self._push_force))}
 
     def _reward(self, action: Any) -> tuple[float, dict[str, float]]:
-        centre, _ = self._support_center_and_margin()
-        com = self.data.subtree_com[self.model.body(C.BASE_BODY).id][:2]
+        centre, _ = self._support
+        com = self.data.subtree_com[self._pelvis][:2]
         q = self.data.qpos[self._body_qpos]
         a = np.asarray(action, dtype=float) if self.action_mode == "com_offset" else np.zeros(3)
         terms = {"alive": self.w_alive, "com": -self.w_com * float(np.sum((com - centre) ** 2)),

@@ -295,9 +295,16 @@ class ToroEnv(gym.Env, EzPickle):
         self._neck_qpos = np.array([m.joint(j).qposadr[0] for j in C.NECK_JOINTS])
         self._chain_idx = np.array([C.BODY_JOINTS.index(j) for j in C.CHAIN_JOINTS])
         self._chain_ranges = m.jnt_range[[m.joint(j).id for j in C.CHAIN_JOINTS]].copy()
-        self.robot_geoms = np.flatnonzero(m.body_rootid[m.geom_bodyid] == m.body(C.BASE_BODY).id)
+        # ids read every step, looked up once (a name lookup costs more than the read)
+        self._pelvis = m.body(C.BASE_BODY).id
+        self._free_qpos, self._free_qvel = int(m.joint(C.FREE_JOINT).qposadr[0]), int(m.joint(C.FREE_JOINT).dofadr[0])
+        self._tcp_site = m.site(C.CHAIN_TIP).id
+        self.robot_geoms = np.flatnonzero(m.body_rootid[m.geom_bodyid] == self._pelvis)
         self.foot_geoms = self.wbc.foot_geoms
         self.floor_geom = m.geom("floor").id
+        # robot geoms other than the soles: touching the floor with one is a fall
+        self._fall_geom = np.zeros(m.ngeom, dtype=bool)
+        self._fall_geom[np.setdiff1d(self.robot_geoms, self.foot_geoms)] = True
         stand = m.key_qpos[m.key(C.KEYFRAME).id]
         posture = stand[self._body_qpos].copy()
         upper = self._body_qpos[12:]  # waist and arms: the legs stay as they are so the feet stay flat
@@ -335,8 +342,8 @@ class ToroEnv(gym.Env, EzPickle):
         """Current pelvis pose (x, y, yaw) in world."""
         d = self.data
         t = np.eye(4)
-        t[:3, :3] = d.xmat[self.model.body(C.BASE_BODY).id].reshape(3, 3)
-        t[:3, 3] = d.xpos[self.model.body(C.BASE_BODY).id]
+        t[:3, :3] = d.xmat[self._pelvis].reshape(3, 3)
+        t[:3, 3] = d.xpos[self._pelvis]
         return matrix_to_se2(t)
 
     def table_info(self) -> dict[str, Any] | None:
@@ -370,12 +377,11 @@ class ToroEnv(gym.Env, EzPickle):
     def _termination(self) -> str | None:
         """Why the episode ends (a fall), or None."""
         d = self.data
-        if d.xpos[self.model.body(C.BASE_BODY).id][2] < 0.7:
+        if d.xpos[self._pelvis][2] < 0.7:
             return "fall_pelvis_height"
         geoms = d.contact.geom[: d.ncon]
-        on_floor = geoms[(geoms == self.floor_geom).any(axis=1)].ravel()
-        touching = np.setdiff1d(np.intersect1d(on_floor, self.robot_geoms), self.foot_geoms)
-        if len(touching):
+        on_floor = geoms[(geoms == self.floor_geom).any(axis=1)]
+        if self._fall_geom[on_floor].any():
             return "fall_body_contact"
         return None
 
@@ -412,7 +418,7 @@ class ToroEnv(gym.Env, EzPickle):
         """Keeps a hand target in a box around the pelvis (pelvis yaw frame) [m]."""
         base = se2_to_matrix(*self.base_se2())
         local = base[:3, :3].T @ (pos - base[:3, 3])
-        pelvis_z = self.data.xpos[self.model.body(C.BASE_BODY).id][2] - base[2, 3]
+        pelvis_z = self.data.xpos[self._pelvis][2] - base[2, 3]
         lo = np.array([-0.2, -0.9, -0.7 + pelvis_z])
         hi = np.array([0.9, 0.5, 0.7 + pelvis_z])
         return base[:3, :3] @ np.clip(local, lo, hi) + base[:3, 3]
@@ -461,11 +467,8 @@ class ToroEnv(gym.Env, EzPickle):
     # --- observations -----------------------------------------------------------------------------
     def _proprio(self) -> np.ndarray:
         m, d, w = self.model, self.data, self.wbc
-        pel = m.body(C.BASE_BODY).id
-        adr = m.joint(C.FREE_JOINT).qposadr[0]
-        vadr = m.joint(C.FREE_JOINT).dofadr[0]
+        pel, adr, vadr, tcp = self._pelvis, self._free_qpos, self._free_qvel, self._tcp_site
         rot = d.xmat[pel].reshape(3, 3)
-        tcp = m.site(C.CHAIN_TIP).id
         jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
         mujoco.mj_jacSite(m, d, jp, jr, tcp)
         com = d.subtree_com[pel]
