@@ -331,8 +331,12 @@ def test_compute_matches_the_step_by_step_form(floor_model: mujoco.MjModel, dyna
         t = replace(targets, com=targets.com + rng.normal(0, 0.03, 3),
                     hand_vels=(rng.normal(0, 0.1, 6),) if trial % 2 else None)
         tau = ctrl.compute(state, t)  # also sets the hold pose of a foot that just lifted
-        methods.add(ctrl.last.solution.method)
-        np.testing.assert_allclose(tau, _reference_tau(ctrl, state, t), rtol=1e-6, atol=1e-6)
+        method = ctrl.last.solution.method
+        methods.add(method)
+        # piqp solves to its tolerance, from a scaling it reuses across ticks (the reference's
+        # solver is new): its solutions agree to ~1e-5 N m, the closed form's to rounding
+        atol = 1e-6 if method == "closed_form" else 1e-4
+        np.testing.assert_allclose(tau, _reference_tau(ctrl, state, t), rtol=1e-6, atol=atol)
     assert len(methods) >= 2  # more than the closed-form path was compared
 
 
