@@ -3,8 +3,10 @@ Gymnasium's Humanoid-v5 measured in the same run.
 
     python benchmarks/bench_envs.py [--steps 200] [--out benchmarks/results/envs.json]
 
-Real-time factor (RTF) = simulated seconds per wall-clock second; the ratio column is
-RTF(env) / RTF(Humanoid-v5). Random actions; resets are excluded from the timing.
+Real-time factor (RTF) = simulated seconds per second of this process's CPU time; the ratio
+column is RTF(env) / RTF(Humanoid-v5). CPU time leaves out the time other processes hold the
+cores of a shared machine (the wall-clock figures are in the JSON too, as ``*_wall``). Random
+actions; resets are excluded from the timing.
 """
 
 from __future__ import annotations
@@ -29,19 +31,20 @@ def measure(env_id: str, steps: int, seed: int = 0, **kwargs) -> dict:
     env.reset(seed=seed)
     env.action_space.seed(seed)
     actions = [env.action_space.sample() for _ in range(steps)]
-    wall, done_steps = 0.0, 0
+    wall, cpu, done_steps = 0.0, 0.0, 0
     for a in actions:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         _, _, terminated, truncated, _ = env.step(a)
         wall += time.perf_counter() - t0
+        cpu += time.process_time() - c0
         done_steps += 1
         if terminated or truncated:
             env.reset()
     dt = env.unwrapped.dt if hasattr(env.unwrapped, "dt") else env.unwrapped.control_dt
     env.close()
-    sps = done_steps / wall
+    sps, sps_wall = done_steps / cpu, done_steps / wall
     return {"env": env_id, "obs_mode": kwargs.get("obs_mode", "-"), "steps": done_steps, "steps_per_s": sps,
-            "dt": dt, "rtf": sps * dt}
+            "dt": dt, "rtf": sps * dt, "steps_per_s_wall": sps_wall, "rtf_wall": sps_wall * dt}
 
 
 def main() -> None:
@@ -56,13 +59,17 @@ def main() -> None:
             rows.append(measure(env_id, args.steps, obs_mode=mode))
     ref_after = measure("Humanoid-v5", args.steps * 10)  # load may change during the run: bracket it
     ref_rtf = float(np.mean([ref["rtf"], ref_after["rtf"]]))
+    ref_rtf_wall = float(np.mean([ref["rtf_wall"], ref_after["rtf_wall"]]))
+    print("per second of CPU time of this process")
     print(f"{'env':28s} {'obs':11s} {'steps/s':>9s} {'RTF':>7s} {'RTF / Humanoid-v5':>18s}")
     print(f"{'Humanoid-v5':28s} {'-':11s} {ref['steps_per_s']:9.0f} {ref_rtf:7.1f} {1.0:18.3f}")
     for r in rows:
         r["rtf_ratio"] = r["rtf"] / ref_rtf
+        r["rtf_ratio_wall"] = r["rtf_wall"] / ref_rtf_wall
         print(f"{r['env']:28s} {r['obs_mode']:11s} {r['steps_per_s']:9.1f} {r['rtf']:7.2f} {r['rtf_ratio']:18.3f}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps({"reference": {"env": "Humanoid-v5", "rtf": ref_rtf, "runs": [ref, ref_after]},
+    args.out.write_text(json.dumps({"reference": {"env": "Humanoid-v5", "rtf": ref_rtf, "rtf_wall": ref_rtf_wall,
+                                                  "runs": [ref, ref_after]}, "clock": "process CPU time",
                                     "rows": rows, "machine": platform.processor() or platform.machine(),
                                     "cpus": os.cpu_count()}, indent=2))
     print(f"wrote {args.out}")

@@ -234,6 +234,8 @@ class BalancingController:
         self._patterns: dict[bytes, dict] = {}
         self._tick: tuple | None = None
         self._last: ControllerInfo | None = None
+        self._targets_key: tuple | None = None  # the target objects of the last tick
+        self._targets_arrays: tuple = ()
 
     def _frame(self, name: str) -> int:
         if not self.model.existFrame(name):
@@ -397,6 +399,10 @@ class BalancingController:
         """
         hands, vels = t.hands, t.hand_vels
         arrays = (t.com, t.com_vel, t.base_rot, t.base_omega, t.posture)
+        last = self._targets_key
+        if (last is not None and arrays[0] is last[0] and arrays[1] is last[1] and arrays[2] is last[2]
+                and arrays[3] is last[3] and arrays[4] is last[4] and hands is last[5] and vels is last[6]):
+            return self._targets_arrays  # the same arrays as last tick (their values may differ: views)
         ok = len(hands) == self._h and (vels is None or len(vels) == self._h)
         if ok:
             for value, shape in zip(arrays, self._target_shapes, strict=True):
@@ -424,7 +430,11 @@ class BalancingController:
         else:
             vel_arr = vels[0][None] if self._h == 1 else np.stack(vels)
         com, com_vel, base_rot, base_omega, posture = arrays
-        return com, com_vel, base_rot, base_omega, hand_arr, vel_arr, posture
+        out = com, com_vel, base_rot, base_omega, hand_arr, vel_arr, posture
+        # reusable next tick only if every array is the caller's own (not a converted or stacked copy)
+        self._targets_key = (*arrays, hands, vels) if ok and self._h == 1 else None
+        self._targets_arrays = out
+        return out
 
     @property
     def last(self) -> ControllerInfo | None:

@@ -391,3 +391,17 @@ def test_survives_pushes_near_the_capture_limit(floor_model: mujoco.MjModel, axi
     assert np.abs(wbc.data.site_xpos[corners, :2] - corners0[:, :2]).max() < 5e-3
     assert np.linalg.norm(wbc.controller.last.com - com0) < 0.01
     assert wbc.contacts().all()
+
+
+def test_targets_changed_in_place_are_read(floor_model: mujoco.MjModel) -> None:
+    """The controller reuses its view of the same target arrays tick after tick; values written into
+    them in place (as a planner streaming setpoints may do) are what the next tick reads."""
+    wbc, targets = _standing(floor_model)
+    ctrl, state = wbc.controller, wbc.state()
+    ctrl.compute(state, targets)
+    targets.com[1] += 0.02  # in place: the same array object
+    targets.hands[0][2, 3] += 0.05
+    tau = ctrl.compute(state, targets)
+    fresh = replace(targets, com=targets.com.copy(), hands=(targets.hands[0].copy(),))
+    np.testing.assert_allclose(tau, ctrl.compute(state, fresh), atol=1e-9)
+    assert np.abs(tau - ctrl.compute(state, replace(fresh, com=fresh.com - [0, 0.02, 0]))).max() > 1.0
