@@ -20,7 +20,10 @@ hand"). Grasp poses are TCP poses, so they are queried as they are, with no hand
 subtract and no error from binning a point 12 cm away from the one that matters.
 
 Queries are vectorized over poses (or points) and run in chunks that stay in cache. Poses and
-points are in the base frame, poses as 4x4 homogeneous matrices (DESIGN.md).
+points are in the base frame, poses as 4x4 homogeneous matrices (DESIGN.md). ``is_reachable``
+reads its own copy of the bits: one word per (occupied voxel, direction) whose bit ``k`` is roll
+sector ``k`` (uint16 for 12 rolls, 12 MB for the shipped map), all empty voxels sharing one zero
+row, so a verdict is a voxel gather, a direction-table gather and one shift.
 
 Accuracy (what a bin verdict means)
 -----------------------------------
@@ -30,9 +33,14 @@ fraction of fresh random FK poses the map accepts, 0.99 for the shipped map), an
 of which only a part is reachable (a false "yes", at the workspace's boundary in position or,
 mostly, in the 30 deg roll sectors). Against pinocchio IK on random poses in the workspace's box
 (about 11 % of which are reachable) the shipped map agrees on 92-94 %
-(``benchmarks/bench_reachability.py``). Requiring more hits per bin (``min_hits``) or the
-neighbouring roll sector as well trades false "yes" for false "no" without passing 95 % on both
-measures; finer roll bins would.
+(``benchmarks/bench_reachability.py``); almost all disagreements are false "yes" (IK with 60
+restarts and no early stop confirms about 1 in 10 of them). Those bins are partly reachable: IK
+on random poses inside them reaches about 40 % on average, so even an oracle that set exactly
+the bins more than half reachable would agree on only about 96 %. Rules from the samples alone
+trade false "yes" for false "no": requiring more hits per bin (``min_hits``), or keeping a bin
+only when most of its 14 neighbours (6 voxels, 2 roll sectors, 6 directions) are set, reaches
+95.0 % agreement with 95.3 % coverage at best (96.4 % coverage: 94.8 %), measured on 5000 IK
+poses; finer bins than the issue's layout would do better.
 
 File format
 -----------
@@ -203,6 +211,38 @@ class CapabilityMap:
         self._capability = (counts / orientations.size).astype(np.float32)
         self._strides = (self.shape[1] * self.shape[2], self.shape[2], 1)
         self._inv_res = 1.0 / self.resolution
+        self._init_query_tables(packed.reshape(-1, bpv))
+
+    def _init_query_tables(self, packed: np.ndarray) -> None:
+        """The layout :meth:`is_reachable` reads (besides the packed bits kept for the other queries).
+
+        One word per (occupied voxel, direction) whose bit ``k`` is roll sector ``k``, so a verdict is
+        one gather and one shift with no bin arithmetic; empty voxels share row 0 (all zero), which
+        keeps the table small (the occupied half of the grid) and the gathers of poses outside the
+        workspace in cache. ``_vox_word`` maps a flat voxel index to the offset of its row.
+
+        Args:
+            packed: the packed bits, (n_voxels, bytes_per_voxel) uint8.
+        """
+        o = self.orientations
+        if o.n_rolls > 64:
+            raise ValueError(f"at most 64 roll sectors are supported, got {o.n_rolls}")
+        width = next(w for w in (1, 2, 4, 8) if 8 * w >= o.n_rolls)
+        occ = np.flatnonzero(self._capability > 0)
+        bits = np.unpackbits(packed[occ], axis=1, count=o.size, bitorder="little")
+        per_dir = np.packbits(bits.reshape(len(occ), o.n_directions, o.n_rolls), axis=2, bitorder="little")
+        per_dir = np.pad(per_dir, ((0, 0), (0, 0), (0, width - per_dir.shape[2])))
+        self._word_dtype = np.dtype(f"uint{8 * width}").type
+        words = np.ascontiguousarray(per_dir).view(np.dtype(f"<u{width}")).reshape(len(occ), o.n_directions)
+        #: (1 + n_occupied) * n_directions words; row 0 is the empty voxel.
+        words = words.astype(self._word_dtype).ravel()
+        self._words = np.concatenate([np.zeros(o.n_directions, self._word_dtype), words])
+        self._vox_word = np.zeros(self.n_voxels, dtype=np.int32)
+        self._vox_word[occ] = (np.arange(1, len(occ) + 1) * o.n_directions).astype(np.int32)
+        self._origin32 = self.origin.astype(np.float32)[:, None]
+        self._inv_res32 = np.float32(self._inv_res)
+        self._hi32 = (np.array(self.shape, dtype=np.float32) - 1)[:, None]
+        self._strides32 = np.array(self._strides, dtype=np.int32)[:, None]
 
     @classmethod
     def from_bits(
@@ -294,31 +334,44 @@ class CapabilityMap:
                 column, and ``R[0:2, 0:2]``; the others do not change the answer).
         """
         flat = _poses(poses_in_base, check=False)
-        out = np.empty(flat.shape[0], dtype=bool)
-        bpv = self._bytes_per_voxel
-        # The entries the verdict depends on, copied once per chunk into contiguous float32 rows:
-        # every later operation then reads a short contiguous vector instead of a strided column
-        # of a (N, 16) float64 array (about 20 % faster on 1 M poses). float32 is exact enough
-        # for 5 cm voxels and degree-sized bins (the builder bins float32 poses too).
-        buf = np.empty((len(_POSE_ENTRIES), min(_CHUNK, flat.shape[0])), dtype=np.float32)
-        for s in range(0, flat.shape[0], _CHUNK):
+        n = flat.shape[0]
+        out = np.empty(n, dtype=bool)
+        m0 = min(_CHUNK, n)
+        # One contiguous float32 copy per chunk (streams the poses once; float32 is exact enough
+        # for 5 cm voxels and degree-sized bins, and the builder bins float32 poses too); the
+        # entries are then read as strided views of it, in cache.
+        buf = np.empty((m0, 16), dtype=np.float32)
+        pos = np.empty((3, m0), dtype=np.float32)
+        ipos = np.empty((3, m0), dtype=np.int32)
+        ones = np.ones(m0, dtype=np.float32)
+        orient = self.orientations
+        for s in range(0, n, _CHUNK):
             f = flat[s : s + _CHUNK]
-            b = buf[:, : f.shape[0]]
-            for k, c in enumerate(_POSE_ENTRIES):
-                b[k] = f[:, c]
-            # NaN / inf in the entries read (a float64 overflow of float32 becomes inf too);
-            # checking these in cache costs 1 ns a pose, a pass over all 16 entries of every
-            # pose 13 ns (the poses stream from memory twice).
-            if not np.isfinite(np.add.reduce(b, axis=None)):
-                _check_finite(b.T, offset=s)
-            vox = self._voxel_index(b[0], b[1], b[2])
-            o = self.orientations.bins_from_entries((b[3], b[4], b[5]), b[6], b[7], b[8], b[9])
-            vox *= bpv
-            vox += o >> 3
-            byte = np.take(self._bits, vox)
-            byte >>= (o & 7).astype(np.uint8)
-            np.bitwise_and(byte, 1, out=byte)
-            out[s : s + _CHUNK] = byte.view(bool)
+            m = f.shape[0]
+            t = buf[:m]
+            np.copyto(t, f, casting="same_kind")
+            # NaN / inf (a float64 beyond float32's range becomes inf too): column sums by one BLAS
+            # product in cache (NaN and inf propagate; a pairwise np.sum is 3x slower); only when
+            # one fails are the entries the verdict reads checked one by one.
+            if not np.isfinite(np.dot(ones[:m], t)).all():
+                _check_finite(t[:, _POSE_ENTRIES], offset=s)
+            # Voxel: the three axes at once on a (3, m) block, clamped into the grid (whose
+            # border voxels are empty), then the offset of the voxel's row of words.
+            p, ip = pos[:, :m], ipos[:, :m]
+            np.subtract(t[:, 3:12:4].T, self._origin32, out=p)
+            p *= self._inv_res32
+            np.clip(p, 0.0, self._hi32, out=p)
+            np.copyto(ip, p, casting="unsafe")  # truncation = floor for entries >= 0
+            ip *= self._strides32
+            vox = np.add(ip[0], ip[1], out=ip[0])
+            vox += ip[2]
+            row = np.take(self._vox_word, vox)
+            d, k = orient.direction_roll((t[:, 2], t[:, 6], t[:, 10]), t[:, 0], t[:, 1], t[:, 4], t[:, 5],
+                                         roll_dtype=self._word_dtype)
+            row += d
+            w = np.take(self._words, row)
+            np.right_shift(w, k, out=w)
+            np.bitwise_and(w, 1, out=out[s : s + m], casting="unsafe")
         return out
 
     def capability(self, points_in_base: np.ndarray) -> np.ndarray:

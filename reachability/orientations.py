@@ -67,18 +67,32 @@ def reference_axes(directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _hemisphere_cells(x: np.ndarray, y: np.ndarray, z: np.ndarray, size: int) -> np.ndarray:
-    """Cell index (N,) int32 of directions (components (N,) each) in the two hemisphere tables.
+    """Cell index (N,) int32 of approach vectors (components (N,) each, any strides) in the two tables.
 
     The tables have ``size + 1`` cells per side (the last row and column repeat their
-    neighbours) so that ``u = +1`` exactly needs no clamping.
+    neighbours) so that ``u = +1`` exactly needs no clamping; the lower hemisphere (``z < 0``,
+    or ``z = -0.0``) is the second table, i.e. its ``u`` row index is offset by ``size + 1``.
+    Every operation is on 1-D arrays (numpy's fast loops; ufuncs over a strided 2-D block are
+    several times slower).
     """
     half = 0.5 * size
-    scale = half / (np.abs(x) + np.abs(y) + np.abs(z))
-    iu = (x * scale + half).astype(np.int32)
-    iv = (y * scale + half).astype(np.int32)
-    iu *= size + 1
-    iu += iv
-    iu += np.signbit(z) * np.int32((size + 1) ** 2)
+    c = 0.5 * (size + 1)
+    l1 = np.abs(x)
+    tmp = np.abs(y)
+    l1 += tmp
+    np.abs(z, out=tmp)
+    l1 += tmp
+    np.divide(half, l1, out=l1)  # scale, (N,)
+    # Row u = x * scale + half, plus size + 1 in the lower hemisphere: c - copysign(c, z) with
+    # c = (size + 1) / 2.
+    u = np.multiply(x, l1)
+    u += half + c
+    u -= np.copysign(c, z, out=tmp)
+    np.multiply(y, l1, out=l1)
+    l1 += half
+    iu = u.astype(np.int32)  # truncation = floor: all entries are >= 0
+    iu *= np.int32(size + 1)
+    iu += l1.astype(np.int32)
     return iu
 
 
@@ -122,9 +136,8 @@ class OrientationSet:
         #: nearest direction per cell of the two (lut_size + 1)^2 hemisphere tables.
         self.lut = np.concatenate([t.ravel() for t in tables]).astype(np.int32)
         self.helper = helper_axis(self.directions)
-        # Per cell: the first bin of its direction, and its roll helper axis (0. or 1.).
-        self._lut_first_bin = self.lut * np.int32(self.n_rolls)
-        self._lut_helper = self.helper[self.lut].astype(np.float64)
+        #: per cell: whether its direction uses the helper axis y (bool).
+        self._lut_helper = self.helper[self.lut].astype(bool)
         # Roll sector scale, a hair under n_rolls / 2 pi so that theta = pi exactly (e.g. an
         # axis-aligned pose) stays in the last sector without a clamp.
         self._roll_scale = self.n_rolls / (2.0 * math.pi) * (1.0 - 1e-6)
@@ -163,7 +176,37 @@ class OrientationSet:
 
     def direction_bins(self, a: tuple[np.ndarray, np.ndarray, np.ndarray]) -> np.ndarray:
         """Nearest direction index (N,) int16 of approach vectors given as components (N,) each."""
-        return np.take(self.lut, _hemisphere_cells(a[0], a[1], a[2], self.lut_size)).astype(np.int16)
+        return np.take(self.lut, _hemisphere_cells(a[0], a[1], a[2], self.lut_size), mode="clip").astype(np.int16)
+
+    def direction_roll(
+        self, z: tuple[np.ndarray, np.ndarray, np.ndarray], r00: np.ndarray, r01: np.ndarray, r10: np.ndarray,
+        r11: np.ndarray, roll_dtype: type = np.int32,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Direction index and roll sector of TCP rotations given by the entries they depend on.
+
+        Args:
+            z: components of the TCP z axis (approach) in the base frame, 3 arrays (N,) (any strides,
+                float32 or float64).
+            r00, r01, r10, r11: entries ``R[0, 0], R[0, 1], R[1, 0], R[1, 1]`` of the rotations, (N,).
+            roll_dtype: integer dtype of the returned roll sectors.
+
+        Returns:
+            ``(d, k)``: direction index (N,) int32 in [0, n_directions) and roll sector (N,)
+            ``roll_dtype`` in [0, n_rolls); the bin is ``d * n_rolls + k``.
+        """
+        cell = _hemisphere_cells(z[0], z[1], z[2], self.lut_size)
+        # mode="clip": a non-rotation (e.g. a zero z axis) gets some bin instead of an IndexError.
+        d = np.take(self.lut, cell, mode="clip")
+        # theta + pi = pi - atan2(R[h, 1], R[h, 0]) with helper axis h = 0 for most directions; the
+        # few cells whose direction uses h = 1 (near +/-x) are recomputed, which is cheaper than a
+        # blend or np.where over all poses.
+        t = np.arctan2(r01, r00)
+        h = np.flatnonzero(np.take(self._lut_helper, cell, mode="clip"))
+        if h.size:
+            t[h] = np.arctan2(r11[h], r10[h])
+        np.subtract(math.pi, t, out=t)
+        t *= self._roll_scale
+        return d, t.astype(roll_dtype)
 
     def bins_from_entries(
         self, z: tuple[np.ndarray, np.ndarray, np.ndarray], r00: np.ndarray, r01: np.ndarray, r10: np.ndarray,
@@ -175,22 +218,10 @@ class OrientationSet:
             z: components of the TCP z axis (approach) in the base frame, 3 arrays (N,).
             r00, r01, r10, r11: entries ``R[0, 0], R[0, 1], R[1, 0], R[1, 1]`` of the rotations, (N,).
         """
-        cell = _hemisphere_cells(z[0], z[1], z[2], self.lut_size)
-        f = np.take(self._lut_helper, cell)
-        # theta = atan2(-R[h, 1], R[h, 0]) with h = 0 or 1 picked arithmetically (no np.where);
-        # theta + pi = pi - atan2(R[h, 1], R[h, 0]).
-        c = r10 - r00
-        c *= f
-        c += r00
-        s = r11 - r01
-        s *= f
-        s += r01
-        t = np.arctan2(s, c, out=s)
-        np.subtract(math.pi, t, out=t)
-        t *= self._roll_scale
-        k = t.astype(np.int32)
-        k += np.take(self._lut_first_bin, cell)
-        return k
+        d, k = self.direction_roll(z, r00, r01, r10, r11)
+        d *= np.int32(self.n_rolls)
+        d += k
+        return d
 
     def bins(self, rotations: np.ndarray) -> np.ndarray:
         """Orientation bin (N,) of TCP rotations (N, 3, 3) (columns x, y, z in the base frame)."""

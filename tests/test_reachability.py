@@ -271,6 +271,40 @@ def test_queries_match_a_per_pose_loop(shipped):
     assert [shipped.is_reachable(p)[0] for p in poses] == many.tolist()
 
 
+def test_fast_reachability_layout_matches_the_bits(shipped):
+    # is_reachable reads its own layout (one word of roll bits per occupied voxel and direction,
+    # float32 entries, the helper-axis directions recomputed): it must give the bit of the pose's
+    # voxel and orientation bin for every kind of pose, those near +/-x (helper axis y), in the
+    # lower hemisphere, with z = -0.0, next to voxel faces, and outside the grid.
+    rng = np.random.default_rng(12)
+    lo, hi = shipped.workspace_bounds()
+    poses = random_poses(rng, 60_000, lo - 0.3, hi + 0.3)
+    near_x = Rotation.from_rotvec(rng.normal(scale=0.3, size=(10_000, 3))) * Rotation.from_euler("y", 90, degrees=True)
+    poses[:10_000, :3, :3] = near_x.as_matrix() * np.where(rng.random(10_000) < 0.5, 1.0, -1.0)[:, None, None]
+    poses[10_000:12_000, :3, :3] = Rotation.from_euler("z", rng.uniform(-np.pi, np.pi, (2000, 1))).as_matrix()
+    poses[10_000:11_000, 2, 2] *= -1.0  # improper, but the verdict reads only z and R[0:2, 0:2]
+    horizontal = Rotation.from_euler("zx", np.column_stack([rng.uniform(-180, 180, 500), np.full(500, 90.0)]),
+                                     degrees=True).as_matrix()
+    horizontal[:, 2, 2] = -0.0  # approach in the equator plane, on the lower hemisphere's side
+    poses[11_000:11_500, :3, :3] = horizontal
+    # 10 um off voxel faces (exactly on a face, float32 rounding may pick either voxel).
+    poses[12_000:13_000, :3, 3] = shipped.origin + rng.integers(0, 20, (1000, 3)) * shipped.resolution + \
+        rng.choice([-1e-5, 1e-5], (1000, 3))
+    p32 = poses.astype(np.float32)
+    vox = np.clip(np.floor((p32[:, :3, 3] - shipped.origin) / shipped.resolution).astype(int), 0,
+                  np.array(shipped.shape) - 1)
+    b = shipped.orientations.bins(p32[:, :3, :3])
+    ref = shipped.bits()[vox[:, 0], vox[:, 1], vox[:, 2], b]
+    got = shipped.is_reachable(poses)
+    assert ref[:10_000].sum() > 100 and ref.sum() > 1000
+    np.testing.assert_array_equal(got, ref)
+    np.testing.assert_array_equal(shipped.is_reachable(poses[::-1]), ref[::-1])  # other chunk borders
+    # The helper-axis directions are the ones near +/-x, and the fast path's direction is the
+    # orientation set's.
+    d = b // shipped.orientations.n_rolls
+    assert shipped.orientations.helper[d[:10_000]].mean() > 0.3
+
+
 def test_cube_query_matches_brute_force(shipped):
     rng = np.random.default_rng(9)
     targets = random_poses(rng, 25, np.array([0.1, -0.5, -0.2]), np.array([0.6, 0.1, 0.5]))
