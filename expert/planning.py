@@ -26,7 +26,7 @@ import copy
 import math
 import time
 import weakref
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import mujoco
@@ -143,6 +143,10 @@ class SceneCollisionChecker:
         self.forbidden = forbid | forbid.T
         self._base_qpos = self.data.qpos.copy()
         self.checks = 0
+        #: An extra test of a configuration, called with the checker's ``MjData`` after the
+        #: kinematics (e.g. the hand against a perceived object the simulator's geoms do not know):
+        #: False makes the configuration invalid. None: no extra test.
+        self.keep_out: Callable[[mujoco.MjData], bool] | None = None
 
     def set_state(self, qpos: np.ndarray) -> None:
         """The current configuration (nq_mj,): everything but the chain stays at it."""
@@ -164,6 +168,8 @@ class SceneCollisionChecker:
         if np.any(q < self.lower) or np.any(q > self.upper):
             return False
         self._collide(q)
+        if self.keep_out is not None and not self.keep_out(self.data):
+            return False
         n = self.data.ncon
         if n == 0:
             return True

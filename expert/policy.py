@@ -28,16 +28,18 @@ Burget 2015); ``"no_cube"`` (Algorithm 1 with the cube shrunk to one voxel).
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from typing import Any
 
+import mujoco
 import numpy as np
 import pinocchio as pin
 from ompl import util as ou
 
 from expert.base_placement import hip_frames, rank_bases
-from expert.grasps import HandSpec, plan_grasps
+from expert.grasps import GraspSet, HandSpec, plan_grasps
 from expert.ik import IKSolver
 from expert.perception import parse_scene
 from expert.planning import (
@@ -55,7 +57,7 @@ from expert.selection import HandSpheres, SelectionWeights, hand_collisions, sel
 from reachability import CapabilityMap
 from toro_envs import constants as C
 from toro_envs.envs.base import quat_wxyz
-from toro_envs.robot import MANIPULATION_CHAIN, Robot, joint_speed_limits
+from toro_envs.robot import MANIPULATION_CHAIN, TORO_XML, Robot, joint_speed_limits
 from toro_envs.scene import se2_to_matrix
 
 BASELINES = ("full", "no_reposition", "single_grasp", "no_cube")
@@ -92,10 +94,25 @@ class ExpertConfig:
         safe_edge_distance: the grasp planner's least distance of a finger from an object edge [m]
             (0.015 leaves no top grasp on boxes under about 5 cm; 0.008 did not raise the success
             rate in a 50-episode trial).
+        fallback_safe_edge_distance: the safe edge distance of a second grasp planning on boxes,
+            whose grasps are added on the faces the first gives none (faces under about 5 cm);
+            not below ``safe_edge_distance`` disables it [m].
+        transit_clearance: least distance of the open hand's sphere model from the target along
+            the planned transit to the pre-grasp [m] (the hand's tracking error; a knocked sphere
+            rolls off the table).
+        transit_speed: fraction of the joint speed limits that the planned transit uses.
         min_tcp_height: a top grasp of a box whose TCP is lower above the table plane is raised to
             this height [m], so that the closing thumb's arc (it reaches about 3 cm past the TCP)
             stays above the table; 0 disables. Round objects are not raised: they squeeze out of a
             grasp above their middle (a sphere in reach dropped).
+        thumb_offset: the most a grasp is moved along +y_tcp [m], so that the thumb lands on the
+            object: the thumb closes in the plane y_tcp = -3.2 cm of the TCP frame, beside the
+            fingers (y_tcp -2.8 ... +2.8 cm), and on a narrow object centred at the TCP it only
+            grazes its side (a 4-5 cm box or a lying cylinder is lifted by fingers and palm alone,
+            without the thumb, which is no grasp; a small sphere is pushed out sideways). Each
+            grasp is moved just so far that the thumb's plane is 1 cm inside the object
+            (:func:`thumb_shifts`), spheres by the whole amount. None: half the thumb's offset
+            from the fingers' middle, read from the hand model (1.6 cm); 0 disables.
     """
 
     baseline: str = "full"
@@ -117,12 +134,72 @@ class ExpertConfig:
     retreat: bool = False
     safe_edge_distance: float = 0.015
     min_tcp_height: float = 0.04
+    thumb_offset: float | None = None
+    fallback_safe_edge_distance: float = 0.008
+    transit_clearance: float = 0.03
+    transit_speed: float = 0.8
 
     def __post_init__(self) -> None:
         if self.baseline not in BASELINES:
             raise ValueError(f"baseline={self.baseline!r} is not valid; valid values: {', '.join(BASELINES)}")
         if not self.cube > 0:
             raise ValueError("cube must be positive")
+
+
+def thumb_geometry(model: mujoco.MjModel | None = None) -> tuple[float, float]:
+    """The right thumb's closing plane y_tcp in the TCP frame (negative: on the -y_tcp side of the
+    TCP), and half its distance from the middle of the four fingers, in the open hand of the
+    robot model [m]."""
+    m = model if model is not None else mujoco.MjModel.from_xml_path(str(TORO_XML))
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    tcp = m.site(C.CHAIN_TIP).id
+    rot, pos = d.site_xmat[tcp].reshape(3, 3), d.site_xpos[tcp]
+
+    def y_of(geom: str) -> float:
+        return float((d.geom_xpos[m.geom(geom).id] - pos) @ rot[:, 1])
+
+    fingers = np.mean([y_of(f"r_{f}_dist_col") for f in C.FINGERS[1:]])
+    thumb = y_of("r_thumb_dist_col")
+    return thumb, 0.5 * (fingers - thumb)
+
+
+def shift_grasps(grasps: GraspSet, offset: float | np.ndarray) -> GraspSet:
+    """The grasps (and their pre-grasps) moved by ``offset`` (scalar or (N,)) along their own y_tcp
+    axis [m]."""
+    offset = np.broadcast_to(np.asarray(offset, dtype=float), (len(grasps),))
+    if len(grasps) == 0 or not np.any(offset):
+        return grasps
+    poses, pre = grasps.poses.copy(), grasps.pregrasp_poses.copy()
+    poses[:, :3, 3] += offset[:, None] * poses[:, :3, 1]
+    pre[:, :3, 3] += offset[:, None] * pre[:, :3, 1]
+    return dataclasses.replace(grasps, poses=poses, pregrasp_poses=pre)
+
+
+def concat_grasps(a: GraspSet, b: GraspSet) -> GraspSet:
+    """The grasps of ``a`` followed by those of ``b`` (same primitive)."""
+    return dataclasses.replace(a, **{k: np.concatenate([getattr(a, k), getattr(b, k)]) for k in GraspSet._ARRAYS})
+
+
+def thumb_shifts(grasps: GraspSet, primitive, max_shift: float, thumb_y: float, margin: float = 0.01) -> np.ndarray:
+    """Shift (N,) along +y_tcp [m] that puts the thumb's closing plane (``thumb_y`` < 0 in the TCP
+    frame) ``margin`` inside the object, at most ``max_shift``: an object that reaches far enough
+    toward the thumb's side of the TCP (a tall box grasped from the side) needs none, and a
+    shifted side grasp could put the hand into the table. A sphere always gets ``max_shift``: it
+    is held only when thumb and fingers squeeze it across its middle.
+    """
+    n = len(grasps)
+    if n == 0 or max_shift <= 0:
+        return np.zeros(n)
+    if primitive.kind == "sphere":
+        return np.full(n, max_shift)
+    tcp, y = grasps.poses[:, :3, 3], grasps.poses[:, :3, 1]
+    lo, hi = np.zeros(n), np.full(n, 0.5)  # distance from the TCP to the surface along -y_tcp
+    for _ in range(24):
+        mid = 0.5 * (lo + hi)
+        inside = primitive.signed_distance(tcp - mid[:, None] * y) < 0
+        lo, hi = np.where(inside, mid, lo), np.where(inside, hi, mid)
+    return np.clip(-thumb_y + margin - lo, 0.0, max_shift)
 
 
 @dataclass
@@ -180,7 +257,11 @@ class GraspExpert:
         self.config = config
         self.cmap = cmap if cmap is not None else CapabilityMap.load()
         self.hand = HandSpec.ilimb(safe_edge_distance=config.safe_edge_distance)
+        self.narrow_hand = (HandSpec.ilimb(safe_edge_distance=config.fallback_safe_edge_distance)
+                            if config.fallback_safe_edge_distance < config.safe_edge_distance else None)
         self.spheres = HandSpheres.from_model()
+        self.thumb_y, offset = thumb_geometry()
+        self.thumb_offset = offset if config.thumb_offset is None else config.thumb_offset
         self.rng = np.random.default_rng(0)
         self._setup_done_for: Any = None
 
@@ -339,11 +420,13 @@ class GraspExpert:
 
     # ---------------------------------------------------------------- 2. plan
     def _path_clear_of(self, motion: PlannedMotion, primitive) -> bool:
-        """The hand along the transit (all but its last samples) keeps clear of the target."""
-        poses = motion.hand[: max(len(motion.hand) - 3, 1)]
+        """The hand along the whole transit keeps ``transit_clearance`` from the target: the
+        compliant hand lags its setpoints by up to 2-3 cm and 0.2 rad on a fast transit (10 cm
+        from the TCP that is 2 cm), and the fitted primitive is off by about 1 cm."""
+        poses = motion.hand
         centres = self.spheres.in_world(poses).reshape(-1, 3)
         radii = np.tile(self.spheres.radii, len(poses))
-        return bool(np.all(primitive.signed_distance(centres) > radii))
+        return bool(np.all(primitive.signed_distance(centres) > radii + self.config.transit_clearance))
 
     def plan_grasp(self, grasps, selection, primitive, log: EpisodeLog) -> GraspPlan | None:
         """IK and RRT for the best-ranked grasps; the first executable one."""
@@ -352,6 +435,8 @@ class GraspExpert:
         qpos = self.u.data.qpos.copy()
         self.checker.set_state(qpos)
         q_now = self.chain_q()
+        self.checker.keep_out = self._hand_clear_of(primitive)
+        q_start = q_now if self.checker.is_valid(q_now) else self._escape(q_now)
         corners = sole_corners_xy(self.u.model, self.u.data)
         t0 = time.perf_counter()
         found = None
@@ -375,11 +460,16 @@ class GraspExpert:
             if not ik_g.success:
                 fail["ik_grasp"] = fail.get("ik_grasp", 0) + 1
                 continue
-            result = self.rrt.plan(q_now, ik_pre.q, timeout=self.config.plan_timeout)
+            if q_start is None:
+                fail["start_collides"] = fail.get("start_collides", 0) + 1
+                continue
+            result = self.rrt.plan(q_start, ik_pre.q, timeout=self.config.plan_timeout)
             if not result.success:
                 fail["rrt"] = fail.get("rrt", 0) + 1
                 continue
-            traj = time_parametrize(result.path, self.vmax, dt=self.u.control_dt, speed_scale=0.8)
+            if q_start is not q_now:
+                result = dataclasses.replace(result, path=np.vstack([q_now, result.path]))
+            traj = time_parametrize(result.path, self.vmax, dt=self.u.control_dt, speed_scale=self.config.transit_speed)
             motion = cartesian_trajectory(self.kin, qpos, traj, path=result.path)
             try:
                 ensure_com_valid(motion, corners)
@@ -391,8 +481,39 @@ class GraspExpert:
                 continue
             found = GraspPlan(int(idx), motion, ik_pre.q, ik_g.q, grasp, pre)
             break
+        self.checker.keep_out = None
         log.planning_s += time.perf_counter() - t0
         return found
+
+    def _hand_clear_of(self, primitive):
+        """The planner's extra validity test: the open hand keeps ``transit_clearance`` from the
+        perceived target (the simulator's geoms of the object are not the planner's to know)."""
+        tcp = self.checker.model.site(C.CHAIN_TIP).id
+        centers, radii = self.spheres.centers, self.spheres.radii + self.config.transit_clearance
+
+        def keep_out(data) -> bool:
+            world = centers @ data.site_xmat[tcp].reshape(3, 3).T + data.site_xpos[tcp]
+            return bool(np.all(primitive.signed_distance(world) > radii))
+
+        return keep_out
+
+    def _escape(self, q: np.ndarray, tries: int = 100) -> np.ndarray | None:
+        """A valid chain configuration near ``q``, which is within the planner's clearance of the
+        scene but not in it (after a relocation a thumb may stand 5 mm above the table top): the
+        RRT starts there, behind a straight move that keeps every contact distance positive.
+        None when ``q`` penetrates the scene or nothing valid is found nearby."""
+        c = self.checker
+        if any(dist <= 0 for _, _, dist in c.collisions(q)):
+            return None
+        for scale in (0.03, 0.08, 0.15):
+            for _ in range(tries):
+                cand = np.clip(q + self.rng.normal(0.0, scale, q.shape), c.lower, c.upper)
+                if not c.is_valid(cand):
+                    continue
+                steps = np.linspace(0.0, 1.0, 8)[1:-1]
+                if all(dist > 0 for s in steps for _, _, dist in c.collisions(q + s * (cand - q))):
+                    return cand
+        return None
 
     # ---------------------------------------------------------------- 3. reposition
     def choose_base(self, grasps, selection, log: EpisodeLog) -> np.ndarray | None:
@@ -446,6 +567,7 @@ class GraspExpert:
     def execute(self, plan: GraspPlan) -> str:
         """Transit, approach, close, lift, hold. Returns "success", "empty_grasp", "dropped" or "ended"."""
         cfg = self.config
+        self._closed_at = None  # the hand pose where the hand closed, once it did
         self._gaze = plan.grasp_pose[:3, 3].copy()
         if not self._follow(plan.motion):
             return "ended"
@@ -458,6 +580,7 @@ class GraspExpert:
         if cfg.settle_steps and not self._hold(cfg.settle_steps):
             return "ended"
         steps = int(round(cfg.close_time / self.u.control_dt))
+        self._closed_at = hand.copy()
         for _ in range(steps):
             if not self._step(self._setpoint(hand, plan.q_grasp, grip=1.0)):
                 return "ended"
@@ -496,8 +619,13 @@ class GraspExpert:
         return grasp
 
     def _recover(self, plan: GraspPlan) -> bool:
-        """Opens the hand, backs off to the pre-grasp, and (``retreat``) takes the arm back to where
-        it started, out of the camera's view, before the next look."""
+        """Puts a held object back down (the hand goes back to where it closed when it holds
+        something), opens the hand, backs off to the pre-grasp, and (``retreat``) takes the arm back
+        to where it started, out of the camera's view, before the next look."""
+        if self._closed_at is not None and self.finger_closure() <= 0.93:
+            # Opened up in the air, a held object would fall from the lift height and roll or tip.
+            if not self._cartesian(self.u.targets.hands[0].copy(), self._closed_at, plan.q_grasp, 0.7, grip=1.0):
+                return False
         for _ in range(15):
             if not self._step(self._setpoint(self.u.targets.hands[0], plan.q_grasp, grip=0.0)):
                 return False
@@ -505,12 +633,17 @@ class GraspExpert:
             return False
         if not self.config.retreat:
             return True
+        return self._retreat()
+
+    def _retreat(self) -> bool:
+        """Takes the arm back to its start posture (RRT-Connect), out of the camera's view; False
+        once the episode is over."""
         self.checker.set_state(self.u.data.qpos.copy())
         back = self.rrt.plan(self.chain_q(), self._home_q, timeout=self.config.plan_timeout) \
             if self.checker.is_valid(self.chain_q()) else None
         if back is None or not back.success:
             return True
-        traj = time_parametrize(back.path, self.vmax, dt=self.u.control_dt, speed_scale=0.8)
+        traj = time_parametrize(back.path, self.vmax, dt=self.u.control_dt, speed_scale=self.config.transit_speed)
         return self._follow(cartesian_trajectory(self.kin, self.u.data.qpos.copy(), traj, path=back.path))
 
     # ---------------------------------------------------------------- the episode
@@ -523,16 +656,24 @@ class GraspExpert:
         self.table = info["table"]
         self.rng = np.random.default_rng(seed)
         self._failed: set[int] = set()
-        self._plane, self._target = None, None
+        self._plane, self._target, self._closed_at = None, None, None
         self._per_scene_setup()
         self._gaze = self.work_point()
         self._home_q = self.chain_q()
         cfg = self.config
+        retreated, refusals = False, 0
         while not self.done:
             # ============================== PERCEIVE ==============================
             primitive, scene = self.perceive(log)
             if self.done:
                 break
+            if primitive is None and log.attempts and not retreated:
+                # After a failed grasp the hand, at the pre-grasp above the object, hides it from
+                # the head camera: take the arm out of the view and look once more.
+                retreated = True
+                if not self._retreat():
+                    break
+                continue
             if primitive is None:
                 log.failure = "perception: " + (scene.reason if scene is not None else "no cloud")
                 break
@@ -540,6 +681,14 @@ class GraspExpert:
             self._plane, self._target = scene.plane, primitive
             # ============================== PLAN ==================================
             grasps = plan_grasps(primitive, self.hand, spacing=cfg.spacing, support_plane=scene.plane)
+            if primitive.kind == "box" and self.narrow_hand is not None:
+                # A face narrower than the finger patch plus both safe distances gets no grasp (the
+                # top of a tall 4.5 cm box, every face of a small one): grasp it nearer its edges.
+                narrow = plan_grasps(primitive, self.narrow_hand, spacing=cfg.spacing, support_plane=scene.plane)
+                extra = ~np.isin(narrow.regions, grasps.regions)
+                if extra.any():
+                    grasps = concat_grasps(grasps, narrow.subset(extra)) if len(grasps) else narrow.subset(extra)
+            grasps = shift_grasps(grasps, thumb_shifts(grasps, primitive, self.thumb_offset, self.thumb_y))
             others = [o for o in scene.objects if o is not primitive]
             selection = select_grasps(grasps, self.cmap, self.pelvis_pose(), self.tcp_pose(), self.spheres,
                                       plane=scene.plane, neighbours=others,
@@ -566,6 +715,11 @@ class GraspExpert:
                 self._failed.clear()
                 if not self.relocate(base):
                     break
+                if self.info.get("relocation") == "refused" and refusals < cfg.max_relocations:
+                    # The positioning error drawn would have put the robot into the table: nothing
+                    # moved, so this one does not count; the next request draws a new error.
+                    refusals += 1
+                    log.relocations -= 1
                 continue
             # ============================== ACT ===================================
             log.attempts += 1

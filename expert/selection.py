@@ -43,6 +43,31 @@ class SelectionWeights:
             raise ValueError("distance_scale must be positive")
 
 
+def _finger_of(body: str) -> int:
+    """Digit index of a hand body: 0 palm/wrist, 1 thumb, 2-5 index ... little."""
+    for i, name in enumerate(_HAND_BODIES_PREFIX[1:], start=1):
+        if body.startswith(name):
+            return i
+    return 0
+
+
+def _set_closure(m: mujoco.MjModel, d: mujoco.MjData, closure: float) -> None:
+    """Right-hand finger joints at a closure level in [0, 1] of the synchronized closure."""
+    s = float(np.clip(closure, 0.0, 1.0))
+    for j in range(m.njnt):
+        name = m.joint(j).name
+        if name.startswith(_HAND_BODIES_PREFIX[1:]) and name.endswith("_flex"):
+            d.qpos[m.jnt_qposadr[j]] = s * m.jnt_range[j, 1]
+    for e in range(m.neq):  # distal joints coupled to their flexion joint: q1 = c1 q2 (+ c0)
+        if m.eq_type[e] != mujoco.mjtEq.mjEQ_JOINT:
+            continue
+        j1, j2 = m.eq_obj1id[e], m.eq_obj2id[e]
+        if not m.joint(j1).name.startswith(_HAND_BODIES_PREFIX[1:]):
+            continue
+        c = m.eq_data[e]
+        d.qpos[m.jnt_qposadr[j1]] = c[0] + c[1] * d.qpos[m.jnt_qposadr[j2]]
+
+
 @dataclass(frozen=True)
 class HandSpheres:
     """Sphere model of the open right hand in its TCP frame.
@@ -50,20 +75,35 @@ class HandSpheres:
     Attributes:
         centers: (S, 3) [m] in the TCP frame.
         radii: (S,) [m].
+        finger: (S,) index of the digit a sphere belongs to (0: palm and wrist, 1: thumb,
+            2-5: index ... little), or None.
+        level: (S,) closure level of the sphere in a closing sweep, or None (one hand pose).
     """
 
     centers: np.ndarray
     radii: np.ndarray
+    finger: np.ndarray | None = None
+    level: np.ndarray | None = None
 
     @classmethod
-    def from_model(cls, model: mujoco.MjModel | None = None, margin: float = 0.005) -> HandSpheres:
-        """Covers the right hand's collision geoms (fingers open) with spheres, plus ``margin``."""
+    def from_model(cls, model: mujoco.MjModel | None = None, margin: float = 0.005,
+                   closure: float = 0.0) -> HandSpheres:
+        """Covers the right hand's collision geoms with spheres, plus ``margin``.
+
+        Args:
+            model: the robot model (None: the shipped one).
+            margin: added to every radius [m].
+            closure: finger closure level in [0, 1] (0: open, the model's qpos0; 1: every flexion
+                joint at its closed limit, the coupled distal joints as the model's equality
+                constraints tie them), as the finger controller's one synchronized closure moves them.
+        """
         m = model if model is not None else mujoco.MjModel.from_xml_path(str(TORO_XML))
         d = mujoco.MjData(m)
-        mujoco.mj_kinematics(m, d)  # qpos0: fingers open
+        _set_closure(m, d, closure)
+        mujoco.mj_kinematics(m, d)
         tcp = m.site("r_hand_tcp").id
         r_t, p_t = d.site_xmat[tcp].reshape(3, 3), d.site_xpos[tcp]
-        centers, radii = [], []
+        centers, radii, fingers = [], [], []
         for g in range(m.ngeom):
             body = m.body(m.geom_bodyid[g]).name
             if m.geom_contype[g] == 0 or not body.startswith(_HAND_BODIES_PREFIX):
@@ -86,7 +126,41 @@ class HandSpheres:
                 continue
             centers.append((pts - p_t) @ r_t)
             radii.append(rs + margin)
-        return cls(np.concatenate(centers), np.concatenate(radii))
+            fingers.append(np.full(len(rs), _finger_of(body)))
+        return cls(np.concatenate(centers), np.concatenate(radii), np.concatenate(fingers))
+
+    @classmethod
+    def closing_sweep(cls, model: mujoco.MjModel | None = None, margin: float = 0.005,
+                      levels: tuple[float, ...] = (0.0, 0.2, 0.4, 0.6, 0.8, 1.0)) -> HandSpheres:
+        """The volume the hand sweeps while it closes: the sphere models at several closure levels
+        in one. The closing thumb's arc reaches about 2 cm past the TCP along the approach, and a
+        tilted hand's fingertips swing down: an open-hand check misses both (they hit the table,
+        the object is squeezed out)."""
+        m = model if model is not None else mujoco.MjModel.from_xml_path(str(TORO_XML))
+        parts = [cls.from_model(m, margin, closure=s) for s in levels]
+        # The palm does not move: its spheres once, at the first level.
+        keep = [np.ones(len(p.radii), bool) if i == 0 else p.finger > 0 for i, p in enumerate(parts)]
+        return cls(np.concatenate([p.centers[k] for p, k in zip(parts, keep, strict=True)]),
+                   np.concatenate([p.radii[k] for p, k in zip(parts, keep, strict=True)]),
+                   np.concatenate([p.finger[k] for p, k in zip(parts, keep, strict=True)]),
+                   np.concatenate([np.full(int(k.sum()), s) for s, k in zip(levels, keep, strict=True)]))
+
+    def reached(self, poses: np.ndarray, target) -> np.ndarray:
+        """Which spheres of a closing sweep the hand really reaches at TCP poses (N, 4, 4): a digit
+        stops where it first touches ``target`` (``signed_distance(points)``), the levels beyond
+        are not reached. (N, S) bool. A model without levels: all True."""
+        n = len(poses)
+        if self.level is None or self.finger is None:
+            return np.ones((n, len(self.radii)), dtype=bool)
+        pts = self.in_world(poses)
+        touch = (target.signed_distance(pts.reshape(-1, 3)).reshape(n, -1) < self.radii - 0.005)
+        out = np.ones_like(touch)
+        for f in np.unique(self.finger[self.finger > 0]):
+            mine = self.finger == f
+            lv = self.level[mine]
+            first = np.where(touch[:, mine], lv[None, :], np.inf).min(axis=1)  # (N,) level of first touch
+            out[:, mine] = lv[None, :] <= first[:, None]
+        return out
 
     def in_world(self, poses: np.ndarray) -> np.ndarray:
         """Sphere centres for TCP poses (N, 4, 4) -> (N, S, 3) [m]."""

@@ -57,3 +57,33 @@ def test_evaluate_cli_writes_tables_and_resumes(tmp_path) -> None:
     rows = list(csv.DictReader(open(out / "results.csv")))
     assert [r["seed"] for r in rows] == ["3", "4"]
     assert np.isfinite(float(rows[1]["wall_s"]))
+
+
+def test_thumb_geometry_and_grasp_shifts() -> None:
+    """The thumb closes beside the fingers (y_tcp < 0): narrow objects are grasped off the TCP so
+    that it lands on them; tall faces and spheres as documented."""
+    from expert.grasps import HandSpec, plan_grasps
+    from expert.perception.primitives import Primitive
+    from expert.policy import shift_grasps, thumb_geometry, thumb_shifts
+
+    thumb_y, offset = thumb_geometry()
+    assert -0.04 < thumb_y < -0.025 and 0.01 < offset < 0.02
+    hand = HandSpec.ilimb(safe_edge_distance=0.008)
+    pose = np.eye(4)
+    pose[2, 3] = 0.9 + 0.045
+    box = Primitive(kind="box", pose=pose, size=np.array([0.046, 0.045, 0.09]))
+    g = plan_grasps(box, hand, support_plane=[0, 0, 1, -0.9])
+    shifts = thumb_shifts(g, box, offset, thumb_y)
+    top = g.regions == "face_+z"
+    assert top.any() and np.allclose(shifts[top], offset)  # 4.5 cm wide: the thumb needs the whole shift
+    side = ~top
+    down = g.poses[:, 2, 1] > 0.5  # y_tcp up: the thumb on the box's long lower part
+    assert np.allclose(shifts[side & down], 0.0) and np.all(shifts >= 0) and np.all(shifts <= offset + 1e-12)
+    moved = shift_grasps(g, shifts)
+    np.testing.assert_allclose(moved.poses[:, :3, 3] - g.poses[:, :3, 3], shifts[:, None] * g.poses[:, :3, 1])
+    np.testing.assert_allclose(moved.pregrasp_poses[:, :3, 3] - g.pregrasp_poses[:, :3, 3],
+                               shifts[:, None] * g.poses[:, :3, 1])
+    np.testing.assert_array_equal(moved.poses[:, :3, :3], g.poses[:, :3, :3])
+    ball = Primitive(kind="sphere", pose=pose, size=np.array([0.035]))
+    gb = plan_grasps(ball, hand)
+    assert np.allclose(thumb_shifts(gb, ball, offset, thumb_y), offset)

@@ -226,3 +226,25 @@ def test_com_check_accepts_stand_and_refuses_shifted_polygon(setup) -> None:
         ensure_com_valid(motion, shifted)
     bad = check_com(motion.com, shifted)
     assert not bad.valid and bad.first_invalid == 0 and bad.margins.max() < 0
+
+
+def test_keep_out_makes_configurations_invalid(setup) -> None:
+    """The extra validity test (the hand against a perceived object) is applied to every check."""
+    checker = setup["planner"].checker
+    q0 = setup["planner"].current_chain()
+    tcp = checker.model.site(MANIPULATION_CHAIN.tip).id
+    seen = []
+
+    def far_from_stand_tcp(data: mujoco.MjData) -> bool:
+        seen.append(data.site_xpos[tcp].copy())
+        return False
+
+    try:
+        checker.keep_out = far_from_stand_tcp
+        assert not checker.is_valid(q0)
+        np.testing.assert_allclose(seen[-1], setup["data"].site(MANIPULATION_CHAIN.tip).xpos, atol=1e-9)
+        checker.keep_out = lambda data: True
+        assert checker.is_valid(q0)
+    finally:
+        checker.keep_out = None
+    assert checker.is_valid(q0)

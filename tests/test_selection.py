@@ -134,3 +134,22 @@ def test_select_grasps_filters_and_orders(spheres: HandSpheres) -> None:
     far = Primitive(kind="sphere", pose=_pose([2.5, 0.0, 0.94]), size=np.array([0.04]))
     sel_far = select_grasps(plan_grasps(far, hand, support_plane=plane), cmap, base, tcp, spheres, plane=plane)
     assert len(sel_far.order) == 0 and "reachable" in sel_far.reason
+
+
+def test_closing_sweep_reaches_past_the_tcp_and_stops_at_the_object() -> None:
+    """The closing thumb's arc reaches about 3-4 cm past the TCP along the approach (the open
+    hand only about 1 cm); a digit that touches the object stops there."""
+    open_hand = HandSpheres.from_model()
+    sweep = HandSpheres.closing_sweep()
+    assert (open_hand.centers[:, 2] + open_hand.radii).max() < 0.02
+    assert (sweep.centers[:, 2] + sweep.radii).max() > 0.035
+    assert set(np.unique(sweep.finger)) == {0, 1, 2, 3, 4, 5} and sweep.level.max() == 1.0
+    down = _pose([0.0, 0.0, 1.0], np.diag([1.0, -1.0, -1.0]))
+    far = Primitive(kind="sphere", pose=_pose([0.0, 0.0, 5.0]), size=np.array([0.03]))
+    assert sweep.reached(down[None], far).all()  # nothing in the way: the whole sweep
+    ball = Primitive(kind="sphere", pose=_pose([0.0, 0.0, 1.0]), size=np.array([0.035]))
+    reached = sweep.reached(down[None], ball)[0]
+    assert not reached.all() and reached[sweep.finger == 0].all()
+    for f in range(1, 6):  # per digit, the levels reached are the first ones
+        lv = sweep.level[(sweep.finger == f) & reached]
+        assert lv.max() < 1.0 and np.all(sweep.level[(sweep.finger == f) & ~reached] > lv.max())
