@@ -405,3 +405,27 @@ def test_targets_changed_in_place_are_read(floor_model: mujoco.MjModel) -> None:
     fresh = replace(targets, com=targets.com.copy(), hands=(targets.hands[0].copy(),))
     np.testing.assert_allclose(tau, ctrl.compute(state, fresh), atol=1e-9)
     assert np.abs(tau - ctrl.compute(state, replace(fresh, com=fresh.com - [0, 0.02, 0]))).max() > 1.0
+
+
+def test_kernel_log3_matches_pinocchio_near_zero_and_pi() -> None:
+    """The compiled rotation error equals pin.log3 for random, tiny and nearly half-turn rotations."""
+    from controllers import _kernels
+
+    rng = np.random.default_rng(4)
+    out = np.empty(3)
+    for angle in [*rng.uniform(0, np.pi, 200), 1e-9, 1e-5, 1e-3, np.pi - 1e-2, np.pi - 1e-4, np.pi - 1e-7]:
+        axis = rng.normal(size=3)
+        rot = pin.exp3(angle * axis / np.linalg.norm(axis))
+        _kernels.log3(rot, out)
+        expected = pin.log3(rot)
+        if angle > np.pi - 1e-3:  # +-pi axis sign is a convention; compare as rotations
+            np.testing.assert_allclose(pin.exp3(out), rot, atol=1e-7)
+            assert abs(np.linalg.norm(out) - np.linalg.norm(expected)) < 1e-7
+        else:
+            np.testing.assert_allclose(out, expected, atol=1e-10)
+    a = rng.normal(size=(18, 18))
+    spd, b = a @ a.T + np.eye(18), rng.normal(size=18)
+    x = b.copy()
+    assert _kernels.chol_solve(spd.copy(), x)
+    np.testing.assert_allclose(spd @ x, b, atol=1e-9)
+    assert not _kernels.chol_solve(-spd, b.copy())  # not positive definite: reported, as dposv does
