@@ -100,7 +100,11 @@ class ExpertConfig:
         transit_clearance: least distance of the open hand's sphere model from the target along
             the planned transit to the pre-grasp [m] (the hand's tracking error; a knocked sphere
             rolls off the table).
-        transit_speed: fraction of the joint speed limits that the planned transit uses.
+        transit_speed: fraction of the joint speed limits that the planned transit uses (0.8
+            gave 4 falls in 100 episodes, the fast arm swing throwing the robot off balance or the
+            lagging hand into the table; 0.55 gave 1).
+        reach_tolerance: a hand farther than this from the grasp pose at the end of the approach
+            has not got there; the grasp counts as failed ("not_reached") without closing [m].
         min_tcp_height: a top grasp of a box whose TCP is lower above the table plane is raised to
             this height [m], so that the closing thumb's arc (it reaches about 3 cm past the TCP)
             stays above the table; 0 disables. Round objects are not raised: they squeeze out of a
@@ -137,7 +141,8 @@ class ExpertConfig:
     thumb_offset: float | None = None
     fallback_safe_edge_distance: float = 0.008
     transit_clearance: float = 0.03
-    transit_speed: float = 0.8
+    transit_speed: float = 0.55
+    reach_tolerance: float = 0.025
 
     def __post_init__(self) -> None:
         if self.baseline not in BASELINES:
@@ -565,7 +570,8 @@ class GraspExpert:
 
     # ---------------------------------------------------------------- 4. act
     def execute(self, plan: GraspPlan) -> str:
-        """Transit, approach, close, lift, hold. Returns "success", "empty_grasp", "dropped" or "ended"."""
+        """Transit, approach, close, lift, hold. Returns "success", "not_reached", "empty_grasp",
+        "dropped", "not_lifted" or "ended"."""
         cfg = self.config
         self._closed_at = None  # the hand pose where the hand closed, once it did
         self._gaze = plan.grasp_pose[:3, 3].copy()
@@ -574,6 +580,15 @@ class GraspExpert:
         if not self._cartesian(self.u.targets.hands[0].copy(), plan.grasp_pose, plan.q_grasp, cfg.approach_time,
                                grip=0.0):
             return "ended"
+        for _ in range(15):  # a lagging hand gets 0.3 s more to get there
+            if np.linalg.norm(self.tcp_pose()[:3, 3] - plan.grasp_pose[:3, 3]) <= cfg.reach_tolerance:
+                break
+            if not self._step(self._setpoint(plan.grasp_pose, plan.q_grasp, grip=0.0)):
+                return "ended"
+        if np.linalg.norm(self.tcp_pose()[:3, 3] - plan.grasp_pose[:3, 3]) > cfg.reach_tolerance:
+            # The hand stopped short (it ends within 1 cm where it can get there): closing here
+            # would only push the object away.
+            return "not_reached"
         hand = self._pressed(plan.grasp_pose)
         if not self._cartesian(self.u.targets.hands[0].copy(), hand, plan.q_grasp, 0.3, grip=0.0):
             return "ended"
@@ -626,9 +641,12 @@ class GraspExpert:
             # Opened up in the air, a held object would fall from the lift height and roll or tip.
             if not self._cartesian(self.u.targets.hands[0].copy(), self._closed_at, plan.q_grasp, 0.7, grip=1.0):
                 return False
-        for _ in range(15):
+        # Open fully before backing off: half-closed fingers that pull out sweep the object away.
+        for k in range(int(round(1.2 * self.config.close_time / self.u.control_dt))):
             if not self._step(self._setpoint(self.u.targets.hands[0], plan.q_grasp, grip=0.0)):
                 return False
+            if k >= 15 and self.finger_closure() < 0.1:
+                break
         if not self._cartesian(self.u.targets.hands[0].copy(), plan.pre_pose, plan.q_pre, 0.6, grip=0.0):
             return False
         if not self.config.retreat:
