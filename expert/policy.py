@@ -18,8 +18,16 @@ Stages of one episode (banner-marked in :meth:`GraspExpert.run`):
    Algorithm 1 (:func:`expert.base_placement.rank_bases`) over all non-colliding grasps, ask the
    env to relocate there, and perceive again (bounded).
 4. ACT: follow the planned motion to the pre-grasp, move in, close the hand (one synchronized
-   closure), lift, hold. A grasp that closes on nothing is detected from the finger angles and
-   the next grasp is tried (the paper's future work, here done).
+   closure), lift, hold. Failed grasps are detected from proprioception and the next grasp is
+   tried (the paper's future work, here done): a hand that stops short of the grasp pose is not
+   closed; a hand that closes on nothing is seen from the finger angles; an object lifted but not
+   held (the env counts a grasp only with the thumb on it) is put back down before the hand
+   opens; the hand opens fully before it backs off; when the arm then hides the object from the
+   head camera, it goes back to its start posture and looks again.
+
+Grasps are moved toward the thumb's side of the TCP before selection (:func:`thumb_shifts`):
+the i-limb model's thumb closes 3.2 cm beside the TCP, so that on a narrow object centred at the
+TCP it only grazes the object's side.
 
 Baselines (``ExpertConfig.baseline``): ``"full"``; ``"no_reposition"``; ``"single_grasp"`` (the
 base is chosen for the single best grasp only, inverse-reachability style as in Vahrenkamp 2013 /
