@@ -67,6 +67,8 @@ def test_spaces_copies_reward_terms(env_id: str) -> None:
         obs, reward, terminated, truncated, info = env.step(a)
         assert env.observation_space.contains(obs)
         assert reward == sum(info["reward_terms"].values())
+        # a step that keeps the episode going must pay more than ending it by a fall
+        assert reward > 0, info["reward_terms"]
         assert isinstance(info["is_success"], bool)
         assert "termination" in info
     env.close()

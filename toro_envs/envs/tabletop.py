@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import mujoco
@@ -25,6 +26,8 @@ from toro_envs.scene import (
 
 #: Where the right hand works well at table height, in the pelvis frame [m] (x ahead, y left).
 REACH_ZONE = ((0.30, 0.45), (-0.30, -0.08))
+#: length scale of the bounded distance rewards, 1 - tanh(d / REWARD_LENGTH) [m]
+REWARD_LENGTH = 0.2
 #: Randomization ranges of the objects: sizes [m] per kind, mass [kg], friction.
 SIZE_RANGES = {"sphere": ((0.030, 0.045),), "box": ((0.04, 0.07), (0.04, 0.07), (0.05, 0.10)),
                "cylinder": ((0.025, 0.040), (0.08, 0.15))}
@@ -97,9 +100,11 @@ class ReachEnv(TableTopEnv):
     Proprioception (91) + goal: target position (3) and quaternion (w, x, y, z) (4).
 
     ## Rewards
-    ``reward = distance + orientation + success + alive`` with ``distance = -w_dist * |p - p*|``
-    [m], ``orientation = -w_rot * angle(R, R*)`` [rad], ``success = w_success`` inside the tolerance
-    (``pos_tol`` = 0.02 m and ``rot_tol`` = 0.2 rad), ``alive = w_alive``.
+    ``reward = distance + orientation + success + alive`` with ``distance = w_dist * (1 -
+    tanh(|p - p*| / 0.2 m))``, ``orientation = w_rot * (1 - angle(R, R*) / pi)``, ``success =
+    w_success`` inside the tolerance (``pos_tol`` = 0.02 m and ``rot_tol`` = 0.2 rad), ``alive =
+    w_alive``. Every term is >= 0, so ending the episode early (a fall) never pays: with
+    distance penalties instead, PPO learned to fall within 150k steps.
 
     ## Starting state
     ``stand`` at the table's first candidate base (facing it); rectangular or round table, height
@@ -114,7 +119,8 @@ class ReachEnv(TableTopEnv):
     ``w_rot`` = 0.1, ``w_success`` = 1, ``w_alive`` = 0.1; and those of :class:`ToroEnv`.
 
     ## Version history
-    * v0: first version.
+    * v0: first version (before the first release the distance and orientation terms became
+      bounded rewards instead of penalties).
     """
 
     goal_dim = 7
@@ -160,7 +166,8 @@ class ReachEnv(TableTopEnv):
 
     def _reward(self, action: Any) -> tuple[float, dict[str, float]]:
         ev = self._evaluation
-        terms = {"distance": -self.w_dist * ev["distance"], "orientation": -self.w_rot * ev["angle"],
+        terms = {"distance": self.w_dist * (1.0 - math.tanh(ev["distance"] / REWARD_LENGTH)),
+                 "orientation": self.w_rot * (1.0 - ev["angle"] / math.pi),
                  "success": self.w_success * float(ev["success"]), "alive": self.w_alive}
         return sum(terms.values()), terms
 
@@ -183,10 +190,12 @@ class GraspEnv(TableTopEnv):
     :meth:`table_info`.
 
     ## Rewards
-    ``reward = reach + grasp + lift + success`` with ``reach = -w_reach * |p_tcp - p_obj|`` [m],
+    ``reward = reach + grasp + lift + success`` with ``reach = w_reach * (1 - tanh(|p_tcp -
+    p_obj| / 0.2 m))``,
     ``grasp = w_grasp`` when the thumb and at least one finger touch the object, ``lift = w_lift *
     clip(h / 0.1, 0, 1)`` with h [m] the lift of the object above its resting height (only while
-    grasped), ``success = w_success`` once held for ``hold_time``.
+    grasped), ``success = w_success`` once held for ``hold_time``. Every term is >= 0 (a fall or
+    a dropped object ends the episode and its rewards; it never pays).
 
     ## Randomizations
     Table kind and height (0.85-0.95 m); object kind; size (sphere r 3-4.5 cm; box 4-7 x 4-7 x
@@ -213,7 +222,8 @@ class GraspEnv(TableTopEnv):
     :class:`ToroEnv`.
 
     ## Version history
-    * v0: first version.
+    * v0: first version (before the first release the reach term became a bounded reward instead
+      of a distance penalty).
     """
 
     privileged_dim = 19
@@ -279,7 +289,8 @@ class GraspEnv(TableTopEnv):
 
     def _reward(self, action: Any) -> tuple[float, dict[str, float]]:
         ev = self._evaluation
-        terms = {"reach": -self.w_reach * ev["tcp_to_object"], "grasp": self.w_grasp * float(ev["grasped"]),
+        terms = {"reach": self.w_reach * (1.0 - math.tanh(ev["tcp_to_object"] / REWARD_LENGTH)),
+                 "grasp": self.w_grasp * float(ev["grasped"]),
                  "lift": self.w_lift * float(np.clip(ev["lift"] / self.lift_height, 0.0, 1.0)) * float(ev["grasped"]),
                  "success": self.w_success * float(ev["success"])}
         return sum(terms.values()), terms
