@@ -67,8 +67,9 @@ def test_spaces_copies_reward_terms(env_id: str) -> None:
         obs, reward, terminated, truncated, info = env.step(a)
         assert env.observation_space.contains(obs)
         assert reward == sum(info["reward_terms"].values())
-        # a step that keeps the episode going must pay more than ending it by a fall
-        assert reward > 0, info["reward_terms"]
+        # a step that keeps the episode going must pay more than ending it by a fall (the cost of
+        # a relocation is the one penalty: it is paid for the request, not avoided by falling)
+        assert sum(v for k, v in info["reward_terms"].items() if k != "relocation") > 0, info["reward_terms"]
         assert isinstance(info["is_success"], bool)
         assert "termination" in info
     env.close()
