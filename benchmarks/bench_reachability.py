@@ -9,6 +9,9 @@ Measured in one run, each vectorized query beside a plain per-query Python loop:
   random poses in the workspace's bounding box (cache-unfriendly) and for grasp-like poses in a
   20 cm region, vectorized vs. ``is_reachable`` called once per pose;
 * capability per point, vectorized vs. looped;
+* the same two queries by their numpy reference paths (``is_reachable_numpy``,
+  ``capability_numpy``; the default paths are compiled with numba), and whether the compiled
+  verdicts equal the reference's on the timed poses;
 * the cube query of base placement (20 cm cube), vectorized vs. looped;
 * accuracy: coverage (fresh FK poses reported reachable) and agreement with pinocchio IK on
   1000 random poses in the workspace's bounding box;
@@ -141,12 +144,26 @@ def main(argv: list[str] | None = None) -> int:
                   lambda: cmap.capability(poses[:, :3, 3]),
                   lambda: [cmap.capability(q[:3, 3]) for q in poses[:loop_n]], n, loop_n),
     ]
+    # The numpy reference paths (is_reachable_numpy, capability_numpy) in the same run, for comparison.
+    numpy_rows = [
+        rate_pair("is_reachable_numpy, random poses in workspace box", lambda: cmap.is_reachable_numpy(poses),
+                  lambda: [cmap.is_reachable_numpy(q) for q in poses[:loop_n]], n, loop_n),
+        rate_pair("is_reachable_numpy, grasp-like poses in a 20 cm region", lambda: cmap.is_reachable_numpy(local),
+                  lambda: [cmap.is_reachable_numpy(q) for q in local[:loop_n]], n, loop_n),
+        rate_pair("capability_numpy, random points in workspace box",
+                  lambda: cmap.capability_numpy(poses[:, :3, 3]),
+                  lambda: [cmap.capability_numpy(q[:3, 3]) for q in poses[:loop_n]], n, loop_n),
+    ]
+    same = bool(np.array_equal(cmap.is_reachable(poses), cmap.is_reachable_numpy(poses))
+                and np.array_equal(cmap.is_reachable(local), cmap.is_reachable_numpy(local)))
     m = 20_000
     targets = local[:m]
     rows.append(rate_pair("cube_query (20 cm cube), grasp targets",
                           lambda: cmap.cube_query(targets, 0.20),
                           lambda: [cmap.cube_query(t, 0.20) for t in targets[:5000]], m, 5000))
     result["queries"] = rows
+    result["queries_numpy_reference"] = numpy_rows
+    result["compiled_equals_numpy"] = same
     result["load_average_during_queries"] = [float(load_before), os.getloadavg()[0]]
     result["query_goal_per_ms"] = 20_000
     result["paper_per_ms"] = 2_000
@@ -189,10 +206,11 @@ def main(argv: list[str] | None = None) -> int:
               f"(goal <= 180 s), identical to shipped: {b['identical_to_shipped']}")
     print(f"\nload average before/after the query timing: {load_before} / {os.getloadavg()[0]:.2f} "
           f"on {os.cpu_count()} CPUs (wall-clock rates suffer when other processes run; CPU-time rates less)")
-    print(f"{'query':52s} {'vectorized/ms':>14s} {'(CPU time)':>11s} {'loop/ms':>9s} {'speedup':>8s}")
-    for r in rows:
-        print(f"{r['query']:52s} {r['vectorized_per_ms']:14,.0f} {r['vectorized_per_ms_cpu']:11,.0f} "
+    print(f"{'query':58s} {'vectorized/ms':>14s} {'(CPU time)':>11s} {'loop/ms':>9s} {'speedup':>8s}")
+    for r in rows + numpy_rows:
+        print(f"{r['query']:58s} {r['vectorized_per_ms']:14,.0f} {r['vectorized_per_ms_cpu']:11,.0f} "
               f"{r['loop_per_ms']:9,.1f} {r['speedup']:7,.0f}x")
+    print(f"compiled verdicts equal the numpy reference's on both pose sets: {same}")
     a = result["accuracy"]
     print(f"\nfresh FK poses reported reachable: {a['fk_reported_reachable']:.4f} of {a['fk_poses']}")
     print(f"agreement with pinocchio IK on {a['ik_poses']} random poses: {a['agreement_with_ik']:.4f} "

@@ -56,6 +56,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import zipfile
 from dataclasses import dataclass
 from importlib.resources import files
@@ -63,6 +64,7 @@ from pathlib import Path
 
 import numpy as np
 
+from reachability import _kernels
 from reachability.kinematics import Chain
 from reachability.orientations import OrientationSet
 
@@ -243,6 +245,14 @@ class CapabilityMap:
         self._inv_res32 = np.float32(self._inv_res)
         self._hi32 = (np.array(self.shape, dtype=np.float32) - 1)[:, None]
         self._strides32 = np.array(self._strides, dtype=np.int32)[:, None]
+        # The compiled kernels' views of the same constants.
+        self._k_origin32 = self.origin.astype(np.float32)
+        self._k_hi32 = np.array(self.shape, dtype=np.float32) - 1
+        self._k_strides = np.array(self._strides, dtype=np.int64)
+        self._k_shape = np.array(self.shape, dtype=np.int64)
+        self._k_roll = np.array([math.pi, o._roll_scale], dtype=np.float32)
+        self._k_bands, self._k_first, self._k_sectors = _kernels.roll_bands(o.n_rolls, o._roll_scale)
+        self._k_lut2 = (2 * o.lut + o._lut_helper).astype(np.int32)
 
     @classmethod
     def from_bits(
@@ -323,6 +333,11 @@ class CapabilityMap:
     def is_reachable(self, poses_in_base: np.ndarray) -> np.ndarray:
         """Whether TCP poses are reachable, by their voxel and orientation bin.
 
+        One compiled pass over the poses (:func:`reachability._kernels.is_reachable`); it gives
+        the verdicts of :meth:`is_reachable_numpy`, the reference, exactly, and leaves the rare
+        poses it cannot decide bit-exactly (a roll within 4e-6 rad of a sector border whose two
+        sectors differ, a non-rotation) to it.
+
         Args:
             poses_in_base: TCP poses in the base frame, (N, 4, 4) (or one (4, 4)), [m].
 
@@ -332,6 +347,27 @@ class CapabilityMap:
         Raises:
             ValueError: wrong shape, or NaN / inf in the entries a verdict reads (position, z
                 column, and ``R[0:2, 0:2]``; the others do not change the answer).
+        """
+        flat = _poses(poses_in_base, check=False)
+        n = flat.shape[0]
+        out = np.empty(n, dtype=bool)
+        undecided = np.empty(n, dtype=np.int64)
+        o = self.orientations
+        bad, n_und = _kernels.is_reachable(flat, self._k_origin32, self._inv_res32, self._k_hi32, self._k_strides,
+                                           self._vox_word, self._words, self._k_lut2, o.lut_size, self._k_roll,
+                                           self._k_bands, self._k_first, self._k_sectors, out, undecided)
+        if bad >= 0:
+            self.is_reachable_numpy(flat.reshape(-1, 4, 4))  # raises the reference's ValueError
+            raise AssertionError("the compiled and the numpy paths disagree on non-finite entries")
+        if n_und:
+            idx = undecided[:n_und]
+            out[idx] = self.is_reachable_numpy(flat[idx].reshape(-1, 4, 4))
+        return out
+
+    def is_reachable_numpy(self, poses_in_base: np.ndarray) -> np.ndarray:
+        """The numpy reference of :meth:`is_reachable` (same arguments, results and errors).
+
+        Chunks of float32 array operations: voxel index, octahedral table cell, roll sector.
         """
         flat = _poses(poses_in_base, check=False)
         n = flat.shape[0]
@@ -387,6 +423,16 @@ class CapabilityMap:
         Raises:
             ValueError: wrong shape, or NaN / inf entries.
         """
+        p = _points(points_in_base, check=False)
+        out = np.empty(p.shape[0])
+        if _kernels.capability(p, self.origin, self._inv_res, self._k_shape, self._k_strides, self._capability,
+                               out) >= 0:
+            self.capability_numpy(points_in_base)  # raises the reference's ValueError
+            raise AssertionError("the compiled and the numpy paths disagree on non-finite entries")
+        return out
+
+    def capability_numpy(self, points_in_base: np.ndarray) -> np.ndarray:
+        """The numpy reference of :meth:`capability` (same arguments, results and errors)."""
         p = _points(points_in_base).astype(np.float32)  # the same rounding as is_reachable
         vox = self._voxel_index(p[:, 0], p[:, 1], p[:, 2])
         return np.take(self._capability, vox).astype(float)
@@ -587,8 +633,9 @@ def _poses(poses: np.ndarray, check: bool = True) -> np.ndarray:
     return flat
 
 
-def _points(points: np.ndarray) -> np.ndarray:
-    """Points (N, 3), (3,) or poses (N, 4, 4) as (N, 3) positions; raises on bad shapes and NaN."""
+def _points(points: np.ndarray, check: bool = True) -> np.ndarray:
+    """Points (N, 3), (3,) or poses (N, 4, 4) as (N, 3) positions; raises on bad shapes (and, with
+    ``check``, on NaN)."""
     p = np.asarray(points, dtype=float)
     if p.ndim == 3 and p.shape[1:] == (4, 4):
         p = p[:, :3, 3]
@@ -596,7 +643,8 @@ def _points(points: np.ndarray) -> np.ndarray:
         p = p[None]
     if p.ndim != 2 or p.shape[1] != 3:
         raise ValueError(f"points must have shape (N, 3) (or poses (N, 4, 4)), got {np.shape(points)}")
-    _check_finite(p)
+    if check:
+        _check_finite(p)
     return p
 
 

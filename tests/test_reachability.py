@@ -305,6 +305,99 @@ def test_fast_reachability_layout_matches_the_bits(shipped):
     assert shipped.orientations.helper[d[:10_000]].mean() > 0.3
 
 
+def _rolled_to(poses: np.ndarray, targets: np.ndarray, row: int) -> np.ndarray:
+    """Poses turned about their own z axis so that atan2(R[row, 1], R[row, 0]) is ``targets``."""
+    out = poses.copy()
+    a = np.arctan2(poses[:, row, 1], poses[:, row, 0]) - targets
+    out[:, :3, :3] = poses[:, :3, :3] @ Rotation.from_euler("z", a[:, None]).as_matrix()
+    return out
+
+
+def test_compiled_queries_equal_the_numpy_reference(shipped):
+    # The compiled is_reachable / capability must give exactly the numpy reference's answers: the
+    # poses of the exactness test above (near +/-x, lower hemisphere, z = -0.0, next to voxel
+    # faces, outside the grid), rolls at and around the sector borders (where the compiled path
+    # defers to the reference when the two sectors' bits differ), axis-aligned rotations with
+    # signed zeros, non-rotations, and chunk borders.
+    rng = np.random.default_rng(21)
+    lo, hi = shipped.workspace_bounds()
+    o = shipped.orientations
+    poses = random_poses(rng, 120_000, lo - 0.3, hi + 0.3)
+    near_x = Rotation.from_rotvec(rng.normal(scale=0.3, size=(10_000, 3))) * Rotation.from_euler("y", 90, degrees=True)
+    poses[:10_000, :3, :3] = near_x.as_matrix() * np.where(rng.random(10_000) < 0.5, 1.0, -1.0)[:, None, None]
+    poses[10_000:11_000, 2, 2] *= -1.0
+    horizontal = Rotation.from_euler("zx", np.column_stack([rng.uniform(-180, 180, 500), np.full(500, 90.0)]),
+                                     degrees=True).as_matrix()
+    horizontal[:, 2, 2] = -0.0
+    poses[11_000:11_500, :3, :3] = horizontal
+    poses[12_000:13_000, :3, 3] = shipped.origin + rng.integers(0, 20, (1000, 3)) * shipped.resolution + \
+        rng.choice([-1e-5, 1e-5, 0.0], (1000, 3))
+    # Rolls next to the sector borders t_j = pi - j / scale (and the unscaled multiples of 30 deg),
+    # offsets from 0 to 2e-5 rad, through either pair of entries the roll may read.
+    inside = random_poses(rng, 40_000, lo, hi)
+    j = rng.integers(0, o.n_rolls + 1, 40_000)
+    borders = np.where(rng.random(40_000) < 0.5, math.pi - j / o._roll_scale, math.pi - j * 2 * math.pi / o.n_rolls)
+    off = rng.choice([0.0, 1e-8, 1e-7, 5e-7, 1e-6, 3e-6, 4e-6, 5e-6, 1e-5, 2e-5], 40_000) * rng.choice([-1, 1], 40_000)
+    targets = np.clip(borders + off, -math.pi, math.pi)
+    rows = rng.integers(0, 2, 40_000)
+    inside[rows == 0] = _rolled_to(inside[rows == 0], targets[rows == 0], 0)
+    inside[rows == 1] = _rolled_to(inside[rows == 1], targets[rows == 1], 1)
+    # Axis-aligned rotations (all 48 signed permutations, entries +/-0.0 included).
+    perms = np.array([np.eye(3)[list(p)] for p in __import__("itertools").permutations(range(3))])
+    signs = np.array([[a, b, c] for a in (1, -1) for b in (1, -1) for c in (1, -1)], dtype=float)
+    axis = (perms[:, None] * signs[None, :, :, None]).reshape(-1, 3, 3)
+    axis = np.where(axis == 0, np.where(rng.random(axis.shape) < 0.5, 0.0, -0.0), axis)
+    aligned = random_poses(rng, 4800, lo, hi)
+    aligned[:, :3, :3] = axis[np.arange(4800) % len(axis)]
+    # Not rotations: zero approach, zero roll entries, tiny and huge entries.
+    odd = random_poses(rng, 400, lo, hi)
+    odd[:100, :3, 2] = 0.0
+    odd[100:200, :2, :2] = 0.0
+    odd[200:300, :3, :3] *= 1e-38
+    odd[300:, :3, :3] *= 1e30
+    everything = np.concatenate([poses, inside, aligned, odd])
+    with np.errstate(all="ignore"):  # the reference's warnings on the non-rotations
+        ref = shipped.is_reachable_numpy(everything)
+        assert ref[120_000:160_000].sum() > 1000
+        np.testing.assert_array_equal(shipped.is_reachable(everything), ref)
+        np.testing.assert_array_equal(shipped.is_reachable(everything[::-1]), ref[::-1])
+        np.testing.assert_array_equal(shipped.is_reachable(everything[7:1100]), ref[7:1100])  # other chunk borders
+        np.testing.assert_array_equal(shipped.is_reachable(np.ascontiguousarray(everything[::3])), ref[::3])
+        assert [shipped.is_reachable(p)[0] for p in everything[:: 997]] == ref[::997].tolist()
+    # Capability: the same points, also far outside the grid and beyond float32's range.
+    pts = np.concatenate([everything[:, :3, 3], rng.uniform(-1e6, 1e6, (1000, 3)),
+                          [[1e39, 0.0, 0.0], [0.0, -1e39, 0.0]]])
+    with np.errstate(invalid="ignore", over="ignore"):
+        np.testing.assert_array_equal(shipped.capability(pts), shipped.capability_numpy(pts))
+    np.testing.assert_array_equal(shipped.capability(everything[:5000]), shipped.capability_numpy(everything[:5000]))
+
+
+def test_compiled_queries_raise_like_the_reference(shipped):
+    pose = np.eye(4)
+    pose[:3, 3] = [0.4, -0.2, 0.1]
+    many = np.repeat(pose[None], 3000, axis=0)
+    for i, e, v in ((2500, (0, 3), np.nan), (1200, (1, 1), np.inf), (10, (2, 2), 1e39), (2999, (0, 1), -np.inf)):
+        bad = many.copy()
+        bad[i][e] = v
+        with pytest.raises(ValueError) as compiled, np.errstate(over="ignore"):
+            shipped.is_reachable(bad)
+        with pytest.raises(ValueError) as reference, np.errstate(over="ignore"):
+            shipped.is_reachable_numpy(bad)
+        assert str(compiled.value) == str(reference.value)
+    # Entries a verdict does not read may be anything, as in the reference.
+    bad = many.copy()
+    bad[:, 3, :3] = np.nan
+    bad[:, 2, 0] = np.inf
+    np.testing.assert_array_equal(shipped.is_reachable(bad), shipped.is_reachable_numpy(bad))
+    pts = np.zeros((100, 3))
+    pts[40, 1] = np.nan
+    with pytest.raises(ValueError) as compiled:
+        shipped.capability(pts)
+    with pytest.raises(ValueError) as reference:
+        shipped.capability_numpy(pts)
+    assert str(compiled.value) == str(reference.value)
+
+
 def test_cube_query_matches_brute_force(shipped):
     rng = np.random.default_rng(9)
     targets = random_poses(rng, 25, np.array([0.1, -0.5, -0.2]), np.array([0.6, 0.1, 0.5]))
