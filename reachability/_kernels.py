@@ -1,8 +1,8 @@
 r"""Compiled (numba) query loops of :class:`~reachability.maps.CapabilityMap`.
 
-Each kernel does in one pass over the poses what the numpy reference method of the same name in
-:mod:`reachability.maps` does in a dozen array passes (``is_reachable_numpy`` and so on; tests
-compare the two exactly), and gives the same answers:
+Each kernel does in one compiled loop over chunks of poses what the numpy reference method of
+the same name in :mod:`reachability.maps` does in a dozen array passes (``is_reachable_numpy``,
+``capability_numpy``; tests compare the two exactly), and gives the same answers:
 
 * every step the reference does in float32 (the pose entries, the voxel coordinates, the
   octahedral table cell, the roll sector arithmetic) is done here with the same float32
@@ -11,7 +11,7 @@ compare the two exactly), and gives the same answers:
 * the one step that is not, the arctangent of the roll: numpy's float32 ``arctan2`` is a SIMD
   routine within a few ulp of the true angle, not libm's (which is also 20 ns a call). The
   kernel maps the roll vector to its "diamond angle" (one division, a monotone function of the
-  angle, exact to 1e-16) and reads the sector from a table of diamond-angle bins
+  angle, exact to 1e-16) and compares it with the sector borders in that coordinate
   (:func:`roll_bands`), decided only where the angle is further than :data:`ROLL_MARGIN` rad
   (16 float32 ulp at pi) from every step of the reference's sector arithmetic. Nearer a border,
   the pose is decided when the voxel's bits of the sectors on both sides agree; otherwise it is
@@ -44,8 +44,6 @@ ROLL_MARGIN = 4e-6
 _INT32_MIN = -2147483648
 #: Poses per chunk of the compiled loops (their buffers stay in the L1 cache).
 _CHUNK = 512
-#: Bins of the diamond angle's table of roll sectors (:func:`roll_bands`).
-BAND_BINS = 1024
 
 
 @intrinsic
@@ -67,59 +65,47 @@ def _prefetch(typingctx, arr, idx):
     return sig, codegen
 
 
-def roll_bands(n_rolls: int, roll_scale: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Diamond-angle bands around the roll sector borders (see :func:`_roll_sector`).
+def roll_bands(n_rolls: int, roll_scale: float) -> np.ndarray:
+    """Bands around the roll sector borders in the diamond angle's quadrant coordinate (see :func:`_sector_code`).
 
     The reference's sector of the angle ``t = atan2(s, c)`` is ``trunc(fl32(fl32(pi - t) * scale))``,
     a step function of ``psi = pi - t`` (the angle of ``(-c, s)`` in [0, 2 pi)) with steps at
-    ``psi_j = j / scale - (fl32(pi) - pi)``, j = 1 .. n_rolls - 1 (to float32 rounding, 1e-6 rad).
+    ``psi_j = j / scale - (fl32(pi) - pi)``, which lie within [0, 1.06e-6 j pi / 6] above the
+    nominal borders ``j 2 pi / n_rolls`` (the scale is a hair under ``n_rolls / 2 pi``). With
+    ``n_rolls = 4 m`` every quadrant of ``psi`` holds m borders at the same offsets
+    ``i pi / (2 m)``; in the quadrant coordinate ``r = tan(a) / (1 + tan(a))`` of the offset ``a``
+    (the diamond angle's fractional part) each band is an interval.
 
     Returns:
-        ``(bands, first, sectors)``: ``bands`` (2 (n_rolls + 1),) float64: entry ``j`` is the lower
-        end of the band ``psi_j +/- ROLL_MARGIN`` in diamond angle (:func:`_diamond`), entry 0 is
-        -inf and entry ``n_rolls`` +inf; the upper ends follow at offset ``n_rolls + 1``. ``first``
-        (BAND_BINS * 5 / 4 + 1,) int64: per bin ``[b, b + 1) / (BAND_BINS / 4)`` of the diamond angle, the
-        number of upper band ends below it (at most one more lies inside a bin). ``sectors``
-        (BAND_BINS * 5 / 4 + 1,) int64: per bin, its roll sector where no band touches it, -1 where
-        one does (then ``bands`` and ``first`` decide), -2 beyond 4 (the branch cut's marker 5.0).
+        (2 m,) float64: ``r`` of the upper end of the band of the quadrant's first border, then
+        the (lower, upper) ``r`` of the bands of its m - 1 inner borders, then ``r`` of the lower
+        end of the band of the next quadrant's first border.
     """
-    pi32, s32 = float(np.float32(math.pi)), float(np.float32(roll_scale))
-    lo = [-math.inf]
-    hi = [-math.inf]
-    for j in range(1, n_rolls):
-        psi = j / s32 - (pi32 - math.pi)
-        lo.append(_diamond(math.cos(psi - ROLL_MARGIN), math.sin(psi - ROLL_MARGIN)))
-        hi.append(_diamond(math.cos(psi + ROLL_MARGIN), math.sin(psi + ROLL_MARGIN)))
-    lo.append(math.inf)
-    hi.append(math.inf)
-    upper = np.array(hi[1:-1])
-    edges = np.arange(BAND_BINS + 2) * (4.0 / BAND_BINS)
-    first = np.searchsorted(upper, edges[:-1], side="left")  # upper ends < bin start
-    if np.any(np.searchsorted(upper, edges[1:], side="left") - first > 1):
-        raise ValueError(f"{n_rolls} roll sectors are too many for {BAND_BINS} diamond-angle bins")
-    lo_a, hi_a = np.array(lo[1:-1]), np.array(hi[1:-1])
-    sectors = np.full(BAND_BINS * 5 // 4 + 1, -2, dtype=np.int64)
-    for b in range(BAND_BINS + 1):
-        touched = np.any((lo_a <= edges[b + 1]) & (hi_a >= edges[b]))
-        sectors[b] = -1 if touched else first[b]
-    first = np.concatenate([first, np.zeros(len(sectors) - len(first), dtype=first.dtype)])
-    return np.array(lo + hi, dtype=np.float64), first.astype(np.int64), sectors
+    if n_rolls % 4:
+        raise ValueError(f"the compiled roll sectors need a multiple of 4 sectors, got {n_rolls}")
+    m = n_rolls // 4
+    shift = 1.1e-6 * math.pi * 2  # the largest step offset, j = n_rolls, with some room
+
+    def r_of(a: float) -> float:
+        return math.tan(a) / (1.0 + math.tan(a))
+
+    out = [r_of(shift + ROLL_MARGIN)]
+    for i in range(1, m):
+        a = i * math.pi / (2 * m)
+        out += [r_of(a - ROLL_MARGIN), r_of(a + shift + ROLL_MARGIN)]
+    out.append(r_of(math.pi / 2 - ROLL_MARGIN))
+    return np.array(out, dtype=np.float64)
 
 
 @njit(**_JIT)
 def _diamond_or_cut(p: np.float32, q: np.float32) -> float:
-    """:func:`_diamond` of (p, q) in float64, or 5.0 (no bin's angle) on the branch cut q = +/-0."""
+    """Diamond angle of a vector (p, q) in float64: a monotone map of its angle in (0, 2 pi) onto
+    (0, 4), ``1 - p / (|p| + |q|)`` for q > 0 and ``3 + p / (|p| + |q|)`` for q < 0; 5.0 (beyond
+    every sector) on the branch cut q = +/-0."""
     p64, q64 = np.float64(p), np.float64(q)
     r = p64 / (abs(p64) + abs(q64))
     d = 1.0 - r if q64 > 0.0 else 3.0 + r
     return d if q64 != 0.0 else 5.0
-
-
-@njit(**_JIT)
-def _diamond(p: float, q: float) -> float:
-    """Diamond angle of a vector (p, q) with q != 0: a monotone map of its angle in (0, 2 pi) onto (0, 4)."""
-    r = p / (abs(p) + abs(q))
-    return 1.0 - r if q > 0.0 else 3.0 + r
 
 
 @njit(**_JIT)
@@ -130,18 +116,40 @@ def _sector(t: float, pi32: np.float32, scale32: np.float32) -> int:
 
 
 @njit(**_JIT)
-def _roll_sector(d: float, bands: np.ndarray, first: np.ndarray, sectors: np.ndarray, n_rolls: int) -> int:
+def _sector_code(d: float, bands: np.ndarray) -> int:
     """Roll sector of an angle given by its diamond angle ``d`` (:func:`_diamond_or_cut` of ``(-c, s)``
-    for ``atan2(s, c)``, exact to 1e-16) when it is further than ROLL_MARGIN from a sector border,
-    else -1 (also on the branch cut, where the sign of a zero decides between the first and the
-    last sector)."""
-    # Branch-free (the loop that calls it is vectorized): both lookups, then a select.
-    b = int(d * (BAND_BINS / 4.0))
-    k = sectors[b]
-    f = first[b]
-    f += d > bands[n_rolls + 2 + f]
-    f = f if d < bands[f + 1] else -1
-    return k if k >= 0 else (f if k == -1 else -1)
+    for ``atan2(s, c)``, exact to 1e-16) when it is further than ROLL_MARGIN from every step of the
+    reference's sector arithmetic, else -1 (also on the branch cut, where the sign of a zero
+    decides between the first and the last sector, and next to it). Branch-free (the caller's
+    loop is vectorized); ``bands`` from :func:`roll_bands`."""
+    m = bands.shape[0] // 2
+    quad = min(int(d), 4)
+    r = d - quad
+    k = m * quad
+    near = (d >= 4.0) | (r <= bands[0]) | (r >= bands[2 * m - 1])
+    for i in range(1, m):
+        lo, hi = bands[2 * i - 1], bands[2 * i]
+        k += r > hi
+        near |= (r >= lo) & (r <= hi)
+    return -1 if near else k
+
+
+@njit(**_JIT)
+def _sector_codes(d: np.ndarray, out: np.ndarray, bands: np.ndarray) -> None:
+    """out[i] = :func:`_sector_code` (d[i]) for 1-D arrays; the issue's 12 sectors (3 per quadrant)
+    with the bands in scalars, which LLVM vectorizes."""
+    if bands.shape[0] != 6:
+        for i in range(d.shape[0]):
+            out[i] = _sector_code(d[i], bands)
+        return
+    c0, a_lo, a_hi, b_lo, b_hi, c1 = bands[0], bands[1], bands[2], bands[3], bands[4], bands[5]
+    for i in range(d.shape[0]):
+        x = d[i]
+        quad = min(int(x), 4)
+        r = x - quad
+        k = 3 * quad + np.int64(r > a_hi) + np.int64(r > b_hi)
+        near = (x >= 4.0) | (r <= c0) | (r >= c1) | ((r >= a_lo) & (r <= a_hi)) | ((r >= b_lo) & (r <= b_hi))
+        out[i] = -1 if near else k
 
 
 @njit(**_JIT)
@@ -160,8 +168,8 @@ def _word_bit(w: int, t: float, pi32: np.float32, scale32: np.float32) -> int:
 
 @njit(**_JIT)
 def is_reachable(flat: np.ndarray, origin: np.ndarray, inv_res: np.float32, hi: np.ndarray, strides: np.ndarray,
-                 vox_word: np.ndarray, words: np.ndarray, lut2: np.ndarray, lut_size: int, consts: np.ndarray,
-                 bands: np.ndarray, first: np.ndarray, sectors: np.ndarray, out: np.ndarray,
+                 vox_row: np.ndarray, words: np.ndarray, n_directions: int, lut2: np.ndarray, lut_size: int,
+                 consts: np.ndarray, bands: np.ndarray, out: np.ndarray,
                  undecided: np.ndarray) -> tuple[int, int]:
     """Reachability verdicts of poses (see the module docstring and ``CapabilityMap.is_reachable``).
 
@@ -176,13 +184,15 @@ def is_reachable(flat: np.ndarray, origin: np.ndarray, inv_res: np.float32, hi: 
         inv_res: 1 / voxel edge, float32.
         hi: largest voxel index per axis, (3,) float32.
         strides: flat-index strides of the grid axes, (3,) int64.
-        vox_word: offset of each voxel's row of words (0: the empty row), (n_voxels,) int32.
-        words: roll-sector bit words per (occupied voxel, direction), unsigned integers of <= 32 bits.
-        lut2: per cell of the two octahedral tables, (2 (lut_size + 1)^2,) int32: twice its nearest
+        vox_row: each voxel's row of words (0: the empty row), (n_voxels,) integers (uint16 where they
+            fit: the smaller the tables of this pass, the more of them stays in the L2 cache).
+        words: roll-sector bit words, row-major (1 + occupied voxels, directions), unsigned integers.
+        n_directions: number of directions (words per row).
+        lut2: per cell of the two octahedral tables, (2 (lut_size + 1)^2,) int16 or int32: twice its nearest
             direction, plus 1 where that direction's roll helper axis is y.
         lut_size: side of the octahedral tables.
         consts: ``(pi, roll scale)`` as float32, (2,).
-        bands, first, sectors: :func:`roll_bands` of the orientation set.
+        bands: :func:`roll_bands` of the orientation set (n_rolls a multiple of 4).
         out: verdicts (written), (N,) bool.
         undecided: indices of the poses left to the reference (written), (N,) int64.
 
@@ -192,7 +202,6 @@ def is_reachable(flat: np.ndarray, origin: np.ndarray, inv_res: np.float32, hi: 
         ``undecided[:n_undecided]`` (their ``out`` entries are unspecified).
     """
     n = flat.shape[0]
-    n_rolls = bands.shape[0] // 2 - 1
     half = np.float32(0.5 * lut_size)
     row_off = np.float32(0.5 * lut_size + 0.5 * (lut_size + 1))  # half + c of the reference
     c = 0.5 * (lut_size + 1)
@@ -205,8 +214,8 @@ def is_reachable(flat: np.ndarray, origin: np.ndarray, inv_res: np.float32, hi: 
     h0, h1, h2 = hi[0], hi[1], hi[2]
     s0, s1, s2 = strides[0], strides[1], strides[2]
     chunk = _CHUNK
-    ibuf = np.empty((2, chunk), dtype=np.int64)  # voxel, table cell
-    diam = np.empty((2, chunk), dtype=np.float64)  # diamond angles of the two roll candidates
+    ibuf = np.empty((4, chunk), dtype=np.int64)  # voxel, table cell, the two roll sector codes
+    diam = np.empty((2, chunk), dtype=np.float64)  # the diamond angles of the two roll entry pairs
     widx = np.empty((2, chunk), dtype=np.int64)
     sector = np.empty((2, chunk), dtype=np.int64)
     n_und = 0
@@ -248,6 +257,7 @@ def is_reachable(flat: np.ndarray, origin: np.ndarray, inv_res: np.float32, hi: 
                 uc = u if ok else zero
                 vc = v if ok else zero
                 ibuf[1, j] = int(uc) * side + int(vc) if ok else -1
+                # Diamond angles of both entry pairs the roll may read (the cell's direction picks one).
                 diam[0, j] = _diamond_or_cut(-r00, r01)
                 diam[1, j] = _diamond_or_cut(-r10, r11)
             if n_bad:
@@ -259,18 +269,20 @@ def is_reachable(flat: np.ndarray, origin: np.ndarray, inv_res: np.float32, hi: 
                         chk += x - x
                     if chk != zero:
                         return i, n_und
+            for t in range(2):
+                _sector_codes(diam[t, :m], ibuf[2 + t, :m], bands)
             # Pass 2: word index and roll sector (-1 / -2: near a sector border, helper axis x / y;
             # -3: not a rotation).
             for j in range(m):
                 cell = ibuf[1, j]
-                e = lut2[max(cell, 0)]
+                e = np.int64(lut2[max(cell, 0)])
                 helper = e & 1
-                widx[buf, j] = vox_word[ibuf[0, j]] + (e >> 1)
-                k = _roll_sector(diam[helper, j], bands, first, sectors, n_rolls)
+                wi = np.int64(vox_row[ibuf[0, j]]) * n_directions + (e >> 1)
+                widx[buf, j] = wi
+                _prefetch(words, wi)
+                k = ibuf[2 + helper, j]
                 k = k if k >= 0 else -1 - helper
                 sector[buf, j] = k if cell >= 0 else -3
-            for j in range(m):
-                _prefetch(words, widx[buf, j])
         if ci == 0:
             continue
         # Pass 3, one chunk behind (its words were prefetched a chunk ago): the verdicts.

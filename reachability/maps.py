@@ -251,8 +251,10 @@ class CapabilityMap:
         self._k_strides = np.array(self._strides, dtype=np.int64)
         self._k_shape = np.array(self.shape, dtype=np.int64)
         self._k_roll = np.array([math.pi, o._roll_scale], dtype=np.float32)
-        self._k_bands, self._k_first, self._k_sectors = _kernels.roll_bands(o.n_rolls, o._roll_scale)
-        self._k_lut2 = (2 * o.lut + o._lut_helper).astype(np.int32)
+        # The compiled is_reachable needs a multiple of 4 roll sectors (12 in the issue's layout).
+        self._k_bands = _kernels.roll_bands(o.n_rolls, o._roll_scale) if o.n_rolls % 4 == 0 else None
+        self._k_lut2 = (2 * o.lut + o._lut_helper).astype(np.int16 if 2 * o.n_directions < 2**15 else np.int32)
+        self._k_vox_row = (self._vox_word // o.n_directions).astype(np.uint16 if len(occ) < 2**16 else np.int32)
 
     @classmethod
     def from_bits(
@@ -349,13 +351,15 @@ class CapabilityMap:
                 column, and ``R[0:2, 0:2]``; the others do not change the answer).
         """
         flat = _poses(poses_in_base, check=False)
+        if self._k_bands is None:
+            return self.is_reachable_numpy(flat.reshape(-1, 4, 4))
         n = flat.shape[0]
         out = np.empty(n, dtype=bool)
         undecided = np.empty(n, dtype=np.int64)
         o = self.orientations
         bad, n_und = _kernels.is_reachable(flat, self._k_origin32, self._inv_res32, self._k_hi32, self._k_strides,
-                                           self._vox_word, self._words, self._k_lut2, o.lut_size, self._k_roll,
-                                           self._k_bands, self._k_first, self._k_sectors, out, undecided)
+                                           self._k_vox_row, self._words, o.n_directions, self._k_lut2, o.lut_size,
+                                           self._k_roll, self._k_bands, out, undecided)
         if bad >= 0:
             self.is_reachable_numpy(flat.reshape(-1, 4, 4))  # raises the reference's ValueError
             raise AssertionError("the compiled and the numpy paths disagree on non-finite entries")

@@ -372,6 +372,24 @@ def test_compiled_queries_equal_the_numpy_reference(shipped):
     np.testing.assert_array_equal(shipped.capability(everything[:5000]), shipped.capability_numpy(everything[:5000]))
 
 
+def test_compiled_reachability_for_other_roll_counts():
+    # 8 rolls (2 per quadrant: the compiled path's general band loop) and 6 (not a multiple of 4:
+    # the numpy path) on a random map.
+    rng = np.random.default_rng(5)
+    for n_rolls in (8, 6):
+        o = OrientationSet.default(60, n_rolls)
+        bits = rng.random((6, 5, 4, o.size)) < 0.4
+        bits[[0, -1]] = bits[:, [0, -1]] = bits[:, :, [0, -1]] = False
+        cmap = CapabilityMap.from_bits(np.array([-0.1, -0.1, -0.1]), 0.05, bits, o, TORO_CHAIN, "x")
+        poses = random_poses(rng, 20_000, np.full(3, -0.12), np.full(3, 0.22))
+        np.testing.assert_array_equal(cmap.is_reachable(poses), cmap.is_reachable_numpy(poses))
+        p32 = poses.astype(np.float32)
+        vox = np.clip(np.floor((p32[:, :3, 3] - cmap.origin) / cmap.resolution).astype(int), 0,
+                      np.array(cmap.shape) - 1)
+        ref = cmap.bits()[vox[:, 0], vox[:, 1], vox[:, 2], o.bins(p32[:, :3, :3])]
+        np.testing.assert_array_equal(cmap.is_reachable(poses), ref)
+
+
 def test_compiled_queries_raise_like_the_reference(shipped):
     pose = np.eye(4)
     pose[:3, 3] = [0.4, -0.2, 0.1]
