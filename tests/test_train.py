@@ -26,3 +26,19 @@ def test_hyperparams_cover_every_env() -> None:
             assert "policy" in load_hyperparams(algo, env_id)
     with pytest.raises(ValueError, match="valid values"):
         load_hyperparams("dqn", "TORO/Reach-v0")
+
+
+def test_evaluate_a_trained_run(tmp_path) -> None:
+    """train.evaluate reads a run folder, rolls out the policy and writes eval.json and the curve."""
+    import json
+
+    from train.evaluate import main as evaluate_main
+
+    main(["--env", "TORO/Reach-v0", "--algo", "ppo", "--timesteps", "64", "--out", str(tmp_path)])
+    run = tmp_path / "TORO_Reach-v0" / "ppo_seed0"
+    evaluate_main(["--run", str(run), "--episodes", "1"])
+    summary = json.loads((run / "eval.json").read_text())
+    assert summary["episodes"] == 1 and 0.0 <= summary["success_rate"] <= 1.0
+    assert summary["mean_length"] > 0 and sum(summary["terminations"].values()) == 1
+    with pytest.raises(FileNotFoundError, match="train.train"):
+        evaluate_main(["--run", str(tmp_path / "nothing")])
