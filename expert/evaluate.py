@@ -138,7 +138,9 @@ def _plot(summary: dict, path: Path) -> None:
         rates = [summary["by_kind"][b].get(k, {"rate": 0, "ci95": [0, 0]}) for k in kinds]
         x = np.arange(len(kinds)) + i * width
         y = [100 * r["rate"] for r in rates]
-        err = [[100 * (r["rate"] - r["ci95"][0]) for r in rates], [100 * (r["ci95"][1] - r["rate"]) for r in rates]]
+        # Clipped at 0: at a rate of 0 or 1 the interval's end can differ from it by a rounding error.
+        err = [[max(0.0, 100 * (r["rate"] - r["ci95"][0])) for r in rates],
+               [max(0.0, 100 * (r["ci95"][1] - r["rate"])) for r in rates]]
         ax.bar(x, y, width, yerr=err, capsize=3, label=b)
     ax.set_xticks(np.arange(len(kinds)) + 0.4 - width / 2, kinds)
     ax.set_ylabel("success [%]")
