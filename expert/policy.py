@@ -113,6 +113,9 @@ class ExpertConfig:
             lagging hand into the table; 0.55 gave 1).
         reach_tolerance: a hand farther than this from the grasp pose at the end of the approach
             has not got there; the grasp counts as failed ("not_reached") without closing [m].
+        max_approach_jump: largest change of a joint angle between the IK solutions at the
+            pre-grasp and at the grasp [rad]; more means two IK branches, and the pre-grasp is
+            solved again from the grasp's solution (else the candidate is not executable).
         min_tcp_height: a top grasp of a box whose TCP is lower above the table plane is raised to
             this height [m], so that the closing thumb's arc (it reaches about 3 cm past the TCP)
             stays above the table; 0 disables. Round objects are not raised: they squeeze out of a
@@ -151,6 +154,7 @@ class ExpertConfig:
     transit_clearance: float = 0.03
     transit_speed: float = 0.55
     reach_tolerance: float = 0.025
+    max_approach_jump: float = 0.8
 
     def __post_init__(self) -> None:
         if self.baseline not in BASELINES:
@@ -473,6 +477,16 @@ class GraspExpert:
             if not ik_g.success:
                 fail["ik_grasp"] = fail.get("ik_grasp", 0) + 1
                 continue
+            if self._jump(ik_g.q, ik_pre.q) > self.config.max_approach_jump:
+                # Another IK branch (the seed's Newton ran into a joint limit, a restart won): the
+                # straight 10 cm approach would swing the arm across and stop short. The
+                # pre-grasp in the grasp's branch instead.
+                again = self.ik.solve(pre, ik_g.q, timeout=self.config.ik_timeout, rng=self.rng, base_pose=base)
+                if not (again.success and self._jump(again.q, ik_g.q) <= self.config.max_approach_jump
+                        and self.checker.is_valid(again.q)):
+                    fail["ik_branch"] = fail.get("ik_branch", 0) + 1
+                    continue
+                ik_pre = again
             if q_start is None:
                 fail["start_collides"] = fail.get("start_collides", 0) + 1
                 continue
@@ -509,6 +523,11 @@ class GraspExpert:
             return bool(np.all(primitive.signed_distance(world) > radii))
 
         return keep_out
+
+    @staticmethod
+    def _jump(a: np.ndarray, b: np.ndarray) -> float:
+        """Largest joint angle difference between two chain configurations [rad]."""
+        return float(np.max(np.abs(np.asarray(a) - np.asarray(b))))
 
     def _escape(self, q: np.ndarray, tries: int = 100) -> np.ndarray | None:
         """A valid chain configuration near ``q``, which is within the planner's clearance of the
