@@ -87,15 +87,15 @@ def learning_curve(run: Path, out: Path, window: int = 40) -> Path | None:
 
     ret = np.array([float(r[0]) for r in rows])
     length = np.array([int(r[1]) for r in rows])
-    steps = np.cumsum(length)
+    steps = np.cumsum(length) / 1000.0
     kernel = np.ones(min(window, len(rows))) / min(window, len(rows))
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
     axes[0].plot(steps, ret / length, ".", ms=2, alpha=0.3)
     axes[0].plot(steps[len(kernel) - 1 :], np.convolve(ret / length, kernel, "valid"))
-    axes[0].set(xlabel="environment steps", ylabel="return per step", title="training episodes")
+    axes[0].set(xlabel="environment steps [thousands]", ylabel="return per step", title="training episodes")
     axes[1].plot(steps, length, ".", ms=2, alpha=0.3)
     axes[1].plot(steps[len(kernel) - 1 :], np.convolve(length, kernel, "valid"))
-    axes[1].set(xlabel="environment steps", ylabel="episode length [steps]")
+    axes[1].set(xlabel="environment steps [thousands]", ylabel="episode length [steps]")
     fig.tight_layout()
     fig.savefig(out, dpi=110)
     plt.close(fig)
