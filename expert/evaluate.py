@@ -52,8 +52,22 @@ def read_rows(path: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
-def run(env_id: str, episodes: int, seed: int, out: Path, baselines: list[str], video: bool) -> list[dict]:
+def run(env_id: str, episodes: int, seed: int, out: Path, baselines: list[str], video: bool,
+        env_kwargs: dict | None = None) -> list[dict]:
+    """Runs the episodes not yet in ``out/results.csv`` and returns all rows.
+
+    ``env_kwargs`` go to ``gym.make`` (e.g. ``positioning_error``); the expert's uncertainty cube
+    follows the env's ``positioning_error`` when one is given (it knows its locomotion's error).
+    """
+    env_kwargs = dict(env_kwargs or {})
     out.mkdir(parents=True, exist_ok=True)
+    config_path = out / "run_config.json"
+    config = {"env": env_id, "env_kwargs": env_kwargs}
+    if config_path.exists() and json.loads(config_path.read_text()) != config:
+        raise ValueError(f"{out} holds episodes of another configuration ({config_path.read_text().strip()}): "
+                         "use another --out")
+    config_path.write_text(json.dumps(config))
+    expert_kwargs = {"cube": float(env_kwargs["positioning_error"])} if env_kwargs.get("positioning_error") else {}
     path = out / "results.csv"
     rows = read_rows(path)
     done = {(r["baseline"], int(r["seed"])) for r in rows}
@@ -63,12 +77,12 @@ def run(env_id: str, episodes: int, seed: int, out: Path, baselines: list[str], 
         if new_file:
             writer.writeheader()
         for baseline in baselines:
-            kwargs = dict(obs_mode="pointcloud", action_mode="wbc_setpoint", camera_period=10_000)
+            kwargs = dict(obs_mode="pointcloud", action_mode="wbc_setpoint", camera_period=10_000, **env_kwargs)
             env = gym.make(env_id, **kwargs, **({"render_mode": "rgb_array"} if video else {}))
             if video:
                 env = gym.wrappers.RecordVideo(env, str(out / f"video_{baseline}"), episode_trigger=_first_episode,
                                                disable_logger=True)
-            expert = GraspExpert(env, ExpertConfig(baseline=baseline))
+            expert = GraspExpert(env, ExpertConfig(baseline=baseline, **expert_kwargs))
             todo = [s for s in range(seed, seed + episodes) if (baseline, s) not in done]
             for s in tqdm(todo, desc=f"{env_id} [{baseline}]", unit="episode"):
                 log = expert.run(s)
@@ -160,11 +174,13 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--out", type=Path, default=Path("runs/eval"))
     ap.add_argument("--baseline", default="full", choices=[*BASELINES, "all"])
     ap.add_argument("--video", action="store_true", help="record the first episode of each baseline")
+    ap.add_argument("--env-kwargs", type=json.loads, default={},
+                    help='JSON dict for gym.make, e.g. \'{"positioning_error": 0.4}\' (the expert\'s cube follows it)')
     args = ap.parse_args(argv)
     if args.episodes < 1:
         ap.error("--episodes must be >= 1")
     baselines = list(BASELINES) if args.baseline == "all" else [args.baseline]
-    rows = run(args.env, args.episodes, args.seed, args.out, baselines, args.video)
+    rows = run(args.env, args.episodes, args.seed, args.out, baselines, args.video, args.env_kwargs)
     summary = summarize([r for r in rows if r["baseline"] in baselines], args.env, args.out)
     print((args.out / "table.md").read_text())
     print(f"wrote {args.out / 'results.csv'}, summary.json, table.md, success_by_kind.png")

@@ -57,6 +57,10 @@ def test_evaluate_cli_writes_tables_and_resumes(tmp_path) -> None:
     rows = list(csv.DictReader(open(out / "results.csv")))
     assert [r["seed"] for r in rows] == ["3", "4"]
     assert np.isfinite(float(rows[1]["wall_s"]))
+    # Episodes of another env configuration never mix into the same folder.
+    with pytest.raises(ValueError, match="another configuration"):
+        evaluate_main(["--env", "TORO/Grasp-v0", "--episodes", "2", "--seed", "3", "--out", str(out),
+                       "--env-kwargs", '{"table_height": 0.9}'])
 
 
 def test_thumb_geometry_and_grasp_shifts() -> None:
