@@ -34,22 +34,13 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
-from scipy.spatial.transform import Rotation
 
 from reachability import CapabilityMap, ChainIK, ChainKinematics, body_model_from_mjcf
 from reachability.build import TORO_LINKS, TORO_OBSTACLES, BuildSettings, build_map
-from reachability.maps import TORO_CHAIN, shipped_map_path, toro_model_path
+from reachability.maps import TORO_CHAIN, random_poses, shipped_map_path, toro_model_path
 from reachability.plots import write_figures
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def random_poses(rng: np.random.Generator, n: int, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    out = np.zeros((n, 4, 4))
-    out[:, :3, :3] = Rotation.random(n, random_state=int(rng.integers(2**31))).as_matrix()
-    out[:, :3, 3] = rng.uniform(lo, hi, size=(n, 3))
-    out[:, 3, 3] = 1.0
-    return out
 
 
 def best_of(fn, repeats: int = 5) -> tuple[float, float]:

@@ -660,3 +660,15 @@ def _check_finite(a: np.ndarray, offset: int = 0) -> None:
         if bad.size:
             raise ValueError(f"non-finite (NaN or inf) entries in {bad.size} of {a.shape[0]} inputs, "
                              f"e.g. at index {bad[:5] + offset}")
+
+
+def random_poses(rng: np.random.Generator, n: int, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """n poses (n, 4, 4): uniformly random rotations at positions uniform in the box [lo, hi] [m]
+    (the workspace-box samples the accuracy checks and benchmarks query)."""
+    from scipy.spatial.transform import Rotation
+
+    out = np.zeros((n, 4, 4))
+    out[:, :3, :3] = Rotation.random(n, random_state=int(rng.integers(2**31))).as_matrix()
+    out[:, :3, 3] = rng.uniform(lo, hi, size=(n, 3))
+    out[:, 3, 3] = 1.0
+    return out

@@ -35,7 +35,7 @@ from reachability import (
 )
 from reachability.build import TORO_LINKS, TORO_OBSTACLES
 from reachability.kinematics import Chain
-from reachability.maps import TORO_CHAIN, shipped_map_path, toro_model_path
+from reachability.maps import TORO_CHAIN, random_poses, shipped_map_path, toro_model_path
 from reachability.orientations import OrientationSet
 
 MODEL = toro_model_path()
@@ -65,14 +65,6 @@ def shipped() -> CapabilityMap:
 @pytest.fixture(scope="module")
 def small(pm) -> CapabilityMap:
     return build_map(pm, TORO_CHAIN, MODEL, settings=SMALL, workers=1, progress=False)
-
-
-def random_poses(rng: np.random.Generator, n: int, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    out = np.zeros((n, 4, 4))
-    out[:, :3, :3] = Rotation.random(n, random_state=int(rng.integers(2**31))).as_matrix()
-    out[:, :3, 3] = rng.uniform(lo, hi, size=(n, 3))
-    out[:, 3, 3] = 1.0
-    return out
 
 
 def collision_free_samples(kin, body, rng, n):
