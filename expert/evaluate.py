@@ -1,7 +1,7 @@
 """Evaluation CLI: runs the scripted expert for N seeded episodes and writes benchmark tables.
 
     python -m expert.evaluate --env TORO/GraspReposition-v0 --episodes 100 --seed 0 --out runs/eval \\
-        [--baseline full|no_reposition|single_grasp|no_cube|all] [--video]
+        [--baseline full|no_reposition|single_grasp|no_cube|nearest_base|all] [--video]
 
 Writes into ``--out``: ``results.csv`` (one row per finished episode, appended as it goes, so an
 interrupted run keeps what finished and a re-run resumes), ``summary.json``, ``table.md`` (success
@@ -181,10 +181,11 @@ def main(argv: list[str] | None = None) -> None:
         ap.error("--episodes must be >= 1")
     baselines = list(BASELINES) if args.baseline == "all" else [args.baseline]
     rows = run(args.env, args.episodes, args.seed, args.out, baselines, args.video, args.env_kwargs)
-    summary = summarize([r for r in rows if r["baseline"] in baselines], args.env, args.out)
+    # The tables cover every episode of the folder (one configuration, see run_config.json), so a
+    # baseline run later into the same folder joins the earlier ones instead of replacing them.
+    summarize(rows, args.env, args.out)
     print((args.out / "table.md").read_text())
     print(f"wrote {args.out / 'results.csv'}, summary.json, table.md, success_by_kind.png")
-    _ = summary
 
 
 if __name__ == "__main__":

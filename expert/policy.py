@@ -31,7 +31,9 @@ TCP it only grazes the object's side.
 
 Baselines (``ExpertConfig.baseline``): ``"full"``; ``"no_reposition"``; ``"single_grasp"`` (the
 base is chosen for the single best grasp only, inverse-reachability style as in Vahrenkamp 2013 /
-Burget 2015); ``"no_cube"`` (Algorithm 1 with the cube shrunk to one voxel).
+Burget 2015); ``"no_cube"`` (Algorithm 1 with the cube shrunk to one voxel); ``"nearest_base"``
+(no reachability at all: the candidate base whose work area in front of the right hand is nearest
+the perceived object, the naive "walk up to it").
 """
 
 from __future__ import annotations
@@ -68,7 +70,7 @@ from toro_envs.envs.base import quat_wxyz
 from toro_envs.robot import MANIPULATION_CHAIN, TORO_XML, Robot, joint_speed_limits
 from toro_envs.scene import se2_to_matrix
 
-BASELINES = ("full", "no_reposition", "single_grasp", "no_cube")
+BASELINES = ("full", "no_reposition", "single_grasp", "no_cube", "nearest_base")
 
 # OMPL's global seed can be set only before its first random number: set it at import so that a
 # fresh process running the same episodes in the same order plans the same paths.
@@ -548,16 +550,21 @@ class GraspExpert:
         return None
 
     # ---------------------------------------------------------------- 3. reposition
-    def choose_base(self, grasps, selection, log: EpisodeLog) -> np.ndarray | None:
-        """The candidate base of the table to go to (Algorithm 1, or a baseline's rule)."""
+    def choose_base(self, grasps, selection, log: EpisodeLog, rule: str | None = None) -> np.ndarray | None:
+        """The candidate base of the table to go to, (x, y, yaw) world, by Algorithm 1 or a baseline's
+        rule (``rule``, one of :data:`BASELINES` but ``"no_reposition"``; None: the configured one)."""
         cfg = self.config
+        rule = cfg.baseline if rule is None else rule
+        if rule not in BASELINES or rule == "no_reposition":
+            valid = ", ".join(b for b in BASELINES if b != "no_reposition")
+            raise ValueError(f"rule={rule!r} chooses no base; valid: {valid}")
         cands = np.asarray(self.table["base_candidates"])
         hips = hip_frames(cands, self.pelvis_pose()[2, 3])
         free = grasps.poses[selection.collision_free]
-        if len(free) == 0:
-            return self._closer_look(cands)
+        if len(free) == 0 or rule == "nearest_base":
+            return self._nearest_base(cands)
         t0 = time.perf_counter()
-        if cfg.baseline == "single_grasp":
+        if rule == "single_grasp":
             # Inverse reachability for one grasp: the best single (grasp, base) pair by the map.
             inv = np.linalg.inv(hips)
             in_base = np.einsum("mij,njk->mnik", inv, free)
@@ -565,7 +572,7 @@ class GraspExpert:
                      * self.cmap.capability(in_base.reshape(-1, 4, 4))).reshape(len(hips), len(free))
             d = score.max(axis=1)
         else:
-            cube = self.cmap.resolution if cfg.baseline == "no_cube" else cfg.cube
+            cube = self.cmap.resolution if rule == "no_cube" else cfg.cube
             d = rank_bases(self.cmap, free, hips, cube=cube)
         log.rank_bases_s += time.perf_counter() - t0
         order = np.argsort(-d)
@@ -577,9 +584,10 @@ class GraspExpert:
                 return cands[j]
         return None
 
-    def _closer_look(self, cands: np.ndarray) -> np.ndarray | None:
-        """No usable grasp from here (a far, single view fits the object poorly): go to the
-        candidate base whose work area is nearest the perceived object and look again."""
+    def _nearest_base(self, cands: np.ndarray) -> np.ndarray | None:
+        """The candidate base (not the current one) whose work area in front of the right hand is
+        nearest the perceived object: the ``nearest_base`` rule, and every rule's move when no grasp
+        is usable from here (a far, single view fits the object poorly), to look again closer."""
         if self._target is None:
             return None
         here = self.u.base_se2()

@@ -12,7 +12,7 @@ import pytest
 import toro_envs  # noqa: F401
 from expert.evaluate import main as evaluate_main
 from expert.evaluate import wilson
-from expert.policy import ExpertConfig, GraspExpert
+from expert.policy import EpisodeLog, ExpertConfig, GraspExpert
 
 
 def test_expert_grasps_a_sphere_in_reach() -> None:
@@ -57,10 +57,54 @@ def test_evaluate_cli_writes_tables_and_resumes(tmp_path) -> None:
     rows = list(csv.DictReader(open(out / "results.csv")))
     assert [r["seed"] for r in rows] == ["3", "4"]
     assert np.isfinite(float(rows[1]["wall_s"]))
+    # Another baseline run into the same folder joins the table instead of replacing it.
+    evaluate_main(["--env", "TORO/Grasp-v0", "--episodes", "1", "--seed", "3", "--out", str(out),
+                   "--baseline", "nearest_base"])
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["by_baseline"]["full"]["episodes"] == 2 and summary["by_baseline"]["nearest_base"]["episodes"] == 1
     # Episodes of another env configuration never mix into the same folder.
     with pytest.raises(ValueError, match="another configuration"):
         evaluate_main(["--env", "TORO/Grasp-v0", "--episodes", "2", "--seed", "3", "--out", str(out),
                        "--env-kwargs", '{"table_height": 0.9}'])
+
+
+def test_base_rules_choose_bases_the_object_is_reachable_from() -> None:
+    """A sphere placed in the work area of the candidate base farthest from the start: the
+    ``nearest_base`` rule goes there, and the rules that read the map go to a base from where
+    the map has at least one of its grasps reachable."""
+    from types import SimpleNamespace
+
+    from expert.base_placement import hip_frames, rank_bases
+    from expert.grasps import plan_grasps
+    from expert.perception.primitives import Primitive
+    from toro_envs.scene import se2_to_matrix
+
+    env = gym.make("TORO/GraspReposition-v0", obs_mode="pointcloud", action_mode="wbc_setpoint", camera_period=10_000)
+    expert = GraspExpert(env)
+    _, info = env.reset(seed=0)
+    u = env.unwrapped
+    expert.table = info["table"]
+    cands = np.asarray(expert.table["base_candidates"])
+    far = int(np.argmax(np.linalg.norm(cands[:, :2] - u.base_se2()[:2], axis=1)))
+    pose = np.eye(4)
+    pose[:2, 3] = se2_to_matrix(*cands[far])[:2, :2] @ np.array(u.gaze_xy) + cands[far, :2]
+    height = u.episode.scene.table_height
+    pose[2, 3] = height + 0.04
+    sphere = Primitive(kind="sphere", pose=pose, size=np.array([0.04]))
+    expert._target = sphere
+    grasps = plan_grasps(sphere, expert.hand, support_plane=[0.0, 0.0, 1.0, -height])
+    selection = SimpleNamespace(collision_free=np.ones(len(grasps), dtype=bool))
+    log = EpisodeLog(seed=0)
+    np.testing.assert_allclose(expert.choose_base(grasps, selection, log, rule="nearest_base"), cands[far])
+    hips = hip_frames(cands, expert.pelvis_pose()[2, 3])
+    for rule in ("full", "single_grasp", "no_cube"):
+        base = expert.choose_base(grasps, selection, log, rule=rule)
+        j = int(np.flatnonzero(np.all(np.isclose(cands, base), axis=1))[0])
+        assert np.linalg.norm(cands[j, :2] - pose[:2, 3]) < 1.0, rule
+        assert rank_bases(expert.cmap, grasps.poses, hips[j : j + 1], cube=expert.cmap.resolution)[0] > 0, rule
+    with pytest.raises(ValueError, match="chooses no base"):
+        expert.choose_base(grasps, selection, log, rule="no_reposition")
+    env.close()
 
 
 def test_thumb_geometry_and_grasp_shifts() -> None:

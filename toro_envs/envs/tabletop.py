@@ -396,10 +396,8 @@ class GraspRepositionEnv(GraspEnv):
     def relocate(self, base_se2: np.ndarray) -> str:
         """The ``relocate`` locomotion mode: move the pelvis to ``base_se2`` (x, y, yaw) in world
         with a positioning error, settle, and return ``"done"`` or ``"refused"``."""
-        rng = self.np_random
-        err = np.array([rng.uniform(-0.5, 0.5) * self.positioning_error, rng.uniform(-0.5, 0.5)
-                        * self.positioning_error, rng.uniform(-1, 1) * self.yaw_error])
-        goal = np.asarray(base_se2, dtype=float) + err
+        goal = np.asarray(base_se2, dtype=float) + draw_positioning_error(self.np_random, self.positioning_error,
+                                                                           self.yaw_error)
         saved = (self.data.qpos.copy(), self.data.qvel.copy())
         robot_q = np.ones(self.model.nq, dtype=bool)
         obj_adr = self.model.joint(f"{self.episode.scene.object_bodies[0]}_free").qposadr[0]
@@ -443,9 +441,18 @@ class GraspRepositionEnv(GraspEnv):
         return sum(terms.values()), terms
 
 
+def draw_positioning_error(rng: np.random.Generator, positioning_error: float, yaw_error: float) -> np.ndarray:
+    """One landing error of the ``relocate`` mode, (3,): x, y uniform in +/- ``positioning_error`` / 2
+    [m] (a square of side ``positioning_error``, the paper's cube), yaw uniform in +/- ``yaw_error``
+    [rad]."""
+    return np.array([rng.uniform(-0.5, 0.5) * positioning_error, rng.uniform(-0.5, 0.5) * positioning_error,
+                     rng.uniform(-1, 1) * yaw_error])
+
+
 def hand_setpoint_from_pose(pose: np.ndarray) -> dict[str, np.ndarray]:
     """The ``hand_pos`` / ``hand_quat`` entries of a ``wbc_setpoint`` action for a 4x4 TCP pose."""
     return {"hand_pos": np.asarray(pose)[:3, 3].copy(), "hand_quat": quat_wxyz(np.asarray(pose)[:3, :3])}
 
 
-__all__ = ["GraspEnv", "GraspRepositionEnv", "ReachEnv", "hand_setpoint_from_pose", "quat_to_mat"]
+__all__ = ["GraspEnv", "GraspRepositionEnv", "ReachEnv", "draw_positioning_error", "hand_setpoint_from_pose",
+           "quat_to_mat"]
