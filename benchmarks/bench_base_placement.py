@@ -14,7 +14,8 @@ the decision itself, paired and with many landings per scene:
    (:func:`toro_envs.envs.tabletop.draw_positioning_error`); every base gets the same ones.
 4. The judge is IK, not the map: at each landing, the pre-grasp and the grasp of every
    collision-free perceived grasp are solved from the landed pelvis (``IKSolver``, the TRAC-IK
-   protocol: 1e-5, 5 ms, seeded). A target outside the chain's reach ball is infeasible without a
+   protocol: 1e-5, 5 ms, seeded, on an ``IterationClock`` so that the result does not depend on
+   the machine's load). A target outside the chain's reach ball is infeasible without a
    solve. A landing is *good* when at least one grasp is feasible at both poses.
 
 Every candidate base within ``--radius`` of the perceived object is judged the same way, which
@@ -54,6 +55,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import toro_envs  # noqa: E402, F401
+from expert.ik import IterationClock  # noqa: E402
 from expert.policy import BASELINES, ExpertConfig, GraspExpert  # noqa: E402
 from reachability.kinematics import ChainKinematics  # noqa: E402
 from toro_envs.envs.tabletop import draw_positioning_error  # noqa: E402
@@ -62,7 +64,7 @@ from toro_envs.scene import se2_to_matrix  # noqa: E402
 
 ENV_ID = "TORO/GraspReposition-v0"
 RULES = tuple(b for b in BASELINES if b != "no_reposition")
-IK_TOL, IK_TIMEOUT = 1e-5, 0.005
+IK_TOL, IK_TIMEOUT, IK_CLOCK = 1e-5, 0.005, IterationClock()
 
 
 class _Decided(Exception):
@@ -108,9 +110,9 @@ def _feasible(expert: DecisionProbe, ball, grasps, free: np.ndarray, pelvis: np.
         pre, grasp = grasps.pregrasp_poses[i], grasps.poses[i]
         if any(np.linalg.norm((inv @ t)[:3, 3] - centre) > radius for t in (pre, grasp)):
             continue
-        a = expert.ik.solve(pre, q0, tol=IK_TOL, timeout=IK_TIMEOUT, rng=rng, base_pose=pelvis)
-        if a.success and expert.ik.solve(grasp, a.q, tol=IK_TOL, timeout=IK_TIMEOUT, rng=rng,
-                                         base_pose=pelvis).success:
+        a = expert.ik.solve(pre, q0, tol=IK_TOL, timeout=IK_TIMEOUT, rng=rng, base_pose=pelvis, clock=IK_CLOCK)
+        if a.success and expert.ik.solve(grasp, a.q, tol=IK_TOL, timeout=IK_TIMEOUT, rng=rng, base_pose=pelvis,
+                                         clock=IK_CLOCK).success:
             n += 1
     return n
 
@@ -237,7 +239,8 @@ def main() -> None:
               f"{t['minus_full']:+7.3f} {dlo:+.3f}..{dhi:+.3f}")
     result = {"env": ENV_ID, "positioning_error": args.positioning_error, "yaw_error": args.yaw_error,
               "landings": args.landings, "first_seed": args.seed, "radius": args.radius,
-              "ik": {"tol": IK_TOL, "timeout_s": IK_TIMEOUT}, "wall_s": time.perf_counter() - t0,
+              "ik": {"tol": IK_TOL, "timeout_s": IK_TIMEOUT, "clock": "IterationClock"},
+              "wall_s": time.perf_counter() - t0,
               "machine": platform.platform(), **summary, "scenes_detail": rows}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=1))

@@ -177,7 +177,7 @@ class IKResult:
         success: whether the pose error is below the tolerance.
         error: norm of the pose error ``log6(T(q)^-1 T_des)`` at ``q`` [m, rad mixed].
         iterations: iterations of both solvers together.
-        time: wall time of the solve [s].
+        time: duration of the solve on the clock of :meth:`IKSolver.solve` [s].
         solver: ``"newton"`` or ``"sqp"`` (the winner), ``""`` on failure.
         restarts: random restarts of both solvers together.
     """
@@ -189,6 +189,22 @@ class IKResult:
     time: float
     solver: str
     restarts: int
+
+
+@dataclass(frozen=True)
+class IterationClock:
+    """A clock for :meth:`IKSolver.solve` that advances only with the solvers' work: ``newton`` and
+    ``sqp`` seconds per attempt-iteration (the defaults are the CPU times measured on the project's
+    machine, see the module doc). The race then takes the same turns and gives the same answer on
+    any machine and under any load, which is what makes the expert's episodes repeat; the wall clock
+    (TRAC-IK's) lets the answer depend on how busy the machine is."""
+
+    newton: float = 8e-6
+    sqp: float = 15e-6
+
+    def __post_init__(self) -> None:
+        if not (self.newton > 0 and self.sqp > 0):
+            raise ValueError("IterationClock costs must be positive [s per iteration]")
 
 
 def _check_pose(pose: np.ndarray, name: str) -> np.ndarray:
@@ -574,7 +590,7 @@ class IKSolver:
     def solve(self, target: np.ndarray, q_seed: np.ndarray | None = None, tol: float = 1e-5,
               timeout: float = 0.005, rng: np.random.Generator | None = None,
               base_pose: np.ndarray | None = None, methods: Sequence[str] = ("newton", "sqp"),
-              clock: Callable[[], float] = time.perf_counter) -> IKResult:
+              clock: Callable[[], float] | IterationClock = time.perf_counter) -> IKResult:
         """Joint angles that put the tip at ``target``.
 
         Args:
@@ -589,7 +605,8 @@ class IKSolver:
                 alone is for comparisons).
             clock: the clock of the timeout and of the time share [s]; wall time by default (as
                 TRAC-IK). ``time.thread_time`` measures the solver's own CPU time, which makes
-                benchmarks on a loaded machine comparable.
+                benchmarks on a loaded machine comparable; an :class:`IterationClock` counts the
+                solvers' iterations instead, so that the answer is repeatable.
 
         Returns:
             The :class:`IKResult`. With a seeded ``rng`` and one method the result is
@@ -599,7 +616,9 @@ class IKSolver:
             ValueError: a target or base pose that is not a finite rigid transform, a seed of the
                 wrong shape or with NaN, non-positive ``tol`` or ``timeout``.
         """
-        t_start = clock()
+        counted = isinstance(clock, IterationClock)
+        cost = {"newton": clock.newton, "sqp": clock.sqp} if counted else {}
+        t_start = 0.0 if counted else clock()
         t_des = _check_pose(target, "target")
         if base_pose is not None:
             b = _check_pose(base_pose, "base_pose")
@@ -626,7 +645,7 @@ class IKSolver:
         share = {m: _SHARE[m] for m in solvers}
         best_err, best_q = math.inf, q0
         deadline = t_start + timeout
-        now = clock()
+        now = t_start if counted else clock()
         while now < deadline:
             # The seed's own attempt goes first and alone: from a good seed Newton converges in a
             # few iterations, and racing there would only double the time. From the first restart
@@ -635,9 +654,10 @@ class IKSolver:
                 name = "newton"
             else:
                 name = min(used, key=lambda m: used[m] / share[m])
+            before = stats[0]
             err, q = next(solvers[name])
             stats[0] += 1
-            after = clock()
+            after = now + cost[name] * (stats[0] - before) if counted else clock()
             used[name] += after - now
             now = after
             if err < best_err:
@@ -646,4 +666,4 @@ class IKSolver:
                 return IKResult(q=q[self._perm].copy(), success=True, error=err, iterations=stats[0],
                                 time=now - t_start, solver=name, restarts=stats[1])
         return IKResult(q=best_q[self._perm].copy(), success=False, error=best_err, iterations=stats[0],
-                        time=clock() - t_start, solver="", restarts=stats[1])
+                        time=(now if counted else clock()) - t_start, solver="", restarts=stats[1])

@@ -50,7 +50,7 @@ from ompl import util as ou
 
 from expert.base_placement import hip_frames, rank_bases
 from expert.grasps import GraspSet, HandSpec, plan_grasps
-from expert.ik import IKSolver
+from expert.ik import IKSolver, IterationClock
 from expert.perception import parse_scene
 from expert.planning import (
     ChainKinematics,
@@ -89,7 +89,11 @@ class ExpertConfig:
         max_attempts: grasp executions per episode before giving up.
         candidates: best-ranked grasps that get IK and motion planning per attempt.
         plan_timeout: RRT-Connect time budget per plan [s].
-        ik_timeout: IK time budget per pose [s].
+        ik_timeout: IK time budget per pose [s], on ``ik_clock``.
+        ik_clock: the IK race's clock: an :class:`~expert.ik.IterationClock` counts the solvers'
+            iterations, so that the same episode makes the same choices on any machine and under
+            any load (the same command gives the same table); None: the wall clock, as TRAC-IK
+            (then the race's winner, and so the episode, can change with the machine's load).
         lift: lift of the hand after closing [m].
         close_time: time given to the hand to close [s].
         hold_time: time the object is held up [s].
@@ -140,6 +144,7 @@ class ExpertConfig:
     candidates: int = 6
     plan_timeout: float = 1.0
     ik_timeout: float = 0.01
+    ik_clock: IterationClock | None = IterationClock()
     lift: float = 0.15
     close_time: float = 0.9
     hold_time: float = 1.3
@@ -460,6 +465,9 @@ class GraspExpert:
         t0 = time.perf_counter()
         found = None
         tried = 0
+        ik_args = {"timeout": self.config.ik_timeout, "rng": self.rng}
+        if self.config.ik_clock is not None:
+            ik_args["clock"] = self.config.ik_clock
         for idx in selection.order:
             if tried >= self.config.candidates:
                 break
@@ -468,14 +476,14 @@ class GraspExpert:
             tried += 1
             pre, grasp = grasps.pregrasp_poses[idx], grasps.poses[idx]
             fail = log.plan_failures
-            ik_pre = self.ik.solve(pre, q_now, timeout=self.config.ik_timeout, rng=self.rng, base_pose=base)
+            ik_pre = self.ik.solve(pre, q_now, base_pose=base, **ik_args)
             if not ik_pre.success:
                 fail["ik_pregrasp"] = fail.get("ik_pregrasp", 0) + 1
                 continue
             if not self.checker.is_valid(ik_pre.q):
                 fail["pregrasp_collides"] = fail.get("pregrasp_collides", 0) + 1
                 continue
-            ik_g = self.ik.solve(grasp, ik_pre.q, timeout=self.config.ik_timeout, rng=self.rng, base_pose=base)
+            ik_g = self.ik.solve(grasp, ik_pre.q, base_pose=base, **ik_args)
             if not ik_g.success:
                 fail["ik_grasp"] = fail.get("ik_grasp", 0) + 1
                 continue
@@ -483,7 +491,7 @@ class GraspExpert:
                 # Another IK branch (the seed's Newton ran into a joint limit, a restart won): the
                 # straight 10 cm approach would swing the arm across and stop short. The
                 # pre-grasp in the grasp's branch instead.
-                again = self.ik.solve(pre, ik_g.q, timeout=self.config.ik_timeout, rng=self.rng, base_pose=base)
+                again = self.ik.solve(pre, ik_g.q, base_pose=base, **ik_args)
                 if not (again.success and self._jump(again.q, ik_g.q) <= self.config.max_approach_jump
                         and self.checker.is_valid(again.q)):
                     fail["ik_branch"] = fail.get("ik_branch", 0) + 1

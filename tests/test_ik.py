@@ -11,7 +11,7 @@ import piqp
 import pytest
 
 import expert.ik as ik_module
-from expert.ik import IKSolver
+from expert.ik import IKSolver, IterationClock
 from toro_envs.robot import MANIPULATION_CHAIN, Robot
 
 #: Correctness tests time the solver by its own CPU time, so that a loaded machine's preemption
@@ -171,6 +171,26 @@ def test_unreachable_pose_fails_within_timeout(ik: IKSolver) -> None:
     # One iteration past the deadline at most; a loaded CI machine gets slack for preemption.
     assert elapsed < timeout + 0.1
     assert res.restarts > 0
+
+
+def test_iteration_clock_makes_the_race_repeatable(ik: IKSolver) -> None:
+    """On an IterationClock the race takes the same turns whatever the machine's load: equal
+    answers from equal seeds, and a failed solve stops once its counted work reaches the timeout."""
+    rng = np.random.default_rng(11)
+    clock = IterationClock()
+    hard = ik.fk(ik.lower + 0.02 * (ik.upper - ik.lower))  # near the limits: restarts, both solvers
+    far = np.eye(4)
+    far[:3, 3] = (3.0, 0.0, 0.0)
+    targets = [ik.fk(q) for q in ik.random_configuration(rng, 4)] + [hard, far]
+    for target in targets:
+        a, b = (ik.solve(target, None, timeout=0.003, rng=np.random.default_rng(7), clock=clock) for _ in range(2))
+        assert (a.success, a.solver, a.iterations, a.restarts) == (b.success, b.solver, b.iterations, b.restarts)
+        np.testing.assert_array_equal(a.q, b.q)
+    assert not a.success and a.restarts > 0
+    # The last turn (a batch of restarts at most) ends past the deadline.
+    assert 0.003 <= a.time < 0.003 + ik_module._BATCH * clock.sqp + 1e-12
+    with pytest.raises(ValueError, match="positive"):
+        IterationClock(newton=0.0)
 
 
 def test_invalid_inputs(ik: IKSolver) -> None:
