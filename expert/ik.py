@@ -167,6 +167,34 @@ def _box_qp(p: np.ndarray, c: np.ndarray, x_l: np.ndarray, x_u: np.ndarray) -> n
     return np.minimum(np.maximum(x, x_l), x_u)
 
 
+class _Attempts:
+    """Progress of a batch of K restarting attempts, shared by the batched solvers: each attempt's
+    best error so far, iterations without a 30 % improvement on it, and iterations in all."""
+
+    def __init__(self, k: int) -> None:
+        self.best = np.full(k, np.inf)
+        self.stall = np.zeros(k, dtype=int)
+        self.iters = np.zeros(k, dtype=int)
+
+    def record(self, err: np.ndarray) -> None:
+        """One iteration with errors ``err`` (K,)."""
+        improved = err < 0.7 * self.best
+        self.best = np.where(improved, err, self.best)
+        self.stall = np.where(improved, 0, self.stall + 1)
+        self.iters += 1
+
+    def exhausted(self) -> np.ndarray:
+        """(K,) attempts that stalled or ran out of iterations: due for a restart."""
+        return (self.stall >= _PATIENCE) | (self.iters >= _ATTEMPT_ITERS)
+
+    def restart(self, which: np.ndarray) -> int:
+        """Starts the attempts ``which`` (K,) bool afresh; returns how many."""
+        self.best[which] = np.inf
+        self.stall[which] = 0
+        self.iters[which] = 0
+        return int(which.sum())
+
+
 @dataclass(frozen=True)
 class IKResult:
     """Result of one IK solve.
@@ -381,9 +409,7 @@ class IKSolver:
         qs = lo + rng.random((k_n, n)) * (hi - lo)
         a = np.empty((k_n, 6, n))  # de/dq of each attempt
         e = np.empty((k_n, 6))
-        best = np.full(k_n, np.inf)
-        stall = np.zeros(k_n, dtype=int)
-        iters = np.zeros(k_n, dtype=int)
+        book = _Attempts(k_n)
         stats[1] += k_n
         while True:
             for k in range(k_n):
@@ -398,10 +424,7 @@ class IKSolver:
             yield float(err[i_best]), qs[i_best]
             if err[i_best] < tol:
                 return
-            improved = err < 0.7 * best
-            best = np.where(improved, err, best)
-            stall = np.where(improved, 0, stall + 1)
-            iters += 1
+            book.record(err)
             damp = 1e-10 + _NEWTON_DAMPING * err * err
             a_t = a.transpose(0, 2, 1)
             h = a @ a_t
@@ -422,13 +445,10 @@ class IKSolver:
                 dq *= np.minimum(1.0, _NEWTON_MAX_STEP / np.maximum(np.abs(dq).max(axis=1), 1e-300))[:, None]
                 q_new = np.where(hit[:, None], np.where(out, clamped, qs + dq), q_new)
             qs = np.minimum(np.maximum(q_new, lo), hi)
-            restart = (stall >= _PATIENCE) | (iters >= _ATTEMPT_ITERS)
+            restart = book.exhausted()
             if restart.any():
-                m = int(restart.sum())
+                m = book.restart(restart)
                 qs[restart] = lo + rng.random((m, n)) * (hi - lo)
-                best[restart] = np.inf
-                stall[restart] = 0
-                iters[restart] = 0
                 stats[1] += m
 
     def _sqp(self, q0: np.ndarray, o_m_des: pin.SE3, tol: float, rng: np.random.Generator,
@@ -541,19 +561,14 @@ class IKSolver:
         err = evaluate(qs, e, a)
         e_new, a_new = np.empty_like(e), np.empty_like(a)
         radius = np.full(k_n, r0)
-        best = np.full(k_n, np.inf)
-        stall = np.zeros(k_n, dtype=int)
-        iters = np.zeros(k_n, dtype=int)
+        book = _Attempts(k_n)
         while True:
             i_best = int(err.argmin())
             stats[0] += k_n - 1  # the caller counts one per yield
             yield float(err[i_best]), qs[i_best]
             if err[i_best] < tol:
                 return
-            improved = err < 0.7 * best
-            best = np.where(improved, err, best)
-            stall = np.where(improved, 0, stall + 1)
-            iters += 1
+            book.record(err)
             a_t = a.transpose(0, 2, 1)
             p = a_t @ a
             p += (1e-12 + _SQP_DAMPING * err * err)[:, None, None] * eye
@@ -573,17 +588,14 @@ class IKSolver:
             err = np.where(accept, err_new, err)
             radius = np.where(ratio > 0.75, np.minimum(2.0 * radius, r_max),
                               np.where(ratio < 0.25, radius * np.where(accept, 0.5, 0.25), radius))
-            restart = (radius < r_min) | (stall >= _PATIENCE) | (iters >= _ATTEMPT_ITERS)
+            restart = (radius < r_min) | book.exhausted()
             if restart.any():
-                m = int(restart.sum())
+                m = book.restart(restart)
                 q_r = lo + rng.random((m, n)) * (hi - lo)
                 e_r, a_r = np.empty((m, 6)), np.empty((m, 6, n))
                 err_r = evaluate(q_r, e_r, a_r)
                 qs[restart], e[restart], a[restart], err[restart] = q_r, e_r, a_r, err_r
                 radius[restart] = r0
-                best[restart] = np.inf
-                stall[restart] = 0
-                iters[restart] = 0
                 stats[1] += m
 
     # ------------------------------------------------------------------ public API
