@@ -465,9 +465,8 @@ class GraspExpert:
         t0 = time.perf_counter()
         found = None
         tried = 0
-        ik_args = {"timeout": self.config.ik_timeout, "rng": self.rng}
-        if self.config.ik_clock is not None:
-            ik_args["clock"] = self.config.ik_clock
+        clock = self.config.ik_clock if self.config.ik_clock is not None else time.perf_counter
+        ik_args = {"timeout": self.config.ik_timeout, "rng": self.rng, "clock": clock}
         for idx in selection.order:
             if tried >= self.config.candidates:
                 break
