@@ -7,9 +7,10 @@ tick; pinocchio still computes the kinematics, M^-1 and the Jacobians, and piqp 
 wrench QP when the closed form does not meet the contact model. The reference form of every step
 is the method of the same name in :mod:`controllers.balancing` (tests compare the two).
 
-The kernels take their buffers, constants and state packed in two workspaces (:func:`ws_views`,
-:func:`iws_views`) and one array per contact pattern (:func:`pattern_views`): a numba call costs
-about 0.1 us per argument. Layout of the packed gains (float64), see :func:`pack_gains`::
+The kernels take their buffers, constants and state packed in two flat workspaces and one array per
+contact pattern (a numba call costs about 0.1 us per argument); inside, named views of them
+(:class:`Workspace`, :class:`IntWorkspace`, :class:`Pattern`) give every buffer its name.
+Layout of the packed gains (float64), see :func:`pack_gains`::
 
     [0:3] com_stiffness   [3:6] com_damping   [6:9] base_rot_stiffness  [9:12] base_rot_damping
     [12:15] hand_stiffness [15:18] hand_damping [18:21] hand_rot_stiffness [21:24] hand_rot_damping
@@ -24,6 +25,7 @@ Return codes of :func:`tick`: ``TICK_DONE`` (closed form met the contact model; 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -177,41 +179,40 @@ def tick(q: np.ndarray, v: np.ndarray, contacts: np.ndarray, jfull: np.ndarray, 
     s += t_hands.sum() + t_hand_vels.sum()
     if not math.isfinite(s):
         return TICK_BAD_TARGETS
-    (o_tau, o_raw, o_fc, o_w, o_x, o_grasp, o_rhs, o_def, o_cv, lo, up, mg0, gains, hold, hold_valid, jb,
-     j6) = ws_views(ws, n, k, e_count, nv)
-    idx, masks = iws_views(iws, n, e_count, nv)
-    pattern, g_all, h_all = pattern_views(pat, k)
+    wk = ws_views(ws, n, k, e_count, nv)
+    iw = iws_views(iws, n, e_count, nv)
+    pt = pattern_views(pat, k)
 
     # step 1: end-effector Jacobians, twists, and the joint part relative to the CoM (eq. 5)
     for e in range(e_count):
         px, py, pz = poses[e, 0, 3], poses[e, 1, 3], poses[e, 2, 3]
         for c in range(nv):
-            if masks[e, c] == 0:
+            if iw.masks[e, c] == 0:
                 for r in range(6):
-                    j6[6 * e + r, c] = 0.0
+                    wk.j6[6 * e + r, c] = 0.0
                 continue
             wx, wy, wz = jfull[3, c], jfull[4, c], jfull[5, c]
-            j6[6 * e, c] = jfull[0, c] + wy * pz - wz * py
-            j6[6 * e + 1, c] = jfull[1, c] + wz * px - wx * pz
-            j6[6 * e + 2, c] = jfull[2, c] + wx * py - wy * px
-            j6[6 * e + 3, c] = wx
-            j6[6 * e + 4, c] = wy
-            j6[6 * e + 5, c] = wz
+            wk.j6[6 * e, c] = jfull[0, c] + wy * pz - wz * py
+            wk.j6[6 * e + 1, c] = jfull[1, c] + wz * px - wx * pz
+            wk.j6[6 * e + 2, c] = jfull[2, c] + wx * py - wy * px
+            wk.j6[6 * e + 3, c] = wx
+            wk.j6[6 * e + 4, c] = wy
+            wk.j6[6 * e + 5, c] = wz
     twists = np.zeros(6 * e_count)
     for r in range(6 * e_count):
         t = 0.0
         for c in range(nv):
-            t += j6[r, c] * v[c]
+            t += wk.j6[r, c] * v[c]
         twists[r] = t
         lin = r % 6
         for a in range(n):
-            col = idx[a]
-            jb[r, a] = j6[r, col] - jcom[lin, col] if lin < 3 else j6[r, col]
+            col = iw.idx[a]
+            wk.jb[r, a] = wk.j6[r, col] - jcom[lin, col] if lin < 3 else wk.j6[r, col]
     for a in range(3):
         t = 0.0
         for c in range(nv):
             t += jcom[a, c] * v[c]
-        o_cv[a] = t
+        wk.com_vel[a] = t
     # pelvis rotation from the free-flyer quaternion (x, y, z, w)
     qx, qy, qz, qw = q[3], q[4], q[5], q[6]
     rot = np.empty((3, 3))
@@ -234,79 +235,80 @@ def tick(q: np.ndarray, v: np.ndarray, contacts: np.ndarray, jfull: np.ndarray, 
     log3(err, e)
     for a in range(3):
         omega = rot[a, 0] * v[3] + rot[a, 1] * v[4] + rot[a, 2] * v[5]
-        o_fc[a] = gains[a] * (com[a] - t_com[a]) + gains[3 + a] * (o_cv[a] - t_com_vel[a])
-        o_fc[3 + a] = gains[6 + a] * e[a] + gains[9 + a] * (omega - t_base_omega[a])
+        wk.f_c[a] = wk.gains[a] * (com[a] - t_com[a]) + wk.gains[3 + a] * (wk.com_vel[a] - t_com_vel[a])
+        wk.f_c[3 + a] = wk.gains[6 + a] * e[a] + wk.gains[9 + a] * (omega - t_base_omega[a])
     for a in range(6):
-        o_rhs[a] = mg0[a] - o_fc[a]
+        wk.rhs[a] = wk.mg0[a] - wk.f_c[a]
 
-    # step 3: hand compliances, and lifted feet that hold the pose where they left the ground
+    # step 3: hand compliances, and lifted feet that wk.hold the pose where they left the ground
     zero6 = np.zeros(6)
     for j in range(h):
         row = 6 * (k + j)
-        _compliance(poses[k + j], twists[row : row + 6], t_hands[j], t_hand_vels[j], gains, o_w[row : row + 6])
-        _take_off(o_rhs, o_w[row : row + 6], poses[k + j], com)
+        out = wk.wrenches[row : row + 6]
+        _compliance(poses[k + j], twists[row : row + 6], t_hands[j], t_hand_vels[j], wk.gains, out)
+        _take_off(wk.rhs, out, poses[k + j], com)
     for i in range(k):
         if contacts[i]:
-            hold_valid[i] = 0.0
+            wk.hold_valid[i] = 0.0
             continue
-        if hold_valid[i] == 0.0:
-            hold[i] = poses[i]
-            hold_valid[i] = 1.0
+        if wk.hold_valid[i] == 0.0:
+            wk.hold[i] = poses[i]
+            wk.hold_valid[i] = 1.0
         row = 6 * i
-        _compliance(poses[i], twists[row : row + 6], hold[i], zero6, gains, o_w[row : row + 6])
-        _take_off(o_rhs, o_w[row : row + 6], poses[i], com)
+        _compliance(poses[i], twists[row : row + 6], wk.hold[i], zero6, wk.gains, wk.wrenches[row : row + 6])
+        _take_off(wk.rhs, wk.wrenches[row : row + 6], poses[i], com)
 
     # step 4: grasp map [[R, 0], [[p - c]x R, R]] of the soles, default distribution, closed form
-    o_grasp[:] = 0.0
+    wk.grasp[:] = 0.0
     for i in range(k):
         col = 6 * i
         p0, p1, p2 = poses[i, 0, 3] - com[0], poses[i, 1, 3] - com[1], poses[i, 2, 3] - com[2]
         for c in range(3):
             r0, r1, r2 = poses[i, 0, c], poses[i, 1, c], poses[i, 2, c]
             for a in range(3):
-                o_grasp[a, col + c] = poses[i, a, c]
-                o_grasp[3 + a, col + 3 + c] = poses[i, a, c]
-            o_grasp[3, col + c] = p1 * r2 - p2 * r1
-            o_grasp[4, col + c] = p2 * r0 - p0 * r2
-            o_grasp[5, col + c] = p0 * r1 - p1 * r0
-            o_def[col + c] = pattern[2, col + c] * poses[i, 2, c]  # R^T (0, 0, share): row 3 of R
-            o_def[col + 3 + c] = 0.0
+                wk.grasp[a, col + c] = poses[i, a, c]
+                wk.grasp[3 + a, col + 3 + c] = poses[i, a, c]
+            wk.grasp[3, col + c] = p1 * r2 - p2 * r1
+            wk.grasp[4, col + c] = p2 * r0 - p0 * r2
+            wk.grasp[5, col + c] = p0 * r1 - p1 * r0
+            wk.default[col + c] = pt.share[col + c] * poses[i, 2, c]  # R^T (0, 0, share): row 3 of R
+            wk.default[col + 3 + c] = 0.0
     m = 6 * k
     n_free = 0
     for c in range(m):
-        if pattern[1, c] != 0.0:
+        if pt.free[c] != 0.0:
             n_free += 1
     if n_free < 6:
         return TICK_NEEDS_QP
-    x = o_x
-    x[:] = o_def
-    res = o_rhs.copy()
+    x = wk.x
+    x[:] = wk.default
+    res = wk.rhs.copy()
     for a in range(6):
         for c in range(m):
-            res[a] -= o_grasp[a, c] * x[c]
+            res[a] -= wk.grasp[a, c] * x[c]
     gram = np.zeros((6, 6))
     for a in range(6):
         for b in range(a + 1):
             t = 0.0
             for c in range(m):
-                if pattern[1, c] != 0.0:
-                    t += o_grasp[a, c] * o_grasp[b, c] / pattern[0, c]
+                if pt.free[c] != 0.0:
+                    t += wk.grasp[a, c] * wk.grasp[b, c] / pt.weights[c]
             gram[a, b] = t
     if not chol_solve(gram, res):
         return TICK_NEEDS_QP
     for c in range(m):
-        if pattern[1, c] != 0.0:
+        if pt.free[c] != 0.0:
             t = 0.0
             for a in range(6):
-                t += o_grasp[a, c] * res[a]
-            x[c] += t / pattern[0, c]
+                t += wk.grasp[a, c] * res[a]
+            x[c] += t / pt.weights[c]
     worst = 0.0
-    for r in range(g_all.shape[0]):
-        t = -h_all[r]
+    for r in range(pt.g_all.shape[0]):
+        t = -pt.h_all[r]
         for c in range(m):
-            t += g_all[r, c] * x[c]
+            t += pt.g_all[r, c] * x[c]
         worst = max(worst, t)
-    if worst > gains[26]:
+    if worst > wk.gains[26]:
         return TICK_NEEDS_QP
     finish(q, v, contacts, poses, minv, t_posture, ws, iws)
     return TICK_DONE
@@ -323,9 +325,8 @@ def finish(q: np.ndarray, v: np.ndarray, contacts: np.ndarray, poses: np.ndarray
     e_count = poses.shape[0]
     n = t_posture.shape[0]
     rows = 6 * e_count
-    (o_tau, o_raw, o_fc, o_w, o_x, o_grasp, o_rhs, o_def, o_cv, lo, up, mg0, gains, hold, hold_valid, jb,
-     j6) = ws_views(ws, n, k, e_count, v.shape[0])
-    idx, masks = iws_views(iws, n, e_count, v.shape[0])
+    wk = ws_views(ws, n, k, e_count, v.shape[0])
+    iw = iws_views(iws, n, e_count, v.shape[0])
     for i in range(k):  # sole-frame (f, tau) of the feet in contact to world axes
         if not contacts[i]:
             continue
@@ -333,89 +334,135 @@ def finish(q: np.ndarray, v: np.ndarray, contacts: np.ndarray, poses: np.ndarray
             f = 0.0
             t = 0.0
             for c in range(3):
-                f += poses[i, a, c] * o_x[6 * i + c]
-                t += poses[i, a, c] * o_x[6 * i + 3 + c]
-            o_w[6 * i + a] = f
-            o_w[6 * i + 3 + a] = t
-    nul = gains[N_GAINS_FIXED : N_GAINS_FIXED + n]
-    dmp = gains[N_GAINS_FIXED + n : N_GAINS_FIXED + 2 * n]
-    jdmp = gains[N_GAINS_FIXED + 2 * n : N_GAINS_FIXED + 3 * n]
+                f += poses[i, a, c] * wk.x[6 * i + c]
+                t += poses[i, a, c] * wk.x[6 * i + 3 + c]
+            wk.wrenches[6 * i + a] = f
+            wk.wrenches[6 * i + 3 + a] = t
+    nul = wk.gains[N_GAINS_FIXED : N_GAINS_FIXED + n]
+    dmp = wk.gains[N_GAINS_FIXED + n : N_GAINS_FIXED + 2 * n]
+    jdmp = wk.gains[N_GAINS_FIXED + 2 * n : N_GAINS_FIXED + 3 * n]
     tau0 = np.empty(n)
     for a in range(n):
         t = 0.0
         for r in range(rows):
-            t -= o_w[r] * jb[r, a]
-        o_raw[a] = t
-        dq = v[idx[a]]
-        tau0[a] = nul[a] * (q[idx[n + a]] - t_posture[a]) + dmp[a] * dq
+            t -= wk.wrenches[r] * wk.jb[r, a]
+        wk.tau_raw[a] = t
+        dq = v[iw.idx[a]]
+        tau0[a] = nul[a] * (q[iw.idx[n + a]] - t_posture[a]) + dmp[a] * dq
     # N tau0 = tau0 - J^T (J W J^T)^-1 J W tau0, W the actuated block of M^-1 (or I)
-    jbt = np.ascontiguousarray(jb.T)
-    if gains[25] != 0.0:
-        w = np.empty((n, n))
+    jbt = np.ascontiguousarray(wk.jb.T)
+    if wk.gains[25] != 0.0:
+        wmat = np.empty((n, n))
         for a in range(n):
-            ia = idx[a]
+            ia = iw.idx[a]
             for b in range(n):
-                ib = idx[b]
-                w[a, b] = minv[ia, ib] if ia <= ib else minv[ib, ia]
-        wb = np.dot(w, jbt)  # (n, 6 E); BLAS beats loops here (measured)
+                ib = iw.idx[b]
+                wmat[a, b] = minv[ia, ib] if ia <= ib else minv[ib, ia]
+        wb = np.dot(wmat, jbt)  # (n, 6 E); BLAS beats loops here (measured)
     else:
         wb = jbt
-    gram = np.dot(jb, wb)  # (6 E, 6 E)
+    gram = np.dot(wk.jb, wb)  # (6 E, 6 E)
     y = np.dot(tau0, wb)  # (6 E,) = J W tau0
     if not chol_solve(gram, y):  # a singular stack: least squares
-        y = np.linalg.lstsq(np.dot(jb, wb), np.dot(tau0, wb))[0]
+        y = np.linalg.lstsq(np.dot(wk.jb, wb), np.dot(tau0, wb))[0]
     for a in range(n):
         t = 0.0
         for r in range(rows):
-            t += y[r] * jb[r, a]
-        raw = o_raw[a] - (tau0[a] - t) - jdmp[a] * v[idx[a]]
-        o_raw[a] = raw
-        o_tau[a] = min(max(raw, lo[a]), up[a])
+            t += y[r] * wk.jb[r, a]
+        raw = wk.tau_raw[a] - (tau0[a] - t) - jdmp[a] * v[iw.idx[a]]
+        wk.tau_raw[a] = raw
+        wk.tau[a] = min(max(raw, wk.tau_lo[a]), wk.tau_up[a])
+
+
+class Workspace(NamedTuple):
+    """Views of the float workspace of the compiled tick (:func:`ws_views`), one flat array.
+
+    Outputs of a tick: ``tau`` (n) and ``tau_raw`` (n, before the drive limits), ``f_c`` (6, the
+    CoM compliance), ``wrenches`` (6 E, the stacked world-axes end-effector wrenches), ``x`` (6 k,
+    the sole-frame foot wrenches), ``grasp`` (6, 6 k, the grasp map), ``rhs`` (6, the QP's
+    right-hand side), ``default`` (6 k, the default distribution), ``com_vel`` (3).
+    Constants written once: ``tau_lo``, ``tau_up`` (n each, the torque limits), ``mg0`` (6), ``gains``
+    (:func:`pack_gains`). State: ``hold`` (k, 4, 4), the poses lifted feet hold, and ``hold_valid``
+    (k, 1.0/0.0) whether each is set. Buffers: ``jb`` (6 E, n), the joint part of the stacked
+    Jacobians in the CoM frame, and ``j6`` (6 E, nv), the world-aligned end-effector Jacobians
+    (getFrameJacobian's LOCAL_WORLD_ALIGNED).
+    """
+
+    tau: np.ndarray
+    tau_raw: np.ndarray
+    f_c: np.ndarray
+    wrenches: np.ndarray
+    x: np.ndarray
+    grasp: np.ndarray
+    rhs: np.ndarray
+    default: np.ndarray
+    com_vel: np.ndarray
+    tau_lo: np.ndarray
+    tau_up: np.ndarray
+    mg0: np.ndarray
+    gains: np.ndarray
+    hold: np.ndarray
+    hold_valid: np.ndarray
+    jb: np.ndarray
+    j6: np.ndarray
+
+
+class IntWorkspace(NamedTuple):
+    """Views of the int workspace (:func:`iws_views`): ``idx`` (2 n), the actuated joints' velocity
+    then configuration indices; ``masks`` (E, nv), 1 where a velocity entry moves end-effector e."""
+
+    idx: np.ndarray
+    masks: np.ndarray
+
+
+class Pattern(NamedTuple):
+    """Views of a contact pattern's constants (:func:`pattern_views`): per QP entry ``weights`` (the
+    diagonal of Q), ``free`` (1/0, not fixed by the bounds) and ``share`` (the default normal force
+    m g / n_contact on each loaded foot's entries); the stacked inequalities ``g_all x <= h_all``."""
+
+    weights: np.ndarray
+    free: np.ndarray
+    share: np.ndarray
+    g_all: np.ndarray
+    h_all: np.ndarray
+
+
+@njit(**_JIT)
+def _ws_sizes(n: int, k: int, e_count: int, nv: int) -> tuple:
+    """Lengths of the :class:`Workspace` fields, in their order."""
+    return (n, n, 6, 6 * e_count, 6 * k, 36 * k, 6, 6 * k, 3, n, n, 6, N_GAINS_FIXED + 3 * n, 16 * k, k,
+            6 * e_count * n, 6 * e_count * nv)
 
 
 def ws_size(n: int, k: int, e_count: int, nv: int) -> int:
     """Length of the float workspace for n joints, k feet, e_count end-effectors, nv velocities."""
-    return (2 * n + 6 + 6 * e_count + 6 * k + 36 * k + 6 + 6 * k + 3 + 2 * n + 6 + N_GAINS_FIXED + 3 * n + 16 * k + k
-            + 6 * e_count * n + 6 * e_count * nv)
+    return int(sum(_ws_sizes(n, k, e_count, nv)))
 
 
 @njit(**_JIT)
-def ws_views(ws: np.ndarray, n: int, k: int, e_count: int, nv: int):
-    """Views of the float workspace, in this order:
-
-    outputs of a tick: tau (n), tau_unclipped (n), F_c (6), the stacked world-axes end-effector
-    wrenches (6 E), the sole-frame foot wrenches (6 k), the grasp map (6, 6 k), the QP's
-    right-hand side (6), the default distribution (6 k), the CoM velocity (3);
-    constants written once: the torque limits (lower n, upper n), m g0 (6), the gains
-    (:func:`pack_gains`);
-    state: the hold poses of lifted feet (k, 4, 4) and whether each is set (k, 1.0/0.0);
-    buffers: the joint part of the stacked Jacobians in the CoM frame (6 E, n) and the
-    world-aligned end-effector Jacobians (6 E, nv) (getFrameJacobian's LOCAL_WORLD_ALIGNED).
-    """
-    sizes = (n, n, 6, 6 * e_count, 6 * k, 36 * k, 6, 6 * k, 3, n, n, 6, N_GAINS_FIXED + 3 * n, 16 * k, k,
-             6 * e_count * n, 6 * e_count * nv)
+def ws_views(ws: np.ndarray, n: int, k: int, e_count: int, nv: int) -> Workspace:
+    """The :class:`Workspace` views of the flat float workspace ws."""
+    sizes = _ws_sizes(n, k, e_count, nv)
     offs = np.zeros(len(sizes) + 1, dtype=np.int64)
     for i in range(len(sizes)):
         offs[i + 1] = offs[i] + sizes[i]
-    return (ws[offs[0] : offs[1]], ws[offs[1] : offs[2]], ws[offs[2] : offs[3]], ws[offs[3] : offs[4]],
-            ws[offs[4] : offs[5]], ws[offs[5] : offs[6]].reshape((6, 6 * k)), ws[offs[6] : offs[7]],
-            ws[offs[7] : offs[8]], ws[offs[8] : offs[9]], ws[offs[9] : offs[10]], ws[offs[10] : offs[11]],
-            ws[offs[11] : offs[12]], ws[offs[12] : offs[13]], ws[offs[13] : offs[14]].reshape((k, 4, 4)),
-            ws[offs[14] : offs[15]], ws[offs[15] : offs[16]].reshape((6 * e_count, n)),
-            ws[offs[16] : offs[17]].reshape((6 * e_count, nv)))
+    return Workspace(ws[offs[0] : offs[1]], ws[offs[1] : offs[2]], ws[offs[2] : offs[3]], ws[offs[3] : offs[4]],
+                     ws[offs[4] : offs[5]], ws[offs[5] : offs[6]].reshape((6, 6 * k)), ws[offs[6] : offs[7]],
+                     ws[offs[7] : offs[8]], ws[offs[8] : offs[9]], ws[offs[9] : offs[10]], ws[offs[10] : offs[11]],
+                     ws[offs[11] : offs[12]], ws[offs[12] : offs[13]], ws[offs[13] : offs[14]].reshape((k, 4, 4)),
+                     ws[offs[14] : offs[15]], ws[offs[15] : offs[16]].reshape((6 * e_count, n)),
+                     ws[offs[16] : offs[17]].reshape((6 * e_count, nv)))
 
 
 @njit(**_JIT)
-def iws_views(iws: np.ndarray, n: int, e_count: int, nv: int):
-    """Views of the int workspace: the actuated joints' indices (2 n: velocity, then
-    configuration), and the end-effectors' supports (E, nv): 1 where a velocity entry moves it."""
-    return iws[: 2 * n], iws[2 * n : 2 * n + e_count * nv].reshape((e_count, nv))
+def iws_views(iws: np.ndarray, n: int, e_count: int, nv: int) -> IntWorkspace:
+    """The :class:`IntWorkspace` views of the flat int workspace iws."""
+    return IntWorkspace(iws[: 2 * n], iws[2 * n : 2 * n + e_count * nv].reshape((e_count, nv)))
 
 
 @njit(**_JIT)
-def pattern_views(pat: np.ndarray, k: int):
-    """Views of a contact pattern's constants (3 + m, 6 k + 1): rows 0-2 the weights of Q, the
-    free-entry mask (1/0) and the default share per entry (m g / n_contact on each loaded foot's
-    normal force); then the m stacked inequalities ``g_all x <= h_all`` as rows [g_all | h_all]."""
+def pattern_views(pat: np.ndarray, k: int) -> Pattern:
+    """The :class:`Pattern` views of a contact pattern's array (3 + m, 6 k + 1): rows 0-2 weights,
+    free mask and shares; then the m stacked inequalities as rows [g_all | h_all]."""
     m = 6 * k
-    return pat[:3, :m], pat[3:, :m], pat[3:, m]
+    return Pattern(pat[0, :m], pat[1, :m], pat[2, :m], pat[3:, :m], pat[3:, m])

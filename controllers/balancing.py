@@ -216,18 +216,18 @@ class BalancingController:
         self._ee_ids = (*self.foot_ids, *self.hand_ids)
         self._nq, self._nv = model.nq, model.nv
         self._ws = np.zeros(_kernels.ws_size(self.n, k, n_ee, model.nv))
-        self._views = _kernels.ws_views(self._ws, self.n, k, n_ee, model.nv)
-        (self._tau, _, _, _, self._x, _, _, _, _, lo, up, mg0, gains, self._foot_hold, _, _, _) = self._views
-        lo[:], up[:], mg0[:] = -self.torque_limits, self.torque_limits, self.mass * self.g0
-        gains[:] = _kernels.pack_gains(config, self.solver.tol)
+        self._views = wk = _kernels.ws_views(self._ws, self.n, k, n_ee, model.nv)
+        self._tau, self._x, self._foot_hold = wk.tau, wk.x, wk.hold
+        wk.tau_lo[:], wk.tau_up[:], wk.mg0[:] = -self.torque_limits, self.torque_limits, self.mass * self.g0
+        wk.gains[:] = _kernels.pack_gains(config, self.solver.tol)
         self._iws = np.zeros(2 * self.n + n_ee * model.nv, dtype=np.int64)
-        idx, masks = _kernels.iws_views(self._iws, self.n, n_ee, model.nv)
-        idx[:] = np.concatenate([self.v_idx, self.q_idx])
+        iw = _kernels.iws_views(self._iws, self.n, n_ee, model.nv)
+        iw.idx[:] = np.concatenate([self.v_idx, self.q_idx])
         for e, fid in enumerate(self._ee_ids):  # the velocity entries that move each end-effector
             for jid in model.supports[model.frames[fid].parentJoint]:
                 if jid > 0:
                     joint = model.joints[jid]
-                    masks[e, joint.idx_v : joint.idx_v + joint.nv] = 1
+                    iw.masks[e, joint.idx_v : joint.idx_v + joint.nv] = 1
         self._poses = np.zeros((n_ee, 4, 4))
         self._zero_vels = np.zeros((self._h, WRENCH))
         self._target_shapes = ((3,), (3,), (3, 3), (3,), (self.n,))
@@ -443,15 +443,15 @@ class BalancingController:
             return None
         if self._last is None:
             com, pattern, solution = self._tick
-            tau, raw, f_c, wrench, x, _, _, _, com_vel = self._views[:9]
+            wk = self._views
             if solution is None:
-                solution = WrenchSolution(x.copy(), "closed_form", 0.0)
+                solution = WrenchSolution(wk.x.copy(), "closed_form", 0.0)
             k = self._k
-            self._last = ControllerInfo(com=com, com_vel=com_vel.copy(), f_c=f_c.copy(),
-                                        f_int=wrench[WRENCH * k :].reshape(self._h, WRENCH).copy(),
-                                        foot_wrenches=x.reshape(k, WRENCH).copy(), qp=self._qp_from_buffers(pattern),
-                                        solution=solution, tau_unclipped=raw.copy(),
-                                        saturated=bool((raw != tau).any()))
+            self._last = ControllerInfo(com=com, com_vel=wk.com_vel.copy(), f_c=wk.f_c.copy(),
+                                        f_int=wk.wrenches[WRENCH * k :].reshape(self._h, WRENCH).copy(),
+                                        foot_wrenches=wk.x.reshape(k, WRENCH).copy(),
+                                        qp=self._qp_from_buffers(pattern), solution=solution,
+                                        tau_unclipped=wk.tau_raw.copy(), saturated=bool((wk.tau_raw != wk.tau).any()))
         return self._last
 
     def _pattern(self, contacts: np.ndarray) -> dict:
@@ -467,7 +467,7 @@ class BalancingController:
             share = np.where(contacts, self.mass * self.g0[2] / n_contact, 0.0)
             g_all, h_all = qp0.stacked
             m = WRENCH * self._k
-            pat = np.zeros((3 + len(h_all), m + 1))  # layout: controllers._kernels.pattern_views
+            pat = np.zeros((3 + len(h_all), m + 1))  # layout: controllers._kernels.Pattern
             pat[0, :m] = self.qp_weights
             pat[1, :m] = qp0.x_l != qp0.x_u  # free entries (a lifted foot's are fixed to zero)
             pat[2, :m] = np.repeat(share, WRENCH)
@@ -479,10 +479,10 @@ class BalancingController:
     def _qp_from_buffers(self, pattern: dict) -> WrenchQP:
         """The wrench QP of the last tick (grasp map, right-hand side and default distribution of
         the kernel, constant parts of the contact pattern), copied."""
-        grasp, rhs, default = self._views[5:8]
+        wk = self._views
         qp0 = pattern["qp0"]
-        default = default.copy()
-        return WrenchQP(P=qp0.P, c=-2.0 * self.qp_weights * default, A=grasp.copy(), b=rhs.copy(), G=qp0.G,
+        default = wk.default.copy()
+        return WrenchQP(P=qp0.P, c=-2.0 * self.qp_weights * default, A=wk.grasp.copy(), b=wk.rhs.copy(), G=qp0.G,
                         h=qp0.h, x_l=qp0.x_l, x_u=qp0.x_u, default=default, weights=self.qp_weights,
                         stacked=qp0.stacked)
 
