@@ -11,7 +11,7 @@ the decision itself, paired and with many landings per scene:
 2. Every rule chooses its base from the same perceived grasps (``GraspExpert.choose_base``):
    ``full`` (Algorithm 1, cube c = E), ``single_grasp``, ``no_cube``, ``nearest_base``.
 3. ``--landings`` landing errors per scene are drawn as the env's ``relocate`` mode draws them
-   (:func:`toro_envs.envs.tabletop.draw_positioning_error`); every base gets the same ones.
+   (:func:`toro_envs.locomotion.draw_positioning_error`); every base gets the same ones.
 4. The judge is IK, not the map: at each landing, the pre-grasp and the grasp of every
    collision-free perceived grasp are solved from the landed pelvis (``IKSolver``, the TRAC-IK
    protocol: 1e-5, 5 ms, seeded, on an ``IterationClock`` so that the result does not depend on
@@ -58,7 +58,7 @@ import toro_envs  # noqa: E402, F401
 from expert.ik import IterationClock  # noqa: E402
 from expert.policy import BASELINES, ExpertConfig, GraspExpert  # noqa: E402
 from reachability.kinematics import ChainKinematics  # noqa: E402
-from toro_envs.envs.tabletop import draw_positioning_error  # noqa: E402
+from toro_envs.locomotion import draw_positioning_error  # noqa: E402
 from toro_envs.robot import MANIPULATION_CHAIN, TORO_XML, Robot  # noqa: E402
 from toro_envs.scene import se2_to_matrix  # noqa: E402
 

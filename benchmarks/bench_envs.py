@@ -40,7 +40,7 @@ def measure(env_id: str, steps: int, seed: int = 0, **kwargs) -> dict:
         done_steps += 1
         if terminated or truncated:
             env.reset()
-    dt = env.unwrapped.dt if hasattr(env.unwrapped, "dt") else env.unwrapped.control_dt
+    dt = env.unwrapped.dt
     env.close()
     sps, sps_wall = done_steps / cpu, done_steps / wall
     return {"env": env_id, "obs_mode": kwargs.get("obs_mode", "-"), "steps": done_steps, "steps_per_s": sps,

@@ -350,7 +350,7 @@ class GraspExpert:
     def _step(self, action: dict) -> bool:
         """One env step; False once the episode is over."""
         self.obs, _, terminated, truncated, self.info = self.env.step(action)
-        self.sim_time += self.u.control_dt
+        self.sim_time += self.u.dt
         if self.info.get("relocation") == "done" and action.get("relocate", [0])[0] > 0.5:
             self.sim_time += self.u.relocate_settle
         self.done = terminated or truncated
@@ -377,7 +377,7 @@ class GraspExpert:
     def _cartesian(self, start: np.ndarray, goal: np.ndarray, q_goal: np.ndarray, duration: float,
                    grip: float) -> bool:
         """A straight hand motion start -> goal in ``duration`` s, posture blending to ``q_goal``."""
-        steps = max(int(round(duration / self.u.control_dt)), 1)
+        steps = max(int(round(duration / self.u.dt)), 1)
         q0 = self.chain_q()
         r0, r1 = start[:3, :3], goal[:3, :3]
         rel = pin.log3(r0.T @ r1)
@@ -505,7 +505,7 @@ class GraspExpert:
                 continue
             if q_start is not q_now:
                 result = dataclasses.replace(result, path=np.vstack([q_now, result.path]))
-            traj = time_parametrize(result.path, self.vmax, dt=self.u.control_dt, speed_scale=self.config.transit_speed)
+            traj = time_parametrize(result.path, self.vmax, dt=self.u.dt, speed_scale=self.config.transit_speed)
             motion = cartesian_trajectory(self.kin, qpos, traj, path=result.path)
             try:
                 ensure_com_valid(motion, corners)
@@ -636,7 +636,7 @@ class GraspExpert:
             return "ended"
         if cfg.settle_steps and not self._hold(cfg.settle_steps):
             return "ended"
-        steps = int(round(cfg.close_time / self.u.control_dt))
+        steps = int(round(cfg.close_time / self.u.dt))
         self._closed_at = hand.copy()
         for _ in range(steps):
             if not self._step(self._setpoint(hand, plan.q_grasp, grip=1.0)):
@@ -647,7 +647,7 @@ class GraspExpert:
         lifted[2, 3] += cfg.lift
         if not self._cartesian(hand, lifted, plan.q_grasp, 0.7, grip=1.0):
             return "ended" if not self.info.get("termination") == "object_dropped" else "dropped"
-        steps = int(round(cfg.hold_time / self.u.control_dt))
+        steps = int(round(cfg.hold_time / self.u.dt))
         for _ in range(steps):
             if not self._step(self._setpoint(lifted, plan.q_grasp, grip=1.0)):
                 break
@@ -684,7 +684,7 @@ class GraspExpert:
             if not self._cartesian(self.u.targets.hands[0].copy(), self._closed_at, plan.q_grasp, 0.7, grip=1.0):
                 return False
         # Open fully before backing off: half-closed fingers that pull out sweep the object away.
-        for k in range(int(round(1.2 * self.config.close_time / self.u.control_dt))):
+        for k in range(int(round(1.2 * self.config.close_time / self.u.dt))):
             if not self._step(self._setpoint(self.u.targets.hands[0], plan.q_grasp, grip=0.0)):
                 return False
             if k >= 15 and self.finger_closure() < 0.1:
@@ -703,7 +703,7 @@ class GraspExpert:
             if self.checker.is_valid(self.chain_q()) else None
         if back is None or not back.success:
             return True
-        traj = time_parametrize(back.path, self.vmax, dt=self.u.control_dt, speed_scale=self.config.transit_speed)
+        traj = time_parametrize(back.path, self.vmax, dt=self.u.dt, speed_scale=self.config.transit_speed)
         return self._follow(cartesian_trajectory(self.kin, self.u.data.qpos.copy(), traj, path=back.path))
 
     # ---------------------------------------------------------------- the episode

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import functools
+import math
 import pickle
 import warnings
+from collections.abc import Mapping
 
 import gymnasium as gym
 import numpy as np
@@ -11,6 +14,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
 
 import toro_envs
+import toro_envs.envs.base
 from toro_envs import constants as C
 from toro_envs.envs.base import quat_wxyz
 
@@ -166,12 +170,51 @@ def test_rgb_frame_renders() -> None:
     env.close()
 
 
-def test_table_semantics_in_info_not_object_pose() -> None:
-    env = gym.make("TORO/GraspReposition-v0", obs_mode="pointcloud")
-    _, info = env.reset(seed=5)
+def _leaves(tree, path=""):
+    """(path, float array) of every numeric leaf of a nested dict / Mapping."""
+    if isinstance(tree, Mapping):
+        for k, v in tree.items():
+            yield from _leaves(v, f"{path}/{k}")
+    elif isinstance(tree, (int, float, np.ndarray, tuple, list)) and not isinstance(tree, bool):
+        a = np.asarray(tree)
+        if a.dtype.kind in "fi":
+            yield path, a.astype(float).ravel()
+
+
+def _holds(values: np.ndarray, secret: np.ndarray, tol: float = 1e-3) -> bool:
+    """Whether ``secret`` (k,) appears in ``values`` as k consecutive entries within ``tol``."""
+    k = len(secret)
+    if len(values) < k:
+        return False
+    windows = np.lib.stride_tricks.sliding_window_view(values, k)
+    return bool(np.any(np.all(np.abs(windows - secret) < tol, axis=1)))
+
+
+@pytest.mark.parametrize("env_id", ["TORO/Grasp-v0", "TORO/GraspReposition-v0"])
+@pytest.mark.parametrize("mode", ["state", "pointcloud"])
+def test_object_pose_only_in_the_state_mode(env_id: str, mode: str) -> None:
+    """Compares values, not names: the camera modes' state vector and every info hold nothing equal
+    to the object's true position or quaternion; the state mode's observation holds both, where its
+    docs say (after proprioception and goal: position (3), quaternion (4))."""
+    env = gym.make(env_id, obs_mode=mode, camera_period=1000)
+    u = env.unwrapped
+    obs, info = env.reset(seed=5)
     table = info["table"]
     assert table["base_candidates"].shape[1] == 3 and table["frame"].shape == (4, 4)
-    assert "object" not in str(sorted(info))
+    actions = _actions(env, 3, 5)
+    for step in range(len(actions) + 1):
+        body = u.data.body(u.episode.scene.object_bodies[0])
+        secrets = {"position": [body.xpos.copy()], "quaternion": [body.xquat.copy(), -body.xquat]}
+        for name, values in secrets.items():
+            leaked = [p for p, v in _leaves(info) for x in values if _holds(v, x)]
+            assert not leaked, f"info after {step} steps holds the object's {name} at {leaked}"
+            if mode == "state":
+                start = toro_envs.envs.base.PROPRIO_DIM + u.goal_dim + (0 if name == "position" else 3)
+                np.testing.assert_allclose(obs[start : start + len(values[0])], values[0], atol=1e-12)
+            else:
+                assert not any(_holds(obs["state"], x) for x in values), f"the state vector holds the {name}"
+        if step < len(actions):
+            obs, _, _, _, info = env.step(actions[step])
     env.close()
 
 

@@ -15,6 +15,7 @@ FREE_JOINT = "root"
 BASE_BODY = "pelvis"
 TORSO_BODY = "torso"
 HEAD_BODY = "head"
+NECK_BODY = "neck"
 HEAD_CAMERA = "head_rgbd"
 SOLE_SITES = ("r_sole", "l_sole")
 TCP_SITES = ("r_hand_tcp", "l_hand_tcp")

@@ -50,6 +50,9 @@ class WholeBodyControl:
         self.dt = float(model.opt.timestep)
         self.neck_target = np.zeros(2)
         self.grip = {s: 0.0 for s in C.SIDES}
+        # the head's kinematics for look_at, looked up once
+        self._neck_body, self._torso_body = model.body(C.NECK_BODY).id, model.body(C.TORSO_BODY).id
+        self._neck_range = model.jnt_range[[model.joint(j).id for j in C.NECK_JOINTS]].copy()
         self.thumb_rot = {s: 0.0 for s in C.SIDES}
         self.last_tau = np.zeros(len(C.BODY_JOINTS))
         # actuator addresses in ctrl: slices where contiguous (cheaper to write every tick)
@@ -89,6 +92,25 @@ class WholeBodyControl:
         return Targets(com=d.com[0].copy(), base_rot=d.oMi[1].rotation.copy(),
                        hands=tuple(d.oMf[f].homogeneous.copy() for f in ctrl.hand_ids),
                        posture=st.q[ctrl.q_idx].copy())
+
+    # --- commands to the servos (written once per env step by the env's before_step) -----------
+    def set_grip(self, grip: dict[str, float]) -> None:
+        """Grip levels per hand side (``"r"``, ``"l"``) in [0, 1]; a side not given keeps its level."""
+        unknown = set(grip) - set(C.SIDES)
+        if unknown:
+            raise ValueError(f"grip for unknown hand sides {sorted(unknown)}; valid sides: {list(C.SIDES)}")
+        for side, level in grip.items():
+            self.grip[side] = float(level)
+
+    def look_at(self, point: np.ndarray) -> None:
+        """Neck servo targets that point the head camera at a world point [m] (yaw, then pitch),
+        clipped to the neck's joint ranges."""
+        d = self.data
+        torso = d.xmat[self._torso_body].reshape(3, 3)
+        rel = torso.T @ (np.asarray(point, float) - d.xpos[self._neck_body])
+        yaw = np.arctan2(rel[1], rel[0])
+        pitch = np.arctan2(-rel[2], np.hypot(rel[0], rel[1]))
+        self.neck_target = np.clip([yaw, pitch], self._neck_range[:, 0], self._neck_range[:, 1])
 
     # --- one physics step ---------------------------------------------------------------------
     def apply(self, targets: Targets) -> np.ndarray:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -9,8 +10,12 @@ from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
 from controllers import support_margin, support_polygon
-from toro_envs.envs.base import ToroEnv
+from toro_envs.command import Command
+from toro_envs.envs.base import PHYSICS_DT, ToroEnv
 from toro_envs.scene import SceneConfig
+
+#: Default pelvis height above which the robot counts as upright [m] (``upright_height``).
+UPRIGHT_HEIGHT = 0.9
 
 
 class BalanceEnv(ToroEnv):
@@ -38,14 +43,16 @@ class BalanceEnv(ToroEnv):
     The ``stand`` keyframe at the origin, settled for ``settle_time`` under the controller.
 
     ## Episode end
-    Terminated on a fall (pelvis below 0.7 m, or a body other than the feet touching the floor;
+    Terminated on a fall (pelvis below ``fall_height`` = 0.7 m, or a body other than the feet touching the floor;
     ``info["termination"]`` names it); truncated after ``max_episode_steps`` (500 = 10 s).
-    ``info["is_success"]``: upright with the CoM inside the support polygon.
+    ``info["is_success"]``: upright (pelvis above ``upright_height`` = 0.9 m) with the CoM inside the
+    support polygon.
 
     ## Arguments
     ``push_impulse`` (N s, (min, max)) = (5, 20), ``push_duration`` = 0.1 s, ``push_interval``
     (s, (min, max)) = (1.5, 3.0); reward weights ``w_alive`` = 1, ``w_com`` = 100, ``w_posture``
-    = 0.1, ``w_action`` = 0.01; and those of :class:`ToroEnv`.
+    = 0.1, ``w_action`` = 0.01; ``upright_height`` [m] = 0.9, the pelvis height above which the robot counts
+    as upright for ``is_success``; and those of :class:`ToroEnv`.
 
     ## Version history
     * v0: first version.
@@ -54,18 +61,21 @@ class BalanceEnv(ToroEnv):
     def __init__(self, push_impulse: tuple[float, float] = (5.0, 20.0), push_duration: float = 0.1,
                  push_interval: tuple[float, float] = (1.5, 3.0), w_alive: float = 1.0, w_com: float = 100.0,
                  w_posture: float = 0.1, w_action: float = 0.01, action_mode: str = "com_offset",
-                 **kwargs: Any) -> None:
+                 upright_height: float = UPRIGHT_HEIGHT, **kwargs: Any) -> None:
         if not (0 <= push_impulse[0] <= push_impulse[1]):
             raise ValueError(f"push_impulse must be (min, max) with 0 <= min <= max, got {push_impulse!r}")
         if not (0 < push_interval[0] <= push_interval[1]) or not push_duration > 0:
             raise ValueError("push_interval must be (min, max) > 0 and push_duration > 0")
         self.push_impulse, self.push_duration, self.push_interval = push_impulse, push_duration, push_interval
         self.w_alive, self.w_com, self.w_posture, self.w_action = w_alive, w_com, w_posture, w_action
+        if not (np.isfinite(upright_height) and upright_height >= 0):
+            raise ValueError(f"upright_height must be a height >= 0 m, got {upright_height!r}")
+        self.upright_height = float(upright_height)
         self.com_range = np.array([0.05, 0.05, 0.03])
         super().__init__(action_mode=action_mode, **kwargs)
         EzPickle.__init__(self, push_impulse=push_impulse, push_duration=push_duration, push_interval=push_interval,
                           w_alive=w_alive, w_com=w_com, w_posture=w_posture, w_action=w_action,
-                          action_mode=action_mode, **kwargs)
+                          action_mode=action_mode, upright_height=upright_height, **kwargs)
 
     @classmethod
     def action_modes(cls) -> tuple[str, ...]:
@@ -85,7 +95,7 @@ class BalanceEnv(ToroEnv):
         self._next_push = self._draw_interval(rng)
 
     def _draw_interval(self, rng: np.random.Generator) -> int:
-        return int(rng.uniform(*self.push_interval) / 1e-3)
+        return int(rng.uniform(*self.push_interval) / PHYSICS_DT)
 
     def _before_substep(self, k: int) -> None:
         if self._push_left > 0:
@@ -100,15 +110,16 @@ class BalanceEnv(ToroEnv):
                 angle = rng.uniform(-np.pi, np.pi)
                 force = rng.uniform(*self.push_impulse) / self.push_duration
                 self._push_force = force * np.array([np.cos(angle), np.sin(angle), 0.0])
-                self._push_left = int(round(self.push_duration / 1e-3))
+                self._push_left = int(round(self.push_duration / PHYSICS_DT))
                 self._next_push = self._draw_interval(rng)
                 self.data.xfrc_applied[self._pelvis, :3] = self._push_force
 
-    def _apply_action(self, action: Any) -> None:
+    def _command(self, action: Any) -> Command:
+        """``com_offset``: the CoM target moved from quiet standing; everything else held."""
         if self.action_mode != "com_offset":
-            return super()._apply_action(action)
+            return super()._command(action)
         a = self._validated_box_action(action)
-        self.targets.com = self.episode.com0 + a * self.com_range
+        return Command(replace(self.targets, com=self.episode.com0 + a * self.com_range))
 
     def _support_center_and_margin(self) -> tuple[np.ndarray, float]:
         corners = self.wbc.support_corners()
@@ -117,7 +128,7 @@ class BalanceEnv(ToroEnv):
 
     def _evaluate(self) -> dict[str, Any]:
         centre, margin = self._support = self._support_center_and_margin()  # _reward reads it this step
-        upright = self.data.xpos[self._pelvis][2] > 0.9
+        upright = self.data.xpos[self._pelvis][2] > self.upright_height
         return {"success": bool(upright and margin > 0), "support_margin": margin,
                 "push_force": float(np.linalg.norm(self._push_force))}
 

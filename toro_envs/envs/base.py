@@ -3,13 +3,15 @@
 Follows Gymnasium's ``MujocoEnv`` conventions (``reset_model``-like hooks, ``render_mode``,
 ``EzPickle``) but compiles a new scene at every reset, because the object kind, the table and its
 height are randomized per episode. Physics runs at 1 kHz with the balancing controller in the loop
-at every physics step (DESIGN.md "Time"); one env step is ``control_dt`` (20 ms by default).
+at every physics step (DESIGN.md "Time"); one env step is ``dt`` (20 ms by default, the ``control_dt``
+argument). An action becomes one :class:`toro_envs.command.Command` that :meth:`ToroEnv.before_step`
+applies once per env step, before the physics substeps.
 """
 
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import gymnasium as gym
@@ -20,6 +22,7 @@ from gymnasium.utils import EzPickle
 
 from controllers import Targets
 from toro_envs import constants as C
+from toro_envs.command import Command
 from toro_envs.scene import Scene, SceneConfig, build_scene, matrix_to_se2, se2_to_matrix
 from toro_envs.sensors import DepthNoise, HeadCamera, fixed_size
 from toro_envs.wbc import WholeBodyControl
@@ -30,6 +33,13 @@ RENDER_MODES = ("human", "rgb_array", "depth_array")
 
 #: Bound of the flat observation entries (finite, far beyond physical values).
 OBS_BOUND = 1e4
+#: MuJoCo's physics step (``timestep`` of assets/toro/toro.xml) [s].
+PHYSICS_DT = 1e-3
+#: Default pelvis height below which the robot has fallen [m] (``fall_height``).
+FALL_HEIGHT = 0.7
+#: Default box the ``hand_delta`` hand target stays in, (lo, hi) (x, y, z) [m] in the pelvis' yaw frame with
+#: its origin at the pelvis (``workspace_box``).
+WORKSPACE_BOX = ((-0.2, -0.9, -0.7), (0.9, 0.5, 0.7))
 #: Size of the proprioceptive part of every observation (see ToroEnv docs).
 PROPRIO_DIM = 25 + 2 + 25 + 13 + 6 + 10 + 7 + 3
 
@@ -72,7 +82,7 @@ class EpisodeState:
     scene: Scene
     base_se2: np.ndarray  # the pelvis pose the episode started from (x, y, yaw)
     stand_posture: np.ndarray  # (25,) null-space posture of the stand keyframe
-    com0: np.ndarray  # CoM target of quiet standing (3,)
+    com0: np.ndarray = field(default_factory=lambda: np.zeros(3))  # CoM target of quiet standing (3,), set by _hold
     steps: int = 0
 
 
@@ -105,10 +115,13 @@ class ToroEnv(gym.Env, EzPickle):
           angles of the chain (waist + right arm), ``grip`` (1) in [0, 1], ``gaze`` (3) world point
           the head looks at. ``grip`` is clipped to [0, 1] and ``posture`` to the joint ranges.
 
+    Either mode becomes one :class:`toro_envs.command.Command` (body targets, grip per hand, gaze,
+    base goal), applied by :meth:`before_step` once per env step before the physics substeps.
+
     Arguments:
         obs_mode, action_mode, render_mode: see above; render modes ``rgb_array``,
             ``depth_array`` (EGL offscreen) and ``human`` (MuJoCo's viewer; needs a display).
-        control_dt: env step [s] (multiple of the 1 ms physics step).
+        control_dt: env step [s] (multiple of the 1 ms physics step); read it back as ``env.unwrapped.dt``.
         pointcloud_size: N of the fixed-size cloud.
         sensor_noise: scale of the Xtion noise model (0: noiseless).
         width, height: size of rendered frames [px].
@@ -120,6 +133,9 @@ class ToroEnv(gym.Env, EzPickle):
             between, ``pointcloud``/``rgbd`` observations repeat the last images (the state part is
             always fresh). 1 renders every step; a scripted policy that perceives now and then
             can run much faster with a larger period.
+        fall_height: the pelvis below this height [m] ends the episode (``"fall_pelvis_height"``).
+        workspace_box: (lo, hi) corners (x, y, z) [m] of the box the ``hand_delta`` hand target stays
+            in, in the pelvis' yaw frame with its origin at the pelvis.
     """
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 50}
@@ -136,28 +152,30 @@ class ToroEnv(gym.Env, EzPickle):
                  control_dt: float = 0.02, pointcloud_size: int = 8192, sensor_noise: float = 1.0,
                  width: int = 480, height: int = 360, settle_time: float = 0.1, hand_step: float = 0.01,
                  hand_rot_step: float = 0.05, target_leash: float = 0.15, reset_noise_scale: float = 0.005,
-                 camera_period: int = 1) -> None:
+                 camera_period: int = 1, fall_height: float = FALL_HEIGHT,
+                 workspace_box: tuple[tuple[float, float, float], tuple[float, float, float]] = WORKSPACE_BOX) -> None:
         # Subclasses call EzPickle.__init__ again with all their arguments (pickling re-creates them).
         EzPickle.__init__(self, obs_mode=obs_mode, action_mode=action_mode, render_mode=render_mode,
                           control_dt=control_dt, pointcloud_size=pointcloud_size, sensor_noise=sensor_noise,
                           width=width, height=height, settle_time=settle_time, hand_step=hand_step,
                           hand_rot_step=hand_rot_step, target_leash=target_leash,
-                          reset_noise_scale=reset_noise_scale, camera_period=camera_period)
+                          reset_noise_scale=reset_noise_scale, camera_period=camera_period, fall_height=fall_height,
+                          workspace_box=workspace_box)
         _check_choice("obs_mode", obs_mode, OBS_MODES)
         _check_choice("action_mode", action_mode, self.action_modes())
         if render_mode is not None:
             _check_choice("render_mode", render_mode, RENDER_MODES)
             if render_mode == "human" and not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
                 raise ValueError("render_mode='human' needs a display (DISPLAY is not set); use 'rgb_array'")
-        self.frame_skip = int(round(control_dt / 1e-3))
-        if self.frame_skip < 1 or abs(self.frame_skip * 1e-3 - control_dt) > 1e-9:
+        self.frame_skip = int(round(control_dt / PHYSICS_DT))
+        if self.frame_skip < 1 or abs(self.frame_skip * PHYSICS_DT - control_dt) > 1e-9:
             raise ValueError(f"control_dt must be a positive multiple of the 1 ms physics step, got {control_dt!r}")
         if pointcloud_size < 1:
             raise ValueError(f"pointcloud_size must be >= 1, got {pointcloud_size!r}")
         if not (np.isfinite(sensor_noise) and sensor_noise >= 0):
             raise ValueError(f"sensor_noise must be >= 0, got {sensor_noise!r}")
         self.obs_mode, self.action_mode, self.render_mode = obs_mode, action_mode, render_mode
-        self.control_dt = control_dt
+        self._dt = float(control_dt)
         self.pointcloud_size = pointcloud_size
         self.noise = DepthNoise(scale=sensor_noise)
         self.width, self.height = width, height
@@ -169,6 +187,13 @@ class ToroEnv(gym.Env, EzPickle):
         if int(camera_period) != camera_period or camera_period < 1:
             raise ValueError(f"camera_period must be an integer >= 1, got {camera_period!r}")
         self.camera_period = int(camera_period)
+        if not (np.isfinite(fall_height) and fall_height >= 0):
+            raise ValueError(f"fall_height must be a height >= 0 m, got {fall_height!r}")
+        self.fall_height = float(fall_height)
+        box = np.asarray(workspace_box, dtype=float)
+        if box.shape != (2, 3) or not np.all(box[0] < box[1]):
+            raise ValueError(f"workspace_box must be (lo, hi) corners (x, y, z) [m], lo < hi; got {workspace_box!r}")
+        self.workspace_box = box
         self._camera_obs: dict | None = None
         self.observation_space = self._make_observation_space()
         self.action_space = self._make_action_space()
@@ -176,11 +201,18 @@ class ToroEnv(gym.Env, EzPickle):
         self.data: mujoco.MjData | None = None
         self.wbc: WholeBodyControl | None = None
         self.targets: Targets | None = None
+        #: The locomotion layer (:mod:`toro_envs.locomotion`) that takes the commands' base goals; None: none.
+        self.locomotion = None
         self.episode: EpisodeState | None = None
         self._camera: HeadCamera | None = None
         self._renderer: mujoco.Renderer | None = None
         self._viewer = None
         self._sensor_rng = np.random.default_rng()
+
+    @property
+    def dt(self) -> float:
+        """One env step [s] (``control_dt``; Gymnasium's ``MujocoEnv.dt``)."""
+        return self._dt
 
     # --- spaces ---------------------------------------------------------------------------------
     @classmethod
@@ -232,8 +264,10 @@ class ToroEnv(gym.Env, EzPickle):
     def _before_substep(self, k: int) -> None:
         """Called before each physics step of an env step (e.g. to apply pushes)."""
 
-    def _extra_action(self, extra: np.ndarray | dict) -> None:
-        """Handles the task-specific part of the action."""
+    def _base_goal(self, extra: np.ndarray | dict) -> np.ndarray | None:
+        """The base goal (x, y, yaw) of the task-specific part of the action (the ``hand_delta``
+        entries after the seventh, or the validated ``wbc_setpoint`` dict), or None."""
+        return None
 
     def _reward(self, action: Any) -> tuple[float, dict[str, float]]:
         return 0.0, {}
@@ -287,45 +321,57 @@ class ToroEnv(gym.Env, EzPickle):
             self._renderer = None
         self.model = m = scene.model
         self.data = d = mujoco.MjData(m)
+        self._look_up_ids()
         mujoco.mj_resetDataKeyframe(m, d, m.key(C.KEYFRAME).id)
         self._place_robot(base_se2)
         self.wbc = WholeBodyControl(m, d)
-        self._body_qpos = np.array([m.joint(j).qposadr[0] for j in C.BODY_JOINTS])
-        self._body_qvel = np.array([m.joint(j).dofadr[0] for j in C.BODY_JOINTS])
-        self._neck_qpos = np.array([m.joint(j).qposadr[0] for j in C.NECK_JOINTS])
-        self._chain_idx = np.array([C.BODY_JOINTS.index(j) for j in C.CHAIN_JOINTS])
-        self._chain_ranges = m.jnt_range[[m.joint(j).id for j in C.CHAIN_JOINTS]].copy()
-        # ids read every step, looked up once (a name lookup costs more than the read)
-        self._pelvis = m.body(C.BASE_BODY).id
-        self._free_qpos, self._free_qvel = int(m.joint(C.FREE_JOINT).qposadr[0]), int(m.joint(C.FREE_JOINT).dofadr[0])
-        self._tcp_site = m.site(C.CHAIN_TIP).id
         self.robot_geoms = np.flatnonzero(m.body_rootid[m.geom_bodyid] == self._pelvis)
         self.foot_geoms = self.wbc.foot_geoms
         self.floor_geom = m.geom("floor").id
         # robot geoms other than the soles: touching the floor with one is a fall
         self._fall_geom = np.zeros(m.ngeom, dtype=bool)
         self._fall_geom[np.setdiff1d(self.robot_geoms, self.foot_geoms)] = True
-        stand = m.key_qpos[m.key(C.KEYFRAME).id]
-        posture = stand[self._body_qpos].copy()
-        upper = self._body_qpos[12:]  # waist and arms: the legs stay as they are so the feet stay flat
+        posture = self.stand_qpos[self._body_qpos].copy()
+        upper = self._upper_qpos  # waist and arms: the legs stay as they are so the feet stay flat
         d.qpos[upper] += rng.uniform(-1, 1, len(upper)) * self.reset_noise_scale
         mujoco.mj_forward(m, d)
-        self.wbc.neck_target = np.zeros(2)
-        targets = self.wbc.hold_targets()
-        targets.posture = posture.copy()
-        self.targets = targets
         self.episode = EpisodeState(scene=scene, base_se2=np.asarray(base_se2, float).copy(),
-                                    stand_posture=posture.copy(), com0=targets.com.copy())
-        self._look_at(self.gaze_point())
+                                    stand_posture=posture.copy())
+        self._hold()
         d.qpos[self._neck_qpos] = self.wbc.neck_target  # start already looking there
         mujoco.mj_forward(m, d)
-        self.wbc.step(self.targets, int(round(self.settle_time / 1e-3)))
+        self.wbc.step(self.targets, int(round(self.settle_time / PHYSICS_DT)))
+
+    def _look_up_ids(self) -> None:
+        """Addresses and ids of the model elements read during an episode, looked up once per compiled
+        scene (a name lookup costs more than the read; nothing is looked up by name in ``step``)."""
+        m = self.model
+        self._body_qpos = np.array([m.joint(j).qposadr[0] for j in C.BODY_JOINTS])
+        self._body_qvel = np.array([m.joint(j).dofadr[0] for j in C.BODY_JOINTS])
+        legs = {f"{s}_{j}" for s in C.SIDES for j in C.LEG_JOINTS}
+        self._upper_qpos = np.array([m.joint(j).qposadr[0] for j in C.BODY_JOINTS if j not in legs])
+        self._neck_qpos = np.array([m.joint(j).qposadr[0] for j in C.NECK_JOINTS])
+        self._chain_idx = np.array([C.BODY_JOINTS.index(j) for j in C.CHAIN_JOINTS])
+        self._chain_ranges = m.jnt_range[[m.joint(j).id for j in C.CHAIN_JOINTS]].copy()
+        self._pelvis = m.body(C.BASE_BODY).id
+        self._free_qpos, self._free_qvel = int(m.joint(C.FREE_JOINT).qposadr[0]), int(m.joint(C.FREE_JOINT).dofadr[0])
+        self._tcp_site = m.site(C.CHAIN_TIP).id
+        #: qpos of the ``stand`` keyframe (nq,)
+        self.stand_qpos = m.key_qpos[m.key(C.KEYFRAME).id].copy()
+
+    def _hold(self) -> None:
+        """Puts the robot down where it stands: the controller holds the current CoM, pelvis orientation
+        and hand pose with the stand posture in the null space, the hand opens, the head looks at
+        :meth:`gaze_point`; the CoM held is the episode's quiet-standing CoM from now on."""
+        targets = self.wbc.hold_targets()
+        targets.posture = self.episode.stand_posture.copy()
+        self._apply_command(Command(targets, grip={"r": 0.0}, gaze=self.gaze_point()))
+        self.episode.com0 = targets.com.copy()
 
     def _place_robot(self, base_se2: np.ndarray) -> None:
         """Moves the robot's free joint so that the ``stand`` pelvis pose is at ``base_se2``."""
         m, d = self.model, self.data
-        adr = m.joint(C.FREE_JOINT).qposadr[0]
-        stand = m.key_qpos[m.key(C.KEYFRAME).id]
+        adr, stand = self._free_qpos, self.stand_qpos
         local = np.eye(4)
         local[:3, 3] = stand[adr : adr + 3]
         rot = np.empty(9)
@@ -359,7 +405,7 @@ class ToroEnv(gym.Env, EzPickle):
     def step(self, action: Any):
         if self.data is None:
             raise RuntimeError("call reset() before step()")
-        self._apply_action(action)
+        self.before_step(self._command(action))
         for k in range(self.frame_skip):
             self._before_substep(k)
             self.wbc.apply(self.targets)
@@ -377,7 +423,7 @@ class ToroEnv(gym.Env, EzPickle):
     def _termination(self) -> str | None:
         """Why the episode ends (a fall), or None."""
         d = self.data
-        if d.xpos[self._pelvis][2] < 0.7:
+        if d.xpos[self._pelvis][2] < self.fall_height:
             return "fall_pelvis_height"
         geoms = d.contact.geom[: d.ncon]
         on_floor = geoms[(geoms == self.floor_geom).any(axis=1)]
@@ -385,11 +431,32 @@ class ToroEnv(gym.Env, EzPickle):
             return "fall_body_contact"
         return None
 
-    def _apply_action(self, action: Any) -> None:
+    # --- the action path: action -> one command -> applied in one place ---------------------------
+    def _command(self, action: Any) -> Command:
+        """The action as one :class:`Command` (validated; reads the state and changes nothing)."""
         if self.action_mode == "wbc_setpoint":
-            self._apply_setpoint(action)
-        else:
-            self._apply_hand_delta(action)
+            return self._setpoint_command(self._validated_setpoint(action))
+        return self._hand_delta_command(self._validated_box_action(action))
+
+    def before_step(self, command: Command) -> None:
+        """Applies one command, once per env step before the physics substeps (dm_control's
+        ``Task.before_step``): body targets to the controller, grip and gaze to the servos, and the
+        base goal to the locomotion layer (which may move the robot and put it down, see
+        :mod:`toro_envs.locomotion`). Per-substep work stays in ``_before_substep``."""
+        self._apply_command(command)
+        if self.locomotion is not None:
+            self.locomotion.before_step(self, command.base_goal)
+            if self.locomotion.relocated:
+                self._camera_obs = None  # the next observation shows the view from the new place
+        elif command.base_goal is not None:
+            raise ValueError(f"{type(self).__name__} has no locomotion layer; a command's base_goal must be None")
+
+    def _apply_command(self, command: Command) -> None:
+        """The one place where targets, grip and gaze reach the controller and the servos."""
+        self.targets = command.targets
+        self.wbc.set_grip(command.grip)
+        if command.gaze is not None:
+            self.wbc.look_at(command.gaze)
 
     def _validated_box_action(self, action: Any) -> np.ndarray:
         a = np.asarray(action, dtype=np.float64)
@@ -399,31 +466,30 @@ class ToroEnv(gym.Env, EzPickle):
             raise ValueError("action contains NaN or inf")
         return np.clip(a, -1.0, 1.0)
 
-    def _apply_hand_delta(self, action: Any) -> None:
-        a = self._validated_box_action(action)
+    def _hand_delta_command(self, a: np.ndarray) -> Command:
+        """``hand_delta``: the hand target moved by the increments (leashed to the TCP, kept in the
+        workspace box), grip from a[6], the rest held; no gaze (the neck holds)."""
         target = self.targets.hands[0].copy()
-        tcp = self.data.site(C.CHAIN_TIP)
+        tcp = self.data.site_xpos[self._tcp_site]
         pos = target[:3, 3] + a[:3] * self.hand_step
-        offset = pos - tcp.xpos
+        offset = pos - tcp
         dist = np.linalg.norm(offset)
         if dist > self.target_leash:  # no wind-up far from where the hand really is
-            pos = tcp.xpos + offset * (self.target_leash / dist)
+            pos = tcp + offset * (self.target_leash / dist)
         target[:3, 3] = self._clip_to_workspace(pos)
         target[:3, :3] = rotvec_to_mat(a[3:6] * self.hand_rot_step) @ target[:3, :3]
-        self.targets.hands = (target,)
-        self.wbc.grip["r"] = 0.5 * (a[6] + 1.0)
-        self._extra_action(a[7:])
+        return Command(replace(self.targets, hands=(target,)), grip={"r": 0.5 * (a[6] + 1.0)},
+                       base_goal=self._base_goal(a[7:]))
 
     def _clip_to_workspace(self, pos: np.ndarray) -> np.ndarray:
-        """Keeps a hand target in a box around the pelvis (pelvis yaw frame) [m]."""
+        """Keeps a hand target in ``workspace_box`` around the pelvis (pelvis yaw frame) [m]."""
         base = se2_to_matrix(*self.base_se2())
         local = base[:3, :3].T @ (pos - base[:3, 3])
         pelvis_z = self.data.xpos[self._pelvis][2] - base[2, 3]
-        lo = np.array([-0.2, -0.9, -0.7 + pelvis_z])
-        hi = np.array([0.9, 0.5, 0.7 + pelvis_z])
+        lo, hi = self.workspace_box + np.array([0.0, 0.0, pelvis_z])
         return base[:3, :3] @ np.clip(local, lo, hi) + base[:3, 3]
 
-    def _apply_setpoint(self, action: Any) -> None:
+    def _validated_setpoint(self, action: Any) -> dict[str, np.ndarray]:
         if not isinstance(action, dict):
             raise ValueError(f"wbc_setpoint actions are dicts with keys {sorted(self.action_space.spaces)}")
         missing = set(self.action_space.spaces) - set(action)
@@ -437,32 +503,20 @@ class ToroEnv(gym.Env, EzPickle):
             if not np.all(np.isfinite(v)):
                 raise ValueError(f"action[{key!r}] contains NaN or inf")
             vals[key] = v
-        t = self.targets
-        t.com = vals["com"].copy()
-        t.base_rot = quat_to_mat(vals["com_quat"])
+        return vals
+
+    def _setpoint_command(self, vals: dict[str, np.ndarray]) -> Command:
+        """``wbc_setpoint``: absolute targets; grip clipped to [0, 1], posture to the joint ranges."""
         hand = np.eye(4)
         hand[:3, :3] = quat_to_mat(vals["hand_quat"])
         hand[:3, 3] = vals["hand_pos"]
-        t.hands = (hand,)
-        t.hand_vels = (vals["hand_vel"].copy(),)
         posture = self.episode.stand_posture.copy()
         lo, hi = self._chain_ranges.T
         posture[self._chain_idx] = np.clip(vals["posture"], lo, hi)
-        t.posture = posture
-        self.wbc.grip["r"] = float(np.clip(vals["grip"][0], 0.0, 1.0))
-        self._look_at(vals["gaze"])
-        self._extra_action(vals)
-
-    def _look_at(self, point: np.ndarray) -> None:
-        """Neck servo targets that point the head camera at a world point (yaw, then pitch)."""
-        m, d = self.model, self.data
-        neck = d.xpos[m.body("neck").id]
-        torso = d.xmat[m.body(C.TORSO_BODY).id].reshape(3, 3)
-        rel = torso.T @ (np.asarray(point, float) - neck)
-        yaw = np.arctan2(rel[1], rel[0])
-        pitch = np.arctan2(-rel[2], np.hypot(rel[0], rel[1]))
-        self.wbc.neck_target = np.clip([yaw, pitch], m.jnt_range[[m.joint(j).id for j in C.NECK_JOINTS], 0],
-                                       m.jnt_range[[m.joint(j).id for j in C.NECK_JOINTS], 1])
+        targets = replace(self.targets, com=vals["com"].copy(), base_rot=quat_to_mat(vals["com_quat"]),
+                          hands=(hand,), hand_vels=(vals["hand_vel"].copy(),), posture=posture)
+        return Command(targets, grip={"r": float(np.clip(vals["grip"][0], 0.0, 1.0))}, gaze=vals["gaze"],
+                       base_goal=self._base_goal(vals))
 
     # --- observations -----------------------------------------------------------------------------
     def _proprio(self) -> np.ndarray:

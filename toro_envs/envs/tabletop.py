@@ -12,6 +12,7 @@ from gymnasium.utils import EzPickle
 
 from toro_envs import constants as C
 from toro_envs.envs.base import ToroEnv, quat_to_mat, quat_wxyz
+from toro_envs.locomotion import Relocate
 from toro_envs.scene import (
     OBJECT_KINDS,
     TABLES,
@@ -28,6 +29,10 @@ from toro_envs.scene import (
 REACH_ZONE = ((0.30, 0.45), (-0.30, -0.08))
 #: length scale of the bounded distance rewards, 1 - tanh(d / REWARD_LENGTH) [m]
 REWARD_LENGTH = 0.2
+#: The object this far below the table top [m] has fallen off the table (``"object_dropped"``).
+DROP_DEPTH = 0.05
+#: GraspReposition starts at a candidate base farther than this from the object [m] (out of reach).
+OUT_OF_REACH = 0.8
 #: Randomization ranges of the objects: sizes [m] per kind, mass [kg], friction.
 SIZE_RANGES = {"sphere": ((0.030, 0.045),), "box": ((0.04, 0.07), (0.04, 0.07), (0.05, 0.10)),
                "cylinder": ((0.025, 0.040), (0.08, 0.15))}
@@ -154,9 +159,9 @@ class ReachEnv(TableTopEnv):
         return np.concatenate([self.goal[:3, 3], quat_wxyz(self.goal[:3, :3])])
 
     def _errors(self) -> tuple[float, float]:
-        tcp = self.data.site(C.CHAIN_TIP)
-        dist = float(np.linalg.norm(tcp.xpos - self.goal[:3, 3]))
-        rel = tcp.xmat.reshape(3, 3) @ self.goal[:3, :3].T
+        d, tcp = self.data, self._tcp_site
+        dist = float(np.linalg.norm(d.site_xpos[tcp] - self.goal[:3, 3]))
+        rel = d.site_xmat[tcp].reshape(3, 3) @ self.goal[:3, :3].T
         angle = float(np.arccos(np.clip((np.trace(rel) - 1) / 2, -1.0, 1.0)))
         return dist, angle
 
@@ -282,8 +287,8 @@ class GraspEnv(TableTopEnv):
         grasped = thumb and finger
         lift = float(self.data.xpos[self.object_body][2] - self.rest_height)
         self._held_steps = self._held_steps + 1 if (grasped and lift >= self.lift_height) else 0
-        success = self._held_steps * self.control_dt >= self.hold_time - 1e-9
-        tcp = self.data.site(C.CHAIN_TIP).xpos
+        success = self._held_steps * self.dt >= self.hold_time - 1e-9
+        tcp = self.data.site_xpos[self._tcp_site]
         return {"success": success, "grasped": grasped, "lift": lift,
                 "tcp_to_object": float(np.linalg.norm(tcp - self.data.xpos[self.object_body]))}
 
@@ -297,7 +302,7 @@ class GraspEnv(TableTopEnv):
 
     def _termination(self) -> str | None:
         reason = super()._termination()
-        if reason is None and self.data.xpos[self.object_body][2] < self.episode.scene.table_height - 0.05:
+        if reason is None and self.data.xpos[self.object_body][2] < self.episode.scene.table_height - DROP_DEPTH:
             reason = "object_dropped"
         if reason is None and self.terminate_on_success and self._evaluation["success"]:
             reason = "success"
@@ -352,12 +357,10 @@ class GraspRepositionEnv(GraspEnv):
     def __init__(self, positioning_error: float = 0.2, yaw_error: float = 0.1, relocate_settle: float = 0.5,
                  base_range: float = 1.2, relocate_cooldown: int = 25, w_relocation: float = 0.5,
                  **kwargs: Any) -> None:
-        if positioning_error < 0 or yaw_error < 0 or relocate_settle < 0:
-            raise ValueError("positioning_error, yaw_error and relocate_settle must be >= 0")
-        self.positioning_error, self.yaw_error = positioning_error, yaw_error
-        self.relocate_settle, self.base_range = relocate_settle, base_range
-        self.relocate_cooldown, self.w_relocation = relocate_cooldown, w_relocation
+        locomotion = Relocate(positioning_error, yaw_error, relocate_settle, relocate_cooldown)
+        self.base_range, self.w_relocation = base_range, w_relocation
         super().__init__(**kwargs)
+        self.locomotion = locomotion
         EzPickle.__init__(self, positioning_error=positioning_error, yaw_error=yaw_error,
                           relocate_settle=relocate_settle, base_range=base_range,
                           relocate_cooldown=relocate_cooldown, w_relocation=w_relocation, **kwargs)
@@ -371,82 +374,45 @@ class GraspRepositionEnv(GraspEnv):
     random_object_base = True
 
     def _choose_start(self, rng: np.random.Generator, bases_world: np.ndarray, object_base: int) -> int:
-        """A candidate from where the object is out of reach: more than 0.8 m from it, at random."""
+        """A candidate from where the object is out of reach: more than ``OUT_OF_REACH`` from it, at random."""
         dist = np.linalg.norm(bases_world[:, :2] - self.object_spec.pose[:2, 3], axis=1)
-        far = np.flatnonzero(dist > 0.8)
+        far = np.flatnonzero(dist > OUT_OF_REACH)
         return int(rng.choice(far)) if len(far) else int(np.argmax(dist))
 
     def _reset_task(self, rng: np.random.Generator) -> None:
         super()._reset_task(rng)
-        self._relocations, self._cooldown, self._step_relocated, self._last_relocation = 0, 0, False, None
+        self.locomotion.reset(self)
 
-    def _extra_action(self, extra: np.ndarray | dict) -> None:
-        self._step_relocated = False
-        self._cooldown = max(self._cooldown - 1, 0)
+    def _base_goal(self, extra: np.ndarray | dict) -> np.ndarray | None:
+        """The base request of the action: ``base_pose`` if ``relocate`` > 0.5 (``wbc_setpoint``), or
+        the normalized (x, y, yaw) if the trigger > 0.5 and the cooldown is over (``hand_delta``)."""
         if isinstance(extra, dict):
-            request, trigger = extra["base_pose"], float(extra["relocate"][0]) > 0.5
-        else:
-            centre = self.episode.scene.table_frame[:2, 3]
-            request = np.array([centre[0] + extra[0] * self.base_range, centre[1] + extra[1] * self.base_range,
-                                extra[2] * np.pi])
-            trigger = extra[3] > 0.5 and self._cooldown == 0
-        if trigger:
-            self.relocate(request)
+            return extra["base_pose"] if float(extra["relocate"][0]) > 0.5 else None
+        if not (extra[3] > 0.5 and self.locomotion.ready):
+            return None
+        centre = self.episode.scene.table_frame[:2, 3]
+        return np.array([centre[0] + extra[0] * self.base_range, centre[1] + extra[1] * self.base_range,
+                         extra[2] * np.pi])
 
-    def relocate(self, base_se2: np.ndarray) -> str:
-        """The ``relocate`` locomotion mode: move the pelvis to ``base_se2`` (x, y, yaw) in world
-        with a positioning error, settle, and return ``"done"`` or ``"refused"``."""
-        goal = np.asarray(base_se2, dtype=float) + draw_positioning_error(self.np_random, self.positioning_error,
-                                                                           self.yaw_error)
-        saved = (self.data.qpos.copy(), self.data.qvel.copy())
-        robot_q = np.ones(self.model.nq, dtype=bool)
-        obj_adr = self.model.joint(f"{self.episode.scene.object_bodies[0]}_free").qposadr[0]
-        robot_q[obj_adr : obj_adr + 7] = False
-        stand = self.model.key_qpos[self.model.key(C.KEYFRAME).id]
-        self.data.qpos[robot_q] = stand[robot_q]
-        self._place_robot(goal)
-        geoms = self.data.contact.geom[: self.data.ncon]
-        robot = np.isin(geoms, self.robot_geoms)
-        # Robot geoms never touch each other; anything but the floor touching the robot is a clash.
-        clash = bool(np.any(robot.any(axis=1) & ~(geoms == self.floor_geom).any(axis=1)))
-        self._cooldown = self.relocate_cooldown
-        if clash:  # the robot would stand in the table or on the object: refuse, restore
-            self.data.qpos[:], self.data.qvel[:] = saved
-            mujoco.mj_forward(self.model, self.data)
-            self._last_relocation = "refused"
-            return "refused"
-        self.wbc.grip["r"] = 0.0
-        self.wbc.fingers["r"].reset(0.0)
-        targets = self.wbc.hold_targets()
-        targets.posture = self.episode.stand_posture.copy()
-        self.targets = targets
-        self.episode.com0 = targets.com.copy()
-        self._look_at(self.gaze_point())
-        self.wbc.step(self.targets, int(round(self.relocate_settle / 1e-3)))
-        self._relocations += 1
-        self._step_relocated = True
-        self._camera_obs = None  # the next observation shows the view from the new place
-        self._last_relocation = "done"
-        return "done"
+    @property
+    def relocate_settle(self) -> float:
+        """Simulated time the robot settles after a relocation [s] (not counted in env steps)."""
+        return self.locomotion.settle_time
+
+    @property
+    def positioning_error(self) -> float:
+        """Side of the square of the relocation's landing error in x and y [m]."""
+        return self.locomotion.positioning_error
 
     def _evaluate(self) -> dict[str, Any]:
         ev = super()._evaluate()
-        ev.update({"locomotion": "relocate", "relocations": getattr(self, "_relocations", 0),
-                   "relocation": getattr(self, "_last_relocation", None)})
+        ev.update(self.locomotion.info())
         return ev
 
     def _reward(self, action: Any) -> tuple[float, dict[str, float]]:
         _, terms = super()._reward(action)
-        terms["relocation"] = -self.w_relocation * float(getattr(self, "_step_relocated", False))
+        terms["relocation"] = -self.w_relocation * float(self.locomotion.relocated)
         return sum(terms.values()), terms
-
-
-def draw_positioning_error(rng: np.random.Generator, positioning_error: float, yaw_error: float) -> np.ndarray:
-    """One landing error of the ``relocate`` mode, (3,): x, y uniform in +/- ``positioning_error`` / 2
-    [m] (a square of side ``positioning_error``, the paper's cube), yaw uniform in +/- ``yaw_error``
-    [rad]."""
-    return np.array([rng.uniform(-0.5, 0.5) * positioning_error, rng.uniform(-0.5, 0.5) * positioning_error,
-                     rng.uniform(-1, 1) * yaw_error])
 
 
 def hand_setpoint_from_pose(pose: np.ndarray) -> dict[str, np.ndarray]:
@@ -454,5 +420,4 @@ def hand_setpoint_from_pose(pose: np.ndarray) -> dict[str, np.ndarray]:
     return {"hand_pos": np.asarray(pose)[:3, 3].copy(), "hand_quat": quat_wxyz(np.asarray(pose)[:3, :3])}
 
 
-__all__ = ["GraspEnv", "GraspRepositionEnv", "ReachEnv", "draw_positioning_error", "hand_setpoint_from_pose",
-           "quat_to_mat"]
+__all__ = ["GraspEnv", "GraspRepositionEnv", "ReachEnv", "hand_setpoint_from_pose", "quat_to_mat"]
