@@ -292,3 +292,204 @@ def test_reset_options_fix_the_scene() -> None:
     with pytest.raises(ValueError, match="start_base"):
         env.reset(options={"start_base": 99})
     env.close()
+
+
+# --- reward terms against quantities computed here from the simulator --------------------------------
+def _rotation_angle(a: np.ndarray, b: np.ndarray) -> float:
+    from scipy.spatial.transform import Rotation
+
+    return float(Rotation.from_matrix(a @ b.T).magnitude())
+
+
+@pytest.mark.parametrize("tolerance", [(0.02, 0.2), (10.0, 4.0)])
+def test_reach_reward_terms(tolerance: tuple[float, float]) -> None:
+    """Distance 1 - tanh(d / 0.2 m) of the hand site from the goal of the observation, orientation,
+    success (every step with a huge tolerance, none with the default) and alive."""
+    env = gym.make("TORO/Reach-v0", pos_tol=tolerance[0], rot_tol=tolerance[1])
+    obs, _ = env.reset(seed=1)
+    u = env.unwrapped
+    goal_pos = obs[toro_envs.envs.base.PROPRIO_DIM :][:3].copy()
+    goal_rot = toro_envs.envs.base.quat_to_mat(obs[toro_envs.envs.base.PROPRIO_DIM :][3:7])
+    for a in _actions(env, 5, 3):
+        _, reward, _, _, info = env.step(a)
+        tcp = u.data.site(C.CHAIN_TIP)
+        dist = float(np.linalg.norm(tcp.xpos - goal_pos))
+        angle = _rotation_angle(tcp.xmat.reshape(3, 3), goal_rot)
+        expected = {"distance": 1.0 - math.tanh(dist / 0.2), "orientation": 0.1 * (1.0 - angle / math.pi),
+                    "success": float(dist < tolerance[0] and angle < tolerance[1]), "alive": 0.1}
+        assert info["reward_terms"] == pytest.approx(expected, abs=1e-7)
+        assert reward == pytest.approx(sum(expected.values()), abs=1e-7)
+    assert info["is_success"] == (tolerance[0] > 1)
+
+
+def _touching(d, geom: int, names: set[str], m) -> bool:
+    pairs = [(c.geom1, c.geom2) for c in d.contact[: d.ncon]]
+    return any(geom in p and m.geom(p[0] if p[1] == geom else p[1]).name in names for p in pairs)
+
+
+@pytest.mark.parametrize("env_id", ["TORO/Grasp-v0", "TORO/GraspReposition-v0"])
+def test_grasp_reward_terms(env_id: str) -> None:
+    """Reach 1 - tanh(|tcp - object| / 0.2 m), grasp (thumb and a finger on the object), lift (while
+    grasped), success; GraspReposition's relocation -0.5 exactly in the steps that relocated."""
+    env = gym.make(env_id)
+    env.reset(seed=2)
+    u = env.unwrapped
+    m, d = u.model, u.data
+    name = u.episode.scene.object_bodies[0]
+    rest = d.body(name).xpos[2]
+    geom = m.geom(f"{name}_geom").id
+    thumb = {f"r_thumb_{p}_col" for p in ("prox", "dist")}
+    fingers = {f"r_{f}_{p}_col" for f in C.FINGERS[1:] for p in ("prox", "dist")} | {"r_palm_pad"}
+    relocations, relocated_steps = 0, 0
+    for a in _actions(env, 40, 4):
+        _, reward, terminated, _, info = env.step(a)
+        grasped = _touching(d, geom, thumb, m) and _touching(d, geom, fingers, m)
+        lift = d.body(name).xpos[2] - rest
+        expected = {"reach": 1.0 - math.tanh(np.linalg.norm(d.site(C.CHAIN_TIP).xpos - d.body(name).xpos) / 0.2),
+                    "grasp": 0.5 * grasped, "lift": 2.0 * float(np.clip(lift / 0.1, 0, 1)) * grasped, "success": 0.0}
+        if env_id == "TORO/GraspReposition-v0":
+            moved = info["relocations"] - relocations
+            relocations, relocated_steps = info["relocations"], relocated_steps + moved
+            expected["relocation"] = -0.5 * moved
+        assert info["reward_terms"] == pytest.approx(expected, abs=1e-7)
+        assert reward == pytest.approx(sum(expected.values()), abs=1e-7)
+        if terminated:
+            break
+    if env_id == "TORO/GraspReposition-v0":
+        assert relocated_steps > 0  # the random triggers did relocate (else the check above saw only zeros)
+
+
+def test_balance_reward_terms() -> None:
+    """CoM term from the sole corners of the feet on the floor, posture from the stand keyframe."""
+    env = gym.make("TORO/Balance-v0")
+    env.reset(seed=3)
+    u = env.unwrapped
+    m, d = u.model, u.data
+    stand = m.key("stand").qpos
+    adr = [m.joint(j).qposadr[0] for j in C.BODY_JOINTS]
+    for a in _actions(env, 5, 5):
+        _, reward, _, _, info = env.step(a)
+        feet = [s for s in C.SIDES if _touching(d, m.geom("floor").id, {f"{s}_foot_col"}, m)]
+        corners = np.array([d.site(f"{s}_sole_{c}").xpos[:2] for s in feet for c in ("fl", "fr", "bl", "br")])
+        com = d.subtree_com[m.body("pelvis").id][:2]
+        expected = {"alive": 1.0, "com": -100.0 * float(np.sum((com - corners.mean(axis=0)) ** 2)),
+                    "posture": -0.1 * float(np.sum((d.qpos[adr] - stand[adr]) ** 2)),
+                    "action": -0.01 * float(np.sum(np.clip(a, -1, 1) ** 2))}
+        assert len(feet) == 2
+        assert info["reward_terms"] == pytest.approx(expected, abs=1e-7)
+        assert reward == pytest.approx(sum(expected.values()), abs=1e-7)
+
+
+def test_named_thresholds_change_the_outcome() -> None:
+    """``fall_height`` ends the episode, ``upright_height`` decides Balance's success."""
+    env = gym.make("TORO/Balance-v0")
+    env.reset(seed=0)
+    _, _, terminated, _, info = env.step(np.zeros(3, dtype=np.float32))
+    assert not terminated and info["is_success"]
+    env = gym.make("TORO/Balance-v0", fall_height=1.5, upright_height=1.5)
+    env.reset(seed=0)
+    _, _, terminated, _, info = env.step(np.zeros(3, dtype=np.float32))
+    assert terminated and info["termination"] == "fall_pelvis_height" and not info["is_success"]
+    with pytest.raises(ValueError, match="workspace_box"):
+        gym.make("TORO/Reach-v0", workspace_box=((0, 0, 0), (0.1, -0.1, 0.1)))
+
+
+# --- the command path ---------------------------------------------------------------------------------
+def _neck_angles(u, point: np.ndarray) -> np.ndarray:
+    """Yaw and pitch that point the head at a world point, computed here from the neck and torso."""
+    neck, torso = u.data.body("neck"), u.data.body("torso")
+    rel = torso.xmat.reshape(3, 3).T @ (point - neck.xpos)
+    return np.array([np.arctan2(rel[1], rel[0]), np.arctan2(-rel[2], np.hypot(rel[0], rel[1]))])
+
+
+def test_setpoint_action_reaches_the_controller_as_one_command() -> None:
+    env = gym.make("TORO/GraspReposition-v0", action_mode="wbc_setpoint")
+    env.reset(seed=6)
+    u = env.unwrapped
+    hold = u.targets
+    hand = hold.hands[0].copy()
+    hand[:3, 3] += (0.03, -0.02, 0.04)
+    posture = u.episode.stand_posture[u._chain_idx] + 0.05
+    gaze = u.gaze_point() + (0.1, 0.2, 0.05)  # within the neck's range (a point behind would be clipped)
+    action = {"com": hold.com + (0.01, 0.0, -0.01), "com_quat": quat_wxyz(hold.base_rot), "hand_pos": hand[:3, 3],
+              "hand_quat": quat_wxyz(hand[:3, :3]), "hand_vel": np.arange(6) * 0.01, "posture": posture,
+              "grip": np.array([0.7]), "gaze": gaze, "base_pose": u.base_se2(), "relocate": np.zeros(1)}
+    command = u._command(action)
+    assert command.base_goal is None and command.grip == {"r": pytest.approx(0.7)}
+    np.testing.assert_array_equal(command.gaze, gaze)
+    expected_neck = _neck_angles(u, gaze)
+    env.step(action)
+    t = u.targets
+    np.testing.assert_allclose(t.com, action["com"])
+    np.testing.assert_allclose(t.base_rot, hold.base_rot, atol=1e-9)
+    np.testing.assert_allclose(t.hands[0], hand, atol=1e-9)
+    np.testing.assert_allclose(t.hand_vels[0], action["hand_vel"])
+    np.testing.assert_allclose(t.posture[u._chain_idx], posture)
+    assert u.wbc.grip["r"] == pytest.approx(0.7)
+    np.testing.assert_allclose(u.wbc.neck_target, expected_neck, atol=1e-9)
+    neck_ctrl = [u.model.actuator(j).id for j in C.NECK_JOINTS]
+    np.testing.assert_allclose(u.data.ctrl[neck_ctrl], expected_neck, atol=1e-9)  # what the servos got
+    # A base request is the command's base goal, handed to the locomotion layer.
+    action["relocate"] = np.ones(1)
+    np.testing.assert_array_equal(u._command(action).base_goal, action["base_pose"])
+    env.close()
+
+
+def test_hand_delta_action_reaches_the_controller_as_one_command() -> None:
+    env = gym.make("TORO/Reach-v0")
+    env.reset(seed=6)
+    u = env.unwrapped
+    before = u.targets.hands[0].copy()
+    neck = u.wbc.neck_target.copy()
+    a = np.array([0.5, -0.5, 1.0, 0.0, 0.0, 0.0, 0.2], dtype=np.float32)
+    command = u._command(a)
+    assert command.gaze is None and command.base_goal is None
+    env.step(a)
+    np.testing.assert_allclose(u.targets.hands[0][:3, 3], before[:3, 3] + np.array([0.5, -0.5, 1.0]) * u.hand_step,
+                               atol=1e-12)
+    np.testing.assert_allclose(u.targets.hands[0][:3, :3], before[:3, :3], atol=1e-12)
+    assert u.wbc.grip["r"] == pytest.approx(0.6)
+    np.testing.assert_array_equal(u.wbc.neck_target, neck)  # hand_delta does not move the head
+    # The workspace box bounds the target (here a box 5 cm ahead of the pelvis at most).
+    env = gym.make("TORO/Reach-v0", workspace_box=((-0.2, -0.9, -0.7), (0.05, 0.5, 0.7)))
+    env.reset(seed=6)
+    u = env.unwrapped
+    forward = np.array([1, 0, 0, 0, 0, 0, 0], dtype=np.float32)
+    for _ in range(3):
+        env.step(forward)
+    x, y, yaw = u.base_se2()
+    ahead = np.array([np.cos(yaw), np.sin(yaw)]) @ (u._command(forward).targets.hands[0][:2, 3] - (x, y))
+    assert ahead == pytest.approx(0.05, abs=1e-9)
+    env.close()
+
+
+# --- vector envs ----------------------------------------------------------------------------------------
+def _mixed_tables(env_id: str, vector_cls):
+    tables = [None, None] if env_id == "TORO/Balance-v0" else ["rect_table", "round_table"]
+    kwargs = [{} if t is None else {"table": t} for t in tables]
+    return vector_cls([functools.partial(gym.make, env_id, **k) for k in kwargs])
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_sync_vector_env_with_mixed_tables(env_id: str) -> None:
+    envs = _mixed_tables(env_id, gym.vector.SyncVectorEnv)
+    obs, info = envs.reset(seed=3)
+    if env_id != "TORO/Balance-v0":
+        assert [t["name"] for t in info["table"]] == ["rect_table", "round_table"]
+        assert [len(t["base_candidates"]) for t in info["table"]] == [20, 16]
+    envs.action_space.seed(0)
+    for _ in range(3):
+        obs, reward, terminated, truncated, info = envs.step(envs.action_space.sample())
+        assert reward.shape == (2,) and np.all(np.isfinite(reward)) and obs.shape[0] == 2
+    envs.close()
+
+
+def test_make_vec_async() -> None:
+    envs = gym.make_vec("TORO/Reach-v0", num_envs=2, vectorization_mode="async")
+    _, info = envs.reset(seed=3)
+    assert {t["name"] for t in info["table"]} == {"rect_table", "round_table"}  # the seeds of issue 17
+    envs.action_space.seed(0)
+    for _ in range(2):
+        _, reward, *_ = envs.step(envs.action_space.sample())
+        assert reward.shape == (2,)
+    envs.close()

@@ -11,6 +11,7 @@ applies once per env step, before the physics substeps.
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -73,6 +74,31 @@ def rotvec_to_mat(r: np.ndarray) -> np.ndarray:
     angle = float(np.linalg.norm(r))
     mujoco.mju_axisAngle2Quat(q, r / angle if angle > 1e-12 else np.array([1.0, 0, 0]), angle)
     return quat_to_mat(q)
+
+
+class TableSemantics(Mapping):
+    """The table's stored semantic information, a read-only mapping with the entries of
+    :meth:`ToroEnv.table_info`.
+
+    A Mapping, not a dict, so that Gymnasium's vector envs keep it whole, one per sub-env (they stack
+    a dict's entries key by key, which fails for arrays whose shape differs between tables, e.g.
+    ``base_candidates``: 20 for ``rect_table``, 16 for ``round_table``).
+    """
+
+    def __init__(self, **entries: Any) -> None:
+        self._entries = entries
+
+    def __getitem__(self, key: str) -> Any:
+        return self._entries[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._entries)
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+    def __repr__(self) -> str:
+        return f"TableSemantics({self._entries!r})"
 
 
 @dataclass
@@ -392,14 +418,16 @@ class ToroEnv(gym.Env, EzPickle):
         t[:3, 3] = d.xpos[self._pelvis]
         return matrix_to_se2(t)
 
-    def table_info(self) -> dict[str, Any] | None:
-        """The table's stored semantic information in world (what the paper stores offline)."""
+    def table_info(self) -> TableSemantics | None:
+        """The table's stored semantic information in world (what the paper stores offline): ``name``,
+        ``frame`` (4, 4), ``marker`` (4, 4) AprilTag pose, ``height`` [m], ``base_candidates`` (M, 3)
+        pelvis poses (x, y, yaw), ``top_shape``, ``top_size``; None without a table."""
         sc = self.episode.scene
         if sc.table is None:
             return None
-        return {"name": sc.table.name, "frame": sc.table_frame.copy(), "marker": sc.marker_world.copy(),
-                "height": sc.table_height, "base_candidates": sc.base_candidates_world(),
-                "top_shape": sc.table.top_shape, "top_size": sc.table.top_size}
+        return TableSemantics(name=sc.table.name, frame=sc.table_frame.copy(), marker=sc.marker_world.copy(),
+                              height=sc.table_height, base_candidates=sc.base_candidates_world(),
+                              top_shape=sc.table.top_shape, top_size=sc.table.top_size)
 
     # --- step -----------------------------------------------------------------------------------
     def step(self, action: Any):
