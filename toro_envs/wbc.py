@@ -3,8 +3,9 @@
 :class:`WholeBodyControl` owns nothing of the simulation loop's policy: it reads the MuJoCo state,
 converts it to pinocchio's convention (:mod:`toro_envs.robot`), asks the pure controller of
 :mod:`controllers` for torques, drives the finger and neck servos, and calls ``mj_step``. The
-environments call :meth:`WholeBodyControl.step` every physics step (1 kHz), between the policy's
-action and the simulator (the seam dm_control calls ``before_step``).
+environments call :meth:`WholeBodyControl.apply` every physics step (1 kHz), between the policy's
+action and the simulator; grip and gaze reach the servos once per env step through
+:meth:`WholeBodyControl.set_grip` and :meth:`WholeBodyControl.look_at`, from the env's ``before_step``.
 """
 
 from __future__ import annotations

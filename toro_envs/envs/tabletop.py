@@ -191,8 +191,8 @@ class GraspEnv(TableTopEnv):
     (w, x, y, z) (4), linear and angular velocity (6), size (3, Primitive convention, zero-padded),
     kind one-hot (sphere, box, cylinder) (3). ``pointcloud`` / ``rgbd``: proprioception only plus
     the head camera; the object's pose is never given. The table's stored semantic information
-    (frame, marker, candidate base poses) is in ``info["table"]`` at reset and in
-    :meth:`table_info`.
+    (frame, marker, candidate base poses) is in ``info["table"]`` at reset (a read-only mapping, kept
+    whole per sub-env by vector envs) and in :meth:`table_info`.
 
     ## Rewards
     ``reward = reach + grasp + lift + success`` with ``reach = w_reach * (1 - tanh(|p_tcp -
@@ -323,13 +323,16 @@ class GraspRepositionEnv(GraspEnv):
     """## Description
     Like :class:`GraspEnv`, but TORO starts at a candidate base of the table from where the
     object is not graspable (out of the right hand's reach zone). The action adds a base
-    relocation request: a target pelvis SE(2) pose and a trigger. It is executed by the locomotion
-    layer's ``relocate`` mode: the robot is moved to the requested pose with a positioning error
-    drawn uniformly from a cube of side ``positioning_error`` (x, y) and +/- ``yaw_error``, then it
-    settles under the balancing controller for ``relocate_settle`` s before control returns. This
-    mode does not walk (walking comes in a later version); ``info["locomotion"]`` says
-    ``"relocate"``. A request whose pose would put the robot into the table is refused
-    (``info["relocation"] = "refused"``).
+    relocation request: a target pelvis SE(2) pose and a trigger; it becomes the base goal of the
+    step's command. It is executed by the locomotion layer's ``relocate`` mode
+    (:class:`toro_envs.locomotion.Relocate`, ``env.unwrapped.locomotion``) within the step: the
+    robot is moved to the requested pose with a positioning error drawn uniformly from a cube of
+    side ``positioning_error`` (x, y) and +/- ``yaw_error``, then it settles under the balancing
+    controller for ``relocate_settle`` s before control returns (the rest of the step's command is
+    replaced by holding the new stance, hand open, head on :meth:`gaze_point`). This mode does not
+    walk (walking comes in a later version); ``info["locomotion"]`` says ``"relocate"``,
+    ``info["relocations"]`` counts the moves, ``info["relocation"]`` is the last request's status
+    (None, ``"done"``, or ``"refused"`` for a pose that would put the robot into the table).
 
     ## Action space
     ``hand_delta``: Box[-1, 1]^11 = the 7 hand entries of :class:`ToroEnv` + base request
