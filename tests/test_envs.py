@@ -493,3 +493,24 @@ def test_make_vec_async() -> None:
         _, reward, *_ = envs.step(envs.action_space.sample())
         assert reward.shape == (2,)
     envs.close()
+
+
+def test_relocate_status_and_hand_delta_cooldown() -> None:
+    """A hand_delta trigger held high relocates once per ``relocate_cooldown`` steps; status per step."""
+    env = gym.make("TORO/GraspReposition-v0", relocate_cooldown=5)
+    env.reset(seed=11)
+    u = env.unwrapped
+    assert u.locomotion.status is None and u.locomotion.ready
+    a = np.zeros(11, dtype=np.float32)
+    a[7:11] = (1.0, 1.0, 0.25, 1.0)  # 1.2 m from the table centre in x and y: free floor
+    moved = []
+    for _ in range(11):
+        _, reward, terminated, _, info = env.step(a)
+        assert not terminated, info["termination"]
+        moved.append(info["reward_terms"]["relocation"] < 0)
+        assert info["locomotion"] == "relocate" and info["relocation"] == "done"
+    assert moved == [True, False, False, False, False, True, False, False, False, False, True]
+    assert info["relocations"] == 3
+    centre = u.episode.scene.table_frame[:2, 3]
+    assert np.abs(u.base_se2()[:2] - (centre + 1.2)).max() <= u.positioning_error / 2 + 0.02
+    env.close()
