@@ -3,8 +3,10 @@
 A scene is compiled from ``assets/toro/scene.xml`` (robot, floor, light) with MuJoCo's ``MjSpec``:
 the table model of ``assets/scenes/<name>.xml`` is attached at a world pose with its height
 rescaled, and objects (sphere, box, cylinder) are added with their size, mass and friction. Each
-table has a YAML file with its stored semantic information (paper Sec. IV): the marker frame and
-the finite set of candidate base (pelvis SE(2)) poses, read by :func:`load_table`.
+table has a YAML file with its stored semantic information (paper Sec. IV), read by
+:func:`load_table`: its AprilTag (``tag36h11`` id and size), the table frame and the finite set of
+candidate base (pelvis SE(2)) poses, all stored relative to the tag as a robot stores them offline
+(paper Sec. II). The tag itself is a textured plate on the top, visual only, drawn from the YAML.
 
 Object sizes follow ``expert.perception.Primitive``: sphere ``[radius]``; box full extents
 ``[x, y, z]``; cylinder ``[radius, height]`` with the axis along the object's z.
@@ -21,11 +23,16 @@ import numpy as np
 import yaml
 
 from toro_envs.robot import ASSETS, TORO_SCENE_XML
+from toro_envs.tags import TAG_FAMILY, check_tag_id, sheet_width, tag_image
 
 SCENES = ASSETS / "scenes"
 TABLES = ("rect_table", "round_table")
 OBJECT_KINDS = ("sphere", "box", "cylinder")
 _TOP_THICKNESS = 0.04  # [m], as in the table XML files
+#: Thickness of the plate the table's tag is printed on [m] (its face lies this high above the top).
+TAG_PLATE_THICKNESS = 0.001
+#: Texture resolution of the tag [px per tag cell]: sharp at the closest view (0.8 m at 640 x 480).
+_TAG_TEXTURE_PX_PER_CELL = 16
 _OBJECT_RGBA = {"sphere": (0.75, 0.12, 0.10, 1.0), "box": (0.15, 0.45, 0.75, 1.0),
                 "cylinder": (0.20, 0.62, 0.25, 1.0)}
 
@@ -54,8 +61,12 @@ class TableInfo:
         height: default height of the top surface above the floor [m].
         top_shape: ``"box"`` or ``"cylinder"``.
         top_size: extents (x, y) of a box top, or (radius,) of a round top [m].
-        marker_in_table: pose of the marker (AprilTag analogue) in the table frame, (4, 4).
-        base_candidates: candidate pelvis poses (x, y, yaw) in the table frame, (M, 3) [m, rad].
+        marker_in_table: pose of the table's AprilTag (tag frame of :mod:`toro_envs.tags`) in the
+            table frame, (4, 4).
+        base_candidates: candidate pelvis poses (x, y, yaw) in the table frame, (M, 3) [m, rad]
+            (stored in the tag frame, see :attr:`base_candidates_in_tag`).
+        tag_id: the tag's id in the ``tag36h11`` family.
+        tag_size: width of the tag's black square [m].
     """
 
     name: str
@@ -65,6 +76,17 @@ class TableInfo:
     top_size: tuple[float, ...]
     marker_in_table: np.ndarray
     base_candidates: np.ndarray
+    tag_id: int
+    tag_size: float
+
+    def table_from_tag(self, tag_pose: np.ndarray) -> np.ndarray:
+        """The table frame, (4, 4), in the frame that ``tag_pose`` (4, 4) gives the tag in."""
+        return tag_pose @ np.linalg.inv(self.marker_in_table)
+
+    @property
+    def base_candidates_in_tag(self) -> np.ndarray:
+        """Candidate pelvis poses (x, y, yaw) in the tag frame, (M, 3): as the YAML stores them."""
+        return _compose_se2(matrix_to_se2(np.linalg.inv(self.marker_in_table)), self.base_candidates)
 
     def contains_xy(self, xy: np.ndarray, margin: float = 0.0) -> np.ndarray:
         """Whether points (N, 2) in the table frame lie on the top, at least ``margin`` inside."""
@@ -73,6 +95,17 @@ class TableInfo:
             hx, hy = self.top_size[0] / 2 - margin, self.top_size[1] / 2 - margin
             return (np.abs(xy[:, 0]) <= hx) & (np.abs(xy[:, 1]) <= hy)
         return np.linalg.norm(xy, axis=1) <= self.top_size[0] - margin
+
+
+def _compose_se2(outer: np.ndarray, poses: np.ndarray) -> np.ndarray:
+    """Planar poses (M, 3) given in a frame at ``outer`` (x, y, yaw) -> in ``outer``'s parent frame.
+
+    Written out rather than through 4x4 matrices so that an identity ``outer`` returns the poses
+    bit for bit (the stored values stay exactly what the file says).
+    """
+    c, s = math.cos(outer[2]), math.sin(outer[2])
+    x, y = poses[:, 0], poses[:, 1]
+    return np.stack([outer[0] + c * x - s * y, outer[1] + s * x + c * y, outer[2] + poses[:, 2]], axis=1)
 
 
 def _require(d: dict, key: str, where: str):
@@ -102,15 +135,36 @@ def load_table(name: str) -> TableInfo:
     size = tuple(float(s) for s in _require(top, "size", where + ": top"))
     if len(size) != (2 if shape == "box" else 1):
         raise ValueError(f"{where}: top.size must have {2 if shape == 'box' else 1} entries for a {shape}")
-    marker = _require(raw, "marker", where)
-    m = se2_to_matrix(*_require(marker, "xyz", where + ": marker")[:2], float(marker.get("yaw", 0.0)),
-                      z=float(marker["xyz"][2]))
+    tag_id, tag_size = _read_tag(_require(raw, "tag", where), where + ": tag")
+    table_in_tag = _require(raw, "table_in_tag", where)
+    xyz = [float(v) for v in _require(table_in_tag, "xyz", where + ": table_in_tag")]
+    if len(xyz) != 3:
+        raise ValueError(f"{where}: table_in_tag.xyz must be [x, y, z], got {xyz!r}")
+    table_se2 = np.array([xyz[0], xyz[1], float(table_in_tag.get("yaw", 0.0))])
+    marker = np.linalg.inv(se2_to_matrix(*table_se2, z=xyz[2]))
     bases = np.asarray(_require(raw, "base_candidates", where), dtype=float)
     if bases.ndim != 2 or bases.shape[1] != 3 or len(bases) == 0:
         raise ValueError(f"{where}: base_candidates must be a non-empty list of [x, y, yaw]")
+    # the file stores the bases in the tag frame; the table frame is what the scene places
+    bases = _compose_se2(matrix_to_se2(marker), bases)
     return TableInfo(name=str(raw.get("name", name)), model_file=SCENES / _require(raw, "model", where),
                      height=float(_require(raw, "height", where)), top_shape=shape, top_size=size,
-                     marker_in_table=m, base_candidates=bases)
+                     marker_in_table=marker, base_candidates=bases, tag_id=tag_id, tag_size=tag_size)
+
+
+def _read_tag(tag: dict, where: str) -> tuple[int, float]:
+    """The (id, size [m]) of a table's tag entry, validated."""
+    family = _require(tag, "family", where)
+    if family != TAG_FAMILY:
+        raise ValueError(f"{where}: family must be {TAG_FAMILY!r} (the only one drawn), got {family!r}")
+    try:
+        tag_id = check_tag_id(_require(tag, "id", where))
+    except ValueError as err:
+        raise ValueError(f"{where}: {err}") from None
+    size = float(_require(tag, "size", where))
+    if not (0.0 < size < 1.0):
+        raise ValueError(f"{where}: size is the black square's width in metres, in (0, 1), got {size!r}")
+    return tag_id, size
 
 
 @dataclass(frozen=True)
@@ -212,6 +266,26 @@ class Scene:
         return out
 
 
+def _add_tag(tspec: mujoco.MjSpec, table: TableInfo) -> None:
+    """Adds the table's AprilTag to its model: a plate of :data:`TAG_PLATE_THICKNESS`, face up at
+    ``table.marker_in_table``, with the tag image as a texture on its top face (a 2-D texture maps
+    cleanly only onto a box's +-z faces). Visual only: it never collides (contype and conaffinity 0)."""
+    image = tag_image(table.tag_id, _TAG_TEXTURE_PX_PER_CELL)
+    texture = tspec.add_texture(name="tag", type=mujoco.mjtTexture.mjTEXTURE_2D, width=image.shape[1],
+                                height=image.shape[0], nchannel=3)
+    texture.data = np.repeat(image[:, :, None], 3, axis=2).tobytes()
+    material = tspec.add_material(name="tag")
+    material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "tag"
+    pose = table.marker_in_table
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, pose[:3, :3].flatten())
+    half = sheet_width(table.tag_size) / 2
+    tspec.body("table").add_geom(name="tag", type=mujoco.mjtGeom.mjGEOM_BOX, material="tag",
+                                 size=[half, half, TAG_PLATE_THICKNESS / 2], quat=quat,
+                                 pos=pose[:3, 3] - pose[:3, 2] * (TAG_PLATE_THICKNESS / 2),
+                                 contype=0, conaffinity=0)
+
+
 def _rescale_table(spec: mujoco.MjSpec, prefix: str, height: float) -> None:
     """Stretches legs, column and base of a table (modelled for 0.92 m) to the requested height."""
     for g in spec.geoms:
@@ -243,6 +317,7 @@ def build_scene(config: SceneConfig = SceneConfig()) -> Scene:
             raise ValueError(f"table_height must lie in [0.3, 1.5] m, got {height!r}")
         frame = se2_to_matrix(*config.table_pose, z=height)
         tspec = mujoco.MjSpec.from_file(str(table.model_file))
+        _add_tag(tspec, table)
         quat = np.empty(4)
         mujoco.mju_mat2Quat(quat, frame[:3, :3].flatten())
         attach_frame = spec.worldbody.add_frame(pos=frame[:3, 3], quat=quat)

@@ -112,8 +112,67 @@ class HeadCamera:
                 + data.cam_xpos[self.cam_id])
 
     def intrinsics(self) -> np.ndarray:
-        """Pinhole matrix K (3, 3) [px] of the image (principal point at the centre)."""
-        return np.array([[self.focal, 0, self.width / 2], [0, self.focal, self.height / 2], [0, 0, 1]])
+        """Pinhole matrix K (3, 3) [px] of the image (:func:`camera_intrinsics`)."""
+        return camera_intrinsics(self.model, self.cam_id, self.width, self.height)
+
+
+def camera_intrinsics(model: mujoco.MjModel, camera: int | str, width: int, height: int) -> np.ndarray:
+    """Pinhole matrix K (3, 3) [px] of a MuJoCo camera rendered at ``width`` x ``height``.
+
+    MuJoCo renders square pixels with the vertical field of view ``cam_fovy``. The principal point
+    is (width / 2, height / 2): with it, both AprilTag detectors of ``expert.perception.tags`` find
+    rendered tags 3-4 times closer to the truth than with ((width - 1) / 2, (height - 1) / 2)
+    (median position error 0.5 vs 1.6-1.9 mm over 12 views at 0.8-2 m, 640 x 480).
+    """
+    fovy = np.radians(model.cam_fovy[model.camera(camera).id])
+    focal = 0.5 * height / np.tan(0.5 * fovy)
+    return np.array([[focal, 0, width / 2], [0, focal, height / 2], [0, 0, 1]])
+
+
+def camera_pose(data: mujoco.MjData, camera_id: int) -> np.ndarray:
+    """A camera's frame in world (MuJoCo convention: x right, y up, looking along -z), (4, 4)."""
+    pose = np.eye(4)
+    pose[:3, :3] = data.cam_xmat[camera_id].reshape(3, 3)
+    pose[:3, 3] = data.cam_xpos[camera_id]
+    return pose
+
+
+def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray = (0.0, 0.0, 1.0)) -> np.ndarray:
+    """Camera pose (4, 4, MuJoCo convention) at ``eye`` looking at ``target`` with the image's up
+    toward ``up`` (world, (3,)).
+
+    Raises:
+        ValueError: ``eye`` equals ``target``, or the view direction is parallel to ``up``.
+    """
+    eye, target, up = (np.asarray(v, dtype=float) for v in (eye, target, up))
+    back = eye - target
+    if np.linalg.norm(back) < 1e-9:
+        raise ValueError("look_at: eye and target coincide")
+    z = back / np.linalg.norm(back)
+    x = np.cross(up, z)
+    if np.linalg.norm(x) < 1e-9:
+        raise ValueError("look_at: the view direction is parallel to up; give another up vector")
+    x /= np.linalg.norm(x)
+    pose = np.eye(4)
+    pose[:3, :3] = np.column_stack([x, np.cross(z, x), z])
+    pose[:3, 3] = eye
+    return pose
+
+
+def place_camera(model: mujoco.MjModel, data: mujoco.MjData, camera_id: int, pose: np.ndarray) -> None:
+    """Moves a camera to the world pose ``pose`` (4, 4, MuJoCo camera convention) by changing its
+    offset from its body in ``model`` (the body stays where it is), then updates ``data``'s
+    kinematics. For views that the robot's own head cannot take (benchmarks, tests)."""
+    pose = np.asarray(pose, dtype=float)
+    if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
+        raise ValueError("camera pose must be a finite 4x4 matrix")
+    body = model.cam_bodyid[camera_id]
+    rot_b = data.xmat[body].reshape(3, 3)
+    local = rot_b.T @ pose[:3, :3]
+    model.cam_pos[camera_id] = rot_b.T @ (pose[:3, 3] - data.xpos[body])
+    mujoco.mju_mat2Quat(model.cam_quat[camera_id], local.flatten())
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_camlight(model, data)
 
 
 def fixed_size(points: np.ndarray, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:

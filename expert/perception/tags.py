@@ -1,0 +1,210 @@
+"""AprilTag detection in the head camera's RGB image, and the table frame from the tag (paper Sec. II).
+
+The robot finds a table by its tag (``tag36h11``, :mod:`toro_envs.tags`); everything it stores
+about the table is relative to the tag (:class:`toro_envs.scene.TableInfo`). :func:`detect_tag`
+finds one tag id in an image and estimates its pose; :func:`locate_table` turns that into the
+table frame in world, given the camera's pose from the robot's kinematics.
+
+Frames: camera poses follow MuJoCo's camera convention (x right, y up, looking along -z), as
+``data.cam_xpos``/``cam_xmat`` give them; the detectors work in OpenCV's (x right, y down, z
+forward), converted here and nowhere else. Tag frame: :mod:`toro_envs.tags`. Intrinsics:
+:func:`toro_envs.sensors.camera_intrinsics` from a MuJoCo camera's ``fovy`` and the image size.
+
+Two detectors are wrapped: ``"pupil"`` (``pupil_apriltags``, the AprilTag 3 library) and
+``"opencv"`` (``cv2.aruco`` with the AprilTag dictionary and AprilTag corner refinement, pose by
+``cv2.solvePnP`` with ``SOLVEPNP_IPPE_SQUARE``). ``benchmarks/bench_tags.py`` compares them on the
+same rendered images; the default is the one it chose.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import pupil_apriltags
+
+from toro_envs.scene import TableInfo
+from toro_envs.tags import TAG_FAMILY, check_tag_id
+
+BACKENDS = ("pupil", "opencv")
+#: A detected tag with a corner closer than this to the image border is treated as partly visible
+#: (its quad may be cut by the border) [px].
+BORDER_MARGIN_PX = 2.0
+#: Weakest accepted decoding (pupil's ``decision_margin``: mean contrast of the data bits against
+#: the decoding threshold, 0-255 grey levels); weaker decodes are likely misreads.
+MIN_DECISION_MARGIN = 20.0
+#: OpenCV camera frame (x right, y down, z forward) in MuJoCo's camera frame (x right, y up, -z forward).
+_CV_IN_MJ_CAMERA = np.diag([1.0, -1.0, -1.0, 1.0])
+#: Our tag frame (x right, y up of the drawn image, z out of the tag) in pupil_apriltags' tag frame
+#: (which is turned by 180 deg about the normal against OpenCV's drawing and has y down, z into the tag).
+_TAG_IN_PUPIL_TAG = np.diag([-1.0, 1.0, -1.0])
+
+
+@dataclass(frozen=True)
+class TagDetection:
+    """The result of looking for one tag id in one image.
+
+    Attributes:
+        found: whether the tag was seen whole and its pose estimated.
+        reason: why not (empty when found), e.g. "no tag36h11 tag in the image".
+        pose: the tag frame in the camera's frame (MuJoCo convention), or in world when
+            :func:`detect_tag` got the camera's pose, (4, 4); None when not found.
+        corners: the tag's black-square corners in the image [px], (4, 2); None when not found.
+        decision_margin: decoding strength (pupil's measure; the OpenCV backend reports nan).
+        ids_seen: every tag id decoded in the image, found or not.
+    """
+
+    found: bool
+    reason: str
+    pose: np.ndarray | None = None
+    corners: np.ndarray | None = None
+    decision_margin: float = float("nan")
+    ids_seen: tuple[int, ...] = ()
+
+
+@dataclass(frozen=True)
+class TableLocation:
+    """The table found by its tag.
+
+    Attributes:
+        found: whether the table's tag was found.
+        reason: why not (empty when found).
+        pose: the table frame in world, (4, 4); None when not found.
+        tag: the tag detection it came from (tag pose in world).
+    """
+
+    found: bool
+    reason: str
+    pose: np.ndarray | None
+    tag: TagDetection
+
+
+class TagDetector:
+    """Finds ``tag36h11`` tags in RGB or grey images and estimates their poses.
+
+    Args:
+        backend: ``"pupil"`` or ``"opencv"`` (see the module docstring).
+        quad_decimate: pupil's image decimation for quad finding; 1.0 (none) keeps small, far tags.
+        threads: pupil's worker threads.
+    """
+
+    def __init__(self, backend: str = "pupil", quad_decimate: float = 1.0, threads: int = 1) -> None:
+        if backend not in BACKENDS:
+            raise ValueError(f"unknown tag detector backend {backend!r}; valid backends: {', '.join(BACKENDS)}")
+        self.backend = backend
+        if backend == "pupil":
+            # pupil_apriltags registers only the first family of a list: give exactly one
+            self._pupil = pupil_apriltags.Detector(families=TAG_FAMILY, nthreads=threads,
+                                                   quad_decimate=quad_decimate)
+        else:
+            params = cv2.aruco.DetectorParameters()
+            params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_APRILTAG
+            family = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11)
+            self._aruco = cv2.aruco.ArucoDetector(family, params)
+
+    def detect(self, image: np.ndarray, intrinsics: np.ndarray, tag_id: int, tag_size: float,
+               camera_pose: np.ndarray | None = None) -> TagDetection:
+        """Looks for tag ``tag_id`` of black-square width ``tag_size`` [m] in ``image``.
+
+        Args:
+            image: RGB (H, W, 3) or grey (H, W) uint8.
+            intrinsics: K (3, 3) [px] (:func:`toro_envs.sensors.camera_intrinsics`).
+            tag_id: the id wanted; other ids in the image give "not found".
+            tag_size: width of the black square [m].
+            camera_pose: the camera frame (MuJoCo convention) in world, (4, 4); None gives the
+                pose in the camera frame.
+
+        Returns:
+            A :class:`TagDetection`; never a pose for a tag not seen whole.
+
+        Raises:
+            ValueError: an image that is not uint8 (H, W) or (H, W, 3), bad intrinsics or size.
+        """
+        grey = _grey(image)
+        k = _check_intrinsics(intrinsics)
+        tag_id = check_tag_id(tag_id)
+        if not (np.isfinite(tag_size) and tag_size > 0):
+            raise ValueError(f"tag_size is the black square's width in metres (> 0), got {tag_size!r}")
+        found = self._pupil_detect(grey, k, tag_size) if self.backend == "pupil" else self._cv_detect(grey, k, tag_size)
+        ids = tuple(sorted(d[0] for d in found))
+        if not found:
+            return TagDetection(False, f"no {TAG_FAMILY} tag in the image")
+        mine = [d for d in found if d[0] == tag_id]
+        if not mine:
+            return TagDetection(False, f"tag {tag_id} not in the image (saw ids {list(ids)})", ids_seen=ids)
+        _, corners, margin, pose_cv = max(mine, key=lambda d: d[2] if np.isfinite(d[2]) else 0.0)
+        h, w = grey.shape
+        lo, hi = BORDER_MARGIN_PX, np.array([w - 1, h - 1]) - BORDER_MARGIN_PX
+        if np.any(corners < lo) or np.any(corners > hi):
+            return TagDetection(False, f"tag {tag_id} at the image border (partly visible)", ids_seen=ids)
+        if np.isfinite(margin) and margin < MIN_DECISION_MARGIN:
+            return TagDetection(False, f"tag {tag_id} decoded too weakly (decision margin {margin:.1f} < "
+                                f"{MIN_DECISION_MARGIN})", ids_seen=ids)
+        pose = _CV_IN_MJ_CAMERA @ pose_cv
+        if camera_pose is not None:
+            pose = np.asarray(camera_pose, dtype=float) @ pose
+        return TagDetection(True, "", pose=pose, corners=corners, decision_margin=margin, ids_seen=ids)
+
+    def _pupil_detect(self, grey: np.ndarray, k: np.ndarray, size: float) -> list[tuple]:
+        """(id, corners (4, 2), decision margin, tag pose in the OpenCV camera (4, 4)) per detection."""
+        params = (k[0, 0], k[1, 1], k[0, 2], k[1, 2])
+        out = []
+        for d in self._pupil.detect(grey, estimate_tag_pose=True, camera_params=params, tag_size=size):
+            pose = np.eye(4)
+            pose[:3, :3] = d.pose_R @ _TAG_IN_PUPIL_TAG
+            pose[:3, 3] = np.ravel(d.pose_t)
+            out.append((int(d.tag_id), np.asarray(d.corners, dtype=float), float(d.decision_margin), pose))
+        return out
+
+    def _cv_detect(self, grey: np.ndarray, k: np.ndarray, size: float) -> list[tuple]:
+        corners, ids, _ = self._aruco.detectMarkers(grey)
+        if ids is None:
+            return []
+        h = size / 2  # SOLVEPNP_IPPE_SQUARE's corner order: top-left, top-right, bottom-right, bottom-left
+        square = np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
+        out = []
+        for c, i in zip(corners, ids.ravel(), strict=True):
+            c = c.reshape(4, 2).astype(float)
+            ok, rvec, tvec = cv2.solvePnP(square, c, k, None, flags=cv2.SOLVEPNP_IPPE_SQUARE)
+            if not ok:
+                continue
+            pose = np.eye(4)
+            pose[:3, :3] = cv2.Rodrigues(rvec)[0]
+            pose[:3, 3] = tvec.ravel()
+            out.append((int(i), c, float("nan"), pose))
+        return out
+
+
+def _grey(image: np.ndarray) -> np.ndarray:
+    image = np.asarray(image)
+    if image.dtype != np.uint8 or not (image.ndim == 2 or (image.ndim == 3 and image.shape[2] == 3)):
+        raise ValueError(f"image must be uint8 (H, W) grey or (H, W, 3) RGB, got {image.dtype} {image.shape}")
+    return np.ascontiguousarray(cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image)
+
+
+def _check_intrinsics(k: np.ndarray) -> np.ndarray:
+    k = np.asarray(k, dtype=float)
+    if k.shape != (3, 3) or not np.all(np.isfinite(k)) or k[0, 0] <= 0 or k[1, 1] <= 0:
+        raise ValueError(f"intrinsics must be a finite 3x3 pinhole matrix with positive focal lengths, got {k!r}")
+    return k
+
+
+def locate_table(detector: TagDetector, image: np.ndarray, intrinsics: np.ndarray, camera_pose: np.ndarray,
+                 table: TableInfo) -> TableLocation:
+    """The table frame in world from its tag in ``image``.
+
+    Args:
+        detector: a :class:`TagDetector`.
+        image: the head camera's RGB image (H, W, 3) uint8.
+        intrinsics: its K (3, 3) (:func:`toro_envs.sensors.camera_intrinsics`).
+        camera_pose: the camera frame (MuJoCo convention) in world from the robot's kinematics, (4, 4).
+        table: the table's stored semantics (tag id and size, the tag's pose in the table frame).
+
+    Returns:
+        A :class:`TableLocation`: found with the table frame in world, or not found with the reason.
+    """
+    tag = detector.detect(image, intrinsics, table.tag_id, table.tag_size, camera_pose=camera_pose)
+    if not tag.found:
+        return TableLocation(False, tag.reason, None, tag)
+    return TableLocation(True, "", table.table_from_tag(tag.pose), tag)
