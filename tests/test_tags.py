@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from expert.perception.tags import TagDetector, locate_table
+from expert.perception.tags import TagDetector, level, locate_table
 from toro_envs.scene import TABLES, ObjectSpec, SceneConfig, build_scene, load_table, se2_to_matrix
 from toro_envs.sensors import HeadCamera, camera_intrinsics, camera_pose, look_at, place_camera
 from toro_envs.tags import tag_image
@@ -97,6 +97,15 @@ def test_rendered_tag_gives_the_true_table_frame(rect_scene, distance, angle):
     assert loc.reason == "" and loc.tag.ids_seen == (scene.table.tag_id,)
     assert np.linalg.norm(loc.pose[:3, 3] - scene.table_frame[:3, 3]) < 0.01
     assert _rotation_deg(loc.pose, scene.table_frame) < 1.0
+    assert _rotation_deg(loc.tag.pose, scene.marker_world) < 5.0  # the full pose, tilt included
+
+
+def test_level_keeps_position_and_heading():
+    tilted = se2_to_matrix(0.3, -0.2, 2.5, z=0.9)
+    c, s = np.cos(0.1), np.sin(0.1)
+    tilted[:3, :3] = tilted[:3, :3] @ np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])  # pitched by 0.1 rad
+    out = level(tilted)
+    np.testing.assert_allclose(out, se2_to_matrix(0.3, -0.2, 2.5, z=0.9), atol=1e-12)
 
 
 def test_wrong_id_is_not_found(rect_scene):

@@ -34,6 +34,10 @@ BORDER_MARGIN_PX = 2.0
 #: Weakest accepted decoding (pupil's ``decision_margin``: mean contrast of the data bits against
 #: the decoding threshold, 0-255 grey levels); weaker decodes are likely misreads.
 MIN_DECISION_MARGIN = 20.0
+#: A table's tag lies face up: a measured normal further than this from world up is a wrong pose
+#: (the flipped solution of a far, oblique tag), not a tilted table [deg]. Measured tilt errors of
+#: right poses stay below about 8 deg up to 4 m (benchmarks/bench_tags.py).
+MAX_TAG_TILT_DEG = 15.0
 #: OpenCV camera frame (x right, y down, z forward) in MuJoCo's camera frame (x right, y up, -z forward).
 _CV_IN_MJ_CAMERA = np.diag([1.0, -1.0, -1.0, 1.0])
 #: Our tag frame (x right, y up of the drawn image, z out of the tag) in pupil_apriltags' tag frame
@@ -70,8 +74,9 @@ class TableLocation:
     Attributes:
         found: whether the table's tag was found.
         reason: why not (empty when found).
-        pose: the table frame in world, (4, 4); None when not found.
-        tag: the tag detection it came from (tag pose in world).
+        pose: the table frame in world, (4, 4), level (z = world up; see :func:`locate_table`);
+            None when not found.
+        tag: the tag detection it came from (the full measured tag pose in world).
     """
 
     found: bool
@@ -203,8 +208,27 @@ def locate_table(detector: TagDetector, image: np.ndarray, intrinsics: np.ndarra
 
     Returns:
         A :class:`TableLocation`: found with the table frame in world, or not found with the reason.
+        Tables stand level, so the frame is turned about its origin to z = world up, keeping the
+        heading of its x axis: the tilt is the least well measured part of a tag's pose (about
+        2 deg face on at 1.5 m, where position and heading are within 2 mm and 0.3 deg,
+        ``benchmarks/bench_tags.py``). A tag measured more than :data:`MAX_TAG_TILT_DEG` from
+        face up gives "not found".
     """
     tag = detector.detect(image, intrinsics, table.tag_id, table.tag_size, camera_pose=camera_pose)
     if not tag.found:
         return TableLocation(False, tag.reason, None, tag)
-    return TableLocation(True, "", table.table_from_tag(tag.pose), tag)
+    tilt = float(np.degrees(np.arccos(np.clip(tag.pose[2, 2], -1.0, 1.0))))
+    if tilt > MAX_TAG_TILT_DEG:
+        return TableLocation(False, f"tag {table.tag_id} measured {tilt:.0f} deg from face up "
+                             f"(> {MAX_TAG_TILT_DEG:.0f}): an unreliable pose", None, tag)
+    return TableLocation(True, "", level(table.table_from_tag(tag.pose)), tag)
+
+
+def level(pose: np.ndarray) -> np.ndarray:
+    """``pose`` (4, 4, world) turned about its origin to z = world up, keeping its x axis' heading."""
+    yaw = np.arctan2(pose[1, 0], pose[0, 0])
+    c, s = np.cos(yaw), np.sin(yaw)
+    out = np.eye(4)
+    out[:2, :2] = [[c, -s], [s, c]]
+    out[:3, 3] = pose[:3, 3]
+    return out
