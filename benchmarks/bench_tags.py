@@ -22,7 +22,7 @@ A second sweep varies the printed tag's size at 4 m (the largest distance) by sc
 plate's geom (its texture scales with it), to show the size the tables need.
 
 Usage:
-    MUJOCO_GL=egl .venv/bin/python benchmarks/bench_tags.py [--views 4] [--seed 0]
+    MUJOCO_GL=egl .venv/bin/python benchmarks/bench_tags.py [--views 3] [--seed 0]
         [--out benchmarks/results/tags.json]
 """
 
@@ -180,7 +180,7 @@ def print_table(summary: list[dict], key: str, unit: str) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--views", type=int, default=4, help="views per (table, distance, angle)")
+    ap.add_argument("--views", type=int, default=3, help="views per (table, distance, angle)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="benchmarks/results/tags.json")
     args = ap.parse_args()

@@ -65,13 +65,17 @@ def test_semantics_round_trip_through_a_turned_tag():
         np.testing.assert_allclose(via_tag[:2, [0, 1, 3]], via_table[:2, [0, 1, 3]], atol=1e-12)
 
 
-@pytest.fixture(scope="module")
-def rect_scene():
-    scene = build_scene(SceneConfig(table="rect_table"))
+def _rig(table):
+    scene = build_scene(SceneConfig(table=table))
     data = mujoco.MjData(scene.model)
     mujoco.mj_resetDataKeyframe(scene.model, data, scene.model.key("stand").id)
     mujoco.mj_forward(scene.model, data)
-    camera = HeadCamera(scene.model, width=WIDTH, height=HEIGHT)
+    return scene, data, HeadCamera(scene.model, width=WIDTH, height=HEIGHT)
+
+
+@pytest.fixture(scope="module")
+def rect_scene():
+    scene, data, camera = _rig("rect_table")
     yield scene, data, camera
     camera.close()
 
@@ -87,10 +91,12 @@ def _view(scene, data, camera, distance, angle_deg, azimuth_deg=0.0, aim=(0.0, 0
     return camera.rgb(data), pose
 
 
-@pytest.mark.parametrize(("distance", "angle"), [(0.8, 45.0), (1.5, 30.0)])
-def test_rendered_tag_gives_the_true_table_frame(rect_scene, distance, angle):
-    scene, data, camera = rect_scene
+@pytest.mark.parametrize(("table", "distance", "angle"), [("rect_table", 0.8, 45.0), ("rect_table", 1.5, 30.0),
+                                                      ("round_table", 1.5, 0.0)])
+def test_rendered_tag_gives_the_true_table_frame(table, distance, angle):
+    scene, data, camera = _rig(table)
     rgb, pose = _view(scene, data, camera, distance, angle, azimuth_deg=20.0)
+    camera.close()
     k = camera_intrinsics(scene.model, "head_rgbd", WIDTH, HEIGHT)
     loc = locate_table(TagDetector(), rgb, k, pose, scene.table)
     assert loc.found, loc.reason
