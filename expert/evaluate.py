@@ -7,6 +7,10 @@ Writes into ``--out``: ``results.csv`` (one row per finished episode, appended a
 interrupted run keeps what finished and a re-run resumes), ``summary.json``, ``table.md`` (success
 rate with a 95 % Wilson interval by object kind and by baseline) and ``success_by_kind.png``.
 The referee (this CLI, not the expert) reads the true object kind from the env for the table.
+
+MuJoCo reads ``MUJOCO_GL`` once, when it is first imported: :func:`main` sets it (default ``egl``,
+offscreen) before it imports the env and the expert, so that importing this module has no side
+effect and the simulator and the expert are imported only by the functions that run episodes.
 """
 
 from __future__ import annotations
@@ -18,16 +22,10 @@ import json
 import os
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import numpy as np
+from tqdm import tqdm
 
-import gymnasium as gym  # noqa: E402
-import numpy as np  # noqa: E402
-from tqdm import tqdm  # noqa: E402
-
-import toro_envs  # noqa: E402
-from expert.policy import BASELINES, EpisodeLog, ExpertConfig, GraspExpert  # noqa: E402
-
-FIELDS = ["baseline", "true_kind"] + [f.name for f in dataclasses.fields(EpisodeLog)]
+import toro_envs
 
 
 def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -59,6 +57,11 @@ def run(env_id: str, episodes: int, seed: int, out: Path, baselines: list[str], 
     ``env_kwargs`` go to ``gym.make`` (e.g. ``positioning_error``); the expert's uncertainty cube
     follows the env's ``positioning_error`` when one is given (it knows its locomotion's error).
     """
+    import gymnasium as gym
+
+    from expert.policy import EpisodeLog, ExpertConfig, GraspExpert
+
+    fields = ["baseline", "true_kind"] + [f.name for f in dataclasses.fields(EpisodeLog)]
     env_kwargs = dict(env_kwargs or {})
     out.mkdir(parents=True, exist_ok=True)
     config_path = out / "run_config.json"
@@ -73,7 +76,7 @@ def run(env_id: str, episodes: int, seed: int, out: Path, baselines: list[str], 
     done = {(r["baseline"], int(r["seed"])) for r in rows}
     new_file = not path.exists()
     with open(path, "a", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=FIELDS)
+        writer = csv.DictWriter(f, fieldnames=fields)
         if new_file:
             writer.writeheader()
         for baseline in baselines:
@@ -96,6 +99,8 @@ def run(env_id: str, episodes: int, seed: int, out: Path, baselines: list[str], 
 
 
 def summarize(rows: list[dict], env_id: str, out: Path) -> dict:
+    from expert.policy import BASELINES
+
     def rate(sel: list[dict]) -> dict:
         n = len(sel)
         k = sum(r["success"] == "True" for r in sel)
@@ -167,6 +172,10 @@ def _plot(summary: dict, path: Path) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from expert.policy import BASELINES, seed_planning
+
+    seed_planning()
     ap = argparse.ArgumentParser(description="Run the scripted expert and write benchmark tables.")
     ap.add_argument("--env", default="TORO/GraspReposition-v0", choices=list(toro_envs.ENV_IDS)[2:])
     ap.add_argument("--episodes", type=int, default=10)

@@ -16,7 +16,8 @@ Pieces, each usable alone:
   exceeds its speed limit.
 * :func:`cartesian_trajectory`: hand poses and CoM positions along a joint trajectory
   (pinocchio, pelvis fixed).
-* :func:`check_com` / :func:`ensure_com_valid`: the CoM validity check before execution.
+* :func:`check_com`: the CoM validity check before execution (a motion whose check is not
+  ``valid`` is refused).
 * :class:`MotionPlanner`: all of the above for one robot state.
 """
 
@@ -37,13 +38,10 @@ from ompl import geometric as og
 from ompl import util as ou
 
 from controllers import com_is_valid, support_margin, support_polygon
-from toro_envs import constants as C
+from toro_envs.readout import SOLE_CORNER_SITES
 from toro_envs.robot import MANIPULATION_CHAIN, Chain, Robot, joint_speed_limits
 
 ou.setLogLevel(ou.LogLevel.LOG_WARN)
-
-#: Sole corner sites of both feet; their convex hull in the floor plane is the support polygon.
-SOLE_CORNER_SITES = tuple(f"{s}_sole_{c}" for s in C.SIDES for c in ("fl", "fr", "bl", "br"))
 
 # Collision bit added to the scratch model so that arm/hand geoms collide with the robot's other
 # geoms. The robot's own geoms are contype 2 / conaffinity 1 (they never collide with each other in
@@ -51,14 +49,6 @@ SOLE_CORNER_SITES = tuple(f"{s}_sole_{c}" for s in C.SIDES for c in ("fl", "fr",
 # conaffinity 1|4, exactly the pairs arm-vs-body gain a contact, arm-vs-arm and body-vs-body stay
 # off, and nothing changes against the world.
 _SELF_BIT = 4
-
-
-class PlanningError(RuntimeError):
-    """Raised for planning requests that cannot be posed (e.g. an invalid start or goal)."""
-
-
-class ExecutionRefused(RuntimeError):
-    """Raised by :func:`ensure_com_valid` when a planned CoM leaves the support polygon."""
 
 
 def _subtree_bodies(model: mujoco.MjModel, root: int) -> np.ndarray:
@@ -508,23 +498,6 @@ def check_com(com: np.ndarray, corners_xy: np.ndarray, margin: float = 0.02) -> 
     return ComCheck(valid=bool(ok.all()), margins=margins, first_invalid=int(bad[0]) if len(bad) else None)
 
 
-def ensure_com_valid(motion: PlannedMotion, corners_xy: np.ndarray, margin: float = 0.02) -> ComCheck:
-    """Refuses execution of ``motion`` if its CoM leaves the support polygon (paper Sec. V-C).
-
-    Returns:
-        The passing :class:`ComCheck`.
-
-    Raises:
-        ExecutionRefused: some CoM is closer than ``margin`` to the polygon's edge or outside it.
-    """
-    result = check_com(motion.com, corners_xy, margin=margin)
-    if not result.valid:
-        i = result.first_invalid
-        raise ExecutionRefused(f"planned CoM leaves the support polygon at t = {motion.t[i]:.3f} s "
-                               f"(margin {result.margins[i]:.4f} m < {margin} m); execution stopped")
-    return result
-
-
 # ====================================================================== all together
 class MotionPlanner:
     """Plan, time and map a chain motion for one robot state (paper Sec. V-C).
@@ -565,7 +538,7 @@ class MotionPlanner:
 
         Returns:
             The :class:`PlanResult` and, on success, the :class:`PlannedMotion` (else None). The
-            motion is not yet CoM-checked: call :func:`ensure_com_valid` before executing it.
+            motion is not yet CoM-checked: execute it only if :func:`check_com` finds it valid.
         """
         q_start = self.current_chain() if q_start is None else np.asarray(q_start, dtype=float)
         result = self.planner.plan(q_start, q_goal, timeout=timeout)

@@ -39,7 +39,9 @@ the perceived object, the naive "walk up to it").
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
+from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -55,26 +57,32 @@ from expert.perception import parse_scene
 from expert.planning import (
     ChainKinematics,
     ChainPlanner,
-    ExecutionRefused,
     PlannedMotion,
     SceneCollisionChecker,
     cartesian_trajectory,
-    ensure_com_valid,
-    sole_corners_xy,
+    check_com,
     time_parametrize,
 )
 from expert.selection import HandSpheres, SelectionWeights, hand_collisions, select_grasps
 from reachability import CapabilityMap
 from toro_envs import constants as C
 from toro_envs.envs.base import quat_wxyz
+from toro_envs.readout import RobotReadout
 from toro_envs.robot import MANIPULATION_CHAIN, TORO_XML, Robot, joint_speed_limits
 from toro_envs.scene import se2_to_matrix
 
 BASELINES = ("full", "no_reposition", "single_grasp", "no_cube", "nearest_base")
+#: The seed of OMPL's process-wide random generator (see :func:`seed_planning`).
+PLANNING_SEED = 1
 
-# OMPL's global seed can be set only before its first random number: set it at import so that a
-# fresh process running the same episodes in the same order plans the same paths.
-ou.RNG.setSeed(1)
+
+@functools.cache
+def seed_planning(seed: int = PLANNING_SEED) -> None:
+    """Seeds OMPL's process-wide generator, once per process. OMPL takes a seed only before its
+    first random number, so the program calls this where it starts (the CLI's ``main()``, the
+    expert's constructor): a fresh process running the same episodes in the same order then plans
+    the same paths."""
+    ou.RNG.setSeed(seed)
 
 
 @dataclass(frozen=True)
@@ -119,6 +127,19 @@ class ExpertConfig:
             lagging hand into the table; 0.55 gave 1).
         reach_tolerance: a hand farther than this from the grasp pose at the end of the approach
             has not got there; the grasp counts as failed ("not_reached") without closing [m].
+        grip_closed: finger closure (:meth:`~toro_envs.readout.RobotReadout.finger_closure`, fraction
+            of the closed limit) above which the hand has closed on nothing [1].
+        grip_open: finger closure below which the opening hand counts as open [1].
+        reach_wait_steps: env steps a hand that lags at the end of the approach gets to reach the
+            grasp pose (15 x 20 ms = 0.3 s).
+        press_time: duration of the move from the grasp pose to the pressed pose [s].
+        lift_time: duration of the lift after closing, and of putting a lifted object back [s].
+        back_off_time: duration of the move back to the pre-grasp after a failed grasp [s].
+        open_time: the most time the hand gets to open after a failed grasp, in units of
+            ``close_time`` [1]; it opens at least ``open_min_steps`` env steps.
+        open_min_steps: env steps the hand opens at least before its closure is looked at.
+        max_steps: env steps after which the expert ends the episode itself (failure "step budget",
+            e.g. to bound a test); None: only the env ends it (its time limit, a fall).
         max_approach_jump: largest change of a joint angle between the IK solutions at the
             pre-grasp and at the grasp [rad]; more means two IK branches, and the pre-grasp is
             solved again from the grasp's solution (else the candidate is not executable).
@@ -161,13 +182,24 @@ class ExpertConfig:
     transit_clearance: float = 0.03
     transit_speed: float = 0.55
     reach_tolerance: float = 0.025
+    grip_closed: float = 0.93
+    grip_open: float = 0.1
+    reach_wait_steps: int = 15
+    press_time: float = 0.3
+    lift_time: float = 0.7
+    back_off_time: float = 0.6
+    open_time: float = 1.2
+    open_min_steps: int = 15
     max_approach_jump: float = 0.8
+    max_steps: int | None = None
 
     def __post_init__(self) -> None:
         if self.baseline not in BASELINES:
             raise ValueError(f"baseline={self.baseline!r} is not valid; valid values: {', '.join(BASELINES)}")
         if not self.cube > 0:
             raise ValueError("cube must be positive")
+        if self.max_steps is not None and not self.max_steps >= 1:
+            raise ValueError(f"max_steps must be None or >= 1, got {self.max_steps!r}")
 
 
 def thumb_geometry(model: mujoco.MjModel | None = None) -> tuple[float, float]:
@@ -278,6 +310,7 @@ class GraspExpert:
         self.u = env.unwrapped
         if self.u.action_mode != "wbc_setpoint" or self.u.obs_mode != "pointcloud":
             raise ValueError("the expert needs an env made with action_mode='wbc_setpoint', obs_mode='pointcloud'")
+        seed_planning()
         self.config = config
         self.cmap = cmap if cmap is not None else CapabilityMap.load()
         self.hand = HandSpec.ilimb(safe_edge_distance=config.safe_edge_distance)
@@ -290,60 +323,52 @@ class GraspExpert:
         self._setup_done_for: Any = None
 
     # ---------------------------------------------------------------- the robot's own state
+    @property
+    def readout(self) -> RobotReadout:
+        """What the robot knows of itself in the current scene (the env's readout)."""
+        return self.u.readout
+
     def _per_scene_setup(self) -> None:
         """Planning structures for the current scene model (rebuilt when the env compiles a new one)."""
-        u = self.u
-        if self._setup_done_for is u.model:
+        planning = self.readout.planning_model()
+        if self._setup_done_for is planning.model:
             return
-        m = u.model
+        m = planning.model
         self.robot = Robot(m)
-        objects = [m.body(i).name for i in range(m.nbody) if m.body(i).name.startswith("object")]
         # Objects are not known to the planner from the simulator: the target is checked against
         # its perceived primitive instead (see _path_clear_of).
-        self.checker = SceneCollisionChecker(m, MANIPULATION_CHAIN, clearance=0.01, ignore_bodies=objects)
+        self.checker = SceneCollisionChecker(m, MANIPULATION_CHAIN, clearance=0.01,
+                                             ignore_bodies=planning.ignore_bodies)
         self.rrt = ChainPlanner(self.checker, resolution=0.03)
         self.kin = ChainKinematics(self.robot, MANIPULATION_CHAIN)
         self.ik = IKSolver(self.robot.pin_full, MANIPULATION_CHAIN.joints, MANIPULATION_CHAIN.tip, C.CHAIN_BASE)
         self.vmax = joint_speed_limits(m, MANIPULATION_CHAIN.joints)
-        self.chain_qpos = np.array([m.joint(j).qposadr[0] for j in MANIPULATION_CHAIN.joints])
-        self.chain_in_body = np.array([C.BODY_JOINTS.index(j) for j in MANIPULATION_CHAIN.joints])
-        self.robot_geoms = np.flatnonzero((m.body_rootid[m.geom_bodyid] == m.body(C.BASE_BODY).id)
-                                          & (m.geom_contype != 0))
         self._setup_done_for = m
 
     def pelvis_pose(self) -> np.ndarray:
-        d, b = self.u.data, self.u.model.body(C.BASE_BODY).id
-        t = np.eye(4)
-        t[:3, :3], t[:3, 3] = d.xmat[b].reshape(3, 3), d.xpos[b]
-        return t
+        return self.readout.pelvis_pose()
 
     def tcp_pose(self) -> np.ndarray:
-        s = self.u.data.site(C.CHAIN_TIP)
-        t = np.eye(4)
-        t[:3, :3], t[:3, 3] = s.xmat.reshape(3, 3), s.xpos
-        return t
+        return self.readout.tcp_pose()
 
     def chain_q(self) -> np.ndarray:
-        return self.u.data.qpos[self.chain_qpos].copy()
+        return self.readout.joint_positions(MANIPULATION_CHAIN.joints)
 
     def finger_closure(self) -> float:
         """Mean flexion of the four fingers relative to their closed limit, in [0, 1]."""
-        m, d = self.u.model, self.u.data
-        q = [d.qpos[m.joint(f"r_{f}_flex").qposadr[0]] / m.jnt_range[m.joint(f"r_{f}_flex").id, 1]
-             for f in C.FINGERS[1:]]
-        return float(np.mean(q))
+        return self.readout.finger_closure()
 
     # ---------------------------------------------------------------- acting
     def _setpoint(self, hand: np.ndarray, posture: np.ndarray, com: np.ndarray | None = None,
                   grip: float = 0.0, gaze: np.ndarray | None = None, hand_vel: np.ndarray | None = None,
                   relocate: np.ndarray | None = None) -> dict[str, np.ndarray]:
-        t = self.u.targets
+        t = self.readout.setpoints()
         a = {"com": (t.com if com is None else com).copy(), "com_quat": quat_wxyz(t.base_rot),
              "hand_pos": hand[:3, 3].copy(), "hand_quat": quat_wxyz(hand[:3, :3]),
              "hand_vel": np.zeros(6) if hand_vel is None else hand_vel, "posture": np.asarray(posture, float),
              "grip": np.array([grip]), "gaze": self._gaze if gaze is None else gaze}
-        if "base_pose" in self.u.action_space.spaces:
-            a["base_pose"] = self.u.base_se2() if relocate is None else relocate
+        if "base_pose" in self.env.action_space.spaces:
+            a["base_pose"] = self.readout.base_se2() if relocate is None else relocate
             a["relocate"] = np.array([0.0 if relocate is None else 1.0])
         return a
 
@@ -353,11 +378,13 @@ class GraspExpert:
         self.sim_time += self.u.dt
         if self.info.get("relocation") == "done" and action.get("relocate", [0])[0] > 0.5:
             self.sim_time += self.u.relocate_settle
-        self.done = terminated or truncated
+        self.steps += 1
+        self.out_of_steps = self.config.max_steps is not None and self.steps >= self.config.max_steps
+        self.done = terminated or truncated or self.out_of_steps
         return not self.done
 
     def _hold(self, steps: int, grip: float = 0.0) -> bool:
-        hand, posture = self.u.targets.hands[0].copy(), self.chain_q()
+        hand, posture = self.readout.setpoints().hands[0], self.chain_q()
         for _ in range(steps):
             if not self._step(self._setpoint(hand, posture, grip=grip)):
                 return False
@@ -394,10 +421,9 @@ class GraspExpert:
     # ---------------------------------------------------------------- 1. perceive
     def _self_filter(self, points: np.ndarray, margin: float = 0.03) -> np.ndarray:
         """Drops points on the robot's own body (its collision geoms' bounding spheres; proprioception)."""
-        d, m = self.u.data, self.u.model
         keep = np.ones(len(points), dtype=bool)
-        for g in self.robot_geoms:
-            keep &= np.linalg.norm(points - d.geom_xpos[g], axis=1) > m.geom_rbound[g] + margin
+        for centre, radius in zip(*self.readout.self_spheres(), strict=True):
+            keep &= np.linalg.norm(points - centre, axis=1) > radius + margin
         return points[keep]
 
     def work_point(self) -> np.ndarray:
@@ -424,7 +450,7 @@ class GraspExpert:
             t0 = time.perf_counter()
             pts, _ = self.u.head_pointcloud(None)
             pts = self._self_filter(pts)
-            cam = self.u.data.cam_xpos[self.u.model.camera(C.HEAD_CAMERA).id].copy()
+            cam = self.readout.camera_pose()[:3, 3]
             res = parse_scene(pts, viewpoint=cam)
             log.perception_s += time.perf_counter() - t0
             best_res = res
@@ -456,12 +482,12 @@ class GraspExpert:
         """IK and RRT for the best-ranked grasps; the first executable one."""
         self._per_scene_setup()
         base = self.pelvis_pose()
-        qpos = self.u.data.qpos.copy()
+        qpos = self.readout.configuration()
         self.checker.set_state(qpos)
         q_now = self.chain_q()
         self.checker.keep_out = self._hand_clear_of(primitive)
         q_start = q_now if self.checker.is_valid(q_now) else self._escape(q_now)
-        corners = sole_corners_xy(self.u.model, self.u.data)
+        corners = self.readout.sole_corners_xy()
         t0 = time.perf_counter()
         found = None
         tried = 0
@@ -477,14 +503,14 @@ class GraspExpert:
             fail = log.plan_failures
             ik_pre = self.ik.solve(pre, q_now, base_pose=base, **ik_args)
             if not ik_pre.success:
-                fail["ik_pregrasp"] = fail.get("ik_pregrasp", 0) + 1
+                fail["ik_pregrasp"] += 1
                 continue
             if not self.checker.is_valid(ik_pre.q):
-                fail["pregrasp_collides"] = fail.get("pregrasp_collides", 0) + 1
+                fail["pregrasp_collides"] += 1
                 continue
             ik_g = self.ik.solve(grasp, ik_pre.q, base_pose=base, **ik_args)
             if not ik_g.success:
-                fail["ik_grasp"] = fail.get("ik_grasp", 0) + 1
+                fail["ik_grasp"] += 1
                 continue
             if self._jump(ik_g.q, ik_pre.q) > self.config.max_approach_jump:
                 # Another IK branch (the seed's Newton ran into a joint limit, a restart won): the
@@ -493,27 +519,25 @@ class GraspExpert:
                 again = self.ik.solve(pre, ik_g.q, base_pose=base, **ik_args)
                 if not (again.success and self._jump(again.q, ik_g.q) <= self.config.max_approach_jump
                         and self.checker.is_valid(again.q)):
-                    fail["ik_branch"] = fail.get("ik_branch", 0) + 1
+                    fail["ik_branch"] += 1
                     continue
                 ik_pre = again
             if q_start is None:
-                fail["start_collides"] = fail.get("start_collides", 0) + 1
+                fail["start_collides"] += 1
                 continue
             result = self.rrt.plan(q_start, ik_pre.q, timeout=self.config.plan_timeout)
             if not result.success:
-                fail["rrt"] = fail.get("rrt", 0) + 1
+                fail["rrt"] += 1
                 continue
             if q_start is not q_now:
                 result = dataclasses.replace(result, path=np.vstack([q_now, result.path]))
             traj = time_parametrize(result.path, self.vmax, dt=self.u.dt, speed_scale=self.config.transit_speed)
             motion = cartesian_trajectory(self.kin, qpos, traj, path=result.path)
-            try:
-                ensure_com_valid(motion, corners)
-            except ExecutionRefused:
-                fail["com_invalid"] = fail.get("com_invalid", 0) + 1
+            if not check_com(motion.com, corners).valid:  # paper Sec. V-C: execution refused
+                fail["com_invalid"] += 1
                 continue
             if not self._path_clear_of(motion, primitive):
-                fail["path_hits_object"] = fail.get("path_hits_object", 0) + 1
+                fail["path_hits_object"] += 1
                 continue
             found = GraspPlan(int(idx), motion, ik_pre.q, ik_g.q, grasp, pre)
             break
@@ -583,7 +607,7 @@ class GraspExpert:
             d = rank_bases(self.cmap, free, hips, cube=cube)
         log.rank_bases_s += time.perf_counter() - t0
         order = np.argsort(-d)
-        here = self.u.base_se2()
+        here = self.readout.base_se2()
         for j in order:  # the best frame that is not where the robot already stands
             if d[j] <= 0:
                 return None
@@ -597,7 +621,7 @@ class GraspExpert:
         is usable from here (a far, single view fits the object poorly), to look again closer."""
         if self._target is None:
             return None
-        here = self.u.base_se2()
+        here = self.readout.base_se2()
         work = np.array([se2_to_matrix(*c)[:2, :2] @ np.array(self.u.gaze_xy) + c[:2] for c in cands])
         dist = np.linalg.norm(work - self._target.pose[:2, 3], axis=1)
         for j in np.argsort(dist):
@@ -607,7 +631,7 @@ class GraspExpert:
 
     def relocate(self, base: np.ndarray) -> bool:
         self._gaze = self.work_point()
-        hand, posture = self.u.targets.hands[0].copy(), self.chain_q()
+        hand, posture = self.readout.setpoints().hands[0], self.chain_q()
         return self._step(self._setpoint(hand, posture, relocate=np.asarray(base, float)))
 
     # ---------------------------------------------------------------- 4. act
@@ -619,10 +643,10 @@ class GraspExpert:
         self._gaze = plan.grasp_pose[:3, 3].copy()
         if not self._follow(plan.motion):
             return "ended"
-        if not self._cartesian(self.u.targets.hands[0].copy(), plan.grasp_pose, plan.q_grasp, cfg.approach_time,
+        if not self._cartesian(self.readout.setpoints().hands[0], plan.grasp_pose, plan.q_grasp, cfg.approach_time,
                                grip=0.0):
             return "ended"
-        for _ in range(15):  # a lagging hand gets 0.3 s more to get there
+        for _ in range(cfg.reach_wait_steps):  # a lagging hand gets a little more time to get there
             if np.linalg.norm(self.tcp_pose()[:3, 3] - plan.grasp_pose[:3, 3]) <= cfg.reach_tolerance:
                 break
             if not self._step(self._setpoint(plan.grasp_pose, plan.q_grasp, grip=0.0)):
@@ -632,7 +656,7 @@ class GraspExpert:
             # would only push the object away.
             return "not_reached"
         hand = self._pressed(plan.grasp_pose)
-        if not self._cartesian(self.u.targets.hands[0].copy(), hand, plan.q_grasp, 0.3, grip=0.0):
+        if not self._cartesian(self.readout.setpoints().hands[0], hand, plan.q_grasp, cfg.press_time, grip=0.0):
             return "ended"
         if cfg.settle_steps and not self._hold(cfg.settle_steps):
             return "ended"
@@ -641,11 +665,11 @@ class GraspExpert:
         for _ in range(steps):
             if not self._step(self._setpoint(hand, plan.q_grasp, grip=1.0)):
                 return "ended"
-        if self.finger_closure() > 0.93:
+        if self.finger_closure() > cfg.grip_closed:
             return "empty_grasp"
         lifted = hand.copy()
         lifted[2, 3] += cfg.lift
-        if not self._cartesian(hand, lifted, plan.q_grasp, 0.7, grip=1.0):
+        if not self._cartesian(hand, lifted, plan.q_grasp, cfg.lift_time, grip=1.0):
             return "ended" if not self.info.get("termination") == "object_dropped" else "dropped"
         steps = int(round(cfg.hold_time / self.u.dt))
         for _ in range(steps):
@@ -655,7 +679,7 @@ class GraspExpert:
                 return "success"
         if self.info.get("is_success"):
             return "success"
-        return "dropped" if self.finger_closure() > 0.93 else "not_lifted"
+        return "dropped" if self.finger_closure() > cfg.grip_closed else "not_lifted"
 
     def _pressed(self, grasp: np.ndarray) -> np.ndarray:
         """The grasp pose moved up to ``press`` further along a downward approach, as far as the
@@ -679,17 +703,20 @@ class GraspExpert:
         """Puts a held object back down (the hand goes back to where it closed when it holds
         something), opens the hand, backs off to the pre-grasp, and (``retreat``) takes the arm back
         to where it started, out of the camera's view, before the next look."""
-        if self._closed_at is not None and self.finger_closure() <= 0.93:
+        cfg = self.config
+        if self._closed_at is not None and self.finger_closure() <= cfg.grip_closed:
             # Opened up in the air, a held object would fall from the lift height and roll or tip.
-            if not self._cartesian(self.u.targets.hands[0].copy(), self._closed_at, plan.q_grasp, 0.7, grip=1.0):
+            if not self._cartesian(self.readout.setpoints().hands[0], self._closed_at, plan.q_grasp, cfg.lift_time,
+                                   grip=1.0):
                 return False
         # Open fully before backing off: half-closed fingers that pull out sweep the object away.
-        for k in range(int(round(1.2 * self.config.close_time / self.u.dt))):
-            if not self._step(self._setpoint(self.u.targets.hands[0], plan.q_grasp, grip=0.0)):
+        for k in range(int(round(cfg.open_time * cfg.close_time / self.u.dt))):
+            if not self._step(self._setpoint(self.readout.setpoints().hands[0], plan.q_grasp, grip=0.0)):
                 return False
-            if k >= 15 and self.finger_closure() < 0.1:
+            if k >= cfg.open_min_steps and self.finger_closure() < cfg.grip_open:
                 break
-        if not self._cartesian(self.u.targets.hands[0].copy(), plan.pre_pose, plan.q_pre, 0.6, grip=0.0):
+        if not self._cartesian(self.readout.setpoints().hands[0], plan.pre_pose, plan.q_pre, cfg.back_off_time,
+                               grip=0.0):
             return False
         if not self.config.retreat:
             return True
@@ -698,21 +725,23 @@ class GraspExpert:
     def _retreat(self) -> bool:
         """Takes the arm back to its start posture (RRT-Connect), out of the camera's view; False
         once the episode is over."""
-        self.checker.set_state(self.u.data.qpos.copy())
+        self.checker.set_state(self.readout.configuration())
         back = self.rrt.plan(self.chain_q(), self._home_q, timeout=self.config.plan_timeout) \
             if self.checker.is_valid(self.chain_q()) else None
         if back is None or not back.success:
             return True
         traj = time_parametrize(back.path, self.vmax, dt=self.u.dt, speed_scale=self.config.transit_speed)
-        return self._follow(cartesian_trajectory(self.kin, self.u.data.qpos.copy(), traj, path=back.path))
+        return self._follow(cartesian_trajectory(self.kin, self.readout.configuration(), traj, path=back.path))
 
     # ---------------------------------------------------------------- the episode
     def run(self, seed: int) -> EpisodeLog:
         """One episode from ``env.reset(seed=seed)``."""
         log = EpisodeLog(seed=seed)
+        log.plan_failures = Counter()
         t_wall = time.perf_counter()
         self.obs, info = self.env.reset(seed=seed)
         self.info, self.done, self.sim_time = info, False, 0.0
+        self.steps, self.out_of_steps = 0, False
         self.table = info["table"]
         self.rng = np.random.default_rng(seed)
         self._failed: set[int] = set()
@@ -761,7 +790,7 @@ class GraspExpert:
             log.grasps_executable = int(plan is not None)
             if plan is None:
                 # ========================== REPOSITION ============================
-                if cfg.baseline == "no_reposition" or "base_pose" not in self.u.action_space.spaces:
+                if cfg.baseline == "no_reposition" or "base_pose" not in self.env.action_space.spaces:
                     log.failure = "no reachable grasp" if not len(selection.order) else "no executable grasp"
                     break
                 if log.relocations >= cfg.max_relocations:
@@ -799,7 +828,8 @@ class GraspExpert:
         log.termination = str(self.info.get("termination") or "")
         log.fell = log.termination.startswith("fall")
         if not log.success and not log.failure:
-            log.failure = log.termination or "time limit"
+            log.failure = log.termination or ("step budget" if self.out_of_steps else "time limit")
+        log.plan_failures = dict(log.plan_failures)
         log.sim_s = self.sim_time
         log.wall_s = time.perf_counter() - t_wall
         return log

@@ -14,18 +14,37 @@ from expert.evaluate import main as evaluate_main
 from expert.evaluate import wilson
 from expert.policy import EpisodeLog, ExpertConfig, GraspExpert
 
+#: Env steps the end-to-end episode may take (8 s simulated at 20 ms).
+STEP_BUDGET = 400
+
 
 def test_expert_grasps_a_sphere_in_reach() -> None:
-    """Seed 2 of TORO/Grasp-v0: an apple-like sphere on the rectangular table, within reach."""
+    """Seed 2 of TORO/Grasp-v0: an apple-like sphere on the rectangular table, within reach. The
+    episode is bounded by an explicit step budget (8 s simulated), far below the env's limit."""
     env = gym.make("TORO/Grasp-v0", obs_mode="pointcloud", action_mode="wbc_setpoint", camera_period=10_000)
-    expert = GraspExpert(env)
+    expert = GraspExpert(env, ExpertConfig(max_steps=STEP_BUDGET))
     log = expert.run(2)
-    assert env.unwrapped.object_spec.kind == "sphere"
+    u = env.unwrapped
+    assert u.object_spec.kind == "sphere"
     assert log.success, (log.failure, log.outcomes, log.plan_failures)
+    assert log.outcomes == ["success"] and log.attempts == 1 and log.failure == ""
     assert log.object_kind == "sphere" and log.relocations == 0
     assert log.grasps_generated > log.grasps_collision_free >= log.grasps_reachable > 0
-    assert not log.fell
-    assert log.wall_s > 0 and log.sim_s > 2.0
+    assert log.grasps_executable == 1 and not log.fell and log.termination == ""
+    # The referee: the sphere is up in the hand, clear of the table top.
+    lifted = u.data.xpos[u.object_body][2] - (u.episode.scene.table_height + u.object_spec.size[0])
+    assert lifted > 0.05, lifted
+    # The simulated time is the steps taken: the transit, approach, closure and lift take over 2 s.
+    assert 2.0 < log.sim_s <= STEP_BUDGET * u.control_dt + 1e-9
+    env.close()
+
+
+def test_expert_step_budget_ends_the_episode() -> None:
+    env = gym.make("TORO/Grasp-v0", obs_mode="pointcloud", action_mode="wbc_setpoint", camera_period=10_000)
+    log = GraspExpert(env, ExpertConfig(max_steps=20)).run(2)
+    assert not log.success and log.failure == "step budget" and log.sim_s == pytest.approx(20 * 0.02)
+    with pytest.raises(ValueError, match="max_steps"):
+        ExpertConfig(max_steps=0)
     env.close()
 
 

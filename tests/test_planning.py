@@ -14,11 +14,9 @@ import pytest
 
 from expert.ik import IKSolver
 from expert.planning import (
-    ExecutionRefused,
     MotionPlanner,
     SceneCollisionChecker,
     check_com,
-    ensure_com_valid,
     sole_corners_xy,
     time_parametrize,
 )
@@ -219,11 +217,9 @@ def test_com_check_accepts_stand_and_refuses_shifted_polygon(setup) -> None:
     result, motion = planner.plan(q_goal, timeout=10.0)
     assert result.success
     corners = sole_corners_xy(setup["scene"].model, setup["data"])
-    ok = ensure_com_valid(motion, corners)
+    ok = check_com(motion.com, corners)
     assert ok.valid and ok.first_invalid is None and ok.margins.min() > 0.02
     shifted = corners + (0.30, 0.0)  # the feet 30 cm ahead: the CoM is behind the heels
-    with pytest.raises(ExecutionRefused, match="support polygon"):
-        ensure_com_valid(motion, shifted)
     bad = check_com(motion.com, shifted)
     assert not bad.valid and bad.first_invalid == 0 and bad.margins.max() < 0
 

@@ -24,6 +24,7 @@ from gymnasium.utils import EzPickle
 from controllers import Targets
 from toro_envs import constants as C
 from toro_envs.command import Command
+from toro_envs.readout import RobotReadout
 from toro_envs.scene import Scene, SceneConfig, build_scene, matrix_to_se2, se2_to_matrix
 from toro_envs.sensors import DepthNoise, HeadCamera, fixed_size
 from toro_envs.wbc import WholeBodyControl
@@ -162,6 +163,12 @@ class ToroEnv(gym.Env, EzPickle):
         fall_height: the pelvis below this height [m] ends the episode (``"fall_pelvis_height"``).
         workspace_box: (lo, hi) corners (x, y, z) [m] of the box the ``hand_delta`` hand target stays
             in, in the pelvis' yaw frame with its origin at the pelvis.
+
+    Attributes:
+        readout: what the robot knows of itself in the current scene (a read-only
+            :class:`~toro_envs.readout.RobotReadout`, made anew at every reset): joint angles,
+            pelvis, TCP and camera poses, finger closure, controller targets, its own collision
+            spheres, the sole corners and the planning model. None before the first reset.
     """
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 50}
@@ -230,6 +237,7 @@ class ToroEnv(gym.Env, EzPickle):
         #: The locomotion layer (:mod:`toro_envs.locomotion`) that takes the commands' base goals; None: none.
         self.locomotion = None
         self.episode: EpisodeState | None = None
+        self.readout: RobotReadout | None = None
         self._camera: HeadCamera | None = None
         self._renderer: mujoco.Renderer | None = None
         self._viewer = None
@@ -361,6 +369,7 @@ class ToroEnv(gym.Env, EzPickle):
         upper = self._upper_qpos  # waist and arms: the legs stay as they are so the feet stay flat
         d.qpos[upper] += rng.uniform(-1, 1, len(upper)) * self.reset_noise_scale
         mujoco.mj_forward(m, d)
+        self.readout = RobotReadout(m, d, lambda: self.targets)
         self.episode = EpisodeState(scene=scene, base_se2=np.asarray(base_se2, float).copy(),
                                     stand_posture=posture.copy())
         self._hold()
