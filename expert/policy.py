@@ -1,9 +1,23 @@
 """The paper's pipeline (Fig. 2) as a scripted policy: perceive, plan, act; reposition when needed.
 
-The expert acts only through the env's public interface: ``wbc_setpoint`` actions, the
-``pointcloud`` observation (plus :meth:`ToroEnv.head_pointcloud` for a full-resolution cloud),
-the table's stored semantic information (``info["table"]``) and the robot's own proprioception
-(its joint angles, the pelvis and camera poses). It never reads the object's true pose.
+The expert acts only through the env's public interface, exactly these parts of it (``u`` is
+``env.unwrapped``):
+
+* actions: ``wbc_setpoint`` dicts through ``env.step`` (``base_pose``/``relocate`` where
+  ``env.action_space`` has them); ``env.reset(seed=...)``;
+* ``info``: ``info["table"]`` (the table's stored semantic information: frame, top shape and
+  size, candidate base poses), ``is_success``, ``termination``, ``relocation``;
+* ``u.head_pointcloud(None)`` (the head camera's full-resolution cloud) and ``u.gaze_point()``
+  (the work area in front of the right hand);
+* ``u.readout`` (:class:`toro_envs.readout.RobotReadout`, what the robot knows of itself): pelvis,
+  TCP and camera poses, chain joint angles, finger closure, the controller targets in force,
+  its own collision spheres, the sole corners, its configuration with objects unknown and the
+  planning model (robot and tables; the checker ignores the objects);
+* the env's settings: ``u.action_mode``, ``u.obs_mode``, ``u.dt``, ``u.gaze_xy`` and,
+  with relocation, ``u.relocate_settle``.
+
+It never reads the object's true pose; the observations it receives are not used beyond the
+head cloud.
 
 Stages of one episode (banner-marked in :meth:`GraspExpert.run`):
 

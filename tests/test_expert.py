@@ -35,7 +35,7 @@ def test_expert_grasps_a_sphere_in_reach() -> None:
     lifted = u.data.xpos[u.object_body][2] - (u.episode.scene.table_height + u.object_spec.size[0])
     assert lifted > 0.05, lifted
     # The simulated time is the steps taken: the transit, approach, closure and lift take over 2 s.
-    assert 2.0 < log.sim_s <= STEP_BUDGET * u.control_dt + 1e-9
+    assert 2.0 < log.sim_s <= STEP_BUDGET * u.dt + 1e-9
     env.close()
 
 
