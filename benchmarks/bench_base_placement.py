@@ -55,8 +55,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import toro_envs  # noqa: E402, F401
+from expert.config import BASELINES, ExpertConfig  # noqa: E402
 from expert.ik import IterationClock  # noqa: E402
-from expert.policy import BASELINES, ExpertConfig, GraspExpert  # noqa: E402
+from expert.policy import GraspExpert  # noqa: E402
+from expert.stages import command  # noqa: E402
 from reachability.kinematics import ChainKinematics  # noqa: E402
 from toro_envs.locomotion import draw_positioning_error  # noqa: E402
 from toro_envs.robot import MANIPULATION_CHAIN, TORO_XML, Robot  # noqa: E402
@@ -67,21 +69,18 @@ RULES = tuple(b for b in BASELINES if b != "no_reposition")
 IK_TOL, IK_TIMEOUT, IK_CLOCK = 1e-5, 0.005, IterationClock()
 
 
-class _Decided(Exception):
-    """Ends an episode at the expert's first repositioning decision."""
-
-
 class DecisionProbe(GraspExpert):
-    """The full expert, stopped at its first base decision, which it records for every rule."""
+    """The full expert, stopped at its first base decision, which it records for every rule (it
+    then chooses no base, which ends the episode)."""
 
-    def choose_base(self, grasps, selection, log, rule=None):
+    def choose_base(self, ctx, grasps, selection, rule=None):
         if rule is not None:
-            return super().choose_base(grasps, selection, log, rule=rule)
+            return super().choose_base(ctx, grasps, selection, rule=rule)
         free = np.flatnonzero(selection.collision_free)
-        bases = {r: super(DecisionProbe, self).choose_base(grasps, selection, log, rule=r) for r in RULES}
-        self.decision = {"grasps": grasps, "free": free, "bases": bases, "pelvis": self.pelvis_pose(),
-                         "q": self.chain_q(), "target": self._target}
-        raise _Decided
+        bases = {r: super().choose_base(ctx, grasps, selection, rule=r) for r in RULES}
+        self.decision = {"grasps": grasps, "free": free, "bases": bases, "pelvis": ctx.readout.pelvis_pose(),
+                         "q": command.chain_q(ctx), "target": ctx.target, "table": ctx.table, "ik": ctx.tools.ik}
+        return None
 
 
 _worker: dict = {}
@@ -100,7 +99,7 @@ def _init(positioning_error: float, yaw_error: float, ball: tuple[np.ndarray, fl
     _worker.update(env=env, expert=expert, ball=ball, error=(positioning_error, yaw_error))
 
 
-def _feasible(expert: DecisionProbe, ball, grasps, free: np.ndarray, pelvis: np.ndarray, q0: np.ndarray,
+def _feasible(ik, ball, grasps, free: np.ndarray, pelvis: np.ndarray, q0: np.ndarray,
               rng: np.random.Generator) -> int:
     """Number of grasps ``free`` with IK solutions at the pre-grasp and the grasp from ``pelvis``."""
     centre, radius = ball
@@ -110,8 +109,8 @@ def _feasible(expert: DecisionProbe, ball, grasps, free: np.ndarray, pelvis: np.
         pre, grasp = grasps.pregrasp_poses[i], grasps.poses[i]
         if any(np.linalg.norm((inv @ t)[:3, 3] - centre) > radius for t in (pre, grasp)):
             continue
-        a = expert.ik.solve(pre, q0, tol=IK_TOL, timeout=IK_TIMEOUT, rng=rng, base_pose=pelvis, clock=IK_CLOCK)
-        if a.success and expert.ik.solve(grasp, a.q, tol=IK_TOL, timeout=IK_TIMEOUT, rng=rng, base_pose=pelvis,
+        a = ik.solve(pre, q0, tol=IK_TOL, timeout=IK_TIMEOUT, rng=rng, base_pose=pelvis, clock=IK_CLOCK)
+        if a.success and ik.solve(grasp, a.q, tol=IK_TOL, timeout=IK_TIMEOUT, rng=rng, base_pose=pelvis,
                                          clock=IK_CLOCK).success:
             n += 1
     return n
@@ -122,10 +121,7 @@ def judge_scene(args: tuple[int, int, float]) -> dict:
     seed, landings, radius = args
     expert, env, ball = _worker["expert"], _worker["env"], _worker["ball"]
     expert.decision = None
-    try:
-        expert.run(seed)
-    except _Decided:
-        pass
+    expert.run(seed)
     dec = expert.decision
     row: dict = {"seed": seed, "kind": env.unwrapped.object_spec.kind}
     if dec is None:
@@ -135,7 +131,7 @@ def judge_scene(args: tuple[int, int, float]) -> dict:
     if len(dec["free"]) == 0:
         row["skipped"] = "no collision-free grasp (every rule moves closer to look)"
         return row
-    cands = np.asarray(expert.table["base_candidates"], dtype=float)
+    cands = np.asarray(dec["table"]["base_candidates"], dtype=float)
     obj = dec["target"].pose[:2, 3]
     index = {}
     for rule, base in dec["bases"].items():
@@ -149,7 +145,7 @@ def judge_scene(args: tuple[int, int, float]) -> dict:
     feasible = {}
     for j in judged:
         ik_rng = np.random.default_rng([seed, 2, j])
-        feasible[j] = [_feasible(expert, ball, dec["grasps"], dec["free"], se2_to_matrix(*(cands[j] + e), z=z),
+        feasible[j] = [_feasible(dec["ik"], ball, dec["grasps"], dec["free"], se2_to_matrix(*(cands[j] + e), z=z),
                                  dec["q"], ik_rng) for e in errors]
     row.update(rule_base=index, near=sorted(near), feasible={str(j): v for j, v in feasible.items()})
     return row

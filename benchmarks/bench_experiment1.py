@@ -47,8 +47,9 @@ sys.path.insert(0, str(ROOT))
 
 import toro_envs  # noqa: E402, F401
 from expert.base_placement import hip_frames, rank_bases  # noqa: E402
+from expert.config import ExpertConfig  # noqa: E402
 from expert.grasps import HandSpec, plan_grasps  # noqa: E402
-from expert.policy import ExpertConfig, GraspExpert  # noqa: E402
+from expert.policy import GraspExpert  # noqa: E402
 from reachability import CapabilityMap  # noqa: E402
 
 ENV_ID = "TORO/GraspReposition-v0"
@@ -83,13 +84,13 @@ def instrument(expert: GraspExpert, record: dict) -> None:
     """Wraps ``expert.choose_base`` to record what Algorithm 1 saw and chose (per call)."""
     original = expert.choose_base
 
-    def choose_base(grasps, selection, log):
-        cands = np.asarray(expert.table["base_candidates"])
-        hips = hip_frames(cands, expert.pelvis_pose()[2, 3])
+    def choose_base(ctx, grasps, selection, rule=None):
+        cands = np.asarray(ctx.table["base_candidates"])
+        hips = hip_frames(cands, ctx.readout.pelvis_pose()[2, 3])
         free = grasps.poses[selection.collision_free]
-        here = nearest_candidate(cands, expert.u.base_se2())
-        base = original(grasps, selection, log)
-        d = rank_bases(expert.cmap, free, hips, cube=expert.config.cube) if len(free) else np.zeros(len(hips))
+        here = nearest_candidate(cands, ctx.readout.base_se2())
+        base = original(ctx, grasps, selection, rule=rule)
+        d = rank_bases(ctx.parts.cmap, free, hips, cube=ctx.config.cube) if len(free) else np.zeros(len(hips))
         record.setdefault("calls", []).append({
             "from_base": here, "chosen": None if base is None else nearest_candidate(cands, base),
             "d": d.tolist(), "n_grasps": len(grasps), "n_free": int(len(free)),
@@ -274,12 +275,12 @@ def main() -> None:
                 err = ""
             except Exception as exc:  # a crash is a result of the benchmark, not its end
                 log, err = None, f"{type(exc).__name__}: {exc}"
-            final = expert.u.base_se2()
+            final = env.unwrapped.readout.base_se2()
             calls = record.get("calls", [])
             if start == args.fig6_start and fig6_call is None and calls and calls[0]["n_free"]:
                 fig6_call = calls[0]
             final_idx = nearest_candidate(cands, final)
-            u = expert.u
+            u = env.unwrapped
             box = u.data.xpos[u.object_body] - np.asarray(u.object_spec.pose)[:3, 3]  # referee: where the box went
             tilt = float(np.degrees(np.arccos(np.clip(u.data.xmat[u.object_body].reshape(3, 3)[2, 2], -1, 1))))
             ep = {"start": start, "seed": seed, "error": err,

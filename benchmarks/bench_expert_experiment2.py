@@ -61,7 +61,9 @@ def episode(cfg: dict) -> dict:
 
     import toro_envs  # noqa: F401
     from controllers import support_margin, support_polygon
-    from expert.policy import ExpertConfig, GraspExpert
+    from expert.config import ExpertConfig
+    from expert.policy import GraspExpert
+    from expert.stages import command
     from toro_envs import constants as C
 
     env = gym.make(ENV_ID, obs_mode="pointcloud", action_mode="wbc_setpoint", camera_period=10_000)
@@ -72,10 +74,11 @@ def episode(cfg: dict) -> dict:
     u = env.unwrapped
     state = {"transit": None, "grab": None, "rows": [], "phase": "perceive", "motions": [], "first_plan": None,
              "replayed": False, "primitive_pos": None}
-    follow, cartesian = expert._follow, expert._cartesian
+    # The commands are hooked where the stages send them (this process runs this one episode).
+    follow, cartesian = command.follow, command.cartesian
     disturbed = cfg["disturbed"]
 
-    def my_follow(motion, grip=0.0):
+    def my_follow(ctx, motion, grip=0.0):
         if state["transit"] is None:  # the first planned motion: the reach (transit to the pre-grasp)
             t0, dur = float(u.data.time), float(motion.t[-1])
             push = (t0 + cfg["push_delay"], t0 + cfg["push_delay"] + cfg["push_time"])
@@ -85,21 +88,22 @@ def episode(cfg: dict) -> dict:
             state["motions"].append({"n": len(motion.t), "q_sum": float(np.sum(motion.q)),
                                      "q_end": motion.q[-1].tolist()})
         state["phase"] = "transit"
-        out = follow(motion, grip)
+        out = follow(ctx, motion, grip)
         state["phase"] = "after transit"
         return out
 
     plan_grasp = expert.plan_grasp
 
-    def my_plan_grasp(grasps, selection, primitive, log):
+    def my_plan_grasp(ctx, grasps, selection):
         """The undisturbed run's first plan is replayed in the disturbed run (same motion in both)."""
+        primitive = ctx.target
         replay = cfg.get("replay")
         if replay is not None and state["first_plan"] is None:
             if np.linalg.norm(primitive.pose[:3, 3] - np.asarray(replay["primitive_pos"])) < 0.01:
                 state["first_plan"] = replay["plan"]
                 state["replayed"] = True
                 return replay["plan"]
-        plan = plan_grasp(grasps, selection, primitive, log)
+        plan = plan_grasp(ctx, grasps, selection)
         if state["first_plan"] is None and plan is not None:
             state["first_plan"] = plan
             state["primitive_pos"] = primitive.pose[:3, 3].tolist()
@@ -107,11 +111,11 @@ def episode(cfg: dict) -> dict:
 
     expert.plan_grasp = my_plan_grasp
 
-    def my_cartesian(start, goal, q_goal, duration, grip):
+    def my_cartesian(ctx, start, goal, q_goal, duration, grip):
         state["phase"] = "close/lift" if grip > 0 else "approach"
-        return cartesian(start, goal, q_goal, duration, grip)
+        return cartesian(ctx, start, goal, q_goal, duration, grip)
 
-    expert._follow, expert._cartesian = my_follow, my_cartesian
+    command.follow, command.cartesian = my_follow, my_cartesian
     m = None
     pelvis = hand_body = tcp = None
     jac_p, jac_r = None, None

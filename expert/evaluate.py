@@ -59,7 +59,9 @@ def run(env_id: str, episodes: int, seed: int, out: Path, baselines: list[str], 
     """
     import gymnasium as gym
 
-    from expert.policy import EpisodeLog, ExpertConfig, GraspExpert
+    from expert.config import ExpertConfig
+    from expert.context import EpisodeLog
+    from expert.policy import GraspExpert
 
     fields = ["baseline", "true_kind"] + [f.name for f in dataclasses.fields(EpisodeLog)]
     env_kwargs = dict(env_kwargs or {})
@@ -99,7 +101,7 @@ def run(env_id: str, episodes: int, seed: int, out: Path, baselines: list[str], 
 
 
 def summarize(rows: list[dict], env_id: str, out: Path) -> dict:
-    from expert.policy import BASELINES
+    from expert.config import BASELINES
 
     def rate(sel: list[dict]) -> dict:
         n = len(sel)
@@ -173,7 +175,7 @@ def _plot(summary: dict, path: Path) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from expert.policy import BASELINES, seed_planning
+    from expert.config import BASELINES, seed_planning
 
     seed_planning()
     ap = argparse.ArgumentParser(description="Run the scripted expert and write benchmark tables.")

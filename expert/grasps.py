@@ -78,7 +78,7 @@ from __future__ import annotations
 import importlib.resources
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import partial
 from pathlib import Path
 from typing import Any, ClassVar, Protocol
@@ -90,7 +90,12 @@ __all__ = [
     "GraspSet",
     "HandSpec",
     "PrimitiveLike",
+    "concat_grasps",
     "plan_grasps",
+    "shift_grasps",
+    "thumb_geometry",
+    "thumb_shifts",
+    "with_narrow_fallback",
 ]
 
 # Rotation from the contact frame (z = outward normal, x = closing direction) to the TCP frame:
@@ -841,3 +846,87 @@ def plan_grasps(
     if n_found == 0:
         return GraspSet.empty(kind, blocked)
     return _to_world(_concat(found), pose, hand, regions, kind)
+
+
+# ====================================================================== post-processing
+# What the expert does with a primitive's grasps before selection: the narrow-face fallback and
+# the shift that puts the thumb on the object.
+
+
+def thumb_geometry(model: Any = None) -> tuple[float, float]:
+    """The right thumb's closing plane y_tcp in the TCP frame (negative: on the -y_tcp side of the
+    TCP), and half its distance from the middle of the four fingers, in the open hand of the
+    robot model (a ``mujoco.MjModel``; None: the shipped one) [m]."""
+    # Imported here: the planner itself is pure numpy and should not need MuJoCo.
+    import mujoco
+
+    from toro_envs import constants as C
+    from toro_envs.robot import TORO_XML
+
+    m = model if model is not None else mujoco.MjModel.from_xml_path(str(TORO_XML))
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    tcp = m.site(C.CHAIN_TIP).id
+    rot, pos = d.site_xmat[tcp].reshape(3, 3), d.site_xpos[tcp]
+
+    def y_of(geom: str) -> float:
+        return float((d.geom_xpos[m.geom(geom).id] - pos) @ rot[:, 1])
+
+    fingers = np.mean([y_of(f"r_{f}_dist_col") for f in C.FINGERS[1:]])
+    thumb = y_of("r_thumb_dist_col")
+    return thumb, 0.5 * (fingers - thumb)
+
+
+def shift_grasps(grasps: GraspSet, offset: float | np.ndarray) -> GraspSet:
+    """The grasps (and their pre-grasps) moved by ``offset`` (scalar or (N,)) along their own y_tcp
+    axis [m]."""
+    offset = np.broadcast_to(np.asarray(offset, dtype=float), (len(grasps),))
+    if len(grasps) == 0 or not np.any(offset):
+        return grasps
+    poses, pre = grasps.poses.copy(), grasps.pregrasp_poses.copy()
+    poses[:, :3, 3] += offset[:, None] * poses[:, :3, 1]
+    pre[:, :3, 3] += offset[:, None] * pre[:, :3, 1]
+    return replace(grasps, poses=poses, pregrasp_poses=pre)
+
+
+def concat_grasps(a: GraspSet, b: GraspSet) -> GraspSet:
+    """The grasps of ``a`` followed by those of ``b`` (same primitive)."""
+    return replace(a, **{k: np.concatenate([getattr(a, k), getattr(b, k)]) for k in GraspSet._ARRAYS})
+
+
+def thumb_shifts(grasps: GraspSet, primitive: PrimitiveLike, max_shift: float, thumb_y: float,
+                 margin: float = 0.01) -> np.ndarray:
+    """Shift (N,) along +y_tcp [m] that puts the thumb's closing plane (``thumb_y`` < 0 in the TCP
+    frame) ``margin`` inside the object, at most ``max_shift``: an object that reaches far enough
+    toward the thumb's side of the TCP (a tall box grasped from the side) needs none, and a
+    shifted side grasp could put the hand into the table. A sphere always gets ``max_shift``: it
+    is held only when thumb and fingers squeeze it across its middle. ``primitive`` needs a
+    ``signed_distance`` (as :class:`expert.perception.Primitive`).
+    """
+    n = len(grasps)
+    if n == 0 or max_shift <= 0:
+        return np.zeros(n)
+    if primitive.kind == "sphere":
+        return np.full(n, max_shift)
+    tcp, y = grasps.poses[:, :3, 3], grasps.poses[:, :3, 1]
+    lo, hi = np.zeros(n), np.full(n, 0.5)  # distance from the TCP to the surface along -y_tcp
+    for _ in range(24):
+        mid = 0.5 * (lo + hi)
+        inside = primitive.signed_distance(tcp - mid[:, None] * y) < 0
+        lo, hi = np.where(inside, mid, lo), np.where(inside, hi, mid)
+    return np.clip(-thumb_y + margin - lo, 0.0, max_shift)
+
+
+def with_narrow_fallback(grasps: GraspSet, primitive: PrimitiveLike, narrow_hand: HandSpec | None,
+                         spacing: tuple[float, float] | None, support_plane: Any) -> GraspSet:
+    """``grasps`` of a box plus those that ``narrow_hand`` (the same hand with a smaller safe edge
+    distance) finds on the faces where ``grasps`` has none: a face narrower than the finger patch
+    plus both safe distances gets no grasp (the top of a tall 4.5 cm box, every face of a small
+    one), and is grasped nearer its edges instead. Other kinds, or no ``narrow_hand``: ``grasps``."""
+    if primitive.kind != "box" or narrow_hand is None:
+        return grasps
+    narrow = plan_grasps(primitive, narrow_hand, spacing=spacing, support_plane=support_plane)
+    extra = ~np.isin(narrow.regions, grasps.regions)
+    if not extra.any():
+        return grasps
+    return concat_grasps(grasps, narrow.subset(extra)) if len(grasps) else narrow.subset(extra)

@@ -10,9 +10,11 @@ import numpy as np
 import pytest
 
 import toro_envs  # noqa: F401
+from expert.config import ExpertConfig
 from expert.evaluate import main as evaluate_main
 from expert.evaluate import wilson
-from expert.policy import EpisodeLog, ExpertConfig, GraspExpert
+from expert.policy import GraspExpert
+from expert.stages import act, perceive, plan, reposition
 
 #: Env steps the end-to-end episode may take (8 s simulated at 20 ms).
 STEP_BUDGET = 400
@@ -87,6 +89,32 @@ def test_evaluate_cli_writes_tables_and_resumes(tmp_path) -> None:
                        "--env-kwargs", '{"table_height": 0.9}'])
 
 
+def test_stages_on_one_context() -> None:
+    """Seed 2 of TORO/Grasp-v0, stage by stage on the episode's context: perception finds the
+    sphere where it is (the referee's check), its grasps are counted in the log, and a top grasp
+    is pressed down only as far as the hand stays clear of the table."""
+    env = gym.make("TORO/Grasp-v0", obs_mode="pointcloud", action_mode="wbc_setpoint", camera_period=10_000)
+    expert = GraspExpert(env)
+    ctx = expert.start(2)
+    assert ctx.readout is env.unwrapped.readout and ctx.table["base_candidates"] is not None
+    primitive, scene = perceive.perceive(ctx)
+    u = env.unwrapped
+    assert primitive is not None and primitive.kind == "sphere" and ctx.steps == ctx.config.camera_settle + 2
+    assert np.linalg.norm(primitive.pose[:3, 3] - u.data.xpos[u.object_body]) < 0.02
+    ctx.scene, ctx.target = scene, primitive
+    grasps = plan.candidate_grasps(ctx, primitive, scene)
+    selection = plan.select(ctx, grasps, primitive, scene)
+    assert ctx.log.grasps_generated == len(grasps) > ctx.log.grasps_collision_free > 0
+    top = int(np.argmin(grasps.poses[:, 2, 2]))
+    pose = act.pressed(ctx, grasps.poses[top])
+    moved = (pose[:3, 3] - grasps.poses[top][:3, 3]) @ grasps.poses[top][:3, 2]
+    assert 0.0 <= moved <= ctx.config.press + 1e-12
+    side = grasps.poses[int(np.argmax(grasps.poses[:, 2, 2]))]
+    np.testing.assert_array_equal(act.pressed(ctx, side), side)  # not from above: not pressed
+    assert len(selection.order) == int((selection.collision_free & selection.reachable).sum())
+    env.close()
+
+
 def test_base_rules_choose_bases_the_object_is_reachable_from() -> None:
     """A sphere placed in the work area of the candidate base farthest from the start: the
     ``nearest_base`` rule goes there, and the rules that read the map go to a base from where
@@ -100,38 +128,36 @@ def test_base_rules_choose_bases_the_object_is_reachable_from() -> None:
 
     env = gym.make("TORO/GraspReposition-v0", obs_mode="pointcloud", action_mode="wbc_setpoint", camera_period=10_000)
     expert = GraspExpert(env)
-    _, info = env.reset(seed=0)
-    u = env.unwrapped
-    expert.table = info["table"]
-    cands = np.asarray(expert.table["base_candidates"])
-    far = int(np.argmax(np.linalg.norm(cands[:, :2] - u.base_se2()[:2], axis=1)))
+    ctx = expert.start(0)
+    cands = np.asarray(ctx.table["base_candidates"])
+    far = int(np.argmax(np.linalg.norm(cands[:, :2] - ctx.readout.base_se2()[:2], axis=1)))
     pose = np.eye(4)
-    pose[:2, 3] = se2_to_matrix(*cands[far])[:2, :2] @ np.array(u.gaze_xy) + cands[far, :2]
-    height = u.episode.scene.table_height
+    pose[:2, 3] = se2_to_matrix(*cands[far])[:2, :2] @ np.array(env.unwrapped.gaze_xy) + cands[far, :2]
+    height = ctx.table["height"]
     pose[2, 3] = height + 0.04
     sphere = Primitive(kind="sphere", pose=pose, size=np.array([0.04]))
-    expert._target = sphere
-    grasps = plan_grasps(sphere, expert.hand, support_plane=[0.0, 0.0, 1.0, -height])
+    ctx.target = sphere
+    grasps = plan_grasps(sphere, expert.parts.hand, support_plane=[0.0, 0.0, 1.0, -height])
     selection = SimpleNamespace(collision_free=np.ones(len(grasps), dtype=bool))
-    log = EpisodeLog(seed=0)
-    np.testing.assert_allclose(expert.choose_base(grasps, selection, log, rule="nearest_base"), cands[far])
-    hips = hip_frames(cands, expert.pelvis_pose()[2, 3])
+    np.testing.assert_allclose(reposition.choose_base(ctx, grasps, selection, rule="nearest_base"), cands[far])
+    hips = hip_frames(cands, ctx.readout.pelvis_pose()[2, 3])
+    cmap = expert.parts.cmap
     for rule in ("full", "single_grasp", "no_cube"):
-        base = expert.choose_base(grasps, selection, log, rule=rule)
+        base = reposition.choose_base(ctx, grasps, selection, rule=rule)
         j = int(np.flatnonzero(np.all(np.isclose(cands, base), axis=1))[0])
         assert np.linalg.norm(cands[j, :2] - pose[:2, 3]) < 1.0, rule
-        assert rank_bases(expert.cmap, grasps.poses, hips[j : j + 1], cube=expert.cmap.resolution)[0] > 0, rule
+        assert rank_bases(cmap, grasps.poses, hips[j : j + 1], cube=cmap.resolution)[0] > 0, rule
+    assert ctx.log.rank_bases_s > 0
     with pytest.raises(ValueError, match="chooses no base"):
-        expert.choose_base(grasps, selection, log, rule="no_reposition")
+        reposition.choose_base(ctx, grasps, selection, rule="no_reposition")
     env.close()
 
 
 def test_thumb_geometry_and_grasp_shifts() -> None:
     """The thumb closes beside the fingers (y_tcp < 0): narrow objects are grasped off the TCP so
     that it lands on them; tall faces and spheres as documented."""
-    from expert.grasps import HandSpec, plan_grasps
+    from expert.grasps import HandSpec, plan_grasps, shift_grasps, thumb_geometry, thumb_shifts
     from expert.perception.primitives import Primitive
-    from expert.policy import shift_grasps, thumb_geometry, thumb_shifts
 
     thumb_y, offset = thumb_geometry()
     assert -0.04 < thumb_y < -0.025 and 0.01 < offset < 0.02

@@ -1,0 +1,61 @@
+"""PERCEIVE: look at the table's work area (then around the table top if nothing is found), fit
+primitives to the head camera's cloud (:func:`expert.perception.parse_scene`) with the robot's
+own body filtered out; the target is the object nearest the right hand's work area."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from expert.context import EpisodeContext
+from expert.perception import ParsedScene, Primitive, parse_scene
+from expert.stages import command
+
+#: Points closer than this to one of the robot's own collision spheres are the robot [m].
+SELF_FILTER_MARGIN = 0.03
+
+
+def work_point(ctx: EpisodeContext) -> np.ndarray:
+    """The table top in front of the right hand (where the env's head looks by default)."""
+    return ctx.env.unwrapped.gaze_point()
+
+
+def gaze_points(ctx: EpisodeContext) -> list[np.ndarray]:
+    """The work area, then the table centre and six points around the table top."""
+    t = ctx.table
+    centre = t["frame"][:3, 3]
+    pts = [work_point(ctx), centre.copy()]
+    r = 0.5 * (min(t["top_size"]) if t["top_shape"] == "box" else t["top_size"][0])
+    for a in np.linspace(0, 2 * np.pi, 6, endpoint=False):
+        pts.append(centre + t["frame"][:3, :3] @ np.array([r * np.cos(a), r * np.sin(a), 0.0]))
+    return pts
+
+
+def self_filter(ctx: EpisodeContext, points: np.ndarray, margin: float = SELF_FILTER_MARGIN) -> np.ndarray:
+    """``points`` without those on the robot's own body (its collision geoms' bounding spheres
+    from the readout, plus ``margin`` [m])."""
+    keep = np.ones(len(points), dtype=bool)
+    for centre, radius in zip(*ctx.readout.self_spheres(), strict=True):
+        keep &= np.linalg.norm(points - centre, axis=1) > radius + margin
+    return points[keep]
+
+
+def perceive(ctx: EpisodeContext) -> tuple[Primitive | None, ParsedScene | None]:
+    """Looks at each gaze point in turn until the cloud has an object: (the target, its parsed
+    scene), or (None, the last parsed scene) when none has one, (None, None) once the episode is
+    over. The caller makes the target the context's."""
+    res = None
+    for gaze in gaze_points(ctx):
+        ctx.gaze = gaze
+        if not command.hold(ctx, ctx.config.camera_settle + 2):
+            return None, None
+        t0 = time.perf_counter()
+        pts, _ = ctx.env.unwrapped.head_pointcloud(None)
+        res = parse_scene(self_filter(ctx, pts), viewpoint=ctx.readout.camera_pose()[:3, 3])
+        ctx.log.perception_s += time.perf_counter() - t0
+        if res.objects:
+            work = work_point(ctx)
+            return min(res.objects, key=lambda o: np.linalg.norm(o.pose[:2, 3] - work[:2])), res
+    return None, res
+

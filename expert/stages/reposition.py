@@ -1,0 +1,81 @@
+"""REPOSITION (no reachable or no executable grasp from here): rank the table's candidate hip
+frames with Algorithm 1 (:func:`expert.base_placement.rank_bases`) over all non-colliding grasps,
+or by a baseline's rule, and ask the env to relocate there."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from expert.base_placement import hip_frames, rank_bases
+from expert.config import BASELINES
+from expert.context import EpisodeContext
+from expert.grasps import GraspSet
+from expert.selection import Selection
+from expert.stages import command
+from expert.stages.perceive import work_point
+from toro_envs.scene import se2_to_matrix
+
+#: A candidate base nearer than this to the robot's base is where it stands [m].
+SAME_BASE_DISTANCE = 0.05
+#: ... and so is one turned less than this from it, as 1 - cos(yaw difference) [1].
+SAME_BASE_TURN = 0.01
+
+
+def choose_base(ctx: EpisodeContext, grasps: GraspSet, selection: Selection,
+                rule: str | None = None) -> np.ndarray | None:
+    """The candidate base of the table to go to, (x, y, yaw) world, by Algorithm 1 or a baseline's
+    rule (``rule``, one of :data:`~expert.config.BASELINES` but ``"no_reposition"``; None: the
+    configured one); None when no base other than the current one has a reachable grasp."""
+    cfg, cmap = ctx.config, ctx.parts.cmap
+    rule = cfg.baseline if rule is None else rule
+    if rule not in BASELINES or rule == "no_reposition":
+        valid = ", ".join(b for b in BASELINES if b != "no_reposition")
+        raise ValueError(f"rule={rule!r} chooses no base; valid: {valid}")
+    cands = np.asarray(ctx.table["base_candidates"])
+    hips = hip_frames(cands, ctx.readout.pelvis_pose()[2, 3])
+    free = grasps.poses[selection.collision_free]
+    if len(free) == 0 or rule == "nearest_base":
+        return nearest_base(ctx, cands)
+    t0 = time.perf_counter()
+    if rule == "single_grasp":
+        # Inverse reachability for one grasp: the best single (grasp, base) pair by the map.
+        in_base = np.einsum("mij,njk->mnik", np.linalg.inv(hips), free).reshape(-1, 4, 4)
+        d = (cmap.is_reachable(in_base) * cmap.capability(in_base)).reshape(len(hips), len(free)).max(axis=1)
+    else:
+        cube = cmap.resolution if rule == "no_cube" else cfg.cube
+        d = rank_bases(cmap, free, hips, cube=cube)
+    ctx.log.rank_bases_s += time.perf_counter() - t0
+    here = ctx.readout.base_se2()
+    for j in np.argsort(-d):  # the best frame that is not where the robot already stands
+        if d[j] <= 0:
+            return None
+        if (np.linalg.norm(cands[j, :2] - here[:2]) > SAME_BASE_DISTANCE
+                or abs(np.cos(cands[j, 2] - here[2]) - 1) > SAME_BASE_TURN):
+            return cands[j]
+    return None
+
+
+def nearest_base(ctx: EpisodeContext, cands: np.ndarray) -> np.ndarray | None:
+    """The candidate base (not the current one) whose work area in front of the right hand is
+    nearest the perceived target: the ``nearest_base`` rule, and every rule's move when no grasp
+    is usable from here (a far, single view fits the object poorly), to look again closer."""
+    if ctx.target is None:
+        return None
+    here = ctx.readout.base_se2()
+    gaze_xy = np.array(ctx.env.unwrapped.gaze_xy)
+    work = np.array([se2_to_matrix(*c)[:2, :2] @ gaze_xy + c[:2] for c in cands])
+    dist = np.linalg.norm(work - ctx.target.pose[:2, 3], axis=1)
+    for j in np.argsort(dist):
+        if np.linalg.norm(cands[j, :2] - here[:2]) > SAME_BASE_DISTANCE:
+            return cands[j]
+    return None
+
+
+def relocate(ctx: EpisodeContext, base: np.ndarray) -> bool:
+    """Asks the env to relocate the base to ``base`` (x, y, yaw), holding the hand and the chain;
+    False once the episode is over (``info["relocation"]`` says whether the env moved)."""
+    ctx.gaze = work_point(ctx)
+    hand, posture = command.hand_target(ctx), command.chain_q(ctx)
+    return command.step(ctx, command.setpoint(ctx, hand, posture, relocate=np.asarray(base, float)))
