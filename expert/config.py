@@ -92,7 +92,7 @@ class ExpertConfig:
             grazes its side (a 4-5 cm box or a lying cylinder is lifted by fingers and palm alone,
             without the thumb, which is no grasp; a small sphere is pushed out sideways). Each
             grasp is moved just so far that the thumb's plane is 1 cm inside the object
-            (:func:`thumb_shifts`), spheres by the whole amount. None: half the thumb's offset
+            (:func:`expert.grasps.thumb_shifts`), spheres by the whole amount. None: half the thumb's offset
             from the fingers' middle, read from the hand model (1.6 cm); 0 disables.
     """
 

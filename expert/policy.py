@@ -38,7 +38,8 @@ failed from here, the plan failures, the last command sent, the log, ...):
    paper's future work, here done); when the arm then hides the object from the head camera, it
    goes back to its start posture and looks again.
 
-Grasps are moved toward the thumb's side of the TCP before selection (:func:`expert.grasps.thumb_shifts`):
+Grasps are moved toward the thumb's side of the TCP before selection
+(:func:`expert.grasps.thumb_shifts`):
 the i-limb model's thumb closes 3.2 cm beside the TCP, so that on a narrow object centred at the
 TCP it only grazes the object's side.
 
@@ -55,7 +56,7 @@ import time
 
 import numpy as np
 
-from expert.config import BASELINES, ExpertConfig, seed_planning
+from expert.config import ExpertConfig, seed_planning
 from expert.context import EpisodeContext, EpisodeLog, ExpertParts, PlanningTools
 from expert.grasps import GraspSet, HandSpec, thumb_geometry
 from expert.selection import HandSpheres, Selection
@@ -63,7 +64,7 @@ from expert.stages import act, command, perceive, plan, reposition
 from expert.stages.plan import GraspPlan
 from reachability import CapabilityMap
 
-__all__ = ["BASELINES", "EpisodeLog", "ExpertConfig", "GraspExpert"]
+__all__ = ["GraspExpert"]
 
 
 class GraspExpert:
