@@ -1,0 +1,370 @@
+"""DCM walking trajectories and the DCM tracking law (Englsberger, Ott, Albu-Schaeffer, T-RO 2015).
+
+With the CoM ``x`` at a constant height ``z_com`` above the floor and ``b = sqrt(z_com / g)``, the
+divergent component of motion (DCM) is ``xi = x + b xdot`` and the virtual repellent point (VRP)
+``r_vrp = xi - b xidot``; the CoM follows the DCM, ``xdot = -(x - xi) / b``, and the total force on
+the robot is ``F = m / b^2 (x - r_vrp)`` (the VRP lies ``z_com`` above the floor, so the vertical
+part balances gravity).
+
+The plan (:class:`WalkPlan`) puts one VRP on each stance sole's centre raised by ``z_com``, and a
+last one between the final feet. For a constant VRP ``r_i`` the DCM is
+``xi(t) = r_i + exp((t - t_{i+1}) / b) (xi_{i+1} - r_i)``; the end-of-step DCMs come from the
+closed-form backward recursion ``xi_i = r_i + exp(-T_i / b) (xi_{i+1} - r_i)`` from the last VRP
+(where the DCM comes to rest). Each VRP switch ``t_i`` has a double-support phase around it,
+``[t_i - alpha T_ds, t_i + (1 - alpha) T_ds]``, on which the DCM is the cubic polynomial joining
+its values and velocities on the neighbouring exponentials (continuous double support): DCM and DCM
+velocity are continuous, so the VRP is too. The walk starts from standing (a cubic from the DCM at
+the CoM at rest to the first single support: the VRP shifts from the CoM toward the first stance
+foot) and stops with the DCM at rest between the feet.
+
+The CoM is the exact solution of ``xdot = -(x - xi) / b`` on every piece (a polynomial plus
+exponentials), continuous from the CoM at rest, so :meth:`WalkPlan.sample` is a closed-form O(1)
+evaluation: no integration, no search.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from controllers.footsteps import FootstepPlan
+from controllers.swing import SwingTrajectory, load_share, pose_matrix
+
+GRAVITY = 9.81
+"""Gravitational acceleration [m/s^2]."""
+
+LOOKUP_STEP = 1e-3
+"""Time grid of the segment lookup table [s] (the 1 kHz control tick)."""
+
+STEP_TIME_RANGE = (0.6, 1.0)
+DOUBLE_SUPPORT_RANGE = (0.1, 0.3)
+"""Allowed step and double-support durations [s] (estimates for TORO, TORO_SPEC.md Walking)."""
+
+
+@dataclass(frozen=True)
+class WalkTiming:
+    """Timing of a walk. The defaults are estimates for TORO, not measured values.
+
+    Attributes:
+        step_time: one step, single plus double support [s], in [0.6, 1.0].
+        double_support: both feet down between touchdown and the next lift-off [s], in [0.1, 0.3].
+        alpha: fraction of each double support before its VRP switch, in [0, 1].
+        start_time: from standing still to the first lift-off (the DCM shifts onto the first stance
+            foot) [s], in [0.3, 3.0].
+        settle_time: after the last touchdown's double support, while the CoM comes to rest between
+            the feet [s], >= 0.
+        swing_height: sole clearance above the floor at mid-swing [m], in [0, 0.15].
+    """
+
+    step_time: float = 0.8
+    double_support: float = 0.2
+    alpha: float = 0.5
+    start_time: float = 1.0
+    settle_time: float = 1.5
+    swing_height: float = 0.05
+
+    def __post_init__(self) -> None:
+        checks = (("step_time", *STEP_TIME_RANGE), ("double_support", *DOUBLE_SUPPORT_RANGE), ("alpha", 0.0, 1.0),
+                  ("start_time", 0.3, 3.0), ("settle_time", 0.0, math.inf), ("swing_height", 0.0, 0.15))
+        for name, low, high in checks:
+            value = getattr(self, name)
+            if not (math.isfinite(value) or high == math.inf) or not (low <= value <= high):
+                raise ValueError(f"WalkTiming.{name} must lie in [{low}, {high}], got {value!r}")
+
+    @property
+    def single_support(self) -> float:
+        """Swing time [s]."""
+        return self.step_time - self.double_support
+
+
+@dataclass
+class WalkSample:
+    """The plan at one time; :meth:`WalkPlan.sample` fills one in place (no allocation per tick).
+
+    Attributes:
+        t: time since the start of the walk [s].
+        dcm, dcm_vel: desired DCM (3,) [m] and its velocity (3,) [m/s], world frame.
+        vrp: desired VRP (3,) [m] (``z_com`` above the floor).
+        com, com_vel: CoM (3,) [m] and velocity (3,) [m/s] integrated from the DCM.
+        foot_poses: desired sole poses (2, 4, 4), ``SIDES`` order (left, right).
+        foot_twists: desired sole twists (2, 6) = (v, omega) in world [m/s, rad/s].
+        swing: planned swing flag per foot (2,) (True: the foot is off the floor by plan).
+        load_share: each foot's share of the normal load (2,) in [0, 1], summing to 1.
+        step: index of the step swinging now or last (-1 before the first lift-off).
+        phase: "start", "single", "double" or "stand" (after the last double support).
+    """
+
+    t: float = 0.0
+    dcm: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    dcm_vel: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    vrp: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    com: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    com_vel: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    foot_poses: np.ndarray = field(default_factory=lambda: np.tile(np.eye(4), (2, 1, 1)))
+    foot_twists: np.ndarray = field(default_factory=lambda: np.zeros((2, 6)))
+    swing: np.ndarray = field(default_factory=lambda: np.zeros(2, dtype=bool))
+    load_share: np.ndarray = field(default_factory=lambda: np.full(2, 0.5))
+    step: int = -1
+    phase: str = "start"
+
+
+def dcm_recursion(vrps: np.ndarray, durations: np.ndarray, b: float) -> np.ndarray:
+    """End-of-interval DCMs by the closed-form backward recursion (Englsberger 2015).
+
+    Args:
+        vrps: the constant VRPs ``r_0 .. r_n``, (n + 1, 3) [m]; the walk comes to rest at ``r_n``.
+        durations: how long each of ``r_0 .. r_{n-1}`` is active, (n,) [s] (``T_0`` is not needed:
+            nothing comes before ``r_0``).
+        b: DCM time constant [s].
+
+    Returns:
+        ``xi_eos`` (n + 1, 3): the DCM at the end of each VRP's interval, ``xi_eos[n-1] =
+        xi_eos[n] = r_n`` and ``xi_eos[i] = r_{i+1} + exp(-T_{i+1} / b) (xi_eos[i+1] - r_{i+1})``.
+    """
+    vrps = np.asarray(vrps, dtype=float)
+    durations = np.asarray(durations, dtype=float)
+    n = len(durations)
+    if vrps.ndim != 2 or len(vrps) != n + 1 or n < 1:
+        raise ValueError(f"dcm_recursion needs vrps (n + 1, 3) and durations (n,) with n >= 1, got "
+                         f"{vrps.shape}, {durations.shape}")
+    xi = np.empty_like(vrps)
+    xi[n] = xi[n - 1] = vrps[n]
+    for i in range(n - 2, -1, -1):
+        xi[i] = vrps[i + 1] + math.exp(-durations[i + 1] / b) * (xi[i + 1] - vrps[i + 1])
+    return xi
+
+
+def hermite_cubic(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarray, duration: float) -> np.ndarray:
+    """Coefficients (4, 3) of the cubic ``c0 + c1 tau + c2 tau^2 + c3 tau^3`` with these end values and slopes."""
+    T = duration
+    c2 = (3.0 * (p1 - p0) - (2.0 * v0 + v1) * T) / T**2
+    c3 = (2.0 * (p0 - p1) + (v0 + v1) * T) / T**3
+    return np.stack([p0, v0, c2, c3])
+
+
+def _com_polynomial(coef: np.ndarray, b: float) -> np.ndarray:
+    """The polynomial CoM (4, 3) driven by a polynomial DCM (4, 3): ``(1 + b d/dt)^-1 p = p - b p' + b^2 p'' - ...``."""
+    c0, c1, c2, c3 = coef
+    return np.stack([c0 - b * c1 + 2 * b**2 * c2 - 6 * b**3 * c3, c1 - 2 * b * c2 + 6 * b**2 * c3,
+                     c2 - 3 * b * c3, c3])
+
+
+def dcm_tracking_force(com: np.ndarray, com_vel: np.ndarray, dcm_ref: np.ndarray, dcm_vel_ref: np.ndarray,
+                       b: float, mass: float, gain: float) -> np.ndarray:
+    """Desired total contact force on the CoM (3,) [N] from the DCM tracking law (Englsberger 2015).
+
+    ``xi = x + b xdot`` (measured), ``r_vrp,cmd = xi + k b (xi - xi_d) - b xidot_d`` and
+    ``F = m / b^2 (x - r_vrp,cmd) + m g e_z``; the DCM error then decays as ``exp(-k t)``.
+
+    Args:
+        com, com_vel: measured CoM (3,) [m] and CoM velocity (3,) [m/s], world frame.
+        dcm_ref, dcm_vel_ref: the plan's DCM (3,) [m] and DCM velocity (3,) [m/s] at this time.
+        b: DCM time constant sqrt(z_com / g) [s].
+        mass: robot mass [kg].
+        gain: DCM feedback gain k [1/s], > 0 (e.g. 3).
+    """
+    if not (b > 0.0 and mass > 0.0 and gain > 0.0):
+        raise ValueError(f"dcm_tracking_force needs b, mass and gain > 0, got b={b!r}, mass={mass!r}, gain={gain!r}")
+    com = np.asarray(com, dtype=float)
+    xi = com + b * np.asarray(com_vel, dtype=float)
+    vrp_cmd = xi + gain * b * (xi - dcm_ref) - b * np.asarray(dcm_vel_ref, dtype=float)
+    force = mass / b**2 * (com - vrp_cmd)
+    force[2] += mass * GRAVITY
+    return force
+
+
+class WalkPlan:
+    """The timed walk of a footstep plan: DCM, VRP, CoM, swing feet and contact schedule in time.
+
+    Args:
+        footsteps: an ``ok`` :class:`~controllers.footsteps.FootstepPlan`.
+        com_height: CoM height above the floor while walking, z_com [m].
+        timing: the :class:`WalkTiming`.
+        com_xy: CoM floor position at the start, (2,) [m] (the robot at rest; default between the
+            feet).
+        floor_z: height of the sole frames on the floor [m].
+
+    Raises:
+        ValueError: a refused footstep plan, a non-positive CoM height, or bad ``com_xy``.
+    """
+
+    def __init__(self, footsteps: FootstepPlan, com_height: float, timing: WalkTiming | None = None,
+                 com_xy: np.ndarray | None = None, floor_z: float = 0.0) -> None:
+        if not footsteps.ok:
+            raise ValueError(f"cannot time a refused footstep plan: {footsteps.reason}")
+        if not (math.isfinite(com_height) and com_height > 0.0):
+            raise ValueError(f"com_height must be a positive height above the floor [m], got {com_height!r}")
+        self.footsteps = footsteps
+        self.timing = timing if timing is not None else WalkTiming()
+        self.com_height = float(com_height)
+        self.floor_z = float(floor_z)
+        self.b = math.sqrt(self.com_height / GRAVITY)
+        self.feet = footsteps.feet()
+        start_xy = self.feet[0, :, :2].mean(axis=0) if com_xy is None else np.asarray(com_xy, dtype=float)
+        if start_xy.shape != (2,) or not np.all(np.isfinite(start_xy)):
+            raise ValueError(f"com_xy must be a finite floor position (2,), got {com_xy!r}")
+        self.com_start = np.array([start_xy[0], start_xy[1], self.floor_z + self.com_height])
+        self._build_segments()
+        self._stack_coefficients()
+        self._build_lookup()
+
+    # ------------------------------------------------------------------ construction
+    def _vrp(self, xy: np.ndarray) -> np.ndarray:
+        return np.array([xy[0], xy[1], self.floor_z + self.com_height])
+
+    def _build_segments(self) -> None:
+        """The pieces of the plan in time, each with its DCM and CoM coefficients and its contacts."""
+        tm, b = self.timing, self.b
+        steps = self.footsteps.steps
+        n = len(steps)
+        # r_1..r_n on the stance soles of steps 1..n, then the rest point between the final feet
+        stance = [1 - s.foot for s in steps]
+        self.vrps = np.array([self._vrp(self.feet[k, stance[k], :2]) for k in range(n)]
+                             + [self._vrp(self.feet[n, :, :2].mean(axis=0))])
+        lift_off = tm.start_time + tm.step_time * np.arange(n)
+        touchdown = lift_off + tm.single_support
+        switch = touchdown + tm.alpha * tm.double_support  # VRP r_k -> r_{k+1}
+        # xi_eos[k]: the DCM at the end of r_{k+1}'s interval (its switch); durations between switches
+        self.dcm_eos = dcm_recursion(self.vrps, np.full(n, tm.step_time), b) if n else self.vrps.copy()
+        pieces: list[dict] = []
+
+        def on_step(k: int, t: float) -> tuple[np.ndarray, np.ndarray]:
+            """DCM and velocity at time t on the exponential of step k's VRP."""
+            xi = self.vrps[k] + math.exp((t - switch[k]) / b) * (self.dcm_eos[k] - self.vrps[k])
+            return xi, (xi - self.vrps[k]) / b
+
+        rest = (self.vrps[-1], np.zeros(3))
+        end = on_step(0, lift_off[0]) if n else rest
+        pieces.append(self._cubic(0.0, tm.start_time, (self.com_start, np.zeros(3)), end, "start", -1,
+                                  self.feet[0], pair=(1 - stance[0], stance[0]) if n else (1, 0)))
+        for k in range(n):
+            xi0, _ = on_step(k, lift_off[k])
+            swing = SwingTrajectory(self.feet[k, steps[k].foot], steps[k].pose, lift_off[k], tm.single_support,
+                                    tm.swing_height, self.floor_z)
+            pieces.append(dict(t0=lift_off[k], kind="single", step=k, feet=self.feet[k], swing=swing,
+                               stance=stance[k], pair=(stance[k], steps[k].foot),
+                               poly=np.stack([self.vrps[k], *np.zeros((3, 3))]), exp=xi0 - self.vrps[k]))
+            end = on_step(k + 1, lift_off[k + 1]) if k + 1 < n else rest
+            pieces.append(self._cubic(touchdown[k], tm.double_support, on_step(k, touchdown[k]), end, "double", k,
+                                      self.feet[k + 1], pair=(stance[k], steps[k].foot)))
+        t_end = tm.start_time + n * tm.step_time
+        last = pieces[-1]
+        pieces.append(dict(t0=t_end, kind="stand", step=n - 1, feet=self.feet[n], swing=None, stance=-1,
+                           pair=last["pair"], poly=np.stack([self.vrps[-1], *np.zeros((3, 3))]), exp=np.zeros(3)))
+        self.duration = t_end + tm.settle_time
+        self._store(pieces)
+
+    def _cubic(self, t0: float, duration: float, start: tuple, end: tuple, kind: str, step: int,
+               feet: np.ndarray, pair: tuple[int, int]) -> dict:
+        """A double-support piece: the cubic DCM between two (DCM, velocity) states."""
+        return dict(t0=t0, kind=kind, step=step, feet=feet, swing=None, stance=-1, pair=pair,
+                    poly=hermite_cubic(start[0], start[1], end[0], end[1], duration), exp=np.zeros(3))
+
+    def _store(self, pieces: list[dict]) -> None:
+        """Stack the pieces into arrays and chain the CoM through them (continuous, from rest)."""
+        b = self.b
+        m = len(pieces)
+        self._t0 = np.array([p["t0"] for p in pieces])
+        self._poly = np.stack([p["poly"] for p in pieces])
+        self._exp = np.stack([p["exp"] for p in pieces])
+        self._com_poly = np.stack([_com_polynomial(p["poly"], b) for p in pieces])
+        self._com_decay = np.empty((m, 3))
+        self._kind = [p["kind"] for p in pieces]
+        self._step = [p["step"] for p in pieces]
+        self._swing = [p["swing"] for p in pieces]
+        self._stance = [p["stance"] for p in pieces]
+        self._pair = [p["pair"] for p in pieces]
+        self._centres = np.stack([p["feet"][:, :2] for p in pieces])
+        self._poses = np.empty((m, 2, 4, 4))
+        for i, p in enumerate(pieces):
+            for f in range(2):
+                x, y, yaw = p["feet"][f]
+                pose_matrix(x, y, self.floor_z, yaw, self._poses[i, f])
+        com = self.com_start.copy()
+        for i in range(m):
+            # x = q(tau) + a/2 e^{tau/b} + d e^{-tau/b}; d makes x continuous at the piece's start
+            self._com_decay[i] = com - self._com_poly[i, 0] - 0.5 * self._exp[i]
+            if i + 1 < m:
+                tau = self._t0[i + 1] - self._t0[i]
+                powers = tau ** np.arange(4)
+                com = powers @ self._com_poly[i] + 0.5 * self._exp[i] * math.exp(tau / b) \
+                    + self._com_decay[i] * math.exp(-tau / b)
+
+    def _stack_coefficients(self) -> None:
+        """One (6, 6) matrix per piece: [dcm, com] = [1, tau, tau^2, tau^3, e^(tau/b), e^(-tau/b)] @ C."""
+        m = len(self._t0)
+        self._coef = np.zeros((m, 6, 6))
+        self._coef[:, :4, :3] = self._poly
+        self._coef[:, 4, :3] = self._exp
+        self._coef[:, :4, 3:] = self._com_poly
+        self._coef[:, 4, 3:] = 0.5 * self._exp
+        self._coef[:, 5, 3:] = self._com_decay
+        # scratch of sample(): the basis, its time derivative and the two products
+        self._basis = np.array([1.0, 0.0, 0.0, 0.0, 1.0, 1.0])
+        self._slope = np.array([0.0, 1.0, 0.0, 0.0, 0.0, 0.0])
+        self._value = np.empty(6)
+        self._rate = np.empty(6)
+
+    def _build_lookup(self) -> None:
+        grid = np.arange(int(math.ceil(self.duration / LOOKUP_STEP)) + 1) * LOOKUP_STEP
+        self._lookup = np.searchsorted(self._t0, grid, side="right") - 1
+
+    # ------------------------------------------------------------------ evaluation
+    def piece_at(self, t: float) -> int:
+        """Index of the plan piece at time ``t`` [s] (O(1): a table on the 1 ms grid)."""
+        cell = min(max(int(t / LOOKUP_STEP), 0), len(self._lookup) - 1)
+        i = int(self._lookup[cell])
+        while i + 1 < len(self._t0) and t >= self._t0[i + 1]:
+            i += 1
+        return i
+
+    def sample(self, t: float, out: WalkSample | None = None) -> WalkSample:
+        """The plan at time ``t`` [s] (clamped to >= 0; after ``duration`` the robot stands).
+
+        Args:
+            t: time since the start of the walk [s].
+            out: a :class:`WalkSample` to fill in place (reuse one per tick); None makes a new one.
+        """
+        out = WalkSample() if out is None else out
+        t = max(float(t), 0.0)
+        i = self.piece_at(t)
+        b = self.b
+        tau = t - self._t0[i]
+        basis, slope = self._basis, self._slope
+        grow, decay = math.exp(tau / b), math.exp(-tau / b)
+        basis[1], basis[2], basis[3], basis[4], basis[5] = tau, tau * tau, tau * tau * tau, grow, decay
+        slope[2], slope[3], slope[4], slope[5] = 2.0 * tau, 3.0 * tau * tau, grow / b, -decay / b
+        np.dot(basis, self._coef[i], out=self._value)
+        np.dot(slope, self._coef[i], out=self._rate)
+        out.dcm[:] = self._value[:3]
+        out.com[:] = self._value[3:]
+        out.dcm_vel[:] = self._rate[:3]
+        out.com_vel[:] = self._rate[3:]
+        np.multiply(out.dcm_vel, -b, out=out.vrp)
+        out.vrp += out.dcm
+        out.t = t
+        out.phase = self._kind[i]
+        out.step = self._step[i]
+        out.foot_poses[:] = self._poses[i]
+        out.foot_twists[:] = 0.0
+        out.swing[:] = False
+        swing = self._swing[i]
+        if swing is not None:
+            foot = 1 - self._stance[i]
+            swing.evaluate(t, out.foot_poses[foot], out.foot_twists[foot])
+            out.swing[foot] = True
+            out.load_share[foot] = 0.0
+            out.load_share[1 - foot] = 1.0
+        else:
+            a_idx, b_idx = self._pair[i]
+            share = load_share(out.vrp, self._centres[i, a_idx], self._centres[i, b_idx])
+            out.load_share[b_idx] = share
+            out.load_share[a_idx] = 1.0 - share
+        return out
+
+    def vrp_waypoints(self) -> np.ndarray:
+        """The constant VRPs of the steps and the final rest point, (n + 1, 3) [m]."""
+        return self.vrps.copy()
+

@@ -1,0 +1,588 @@
+"""Footstep planner: from the current feet to a goal pelvis pose on the floor, around obstacles.
+
+The paper's step planner (Sec. II) moves toward the goal in two stages: it approaches an
+intermediate pose while reaching the goal orientation, then walks a straight line to the goal
+keeping that orientation. Here:
+
+- The intermediate pose lies ``approach`` behind the goal along its heading (closer when the walk
+  starts closer). Stage 1 faces its direction of travel while the intermediate pose is farther
+  than ``omni_distance`` and than the distance needed to turn to the goal orientation, then turns
+  toward the goal orientation while it keeps moving (side or back steps). A goal without
+  translation is a turn in place.
+- Where these straight stages would put a sole or a swing too close to an obstacle, OMPL plans a
+  path for the pelvis point to the intermediate pose (RRT-Connect with shortcutting, on the plane,
+  keeping a disc of radius ``body_radius`` clear: the feet turn about the pelvis, so position
+  alone decides), and the steps follow the path's segments facing along them before stage 2.
+- Each step moves a *walking frame* (a virtual pelvis) toward its target within the step limits and
+  puts the swing foot at its nominal place beside that frame; steps alternate feet and the walk
+  ends with a closing step that sets both feet side by side about the goal.
+
+Every landing sole and every swing footprint is checked against the obstacles (``clearance``), and
+every landing against the stance sole (the step limits and the sole-to-sole gap, whatever the
+yaw). Refusals (goal in an obstacle, too many steps, no path) come back as a :class:`FootstepPlan`
+with ``ok`` False and a ``reason``; malformed input raises ``ValueError``.
+
+The defaults are estimates for TORO, not measured limits (TORO_SPEC.md, Walking).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import weakref
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from ompl import base as ob
+from ompl import geometric as og
+from ompl import util as ou
+
+from controllers.footprints import (
+    SOLE_SIZE,
+    ConvexSet,
+    clearance,
+    convex_polygon,
+    point_polygon_distance,
+    polygon_distance,
+    rectangle_corners,
+    wrap_angle,
+)
+from controllers.swing import SIDES, swing_footprint
+
+_TOL = 1e-9
+"""Slack on the exact step-limit comparisons (floating point) [m or rad]."""
+
+_PATH_RESOLUTION = 0.02
+"""Spacing of the OMPL path's validity checks along a motion [m] (the disc keeps a margin anyway)."""
+
+_SHORTCUT_ROUNDS = 3
+"""Rounds of OMPL's random shortcutting and vertex reduction on the raw RRT-Connect path."""
+
+_SHRINK = 0.8
+_SHRINK_TRIES = 12
+"""A step that breaks a limit is shortened by this factor up to this many times."""
+
+
+@dataclass(frozen=True)
+class StepLimits:
+    """Limits of one step: the landing sole relative to the stance sole, in the stance sole's frame.
+
+    The defaults are estimates for TORO (step length at most 0.2 m, TORO_SPEC.md Walking).
+
+    Attributes:
+        forward: largest step ahead of the stance foot (landing sole x) [m].
+        backward: largest step behind the stance foot [m].
+        lateral: largest outward step beyond the nominal separation (landing sole |y|) [m].
+        inward: how much closer than the nominal separation the landing sole may come (the feet of a
+            turn in place come 7 mm closer at 0.35 rad) [m].
+        yaw: largest relative yaw of the landing sole to the stance sole [rad]. A turn by an angle
+            ``a`` in place then takes ``ceil(|a| / yaw) + 1`` steps (the last one closes the feet).
+        separation: nominal distance between the sole centres, feet side by side [m].
+        min_gap: smallest distance between the two sole rectangles, whatever their yaw [m].
+        max_steps: most steps of one plan.
+        sole_size: length and width of the sole rectangle [m].
+    """
+
+    forward: float = 0.20
+    backward: float = 0.10
+    lateral: float = 0.10
+    inward: float = 0.02
+    yaw: float = 0.35
+    separation: float = 0.226
+    min_gap: float = 0.03
+    max_steps: int = 40
+    sole_size: tuple[float, float] = SOLE_SIZE
+
+    def __post_init__(self) -> None:
+        for name in ("forward", "backward", "lateral", "inward", "yaw", "separation", "min_gap"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"StepLimits.{name} must be finite and >= 0, got {value!r}")
+        if self.forward <= 0.0 or self.yaw <= 0.0:
+            raise ValueError("StepLimits.forward and StepLimits.yaw must be positive to make progress")
+        if self.yaw >= math.pi / 2:
+            raise ValueError(f"StepLimits.yaw must be below pi/2 rad, got {self.yaw!r}")
+        if not (isinstance(self.max_steps, int) and self.max_steps >= 1):
+            raise ValueError(f"StepLimits.max_steps must be an int >= 1, got {self.max_steps!r}")
+        if len(self.sole_size) != 2 or min(self.sole_size) <= 0.0:
+            raise ValueError(f"StepLimits.sole_size must be (length, width) > 0 [m], got {self.sole_size!r}")
+        if self.separation - self.inward <= self.sole_size[1] + self.min_gap:
+            raise ValueError("StepLimits.separation - inward must exceed the sole width plus min_gap "
+                             "(the feet would touch side by side)")
+
+
+@dataclass(frozen=True)
+class Footstep:
+    """One step: which foot swings and where its sole lands.
+
+    Attributes:
+        side: ``"left"`` or ``"right"``.
+        pose: landing pose of the sole centre, (3,) = (x, y, yaw) [m, m, rad].
+    """
+
+    side: str
+    pose: np.ndarray
+
+    @property
+    def foot(self) -> int:
+        """Index of the foot in :data:`controllers.swing.SIDES` order (0 left, 1 right)."""
+        return SIDES.index(self.side)
+
+
+@dataclass(frozen=True)
+class FootstepPlan:
+    """The answer of :meth:`FootstepPlanner.plan`.
+
+    Attributes:
+        ok: whether the steps reach the goal within all limits and clear of all obstacles.
+        reason: why not (empty when ``ok``).
+        steps: the footsteps in order, alternating feet; empty when refused.
+        start: the feet before the first step, (2, 3) in ``SIDES`` order (left, right).
+        goal: the goal pelvis pose, (3,) [m, m, rad].
+        path: floor points the walking frame was steered through, (K, 2) [m] (start, any OMPL
+            waypoints, intermediate pose, goal).
+        planner: ``"stages"`` (the paper's straight stages) or ``"ompl"`` (around obstacles).
+        plan_s: wall time spent planning [s].
+    """
+
+    ok: bool
+    reason: str
+    steps: tuple[Footstep, ...]
+    start: np.ndarray
+    goal: np.ndarray
+    path: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    planner: str = "stages"
+    plan_s: float = 0.0
+
+    def feet(self) -> np.ndarray:
+        """Poses of both feet after each step, (len(steps) + 1, 2, 3); row 0 is ``start``."""
+        out = np.empty((len(self.steps) + 1, 2, 3))
+        out[0] = self.start
+        for k, step in enumerate(self.steps):
+            out[k + 1] = out[k]
+            out[k + 1, step.foot] = step.pose
+        return out
+
+
+def _compose(frame: np.ndarray, local: np.ndarray) -> np.ndarray:
+    """The planar pose ``frame`` (+) ``local`` (3,)."""
+    c, s = math.cos(frame[2]), math.sin(frame[2])
+    return np.array([frame[0] + c * local[0] - s * local[1], frame[1] + s * local[0] + c * local[1],
+                     float(wrap_angle(frame[2] + local[2]))])
+
+
+def _relative(frame: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """``pose`` expressed in ``frame``, (3,)."""
+    c, s = math.cos(frame[2]), math.sin(frame[2])
+    dx, dy = pose[0] - frame[0], pose[1] - frame[1]
+    return np.array([c * dx + s * dy, -s * dx + c * dy, float(wrap_angle(pose[2] - frame[2]))])
+
+
+def _side_sign(side: str) -> float:
+    """+1 for the left foot (it sits at +y of the walking frame), -1 for the right."""
+    return 1.0 if side == "left" else -1.0
+
+
+def _other(side: str) -> str:
+    return "right" if side == "left" else "left"
+
+
+class FootstepPlanner:
+    """Plans footsteps to a goal pelvis pose (module docstring) under :class:`StepLimits`.
+
+    Args:
+        limits: the step limits.
+        clearance: smallest distance of any landing sole or swing footprint to an obstacle [m].
+        approach: length of the straight stage 2 in front of the goal [m].
+        omni_distance: below this distance to its target, stage 1 keeps the goal orientation and
+            steps sideways or back instead of turning to face its way [m].
+        body_radius: radius of the disc about the pelvis point that the OMPL path keeps clear of
+            obstacles (the feet and their swings about the walking frame) [m].
+        path_timeout: wall-time budget of OMPL's RRT-Connect [s].
+    """
+
+    def __init__(self, limits: StepLimits | None = None, clearance: float = 0.03, approach: float = 0.30,
+                 omni_distance: float = 0.50, body_radius: float = 0.32, path_timeout: float = 1.0) -> None:
+        self.limits = limits if limits is not None else StepLimits()
+        for name, value in (("clearance", clearance), ("approach", approach), ("omni_distance", omni_distance),
+                            ("body_radius", body_radius), ("path_timeout", path_timeout)):
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"FootstepPlanner {name} must be finite and >= 0, got {value!r}")
+        if path_timeout <= 0.0:
+            raise ValueError(f"FootstepPlanner path_timeout must be positive [s], got {path_timeout!r}")
+        self.clearance = float(clearance)
+        self.approach = float(approach)
+        self.omni_distance = float(omni_distance)
+        self.body_radius = float(body_radius)
+        self.path_timeout = float(path_timeout)
+
+    # ------------------------------------------------------------------ public
+    def plan(self, left: np.ndarray, right: np.ndarray, goal: np.ndarray,
+             obstacles: Sequence[np.ndarray] = ()) -> FootstepPlan:
+        """Footsteps from the current soles to both feet side by side about the goal pelvis pose.
+
+        Args:
+            left, right: current planar sole poses (x, y, yaw), (3,) [m, m, rad].
+            goal: goal pelvis pose (x, y, yaw) on the floor, (3,); the feet end at
+                ``goal (+) (0, +-separation / 2, 0)``.
+            obstacles: convex obstacle footprints, each (N_i, 2) [m] (any vertex order; the margin
+                of the caller's own choice already added, ``clearance`` comes on top).
+
+        Returns:
+            A :class:`FootstepPlan`; ``ok`` False with a ``reason`` when the goal is inside or too
+            close to an obstacle, when it needs more than ``limits.max_steps`` steps, or when no
+            path around the obstacles was found.
+
+        Raises:
+            ValueError: a pose that is not finite (3,), or an obstacle that is not a polygon.
+        """
+        t0 = time.perf_counter()
+        start = np.stack([_planar_pose(left, "left"), _planar_pose(right, "right")])
+        goal = _planar_pose(goal, "goal")
+        obstacles = ConvexSet([convex_polygon(o, f"obstacle {i}") for i, o in enumerate(obstacles)])
+        plan = self._plan(start, goal, obstacles)
+        return FootstepPlan(plan.ok, plan.reason, plan.steps, start, goal, plan.path, plan.planner,
+                            time.perf_counter() - t0)
+
+    def goal_feet(self, goal: np.ndarray) -> np.ndarray:
+        """Sole poses (2, 3) of both feet side by side about a pelvis pose (3,), ``SIDES`` order."""
+        half = 0.5 * self.limits.separation
+        return np.stack([_compose(goal, np.array([0.0, half, 0.0])), _compose(goal, np.array([0.0, -half, 0.0]))])
+
+    def step_violation(self, stance: np.ndarray, landing: np.ndarray, side: str) -> str:
+        """Which step limit a landing of foot ``side`` relative to the stance sole breaks ("" if none)."""
+        lim = self.limits
+        rel = _relative(stance, landing)
+        lateral = _side_sign(side) * rel[1]
+        if rel[0] > lim.forward + _TOL or rel[0] < -lim.backward - _TOL:
+            return f"step length {rel[0]:.3f} m outside [-{lim.backward}, {lim.forward}]"
+        if lateral > lim.separation + lim.lateral + _TOL or lateral < lim.separation - lim.inward - _TOL:
+            return (f"lateral distance {lateral:.3f} m outside [{lim.separation - lim.inward:.3f}, "
+                    f"{lim.separation + lim.lateral:.3f}] (crossing or too wide)")
+        if abs(rel[2]) > lim.yaw + _TOL:
+            return f"relative yaw {rel[2]:.3f} rad beyond {lim.yaw}"
+        gap = polygon_distance(rectangle_corners(stance, lim.sole_size), rectangle_corners(landing, lim.sole_size))
+        if gap < lim.min_gap - _TOL:
+            return f"soles {gap:.3f} m apart, below min_gap {lim.min_gap}"
+        return ""
+
+    def obstacle_violation(self, swing_start: np.ndarray, landing: np.ndarray,
+                           obstacles: ConvexSet, start_clearance: float = math.inf) -> str:
+        """Which obstacle a landing sole or its swing footprint comes too close to ("" if none).
+
+        A swing that leaves a sole already closer than ``clearance`` (``start_clearance``) needs only
+        that much, so that a robot standing at a table can step away from it.
+        """
+        size = self.limits.sole_size
+        landing_gap = clearance(rectangle_corners(landing, size), obstacles)
+        if landing_gap < self.clearance:
+            return f"landing sole at ({landing[0]:.2f}, {landing[1]:.2f}) {landing_gap:.3f} m from an obstacle"
+        swing_gap = clearance(swing_footprint(swing_start, landing, size), obstacles)
+        if swing_gap < min(self.clearance, start_clearance) - _TOL:
+            return f"swing to ({landing[0]:.2f}, {landing[1]:.2f}) passes {swing_gap:.3f} m from an obstacle"
+        return ""
+
+    # ------------------------------------------------------------------ stages
+    def _plan(self, start: np.ndarray, goal: np.ndarray, obstacles: ConvexSet) -> _Draft:
+        refusal = self._goal_refusal(goal, obstacles)
+        if refusal:
+            return _Draft.refused(refusal)
+        intermediate = self._intermediate(start, goal)
+        draft = self._steps_through(start, [intermediate[:2]], intermediate, goal, obstacles)
+        draft.planner = "stages"
+        if draft.ok or not len(obstacles) or draft.blocked_by != "obstacle":
+            return draft
+        waypoints, reason = self._ompl_path(start.mean(axis=0)[:2], intermediate[:2], obstacles)
+        if reason:
+            return _Draft.refused(f"straight stages blocked ({draft.reason}); {reason}", planner="ompl")
+        draft = self._steps_through(start, list(waypoints[1:]), intermediate, goal, obstacles)
+        draft.planner = "ompl"
+        return draft
+
+    def _goal_refusal(self, goal: np.ndarray, obstacles: ConvexSet) -> str:
+        """Why the goal cannot be a stance ("" if it can)."""
+        for i, obs in enumerate(obstacles.polygons):
+            if point_polygon_distance(goal[:2], obs) == 0.0:
+                return f"goal ({goal[0]:.2f}, {goal[1]:.2f}) is inside obstacle {i}"
+        for side, sole in zip(SIDES, self.goal_feet(goal), strict=True):
+            gap = clearance(rectangle_corners(sole, self.limits.sole_size), obstacles)
+            if gap < self.clearance:
+                return (f"goal {side} sole is {gap:.3f} m from an obstacle, below the clearance "
+                        f"{self.clearance} m; move the goal away from it")
+        return ""
+
+    def _intermediate(self, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """Stage 1's target: ``approach`` behind the goal, or level with the start if that is closer."""
+        behind = -_relative(goal, _mid_pose(start))[0]
+        return _compose(goal, np.array([-min(self.approach, max(behind, 0.0)), 0.0, 0.0]))
+
+    def _steps_through(self, start: np.ndarray, waypoints: list[np.ndarray], intermediate: np.ndarray,
+                       goal: np.ndarray, obstacles: ConvexSet) -> _Draft:
+        """Steps along ``waypoints`` (the last is the intermediate pose), then stage 2 and the closing step."""
+        walk = _Walk(self, start, obstacles, first_target=waypoints[0], first_yaw=goal[2])
+        path = [start.mean(axis=0)[:2]]
+        for k, point in enumerate(waypoints):
+            final = k == len(waypoints) - 1
+            reason = walk.to(np.asarray(point, float), goal[2] if final else None, line=goal if final else None)
+            path.append(np.asarray(point, float))
+            if reason:
+                return walk.draft(reason, path)
+        reason = walk.to(goal[:2], goal[2], keep_yaw=True)  # stage 2: straight, keeping the orientation
+        path.append(goal[:2])
+        return walk.draft(reason or walk.close(goal), path)
+
+    # ------------------------------------------------------------------ OMPL
+    def _ompl_path(self, start_xy: np.ndarray, goal_xy: np.ndarray,
+                   obstacles: ConvexSet) -> tuple[np.ndarray, str]:
+        """A polyline (K, 2) for the pelvis point from start to goal keeping a disc clear; (path, reason)."""
+        radius = self.body_radius
+        for point in (start_xy, goal_xy):
+            # the walk may start (and stage 2 begins) nearer to an obstacle than body_radius
+            radius = min(radius, 0.999 * obstacles.point_distance(point))
+        if radius <= 0.0:
+            return np.zeros((0, 2)), "the walk starts or its intermediate pose lies inside an obstacle"
+        checker = _DiscChecker(obstacles, radius)
+        pts = np.concatenate([np.stack([start_xy, goal_xy]), *obstacles.polygons])
+        margin = 2.0 * self.body_radius + 1.0
+        space = ob.RealVectorStateSpace(2)
+        bounds = ob.RealVectorBounds(2)
+        for i in range(2):
+            bounds.setLow(i, float(pts[:, i].min() - margin))
+            bounds.setHigh(i, float(pts[:, i].max() + margin))
+        space.setBounds(bounds)
+        si = ob.SpaceInformation(space)
+        checker_ref = weakref.ref(checker)  # no reference cycle through OMPL's C++ objects
+        si.setStateValidityChecker(lambda state: checker_ref().valid(state[0], state[1]))
+        si.setStateValidityCheckingResolution(min(1.0, _PATH_RESOLUTION / space.getMaximumExtent()))
+        si.setup()
+        pdef = ob.ProblemDefinition(si)
+        pdef.setStartAndGoalStates(_ompl_state(space, start_xy), _ompl_state(space, goal_xy))
+        ou.setLogLevel(ou.LogLevel.LOG_WARN)  # RRT-Connect's per-solve info lines are noise here
+        planner = og.RRTConnect(si)
+        planner.setProblemDefinition(pdef)
+        planner.setup()
+        status = planner.solve(self.path_timeout)
+        if not pdef.hasExactSolution():
+            return np.zeros((0, 2)), f"OMPL found no path around the obstacles ({status.asString()})"
+        path = pdef.getSolutionPath()
+        simplifier = og.PathSimplifier(si)
+        for _ in range(_SHORTCUT_ROUNDS):
+            simplifier.partialShortcutPath(path)
+            simplifier.reduceVertices(path)
+        out = np.array([[path.getState(j)[0], path.getState(j)[1]] for j in range(path.getStateCount())])
+        return _drop_collinear(out), ""
+
+
+# ====================================================================== stepping
+@dataclass
+class _Draft:
+    """Steps made so far and why they stopped."""
+
+    ok: bool
+    reason: str
+    steps: tuple[Footstep, ...]
+    path: np.ndarray
+    planner: str = "stages"
+    blocked_by: str = ""
+
+    @classmethod
+    def refused(cls, reason: str, planner: str = "stages") -> _Draft:
+        return cls(False, reason, (), np.zeros((0, 2)), planner)
+
+
+class _Walk:
+    """The stepping state: both soles, the walking frame, whose turn it is, and the steps so far."""
+
+    def __init__(self, planner: FootstepPlanner, start: np.ndarray, obstacles: ConvexSet,
+                 first_target: np.ndarray, first_yaw: float) -> None:
+        self.p = planner
+        self.lim = planner.limits
+        self.obstacles = obstacles
+        self.feet = {side: start[i].copy() for i, side in enumerate(SIDES)}
+        self.start_clearance = {side: clearance(rectangle_corners(self.feet[side], self.lim.sole_size), obstacles)
+                                for side in SIDES}
+        self.steps: list[Footstep] = []
+        self.blocked_by = ""
+        self.side = self._first_side(_mid_pose(start), first_target, first_yaw)
+        # the walking frame puts the stance (non-swinging) sole at its nominal place
+        half = _side_sign(self.side) * 0.5 * self.lim.separation
+        self.frame = _compose(self.feet[_other(self.side)], np.array([0.0, half, 0.0]))
+
+    def _first_side(self, mid: np.ndarray, target: np.ndarray, yaw: float) -> str:
+        """The foot on the side of the first turn, else of the first lateral motion; else the right."""
+        turn = float(wrap_angle(yaw - mid[2]))
+        local = _relative(mid, np.array([target[0], target[1], yaw]))
+        if abs(turn) > 0.5 * self.lim.yaw and np.hypot(local[0], local[1]) < self.p.omni_distance:
+            return "left" if turn > 0 else "right"
+        if abs(local[1]) > 0.02:
+            return "left" if local[1] > 0 else "right"
+        if abs(turn) > 0.05:
+            return "left" if turn > 0 else "right"
+        return "right"
+
+    def draft(self, reason: str, path: list[np.ndarray]) -> _Draft:
+        return _Draft(not reason, reason, tuple(self.steps) if not reason else (), np.array(path),
+                      blocked_by=self.blocked_by)
+
+    def _yaw_target(self, target: np.ndarray, final_yaw: float | None, keep_yaw: bool) -> float:
+        """Heading the frame turns toward on this step [rad]."""
+        d = target - self.frame[:2]
+        dist = float(np.hypot(d[0], d[1]))
+        if keep_yaw and final_yaw is not None:
+            return final_yaw
+        travel = math.atan2(d[1], d[0]) if dist > 1e-6 else self.frame[2]
+        if final_yaw is None:
+            return travel
+        turn_steps = abs(float(wrap_angle(final_yaw - travel))) / self.lim.yaw
+        if dist > self.p.omni_distance and dist > turn_steps * self.lim.forward:
+            return travel
+        return final_yaw
+
+    def _frame_step(self, target: np.ndarray, dyaw: float) -> tuple[np.ndarray, bool]:
+        """The walking frame's move (3,) in its own frame toward ``target`` within the step box; reached?
+
+        The translation keeps its direction, scaled into [-backward, forward] x [-lateral, lateral];
+        a sideways move toward the stance foot waits for the other foot's step (the swing foot may
+        not come inward).
+        """
+        lim = self.lim
+        local = _relative(self.frame, np.array([target[0], target[1], 0.0]))[:2]
+        limit_x = lim.forward if local[0] > 0.0 else lim.backward
+        inward = _side_sign(self.side) * local[1] < -1e-9
+        scale = 1.0
+        if abs(local[0]) > limit_x:
+            scale = limit_x / abs(local[0])
+        if not inward and abs(local[1]) > lim.lateral:
+            scale = min(scale, lim.lateral / abs(local[1]))
+        move = local * scale
+        if inward:
+            move[1] = 0.0
+        return np.array([move[0], move[1], dyaw]), scale == 1.0 and not inward
+
+    def to(self, target: np.ndarray, final_yaw: float | None, keep_yaw: bool = False,
+           line: np.ndarray | None = None) -> str:
+        """Step until the walking frame is at ``target`` (and at ``final_yaw`` if given); "" or why not.
+
+        With ``line`` (the goal pose), stage 1 also ends as soon as the frame stands on the goal's
+        straight approach line with the goal's orientation: stage 2 takes over without a short step.
+        """
+        while True:
+            if line is not None and self._on_approach_line(line):
+                return ""
+            if len(self.steps) >= self.lim.max_steps:
+                return f"the walk needs more than max_steps = {self.lim.max_steps} steps"
+            dyaw = float(np.clip(wrap_angle(self._yaw_target(target, final_yaw, keep_yaw) - self.frame[2]),
+                                 -self.lim.yaw, self.lim.yaw))
+            move, reached = self._frame_step(target, dyaw)
+            yaw_left = 0.0 if final_yaw is None else abs(float(wrap_angle(final_yaw - self.frame[2] - dyaw)))
+            if reached and not np.any(np.abs(move) > 1e-9):
+                return ""
+            reason, shortened = self._place(move)
+            if reason:
+                return reason
+            if reached and not shortened and yaw_left < 1e-9:
+                return ""
+
+    def _on_approach_line(self, goal: np.ndarray) -> bool:
+        """Whether the frame has the goal's yaw and lies on the line behind the goal along its heading."""
+        rel = _relative(goal, self.frame)
+        return abs(rel[1]) < 1e-9 and abs(rel[2]) < 1e-9 and rel[0] <= 1e-9
+
+    def _place(self, move: np.ndarray) -> tuple[str, bool]:
+        """Put the swing foot beside the moved frame, shortening the move until the limits hold.
+
+        Returns:
+            Why no step could be placed ("" if one was) and whether the move was shortened.
+        """
+        sign = _side_sign(self.side)
+        stance = self.feet[_other(self.side)]
+        offset = np.array([0.0, sign * 0.5 * self.lim.separation, 0.0])
+        why = ""
+        for k in range(_SHRINK_TRIES + 1):
+            factor = _SHRINK**k if k else 1.0
+            frame = _compose(self.frame, move * np.array([factor, factor, 1.0]))
+            landing = _compose(frame, offset)
+            why = self.p.step_violation(stance, landing, self.side)
+            if why:
+                continue
+            why = self.p.obstacle_violation(self.feet[self.side], landing, self.obstacles,
+                                            self.start_clearance[self.side])
+            if why:
+                self.blocked_by = "obstacle"
+                return why, False
+            self._commit(frame, landing)
+            return "", k > 0
+        self.blocked_by = "limits"
+        return f"no step within the limits from {np.round(self.frame, 3).tolist()}: {why}", True
+
+    def _commit(self, frame: np.ndarray, landing: np.ndarray) -> None:
+        self.steps.append(Footstep(self.side, landing))
+        self.feet[self.side] = landing
+        self.start_clearance[self.side] = math.inf
+        self.frame = frame
+        self.side = _other(self.side)
+
+    def close(self, goal: np.ndarray) -> str:
+        """The closing step(s): both soles at their nominal places about the goal; "" or why not."""
+        targets = dict(zip(SIDES, self.p.goal_feet(goal), strict=True))
+        for _ in range(2):
+            if all(np.allclose(self.feet[s], targets[s], atol=1e-9) for s in SIDES):
+                break
+            if np.allclose(self.feet[self.side], targets[self.side], atol=1e-9):
+                return "internal: the closing foot is already in place but the other is not"
+            landing = targets[self.side]
+            why = self.p.step_violation(self.feet[_other(self.side)], landing, self.side)
+            why = why or self.p.obstacle_violation(self.feet[self.side], landing, self.obstacles,
+                                                   self.start_clearance[self.side])
+            if why:
+                return f"closing step: {why}"
+            self._commit(self.frame, landing)
+        if len(self.steps) > self.lim.max_steps:
+            return f"the walk needs {len(self.steps)} steps, more than max_steps = {self.lim.max_steps}"
+        return ""
+
+
+class _DiscChecker:
+    """OMPL validity: the disc about the pelvis point keeps ``radius`` from every obstacle."""
+
+    def __init__(self, obstacles: ConvexSet, radius: float) -> None:
+        self.obstacles = obstacles
+        self.radius = radius
+        self._point = np.empty(2)
+
+    def valid(self, x: float, y: float) -> bool:
+        self._point[0] = x
+        self._point[1] = y
+        return self.obstacles.point_distance(self._point) >= self.radius
+
+
+def _ompl_state(space: ob.StateSpace, xy: np.ndarray) -> ob.State:
+    state = space.allocState()
+    state[0] = float(xy[0])
+    state[1] = float(xy[1])
+    return state
+
+
+def _planar_pose(pose: np.ndarray, name: str) -> np.ndarray:
+    arr = np.asarray(pose, dtype=float)
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be a finite planar pose (x, y, yaw) of shape (3,), got {pose!r}")
+    return arr.copy()
+
+
+def _drop_collinear(points: np.ndarray, tol: float = 1e-3) -> np.ndarray:
+    """The polyline (K, 2) without interior vertices where it runs straight on (turn below ``tol`` rad)."""
+    keep = [points[0]]
+    for k in range(1, len(points) - 1):
+        a, b = points[k] - keep[-1], points[k + 1] - points[k]
+        if abs(math.atan2(a[0] * b[1] - a[1] * b[0], a @ b)) > tol:
+            keep.append(points[k])
+    return np.array([*keep, points[-1]])
+
+
+def _mid_pose(feet: np.ndarray) -> np.ndarray:
+    """The pelvis pose between two soles (2, 3): mid-point, mean yaw."""
+    yaw = feet[1, 2] + 0.5 * float(wrap_angle(feet[0, 2] - feet[1, 2]))
+    return np.array([0.5 * (feet[0, 0] + feet[1, 0]), 0.5 * (feet[0, 1] + feet[1, 1]), float(wrap_angle(yaw))])
+

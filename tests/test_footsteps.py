@@ -1,0 +1,216 @@
+"""Footstep planner (controllers.footsteps): step limits, feet never crossing or touching, goals
+reached, obstacles walked around (OMPL), refusals with reasons; and the floor geometry it uses."""
+
+import math
+
+import numpy as np
+import pytest
+
+from controllers.footprints import (
+    SOLE_SIZE,
+    clearance,
+    convex_polygon,
+    point_polygon_distance,
+    polygon_distance,
+    rectangle_corners,
+)
+from controllers.footsteps import FootstepPlanner, StepLimits
+from controllers.swing import swing_footprint
+
+LEFT = np.array([0.0, 0.113, 0.0])
+RIGHT = np.array([0.0, -0.113, 0.0])
+TABLE_TOP = np.array([[1.0, -0.5], [1.8, -0.5], [1.8, 0.5], [1.0, 0.5]])  # 0.8 x 1.0 m, projected to the floor
+
+
+def _relative(frame, pose):
+    c, s = math.cos(frame[2]), math.sin(frame[2])
+    d = pose[:2] - frame[:2]
+    yaw = (pose[2] - frame[2] + math.pi) % (2 * math.pi) - math.pi
+    return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], yaw])
+
+
+def _check_walk(planner: FootstepPlanner, plan, obstacles=()):
+    """Every invariant of an ok plan, computed here independently of the planner's own checks."""
+    lim = planner.limits
+    assert plan.ok, plan.reason
+    assert len(plan.steps) <= lim.max_steps
+    feet = plan.feet()
+    for k, step in enumerate(plan.steps):
+        if k:
+            assert step.side != plan.steps[k - 1].side, "steps must alternate feet"
+        before = feet[k]
+        stance = before[1 - step.foot]
+        rel = _relative(stance, step.pose)
+        outward = rel[1] if step.side == "left" else -rel[1]
+        assert -lim.backward - 1e-9 <= rel[0] <= lim.forward + 1e-9, (k, rel)
+        assert lim.separation - lim.inward - 1e-9 <= outward <= lim.separation + lim.lateral + 1e-9, (k, rel)
+        assert abs(rel[2]) <= lim.yaw + 1e-9, (k, rel)
+        soles = [rectangle_corners(stance, lim.sole_size), rectangle_corners(step.pose, lim.sole_size)]
+        assert polygon_distance(*soles) >= lim.min_gap - 1e-9, f"step {k}: soles too close"
+        for obstacle in obstacles:
+            assert polygon_distance(soles[1], convex_polygon(obstacle)) >= planner.clearance - 1e-9, k
+            swept = swing_footprint(before[step.foot], step.pose, lim.sole_size)
+            start_gap = polygon_distance(rectangle_corners(before[step.foot], lim.sole_size), convex_polygon(obstacle))
+            assert polygon_distance(swept, convex_polygon(obstacle)) >= min(planner.clearance, start_gap) - 1e-9, k
+    np.testing.assert_allclose(feet[-1], planner.goal_feet(plan.goal), atol=1e-9)
+
+
+# ---------------------------------------------------------------------- geometry
+def _boundary(polygon, per_edge=400):
+    """Points densely along a polygon's edges, (V * per_edge, 2)."""
+    u = np.linspace(0, 1, per_edge)[:, None]
+    return np.concatenate([a + u * (b - a) for a, b in zip(polygon, np.roll(polygon, -1, 0), strict=True)])
+
+
+def test_polygon_distance_matches_dense_sampling():
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        p = rectangle_corners(rng.uniform([-0.5, -0.5, -np.pi], [0.5, 0.5, np.pi]), SOLE_SIZE)
+        q = convex_polygon(rng.uniform(-0.4, 0.4, (6, 2)) + rng.uniform(-0.3, 0.3, 2))
+        # the distance between boundaries, sampled densely, bounds the exact value from above
+        dense = np.linalg.norm(_boundary(p)[:, None] - _boundary(q)[None], axis=2).min()
+        exact = polygon_distance(p, q)
+        inside = any(point_polygon_distance(v, q) == 0.0 for v in p) or any(
+            point_polygon_distance(v, p) == 0.0 for v in q)
+        if exact > 0.0:
+            assert not inside
+            assert exact <= dense + 1e-12 and dense - exact < 2e-3
+        else:
+            assert inside or dense < 2e-3  # overlapping (or edges crossing)
+
+
+def test_point_distance_and_clearance_of_a_square():
+    square = convex_polygon(np.array([[0, 0], [1, 0], [1, 1], [0, 1.0]]))
+    assert point_polygon_distance(np.array([0.5, 0.5]), square) == 0.0
+    assert point_polygon_distance(np.array([2.0, 0.5]), square) == pytest.approx(1.0)
+    assert point_polygon_distance(np.array([2.0, 2.0]), square) == pytest.approx(math.sqrt(2))
+    sole = rectangle_corners(np.array([1.3, 0.5, math.pi / 2]), SOLE_SIZE)  # 0.10 wide along x now
+    assert clearance(sole, [square]) == pytest.approx(0.25)
+    assert clearance(sole, []) == math.inf
+    with pytest.raises(ValueError, match="no area"):
+        convex_polygon(np.array([[0, 0], [1, 1], [2, 2.0]]))
+
+
+# ---------------------------------------------------------------------- limits and invariants
+def test_step_limits_are_validated():
+    with pytest.raises(ValueError, match="forward"):
+        StepLimits(forward=-0.1)
+    with pytest.raises(ValueError, match="sole width"):
+        StepLimits(separation=0.12)
+    with pytest.raises(ValueError, match="max_steps"):
+        StepLimits(max_steps=0)
+    with pytest.raises(ValueError, match="finite planar pose"):
+        FootstepPlanner().plan(LEFT, RIGHT, np.array([1.0, np.nan, 0.0]))
+
+
+def test_random_goals_keep_every_invariant():
+    planner = FootstepPlanner()
+    rng = np.random.default_rng(7)
+    for _ in range(40):
+        goal = rng.uniform([-2.0, -2.0, -np.pi], [2.0, 2.0, np.pi])
+        _check_walk(planner, planner.plan(LEFT, RIGHT, goal))
+
+
+def test_random_goals_from_uneven_feet():
+    """Start feet apart, ahead of each other and turned; the first step must still be within limits."""
+    planner = FootstepPlanner()
+    rng = np.random.default_rng(8)
+    for _ in range(20):
+        base = rng.uniform([-1, -1, -np.pi], [1, 1, np.pi])
+        c, s = math.cos(base[2]), math.sin(base[2])
+        left = base + np.array([-s * 0.12 + c * 0.05, c * 0.12 + s * 0.05, 0.1])
+        right = base + np.array([s * 0.12, -c * 0.12, -0.05])
+        goal = rng.uniform([-2.0, -2.0, -np.pi], [2.0, 2.0, np.pi])
+        _check_walk(planner, planner.plan(left, right, goal))
+
+
+def test_first_swing_foot_is_on_the_side_of_the_motion():
+    planner = FootstepPlanner()
+    assert planner.plan(LEFT, RIGHT, np.array([0.0, 0.0, 1.0])).steps[0].side == "left"
+    assert planner.plan(LEFT, RIGHT, np.array([0.0, 0.0, -1.0])).steps[0].side == "right"
+    assert planner.plan(LEFT, RIGHT, np.array([0.0, 0.4, 0.0])).steps[0].side == "left"
+    assert planner.plan(LEFT, RIGHT, np.array([0.0, -0.4, 0.0])).steps[0].side == "right"
+
+
+def test_turn_in_place_takes_the_fewest_steps_the_yaw_limit_allows():
+    """180 deg in place: ceil(pi / yaw) frames of turn plus one closing step, never more.
+
+    With the default 0.35 rad that is 10 steps; 8 steps need yaw >= pi / 7 = 0.449 rad.
+    """
+    for yaw in (0.35, math.pi / 7 + 1e-6):
+        planner = FootstepPlanner(StepLimits(yaw=yaw))
+        plan = planner.plan(LEFT, RIGHT, np.array([0.0, 0.0, math.pi]))
+        _check_walk(planner, plan)
+        assert len(plan.steps) == math.ceil(math.pi / yaw) + 1
+        mids = plan.feet()[:, :, :2].mean(axis=1)
+        assert np.abs(mids).max() < 0.07  # it turns on the spot
+    assert len(plan.steps) <= 8
+
+
+def test_straight_walk_reaches_a_quarter_metre_per_second():
+    from controllers.dcm import WalkTiming
+
+    planner = FootstepPlanner()
+    plan = planner.plan(LEFT, RIGHT, np.array([3.0, 0.0, 0.0]))
+    _check_walk(planner, plan)
+    xs = np.array([s.pose[0] for s in plan.steps])
+    lengths = np.diff(np.concatenate([[0.0], xs]))
+    speed = lengths.max() / WalkTiming().step_time
+    assert speed >= 0.25 - 1e-12
+    assert np.median(lengths) == pytest.approx(0.2)
+    assert len(plan.steps) == 16  # 15 steps of 0.2 m plus the closing step
+
+
+def test_too_many_steps_is_refused_with_a_reason():
+    planner = FootstepPlanner(StepLimits(max_steps=10))
+    plan = planner.plan(LEFT, RIGHT, np.array([3.0, 0.0, 0.0]))
+    assert not plan.ok and "max_steps" in plan.reason and plan.steps == ()
+
+
+# ---------------------------------------------------------------------- obstacles
+def test_a_table_between_start_and_goal_is_walked_around():
+    planner = FootstepPlanner()
+    legs = [np.array([[x - 0.03, y - 0.03], [x + 0.03, y - 0.03], [x + 0.03, y + 0.03], [x - 0.03, y + 0.03]])
+            for x in (1.05, 1.75) for y in (-0.45, 0.45)]
+    obstacles = [TABLE_TOP, *legs]
+    plan = planner.plan(LEFT, RIGHT, np.array([3.0, 0.0, 0.0]), obstacles)
+    _check_walk(planner, plan, obstacles)
+    assert plan.planner == "ompl"
+    feet = plan.feet()
+    # it went round one side of the table (every sole stayed clear of the top, checked above)
+    assert np.abs(feet[:, :, 1]).max() > 0.5
+
+
+def test_random_goals_around_random_boxes_stay_clear():
+    planner = FootstepPlanner()
+    rng = np.random.default_rng(3)
+    done = 0
+    for _ in range(12):
+        centre = rng.uniform([0.8, -0.5], [1.6, 0.5])
+        half = rng.uniform(0.1, 0.35, 2)
+        box = centre + half * np.array([[1, 1], [-1, 1], [-1, -1], [1, -1.0]])
+        goal = rng.uniform([2.2, -1.0, -np.pi], [3.0, 1.0, np.pi])
+        plan = planner.plan(LEFT, RIGHT, goal, [box])
+        if plan.ok:
+            _check_walk(planner, plan, [box])
+            done += 1
+        else:
+            assert plan.reason
+    assert done >= 10
+
+
+def test_goal_inside_a_table_is_refused_with_a_reason():
+    planner = FootstepPlanner()
+    plan = planner.plan(LEFT, RIGHT, np.array([1.4, 0.0, 0.0]), [TABLE_TOP])
+    assert not plan.ok and plan.steps == ()
+    assert "inside obstacle 0" in plan.reason
+    close = planner.plan(LEFT, RIGHT, np.array([0.95, 0.0, 0.0]), [TABLE_TOP])
+    assert not close.ok and "from an obstacle" in close.reason
+
+
+def test_a_walk_can_start_next_to_a_table():
+    """Standing 2 cm from the table (closer than the clearance), the robot can still step away."""
+    planner = FootstepPlanner()
+    left, right = np.array([0.88, 0.113, 0.0]), np.array([0.88, -0.113, 0.0])
+    plan = planner.plan(left, right, np.array([0.0, 1.0, math.pi / 2]), [TABLE_TOP])
+    _check_walk(planner, plan, [TABLE_TOP])
