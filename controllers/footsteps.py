@@ -10,9 +10,10 @@ keeping that orientation. Here:
   toward the goal orientation while it keeps moving (side or back steps). A goal without
   translation is a turn in place.
 - Where these straight stages would put a sole or a swing too close to an obstacle, OMPL plans a
-  path for the pelvis point to the intermediate pose (RRT-Connect with shortcutting, on the plane,
-  keeping a disc of radius ``body_radius`` clear: the feet turn about the pelvis, so position
-  alone decides), and the steps follow the path's segments facing along them before stage 2.
+  path for the pelvis point to the intermediate pose (the shortest of a few RRT-Connect paths, each
+  shortcut and smoothed by OMPL's simplifier, on the plane, keeping a disc of radius
+  ``body_radius`` clear: the feet turn about the pelvis, so position alone decides), and the steps
+  follow it facing along it (aiming a look-ahead further on) before stage 2.
 - Each step moves a *walking frame* (a virtual pelvis) toward its target within the step limits and
   puts the swing foot at its nominal place beside that frame; steps alternate feet and the walk
   ends with a closing step that sets both feet side by side about the goal.
@@ -56,8 +57,8 @@ _TOL = 1e-9
 _PATH_RESOLUTION = 0.02
 """Spacing of the OMPL path's validity checks along a motion [m] (the disc keeps a margin anyway)."""
 
-_SHORTCUT_ROUNDS = 3
-"""Rounds of OMPL's random shortcutting and vertex reduction on the raw RRT-Connect path."""
+_PATH_ATTEMPTS = 3
+"""RRT-Connect runs (each simplified) of which the shortest path is kept (RRT-Connect is random)."""
 
 _SHRINK = 0.8
 _SHRINK_TRIES = 12
@@ -289,14 +290,14 @@ class FootstepPlanner:
         if refusal:
             return _Draft.refused(refusal)
         intermediate = self._intermediate(start, goal)
-        draft = self._steps_through(start, [intermediate[:2]], intermediate, goal, obstacles)
+        draft = self._steps_through(start, None, intermediate, goal, obstacles)
         draft.planner = "stages"
         if draft.ok or not len(obstacles) or draft.blocked_by != "obstacle":
             return draft
-        waypoints, reason = self._ompl_path(start.mean(axis=0)[:2], intermediate[:2], obstacles)
+        route, reason = self._ompl_path(start.mean(axis=0)[:2], intermediate[:2], obstacles)
         if reason:
             return _Draft.refused(f"straight stages blocked ({draft.reason}); {reason}", planner="ompl")
-        draft = self._steps_through(start, list(waypoints[1:]), intermediate, goal, obstacles)
+        draft = self._steps_through(start, route, intermediate, goal, obstacles)
         draft.planner = "ompl"
         return draft
 
@@ -317,17 +318,22 @@ class FootstepPlanner:
         behind = -_relative(goal, _mid_pose(start))[0]
         return _compose(goal, np.array([-min(self.approach, max(behind, 0.0)), 0.0, 0.0]))
 
-    def _steps_through(self, start: np.ndarray, waypoints: list[np.ndarray], intermediate: np.ndarray,
+    def _steps_through(self, start: np.ndarray, route: np.ndarray | None, intermediate: np.ndarray,
                        goal: np.ndarray, obstacles: ConvexSet) -> _Draft:
-        """Steps along ``waypoints`` (the last is the intermediate pose), then stage 2 and the closing step."""
-        walk = _Walk(self, start, obstacles, first_target=waypoints[0], first_yaw=goal[2])
+        """Steps along ``route`` (an OMPL polyline (K, 2), or None), to the intermediate pose (stage 1),
+        straight to the goal (stage 2), and the closing step."""
+        first = route[1] if route is not None else intermediate[:2]
+        walk = _Walk(self, start, obstacles, first_target=first, first_yaw=goal[2])
         path = [start.mean(axis=0)[:2]]
-        for k, point in enumerate(waypoints):
-            final = k == len(waypoints) - 1
-            reason = walk.to(np.asarray(point, float), goal[2] if final else None, line=goal if final else None)
-            path.append(np.asarray(point, float))
+        if route is not None:
+            path.extend(route[1:-1])
+            reason = walk.follow(route)
             if reason:
                 return walk.draft(reason, path)
+        reason = walk.to(intermediate[:2], goal[2], line=goal)
+        path.append(intermediate[:2])
+        if reason:
+            return walk.draft(reason, path)
         reason = walk.to(goal[:2], goal[2], keep_yaw=True)  # stage 2: straight, keeping the orientation
         path.append(goal[:2])
         return walk.draft(reason or walk.close(goal), path)
@@ -356,22 +362,25 @@ class FootstepPlanner:
         si.setStateValidityChecker(lambda state: checker_ref().valid(state[0], state[1]))
         si.setStateValidityCheckingResolution(min(1.0, _PATH_RESOLUTION / space.getMaximumExtent()))
         si.setup()
-        pdef = ob.ProblemDefinition(si)
-        pdef.setStartAndGoalStates(_ompl_state(space, start_xy), _ompl_state(space, goal_xy))
         ou.setLogLevel(ou.LogLevel.LOG_WARN)  # RRT-Connect's per-solve info lines are noise here
-        planner = og.RRTConnect(si)
-        planner.setProblemDefinition(pdef)
-        planner.setup()
-        status = planner.solve(self.path_timeout)
-        if not pdef.hasExactSolution():
-            return np.zeros((0, 2)), f"OMPL found no path around the obstacles ({status.asString()})"
-        path = pdef.getSolutionPath()
-        simplifier = og.PathSimplifier(si)
-        for _ in range(_SHORTCUT_ROUNDS):
-            simplifier.partialShortcutPath(path)
-            simplifier.reduceVertices(path)
-        out = np.array([[path.getState(j)[0], path.getState(j)[1]] for j in range(path.getStateCount())])
-        return _drop_collinear(out), ""
+        best, status = None, "no attempt"
+        for _ in range(_PATH_ATTEMPTS):
+            pdef = ob.ProblemDefinition(si)
+            pdef.setStartAndGoalStates(_ompl_state(space, start_xy), _ompl_state(space, goal_xy))
+            planner = og.RRTConnect(si)
+            planner.setProblemDefinition(pdef)
+            planner.setup()
+            status = planner.solve(self.path_timeout).asString()
+            if not pdef.hasExactSolution():
+                continue
+            path = pdef.getSolutionPath()
+            og.PathSimplifier(si).simplifyMax(path)  # shortcuts, vertex reduction, B-spline smoothing
+            points = np.array([[path.getState(j)[0], path.getState(j)[1]] for j in range(path.getStateCount())])
+            if best is None or _length(points) < _length(best):
+                best = points
+        if best is None:
+            return np.zeros((0, 2)), f"OMPL found no path around the obstacles ({status})"
+        return _drop_collinear(best), ""
 
 
 # ====================================================================== stepping
@@ -442,23 +451,22 @@ class _Walk:
     def _frame_step(self, target: np.ndarray, dyaw: float) -> tuple[np.ndarray, bool]:
         """The walking frame's move (3,) in its own frame toward ``target`` within the step box; reached?
 
-        The translation keeps its direction, scaled into [-backward, forward] x [-lateral, lateral];
-        a sideways move toward the stance foot waits for the other foot's step (the swing foot may
-        not come inward).
+        The translation keeps its direction (the frame stays on its line), scaled into
+        [-backward, forward] x [-lateral, lateral]; toward the stance foot's side the swing foot may
+        come only ``inward / 2`` closer, so such a step is short and the sideways part waits for the
+        other foot.
         """
         lim = self.lim
         local = _relative(self.frame, np.array([target[0], target[1], 0.0]))[:2]
         limit_x = lim.forward if local[0] > 0.0 else lim.backward
-        inward = _side_sign(self.side) * local[1] < -1e-9
+        limit_y = lim.lateral if _side_sign(self.side) * local[1] >= 0.0 else 0.5 * lim.inward
         scale = 1.0
         if abs(local[0]) > limit_x:
             scale = limit_x / abs(local[0])
-        if not inward and abs(local[1]) > lim.lateral:
-            scale = min(scale, lim.lateral / abs(local[1]))
+        if abs(local[1]) > limit_y:
+            scale = min(scale, limit_y / abs(local[1]))
         move = local * scale
-        if inward:
-            move[1] = 0.0
-        return np.array([move[0], move[1], dyaw]), scale == 1.0 and not inward
+        return np.array([move[0], move[1], dyaw]), scale == 1.0
 
     def to(self, target: np.ndarray, final_yaw: float | None, keep_yaw: bool = False,
            line: np.ndarray | None = None) -> str:
@@ -484,6 +492,33 @@ class _Walk:
             if reached and not shortened and yaw_left < 1e-9:
                 return ""
 
+    def follow(self, route: np.ndarray) -> str:
+        """Step along a polyline (K, 2) facing along it, until its end is one look-ahead away; "" or why not.
+
+        Each step aims at the point ``lookahead`` further along the route than the walking frame's
+        closest point (searched forward only), so corners are rounded and no step is cut short at
+        a vertex.
+        """
+        lookahead = self.lim.forward + 0.5 * self.lim.separation
+        seg = np.diff(route, axis=0)
+        length = np.linalg.norm(seg, axis=1)
+        arc = np.concatenate([[0.0], np.cumsum(length)])
+        along = 0.0
+        while arc[-1] - along > lookahead:
+            if len(self.steps) >= self.lim.max_steps:
+                return f"the walk needs more than max_steps = {self.lim.max_steps} steps"
+            along = _project(route, arc, seg, length, self.frame[:2], along)
+            target = _point_at(route, arc, seg, length, min(along + lookahead, arc[-1]))
+            d = target - self.frame[:2]
+            aim = math.atan2(d[1], d[0])
+            dyaw = float(np.clip(wrap_angle(aim - self.frame[2]), -self.lim.yaw, self.lim.yaw))
+            move, _ = self._frame_step(target, dyaw)
+            reason, _ = self._place(move)
+            if reason:
+                return reason
+            along = _project(route, arc, seg, length, self.frame[:2], along)
+        return ""
+
     def _on_approach_line(self, goal: np.ndarray) -> bool:
         """Whether the frame has the goal's yaw and lies on the line behind the goal along its heading."""
         rel = _relative(goal, self.frame)
@@ -492,29 +527,34 @@ class _Walk:
     def _place(self, move: np.ndarray) -> tuple[str, bool]:
         """Put the swing foot beside the moved frame, shortening the move until the limits hold.
 
+        The translation is shortened first; if no length clears the limits and the obstacles, the
+        turn is halved and then dropped (a sole turning close to an obstacle sweeps its corners
+        toward it).
+
         Returns:
             Why no step could be placed ("" if one was) and whether the move was shortened.
         """
         sign = _side_sign(self.side)
         stance = self.feet[_other(self.side)]
         offset = np.array([0.0, sign * 0.5 * self.lim.separation, 0.0])
-        why = ""
-        for k in range(_SHRINK_TRIES + 1):
-            factor = _SHRINK**k if k else 1.0
-            frame = _compose(self.frame, move * np.array([factor, factor, 1.0]))
-            landing = _compose(frame, offset)
-            why = self.p.step_violation(stance, landing, self.side)
-            if why:
-                continue
-            why = self.p.obstacle_violation(self.feet[self.side], landing, self.obstacles,
-                                            self.start_clearance[self.side])
-            if why:
-                self.blocked_by = "obstacle"
-                return why, False
-            self._commit(frame, landing)
-            return "", k > 0
-        self.blocked_by = "limits"
-        return f"no step within the limits from {np.round(self.frame, 3).tolist()}: {why}", True
+        why, hit = "", False
+        for turn in (1.0, 0.5, 0.0) if move[2] else (1.0,):
+            for k in range(_SHRINK_TRIES + 1):
+                factor = _SHRINK**k if k else 1.0
+                frame = _compose(self.frame, move * np.array([factor, factor, turn]))
+                landing = _compose(frame, offset)
+                why = self.p.step_violation(stance, landing, self.side)
+                if why:
+                    continue
+                why = self.p.obstacle_violation(self.feet[self.side], landing, self.obstacles,
+                                                self.start_clearance[self.side])
+                if why:
+                    hit = True
+                    continue
+                self._commit(frame, landing)
+                return "", k > 0 or turn < 1.0
+        self.blocked_by = "obstacle" if hit else "limits"
+        return f"no step from {np.round(self.frame, 3).tolist()} within the limits and clear: {why}", True
 
     def _commit(self, frame: np.ndarray, landing: np.ndarray) -> None:
         self.steps.append(Footstep(self.side, landing))
@@ -569,6 +609,28 @@ def _planar_pose(pose: np.ndarray, name: str) -> np.ndarray:
     if arr.shape != (3,) or not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be a finite planar pose (x, y, yaw) of shape (3,), got {pose!r}")
     return arr.copy()
+
+
+def _project(route: np.ndarray, arc: np.ndarray, seg: np.ndarray, length: np.ndarray, point: np.ndarray,
+             since: float) -> float:
+    """Arc length (>= ``since``) of the route's point closest to ``point`` [m]."""
+    u = np.clip(np.einsum("sk,sk->s", point - route[:-1], seg) / np.maximum(length**2, 1e-18), 0.0, 1.0)
+    foot = route[:-1] + u[:, None] * seg
+    s = arc[:-1] + u * length
+    dist = np.linalg.norm(foot - point, axis=1)
+    dist[s < since] = np.inf
+    best = int(np.argmin(dist))
+    return max(float(s[best]), since) if np.isfinite(dist[best]) else since
+
+
+def _point_at(route: np.ndarray, arc: np.ndarray, seg: np.ndarray, length: np.ndarray, s: float) -> np.ndarray:
+    """The route's point at arc length ``s`` [m], (2,)."""
+    i = min(int(np.searchsorted(arc, s, side="right")) - 1, len(seg) - 1)
+    return route[i] + seg[i] * ((s - arc[i]) / max(length[i], 1e-18))
+
+
+def _length(points: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
 
 
 def _drop_collinear(points: np.ndarray, tol: float = 1e-3) -> np.ndarray:

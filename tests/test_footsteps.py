@@ -214,3 +214,18 @@ def test_a_walk_can_start_next_to_a_table():
     left, right = np.array([0.88, 0.113, 0.0]), np.array([0.88, -0.113, 0.0])
     plan = planner.plan(left, right, np.array([0.0, 1.0, math.pi / 2]), [TABLE_TOP])
     _check_walk(planner, plan, [TABLE_TOP])
+
+
+def test_chained_goals_stop_and_go():
+    """Each walk starts from the feet where the last one stopped (replanning from the measured feet):
+    to the table, round it to its far side, back, and home."""
+    planner = FootstepPlanner()
+    feet = np.stack([LEFT, RIGHT])
+    goals = [np.array([0.7, 0.0, 0.0]), np.array([2.1, 0.2, math.pi]), np.array([0.7, -0.2, 0.0]), np.zeros(3)]
+    planners = []
+    for goal in goals:
+        plan = planner.plan(feet[0], feet[1], goal, [TABLE_TOP])
+        _check_walk(planner, plan, [TABLE_TOP])
+        planners.append(plan.planner)
+        feet = plan.feet()[-1]
+    assert planners == ["stages", "ompl", "ompl", "stages"]
