@@ -49,7 +49,7 @@ from controllers.footprints import (
     rectangle_corners,
     wrap_angle,
 )
-from controllers.swing import SIDES, swing_footprint
+from controllers.swing import SIDES, SWING_FOOTPRINT_SAMPLES, swing_footprint, swing_path_se2
 
 _TOL = 1e-9
 """Slack on the exact step-limit comparisons (floating point) [m or rad]."""
@@ -266,6 +266,19 @@ class FootstepPlanner:
         gap = polygon_distance(rectangle_corners(stance, lim.sole_size), rectangle_corners(landing, lim.sole_size))
         if gap < lim.min_gap - _TOL:
             return f"soles {gap:.3f} m apart, below min_gap {lim.min_gap}"
+        return ""
+
+    def swing_violation(self, stance: np.ndarray, swing_start: np.ndarray, landing: np.ndarray) -> str:
+        """Whether the swinging sole passes the stance sole closer than ``min_gap / 2`` ("" if not).
+
+        Checked on the sole poses sampled along the swing's floor path (its height is ignored).
+        """
+        lim = self.limits
+        stance_sole = rectangle_corners(stance, lim.sole_size)
+        for pose in swing_path_se2(swing_start, landing, np.linspace(0.0, 1.0, SWING_FOOTPRINT_SAMPLES)):
+            gap = polygon_distance(stance_sole, rectangle_corners(pose, lim.sole_size))
+            if gap < 0.5 * lim.min_gap - _TOL:
+                return f"the swing passes {gap:.3f} m from the stance sole, below min_gap / 2"
         return ""
 
     def obstacle_violation(self, swing_start: np.ndarray, landing: np.ndarray,
@@ -543,7 +556,8 @@ class _Walk:
                 factor = _SHRINK**k if k else 1.0
                 frame = _compose(self.frame, move * np.array([factor, factor, turn]))
                 landing = _compose(frame, offset)
-                why = self.p.step_violation(stance, landing, self.side)
+                why = self.p.step_violation(stance, landing, self.side) or self.p.swing_violation(
+                    stance, self.feet[self.side], landing)
                 if why:
                     continue
                 why = self.p.obstacle_violation(self.feet[self.side], landing, self.obstacles,
@@ -572,7 +586,9 @@ class _Walk:
             if np.allclose(self.feet[self.side], targets[self.side], atol=1e-9):
                 return "internal: the closing foot is already in place but the other is not"
             landing = targets[self.side]
-            why = self.p.step_violation(self.feet[_other(self.side)], landing, self.side)
+            stance = self.feet[_other(self.side)]
+            why = self.p.step_violation(stance, landing, self.side)
+            why = why or self.p.swing_violation(stance, self.feet[self.side], landing)
             why = why or self.p.obstacle_violation(self.feet[self.side], landing, self.obstacles,
                                                    self.start_clearance[self.side])
             if why:

@@ -47,6 +47,12 @@ def _check_walk(planner: FootstepPlanner, plan, obstacles=()):
         assert abs(rel[2]) <= lim.yaw + 1e-9, (k, rel)
         soles = [rectangle_corners(stance, lim.sole_size), rectangle_corners(step.pose, lim.sole_size)]
         assert polygon_distance(*soles) >= lim.min_gap - 1e-9, f"step {k}: soles too close"
+        lift = before[step.foot]
+        turn = _relative(lift, step.pose)[2]
+        for u in np.linspace(0.0, 1.0, 21):  # the swinging sole never brushes the stance sole
+            pose = np.array([*(lift[:2] + u * (step.pose[:2] - lift[:2])), lift[2] + u * turn])
+            gap = polygon_distance(soles[0], rectangle_corners(pose, lim.sole_size))
+            assert gap >= 0.5 * lim.min_gap - 2e-3, (k, u)  # 9 samples in the planner, 21 here
         for obstacle in obstacles:
             assert polygon_distance(soles[1], convex_polygon(obstacle)) >= planner.clearance - 1e-9, k
             swept = swing_footprint(before[step.foot], step.pose, lim.sole_size)
