@@ -15,7 +15,12 @@ Layout of the packed gains (float64), see :func:`pack_gains`::
     [0:3] com_stiffness   [3:6] com_damping   [6:9] base_rot_stiffness  [9:12] base_rot_damping
     [12:15] hand_stiffness [15:18] hand_damping [18:21] hand_rot_stiffness [21:24] hand_rot_damping
     [24] max_hand_force  [25] dynamic projector (1/0)  [26] closed-form tolerance
-    [27 : 27 + n] null_stiffness, then null_damping (n), then joint_damping (n)
+    [27:39] foot_stiffness, foot_damping, foot_rot_stiffness, foot_rot_damping  [39] max_foot_force
+    [40] mass
+    [41 : 41 + n] null_stiffness, then null_damping (n), then joint_damping (n)
+
+A compliance block (hand: offset 12, swing foot: offset 27) is stiffness, damping, rotational
+stiffness, rotational damping (3 each) and the force cap.
 
 Return codes of :func:`tick`: ``TICK_DONE`` (closed form met the contact model; torques written),
 ``TICK_NEEDS_QP`` (call a QP solver, then :func:`finish`), ``TICK_BAD_STATE``, ``TICK_BAD_TARGETS``
@@ -31,17 +36,21 @@ import numpy as np
 from numba import njit
 
 TICK_DONE, TICK_NEEDS_QP, TICK_BAD_STATE, TICK_BAD_TARGETS = 0, 1, 2, 3
-N_GAINS_FIXED = 27
+N_GAINS_FIXED = 41
+HAND_GAINS, FOOT_GAINS, MASS = 12, 27, 40  # offsets in the packed gains
 _JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
 
 
-def pack_gains(config, closed_form_tol: float) -> np.ndarray:
-    """The configuration's gains in the layout of the module docstring, (27 + 3 n,)."""
+def pack_gains(config, closed_form_tol: float, mass: float) -> np.ndarray:
+    """The configuration's gains and the robot's mass [kg] in the layout of the module docstring,
+    (41 + 3 n,)."""
     c = config
     return np.concatenate([c.com_stiffness, c.com_damping, c.base_rot_stiffness, c.base_rot_damping,
                            c.hand_stiffness, c.hand_damping, c.hand_rot_stiffness, c.hand_rot_damping,
                            [c.max_hand_force, 1.0 if c.dynamic_projector else 0.0, closed_form_tol],
-                           c.null_stiffness, c.null_damping, c.joint_damping]).astype(np.float64)
+                           c.foot_stiffness, c.foot_damping, c.foot_rot_stiffness, c.foot_rot_damping,
+                           [c.max_foot_force, mass], c.null_stiffness, c.null_damping,
+                           c.joint_damping]).astype(np.float64)
 
 
 @njit(**_JIT)
@@ -110,14 +119,15 @@ def chol_solve(a: np.ndarray, b: np.ndarray) -> bool:
 
 @njit(**_JIT)
 def _compliance(pose: np.ndarray, twist: np.ndarray, target: np.ndarray, target_twist: np.ndarray,
-                gains: np.ndarray, out: np.ndarray) -> None:
+                gains: np.ndarray, g: int, out: np.ndarray) -> None:
     """out (6,): the spring-damper wrench of an end-effector at its origin, world axes
-    (:meth:`BalancingController.hand_wrench`); the force clamped to ``max_hand_force``."""
+    (:meth:`BalancingController.hand_wrench`), with the compliance block of the gains at offset g
+    (``HAND_GAINS`` or ``FOOT_GAINS``); the force clamped to the block's cap."""
     for a in range(3):
-        out[a] = gains[12 + a] * (pose[a, 3] - target[a, 3]) + gains[15 + a] * (twist[a] - target_twist[a])
+        out[a] = gains[g + a] * (pose[a, 3] - target[a, 3]) + gains[g + 3 + a] * (twist[a] - target_twist[a])
     norm = math.sqrt(out[0] * out[0] + out[1] * out[1] + out[2] * out[2])
-    if norm > gains[24]:
-        scale = gains[24] / norm
+    if norm > gains[g + 12]:
+        scale = gains[g + 12] / norm
         for a in range(3):
             out[a] *= scale
     err = np.empty((3, 3))
@@ -127,7 +137,7 @@ def _compliance(pose: np.ndarray, twist: np.ndarray, target: np.ndarray, target_
     e = np.empty(3)
     log3(err, e)
     for a in range(3):
-        out[3 + a] = gains[18 + a] * e[a] + gains[21 + a] * (twist[3 + a] - target_twist[3 + a])
+        out[3 + a] = gains[g + 6 + a] * e[a] + gains[g + 9 + a] * (twist[3 + a] - target_twist[3 + a])
 
 
 @njit(**_JIT)
@@ -146,8 +156,8 @@ def _take_off(rhs: np.ndarray, w: np.ndarray, pose: np.ndarray, com: np.ndarray)
 @njit(**_JIT)
 def tick(q: np.ndarray, v: np.ndarray, contacts: np.ndarray, jfull: np.ndarray, jcom: np.ndarray, com: np.ndarray,
          poses: np.ndarray, minv: np.ndarray, t_com: np.ndarray, t_com_vel: np.ndarray, t_base_rot: np.ndarray,
-         t_base_omega: np.ndarray, t_hands: np.ndarray, t_hand_vels: np.ndarray, t_posture: np.ndarray,
-         ws: np.ndarray, iws: np.ndarray, pat: np.ndarray) -> int:
+         t_base_omega: np.ndarray, t_com_acc: np.ndarray, t_hands: np.ndarray, t_hand_vels: np.ndarray,
+         t_posture: np.ndarray, ws: np.ndarray, iws: np.ndarray, pat: np.ndarray) -> int:
     """One controller tick up to the wrench distribution, and the torques when the closed form holds.
 
     Args:
@@ -157,7 +167,9 @@ def tick(q: np.ndarray, v: np.ndarray, contacts: np.ndarray, jfull: np.ndarray, 
         jcom: CoM Jacobian (3, nv); com: CoM (3,) [m].
         poses: frame placements (E, 4, 4) of the E = k + h end-effectors, feet then hands.
         minv: M^-1 (nv, nv), upper triangle valid (pinocchio's computeMinverse).
-        t_*: the targets; t_hands (h, 4, 4), t_hand_vels (h, 6), t_posture (n,).
+        t_*: the targets; t_com_acc (3,) the CoM acceleration feedforward [m/s^2], t_hands (h, 4, 4),
+            t_hand_vels (h, 6), t_posture (n,). The targets of feet out of the QP are in the
+            workspace (``foot_target``, ``foot_twist``, ``foot_mode``).
         ws: the float workspace, :func:`ws_views` (outputs, gains, foot holds, Jacobian buffers).
         iws: the int workspace, :func:`iws_views` (joint indices, end-effector supports).
         pat: the contact pattern's constants, :func:`pattern_views` (Q, free entries, default
@@ -175,7 +187,7 @@ def tick(q: np.ndarray, v: np.ndarray, contacts: np.ndarray, jfull: np.ndarray, 
         s += v[i]
     if not math.isfinite(s):
         return TICK_BAD_STATE
-    s = t_posture.sum() + t_com.sum() + t_com_vel.sum() + t_base_rot.sum() + t_base_omega.sum()
+    s = t_posture.sum() + t_com.sum() + t_com_vel.sum() + t_base_rot.sum() + t_base_omega.sum() + t_com_acc.sum()
     s += t_hands.sum() + t_hand_vels.sum()
     if not math.isfinite(s):
         return TICK_BAD_TARGETS
@@ -239,23 +251,33 @@ def tick(q: np.ndarray, v: np.ndarray, contacts: np.ndarray, jfull: np.ndarray, 
         wk.f_c[3 + a] = wk.gains[6 + a] * e[a] + wk.gains[9 + a] * (omega - t_base_omega[a])
     for a in range(6):
         wk.rhs[a] = wk.mg0[a] - wk.f_c[a]
+    for a in range(3):  # m a_ff: the feedforward of a CoM trajectory (zero: exactly the line above)
+        wk.rhs[a] += wk.gains[MASS] * t_com_acc[a]
 
-    # step 3: hand compliances, and lifted feet that wk.hold the pose where they left the ground
+    # step 3: hand compliances; feet out of the QP follow their targets, or hold the pose where they
+    # left the ground
     zero6 = np.zeros(6)
     for j in range(h):
         row = 6 * (k + j)
         out = wk.wrenches[row : row + 6]
-        _compliance(poses[k + j], twists[row : row + 6], t_hands[j], t_hand_vels[j], wk.gains, out)
+        _compliance(poses[k + j], twists[row : row + 6], t_hands[j], t_hand_vels[j], wk.gains, HAND_GAINS, out)
         _take_off(wk.rhs, out, poses[k + j], com)
     for i in range(k):
         if contacts[i]:
             wk.hold_valid[i] = 0.0
             continue
+        row = 6 * i
+        if wk.foot_mode[i] != 0.0:
+            wk.hold_valid[i] = 0.0
+            _compliance(poses[i], twists[row : row + 6], wk.foot_target[i], wk.foot_twist[i], wk.gains, FOOT_GAINS,
+                        wk.wrenches[row : row + 6])
+            _take_off(wk.rhs, wk.wrenches[row : row + 6], poses[i], com)
+            continue
         if wk.hold_valid[i] == 0.0:
             wk.hold[i] = poses[i]
             wk.hold_valid[i] = 1.0
-        row = 6 * i
-        _compliance(poses[i], twists[row : row + 6], wk.hold[i], zero6, wk.gains, wk.wrenches[row : row + 6])
+        _compliance(poses[i], twists[row : row + 6], wk.hold[i], zero6, wk.gains, HAND_GAINS,
+                    wk.wrenches[row : row + 6])
         _take_off(wk.rhs, wk.wrenches[row : row + 6], poses[i], com)
 
     # step 4: grasp map [[R, 0], [[p - c]x R, R]] of the soles, default distribution, closed form
@@ -383,7 +405,9 @@ class Workspace(NamedTuple):
     right-hand side), ``default`` (6 k, the default distribution), ``com_vel`` (3).
     Constants written once: ``tau_lo``, ``tau_up`` (n each, the torque limits), ``mg0`` (6), ``gains``
     (:func:`pack_gains`). State: ``hold`` (k, 4, 4), the poses lifted feet hold, and ``hold_valid``
-    (k, 1.0/0.0) whether each is set. Buffers: ``jb`` (6 E, n), the joint part of the stacked
+    (k, 1.0/0.0) whether each is set. Inputs of feet out of the QP: ``foot_target`` (k, 4, 4) and
+    ``foot_twist`` (k, 6), the pose and twist a foot follows where ``foot_mode`` (k) is 1.0 (0.0:
+    it holds its lift-off pose). Buffers: ``jb`` (6 E, n), the joint part of the stacked
     Jacobians in the CoM frame, and ``j6`` (6 E, nv), the world-aligned end-effector Jacobians
     (getFrameJacobian's LOCAL_WORLD_ALIGNED).
     """
@@ -403,6 +427,9 @@ class Workspace(NamedTuple):
     gains: np.ndarray
     hold: np.ndarray
     hold_valid: np.ndarray
+    foot_target: np.ndarray
+    foot_twist: np.ndarray
+    foot_mode: np.ndarray
     jb: np.ndarray
     j6: np.ndarray
 
@@ -431,7 +458,7 @@ class Pattern(NamedTuple):
 def _ws_sizes(n: int, k: int, e_count: int, nv: int) -> tuple:
     """Lengths of the :class:`Workspace` fields, in their order."""
     return (n, n, 6, 6 * e_count, 6 * k, 36 * k, 6, 6 * k, 3, n, n, 6, N_GAINS_FIXED + 3 * n, 16 * k, k,
-            6 * e_count * n, 6 * e_count * nv)
+            16 * k, 6 * k, k, 6 * e_count * n, 6 * e_count * nv)
 
 
 def ws_size(n: int, k: int, e_count: int, nv: int) -> int:
@@ -450,8 +477,10 @@ def ws_views(ws: np.ndarray, n: int, k: int, e_count: int, nv: int) -> Workspace
                      ws[offs[4] : offs[5]], ws[offs[5] : offs[6]].reshape((6, 6 * k)), ws[offs[6] : offs[7]],
                      ws[offs[7] : offs[8]], ws[offs[8] : offs[9]], ws[offs[9] : offs[10]], ws[offs[10] : offs[11]],
                      ws[offs[11] : offs[12]], ws[offs[12] : offs[13]], ws[offs[13] : offs[14]].reshape((k, 4, 4)),
-                     ws[offs[14] : offs[15]], ws[offs[15] : offs[16]].reshape((6 * e_count, n)),
-                     ws[offs[16] : offs[17]].reshape((6 * e_count, nv)))
+                     ws[offs[14] : offs[15]], ws[offs[15] : offs[16]].reshape((k, 4, 4)),
+                     ws[offs[16] : offs[17]].reshape((k, 6)), ws[offs[17] : offs[18]],
+                     ws[offs[18] : offs[19]].reshape((6 * e_count, n)),
+                     ws[offs[19] : offs[20]].reshape((6 * e_count, nv)))
 
 
 @njit(**_JIT)

@@ -60,11 +60,46 @@ class RobotState:
         q: pinocchio configuration (nq,), free-flyer quaternion (x, y, z, w).
         v: pinocchio velocity (nv,), free-flyer linear and angular velocity in the base frame.
         contacts: (k,) bool, which feet are in contact (order of ``config.feet``).
+        foot_forces: measured normal forces of the feet (k,) [N] (TORO's ankle force/torque
+            sensors; in simulation the contact forces), or None. Needed only under a contact plan
+            while a foot lands (touchdown detection, :class:`FootTarget`).
     """
 
     q: np.ndarray
     v: np.ndarray
     contacts: np.ndarray
+    foot_forces: np.ndarray | None = None
+
+
+@dataclass
+class FootTarget:
+    """One foot's part of a contact plan for one tick (walking). The defaults are a standing foot.
+
+    Under a plan a foot is in the wrench distribution only while it is planned in stance, has
+    landed, the simulator (or robot) reports its contact, and its load is above zero. It has landed
+    from the start; a planned swing un-lands it, and it lands again on the first tick it is planned
+    in stance, touches, carries at least ``ContactModel.touchdown_force`` (``RobotState.foot_forces``)
+    and is within ``ContactModel.touchdown_height`` of its target pose's height: touchdown is
+    detected from force and position, not from the clock.
+
+    Attributes:
+        swing: planned in swing: out of the wrench distribution even while it still touches.
+        load: load bound in [0, 1]: the foot's normal force f_z <= load ``ContactModel.f_max``; a plan
+            ramps it to zero before lift-off and up after touchdown, so loads change continuously.
+            The default distribution shares the weight in proportion to the loads. At 0 the foot is
+            out of the wrench distribution.
+        f_min: its minimum normal force [N] in the distribution (None: ``ContactModel.f_min``),
+            lowered to the load bound where that is smaller.
+        pose: target pose (4, 4) of the sole in world while the foot is out of the distribution
+            (swing, or landing before touchdown); None: it holds the pose where it left the ground.
+        twist: feedforward twist (6,) of that target (linear, angular; world axes); None: zero.
+    """
+
+    swing: bool = False
+    load: float = 1.0
+    f_min: float | None = None
+    pose: np.ndarray | None = None
+    twist: np.ndarray | None = None
 
 
 @dataclass
@@ -80,6 +115,11 @@ class Targets:
         com_vel: desired CoM velocity, (3,) [m/s].
         base_omega: desired angular velocity of C in world, (3,) [rad/s].
         hand_vels: desired hand twists (linear, angular) in world, one (6,) per hand.
+        com_acc: CoM acceleration feedforward (3,) [m/s^2]: the feet provide m (g + com_acc) minus
+            the compliance wrench, so that a walking controller's desired CoM force (e.g. a DCM
+            tracking law's) is realized by the wrench distribution.
+        feet: the contact plan, one :class:`FootTarget` per foot of ``config.feet``; None (standing):
+            every foot the simulator reports in contact is in the wrench distribution.
     """
 
     com: np.ndarray
@@ -89,6 +129,8 @@ class Targets:
     com_vel: np.ndarray = field(default_factory=lambda: np.zeros(3))
     base_omega: np.ndarray = field(default_factory=lambda: np.zeros(3))
     hand_vels: tuple[np.ndarray, ...] | None = None
+    com_acc: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    feet: tuple[FootTarget, ...] | None = None
 
     def validate(self, n_hands: int, n_joints: int) -> None:
         """Raises ValueError naming the first target of wrong shape or with NaN/inf."""
@@ -100,7 +142,7 @@ class Targets:
             total = 0.0
             ok = True
             for value, shape in ((self.com, _S3), (self.base_rot, _S33), (self.posture, (n_joints,)),
-                                 (self.com_vel, _S3), (self.base_omega, _S3)):
+                                 (self.com_vel, _S3), (self.base_omega, _S3), (self.com_acc, _S3)):
                 if type(value) is not np.ndarray or value.shape != shape:
                     ok = False
                     break
@@ -127,7 +169,8 @@ class Targets:
         if self.hand_vels is not None and len(self.hand_vels) != n_hands:
             raise ValueError(f"targets.hand_vels must hold {n_hands} twist(s), got {len(self.hand_vels)}")
         checks = [("com", self.com, (3,)), ("base_rot", self.base_rot, (3, 3)), ("posture", self.posture,
-                  (n_joints,)), ("com_vel", self.com_vel, (3,)), ("base_omega", self.base_omega, (3,))]
+                  (n_joints,)), ("com_vel", self.com_vel, (3,)), ("base_omega", self.base_omega, (3,)),
+                  ("com_acc", self.com_acc, (3,))]
         checks += [(f"hands[{i}]", h, (4, 4)) for i, h in enumerate(self.hands)]
         checks += [(f"hand_vels[{i}]", h, (6,)) for i, h in enumerate(self.hand_vels or ())]
         total = 0.0
@@ -156,6 +199,7 @@ class ControllerInfo:
         foot_wrenches: sole-frame foot wrenches (k, 6) from the QP.
         qp: the wrench-distribution problem of this tick; solution: its solution.
         tau_unclipped: torques before the drive limits (n,); saturated: whether any was clipped.
+        in_qp: (k,) bool, the feet in the wrench distribution this tick.
     """
 
     com: np.ndarray
@@ -167,6 +211,7 @@ class ControllerInfo:
     solution: WrenchSolution
     tau_unclipped: np.ndarray
     saturated: bool
+    in_qp: np.ndarray | None = None
 
 
 class BalancingController:
@@ -219,7 +264,7 @@ class BalancingController:
         self._views = wk = _kernels.ws_views(self._ws, self.n, k, n_ee, model.nv)
         self._tau, self._x, self._foot_hold = wk.tau, wk.x, wk.hold
         wk.tau_lo[:], wk.tau_up[:], wk.mg0[:] = -self.torque_limits, self.torque_limits, self.mass * self.g0
-        wk.gains[:] = _kernels.pack_gains(config, self.solver.tol)
+        wk.gains[:] = _kernels.pack_gains(config, self.solver.tol, self.mass)
         self._iws = np.zeros(2 * self.n + n_ee * model.nv, dtype=np.int64)
         iw = _kernels.iws_views(self._iws, self.n, n_ee, model.nv)
         iw.idx[:] = np.concatenate([self.v_idx, self.q_idx])
@@ -229,8 +274,13 @@ class BalancingController:
                     joint = model.joints[jid]
                     iw.masks[e, joint.idx_v : joint.idx_v + joint.nv] = 1
         self._poses = np.zeros((n_ee, 4, 4))
+        # pinocchio's data arrays are views of its C++ buffers (eigenpy returns internal references),
+        # updated in place by every call: held once instead of looked up every tick
+        self._pin_arrays = (self.data.J, self.data.Jcom, self.data.com[0], self.data.Minv)
+        self._landed = np.ones(k, dtype=bool)  # contact plan: which feet have landed (FootTarget)
+        self._planned = False  # whether the last tick ran under a contact plan
         self._zero_vels = np.zeros((self._h, WRENCH))
-        self._target_shapes = ((3,), (3,), (3, 3), (3,), (self.n,))
+        self._target_shapes = ((3,), (3,), (3, 3), (3,), (3,), (self.n,))
         self._patterns: dict[bytes, dict] = {}
         self._tick: tuple | None = None
         self._last: ControllerInfo | None = None
@@ -342,15 +392,16 @@ class BalancingController:
         :meth:`hand_wrench`, :meth:`wrench_problem`, eq. 9 with :meth:`project_null`), assembled
         with the end-effector Jacobians stacked once: rows ``6 i : 6 i + 6`` of the stack are the
         feet, then the hands. Every foot has a row block, whether its wrench comes from the QP (in
-        contact) or from its pose-holding compliance (lifted), so eq. (9) is one product
-        ``tau = -J^T F`` over the stack and the null-space projector always sees the same J.
+        contact) or from its compliance (lifted: toward its :class:`FootTarget` pose, or holding
+        its lift-off pose), so eq. (9) is one product ``tau = -J^T F`` over the stack and the
+        null-space projector always sees the same J.
 
         pinocchio computes the kinematics, M^-1 and the Jacobians; the arithmetic between them is
         one compiled call (:mod:`controllers._kernels`), and piqp solves the wrench QP on the ticks
         where its closed-form minimum violates the contact model.
 
         Raises:
-            ValueError: a state or target of wrong shape or with NaN/inf.
+            ValueError: a state or target of wrong shape or with NaN/inf, or a bad contact plan.
         """
         m, d, c = self.model, self.data, self.config
         q, v = state.q, state.v
@@ -372,12 +423,18 @@ class BalancingController:
             poses[i] = pin.updateFramePlacement(m, d, fid).homogeneous
         if c.dynamic_projector:
             pin.computeMinverse(m, d, q)  # upper triangle only; the kernel reads it so
-        pattern = self._patterns.get(contacts.tobytes()) or self._pattern(contacts)
-        com = d.com[0]
-        minv = d.Minv
-        code = _kernels.tick(q, v, contacts, d.J, d.Jcom, com, poses, minv, *t, self._ws, self._iws, pattern["pat"])
+        jac, jcom, com, minv = self._pin_arrays
+        bounds = None
+        if targets.feet is not None:
+            contacts, bounds = self._plan(targets.feet, state, contacts)
+        elif self._planned:
+            self._end_plan()
+        pattern = self._patterns.get(contacts.tobytes() + (b"" if bounds is None else b"b")) \
+            or self._pattern(contacts, bounds is not None)
+        pat = pattern["pat"] if bounds is None else self._bounded_pattern(pattern, contacts, bounds)
+        code = _kernels.tick(q, v, contacts, jac, jcom, com, poses, minv, *t, self._ws, self._iws, pat)
         if code == _kernels.TICK_NEEDS_QP:
-            qp = self._qp_from_buffers(pattern)
+            qp = self._qp_from_buffers(pattern, pat)
             solution = self.solver.solve(qp, closed_form=False)
             self._x[:] = solution.x
             _kernels.finish(q, v, contacts, poses, minv, t[-1], self._ws, self._iws)
@@ -388,20 +445,97 @@ class BalancingController:
             raise ValueError("targets contain NaN or inf")
         else:
             solution = None
-        self._tick = (com.copy(), pattern, solution)
+        self._tick = (com.copy(), pattern, pat, solution, contacts.copy())
         self._last = None
         return self._tau.copy()
+
+    # --- walking: the contact plan ------------------------------------------------------------
+    def _plan(self, feet: tuple[FootTarget, ...], state: RobotState,
+              touching: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The feet in the wrench distribution under a contact plan (:class:`FootTarget`), and their
+        normal force bounds (2, k) [N] (f_min, f_max); writes the targets of the feet out of it.
+
+        Args:
+            feet: the plan, one per foot.
+            state: the state (its ``foot_forces`` for touchdown).
+            touching: (k,) which feet the simulator reports in contact.
+        """
+        k, cm, wk = self._k, self.config.contact, self._views
+        if len(feet) != k:
+            raise ValueError(f"targets.feet must hold {k} FootTarget(s), one per config.feet, got {len(feet)}")
+        if all(f.swing for f in feet):
+            raise ValueError("targets.feet plans every foot in swing: at least one foot must stand")
+        in_qp = np.zeros(k, dtype=bool)
+        bounds = np.zeros((2, k))
+        for i, f in enumerate(feet):
+            load = float(f.load)
+            if not 0.0 <= load <= 1.0:  # NaN fails too
+                raise ValueError(f"targets.feet[{i}].load must lie in [0, 1], got {f.load!r}")
+            f_min = cm.f_min if f.f_min is None else float(f.f_min)
+            if not (math.isfinite(f_min) and f_min >= 0.0):
+                raise ValueError(f"targets.feet[{i}].f_min must be a finite force >= 0 N or None, got {f.f_min!r}")
+            wk.foot_mode[i] = 0.0 if f.pose is None else 1.0
+            if f.pose is not None:
+                wk.foot_target[i] = _finite(f.pose, (4, 4), f"targets.feet[{i}].pose")
+            wk.foot_twist[i] = 0.0 if f.twist is None else _finite(f.twist, (6,), f"targets.feet[{i}].twist")
+            if f.swing:
+                self._landed[i] = False
+            elif not self._landed[i]:
+                self._landed[i] = self._touchdown(i, state, touching, f.pose)
+            in_qp[i] = self._landed[i] and touching[i] and load > 0.0
+            bounds[1, i] = load * cm.f_max
+            bounds[0, i] = min(f_min, bounds[1, i])
+        self._planned = True
+        return in_qp, bounds
+
+    def _touchdown(self, i: int, state: RobotState, touching: np.ndarray, target: np.ndarray | None) -> bool:
+        """Whether foot i lands this tick: it touches, carries ``touchdown_force`` and is within
+        ``touchdown_height`` of its target height (any height without a target)."""
+        if not touching[i]:
+            return False
+        cm = self.config.contact
+        forces = state.foot_forces
+        if forces is None or np.shape(forces) != (self._k,):
+            raise ValueError(f"a landing foot needs state.foot_forces, the measured normal forces ({self._k},) [N], "
+                             "to detect its touchdown")
+        if not float(forces[i]) >= cm.touchdown_force:
+            return False
+        return target is None or abs(self._poses[i, 2, 3] - float(target[2][3])) <= cm.touchdown_height
+
+    def _end_plan(self) -> None:
+        """Back to standing: every foot landed, none follows a target."""
+        self._landed[:] = True
+        self._views.foot_mode[:] = 0.0
+        self._planned = False
+
+    def _bounded_pattern(self, pattern: dict, in_qp: np.ndarray, bounds: np.ndarray) -> np.ndarray:
+        """The pattern's constants (:class:`controllers._kernels.Pattern` layout) with this tick's
+        normal force bounds, free entries and load-proportional default shares."""
+        pat = pattern["pat"].copy()
+        m = WRENCH * self._k
+        rows = pattern["bound_rows"]
+        loads = np.where(in_qp, bounds[1], 0.0)
+        total = loads.sum()
+        for i in np.flatnonzero(in_qp):
+            f_min, f_max = bounds[0, i], bounds[1, i]
+            pat[3 + rows[0, i], m] = -f_min
+            pat[3 + rows[1, i], m] = f_max
+            pat[1, WRENCH * i + 2] = float(f_min != f_max)
+            pat[2, WRENCH * i : WRENCH * i + WRENCH] = self.mass * self.g0[2] * loads[i] / total
+        return pat
 
     def _kernel_targets(self, t: Targets) -> tuple[np.ndarray, ...]:
         """The targets as the kernel's float arrays, shapes checked (finiteness: in the kernel).
 
-        Returns: (com, com_vel, base_rot, base_omega, hands (h, 4, 4), hand_vels (h, 6), posture).
+        Returns: (com, com_vel, base_rot, base_omega, com_acc, hands (h, 4, 4), hand_vels (h, 6),
+        posture).
         """
         hands, vels = t.hands, t.hand_vels
-        arrays = (t.com, t.com_vel, t.base_rot, t.base_omega, t.posture)
+        arrays = (t.com, t.com_vel, t.base_rot, t.base_omega, t.com_acc, t.posture)
         last = self._targets_key
         if (last is not None and arrays[0] is last[0] and arrays[1] is last[1] and arrays[2] is last[2]
-                and arrays[3] is last[3] and arrays[4] is last[4] and hands is last[5] and vels is last[6]):
+                and arrays[3] is last[3] and arrays[4] is last[4] and arrays[5] is last[5] and hands is last[6]
+                and vels is last[7]):
             return self._targets_arrays  # the same arrays as last tick (their values may differ: views)
         ok = len(hands) == self._h and (vels is None or len(vels) == self._h)
         if ok:
@@ -429,8 +563,8 @@ class BalancingController:
             vel_arr = self._zero_vels
         else:
             vel_arr = vels[0][None] if self._h == 1 else np.stack(vels)
-        com, com_vel, base_rot, base_omega, posture = arrays
-        out = com, com_vel, base_rot, base_omega, hand_arr, vel_arr, posture
+        com, com_vel, base_rot, base_omega, com_acc, posture = arrays
+        out = com, com_vel, base_rot, base_omega, com_acc, hand_arr, vel_arr, posture
         # reusable next tick only if every array is the caller's own (not a converted or stacked copy)
         self._targets_key = (*arrays, hands, vels) if ok and self._h == 1 else None
         self._targets_arrays = out
@@ -442,7 +576,7 @@ class BalancingController:
         if self._tick is None:
             return None
         if self._last is None:
-            com, pattern, solution = self._tick
+            com, pattern, pat, solution, in_qp = self._tick
             wk = self._views
             if solution is None:
                 solution = WrenchSolution(wk.x.copy(), "closed_form", 0.0)
@@ -450,41 +584,69 @@ class BalancingController:
             self._last = ControllerInfo(com=com, com_vel=wk.com_vel.copy(), f_c=wk.f_c.copy(),
                                         f_int=wk.wrenches[WRENCH * k :].reshape(self._h, WRENCH).copy(),
                                         foot_wrenches=wk.x.reshape(k, WRENCH).copy(),
-                                        qp=self._qp_from_buffers(pattern), solution=solution,
-                                        tau_unclipped=wk.tau_raw.copy(), saturated=bool((wk.tau_raw != wk.tau).any()))
+                                        qp=self._qp_from_buffers(pattern, pat), solution=solution,
+                                        tau_unclipped=wk.tau_raw.copy(), saturated=bool((wk.tau_raw != wk.tau).any()),
+                                        in_qp=in_qp)
         return self._last
 
-    def _pattern(self, contacts: np.ndarray) -> dict:
-        """Constant parts of the wrench QP for one contact pattern (they change only with it)."""
-        key = contacts.tobytes()
+    def _pattern(self, contacts: np.ndarray, bounded: bool = False) -> dict:
+        """Constant parts of the wrench QP for one contact pattern (they change only with it).
+
+        bounded: under a contact plan: every foot in contact gets an upper normal force bound, and
+        ``bound_rows`` (2, k) holds the rows of the stacked inequalities that carry each foot's
+        f_z lower and upper bound (filled per tick by :meth:`_bounded_pattern`).
+        """
+        key = contacts.tobytes() + (b"b" if bounded else b"")
         pattern = self._patterns.get(key)
         if pattern is None:
+            k, m = self._k, WRENCH * self._k
             n_contact = max(int(np.count_nonzero(contacts)), 1)
-            qp0 = build_wrench_qp(np.zeros((6, WRENCH * self._k)), np.zeros(6), np.zeros(WRENCH * self._k),
-                                  self.qp_weights, self.config.contact, contacts)
+            f_max = np.full(k, self.config.contact.f_max) if bounded else None
+            qp0 = build_wrench_qp(np.zeros((6, m)), np.zeros(6), np.zeros(m), self.qp_weights, self.config.contact,
+                                  contacts, f_max=f_max)
             # F_def: each foot in contact carries m g / n_contact as a pure normal force, which in
             # its sole frame is R_i^T (0, 0, m g / n) = (m g / n) (row 3 of R_i)
             share = np.where(contacts, self.mass * self.g0[2] / n_contact, 0.0)
             g_all, h_all = qp0.stacked
-            m = WRENCH * self._k
             pat = np.zeros((3 + len(h_all), m + 1))  # layout: controllers._kernels.Pattern
             pat[0, :m] = self.qp_weights
             pat[1, :m] = qp0.x_l != qp0.x_u  # free entries (a lifted foot's are fixed to zero)
             pat[2, :m] = np.repeat(share, WRENCH)
             pat[3:, :m], pat[3:, m] = g_all, h_all
             pattern = {"contacts": contacts.copy(), "qp0": qp0, "pat": pat}
+            if bounded:  # stacked rows: G (10 k), then -I on the finite x_l, then I on the finite x_u
+                lo, up = np.isfinite(qp0.x_l), np.isfinite(qp0.x_u)
+                fz = WRENCH * np.arange(k) + 2
+                pattern["bound_rows"] = np.array([qp0.G.shape[0] + np.cumsum(lo)[fz] - 1,
+                                                  qp0.G.shape[0] + lo.sum() + np.cumsum(up)[fz] - 1])
             self._patterns[key] = pattern
         return pattern
 
-    def _qp_from_buffers(self, pattern: dict) -> WrenchQP:
+    def _qp_from_buffers(self, pattern: dict, pat: np.ndarray) -> WrenchQP:
         """The wrench QP of the last tick (grasp map, right-hand side and default distribution of
-        the kernel, constant parts of the contact pattern), copied."""
+        the kernel, constant parts of the contact pattern, bounds of its constants ``pat``), copied."""
         wk = self._views
         qp0 = pattern["qp0"]
         default = wk.default.copy()
+        x_l, x_u, stacked = qp0.x_l, qp0.x_u, qp0.stacked
+        if pat is not pattern["pat"]:  # this tick's normal force bounds (a contact plan)
+            m = WRENCH * self._k
+            x_l, x_u = x_l.copy(), x_u.copy()
+            for i in np.flatnonzero(pattern["contacts"]):
+                x_l[WRENCH * i + 2] = -pat[3 + pattern["bound_rows"][0, i], m]
+                x_u[WRENCH * i + 2] = pat[3 + pattern["bound_rows"][1, i], m]
+            stacked = (pat[3:, :m], pat[3:, m])
         return WrenchQP(P=qp0.P, c=-2.0 * self.qp_weights * default, A=wk.grasp.copy(), b=wk.rhs.copy(), G=qp0.G,
-                        h=qp0.h, x_l=qp0.x_l, x_u=qp0.x_u, default=default, weights=self.qp_weights,
-                        stacked=qp0.stacked)
+                        h=qp0.h, x_l=x_l, x_u=x_u, default=default, weights=self.qp_weights, stacked=stacked)
+
+
+def _finite(value, shape: tuple[int, ...], name: str) -> np.ndarray:
+    """value as a float array of the given shape; ValueError naming it if it is not, or not finite."""
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != shape or not np.isfinite(arr).all():
+        raise ValueError(f"{name} must be finite with shape {shape}, got shape {arr.shape}"
+                         + ("" if arr.shape != shape else " with NaN or inf"))
+    return arr
 
 
 _S6, _S44 = (6,), (4, 4)

@@ -33,6 +33,13 @@ class ContactModel:
             10 % of the weight per foot: a foot the QP unloads to near zero slid and lifted
             under lateral pushes (benchmarks/bench_push_limit.py: 26 -> 30 N s survived).
         cop_margin: fraction of the sole half-sizes kept free of the CoP, in [0, 1).
+        f_max: normal force bound of a fully loaded foot [N] while a contact plan ramps the loads
+            (``controllers.FootTarget.load``: f_z <= load f_max; about twice the weight, so that a
+            fully loaded foot is never bound by it). Without a plan no upper bound applies.
+        touchdown_force: measured normal force [N] from which a planned stance foot that touches the
+            ground counts as landed and enters the wrench distribution.
+        touchdown_height: largest height error [m] of a landing foot against its target pose for the
+            touchdown to count (a touch far above the planned ground, e.g. on the other foot, does not).
     """
 
     mu: float = 0.5
@@ -41,9 +48,12 @@ class ContactModel:
     half_width: float = 0.05
     f_min: float = 80.0
     cop_margin: float = 0.1
+    f_max: float = 1500.0
+    touchdown_force: float = 30.0
+    touchdown_height: float = 0.02
 
     def __post_init__(self) -> None:
-        for name in ("mu", "mu_torsion", "half_length", "half_width"):
+        for name in ("mu", "mu_torsion", "half_length", "half_width", "f_max", "touchdown_force", "touchdown_height"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ControllerConfigError(f"ContactModel.{name} must be positive, got {v!r}")
@@ -93,6 +103,12 @@ class BalancingConfig:
         contact: the foot contact model.
         dynamic_projector: use the dynamically consistent null-space projector (else the static one).
         max_hand_force: clamp of the hand compliance force (safety) [N].
+        foot_stiffness, foot_damping, foot_rot_stiffness, foot_rot_damping: the Cartesian compliance
+            (3,) each [N/m, N s/m, Nm/rad, Nm s/rad] of a foot that follows a target out of the
+            wrench distribution (a swing foot, ``controllers.FootTarget.pose``). Stiffer than the
+            hand: a swing foot must keep up with its trajectory (TORO_SPEC.md, one-foot probe:
+            3000 N/m and 150 Nm/rad halved the lag of the hand's gains).
+        max_foot_force: clamp of that foot compliance force [N].
     """
 
     actuated_joints: tuple[str, ...]
@@ -117,6 +133,11 @@ class BalancingConfig:
     contact: ContactModel = field(default_factory=ContactModel)
     dynamic_projector: bool = True
     max_hand_force: float = 200.0
+    foot_stiffness: np.ndarray = field(default_factory=lambda: np.array([3000.0, 3000.0, 3000.0]))
+    foot_damping: np.ndarray = field(default_factory=lambda: np.array([120.0, 120.0, 120.0]))
+    foot_rot_stiffness: np.ndarray = field(default_factory=lambda: np.array([150.0, 150.0, 150.0]))
+    foot_rot_damping: np.ndarray = field(default_factory=lambda: np.array([6.0, 6.0, 6.0]))
+    max_foot_force: float = 300.0
 
     def __post_init__(self) -> None:
         if len(self.actuated_joints) == 0 or len(set(self.actuated_joints)) != len(self.actuated_joints):
@@ -124,7 +145,8 @@ class BalancingConfig:
         if len(self.feet) == 0:
             raise ControllerConfigError("at least one foot (balancing end-effector) is required")
         for name in ("com_stiffness", "com_damping", "base_rot_stiffness", "base_rot_damping", "hand_stiffness",
-                     "hand_damping", "hand_rot_stiffness", "hand_rot_damping"):
+                     "hand_damping", "hand_rot_stiffness", "hand_rot_damping", "foot_stiffness", "foot_damping",
+                     "foot_rot_stiffness", "foot_rot_damping"):
             arr = _vec3(name, getattr(self, name))
             if np.any(arr < 0):
                 raise ControllerConfigError(f"{name} must be >= 0, got {arr}")
@@ -138,7 +160,7 @@ class BalancingConfig:
             if arr.shape != (n,) or not np.all(np.isfinite(arr)) or np.any(arr < 0):
                 raise ControllerConfigError(f"{name} must be >= 0, scalar or one per actuated joint ({n})")
             object.__setattr__(self, name, arr)
-        for name in ("force_weight", "torque_weight", "soften_weight", "max_hand_force"):
+        for name in ("force_weight", "torque_weight", "soften_weight", "max_hand_force", "max_foot_force"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ControllerConfigError(f"{name} must be positive, got {v!r}")

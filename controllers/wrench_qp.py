@@ -89,8 +89,13 @@ class WrenchSolution:
         return self.method == "softened"
 
 
-def contact_inequalities(contact: ContactModel, in_contact: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Contact model of eq. (8) for k feet: ``(G, h, x_l, x_u)``, G of shape (10 k, 6 k)."""
+def contact_inequalities(contact: ContactModel, in_contact: np.ndarray, f_min: np.ndarray | None = None,
+                         f_max: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
+    """Contact model of eq. (8) for k feet: ``(G, h, x_l, x_u)``, G of shape (10 k, 6 k).
+
+    f_min, f_max: per-foot normal force bounds (k,) [N] of the feet in contact (a contact plan's
+    load ramp); None: ``contact.f_min`` and no upper bound.
+    """
     k = len(in_contact)
     mu = contact.mu / np.sqrt(2.0)  # inner pyramid of the friction cone
     shrink = 1.0 - contact.cop_margin
@@ -105,7 +110,9 @@ def contact_inequalities(contact: ContactModel, in_contact: np.ndarray) -> tuple
     for i in range(k):
         g[10 * i : 10 * i + 10, WRENCH * i : WRENCH * i + WRENCH] = row
         if in_contact[i]:
-            x_l[WRENCH * i + 2] = contact.f_min
+            x_l[WRENCH * i + 2] = contact.f_min if f_min is None else f_min[i]
+            if f_max is not None:
+                x_u[WRENCH * i + 2] = f_max[i]
         else:
             x_l[WRENCH * i : WRENCH * i + WRENCH] = 0.0
             x_u[WRENCH * i : WRENCH * i + WRENCH] = 0.0
@@ -116,7 +123,8 @@ _CACHE: dict = {}  # contact pattern -> constant parts of the QP (they change on
 
 
 def build_wrench_qp(grasp_map: np.ndarray, rhs: np.ndarray, default: np.ndarray, weights: np.ndarray,
-                    contact: ContactModel, in_contact: np.ndarray) -> WrenchQP:
+                    contact: ContactModel, in_contact: np.ndarray, f_min: np.ndarray | None = None,
+                    f_max: np.ndarray | None = None) -> WrenchQP:
     """Builds the QP of eqs. (6)-(8).
 
     Args:
@@ -126,11 +134,13 @@ def build_wrench_qp(grasp_map: np.ndarray, rhs: np.ndarray, default: np.ndarray,
         weights: (6 k,) diagonal of Q.
         contact: the foot contact model.
         in_contact: (k,) bool, which feet carry load.
+        f_min, f_max: per-foot normal force bounds (k,) [N], see :func:`contact_inequalities`.
     """
-    key = (contact, tuple(bool(c) for c in in_contact), weights.tobytes())
+    bounds = tuple(None if b is None else np.asarray(b, dtype=float).tobytes() for b in (f_min, f_max))
+    key = (contact, tuple(bool(c) for c in in_contact), weights.tobytes(), bounds)
     cached = _CACHE.get(key)
     if cached is None:
-        g, h, x_l, x_u = contact_inequalities(contact, np.asarray(in_contact, dtype=bool))
+        g, h, x_l, x_u = contact_inequalities(contact, np.asarray(in_contact, dtype=bool), f_min, f_max)
         eye = np.eye(len(x_l))
         lo, up = np.isfinite(x_l), np.isfinite(x_u)
         stacked = (np.vstack([g, -eye[lo], eye[up]]), np.concatenate([h, -x_l[lo], x_u[up]]))

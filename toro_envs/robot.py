@@ -117,8 +117,12 @@ class StateMap:
         :meth:`v_from_mj` in one compiled call (the controller reads the state every 1 ms)."""
         q = np.empty(self.pin_model.nq)
         v = np.empty(self.pin_model.nv)
-        _mj_to_pin(qpos, qvel, self.qpos_root, self.qvel_root, self.qpos_idx, self.qvel_idx, q, v)
+        self.from_mj_into(qpos, qvel, q, v)
         return q, v
+
+    def from_mj_into(self, qpos: np.ndarray, qvel: np.ndarray, q: np.ndarray, v: np.ndarray) -> None:
+        """:meth:`from_mj` written into the caller's q (nq_pin,) and v (nv_pin,) (no allocation)."""
+        _mj_to_pin(qpos, qvel, self.qpos_root, self.qvel_root, self.qpos_idx, self.qvel_idx, q, v)
 
     def v_from_mj(self, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
         """pinocchio velocity (nv_pin,) from MuJoCo ``qpos``, ``qvel`` (linear part to the body frame)."""

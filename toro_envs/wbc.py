@@ -63,6 +63,11 @@ class WholeBodyControl:
         # geom id -> which sole it is, so that contacts() is one lookup over the contact list
         self._sole_of_geom = np.zeros((model.ngeom, len(C.SIDES)), dtype=bool)
         self._sole_of_geom[self.foot_geoms, np.arange(len(C.SIDES))] = True
+        self._elliptic = model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+        # the state apply() hands the controller, rewritten in place every tick (no allocation)
+        self._state = RobotState(np.empty(self.pin_model.nq), np.empty(self.pin_model.nv),
+                                 np.zeros(len(C.SIDES), dtype=bool))
+        self._forces = np.zeros(len(C.SIDES))
 
     # --- reading the simulator ----------------------------------------------------------------
     def contacts(self) -> np.ndarray:
@@ -73,10 +78,32 @@ class WholeBodyControl:
             _sole_contacts(self.data.contact.geom, n, self._sole_of_geom, out)
         return out
 
-    def state(self) -> RobotState:
-        """The robot state in pinocchio's convention."""
+    def sole_forces(self) -> np.ndarray:
+        """Normal forces of the soles' contacts in the last physics step, (2,) [N] (right, left):
+        what TORO's ankle force/torque sensors measure, for touchdown detection."""
+        out = np.zeros(len(self.foot_geoms))
         d = self.data
-        return RobotState(*self.smap.from_mj(d.qpos, d.qvel), self.contacts())
+        if d.ncon:
+            _sole_normal_forces(d.contact.geom, d.contact.efc_address, d.contact.dim, d.ncon, d.efc_force,
+                                self._sole_of_geom, self._elliptic, out)
+        return out
+
+    def state(self, forces: bool = False) -> RobotState:
+        """The robot state in pinocchio's convention; with ``forces`` also the soles' normal forces."""
+        d = self.data
+        return RobotState(*self.smap.from_mj(d.qpos, d.qvel), self.contacts(), self.sole_forces() if forces else None)
+
+    def _read_state(self, forces: bool) -> RobotState:
+        """:meth:`state` written into the buffers of ``self._state`` (the per-tick path of :meth:`apply`)."""
+        d, st = self.data, self._state
+        self.smap.from_mj_into(d.qpos, d.qvel, st.q, st.v)
+        contacts = st.contacts
+        contacts[:] = False
+        n = d.ncon
+        if n:
+            _sole_contacts(d.contact.geom, n, self._sole_of_geom, contacts)
+        st.foot_forces = self.sole_forces() if forces else None
+        return st
 
     def support_corners(self) -> np.ndarray:
         """xy of the sole corners of the feet in contact, (4 k, 2) [m]."""
@@ -121,7 +148,7 @@ class WholeBodyControl:
             the body-joint torques (25,) [N m].
         """
         d = self.data
-        tau = self.controller.compute(self.state(), targets)
+        tau = self.controller.compute(self._read_state(targets.feet is not None), targets)
         ctrl = d.ctrl
         ctrl[self._body_ctrl] = tau
         ctrl[self._neck_ctrl] = self.neck_target
@@ -152,3 +179,27 @@ def _sole_contacts(geom: np.ndarray, n: int, sole_of_geom: np.ndarray, out: np.n
             for s in range(out.shape[0]):
                 if sole_of_geom[g, s]:
                     out[s] = True
+
+
+@njit(cache=True, nogil=True)
+def _sole_normal_forces(geom: np.ndarray, efc_address: np.ndarray, dim: np.ndarray, n: int, efc_force: np.ndarray,
+                        sole_of_geom: np.ndarray, elliptic: bool, out: np.ndarray) -> None:
+    """out[s] += the normal force [N] of each of the first n contacts that involves sole s's geom.
+
+    An elliptic cone's first constraint row of a contact is its normal force; a pyramidal cone's
+    normal force is the sum of its 2 (dim - 1) edge rows (one row for a frictionless contact).
+    """
+    for c in range(n):
+        adr = efc_address[c]
+        if adr < 0:  # excluded or beyond the margin: no constraint
+            continue
+        if elliptic or dim[c] == 1:
+            f = efc_force[adr]
+        else:
+            f = 0.0
+            for r in range(2 * (dim[c] - 1)):
+                f += efc_force[adr + r]
+        for g in (geom[c, 0], geom[c, 1]):
+            for s in range(out.shape[0]):
+                if sole_of_geom[g, s]:
+                    out[s] += f
