@@ -333,23 +333,32 @@ class BalancingController:
                     target_twist: np.ndarray) -> np.ndarray:
         """F_int (6,) of one interaction end-effector (world axes, at its origin)."""
         c = self.config
-        out = np.empty(6)
-        f = out[:3]
-        f[:] = c.hand_stiffness * (pose.translation - target[:3, 3]) + c.hand_damping * (twist[:3] - target_twist[:3])
-        norm = math.sqrt(f @ f)
-        if norm > c.max_hand_force:
-            f *= c.max_hand_force / norm
-        out[3:] = c.hand_rot_stiffness * rotation_error(pose.rotation, target[:3, :3]) \
-            + c.hand_rot_damping * (twist[3:] - target_twist[3:])
-        return out
+        return _spring_damper(pose, twist, target, target_twist, (c.hand_stiffness, c.hand_damping,
+                              c.hand_rot_stiffness, c.hand_rot_damping), c.max_hand_force)
+
+    def foot_wrench(self, pose: pin.SE3, twist: np.ndarray, target: np.ndarray,
+                    target_twist: np.ndarray) -> np.ndarray:
+        """The compliance wrench (6,) of a foot that follows a :class:`FootTarget` pose out of the
+        wrench distribution (world axes, at the sole), with the foot gains of the configuration."""
+        c = self.config
+        return _spring_damper(pose, twist, target, target_twist, (c.foot_stiffness, c.foot_damping,
+                              c.foot_rot_stiffness, c.foot_rot_damping), c.max_foot_force)
 
     # --- step 4: wrench distribution ----------------------------------------------------------
-    def wrench_problem(self, rhs: np.ndarray, contacts: np.ndarray) -> WrenchQP:
-        """The QP of eqs. (6)-(8) for the current foot placements (sole-frame variables)."""
+    def wrench_problem(self, rhs: np.ndarray, contacts: np.ndarray, bounds: np.ndarray | None = None) -> WrenchQP:
+        """The QP of eqs. (6)-(8) for the current foot placements (sole-frame variables).
+
+        bounds: under a contact plan, the feet's normal force bounds (2, k) [N] (f_min, f_max); the
+        default distribution then shares the weight in proportion to f_max.
+        """
         k = len(self.foot_ids)
         grasp = np.zeros((6, WRENCH * k))
         default = np.zeros(WRENCH * k)
         n_contact = max(int(np.count_nonzero(contacts)), 1)
+        if bounds is None:
+            shares = np.full(k, 1.0 / n_contact)
+        else:  # no foot in contact: no share is used
+            shares = bounds[1] * contacts / (float(bounds[1] @ contacts) or 1.0)
         com = self.data.com[0]
         for i, fid in enumerate(self.foot_ids):
             pose = self.data.oMf[fid]
@@ -359,9 +368,11 @@ class BalancingController:
             grasp[:3, col : col + 3] = r
             grasp[3:, col + 3 : col + 6] = r
             grasp[3:, col : col + 3] = skew(pose.translation - com) @ r
-            if contacts[i]:  # default: the weight shared equally, as a pure normal force
-                default[col : col + 3] = r.T @ (self.mass * self.g0[:3] / n_contact)
-        return build_wrench_qp(grasp, rhs, default, self.qp_weights, self.config.contact, contacts)
+            if contacts[i]:  # default: the weight shared (equally without a plan), as a pure normal force
+                default[col : col + 3] = r.T @ (self.mass * self.g0[:3] * shares[i])
+        if bounds is None:
+            return build_wrench_qp(grasp, rhs, default, self.qp_weights, self.config.contact, contacts)
+        return build_wrench_qp(grasp, rhs, default, self.qp_weights, self.config.contact, contacts, *bounds)
 
     # --- step 5: torques ----------------------------------------------------------------------
     def project_null(self, jac: np.ndarray, tau0: np.ndarray) -> np.ndarray:
@@ -638,6 +649,21 @@ class BalancingController:
             stacked = (pat[3:, :m], pat[3:, m])
         return WrenchQP(P=qp0.P, c=-2.0 * self.qp_weights * default, A=wk.grasp.copy(), b=wk.rhs.copy(), G=qp0.G,
                         h=qp0.h, x_l=x_l, x_u=x_u, default=default, weights=self.qp_weights, stacked=stacked)
+
+
+def _spring_damper(pose: pin.SE3, twist: np.ndarray, target: np.ndarray, target_twist: np.ndarray,
+                   gains: tuple[np.ndarray, ...], max_force: float) -> np.ndarray:
+    """A Cartesian spring-damper wrench (6,) at the frame origin, world axes, its force clamped to
+    max_force [N]; gains: (stiffness, damping, rotational stiffness, rotational damping), (3,) each."""
+    k, d, kr, dr = gains
+    out = np.empty(6)
+    f = out[:3]
+    f[:] = k * (pose.translation - target[:3, 3]) + d * (twist[:3] - target_twist[:3])
+    norm = math.sqrt(f @ f)
+    if norm > max_force:
+        f *= max_force / norm
+    out[3:] = kr * rotation_error(pose.rotation, target[:3, :3]) + dr * (twist[3:] - target_twist[3:])
+    return out
 
 
 def _finite(value, shape: tuple[int, ...], name: str) -> np.ndarray:

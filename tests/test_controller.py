@@ -14,6 +14,7 @@ from controllers import (
     ContactModel,
     ControllerConfigError,
     FingerController,
+    FootTarget,
     Targets,
     WrenchSolver,
     build_wrench_qp,
@@ -23,6 +24,7 @@ from controllers import (
 )
 from toro_envs import constants as C
 from toro_envs.scene import SceneConfig, build_scene
+from toro_envs.stepping import StepScript, single_step
 from toro_envs.wbc import WholeBodyControl, default_config
 
 
@@ -275,7 +277,9 @@ def test_pushed_robot_controller_stays_finite(floor_model: mujoco.MjModel) -> No
 # --- the fast assembly of compute() against the step-by-step methods -----------------------------
 def _reference_tau(ctrl, state, targets) -> np.ndarray:
     """Eq. (9) assembled from the public step functions, one end-effector at a time (the
-    controller's first, unoptimised form): what compute() must reproduce."""
+    controller's first, unoptimised form): what compute() must reproduce. Under a contact plan the
+    feet in the wrench distribution are those of compute()'s last tick (the touchdown bookkeeping
+    is tested on its own)."""
     d, c = ctrl.data, ctrl.config
     ctrl.kinematics(state.q)
     ctrl._update_minv(state.q)
@@ -283,6 +287,13 @@ def _reference_tau(ctrl, state, targets) -> np.ndarray:
     base_rot = d.oMi[1].rotation
     f_c = ctrl.com_wrench(com, d.Jcom @ state.v, base_rot, base_rot @ state.v[3:6], targets)
     rhs = ctrl.mass * ctrl.g0 - f_c
+    rhs[:3] += ctrl.mass * targets.com_acc
+    contacts, bounds, feet = state.contacts, None, targets.feet
+    if feet is not None:
+        contacts = ctrl.last.in_qp
+        f_max = np.array([f.load for f in feet]) * c.contact.f_max
+        f_min = np.minimum([c.contact.f_min if f.f_min is None else f.f_min for f in feet], f_max)
+        bounds = np.array([f_min, f_max])
     rows, wrenches = [], []
     vels = targets.hand_vels or (np.zeros(6),) * len(ctrl.hand_ids)
     for fid, target, tvel in zip(ctrl.hand_ids, targets.hands, vels, strict=True):
@@ -294,15 +305,21 @@ def _reference_tau(ctrl, state, targets) -> np.ndarray:
     contact_rows = []
     for i, fid in enumerate(ctrl.foot_ids):
         j6, ji = ctrl.ee_jacobians(fid)
-        if state.contacts[i]:
+        if contacts[i]:
             contact_rows.append((i, ji))
+        elif feet is not None and feet[i].pose is not None:
+            tw = np.zeros(6) if feet[i].twist is None else feet[i].twist
+            w = ctrl.foot_wrench(d.oMf[fid], j6 @ state.v, feet[i].pose, tw)
+            rhs -= ctrl.adjoint_transpose(d.oMf[fid].translation) @ w
+            rows.append(ji)
+            wrenches.append(w)
         else:
             w = ctrl.hand_wrench(d.oMf[fid], j6 @ state.v, ctrl._foot_hold[i], np.zeros(6))
             rhs -= ctrl.adjoint_transpose(d.oMf[fid].translation) @ w
             rows.append(ji)
             wrenches.append(w)
     sol = WrenchSolver(soften_weight=c.soften_weight, soften_moment_weights=c.soften_moment_weights).solve(
-        ctrl.wrench_problem(rhs, state.contacts))
+        ctrl.wrench_problem(rhs, contacts, bounds))
     foot_w = sol.x.reshape(-1, 6)
     tau = np.zeros(ctrl.n)
     for i, ji in contact_rows:
@@ -338,6 +355,31 @@ def test_compute_matches_the_step_by_step_form(floor_model: mujoco.MjModel, dyna
         atol = 1e-6 if method == "closed_form" else 1e-4
         np.testing.assert_allclose(tau, _reference_tau(ctrl, state, t), rtol=1e-6, atol=atol)
     assert len(methods) >= 2  # more than the closed-form path was compared
+
+
+def test_compute_matches_the_step_by_step_form_under_a_plan(floor_model: mujoco.MjModel) -> None:
+    """As above with contact plans: load bounds, swing feet with targets and twists, CoM feedforward."""
+    wbc, targets = _standing(floor_model)
+    ctrl = wbc.controller
+    rng = np.random.default_rng(5)
+    soles = _soles(wbc)
+    for trial in range(30):
+        state = wbc.state()
+        state.q[7:] += rng.normal(0, 0.03, state.q.size - 7)
+        state.v[:] = rng.normal(0, 0.3, state.v.size)
+        state.foot_forces = np.full(2, 400.0)
+        swing = trial % 3
+        feet = []
+        for i in range(2):
+            pose = np.eye(4)
+            pose[:3, 3] = soles[i] + rng.normal(0, 0.03, 3)
+            feet.append(FootTarget(swing=swing == i + 1, load=float(rng.uniform(0.05, 1.0)),
+                                   f_min=float(rng.uniform(0, 100)) if trial % 2 else None,
+                                   pose=pose if trial % 4 else None, twist=rng.normal(0, 0.2, 6)))
+        t = replace(targets, com=targets.com + rng.normal(0, 0.02, 3), com_acc=rng.normal(0, 0.5, 3), feet=tuple(feet))
+        tau = ctrl.compute(state, t)
+        atol = 1e-6 if ctrl.last.solution.method == "closed_form" else 1e-4
+        np.testing.assert_allclose(tau, _reference_tau(ctrl, state, t), rtol=1e-6, atol=atol)
 
 
 def test_softening_keeps_the_force_and_gives_up_the_moment() -> None:
@@ -429,3 +471,106 @@ def test_kernel_log3_matches_pinocchio_near_zero_and_pi() -> None:
     assert _kernels.chol_solve(spd.copy(), x)
     np.testing.assert_allclose(spd @ x, b, atol=1e-9)
     assert not _kernels.chol_solve(-spd, b.copy())  # not positive definite: reported, as dposv does
+
+
+# --- walking: single support under a contact plan ----------------------------------------------
+def test_single_support_step(floor_model: mujoco.MjModel) -> None:
+    """One scripted step (toro_envs.stepping): the CoM over the left sole with the right foot's load
+    ramped to zero, the right foot lifted 5 cm by its target, held 1 s, put down 10 cm forward
+    (touchdown from force and height), the CoM shifted back. No fall, no NaN, no torque at its
+    limit, the stance foot does not slip or twist, and the lifting foot carries < 5 % of the weight
+    at lift-off."""
+    wbc, hold = _standing(floor_model)
+    wbc.step(hold, 300)
+    ctrl, d = wbc.controller, wbc.data
+    stance = d.site("l_sole")
+    p0, r0 = stance.xpos.copy(), stance.xmat.reshape(3, 3).copy()
+    x0 = d.site("r_sole").xpos[0]
+    slip = twist = 0.0
+    phase = None
+    lift_off_force = None
+    in_qp = {}
+    for tick in single_step(wbc, hold, StepScript(swing=0)):
+        if tick.phase == "lift" and phase != "lift":
+            lift_off_force = wbc.sole_forces()[0]
+        phase = tick.phase
+        wbc.step(tick.targets)
+        last = ctrl.last
+        assert np.all(np.isfinite(wbc.last_tau)) and not last.saturated, phase
+        in_qp.setdefault(phase, set()).add(tuple(last.in_qp))
+        slip = max(slip, float(np.linalg.norm(stance.xpos[:2] - p0[:2])))
+        rel = stance.xmat.reshape(3, 3) @ r0.T
+        twist = max(twist, abs(float(np.arctan2(rel[1, 0], rel[0, 0]))))
+    assert lift_off_force < 0.05 * ctrl.mass * 9.81
+    assert slip < 1e-3 and twist < np.radians(0.05)
+    assert in_qp["hold"] == {(False, True)} and in_qp["settle"] == {(True, True)}
+    assert d.qpos[2] > 1.0  # the pelvis is up: no fall
+    assert abs(d.site("r_sole").xpos[0] - x0 - 0.10) < 0.01 and wbc.contacts().all()
+    assert np.linalg.norm(ctrl.last.com[:2] - hold.com[:2] - (0.05, 0.0)) < 0.01  # between the feet again
+
+
+def test_planned_swing_and_touchdown(floor_model: mujoco.MjModel) -> None:
+    """A foot planned in swing leaves the wrench distribution although it still touches; planned in
+    stance again it re-enters only once it carries the touchdown force."""
+    wbc, hold = _standing(floor_model)
+    ctrl = wbc.controller
+    state = wbc.state(forces=True)
+    assert state.contacts.all()
+    ctrl.compute(state, replace(hold, feet=(FootTarget(swing=True, load=0.0), FootTarget())))
+    assert ctrl.last.in_qp.tolist() == [False, True]
+    assert np.abs(ctrl.last.foot_wrenches[0]).max() < 1e-6  # fixed to zero (piqp: to its tolerance)
+    state.foot_forces = np.array([5.0, 700.0])  # touching, but not yet loaded: not landed
+    ctrl.compute(state, replace(hold, feet=(FootTarget(load=0.1), FootTarget())))
+    assert ctrl.last.in_qp.tolist() == [False, True]
+    state.foot_forces = np.array([40.0, 700.0])
+    ctrl.compute(state, replace(hold, feet=(FootTarget(load=0.1), FootTarget())))
+    assert ctrl.last.in_qp.tolist() == [True, True]
+    wrenches = ctrl.last.foot_wrenches
+    assert wrenches[0, 2] <= 0.1 * ctrl.config.contact.f_max + 1e-6  # the load bound holds
+    assert wrenches[1, 2] > 3 * wrenches[0, 2]  # the rest on the other foot
+
+
+def test_com_acceleration_feedforward_enters_the_demand(floor_model: mujoco.MjModel) -> None:
+    """com_acc adds m a to the force the feet must provide (eq. 7's right-hand side)."""
+    wbc, hold = _standing(floor_model)
+    ctrl, state = wbc.controller, wbc.state()
+    ctrl.compute(state, hold)
+    b0 = ctrl.last.qp.b
+    acc = np.array([0.3, -0.2, 0.5])
+    ctrl.compute(state, replace(hold, com_acc=acc))
+    np.testing.assert_allclose(ctrl.last.qp.b - b0, np.r_[ctrl.mass * acc, 0, 0, 0], atol=1e-9)
+
+
+def test_bad_plans_raise(floor_model: mujoco.MjModel) -> None:
+    wbc, hold = _standing(floor_model)
+    ctrl, state = wbc.controller, wbc.state()
+    bad_pose = np.eye(4)
+    bad_pose[0, 3] = np.nan
+    for feet, match in [((FootTarget(swing=True), FootTarget(swing=True)), "every foot in swing"),
+                        ((FootTarget(load=1.5), FootTarget()), r"feet\[0\].load must lie in \[0, 1\]"),
+                        ((FootTarget(load=float("nan")), FootTarget()), r"load must lie in \[0, 1\]"),
+                        ((FootTarget(swing=True, pose=bad_pose), FootTarget()), r"feet\[0\].pose must be finite"),
+                        ((FootTarget(swing=True, twist=np.zeros(3)), FootTarget()), r"twist must be finite"),
+                        ((FootTarget(f_min=-1.0), FootTarget()), "f_min"),
+                        ((FootTarget(),), "2 FootTarget")]:
+        with pytest.raises(ValueError, match=match):
+            ctrl.compute(state, replace(hold, feet=feet))
+    ctrl.compute(state, replace(hold, feet=(FootTarget(swing=True), FootTarget())))
+    with pytest.raises(ValueError, match="foot_forces"):  # landing needs the measured forces
+        ctrl.compute(state, replace(hold, feet=(FootTarget(), FootTarget())))
+    with pytest.raises(ValueError, match="com_acc contains NaN"):
+        ctrl.compute(state, replace(hold, com_acc=np.array([0.0, np.nan, 0.0])))
+
+
+def test_sole_forces_match_mujoco(floor_model: mujoco.MjModel) -> None:
+    """The compiled sole normal forces equal mj_contactForce summed per sole; standing they carry the weight."""
+    wbc, hold = _standing(floor_model)
+    wbc.step(hold, 200)
+    d = wbc.data
+    expected, f = np.zeros(2), np.zeros(6)
+    for c in range(d.ncon):
+        mujoco.mj_contactForce(floor_model, d, c, f)
+        for s, g in enumerate(wbc.foot_geoms):
+            expected[s] += f[0] if g in d.contact.geom[c] else 0.0
+    np.testing.assert_allclose(wbc.sole_forces(), expected, rtol=1e-12)
+    assert abs(expected.sum() - wbc.controller.mass * 9.81) < 0.02 * wbc.controller.mass * 9.81
