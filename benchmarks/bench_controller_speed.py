@@ -8,15 +8,19 @@ machine at times; only a ratio of interleaved blocks means anything):
 - ``wbc.step``: :meth:`toro_envs.wbc.WholeBodyControl.step`: MuJoCo -> pinocchio state
   conversion and contact detection, the controller, writing ``ctrl``, and ``mj_step``;
 - ``compute``: :meth:`controllers.BalancingController.compute` alone (the controller tick);
-- ``ratio = wbc.step / bare`` per block; the medians over blocks are reported. Goal: <= 2.0.
+- ``ratio = wbc.step / bare`` per block; the medians over blocks are reported. Goals (issue 14):
+  <= 1.6 standing, <= 2.2 walking.
 
 Each time is taken by the wall clock and by this process's CPU time (``time.process_time``):
 the latter leaves out the time other processes hold the core, so it is the steadier one on a
 loaded machine; both ratios are written.
 
-Each scene is measured in quiet standing and in the second after a 15 N s hip push (where the
-closed-form wrench distribution may not suffice and piqp runs). ``--profile`` prints the cProfile
-table of the controlled loop.
+Each scene is measured in quiet standing, in the second after a 15 N s hip push (where the
+closed-form wrench distribution may not suffice and piqp runs), and walking: one scripted step
+under a contact plan (:func:`toro_envs.stepping.single_step`: CoM shift with the load ramp, swing,
+touchdown, shift back), each tick's ``wbc.step`` timed on its own (the script's own Python is not
+the controller's cost), against bare blocks from the same states. ``--profile`` prints the
+cProfile table of the controlled loop.
 
 Usage::
 
@@ -43,9 +47,10 @@ sys.path.insert(0, str(ROOT))
 
 from toro_envs import constants as C  # noqa: E402
 from toro_envs.scene import SceneConfig, build_scene  # noqa: E402
+from toro_envs.stepping import single_step  # noqa: E402
 from toro_envs.wbc import WholeBodyControl  # noqa: E402
 
-GOAL_RATIO = 2.0
+GOAL_RATIO = {"standing": 1.6, "pushed": None, "walking": 2.2}
 SCENES = {"rect_table": SceneConfig(table="rect_table"), "floor": SceneConfig(table=None)}
 
 
@@ -96,14 +101,51 @@ def measure(model: mujoco.MjModel, blocks: int, steps: int, push: bool) -> dict:
             rows[f"{key}_wall"].append(wall / n)
             rows[f"{key}_cpu"].append(cpu / n)
         methods.append(ctrl.last.solution.method)
+    out = _summary(rows)
+    out.update(blocks=blocks, steps=steps, qp_method_counts={m: methods.count(m) for m in sorted(set(methods))})
+    return out
+
+
+def _summary(rows: dict[str, list[float]]) -> dict:
+    """Medians [us per step] and the ratio wbc.step / bare per block (median, IQR), both clocks."""
     r = {k: np.array(v) for k, v in rows.items()}
-    us = 1e6
-    out = {f"{k}_us": float(np.median(v) * us) for k, v in r.items()}
+    out = {f"{k}_us": float(np.median(v) * 1e6) for k, v in r.items()}
     for clock in ("wall", "cpu"):
         ratios = r[f"step_{clock}"] / r[f"bare_{clock}"]
         out[f"ratio_{clock}_median"] = float(np.median(ratios))
         out[f"ratio_{clock}_iqr"] = [float(np.percentile(ratios, 25)), float(np.percentile(ratios, 75))]
-    out.update(blocks=blocks, steps=steps, qp_method_counts={m: methods.count(m) for m in sorted(set(methods))})
+    return out
+
+
+def measure_walking(model: mujoco.MjModel, steps: int) -> dict:
+    """One scripted step (toro_envs.stepping) in blocks of ``steps`` ticks: each tick's wbc.step
+    timed alone, a bare block of mj_step from the block's first state; per-step times and ratio."""
+    wbc, targets = _standing(model)
+    wbc.step(targets, 300)
+    d, ctrl = wbc.data, wbc.controller
+    bare = mujoco.MjData(model)
+    rows = {k: [] for k in ("bare_wall", "bare_cpu", "step_wall", "step_cpu")}
+    methods: dict[str, int] = {}
+    wall = cpu = 0.0
+    n = 0
+    for tick in single_step(wbc, targets):
+        if n == 0:
+            mujoco.mj_copyData(bare, model, d)
+        w0, c0 = time.perf_counter(), time.process_time()
+        wbc.step(tick.targets)
+        wall += time.perf_counter() - w0
+        cpu += time.process_time() - c0
+        m = ctrl.last.solution.method
+        methods[m] = methods.get(m, 0) + 1
+        n += 1
+        if n == steps:
+            bw, bc = _timed(_bare_steps, model, bare, steps)
+            for key, value in (("bare_wall", bw), ("bare_cpu", bc), ("step_wall", wall), ("step_cpu", cpu)):
+                rows[key].append(value / steps)
+            wall = cpu = 0.0
+            n = 0
+    out = _summary(rows)
+    out.update(blocks=len(rows["bare_wall"]), steps=steps, qp_method_counts=methods)
     return out
 
 
@@ -141,19 +183,22 @@ def main() -> None:
             "nv": int(model.nv),
             "standing": measure(model, args.blocks, args.steps, push=False),
             "pushed": measure(model, args.blocks, args.steps, push=True),
+            "walking": measure_walking(model, args.steps),
             "qp_usage": qp_usage(model),
         }
     print("Controller speed: medians over interleaved blocks, per physics step; ratio = wbc.step / bare mj_step "
-          "(goal <= 2.0), by wall clock and by this process's CPU time")
+          "(goals: standing <= 1.6, walking <= 2.2), by wall clock and by this process's CPU time")
     print(f"{'scene':<11} {'case':<9} {'bare [us]':>10} {'wbc.step [us]':>14} {'compute [us]':>13} "
           f"{'ratio wall':>11} {'ratio CPU':>10} {'CPU-ratio IQR':>14}")
     for name, r in results["scenes"].items():
-        for case in ("standing", "pushed"):
+        for case in ("standing", "pushed", "walking"):
             x = r[case]
             iqr = x["ratio_cpu_iqr"]
+            compute = f"{x['compute_cpu_us']:>13.1f}" if "compute_cpu_us" in x else f"{'-':>13}"
             print(f"{name:<11} {case:<9} {x['bare_cpu_us']:>10.1f} {x['step_cpu_us']:>14.1f} "
-                  f"{x['compute_cpu_us']:>13.1f} {x['ratio_wall_median']:>11.2f} {x['ratio_cpu_median']:>10.2f} "
+                  f"{compute} {x['ratio_wall_median']:>11.2f} {x['ratio_cpu_median']:>10.2f} "
                   f"{iqr[0]:>7.2f}-{iqr[1]:<6.2f}")
+        print(f"{'':<11} walking wrench-distribution paths per tick: {r['walking']['qp_method_counts']}")
         print(f"{'':<11} wrench-distribution paths per tick: {r['qp_usage']}")
     print("(times: CPU time per step)")
     args.out.parent.mkdir(parents=True, exist_ok=True)
