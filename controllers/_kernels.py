@@ -189,9 +189,12 @@ def tick(q: np.ndarray, v: np.ndarray, contacts: np.ndarray, jfull: np.ndarray, 
         return TICK_BAD_STATE
     s = t_posture.sum() + t_com.sum() + t_com_vel.sum() + t_base_rot.sum() + t_base_omega.sum() + t_com_acc.sum()
     s += t_hands.sum() + t_hand_vels.sum()
+    wk = ws_views(ws, n, k, e_count, nv)
+    for i in range(k):
+        if wk.foot_mode[i] != 0.0:
+            s += wk.foot_target[i].sum() + wk.foot_twist[i].sum()
     if not math.isfinite(s):
         return TICK_BAD_TARGETS
-    wk = ws_views(ws, n, k, e_count, nv)
     iw = iws_views(iws, n, e_count, nv)
     pt = pattern_views(pat, k)
 
@@ -459,6 +462,31 @@ def _ws_sizes(n: int, k: int, e_count: int, nv: int) -> tuple:
     """Lengths of the :class:`Workspace` fields, in their order."""
     return (n, n, 6, 6 * e_count, 6 * k, 36 * k, 6, 6 * k, 3, n, n, 6, N_GAINS_FIXED + 3 * n, 16 * k, k,
             16 * k, 6 * k, k, 6 * e_count * n, 6 * e_count * nv)
+
+
+@njit(**_JIT)
+def bound_pattern(base: np.ndarray, out: np.ndarray, rows: np.ndarray, in_qp: np.ndarray, bounds: np.ndarray,
+                  weight: float) -> None:
+    """out = a contact pattern's array base (:class:`Pattern` layout) with per-foot normal force
+    bounds (a contact plan): for each foot i in the QP, the stacked rows ``rows[:, i]`` of its f_z
+    lower and upper bound get bounds[:, i] = (f_min, f_max) [N], its f_z entry is free unless the two
+    are equal, and its default share of the weight [N] is ``weight f_max / sum(f_max)``."""
+    out[:] = base
+    k = in_qp.shape[0]
+    m = 6 * k
+    total = 0.0
+    for i in range(k):
+        if in_qp[i]:
+            total += bounds[1, i]
+    for i in range(k):
+        if not in_qp[i]:
+            continue
+        f_min, f_max = bounds[0, i], bounds[1, i]
+        out[3 + rows[0, i], m] = -f_min
+        out[3 + rows[1, i], m] = f_max
+        out[1, 6 * i + 2] = 1.0 if f_min != f_max else 0.0
+        for c in range(6):
+            out[2, 6 * i + c] = weight * f_max / total
 
 
 def ws_size(n: int, k: int, e_count: int, nv: int) -> int:

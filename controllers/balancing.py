@@ -279,6 +279,7 @@ class BalancingController:
         self._pin_arrays = (self.data.J, self.data.Jcom, self.data.com[0], self.data.Minv)
         self._landed = np.ones(k, dtype=bool)  # contact plan: which feet have landed (FootTarget)
         self._planned = False  # whether the last tick ran under a contact plan
+        self._bounds = np.zeros((2, k))  # the plan's normal force bounds of this tick (f_min, f_max) [N]
         self._zero_vels = np.zeros((self._h, WRENCH))
         self._target_shapes = ((3,), (3,), (3, 3), (3,), (3,), (self.n,))
         self._patterns: dict[bytes, dict] = {}
@@ -453,6 +454,7 @@ class BalancingController:
             raise ValueError(f"state.q must be finite with shape ({m.nq},) and state.v with shape ({m.nv},)")
         elif code == _kernels.TICK_BAD_TARGETS:
             targets._validate_full(self._h, self.n)  # names the target
+            self._validate_feet(targets.feet or ())
             raise ValueError("targets contain NaN or inf")
         else:
             solution = None
@@ -477,27 +479,45 @@ class BalancingController:
         if all(f.swing for f in feet):
             raise ValueError("targets.feet plans every foot in swing: at least one foot must stand")
         in_qp = np.zeros(k, dtype=bool)
-        bounds = np.zeros((2, k))
+        bounds = self._bounds
         for i, f in enumerate(feet):
-            load = float(f.load)
+            load = f.load
             if not 0.0 <= load <= 1.0:  # NaN fails too
                 raise ValueError(f"targets.feet[{i}].load must lie in [0, 1], got {f.load!r}")
-            f_min = cm.f_min if f.f_min is None else float(f.f_min)
-            if not (math.isfinite(f_min) and f_min >= 0.0):
+            f_min = cm.f_min if f.f_min is None else f.f_min
+            if not (f_min >= 0.0 and math.isfinite(f_min)):
                 raise ValueError(f"targets.feet[{i}].f_min must be a finite force >= 0 N or None, got {f.f_min!r}")
-            wk.foot_mode[i] = 0.0 if f.pose is None else 1.0
-            if f.pose is not None:
-                wk.foot_target[i] = _finite(f.pose, (4, 4), f"targets.feet[{i}].pose")
-            wk.foot_twist[i] = 0.0 if f.twist is None else _finite(f.twist, (6,), f"targets.feet[{i}].twist")
+            # shapes here, finiteness in the kernel (TICK_BAD_TARGETS names them through _validate_feet)
+            pose, twist = f.pose, f.twist
+            if pose is None:
+                wk.foot_mode[i] = 0.0
+            else:
+                wk.foot_mode[i] = 1.0
+                wk.foot_target[i] = pose if type(pose) is np.ndarray and pose.shape == _S44 else \
+                    _finite(pose, _S44, f"targets.feet[{i}].pose")
+            if twist is None:
+                wk.foot_twist[i] = 0.0
+            else:
+                wk.foot_twist[i] = twist if type(twist) is np.ndarray and twist.shape == _S6 else \
+                    _finite(twist, _S6, f"targets.feet[{i}].twist")
             if f.swing:
                 self._landed[i] = False
             elif not self._landed[i]:
                 self._landed[i] = self._touchdown(i, state, touching, f.pose)
             in_qp[i] = self._landed[i] and touching[i] and load > 0.0
-            bounds[1, i] = load * cm.f_max
-            bounds[0, i] = min(f_min, bounds[1, i])
+            f_max = load * cm.f_max
+            bounds[1, i] = f_max
+            bounds[0, i] = f_min if f_min < f_max else f_max
         self._planned = True
         return in_qp, bounds
+
+    def _validate_feet(self, feet: tuple[FootTarget, ...]) -> None:
+        """Raises ValueError naming a foot target with NaN or inf."""
+        for i, f in enumerate(feet):
+            if f.pose is not None:
+                _finite(f.pose, _S44, f"targets.feet[{i}].pose")
+            if f.twist is not None:
+                _finite(f.twist, _S6, f"targets.feet[{i}].twist")
 
     def _touchdown(self, i: int, state: RobotState, touching: np.ndarray, target: np.ndarray | None) -> bool:
         """Whether foot i lands this tick: it touches, carries ``touchdown_force`` and is within
@@ -521,19 +541,11 @@ class BalancingController:
 
     def _bounded_pattern(self, pattern: dict, in_qp: np.ndarray, bounds: np.ndarray) -> np.ndarray:
         """The pattern's constants (:class:`controllers._kernels.Pattern` layout) with this tick's
-        normal force bounds, free entries and load-proportional default shares."""
-        pat = pattern["pat"].copy()
-        m = WRENCH * self._k
-        rows = pattern["bound_rows"]
-        loads = np.where(in_qp, bounds[1], 0.0)
-        total = loads.sum()
-        for i in np.flatnonzero(in_qp):
-            f_min, f_max = bounds[0, i], bounds[1, i]
-            pat[3 + rows[0, i], m] = -f_min
-            pat[3 + rows[1, i], m] = f_max
-            pat[1, WRENCH * i + 2] = float(f_min != f_max)
-            pat[2, WRENCH * i : WRENCH * i + WRENCH] = self.mass * self.g0[2] * loads[i] / total
-        return pat
+        normal force bounds, free entries and load-proportional default shares (one array per
+        pattern, rewritten every tick)."""
+        live = pattern["live"]
+        _kernels.bound_pattern(pattern["pat"], live, pattern["bound_rows"], in_qp, bounds, self.mass * self.g0[2])
+        return live
 
     def _kernel_targets(self, t: Targets) -> tuple[np.ndarray, ...]:
         """The targets as the kernel's float arrays, shapes checked (finiteness: in the kernel).
@@ -630,6 +642,7 @@ class BalancingController:
                 fz = WRENCH * np.arange(k) + 2
                 pattern["bound_rows"] = np.array([qp0.G.shape[0] + np.cumsum(lo)[fz] - 1,
                                                   qp0.G.shape[0] + lo.sum() + np.cumsum(up)[fz] - 1])
+                pattern["live"] = pat.copy()
             self._patterns[key] = pattern
         return pattern
 
