@@ -34,7 +34,8 @@ class StepScript:
         land_depth: the lowering target's depth below the sole's start height, so that the foot
             compliance presses it onto the ground with the touchdown force.
         min_load: load bound of the landing foot until its touchdown is detected (above zero, so it
-            can enter the wrench distribution).
+            can enter the wrench distribution). The minimum normal force follows the load ramps
+            (``ContactModel.f_min`` times the ramp), so that the unloading foot may carry less.
         max_land_time: the landing phase ends in an error if no touchdown comes by then.
     """
 
@@ -81,6 +82,7 @@ def single_step(wbc: WholeBodyControl, hold: Targets, script: StepScript = StepS
         RuntimeError: the lowered foot never touched down within ``max_land_time``.
     """
     dt, ctrl, sw = wbc.dt, wbc.controller, script.swing
+    f_min = ctrl.config.contact.f_min  # lowered with the load: the unloading foot may carry less
     st = 1 - sw
     soles = [wbc.data.site(s) for s in wbc.controller.config.feet]
     start = np.eye(4)
@@ -106,7 +108,7 @@ def single_step(wbc: WholeBodyControl, hold: Targets, script: StepScript = StepS
     for k in ticks(script.shift_time):
         com_move(com0, over, k * dt, script.shift_time)
         ramp = min_jerk((k * dt / script.shift_time - script.unload_from) / (1.0 - script.unload_from))[0]
-        yield StepTick("shift", replace(targets, feet=feet(load=1.0 - ramp)))
+        yield StepTick("shift", replace(targets, feet=feet(load=1.0 - ramp, f_min=f_min * (1.0 - ramp))))
     vel[:], acc[:] = 0.0, 0.0
     for phase, total, goal in (("lift", script.lift_time, start[:3, 3] + (0, 0, script.lift_height)),
                                ("hold", script.hold_time, None),
@@ -131,7 +133,7 @@ def single_step(wbc: WholeBodyControl, hold: Targets, script: StepScript = StepS
             break
         ramp = 0.0 if landed_at is None else min_jerk((k - landed_at) * dt / script.load_time)[0]
         load = script.min_load + (1.0 - script.min_load) * ramp
-        yield StepTick("land", replace(targets, feet=feet(load=load, pose=pose, twist=twist)))
+        yield StepTick("land", replace(targets, feet=feet(load=load, f_min=f_min * ramp, pose=pose, twist=twist)))
     else:
         raise RuntimeError(f"the lowered foot did not touch down within {script.max_land_time} s")
     twist[:] = 0.0
