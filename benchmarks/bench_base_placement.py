@@ -93,7 +93,7 @@ def reach_ball() -> tuple[np.ndarray, float]:
 
 
 def _init(positioning_error: float, yaw_error: float, ball: tuple[np.ndarray, float]) -> None:
-    env = gym.make(ENV_ID, obs_mode="pointcloud", action_mode="wbc_setpoint", camera_period=10_000,
+    env = gym.make(ENV_ID, obs_mode="pointcloud", action_mode="wbc_setpoint", camera_fps=None,
                    positioning_error=positioning_error, yaw_error=yaw_error)
     expert = DecisionProbe(env, ExpertConfig(cube=positioning_error))
     _worker.update(env=env, expert=expert, ball=ball, error=(positioning_error, yaw_error))

@@ -6,7 +6,9 @@ Gymnasium's Humanoid-v5 measured in the same run.
 Real-time factor (RTF) = simulated seconds per second of this process's CPU time; the ratio
 column is RTF(env) / RTF(Humanoid-v5). CPU time leaves out the time other processes hold the
 cores of a shared machine (the wall-clock figures are in the JSON too, as ``*_wall``). Random
-actions; resets are excluded from the timing.
+actions; resets are excluded from the timing. The camera modes run the head camera at its default
+rate (``camera_fps``, the Xtion's 30 Hz); the "frames/s sim" column is the delivered camera rate, the
+number of fresh frames (``frame_age`` 0) per simulated second of the timed steps.
 """
 
 from __future__ import annotations
@@ -31,20 +33,23 @@ def measure(env_id: str, steps: int, seed: int = 0, **kwargs) -> dict:
     env.reset(seed=seed)
     env.action_space.seed(seed)
     actions = [env.action_space.sample() for _ in range(steps)]
-    wall, cpu, done_steps = 0.0, 0.0, 0
+    wall, cpu, done_steps, frames = 0.0, 0.0, 0, 0
     for a in actions:
         t0, c0 = time.perf_counter(), time.process_time()
-        _, _, terminated, truncated, _ = env.step(a)
+        obs, _, terminated, truncated, _ = env.step(a)
         wall += time.perf_counter() - t0
         cpu += time.process_time() - c0
         done_steps += 1
+        frames += isinstance(obs, dict) and bool(obs["frame_age"][0] == 0)
         if terminated or truncated:
             env.reset()
     dt = env.unwrapped.dt
+    camera_less = kwargs.get("obs_mode", "state") == "state"
     env.close()
     sps, sps_wall = done_steps / cpu, done_steps / wall
     return {"env": env_id, "obs_mode": kwargs.get("obs_mode", "-"), "steps": done_steps, "steps_per_s": sps,
-            "dt": dt, "rtf": sps * dt, "steps_per_s_wall": sps_wall, "rtf_wall": sps_wall * dt}
+            "dt": dt, "rtf": sps * dt, "steps_per_s_wall": sps_wall, "rtf_wall": sps_wall * dt,
+            "camera_frames_per_sim_s": None if camera_less else frames / (done_steps * dt)}
 
 
 def main() -> None:
@@ -61,12 +66,14 @@ def main() -> None:
     ref_rtf = float(np.mean([ref["rtf"], ref_after["rtf"]]))
     ref_rtf_wall = float(np.mean([ref["rtf_wall"], ref_after["rtf_wall"]]))
     print("per second of CPU time of this process")
-    print(f"{'env':28s} {'obs':11s} {'steps/s':>9s} {'RTF':>7s} {'RTF / Humanoid-v5':>18s}")
+    print(f"{'env':28s} {'obs':11s} {'steps/s':>9s} {'RTF':>7s} {'RTF / Humanoid-v5':>18s} {'frames/s sim':>13s}")
     print(f"{'Humanoid-v5':28s} {'-':11s} {ref['steps_per_s']:9.0f} {ref_rtf:7.1f} {1.0:18.3f}")
     for r in rows:
         r["rtf_ratio"] = r["rtf"] / ref_rtf
         r["rtf_ratio_wall"] = r["rtf_wall"] / ref_rtf_wall
-        print(f"{r['env']:28s} {r['obs_mode']:11s} {r['steps_per_s']:9.1f} {r['rtf']:7.2f} {r['rtf_ratio']:18.3f}")
+        hz = r["camera_frames_per_sim_s"]
+        print(f"{r['env']:28s} {r['obs_mode']:11s} {r['steps_per_s']:9.1f} {r['rtf']:7.2f} {r['rtf_ratio']:18.3f} "
+              f"{'-' if hz is None else f'{hz:.1f}':>13s}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps({"reference": {"env": "Humanoid-v5", "rtf": ref_rtf, "rtf_wall": ref_rtf_wall,
                                                   "runs": [ref, ref_after]}, "clock": "process CPU time",

@@ -253,7 +253,7 @@ def main() -> None:
     t_all = time.perf_counter()
     options = {"table": "round_table", "table_height": args.table_height,
                "object": {"kind": "box", "size": tuple(args.size), "xy": tuple(args.xy), "yaw": args.yaw}}
-    env = gym.make(ENV_ID, obs_mode="pointcloud", action_mode="wbc_setpoint", camera_period=10_000)
+    env = gym.make(ENV_ID, obs_mode="pointcloud", action_mode="wbc_setpoint", camera_fps=None)
     cmap = CapabilityMap.load()
     ref = referee_reachability(env, options, cmap)
     cands = np.asarray(ref["candidates"])

@@ -66,7 +66,7 @@ def episode(cfg: dict) -> dict:
     from expert.stages import command
     from toro_envs import constants as C
 
-    env = gym.make(ENV_ID, obs_mode="pointcloud", action_mode="wbc_setpoint", camera_period=10_000)
+    env = gym.make(ENV_ID, obs_mode="pointcloud", action_mode="wbc_setpoint", camera_fps=None)
     options = {"table": "rect_table", "table_height": cfg["table_height"], "start_base": 0,
                "object": {"kind": "sphere", "size": (cfg["radius"],), "xy": tuple(cfg["xy"]), "mass": 0.15}}
     wrapped = FixedOptions(env, options)

@@ -82,7 +82,7 @@ def run(env_id: str, episodes: int, seed: int, out: Path, baselines: list[str], 
         if new_file:
             writer.writeheader()
         for baseline in baselines:
-            kwargs = dict(obs_mode="pointcloud", action_mode="wbc_setpoint", camera_period=10_000, **env_kwargs)
+            kwargs = dict(obs_mode="pointcloud", action_mode="wbc_setpoint", camera_fps=None, **env_kwargs)
             env = gym.make(env_id, **kwargs, **({"render_mode": "rgb_array"} if video else {}))
             if video:
                 env = gym.wrappers.RecordVideo(env, str(out / f"video_{baseline}"), episode_trigger=_first_episode,

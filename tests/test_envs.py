@@ -196,7 +196,7 @@ def test_object_pose_only_in_the_state_mode(env_id: str, mode: str) -> None:
     """Compares values, not names: the camera modes' state vector and every info hold nothing equal
     to the object's true position or quaternion; the state mode's observation holds both, where its
     docs say (after proprioception and goal: position (3), quaternion (4))."""
-    env = gym.make(env_id, obs_mode=mode, camera_period=1000)
+    env = gym.make(env_id, obs_mode=mode, camera_fps=None)
     u = env.unwrapped
     obs, info = env.reset(seed=5)
     table = info["table"]

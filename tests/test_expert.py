@@ -23,7 +23,7 @@ STEP_BUDGET = 400
 def test_expert_grasps_a_sphere_in_reach() -> None:
     """Seed 2 of TORO/Grasp-v0: an apple-like sphere on the rectangular table, within reach. The
     episode is bounded by an explicit step budget (8 s simulated), far below the env's limit."""
-    env = gym.make("TORO/Grasp-v0", obs_mode="pointcloud", action_mode="wbc_setpoint", camera_period=10_000)
+    env = gym.make("TORO/Grasp-v0", obs_mode="pointcloud", action_mode="wbc_setpoint", camera_fps=None)
     expert = GraspExpert(env, ExpertConfig(max_steps=STEP_BUDGET))
     log = expert.run(2)
     u = env.unwrapped
@@ -126,7 +126,7 @@ def test_base_rules_choose_bases_the_object_is_reachable_from() -> None:
     from expert.perception.primitives import Primitive
     from toro_envs.scene import se2_to_matrix
 
-    env = gym.make("TORO/GraspReposition-v0", obs_mode="pointcloud", action_mode="wbc_setpoint", camera_period=10_000)
+    env = gym.make("TORO/GraspReposition-v0", obs_mode="pointcloud", action_mode="wbc_setpoint", camera_fps=None)
     expert = GraspExpert(env)
     ctx = expert.start(0)
     cands = np.asarray(ctx.table["base_candidates"])

@@ -26,6 +26,10 @@ def xtion_axial_sigma(z: np.ndarray) -> np.ndarray:
 #: Disparity quantisation: depth steps grow with z^2, about 3 mm at 1 m.
 XTION_QUANT_AT_1M = 0.003
 XTION_LATERAL_PX = 0.8
+#: The Xtion's frame rate [Hz] (depth and colour streams at 320 x 240).
+XTION_FPS = 30.0
+#: Tolerance of the frame clock's comparison of step times with frame ticks [ticks].
+TICK_TOL = 1e-9
 
 
 @dataclass(frozen=True)
@@ -46,20 +50,68 @@ class DepthNoise:
     max_range: float = 3.5
 
 
+class FrameClock:
+    """When a camera with frame rate ``fps`` [Hz] delivers frames to a loop of step ``dt`` [s].
+
+    A frame is captured at the first step at or after each tick k / fps (k = 0, 1, ...) of the
+    clock, step n being at time n * dt: at 30 Hz and 20 ms steps on steps 0, 2, 4, 5, 7, 9, 10, ...
+    (3 of every 5). At most one frame per step: several ticks within one step give one frame.
+    ``fps`` None: no ticks; frames only where the caller captures one anyway (:meth:`captured`).
+    """
+
+    def __init__(self, fps: float | None, dt: float) -> None:
+        if fps is not None and not (np.isfinite(fps) and fps > 0):
+            raise ValueError(f"a camera frame rate must be > 0 Hz (or None for no periodic frames), got {fps!r}")
+        self.fps, self.dt = fps, dt
+        self.reset()
+
+    def reset(self) -> None:
+        """A new episode: the next tick is at time 0; no frame yet."""
+        self._next_tick = 0
+        self.capture_step: int | None = None
+
+    def due(self, step: int) -> bool:
+        """Whether a frame is captured at ``step`` (a tick fell since the last capture)."""
+        return self.fps is not None and step * self.dt * self.fps >= self._next_tick - TICK_TOL
+
+    def captured(self, step: int) -> None:
+        """A frame was captured at ``step``; the next one is due at the first tick after it."""
+        self.capture_step = step
+        if self.fps is not None:
+            self._next_tick = int(np.floor(step * self.dt * self.fps + TICK_TOL)) + 1
+
+    def age(self, step: int) -> float:
+        """Time since the last capture at ``step`` [s]."""
+        if self.capture_step is None:
+            raise ValueError("no frame captured yet this episode; call captured() first")
+        return (step - self.capture_step) * self.dt
+
+
 class HeadCamera:
     """Renders the ``head_rgbd`` camera and turns depth into a world-frame point cloud.
+
+    One MuJoCo renderer, made once and reused for every frame; one scene update per frame
+    (:meth:`rgbd` renders both images from it). Its offscreen buffer is the image's size: MuJoCo
+    otherwise allocates the model's ``offwidth`` x ``offheight`` (1280 x 960 in ``scene.xml``) and
+    clears all of it at every frame.
 
     Args:
         model: compiled model with the camera.
         camera: camera name.
         width, height: image size [px] (the Xtion's 320 x 240 mode by default).
+        color: whether colour images are wanted (:meth:`rgb`, :meth:`rgbd`): the buffer is
+            multisampled as MuJoCo's default offscreen buffer (``offsamples``). False: depth only,
+            without multisampling; the depth images are the same (the depth of a multisampled
+            buffer is read from one sample), at a fraction of the rendering cost.
     """
 
-    def __init__(self, model: mujoco.MjModel, camera: str = "head_rgbd", width: int = 320, height: int = 240) -> None:
+    def __init__(self, model: mujoco.MjModel, camera: str = "head_rgbd", width: int = 320, height: int = 240,
+                 color: bool = True) -> None:
         self.model = model
         self.cam_id = model.camera(camera).id
         self.width, self.height = width, height
-        self._renderer = mujoco.Renderer(model, height, width)
+        self.color = color
+        self._renderer = _offscreen_renderer(model, width, height, model.vis.quality.offsamples if color else 0)
         # Software (Mesa) rendering spends most of its time on shadows and the floor's reflection,
         # which a depth sensor's colour stream does not need.
         flags = self._renderer.scene.flags
@@ -69,47 +121,68 @@ class HeadCamera:
         self.focal = 0.5 * height / np.tan(0.5 * fovy)  # square pixels [px]
         u = np.arange(width) + 0.5 - width / 2
         v = np.arange(height) + 0.5 - height / 2
-        self._u, self._v = np.meshgrid(u, v)
+        self._u, self._v = (a.ravel() for a in np.meshgrid(u, v))
+        self._depth_buffer = np.empty((height, width), dtype=np.float32)
 
     def close(self) -> None:
         self._renderer.close()
 
     def rgb(self, data: mujoco.MjData) -> np.ndarray:
         """RGB image (H, W, 3) uint8."""
-        self._renderer.disable_depth_rendering()
-        self._renderer.update_scene(data, camera=self.cam_id)
-        return self._renderer.render().copy()
+        self._update(data)
+        return self._render_rgb()
 
     def depth(self, data: mujoco.MjData, noise: DepthNoise | None, rng: np.random.Generator) -> np.ndarray:
-        """Depth image (H, W) float32 [m] along the optical axis; invalid pixels are 0."""
-        self._renderer.enable_depth_rendering()
+        """Depth image (H, W) float32 [m] along the optical axis with ``noise`` (:func:`noisy_depth`);
+        invalid pixels are 0."""
+        self._update(data)
+        return noisy_depth(self._render_depth(), noise, rng)
+
+    def rgbd(self, data: mujoco.MjData, noise: DepthNoise | None,
+             rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """RGB (H, W, 3) uint8 and depth (as :meth:`depth`) of one frame (one scene update)."""
+        self._update(data)
+        depth = noisy_depth(self._render_depth(), noise, rng)
+        return self._render_rgb(), depth
+
+    def _update(self, data: mujoco.MjData) -> None:
         self._renderer.update_scene(data, camera=self.cam_id)
-        z = self._renderer.render().astype(np.float64)
+
+    def _render_depth(self) -> np.ndarray:
+        self._renderer.enable_depth_rendering()
+        z = self._renderer.render(out=self._depth_buffer).astype(np.float64)
         self._renderer.disable_depth_rendering()
-        if noise is not None and noise.scale > 0:
-            z = z + rng.normal(size=z.shape) * noise.scale * xtion_axial_sigma(z)
-            if noise.quantize:
-                step = XTION_QUANT_AT_1M * z**2
-                z = np.round(z / step) * step
-        lo, hi = (noise.min_range, noise.max_range) if noise is not None else (0.0, np.inf)
-        z[(z < lo) | (z > hi) | ~np.isfinite(z)] = 0.0
-        return z.astype(np.float32)
+        return z
+
+    def _render_rgb(self) -> np.ndarray:
+        if not self.color:
+            raise ValueError("this HeadCamera renders depth only; make it with color=True for RGB images")
+        return self._renderer.render().copy()
 
     def points(self, data: mujoco.MjData, depth: np.ndarray, noise: DepthNoise | None,
-               rng: np.random.Generator) -> np.ndarray:
-        """World-frame points (M, 3) [m] of the valid depth pixels."""
-        valid = depth > 0
-        z = depth[valid].astype(np.float64)
+               rng: np.random.Generator, min_z: float = -np.inf) -> np.ndarray:
+        """World-frame points (M, 3) [m] of the valid depth pixels, those at or below the world height
+        ``min_z`` [m] left out (their other two coordinates are never computed)."""
+        valid = depth.ravel() > 0
+        z = depth.ravel()[valid].astype(np.float64)
         u, v = self._u[valid], self._v[valid]
         if noise is not None and noise.scale > 0:  # lateral noise in pixels
             u = u + rng.normal(size=u.shape) * XTION_LATERAL_PX * noise.scale
             v = v + rng.normal(size=v.shape) * XTION_LATERAL_PX * noise.scale
-        # MuJoCo cameras look along -z with x right and y up. The rotation is written out per axis:
-        # a tall (M, 3) @ (3, 3) BLAS call goes multi-threaded and is ten times slower on a busy machine.
-        rot = data.cam_xmat[self.cam_id].reshape(3, 3)
-        x, y = u * (z / self.focal), -v * (z / self.focal)
-        return (x[:, None] * rot[:, 0] - z[:, None] * rot[:, 2] + y[:, None] * rot[:, 1]
-                + data.cam_xpos[self.cam_id])
+        # MuJoCo cameras look along -z with x right and y up. Each world axis is one pass over flat
+        # arrays: a tall (M, 3) @ (3, 3) BLAS call goes multi-threaded and is ten times slower on a
+        # busy machine.
+        rot, pos = data.cam_xmat[self.cam_id].reshape(3, 3), data.cam_xpos[self.cam_id]
+        scale = z / self.focal
+        x, y = u * scale, -v * scale
+
+        def world(axis: int, keep: np.ndarray | slice) -> np.ndarray:
+            r = rot[axis]
+            return x[keep] * r[0] - z[keep] * r[2] + y[keep] * r[1] + pos[axis]
+
+        height = world(2, slice(None))
+        keep = height > min_z
+        return np.column_stack([world(0, keep), world(1, keep), height[keep]])
 
     def intrinsics(self) -> np.ndarray:
         """Pinhole matrix K (3, 3) [px] of the image (:func:`camera_intrinsics`)."""
@@ -173,6 +246,31 @@ def place_camera(model: mujoco.MjModel, data: mujoco.MjData, camera_id: int, pos
     mujoco.mju_mat2Quat(model.cam_quat[camera_id], local.flatten())
     mujoco.mj_kinematics(model, data)
     mujoco.mj_camlight(model, data)
+
+
+def noisy_depth(z: np.ndarray, noise: DepthNoise | None, rng: np.random.Generator) -> np.ndarray:
+    """Rendered depth (H, W) [m] -> the sensor's depth image (H, W) float32 [m]: axial noise, disparity
+    quantisation, and 0 outside the valid range (``noise``; None: exact depth, every finite depth valid)."""
+    if noise is not None and noise.scale > 0:
+        z = z + rng.normal(size=z.shape) * noise.scale * xtion_axial_sigma(z)
+        if noise.quantize:
+            step = XTION_QUANT_AT_1M * z**2
+            z = np.round(z / step) * step
+    lo, hi = (noise.min_range, noise.max_range) if noise is not None else (0.0, np.inf)
+    z[(z < lo) | (z > hi) | ~np.isfinite(z)] = 0.0
+    return z.astype(np.float32)
+
+
+def _offscreen_renderer(model: mujoco.MjModel, width: int, height: int, samples: int) -> mujoco.Renderer:
+    """A renderer whose offscreen buffer is (width, height) with ``samples`` multisampling; the model's
+    own buffer settings (which the env's viewer renderer reads) are put back."""
+    vis = model.vis
+    saved = vis.global_.offwidth, vis.global_.offheight, vis.quality.offsamples
+    vis.global_.offwidth, vis.global_.offheight, vis.quality.offsamples = width, height, samples
+    try:
+        return mujoco.Renderer(model, height, width)
+    finally:
+        vis.global_.offwidth, vis.global_.offheight, vis.quality.offsamples = saved
 
 
 def fixed_size(points: np.ndarray, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:

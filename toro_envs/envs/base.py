@@ -26,7 +26,7 @@ from toro_envs import constants as C
 from toro_envs.command import Command
 from toro_envs.readout import RobotReadout
 from toro_envs.scene import Scene, SceneConfig, build_scene, matrix_to_se2, se2_to_matrix
-from toro_envs.sensors import DepthNoise, HeadCamera, fixed_size
+from toro_envs.sensors import XTION_FPS, DepthNoise, FrameClock, HeadCamera, fixed_size
 from toro_envs.wbc import WholeBodyControl
 
 OBS_MODES = ("state", "pointcloud", "rgbd")
@@ -120,9 +120,17 @@ class ToroEnv(gym.Env, EzPickle):
         * ``"state"``: flat Box = proprioception (below) + the task's goal + the task's privileged
           state (e.g. the object's pose and size).
         * ``"pointcloud"``: Dict(state = proprioception + goal, points = (N, 3) float32 world-frame
-          head-camera cloud with the Xtion noise model, mask = (N,) valid points), no object pose.
+          head-camera cloud with the Xtion noise model, floor removed, mask = (N,) valid points,
+          frame_age), no object pose.
         * ``"rgbd"``: Dict(state = proprioception + goal, rgb = (240, 320, 3) uint8,
-          depth = (240, 320) float32 [m]), no object pose.
+          depth = (240, 320) float32 [m], frame_age), no object pose.
+
+    The camera runs at its own rate (``camera_fps``, the Xtion's 30 Hz by default): a frame is
+    captured at the first env step at or after each tick k / ``camera_fps`` of the episode's clock
+    (at 30 Hz and 20 ms steps on 3 of every 5 steps, :class:`toro_envs.sensors.FrameClock`), at
+    reset and after a relocation. Between frames the camera entries repeat the last frame;
+    ``frame_age`` (1,) float64 is the time since its capture [s] (0 on a fresh frame). The state part
+    is always fresh. ``pointcloud`` renders depth alone; ``rgbd`` both images from one scene update.
 
     Proprioception (``PROPRIO_DIM`` = 91): body joint angles (25) and neck angles (2) [rad]; body
     joint velocities (25) [rad/s]; pelvis position (3) [m], quaternion (w, x, y, z) (4), linear
@@ -156,10 +164,9 @@ class ToroEnv(gym.Env, EzPickle):
         hand_step, hand_rot_step: scale of the ``hand_delta`` increments [m], [rad] per step.
         target_leash: largest distance of the hand target from the actual TCP [m].
         reset_noise_scale: uniform perturbation of the waist and arm angles at reset [rad].
-        camera_period: the head camera is rendered every this many env steps (and at reset); in
-            between, ``pointcloud``/``rgbd`` observations repeat the last images (the state part is
-            always fresh). 1 renders every step; a scripted policy that perceives now and then
-            can run much faster with a larger period.
+        camera_fps: the head camera's frame rate in the ``pointcloud``/``rgbd`` observations [Hz]
+            (see above); None: frames only at reset and after a relocation, for a scripted policy
+            that takes its clouds on demand from :meth:`head_pointcloud`.
         fall_height: the pelvis below this height [m] ends the episode (``"fall_pelvis_height"``).
         workspace_box: (lo, hi) corners (x, y, z) [m] of the box the ``hand_delta`` hand target stays
             in, in the pelvis' yaw frame with its origin at the pelvis.
@@ -185,14 +192,14 @@ class ToroEnv(gym.Env, EzPickle):
                  control_dt: float = 0.02, pointcloud_size: int = 8192, sensor_noise: float = 1.0,
                  width: int = 480, height: int = 360, settle_time: float = 0.1, hand_step: float = 0.01,
                  hand_rot_step: float = 0.05, target_leash: float = 0.15, reset_noise_scale: float = 0.005,
-                 camera_period: int = 1, fall_height: float = FALL_HEIGHT,
+                 camera_fps: float | None = XTION_FPS, fall_height: float = FALL_HEIGHT,
                  workspace_box: tuple[tuple[float, float, float], tuple[float, float, float]] = WORKSPACE_BOX) -> None:
         # Subclasses call EzPickle.__init__ again with all their arguments (pickling re-creates them).
         EzPickle.__init__(self, obs_mode=obs_mode, action_mode=action_mode, render_mode=render_mode,
                           control_dt=control_dt, pointcloud_size=pointcloud_size, sensor_noise=sensor_noise,
                           width=width, height=height, settle_time=settle_time, hand_step=hand_step,
                           hand_rot_step=hand_rot_step, target_leash=target_leash,
-                          reset_noise_scale=reset_noise_scale, camera_period=camera_period, fall_height=fall_height,
+                          reset_noise_scale=reset_noise_scale, camera_fps=camera_fps, fall_height=fall_height,
                           workspace_box=workspace_box)
         _check_choice("obs_mode", obs_mode, OBS_MODES)
         _check_choice("action_mode", action_mode, self.action_modes())
@@ -217,9 +224,8 @@ class ToroEnv(gym.Env, EzPickle):
         if not (np.isfinite(reset_noise_scale) and 0 <= reset_noise_scale <= 0.05):
             raise ValueError(f"reset_noise_scale must lie in [0, 0.05] rad, got {reset_noise_scale!r}")
         self.reset_noise_scale = reset_noise_scale
-        if int(camera_period) != camera_period or camera_period < 1:
-            raise ValueError(f"camera_period must be an integer >= 1, got {camera_period!r}")
-        self.camera_period = int(camera_period)
+        self.camera_fps = camera_fps
+        self._frames = FrameClock(camera_fps, self._dt)
         if not (np.isfinite(fall_height) and fall_height >= 0):
             raise ValueError(f"fall_height must be a height >= 0 m, got {fall_height!r}")
         self.fall_height = float(fall_height)
@@ -260,12 +266,13 @@ class ToroEnv(gym.Env, EzPickle):
             n = visible + self.privileged_dim
             return spaces.Box(-OBS_BOUND, OBS_BOUND, (n,), dtype=np.float64)
         state = spaces.Box(-OBS_BOUND, OBS_BOUND, (visible,), dtype=np.float64)
+        age = spaces.Box(0.0, OBS_BOUND, (1,), dtype=np.float64)
         if self.obs_mode == "pointcloud":
             n = self.pointcloud_size
             return spaces.Dict({"state": state, "points": spaces.Box(-100.0, 100.0, (n, 3), dtype=np.float32),
-                                "mask": spaces.MultiBinary(n)})
+                                "mask": spaces.MultiBinary(n), "frame_age": age})
         return spaces.Dict({"state": state, "rgb": spaces.Box(0, 255, (240, 320, 3), dtype=np.uint8),
-                            "depth": spaces.Box(0.0, 10.0, (240, 320), dtype=np.float32)})
+                            "depth": spaces.Box(0.0, 10.0, (240, 320), dtype=np.float32), "frame_age": age})
 
     def _setpoint_space(self) -> dict[str, spaces.Space]:
         inf = np.inf
@@ -350,6 +357,8 @@ class ToroEnv(gym.Env, EzPickle):
         if self._camera is not None:
             self._camera.close()
             self._camera = None
+        self._camera_obs = None  # the first observation of the episode has a fresh frame
+        self._frames.reset()
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
@@ -581,21 +590,28 @@ class ToroEnv(gym.Env, EzPickle):
         if self.obs_mode == "state":
             return np.concatenate([visible, self._privileged_obs()])
         steps = self.episode.steps
-        if self._camera_obs is None or steps == 0 or steps % self.camera_period == 0:
+        if self._camera_obs is None or self._frames.due(steps):
             self._camera_obs = self._render_camera_obs()
-        return {"state": visible, **{k: v.copy() for k, v in self._camera_obs.items()}}
+            self._frames.captured(steps)
+        return {"state": visible, **{k: v.copy() for k, v in self._camera_obs.items()},
+                "frame_age": np.array([self._frames.age(steps)])}
 
     def _render_camera_obs(self) -> dict[str, np.ndarray]:
-        if self._camera is None:
-            self._camera = HeadCamera(self.model, C.HEAD_CAMERA)
         if self.obs_mode == "pointcloud":
             points, mask = self.head_pointcloud(self.pointcloud_size)
             return {"points": points, "mask": mask.astype(np.int8)}
-        depth = self._camera.depth(self.data, self.noise, self._sensor_rng)
-        return {"rgb": self._camera.rgb(self.data), "depth": depth}
+        rgb, depth = self._head_camera().rgbd(self.data, self.noise, self._sensor_rng)
+        return {"rgb": rgb, "depth": depth}
+
+    def _head_camera(self) -> HeadCamera:
+        """The head camera of this scene, made at its first use; colour images only in ``rgbd`` mode."""
+        if self._camera is None:
+            self._camera = HeadCamera(self.model, C.HEAD_CAMERA, color=self.obs_mode == "rgbd")
+        return self._camera
 
     def head_pointcloud(self, n: int | None = None, min_height: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
-        """The head camera's cloud in world [m], floor removed (z > ``min_height``).
+        """The head camera's cloud in world [m], floor removed (z > ``min_height`` [m]), from a frame
+        rendered now, whatever ``camera_fps`` (on demand; the observation's frame stays as it was).
 
         Args:
             n: fixed size (seeded subsampling / zero padding); None: all valid points.
@@ -603,11 +619,9 @@ class ToroEnv(gym.Env, EzPickle):
         Returns:
             points (n or M, 3) float32 and the validity mask (n or M,) bool.
         """
-        if self._camera is None:
-            self._camera = HeadCamera(self.model, C.HEAD_CAMERA)
-        depth = self._camera.depth(self.data, self.noise, self._sensor_rng)
-        pts = self._camera.points(self.data, depth, self.noise, self._sensor_rng)
-        pts = pts[pts[:, 2] > min_height]
+        camera = self._head_camera()
+        depth = camera.depth(self.data, self.noise, self._sensor_rng)
+        pts = camera.points(self.data, depth, self.noise, self._sensor_rng, min_z=min_height)
         if n is None:
             return pts.astype(np.float32), np.ones(len(pts), dtype=bool)
         return fixed_size(pts, n, self._sensor_rng)
