@@ -56,6 +56,8 @@ class BalanceEnv(ToroEnv):
 
     ## Version history
     * v0: first version.
+      Camera observations (``pointcloud``, ``rgbd``) come at the camera's 30 Hz with ``frame_age``
+      (``camera_fps``; before the first release they were rendered every step, ``camera_period``).
     """
 
     def __init__(self, push_impulse: tuple[float, float] = (5.0, 20.0), push_duration: float = 0.1,

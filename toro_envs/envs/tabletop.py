@@ -126,6 +126,8 @@ class ReachEnv(TableTopEnv):
     ## Version history
     * v0: first version (before the first release the distance and orientation terms became
       bounded rewards instead of penalties).
+      Camera observations (``pointcloud``, ``rgbd``) come at the camera's 30 Hz with ``frame_age``
+      (``camera_fps``; before the first release they were rendered every step, ``camera_period``).
     """
 
     goal_dim = 7
@@ -229,6 +231,8 @@ class GraspEnv(TableTopEnv):
     ## Version history
     * v0: first version (before the first release the reach term became a bounded reward instead
       of a distance penalty).
+      Camera observations (``pointcloud``, ``rgbd``) come at the camera's 30 Hz with ``frame_age``
+      (``camera_fps``; before the first release they were rendered every step, ``camera_period``).
     """
 
     privileged_dim = 19
@@ -353,6 +357,8 @@ class GraspRepositionEnv(GraspEnv):
 
     ## Version history
     * v0: first version (``relocate`` locomotion mode).
+      Camera observations (``pointcloud``, ``rgbd``) come at the camera's 30 Hz with ``frame_age``
+      (``camera_fps``; before the first release they were rendered every step, ``camera_period``).
     """
 
     extra_action_dim = 4
