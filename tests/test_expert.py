@@ -42,7 +42,7 @@ def test_expert_grasps_a_sphere_in_reach() -> None:
 
 
 def test_expert_step_budget_ends_the_episode() -> None:
-    env = gym.make("TORO/Grasp-v0", obs_mode="pointcloud", action_mode="wbc_setpoint", camera_period=10_000)
+    env = gym.make("TORO/Grasp-v0", obs_mode="pointcloud", action_mode="wbc_setpoint", camera_fps=None)
     log = GraspExpert(env, ExpertConfig(max_steps=20)).run(2)
     assert not log.success and log.failure == "step budget" and log.sim_s == pytest.approx(20 * 0.02)
     with pytest.raises(ValueError, match="max_steps"):
@@ -93,7 +93,7 @@ def test_stages_on_one_context() -> None:
     """Seed 2 of TORO/Grasp-v0, stage by stage on the episode's context: perception finds the
     sphere where it is (the referee's check), its grasps are counted in the log, and a top grasp
     is pressed down only as far as the hand stays clear of the table."""
-    env = gym.make("TORO/Grasp-v0", obs_mode="pointcloud", action_mode="wbc_setpoint", camera_period=10_000)
+    env = gym.make("TORO/Grasp-v0", obs_mode="pointcloud", action_mode="wbc_setpoint", camera_fps=None)
     expert = GraspExpert(env)
     ctx = expert.start(2)
     assert ctx.readout is env.unwrapped.readout and ctx.table["base_candidates"] is not None
