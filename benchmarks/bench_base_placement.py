@@ -62,7 +62,7 @@ from expert.stages import command  # noqa: E402
 from reachability.kinematics import ChainKinematics  # noqa: E402
 from toro_envs.locomotion import draw_positioning_error  # noqa: E402
 from toro_envs.robot import MANIPULATION_CHAIN, TORO_XML, Robot  # noqa: E402
-from toro_envs.scene import se2_to_matrix  # noqa: E402
+from toro_envs.spatial import se2_to_matrix  # noqa: E402
 
 ENV_ID = "TORO/GraspReposition-v0"
 RULES = tuple(b for b in BASELINES if b != "no_reposition")

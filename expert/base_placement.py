@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from toro_envs.scene import se2_to_matrix
+from toro_envs.spatial import se2_to_matrix
 
 
 def hip_frames(bases_se2: np.ndarray, pelvis_height: float) -> np.ndarray:

@@ -16,7 +16,7 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 import toro_envs
 import toro_envs.envs.base
 from toro_envs import constants as C
-from toro_envs.envs.base import quat_wxyz
+from toro_envs.spatial import quat_wxyz
 
 ENV_IDS = list(toro_envs.ENV_IDS)
 

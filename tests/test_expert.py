@@ -124,7 +124,7 @@ def test_base_rules_choose_bases_the_object_is_reachable_from() -> None:
     from expert.base_placement import hip_frames, rank_bases
     from expert.grasps import plan_grasps
     from expert.perception.primitives import Primitive
-    from toro_envs.scene import se2_to_matrix
+    from toro_envs.spatial import se2_to_matrix
 
     env = gym.make("TORO/GraspReposition-v0", obs_mode="pointcloud", action_mode="wbc_setpoint", camera_fps=None)
     expert = GraspExpert(env)

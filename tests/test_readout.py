@@ -9,7 +9,7 @@ import pytest
 
 import toro_envs  # noqa: F401
 from toro_envs import constants as C
-from toro_envs.envs.base import quat_wxyz
+from toro_envs.spatial import quat_wxyz
 
 
 @pytest.fixture(scope="module")

@@ -12,9 +12,7 @@ from toro_envs.scene import (
     SceneConfig,
     build_scene,
     load_table,
-    matrix_to_se2,
     place_on_table,
-    se2_to_matrix,
 )
 
 
@@ -61,11 +59,6 @@ def test_table_height_and_objects_rest(name: str, height: float) -> None:
     for w, loc in zip(scene.base_candidates_world(), scene.table.base_candidates, strict=True):
         assert np.hypot(*(w[:2] - centre)) == pytest.approx(np.hypot(*loc[:2]), abs=1e-9)
         assert np.cos(w[2] - loc[2] - 0.3) == pytest.approx(1.0, abs=1e-9)
-
-
-def test_se2_round_trip() -> None:
-    t = se2_to_matrix(0.3, -0.2, 2.5, z=0.4)
-    np.testing.assert_allclose(matrix_to_se2(t), (0.3, -0.2, 2.5))
 
 
 def test_bad_inputs() -> None:

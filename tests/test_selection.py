@@ -12,7 +12,7 @@ from expert.grasps import HandSpec, plan_grasps
 from expert.perception.primitives import Plane, Primitive
 from expert.selection import HandSpheres, SelectionWeights, closeness, hand_collisions, select_grasps
 from reachability import CapabilityMap, OrientationSet
-from toro_envs.scene import se2_to_matrix
+from toro_envs.spatial import se2_to_matrix
 
 
 @pytest.fixture(scope="module")

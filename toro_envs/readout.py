@@ -24,7 +24,7 @@ import numpy as np
 
 from controllers import Targets
 from toro_envs import constants as C
-from toro_envs.scene import matrix_to_se2
+from toro_envs.spatial import matrix_to_se2
 
 #: Corner sites of each sole (front/back, left/right), in this order per foot.
 SOLE_CORNERS = ("fl", "fr", "bl", "br")

@@ -23,6 +23,7 @@ import numpy as np
 import yaml
 
 from toro_envs.robot import ASSETS, TORO_SCENE_XML
+from toro_envs.spatial import matrix_to_se2, se2_to_matrix
 from toro_envs.tags import TAG_FAMILY, check_tag_id, sheet_width, tag_image
 
 SCENES = ASSETS / "scenes"
@@ -35,20 +36,6 @@ TAG_PLATE_THICKNESS = 0.001
 _TAG_TEXTURE_PX_PER_CELL = 16
 _OBJECT_RGBA = {"sphere": (0.75, 0.12, 0.10, 1.0), "box": (0.15, 0.45, 0.75, 1.0),
                 "cylinder": (0.20, 0.62, 0.25, 1.0)}
-
-
-def se2_to_matrix(x: float, y: float, yaw: float, z: float = 0.0) -> np.ndarray:
-    """4x4 pose of a planar (x [m], y [m], yaw [rad]) at height z [m]."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    t = np.eye(4)
-    t[:2, :2] = [[c, -s], [s, c]]
-    t[:3, 3] = (x, y, z)
-    return t
-
-
-def matrix_to_se2(t: np.ndarray) -> np.ndarray:
-    """Planar part (x, y, yaw) of a 4x4 pose, (3,)."""
-    return np.array([t[0, 3], t[1, 3], math.atan2(t[1, 0], t[0, 0])])
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,8 @@ import open3d as o3d
 from scipy.optimize import least_squares
 from scipy.spatial import ConvexHull, QhullError
 
+from toro_envs.spatial import rot_z
+
 from .primitives import sdf_box
 
 _EZ = np.array([0.0, 0.0, 1.0])
@@ -62,11 +64,6 @@ class FitContext:
     viewpoint: np.ndarray | None
     rng: np.random.Generator
     refine: bool = True
-
-
-def _rot_z(theta: float) -> np.ndarray:
-    c, s = np.cos(theta), np.sin(theta)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def _pose(rot: np.ndarray, center: np.ndarray) -> np.ndarray:
@@ -382,7 +379,7 @@ def _refine_box(
     hi = np.array([x0[0] + SHRINK, x0[1] + GROW, x0[2] + SHRINK, x0[3] + GROW, 0.3, x0[5] + GROW])
     lo[1], hi[0] = max(lo[1], 0.001), min(hi[0], -0.001)
     lo[3], hi[2] = max(lo[3], 0.001), min(hi[2], -0.001)
-    rot0 = _rot_z(yaw0)[:2, :2]
+    rot0 = rot_z(yaw0)[:2, :2]
 
     def to_box(x):
         mid = np.column_stack([0.5 * (x[:, 0] + x[:, 1]), 0.5 * (x[:, 2] + x[:, 3])]) @ rot0.T + c0
@@ -401,7 +398,7 @@ def _refine_box(
     yaw = float(np.mod(yaw + 0.5 * np.pi, np.pi) - 0.5 * np.pi)
     if top - bottom <= 0.0:
         return None
-    return _pose(_rot_z(yaw), np.array([cx, cy, 0.5 * (top + bottom)])), np.array([ex, ey, top - bottom])
+    return _pose(rot_z(yaw), np.array([cx, cy, 0.5 * (top + bottom)])), np.array([ex, ey, top - bottom])
 
 
 def _unseen_sides(
@@ -417,7 +414,7 @@ def _unseen_sides(
     Returns:
         centre x, y and extents x, y of the corrected footprint, [m].
     """
-    rot = _rot_z(yaw)[:2, :2]
+    rot = rot_z(yaw)[:2, :2]
     local = (q[:, :2] - center) @ rot
     on_top = np.abs(q[:, 2] - top) < ctx.inlier
     on_side = (q[:, 2] < top - 2.0 * ctx.inlier) & (q[:, 2] > bottom)

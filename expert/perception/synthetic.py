@@ -26,6 +26,7 @@ import numpy as np
 import open3d as o3d
 
 from toro_envs.sensors import XTION_AXIAL_A, XTION_AXIAL_B, XTION_AXIAL_Z0, XTION_LATERAL_PX, XTION_QUANT_AT_1M
+from toro_envs.spatial import rot_z
 
 from .primitives import Primitive
 
@@ -190,8 +191,7 @@ class ObjectSpec:
 
 
 def _pose(center: np.ndarray, yaw: float = 0.0, lying: bool = False) -> np.ndarray:
-    c, s = np.cos(yaw), np.sin(yaw)
-    rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    rz = rot_z(yaw)
     pose = np.eye(4)
     # lying: the shape's z (cylinder axis) goes along the world x before the yaw
     pose[:3, :3] = rz @ (

@@ -11,8 +11,8 @@ import pinocchio as pin
 
 from expert.context import EpisodeContext
 from expert.planning import PlannedMotion
-from toro_envs.envs.base import quat_wxyz
 from toro_envs.robot import MANIPULATION_CHAIN
+from toro_envs.spatial import quat_wxyz
 
 
 def chain_q(ctx: EpisodeContext) -> np.ndarray:

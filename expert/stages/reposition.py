@@ -15,7 +15,7 @@ from expert.grasps import GraspSet
 from expert.selection import Selection
 from expert.stages import command
 from expert.stages.perceive import work_point
-from toro_envs.scene import se2_to_matrix
+from toro_envs.spatial import se2_to_matrix
 
 #: A candidate base nearer than this to the robot's base is where it stands [m].
 SAME_BASE_DISTANCE = 0.05

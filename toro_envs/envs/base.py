@@ -25,8 +25,9 @@ from controllers import Targets
 from toro_envs import constants as C
 from toro_envs.command import Command
 from toro_envs.readout import RobotReadout
-from toro_envs.scene import Scene, SceneConfig, build_scene, matrix_to_se2, se2_to_matrix
+from toro_envs.scene import Scene, SceneConfig, build_scene
 from toro_envs.sensors import XTION_FPS, DepthNoise, FrameClock, HeadCamera, fixed_size
+from toro_envs.spatial import matrix_to_se2, quat_to_mat, quat_wxyz, rotvec_to_mat, se2_to_matrix
 from toro_envs.wbc import WholeBodyControl
 
 OBS_MODES = ("state", "pointcloud", "rgbd")
@@ -49,32 +50,6 @@ PROPRIO_DIM = 25 + 2 + 25 + 13 + 6 + 10 + 7 + 3
 def _check_choice(name: str, value: Any, valid: tuple) -> None:
     if value not in valid:
         raise ValueError(f"{name}={value!r} is not valid; valid values: {', '.join(map(repr, valid))}")
-
-
-def quat_wxyz(rot: np.ndarray) -> np.ndarray:
-    """Rotation matrix (3, 3) -> quaternion (w, x, y, z), w >= 0."""
-    q = np.empty(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(rot).flatten())
-    return q if q[0] >= 0 else -q
-
-
-def quat_to_mat(q: np.ndarray) -> np.ndarray:
-    """Quaternion (w, x, y, z) -> rotation matrix (3, 3); the quaternion is normalised first."""
-    q = np.asarray(q, dtype=float)
-    norm = np.linalg.norm(q)
-    if not norm > 1e-9:
-        raise ValueError("a target quaternion must not be zero")
-    out = np.empty(9)
-    mujoco.mju_quat2Mat(out, q / norm)
-    return out.reshape(3, 3)
-
-
-def rotvec_to_mat(r: np.ndarray) -> np.ndarray:
-    """Rotation vector (3,) [rad] -> matrix (3, 3)."""
-    q = np.empty(4)
-    angle = float(np.linalg.norm(r))
-    mujoco.mju_axisAngle2Quat(q, r / angle if angle > 1e-12 else np.array([1.0, 0, 0]), angle)
-    return quat_to_mat(q)
 
 
 class TableSemantics(Mapping):

@@ -11,7 +11,7 @@ from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
 from toro_envs import constants as C
-from toro_envs.envs.base import ToroEnv, quat_to_mat, quat_wxyz
+from toro_envs.envs.base import ToroEnv
 from toro_envs.locomotion import Relocate
 from toro_envs.scene import (
     OBJECT_KINDS,
@@ -20,10 +20,9 @@ from toro_envs.scene import (
     SceneConfig,
     TableInfo,
     load_table,
-    matrix_to_se2,
     place_on_table,
-    se2_to_matrix,
 )
+from toro_envs.spatial import matrix_to_se2, quat_wxyz, rot_z, se2_to_matrix
 
 #: Where the right hand works well at table height, in the pelvis frame [m] (x ahead, y left).
 REACH_ZONE = ((0.30, 0.45), (-0.30, -0.08))
@@ -63,8 +62,7 @@ class TableTopEnv(ToroEnv):
     @staticmethod
     def _pelvis_to_table(table_frame: np.ndarray, base_local: np.ndarray, xy_pelvis: np.ndarray) -> np.ndarray:
         """A point given in a candidate pelvis frame (table frame coordinates of the base) -> table frame xy."""
-        c, s = np.cos(base_local[2]), np.sin(base_local[2])
-        return base_local[:2] + np.array([[c, -s], [s, c]]) @ xy_pelvis
+        return base_local[:2] + rot_z(base_local[2])[:2, :2] @ xy_pelvis
 
     def _sample_object(self, rng: np.random.Generator, table_info, table_frame: np.ndarray,
                        base_local: np.ndarray) -> ObjectSpec:
@@ -429,4 +427,4 @@ def hand_setpoint_from_pose(pose: np.ndarray) -> dict[str, np.ndarray]:
     return {"hand_pos": np.asarray(pose)[:3, 3].copy(), "hand_quat": quat_wxyz(np.asarray(pose)[:3, :3])}
 
 
-__all__ = ["GraspEnv", "GraspRepositionEnv", "ReachEnv", "hand_setpoint_from_pose", "quat_to_mat"]
+__all__ = ["GraspEnv", "GraspRepositionEnv", "ReachEnv", "hand_setpoint_from_pose"]
