@@ -59,9 +59,10 @@ from expert.config import BASELINES, ExpertConfig  # noqa: E402
 from expert.ik import IterationClock  # noqa: E402
 from expert.policy import GraspExpert  # noqa: E402
 from expert.stages import command  # noqa: E402
+from reachability import MANIPULATION_CHAIN  # noqa: E402
 from reachability.kinematics import ChainKinematics  # noqa: E402
 from toro_envs.locomotion import draw_positioning_error  # noqa: E402
-from toro_envs.robot import MANIPULATION_CHAIN, TORO_XML, Robot  # noqa: E402
+from toro_envs.robot import TORO_XML, Robot  # noqa: E402
 from toro_envs.spatial import se2_to_matrix  # noqa: E402
 
 ENV_ID = "TORO/GraspReposition-v0"

@@ -39,7 +39,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from expert.ik import IKSolver  # noqa: E402
-from toro_envs.robot import MANIPULATION_CHAIN, Robot  # noqa: E402
+from reachability import MANIPULATION_CHAIN  # noqa: E402
+from toro_envs.robot import Robot  # noqa: E402
 
 GOAL_RATE = 0.995
 GOAL_MEAN_MS = 1.0

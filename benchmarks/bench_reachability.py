@@ -37,7 +37,7 @@ import pinocchio as pin
 
 from reachability import CapabilityMap, ChainIK, ChainKinematics, body_model_from_mjcf
 from reachability.build import TORO_LINKS, TORO_OBSTACLES, BuildSettings, build_map
-from reachability.maps import TORO_CHAIN, random_poses, shipped_map_path, toro_model_path
+from reachability.maps import MANIPULATION_CHAIN, random_poses, shipped_map_path, toro_model_path
 from reachability.plots import write_figures
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -107,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.skip_build:
         settings = BuildSettings(**cmap.build_info["settings"])
         t = time.perf_counter()
-        built = build_map(model, TORO_CHAIN, model_path, TORO_LINKS, TORO_OBSTACLES, settings,
+        built = build_map(model, MANIPULATION_CHAIN, model_path, TORO_LINKS, TORO_OBSTACLES, settings,
                           workers=args.workers, progress=False)
         seconds = time.perf_counter() - t
         with tempfile.TemporaryDirectory() as tmp:
@@ -160,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
     result["paper_per_ms"] = 2_000
 
     # ---------------------------------------------------------------- accuracy
-    kin = ChainKinematics(model, TORO_CHAIN)
+    kin = ChainKinematics(model, MANIPULATION_CHAIN)
     body = body_model_from_mjcf(str(model_path), model, kin, TORO_LINKS, TORO_OBSTACLES)
     q = kin.sample(rng, 400_000)
     q = q[~body.collides(kin.joint_frames(q))][:200_000]

@@ -38,8 +38,9 @@ from ompl import geometric as og
 from ompl import util as ou
 
 from controllers import com_is_valid, support_margin, support_polygon
+from reachability import MANIPULATION_CHAIN, Chain
 from toro_envs.readout import SOLE_CORNER_SITES
-from toro_envs.robot import MANIPULATION_CHAIN, Chain, Robot, joint_speed_limits
+from toro_envs.robot import Robot, joint_speed_limits
 
 ou.setLogLevel(ou.LogLevel.LOG_WARN)
 

@@ -30,7 +30,7 @@ from reachability.collision import BodyModel, body_model_from_mjcf
 from reachability.ik import ChainIK, IKSettings
 from reachability.kinematics import Chain, ChainKinematics
 from reachability.maps import (
-    TORO_CHAIN,
+    MANIPULATION_CHAIN,
     CapabilityMap,
     ChainMismatchError,
     CubeQuery,
@@ -53,7 +53,7 @@ def __getattr__(name: str):
 
 
 __all__ = [
-    "TORO_CHAIN",
+    "MANIPULATION_CHAIN",
     "BodyModel",
     "BuildSettings",
     "CapabilityMap",

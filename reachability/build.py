@@ -54,7 +54,7 @@ from tqdm import tqdm
 from reachability.collision import BodyModel, body_model_from_mjcf
 from reachability.ik import ChainIK
 from reachability.kinematics import Chain, ChainKinematics
-from reachability.maps import TORO_CHAIN, CapabilityMap, file_sha256, shipped_map_path, toro_model_path
+from reachability.maps import MANIPULATION_CHAIN, CapabilityMap, file_sha256, shipped_map_path, toro_model_path
 from reachability.orientations import N_DIRECTIONS, N_ROLLS, OrientationSet
 
 #: TORO defaults for the body model: the right arm's links, and the rest of the body (legs in the
@@ -459,9 +459,9 @@ def _parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--model", type=Path, default=None, help="MJCF file (default: the TORO model in toro_assets)")
     p.add_argument("--out", type=Path, default=None, help="output .npz (default: the shipped map in assets/maps/)")
-    p.add_argument("--joints", nargs="+", default=list(TORO_CHAIN.joints), help="chain joints, base to tip")
-    p.add_argument("--base", default=TORO_CHAIN.base, help="base frame (body) of the map")
-    p.add_argument("--tip", default=TORO_CHAIN.tip, help="tip frame (site) of the map")
+    p.add_argument("--joints", nargs="+", default=list(MANIPULATION_CHAIN.joints), help="chain joints, base to tip")
+    p.add_argument("--base", default=MANIPULATION_CHAIN.base, help="base frame (body) of the map")
+    p.add_argument("--tip", default=MANIPULATION_CHAIN.tip, help="tip frame (site) of the map")
     p.add_argument("--links", nargs="+", default=list(TORO_LINKS), help="chain bodies covered by spheres")
     p.add_argument("--obstacles", nargs="+", default=list(TORO_OBSTACLES), help="bodies the links must not enter")
     p.add_argument("--resolution", type=float, default=d.resolution, help="voxel edge [m]")

@@ -18,6 +18,11 @@ import pinocchio as pin
 class Chain:
     """A kinematic chain: the joints that move it, the frame it is based on and the tip frame.
 
+    The project's one chain type. It lives here, in the lowest layer that needs it: a map file
+    stores its chain (:meth:`as_strings`), and ``reachability`` may not import ``toro_envs``
+    (DESIGN.md), while ``toro_envs`` and ``expert`` may import ``reachability``. TORO's
+    manipulation chain is :data:`reachability.maps.MANIPULATION_CHAIN`.
+
     Attributes:
         joints: names of the chain's revolute joints, from the base outwards.
         base: name of the pinocchio frame (body) the map is expressed in.

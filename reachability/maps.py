@@ -84,8 +84,10 @@ FILE_KEYS = (
     "build_info",
 )
 
-#: TORO's manipulation chain (DESIGN.md): waist + right arm, base ``pelvis``, tip ``r_hand_tcp``.
-TORO_CHAIN = Chain(
+#: TORO's manipulation chain (DESIGN.md): waist + right arm, base ``pelvis``, tip ``r_hand_tcp``; the
+#: one place that names it (``toro_envs.constants`` reads ``CHAIN_JOINTS``, ``CHAIN_BASE`` and
+#: ``CHAIN_TIP`` from it). The shipped map stores it, so a change here needs a rebuilt map.
+MANIPULATION_CHAIN = Chain(
     joints=("waist", "r_shoulder_pitch", "r_shoulder_abd", "r_upperarm_rot", "r_elbow", "r_forearm_rot", "r_wrist"),
     base="pelvis",
     tip="r_hand_tcp",
@@ -126,7 +128,7 @@ def toro_model_path() -> Path:
 
 
 def shipped_map_path() -> Path:
-    """The prebuilt map for :data:`TORO_CHAIN` in ``assets/maps/``."""
+    """The prebuilt map for :data:`MANIPULATION_CHAIN` in ``assets/maps/``."""
     return Path(str(files("toro_assets"))) / "maps" / SHIPPED_MAP_NAME
 
 
@@ -537,10 +539,10 @@ class CapabilityMap:
 
         Args:
             path: the ``.npz``; None loads the map shipped in ``assets/maps/`` for
-                :data:`TORO_CHAIN`.
+                :data:`MANIPULATION_CHAIN`.
             model_path: the model file the map must have been built from; None: TORO's
                 ``assets/toro/toro.xml``.
-            chain: the chain the map must be for; None: :data:`TORO_CHAIN`.
+            chain: the chain the map must be for; None: :data:`MANIPULATION_CHAIN`.
             check_model: compare the model file's hash (turn off only to inspect old maps).
 
         Returns:
@@ -592,7 +594,7 @@ class CapabilityMap:
         except (ValueError, TypeError, IndexError, json.JSONDecodeError) as exc:
             raise MapFileError(f"map file {path} is corrupt ({exc}); {_rebuild_hint(path)}") from exc
 
-        want_chain = TORO_CHAIN if chain is None else chain
+        want_chain = MANIPULATION_CHAIN if chain is None else chain
         if file_chain != want_chain:
             raise ChainMismatchError(
                 f"map file {path} was built for chain {file_chain} but {want_chain} was asked for; "

@@ -12,7 +12,8 @@ import pytest
 
 import expert.ik as ik_module
 from expert.ik import IKSolver, IterationClock
-from toro_envs.robot import MANIPULATION_CHAIN, Robot
+from reachability import MANIPULATION_CHAIN
+from toro_envs.robot import Robot
 
 #: Correctness tests time the solver by its own CPU time, so that a loaded machine's preemption
 #: cannot make them fail (speed is measured in benchmarks/bench_ik.py).

@@ -7,6 +7,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from reachability import MANIPULATION_CHAIN
 from toro_envs import constants as C
 from toro_envs.robot import TORO_SCENE_XML, TORO_XML, Robot, hand_parameters
 from toro_envs.scene import ObjectSpec, SceneConfig, build_scene, place_on_table
@@ -85,6 +86,19 @@ def test_joints_ranges_torques(robot: Robot) -> None:
         m.sensor(name)
     # Light distal joints carry enough armature not to chatter at 1 ms (TORO_SPEC.md).
     assert min(m.dof_armature[m.joint(j).dofadr[0]] for j in C.BODY_JOINTS) >= 0.02
+
+
+def test_manipulation_chain_is_waist_and_right_arm(robot: Robot) -> None:
+    """The one named chain (reachability) is DESIGN.md's: waist + right arm, pelvis to r_hand_tcp."""
+    assert MANIPULATION_CHAIN.joints == ("waist",) + tuple(f"r_{j}" for j in C.ARM_JOINTS)
+    assert (MANIPULATION_CHAIN.base, MANIPULATION_CHAIN.tip) == (C.BASE_BODY, C.TCP_SITES[0])
+    m = robot.mj_model
+    # The joints are the path from the pelvis to the hand, in order.
+    path, body = [], m.site(MANIPULATION_CHAIN.tip).bodyid[0]
+    while body != m.body(MANIPULATION_CHAIN.base).id:
+        path += [m.joint(j).name for j in range(m.body_jntadr[body], m.body_jntadr[body] + m.body_jntnum[body])]
+        body = m.body_parentid[body]
+    assert tuple(reversed(path)) == MANIPULATION_CHAIN.joints
 
 
 def test_head_camera_field_of_view(robot: Robot) -> None:

@@ -20,7 +20,8 @@ from expert.planning import (
     sole_corners_xy,
     time_parametrize,
 )
-from toro_envs.robot import MANIPULATION_CHAIN, Robot, joint_speed_limits
+from reachability import MANIPULATION_CHAIN
+from toro_envs.robot import Robot, joint_speed_limits
 from toro_envs.scene import SceneConfig, build_scene, place_on_table
 
 TABLE = dict(table="rect_table", table_pose=(0.75, 0.0, 0.0), table_height=0.80)

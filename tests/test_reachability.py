@@ -35,7 +35,7 @@ from reachability import (
 )
 from reachability.build import TORO_LINKS, TORO_OBSTACLES
 from reachability.kinematics import Chain
-from reachability.maps import TORO_CHAIN, random_poses, shipped_map_path, toro_model_path
+from reachability.maps import MANIPULATION_CHAIN, random_poses, shipped_map_path, toro_model_path
 from reachability.orientations import OrientationSet
 
 MODEL = toro_model_path()
@@ -49,7 +49,7 @@ def pm() -> pin.Model:
 
 @pytest.fixture(scope="module")
 def kin(pm) -> ChainKinematics:
-    return ChainKinematics(pm, TORO_CHAIN)
+    return ChainKinematics(pm, MANIPULATION_CHAIN)
 
 
 @pytest.fixture(scope="module")
@@ -64,7 +64,7 @@ def shipped() -> CapabilityMap:
 
 @pytest.fixture(scope="module")
 def small(pm) -> CapabilityMap:
-    return build_map(pm, TORO_CHAIN, MODEL, settings=SMALL, workers=1, progress=False)
+    return build_map(pm, MANIPULATION_CHAIN, MODEL, settings=SMALL, workers=1, progress=False)
 
 
 def collision_free_samples(kin, body, rng, n):
@@ -90,7 +90,7 @@ def test_vectorized_fk_matches_pinocchio(pm, kin):
     q = kin.sample(rng, 30)
     poses = kin.fk(q)
     data = pm.createData()
-    base, tip = pm.getFrameId(TORO_CHAIN.base), pm.getFrameId(TORO_CHAIN.tip)
+    base, tip = pm.getFrameId(MANIPULATION_CHAIN.base), pm.getFrameId(MANIPULATION_CHAIN.tip)
     for i in range(len(q)):
         qf = pin.randomConfiguration(pm)  # every other joint anywhere: they must not matter
         qf[kin.idx_q] = q[i]
@@ -101,7 +101,7 @@ def test_vectorized_fk_matches_pinocchio(pm, kin):
 
 def test_chain_must_be_the_path_from_base_to_tip(pm):
     with pytest.raises(ValueError, match="not the chain"):
-        ChainKinematics(pm, Chain(TORO_CHAIN.joints[1:], "pelvis", "r_hand_tcp"))
+        ChainKinematics(pm, Chain(MANIPULATION_CHAIN.joints[1:], "pelvis", "r_hand_tcp"))
     with pytest.raises(ValueError, match="not in the pinocchio model"):
         ChainKinematics(pm, Chain(("nope",), "pelvis", "r_hand_tcp"))
 
@@ -139,7 +139,7 @@ def test_body_model_is_placed_like_mujoco(pm, kin, body):
     for _ in range(5):
         q = kin.sample(rng, 1)[0]
         data.qpos[:] = mj.key_qpos[stand]
-        for name, v in zip(TORO_CHAIN.joints, q, strict=True):
+        for name, v in zip(MANIPULATION_CHAIN.joints, q, strict=True):
             data.qpos[mj.joint(name).qposadr[0]] = v
         mujoco.mj_kinematics(mj, data)
         frames = kin.joint_frames(q[None])
@@ -178,7 +178,7 @@ def test_body_model_flags_arm_through_the_body(pm, kin, body):
 
 
 def test_shipped_map_is_for_the_chain_and_model(shipped):
-    assert shipped.chain == TORO_CHAIN
+    assert shipped.chain == MANIPULATION_CHAIN
     assert shipped.resolution == pytest.approx(0.05)
     assert shipped.orientations.size == 2400
     assert shipped.source == shipped_map_path()
@@ -372,7 +372,7 @@ def test_compiled_reachability_for_other_roll_counts():
         o = OrientationSet.default(60, n_rolls)
         bits = rng.random((6, 5, 4, o.size)) < 0.4
         bits[[0, -1]] = bits[:, [0, -1]] = bits[:, :, [0, -1]] = False
-        cmap = CapabilityMap.from_bits(np.array([-0.1, -0.1, -0.1]), 0.05, bits, o, TORO_CHAIN, "x")
+        cmap = CapabilityMap.from_bits(np.array([-0.1, -0.1, -0.1]), 0.05, bits, o, MANIPULATION_CHAIN, "x")
         poses = random_poses(rng, 20_000, np.full(3, -0.12), np.full(3, 0.22))
         np.testing.assert_array_equal(cmap.is_reachable(poses), cmap.is_reachable_numpy(poses))
         p32 = poses.astype(np.float32)
@@ -464,11 +464,11 @@ def test_pictures(shipped, tmp_path):
 
 def test_build_is_deterministic_and_independent_of_workers(pm, small):
     tiny = BuildSettings(resolution=0.10, samples=100_000, copies=4, seed=5, chunk=2048)
-    a = build_map(pm, TORO_CHAIN, MODEL, settings=tiny, workers=1, progress=False)
-    b = build_map(pm, TORO_CHAIN, MODEL, settings=tiny, workers=2, progress=False)
+    a = build_map(pm, MANIPULATION_CHAIN, MODEL, settings=tiny, workers=1, progress=False)
+    b = build_map(pm, MANIPULATION_CHAIN, MODEL, settings=tiny, workers=2, progress=False)
     assert a.shape == b.shape and np.array_equal(a.origin, b.origin)
     assert np.array_equal(a.bits(), b.bits())
-    other = build_map(pm, TORO_CHAIN, MODEL, settings=BuildSettings(**{**tiny.__dict__, "seed": 6}), workers=1,
+    other = build_map(pm, MANIPULATION_CHAIN, MODEL, settings=BuildSettings(**{**tiny.__dict__, "seed": 6}), workers=1,
                       progress=False)
     assert not (other.shape == a.shape and np.array_equal(other.bits(), a.bits()))
     # The small map: a coarse grid still shows capability falling off towards the boundary.
@@ -477,7 +477,7 @@ def test_build_is_deterministic_and_independent_of_workers(pm, small):
 
 
 def test_ik_completion_fills_holes_that_ik_reaches(pm, kin, body, small):
-    filled = build_map(pm, TORO_CHAIN, MODEL, settings=BuildSettings(**{**SMALL.__dict__, "ik_fill": 20}),
+    filled = build_map(pm, MANIPULATION_CHAIN, MODEL, settings=BuildSettings(**{**SMALL.__dict__, "ik_fill": 20}),
                        workers=1, progress=False)
     info = filled.build_info["ik_fill"]
     assert info["tried"] == 20 and info["candidates"] > 20 and 0 < info["solved"] <= 20
@@ -528,7 +528,8 @@ def test_stale_hash_gives_an_error_naming_the_build_command(small, tmp_path):
 
 def test_other_chain_gives_an_error(small, tmp_path):
     path = small.save(tmp_path / "m.npz")
-    left = Chain(("waist",) + tuple(j.replace("r_", "l_") for j in TORO_CHAIN.joints[1:]), "pelvis", "l_hand_tcp")
+    left_arm = tuple(j.replace("r_", "l_") for j in MANIPULATION_CHAIN.joints[1:])
+    left = Chain(("waist",) + left_arm, "pelvis", "l_hand_tcp")
     with pytest.raises(ChainMismatchError, match="chain"):
         CapabilityMap.load(path, chain=left)
 

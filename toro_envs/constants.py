@@ -6,6 +6,8 @@ Every other module takes names from here; ids are looked up once at construction
 
 from __future__ import annotations
 
+from reachability.maps import MANIPULATION_CHAIN
+
 SIDES = ("r", "l")
 LEG_JOINTS = ("hip_roll", "hip_pitch", "thigh_rot", "knee", "ankle_roll", "ankle_pitch")
 ARM_JOINTS = ("shoulder_pitch", "shoulder_abd", "upperarm_rot", "elbow", "forearm_rot", "wrist")
@@ -41,9 +43,10 @@ FINGER_JOINTS: dict[str, tuple[str, ...]] = {
 }
 
 #: The manipulation chain of the paper: hip (waist) + right arm, base ``pelvis``, tip ``r_hand_tcp``.
-CHAIN_JOINTS = ("waist",) + tuple(f"r_{j}" for j in ARM_JOINTS)
-CHAIN_BASE = BASE_BODY
-CHAIN_TIP = "r_hand_tcp"
+#: Named once, in :data:`reachability.maps.MANIPULATION_CHAIN` (the shipped map is built for it).
+CHAIN_JOINTS = MANIPULATION_CHAIN.joints
+CHAIN_BASE = MANIPULATION_CHAIN.base
+CHAIN_TIP = MANIPULATION_CHAIN.tip
 
 #: Hand figures stored in the model as MuJoCo custom numerics (read with :func:`hand_parameters`).
 HAND_NUMERICS = ("hand_max_opening", "hand_finger_width", "hand_palm_width", "hand_tcp_depth", "hand_length")

@@ -30,19 +30,6 @@ TORO_XML = ASSETS / "toro" / "toro.xml"
 TORO_SCENE_XML = ASSETS / "toro" / "scene.xml"
 
 
-@dataclass(frozen=True)
-class Chain:
-    """A kinematic chain: the joints that move it, the body it is based on and the tip site."""
-
-    joints: tuple[str, ...]
-    base: str
-    tip: str
-
-
-#: The paper's manipulation chain: waist + right arm (7 DoF), base ``pelvis``, tip ``r_hand_tcp``.
-MANIPULATION_CHAIN = Chain(C.CHAIN_JOINTS, C.CHAIN_BASE, C.CHAIN_TIP)
-
-
 def hand_parameters(model: mujoco.MjModel | None = None) -> dict[str, float]:
     """Hand figures stored in the model (custom numerics ``hand_*``), in meters.
 

@@ -11,7 +11,7 @@ import pinocchio as pin
 
 from expert.context import EpisodeContext
 from expert.planning import PlannedMotion
-from toro_envs.robot import MANIPULATION_CHAIN
+from reachability import MANIPULATION_CHAIN
 from toro_envs.spatial import quat_wxyz
 
 

@@ -28,9 +28,10 @@ from expert.planning import (
 )
 from expert.selection import Selection, select_grasps
 from expert.stages import command
+from reachability import MANIPULATION_CHAIN
 from toro_envs import constants as C
 from toro_envs.readout import RobotReadout
-from toro_envs.robot import MANIPULATION_CHAIN, Robot, joint_speed_limits
+from toro_envs.robot import Robot, joint_speed_limits
 
 #: Safety distance of the planner's collision check [m].
 PLANNER_CLEARANCE = 0.01
