@@ -60,7 +60,7 @@ from expert.ik import IterationClock  # noqa: E402
 from expert.policy import GraspExpert  # noqa: E402
 from expert.stages import command  # noqa: E402
 from reachability import MANIPULATION_CHAIN  # noqa: E402
-from reachability.kinematics import ChainKinematics  # noqa: E402
+from reachability.kinematics import BatchChainFK  # noqa: E402
 from toro_envs.locomotion import draw_positioning_error  # noqa: E402
 from toro_envs.robot import TORO_XML, Robot  # noqa: E402
 from toro_envs.spatial import se2_to_matrix  # noqa: E402
@@ -90,7 +90,7 @@ _worker: dict = {}
 def reach_ball() -> tuple[np.ndarray, float]:
     """A ball in the pelvis frame that holds every TCP position of the chain: centre (3,), radius [m]."""
     robot = Robot(mujoco.MjModel.from_xml_path(str(TORO_XML)))
-    return ChainKinematics(robot.pin_full, MANIPULATION_CHAIN).reach_bound()
+    return BatchChainFK(robot.pin_full, MANIPULATION_CHAIN).reach_bound()
 
 
 def _init(positioning_error: float, yaw_error: float, ball: tuple[np.ndarray, float]) -> None:

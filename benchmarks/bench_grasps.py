@@ -23,7 +23,6 @@ import math
 import platform
 import sys
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -32,35 +31,24 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from expert.grasps import GraspSet, HandSpec, plan_grasps  # noqa: E402
+from expert.perception import Primitive  # noqa: E402
+from toro_envs.spatial import se2_to_matrix  # noqa: E402
 
 PAPER_MS = 10.0
 GOAL_MS = 1.0
 
 
-@dataclass
-class BenchPrimitive:
-    """The attributes of expert.perception.Primitive that the planner reads."""
-
-    kind: str
-    pose: np.ndarray
-    size: np.ndarray
-
-
-def table_primitives() -> dict[str, BenchPrimitive]:
+def table_primitives() -> dict[str, Primitive]:
     """One object of each kind resting on a table top at z = 0.75 m, in front of the robot."""
     table = 0.75
 
     def pose(z: float, yaw: float = 0.3) -> np.ndarray:
-        p = np.eye(4)
-        c, s = math.cos(yaw), math.sin(yaw)
-        p[:3, :3] = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
-        p[:3, 3] = [0.55, -0.15, z]
-        return p
+        return se2_to_matrix(0.55, -0.15, yaw, z=z)
 
     return {
-        "sphere": BenchPrimitive("sphere", pose(table + 0.04), np.array([0.04])),
-        "cylinder": BenchPrimitive("cylinder", pose(table + 0.09), np.array([0.033, 0.18])),
-        "box": BenchPrimitive("box", pose(table + 0.08), np.array([0.06, 0.09, 0.16])),
+        "sphere": Primitive("sphere", pose(table + 0.04), np.array([0.04])),
+        "cylinder": Primitive("cylinder", pose(table + 0.09), np.array([0.033, 0.18])),
+        "box": Primitive("box", pose(table + 0.08), np.array([0.06, 0.09, 0.16])),
     }
 
 
@@ -129,7 +117,7 @@ def print_table(result: dict) -> None:
 # ----------------------------------------- figures ------------------------------------------
 
 
-def _surface(ax, prim: BenchPrimitive, color: str = "0.75", alpha: float = 0.25) -> None:
+def _surface(ax, prim: Primitive, color: str = "0.75", alpha: float = 0.25) -> None:
     rot, t = prim.pose[:3, :3], prim.pose[:3, 3]
     if prim.kind == "sphere":
         u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 40), np.linspace(0, np.pi, 20))
@@ -284,7 +272,7 @@ def draw_hand_frame(path: Path, hand: HandSpec) -> None:
 
     # (b) 3D: one side grasp on a standing cylinder, with a schematic palm.
     ax3 = fig.add_subplot(1, 2, 2, projection="3d")
-    prim = BenchPrimitive("cylinder", np.eye(4), np.array([0.035, 0.16]))
+    prim = Primitive("cylinder", np.eye(4), np.array([0.035, 0.16]))
     prim.pose[:3, 3] = [0, 0, 0.08]
     g = plan_grasps(prim, hand, support_plane=np.array([0.0, 0.0, 1.0, 0.0]))
     # Show the mid-height side grasp whose palm faces the viewer (camera azimuth -35 deg).

@@ -50,7 +50,7 @@ def make_scenes(count: int, seed: int = 2024) -> list[syn.SyntheticScene]:
     scenes = []
     for k in range(count):
         n_obj = int(rng.choice([1, 1, 2, 3]))
-        objects: list[syn.ObjectSpec] = []
+        objects: list[syn.SyntheticObject] = []
         tries = 0
         while len(objects) < n_obj and tries < 200:
             tries += 1
@@ -75,7 +75,7 @@ def make_scenes(count: int, seed: int = 2024) -> list[syn.SyntheticScene]:
     return scenes
 
 
-def _radius(o: syn.ObjectSpec) -> float:
+def _radius(o: syn.SyntheticObject) -> float:
     e = o.truth().extents
     return 0.5 * max(e) if o.kind == "cylinder" else 0.5 * float(np.linalg.norm(e[:2]))
 

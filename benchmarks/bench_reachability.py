@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from reachability import CapabilityMap, ChainIK, ChainKinematics, body_model_from_mjcf
+from reachability import BatchChainFK, CapabilityMap, ChainIK, body_model_from_mjcf
 from reachability.build import TORO_LINKS, TORO_OBSTACLES, BuildSettings, build_map
 from reachability.maps import MANIPULATION_CHAIN, random_poses, shipped_map_path, toro_model_path
 from reachability.plots import write_figures
@@ -160,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
     result["paper_per_ms"] = 2_000
 
     # ---------------------------------------------------------------- accuracy
-    kin = ChainKinematics(model, MANIPULATION_CHAIN)
+    kin = BatchChainFK(model, MANIPULATION_CHAIN)
     body = body_model_from_mjcf(str(model_path), model, kin, TORO_LINKS, TORO_OBSTACLES)
     q = kin.sample(rng, 400_000)
     q = q[~body.collides(kin.joint_frames(q))][:200_000]

@@ -22,7 +22,7 @@ if TYPE_CHECKING:
     from expert.grasps import HandSpec
     from expert.ik import IKSolver
     from expert.perception import ParsedScene, Plane, Primitive
-    from expert.planning import ChainKinematics, ChainPlanner, SceneCollisionChecker
+    from expert.planning import ChainPlanner, SceneCollisionChecker, WholeBodyKinematics
     from expert.selection import HandSpheres
     from reachability import CapabilityMap
     from toro_envs.readout import RobotReadout
@@ -95,7 +95,7 @@ class PlanningTools:
     robot: Robot
     checker: SceneCollisionChecker
     rrt: ChainPlanner
-    kin: ChainKinematics
+    kin: WholeBodyKinematics
     ik: IKSolver
     vmax: np.ndarray
 

@@ -419,7 +419,7 @@ class PlannedMotion:
     path: np.ndarray
 
 
-class ChainKinematics:
+class WholeBodyKinematics:
     """Forward kinematics of the whole robot with the pelvis fixed: hand pose and CoM per chain q.
 
     Args:
@@ -454,7 +454,7 @@ class ChainKinematics:
         return hand, com, pelvis
 
 
-def cartesian_trajectory(kin: ChainKinematics, qpos: np.ndarray, traj: JointTrajectory,
+def cartesian_trajectory(kin: WholeBodyKinematics, qpos: np.ndarray, traj: JointTrajectory,
                          path: np.ndarray | None = None) -> PlannedMotion:
     """The :class:`PlannedMotion` of a timed joint trajectory from the robot state ``qpos``."""
     hand, com, pelvis = kin.evaluate(qpos, traj.q)
@@ -518,7 +518,7 @@ class MotionPlanner:
         self.chain = chain
         self.checker = SceneCollisionChecker(robot.mj_model, chain, clearance=clearance)
         self.planner = ChainPlanner(self.checker, resolution=resolution)
-        self.kinematics = ChainKinematics(robot, chain)
+        self.kinematics = WholeBodyKinematics(robot, chain)
         self.vmax = joint_speed_limits(robot.mj_model, chain.joints)
         self.speed_scale = speed_scale
         self.dt = dt

@@ -28,7 +28,7 @@ and :mod:`reachability.build`, found through ``importlib.resources``).
 
 from reachability.collision import BodyModel, body_model_from_mjcf
 from reachability.ik import ChainIK, IKSettings
-from reachability.kinematics import Chain, ChainKinematics
+from reachability.kinematics import BatchChainFK, Chain
 from reachability.maps import (
     MANIPULATION_CHAIN,
     CapabilityMap,
@@ -59,7 +59,7 @@ __all__ = [
     "CapabilityMap",
     "Chain",
     "ChainIK",
-    "ChainKinematics",
+    "BatchChainFK",
     "ChainMismatchError",
     "CubeQuery",
     "IKSettings",

@@ -1,7 +1,7 @@
 r"""Offline builder of reachability / capability maps: ``python -m reachability.build``.
 
 Forward sampling (Zacharias et al. 2007): draw configurations uniformly inside the joint limits,
-compute the TCP pose of each in numpy batches (:class:`~reachability.kinematics.ChainKinematics`),
+compute the TCP pose of each in numpy batches (:class:`~reachability.kinematics.BatchChainFK`),
 drop those where an arm link enters the body (:class:`~reachability.collision.BodyModel`), and
 set the bit of the pose's voxel and orientation bin.
 
@@ -53,7 +53,7 @@ from tqdm import tqdm
 
 from reachability.collision import BodyModel, body_model_from_mjcf
 from reachability.ik import ChainIK
-from reachability.kinematics import Chain, ChainKinematics
+from reachability.kinematics import BatchChainFK, Chain
 from reachability.maps import MANIPULATION_CHAIN, CapabilityMap, file_sha256, shipped_map_path, toro_model_path
 from reachability.orientations import N_DIRECTIONS, N_ROLLS, OrientationSet
 
@@ -130,7 +130,7 @@ class _Grid:
     resolution: float
 
     @classmethod
-    def around(cls, kin: ChainKinematics, resolution: float) -> _Grid:
+    def around(cls, kin: BatchChainFK, resolution: float) -> _Grid:
         # The reach ball bounds every TCP position; one extra voxel on each side keeps rounding
         # inside. Corners on multiples of the resolution make grids of equal resolution align.
         c, r = kin.reach_bound()
@@ -144,7 +144,7 @@ class _Grid:
 class _Sampler:
     """Everything a worker needs (plain numpy objects, so it pickles and forks cheaply)."""
 
-    kin: ChainKinematics
+    kin: BatchChainFK
     body: BodyModel
     orientations: OrientationSet
     grid: _Grid
@@ -298,7 +298,7 @@ def build_map(
     """
     s = settings if settings is not None else BuildSettings()
     t0 = time.perf_counter()
-    kin = ChainKinematics(model, chain)
+    kin = BatchChainFK(model, chain)
     body = body_model_from_mjcf(str(model_path), model, kin, link_bodies, obstacle_bodies, q_ref, s.margin)
     orient = OrientationSet.default(s.n_directions, s.n_rolls)
     sampler = _Sampler(kin, body, orient, _Grid.around(kin, s.resolution), s)

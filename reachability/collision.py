@@ -12,7 +12,7 @@ that is evaluated for a whole batch of configurations in numpy:
   capsules or spheres, posed as in a reference configuration (the ``stand`` keyframe when the
   model has it), and moving with the chain joint they hang from (the torso and head turn with the
   waist);
-* each link is tested against every obstacle and against the primitives of links that are not
+* each link is tested against every obstacle and against the shapes of links that are not
   its neighbours in the link list (the palm against the upper arm), with a bounding-sphere test
   first so that only nearby pairs cost more.
 
@@ -30,13 +30,13 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
-from reachability.kinematics import ChainKinematics
+from reachability.kinematics import BatchChainFK
 
 BOX, CAPSULE, SPHERE = "box", "capsule", "sphere"
 
 
 @dataclass
-class Primitive:
+class CollisionShape:
     """One obstacle shape in its anchor's frame.
 
     Attributes:
@@ -71,14 +71,14 @@ class Link:
         anchor: index of the chain joint that carries the link.
         centers: sphere centres in the anchor frame, (S, 3), [m].
         radii: sphere radii, (S,), [m].
-        primitives: the link's own shapes (for link-vs-link tests), anchored at ``anchor``.
+        shapes: the link's own shapes (for link-vs-link tests), anchored at ``anchor``.
         name: body name.
     """
 
     anchor: int
     centers: np.ndarray
     radii: np.ndarray
-    primitives: list[Primitive]
+    shapes: list[CollisionShape]
     name: str = ""
 
     @property
@@ -92,7 +92,7 @@ class Link:
         return float(np.max(np.linalg.norm(self.centers - self.bound_center, axis=1) + self.radii))
 
 
-def _spheres(prim: Primitive) -> tuple[np.ndarray, np.ndarray]:
+def _spheres(prim: CollisionShape) -> tuple[np.ndarray, np.ndarray]:
     """Sphere cover of a primitive in its anchor frame: centres (S, 3), radii (S,)."""
     if prim.kind == SPHERE:
         return prim.center[None].copy(), np.array([prim.half[0]])
@@ -119,16 +119,16 @@ class BodyModel:
         margin: extra clearance required between a link sphere and a shape, [m].
     """
 
-    def __init__(self, links: list[Link], obstacles: list[Primitive], margin: float = 0.0) -> None:
+    def __init__(self, links: list[Link], obstacles: list[CollisionShape], margin: float = 0.0) -> None:
         self.links = links
         self.obstacles = obstacles
         self.margin = float(margin)
         # (link index, shape) pairs: every obstacle, and the shapes of non-neighbouring links.
-        self.pairs: list[tuple[int, Primitive]] = []
+        self.pairs: list[tuple[int, CollisionShape]] = []
         for i in range(len(links)):
             self.pairs += [(i, o) for o in obstacles]
             for j in range(i - 1):
-                self.pairs += [(i, p) for p in links[j].primitives]
+                self.pairs += [(i, p) for p in links[j].shapes]
 
     @staticmethod
     def _to_base(frames, anchor: int, local: np.ndarray, idx: np.ndarray | None) -> np.ndarray:
@@ -148,7 +148,7 @@ class BodyModel:
         """Which configurations put a link into the body.
 
         Args:
-            frames: the chain's joint frames from :meth:`ChainKinematics.joint_frames`, rotations
+            frames: the chain's joint frames from :meth:`BatchChainFK.joint_frames`, rotations
                 (3, 3, N) and origins (3, N), all in one frame: the base frame, or (with
                 ``which="moving"``) any frame, e.g. that of the first joint. Entries of joints
                 that no link or shape hangs from may be None.
@@ -247,7 +247,7 @@ def _collision_geoms(mj: mujoco.MjModel, body: str) -> list[int]:
             if mj.geom_bodyid[g] == bid and (mj.geom_contype[g] != 0 or mj.geom_conaffinity[g] != 0)]
 
 
-def _primitive(mj: mujoco.MjModel, g: int, anchor: int, anchor_from_body: pin.SE3) -> Primitive:
+def _collision_shape(mj: mujoco.MjModel, g: int, anchor: int, anchor_from_body: pin.SE3) -> CollisionShape:
     rot = np.zeros(9)
     mujoco.mju_quat2Mat(rot, mj.geom_quat[g])
     body_from_geom = pin.SE3(rot.reshape(3, 3), mj.geom_pos[g].copy())
@@ -255,20 +255,20 @@ def _primitive(mj: mujoco.MjModel, g: int, anchor: int, anchor_from_body: pin.SE
     size = mj.geom_size[g]
     t = mj.geom_type[g]
     name = mj.geom(g).name
+    rotation, center = m.rotation.copy(), m.translation.copy()
     if t == mujoco.mjtGeom.mjGEOM_BOX:
-        return Primitive(BOX, anchor, m.rotation.copy(), m.translation.copy(), size.copy(), name)
+        return CollisionShape(BOX, anchor, rotation, center, size.copy(), name)
     if t == mujoco.mjtGeom.mjGEOM_CAPSULE:
-        return Primitive(CAPSULE, anchor, m.rotation.copy(), m.translation.copy(), np.array([size[0], size[1], 0.0]),
-                         name)
+        return CollisionShape(CAPSULE, anchor, rotation, center, np.array([size[0], size[1], 0.0]), name)
     if t == mujoco.mjtGeom.mjGEOM_SPHERE:
-        return Primitive(SPHERE, anchor, m.rotation.copy(), m.translation.copy(), np.array([size[0], 0.0, 0.0]), name)
+        return CollisionShape(SPHERE, anchor, rotation, center, np.array([size[0], 0.0, 0.0]), name)
     raise ValueError(f"geom {name!r}: only boxes, capsules and spheres are modelled (type {t})")
 
 
 def body_model_from_mjcf(
     mjcf_path: str,
     model: pin.Model,
-    kin: ChainKinematics,
+    kin: BatchChainFK,
     link_bodies: tuple[str, ...],
     obstacle_bodies: tuple[str, ...],
     q_ref: np.ndarray | None = None,
@@ -319,16 +319,17 @@ def body_model_from_mjcf(
         k, m = anchor_of(body)
         if k < 0:
             raise ValueError(f"link body {body!r} is not moved by the chain {kin.chain.joints}")
-        prims = [_primitive(mj, g, k, m) for g in _collision_geoms(mj, body)]
-        prims = [p for p in prims if not (p.kind == BOX and p.half.min() < 0.005)]
-        if not prims:
+        shapes = [_collision_shape(mj, g, k, m) for g in _collision_geoms(mj, body)]
+        shapes = [p for p in shapes if not (p.kind == BOX and p.half.min() < 0.005)]
+        if not shapes:
             raise ValueError(f"link body {body!r} has no collision geoms")
-        cover = [_spheres(p) for p in prims]
-        links.append(Link(k, np.concatenate([c for c, _ in cover]), np.concatenate([r for _, r in cover]), prims, body))
+        cover = [_spheres(p) for p in shapes]
+        centers, radii = np.concatenate([c for c, _ in cover]), np.concatenate([r for _, r in cover])
+        links.append(Link(k, centers, radii, shapes, body))
     obstacles = []
     for body in obstacle_bodies:
         k, m = anchor_of(body)
-        prims = [_primitive(mj, g, k, m) for g in _collision_geoms(mj, body)]
+        shapes = [_collision_shape(mj, g, k, m) for g in _collision_geoms(mj, body)]
         # Thin pads lie on a larger geom of the same body; they add nothing but work.
-        obstacles += [p for p in prims if not (p.kind == BOX and p.half.min() < 0.005)]
+        obstacles += [p for p in shapes if not (p.kind == BOX and p.half.min() < 0.005)]
     return BodyModel(links, obstacles, margin)

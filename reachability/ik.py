@@ -14,7 +14,7 @@ import numpy as np
 import pinocchio as pin
 
 from reachability.collision import BodyModel
-from reachability.kinematics import ChainKinematics
+from reachability.kinematics import BatchChainFK
 
 
 @dataclass
@@ -56,7 +56,7 @@ class ChainIK:
     def __init__(
         self,
         model: pin.Model,
-        kin: ChainKinematics,
+        kin: BatchChainFK,
         body: BodyModel | None = None,
         q_ref: np.ndarray | None = None,
         settings: IKSettings | None = None,

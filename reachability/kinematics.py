@@ -77,11 +77,7 @@ def _matvec(a: np.ndarray, v: np.ndarray) -> np.ndarray:
     return a[:, 0] * v[0] + a[:, 1] * v[1] + a[:, 2] * v[2]
 
 
-def _skew(a: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-
-
-class ChainKinematics:
+class BatchChainFK:
     """Vectorized forward kinematics of ``chain`` in ``model``, poses in the base frame.
 
     The other joints of the model are irrelevant: the chain's joints must be exactly the joints
@@ -145,7 +141,7 @@ class ChainKinematics:
             m = model.jointPlacements[j]
             if k == 0:
                 m = first * m
-            kk = _skew(self.axes[k])
+            kk = pin.skew(self.axes[k])
             self._t[k] = m.translation
             self._abc[k] = np.stack([m.rotation, m.rotation @ kk, m.rotation @ kk @ kk])
         self.tip_rotation = tip_frame.placement.rotation.copy()

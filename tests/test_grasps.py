@@ -18,11 +18,7 @@ import numpy as np
 import pytest
 
 from expert.grasps import CLOSURE_SIGNATURE, GraspSet, HandSpec, plan_grasps
-
-try:  # the real type, once the perception developer has landed it
-    from expert.perception import Primitive as _RealPrimitive
-except ImportError:  # pragma: no cover - depends on the state of the tree
-    _RealPrimitive = None
+from expert.perception import Primitive
 
 MODEL = Path(__file__).resolve().parents[1] / "assets" / "toro" / "toro.xml"
 
@@ -33,14 +29,15 @@ FAR_BELOW = np.array([0.0, 0.0, 1.0, 100.0])  # a support plane 100 m down: no f
 
 @dataclass
 class LocalPrimitive:
-    """Stand-in with the attributes of expert.perception.Primitive (duck typing)."""
+    """Any object with the attributes of expert.perception.Primitive (plan_grasps takes duck types);
+    unlike Primitive it accepts invalid kinds and sizes, so that plan_grasps' own checks are tested."""
 
     kind: str
     pose: np.ndarray
     size: np.ndarray = field(default_factory=lambda: np.zeros(1))
 
 
-PRIMITIVE_TYPES = [LocalPrimitive] + ([_RealPrimitive] if _RealPrimitive is not None else [])
+PRIMITIVE_TYPES = [LocalPrimitive, Primitive]
 
 
 def make(kind: str, pose: np.ndarray, size, cls=LocalPrimitive):

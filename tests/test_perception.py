@@ -13,19 +13,19 @@ TZ = 0.75
 SIZE_TOL = 0.005  # the issue's bound: size within 5 mm at 1 m range
 
 
-def _render(objects: list[syn.ObjectSpec], seed: int, target=None, **cam) -> syn.SyntheticScene:
+def _render(objects: list[syn.SyntheticObject], seed: int, target=None, **cam) -> syn.SyntheticScene:
     """Camera 1 m from ``target`` (default: the first object's centre), 50 deg below horizontal."""
     target = objects[0].pose[:3, 3] if target is None else np.asarray(target, float)
     camera = syn.head_camera(target, distance=1.0, **{"pitch_deg": 50.0, **cam})
     return syn.make_scene(objects, rng=seed, camera=camera, table_z=TZ)
 
 
-def _nearest(res: ParsedScene, obj: syn.ObjectSpec) -> Primitive:
+def _nearest(res: ParsedScene, obj: syn.SyntheticObject) -> Primitive:
     assert res.objects, res.reason
     return min(res.objects, key=lambda o: np.linalg.norm(o.center - obj.pose[:3, 3]))
 
 
-def _size_error(found: Primitive, obj: syn.ObjectSpec) -> float:
+def _size_error(found: Primitive, obj: syn.SyntheticObject) -> float:
     a, b = found.size.copy(), obj.size.copy()
     if found.kind == "box":  # the footprint's x/y order is a convention of each side
         a[:2], b[:2] = np.sort(a[:2]), np.sort(b[:2])

@@ -21,10 +21,10 @@ from scipy.spatial.transform import Rotation
 
 import reachability
 from reachability import (
+    BatchChainFK,
     BuildSettings,
     CapabilityMap,
     ChainIK,
-    ChainKinematics,
     ChainMismatchError,
     IKSettings,
     MapFileError,
@@ -48,8 +48,8 @@ def pm() -> pin.Model:
 
 
 @pytest.fixture(scope="module")
-def kin(pm) -> ChainKinematics:
-    return ChainKinematics(pm, MANIPULATION_CHAIN)
+def kin(pm) -> BatchChainFK:
+    return BatchChainFK(pm, MANIPULATION_CHAIN)
 
 
 @pytest.fixture(scope="module")
@@ -101,9 +101,9 @@ def test_vectorized_fk_matches_pinocchio(pm, kin):
 
 def test_chain_must_be_the_path_from_base_to_tip(pm):
     with pytest.raises(ValueError, match="not the chain"):
-        ChainKinematics(pm, Chain(MANIPULATION_CHAIN.joints[1:], "pelvis", "r_hand_tcp"))
+        BatchChainFK(pm, Chain(MANIPULATION_CHAIN.joints[1:], "pelvis", "r_hand_tcp"))
     with pytest.raises(ValueError, match="not in the pinocchio model"):
-        ChainKinematics(pm, Chain(("nope",), "pelvis", "r_hand_tcp"))
+        BatchChainFK(pm, Chain(("nope",), "pelvis", "r_hand_tcp"))
 
 
 def test_orientation_bins_are_nearest_direction_and_roll_sector():
@@ -143,7 +143,7 @@ def test_body_model_is_placed_like_mujoco(pm, kin, body):
             data.qpos[mj.joint(name).qposadr[0]] = v
         mujoco.mj_kinematics(mj, data)
         frames = kin.joint_frames(q[None])
-        shapes = list(body.obstacles) + [p for lk in body.links for p in lk.primitives]
+        shapes = list(body.obstacles) + [p for lk in body.links for p in lk.shapes]
         for shape in shapes:
             c = shape.center if shape.anchor < 0 else frames[shape.anchor][0][:, :, 0] @ shape.center + \
                 frames[shape.anchor][1][:, 0]

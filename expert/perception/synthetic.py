@@ -133,7 +133,7 @@ class XtionNoise:
 
 
 @dataclass(eq=False)
-class ObjectSpec:
+class SyntheticObject:
     """An object to place in a synthetic scene.
 
     Attributes:
@@ -185,7 +185,7 @@ class ObjectSpec:
                 # stays horizontal for upright and lying cylinders, so the bend never enters the table
                 v[:, 1] += self.deform[0] * (1.0 - (2.0 * v[:, 2] / s[1]) ** 2)
         else:
-            raise ValueError(f"ObjectSpec.shape: unknown shape {self.shape!r}; allowed: {list(SHAPES)}")
+            raise ValueError(f"SyntheticObject.shape: unknown shape {self.shape!r}; allowed: {list(SHAPES)}")
         m.vertices = o3d.utility.Vector3dVector(v @ self.pose[:3, :3].T + self.pose[:3, 3])
         return m
 
@@ -210,7 +210,7 @@ def on_table(
     lying: bool = False,
     deform: np.ndarray | None = None,
     base: float | None = None,
-) -> ObjectSpec:
+) -> SyntheticObject:
     """An object resting on a horizontal surface.
 
     Args:
@@ -220,7 +220,7 @@ def on_table(
         table_z: height of the table top, [m].
         yaw: rotation about world z, [rad].
         lying: cylinders only: axis horizontal instead of upright.
-        deform: see ``ObjectSpec.deform``.
+        deform: see ``SyntheticObject.deform``.
         base: height the object rests on if not the table (stacking), [m].
 
     Returns:
@@ -236,7 +236,7 @@ def on_table(
         half = 0.5 * size[2]
     else:
         half = size[0] if lying else 0.5 * size[1]
-    return ObjectSpec(shape, _pose(np.array([xy[0], xy[1], z0 + half]), yaw, lying), size, deform)
+    return SyntheticObject(shape, _pose(np.array([xy[0], xy[1], z0 + half]), yaw, lying), size, deform)
 
 
 @dataclass(eq=False)
@@ -256,7 +256,7 @@ class SyntheticScene:
     labels: np.ndarray
     organized: np.ndarray
     camera: Camera
-    objects: list[ObjectSpec]
+    objects: list[SyntheticObject]
     table_z: float
 
 
@@ -326,7 +326,7 @@ def table_mesh(
 
 
 def make_scene(
-    objects: list[ObjectSpec],
+    objects: list[SyntheticObject],
     rng: np.random.Generator | int | None = 0,
     camera: Camera | None = None,
     table_z: float = 0.75,
@@ -366,7 +366,7 @@ def make_scene(
     )
 
 
-def random_object(rng: np.random.Generator, shape: str, xy: np.ndarray, table_z: float) -> ObjectSpec:
+def random_object(rng: np.random.Generator, shape: str, xy: np.ndarray, table_z: float) -> SyntheticObject:
     """A graspable object of the given shape with random size, yaw and imperfection.
 
     Sizes: sphere radius 3-6 cm; box extents 4-14 cm (height 4-15 cm); cylinder radius 2.5-5 cm,

@@ -18,10 +18,10 @@ from expert.grasps import GraspSet, plan_grasps, shift_grasps, thumb_shifts, wit
 from expert.ik import IKSolver
 from expert.perception import ParsedScene, Primitive
 from expert.planning import (
-    ChainKinematics,
     ChainPlanner,
     PlannedMotion,
     SceneCollisionChecker,
+    WholeBodyKinematics,
     cartesian_trajectory,
     check_com,
     time_parametrize,
@@ -68,7 +68,7 @@ def planning_tools(readout: RobotReadout) -> PlanningTools:
                                     ignore_bodies=planning.ignore_bodies)
     return PlanningTools(model=m, robot=robot, checker=checker,
                          rrt=ChainPlanner(checker, resolution=PLANNER_RESOLUTION),
-                         kin=ChainKinematics(robot, MANIPULATION_CHAIN),
+                         kin=WholeBodyKinematics(robot, MANIPULATION_CHAIN),
                          ik=IKSolver(robot.pin_full, MANIPULATION_CHAIN.joints, MANIPULATION_CHAIN.tip, C.CHAIN_BASE),
                          vmax=joint_speed_limits(m, MANIPULATION_CHAIN.joints))
 
