@@ -2,11 +2,18 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import pytest
 import yaml
 
 import toro_envs
 from train.train import load_hyperparams, main
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
@@ -42,3 +49,15 @@ def test_evaluate_a_trained_run(tmp_path) -> None:
     assert summary["mean_length"] > 0 and sum(summary["terminations"].values()) == 1
     with pytest.raises(FileNotFoundError, match="train.train"):
         evaluate_main(["--run", str(tmp_path / "nothing")])
+
+
+@pytest.mark.parametrize("module", ["train.train", "train.evaluate", "toro_envs.demo"])
+def test_entry_points_choose_the_gl_backend_in_main_not_on_import(module: str) -> None:
+    """Importing a program's module neither sets MUJOCO_GL nor imports MuJoCo (which fixes its GL
+    backend on import), so that main() can choose the backend."""
+    code = ("import importlib, os, sys; importlib.import_module(sys.argv[1]); "
+            "print(os.environ.get('MUJOCO_GL'), 'mujoco' in sys.modules)")
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    out = subprocess.run([sys.executable, "-c", code, module], env=env, capture_output=True, text=True, check=True,
+                         cwd=ROOT)
+    assert out.stdout.split() == ["None", "False"], out.stderr

@@ -9,16 +9,15 @@ import argparse
 import os
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering without a display
-
-import imageio.v3 as iio  # noqa: E402
-import mujoco  # noqa: E402
-
-from toro_envs.scene import SceneConfig, build_scene, place_on_table  # noqa: E402
-
 
 def render_stand(out: Path, width: int = 960, height: int = 720) -> Path:
     """Renders the ``stand`` keyframe beside the rectangular table with an apple-like sphere."""
+    # Imported here: MuJoCo fixes its GL backend when it is first imported, and main() chooses it.
+    import imageio.v3 as iio
+    import mujoco
+
+    from toro_envs.scene import SceneConfig, build_scene, place_on_table
+
     scene = build_scene(SceneConfig(table="rect_table"))
     apple = place_on_table("sphere", (0.04,), scene.table_frame, (-0.15, -0.2))
     scene = build_scene(SceneConfig(table="rect_table", objects=(apple,)))
@@ -39,6 +38,7 @@ def render_stand(out: Path, width: int = 960, height: int = 720) -> Path:
 
 
 def main() -> None:
+    os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering without a display, unless chosen
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("out/demo/toro_stand.png"))
     args = ap.parse_args()

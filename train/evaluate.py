@@ -24,20 +24,21 @@ import os
 from collections import Counter
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import gymnasium as gym
+import numpy as np
+import yaml
 
-import gymnasium as gym  # noqa: E402
-import numpy as np  # noqa: E402
-import yaml  # noqa: E402
-
-import toro_envs  # noqa: E402, F401
-from expert.evaluate import wilson  # noqa: E402  (the one Wilson interval of the suite)
+import toro_envs  # noqa: F401
 
 
 def evaluate(run: Path, episodes: int = 20, seed: int = 1000, model_file: str = "model.zip",
              deterministic: bool = True) -> dict:
     """Rolls out the run's policy for ``episodes`` seeded episodes; returns the summary of eval.json."""
     from stable_baselines3 import PPO, SAC
+
+    # The one Wilson interval of the suite; imported here because expert.evaluate imports MuJoCo,
+    # whose GL backend main() chooses first.
+    from expert.evaluate import wilson
 
     config_path = run / "config.yml"
     if not config_path.exists():
@@ -103,6 +104,7 @@ def learning_curve(run: Path, out: Path, window: int = 40) -> Path | None:
 
 
 def main(argv: list[str] | None = None) -> None:
+    os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering without a display, unless chosen
     ap = argparse.ArgumentParser(description="Evaluate a trained SB3 policy of a TORO env.")
     ap.add_argument("--run", type=Path, required=True, help="run folder written by train.train")
     ap.add_argument("--episodes", type=int, default=20)

@@ -18,12 +18,10 @@ import os
 from importlib.resources import files
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import gymnasium as gym
+import yaml
 
-import gymnasium as gym  # noqa: E402
-import yaml  # noqa: E402
-
-import toro_envs  # noqa: E402, F401
+import toro_envs
 
 ALGOS = ("ppo", "sac")
 
@@ -73,6 +71,9 @@ def train(env_id: str, algo: str, seed: int, out: Path, timesteps: int | None = 
 
 
 def main(argv: list[str] | None = None) -> None:
+    # Offscreen rendering without a display, unless the caller chose a backend. MuJoCo fixes its GL
+    # backend when it is first imported, which happens in gym.make, after this line.
+    os.environ.setdefault("MUJOCO_GL", "egl")
     ap = argparse.ArgumentParser(description="Train an SB3 agent on a TORO env.")
     ap.add_argument("--env", required=True, choices=list(toro_envs.ENV_IDS))
     ap.add_argument("--algo", default="ppo", choices=ALGOS)
