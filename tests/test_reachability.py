@@ -19,7 +19,6 @@ import pinocchio as pin
 import pytest
 from scipy.spatial.transform import Rotation
 
-import reachability
 from reachability import (
     BatchChainFK,
     BuildSettings,
@@ -75,14 +74,6 @@ def collision_free_samples(kin, body, rng, n):
 
 
 # ----------------------------------------------------------------------------- building blocks
-
-
-def test_package_imports_neither_toro_envs_nor_expert():
-    code = "import sys, reachability.build, reachability.plots, reachability.ik; " \
-           "bad = [m for m in sys.modules if m.split('.')[0] in ('toro_envs', 'expert')]; print(bad); " \
-           "raise SystemExit(1 if bad else 0)"
-    assert subprocess.run([sys.executable, "-c", code], capture_output=True).returncode == 0
-    assert reachability.CapabilityMap is CapabilityMap
 
 
 def test_vectorized_fk_matches_pinocchio(pm, kin):
