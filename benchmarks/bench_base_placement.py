@@ -40,7 +40,6 @@ import argparse
 import json
 import multiprocessing as mp
 import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -55,6 +54,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import toro_envs  # noqa: E402, F401
+from benchmarks._provenance import provenance  # noqa: E402
 from expert.config import BASELINES, ExpertConfig  # noqa: E402
 from expert.ik import IterationClock  # noqa: E402
 from expert.policy import GraspExpert  # noqa: E402
@@ -238,7 +238,7 @@ def main() -> None:
               "landings": args.landings, "first_seed": args.seed, "radius": args.radius,
               "ik": {"tol": IK_TOL, "timeout_s": IK_TIMEOUT, "clock": "IterationClock"},
               "wall_s": time.perf_counter() - t0,
-              "machine": platform.platform(), **summary, "scenes_detail": rows}
+              "provenance": provenance(), **summary, "scenes_detail": rows}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=1))
     print(f"wrote {args.out}")

@@ -33,7 +33,6 @@ from __future__ import annotations
 import argparse
 import cProfile
 import json
-import platform
 import pstats
 import sys
 import time
@@ -45,6 +44,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from benchmarks._provenance import provenance  # noqa: E402
 from toro_envs import constants as C  # noqa: E402
 from toro_envs.scene import SceneConfig, build_scene  # noqa: E402
 from toro_envs.stepping import single_step  # noqa: E402
@@ -173,10 +173,7 @@ def main() -> None:
     parser.add_argument("--profile", action="store_true", help="print the cProfile table of the controlled loop")
     args = parser.parse_args()
 
-    results: dict = {"goal_ratio": GOAL_RATIO, "scenes": {},
-                     "platform": {"python": platform.python_version(), "mujoco": mujoco.__version__,
-                                  "numpy": np.__version__, "machine": platform.machine(),
-                                  "processor": platform.processor()}}
+    results: dict = {"goal_ratio": GOAL_RATIO, "scenes": {}, "provenance": provenance()}
     for name, cfg in SCENES.items():
         model = build_scene(cfg).model
         results["scenes"][name] = {

@@ -16,7 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
+import sys
 import time
 from pathlib import Path
 
@@ -25,7 +25,11 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
 import toro_envs  # noqa: E402, F401
+from benchmarks._provenance import provenance  # noqa: E402
 
 
 def measure(env_id: str, steps: int, seed: int = 0, **kwargs) -> dict:
@@ -77,8 +81,7 @@ def main() -> None:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps({"reference": {"env": "Humanoid-v5", "rtf": ref_rtf, "rtf_wall": ref_rtf_wall,
                                                   "runs": [ref, ref_after]}, "clock": "process CPU time",
-                                    "rows": rows, "machine": platform.processor() or platform.machine(),
-                                    "cpus": os.cpu_count()}, indent=2))
+                                    "rows": rows, "provenance": provenance()}, indent=2))
     print(f"wrote {args.out}")
 
 

@@ -31,7 +31,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -46,6 +45,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import toro_envs  # noqa: E402, F401
+from benchmarks._provenance import provenance  # noqa: E402
 from expert.base_placement import hip_frames, rank_bases  # noqa: E402
 from expert.config import ExpertConfig  # noqa: E402
 from expert.grasps import HandSpec, plan_grasps  # noqa: E402
@@ -361,8 +361,7 @@ def main() -> None:
                        "rank_bases_in_episode_ms_median": 1e3 * float(np.median(in_episode)) if in_episode else None,
                        "wall_s_total": time.perf_counter() - t_all},
            "rank_bases_timing": timing, "per_start": per_start, "fig6": fig6, "episodes": episodes,
-           "platform": {"python": platform.python_version(), "cpus": os.cpu_count(),
-                        "loadavg": list(os.getloadavg())}}
+           "provenance": provenance()}
 
     print(f"\nExperiment I analogue: box {args.size} m at table xy {args.xy}, {args.seeds} seed(s) per start base")
     print(f"{'start':>5} {'angle':>6} {'ref.reach':>9} {'success':>8} {'reloc':>6} {'chosen (per episode)':<24} "

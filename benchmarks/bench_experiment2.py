@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -40,6 +39,7 @@ import pinocchio as pin
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from benchmarks._provenance import provenance  # noqa: E402
 from controllers import BalancingConfig, support_margin, support_polygon  # noqa: E402
 from toro_envs import constants as C  # noqa: E402
 from toro_envs.scene import SceneConfig, build_scene  # noqa: E402
@@ -272,7 +272,7 @@ def main() -> None:
         "feet_in_contact_at_end": disturbed["feet_in_contact"],
         "hand_path_m": {"start": disturbed["start"].tolist(), "goal": disturbed["goal"].tolist()},
         "timeline_s": {"reach": tl.reach, "push": tl.push, "hold": tl.hold, "end": tl.end},
-        "platform": {"python": platform.python_version(), "mujoco": mujoco.__version__},
+        "provenance": provenance(),
     }
     res["push"]["goal_met"] = res["push"]["peak_hand_deviation_cm"] <= GOAL_CM["hand_push"]
     res["hold"]["goal_met"] = res["hold"]["peak_com_deviation_cm"] <= GOAL_CM["com_hold"]

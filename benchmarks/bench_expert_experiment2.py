@@ -32,7 +32,6 @@ import argparse
 import json
 import multiprocessing as mp
 import os
-import platform
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -45,6 +44,8 @@ import numpy as np  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from benchmarks._provenance import provenance  # noqa: E402
 
 ENV_ID = "TORO/GraspReposition-v0"
 PAPER_CM = {"com_push": 3.6, "hand_hold": 3.4}
@@ -245,7 +246,8 @@ def main() -> None:
 
     res = {"setting": {k: v for k, v in base.items()}, "env": ENV_ID, "table": "rect_table", "start_base": 0,
            "disturbed": {"expert": disturbed["log"], "wall_s": disturbed["wall_s"], "transit": disturbed["transit"]},
-           "undisturbed": {"expert": nominal["log"], "wall_s": nominal["wall_s"], "transit": nominal["transit"]}}
+           "undisturbed": {"expert": nominal["log"], "wall_s": nominal["wall_s"], "transit": nominal["transit"]},
+           "provenance": provenance()}
     if disturbed["transit"] is None:
         print("the expert never started a planned reach:", disturbed["log"])
         args.out.parent.mkdir(parents=True, exist_ok=True)
@@ -343,7 +345,6 @@ def main() -> None:
         res["figures"] = [str(x.relative_to(ROOT)) if x.is_relative_to(ROOT) else str(x) for x in (fig8, fig9)]
         print(f"wrote {fig8} and {fig9}")
     res["wall_s_total"] = time.perf_counter() - t_all
-    res["platform"] = {"python": platform.python_version(), "cpus": os.cpu_count(), "loadavg": list(os.getloadavg())}
     args.out.write_text(json.dumps(res, indent=2))
     print(f"wrote {args.out} (wall {res['wall_s_total']:.0f} s)")
 

@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import platform
 import sys
 import time
 from pathlib import Path
@@ -30,6 +29,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from benchmarks._provenance import provenance  # noqa: E402
 from expert.grasps import GraspSet, HandSpec, plan_grasps  # noqa: E402
 from expert.perception import Primitive  # noqa: E402
 from toro_envs.spatial import se2_to_matrix  # noqa: E402
@@ -92,10 +92,7 @@ def run(repeats: int) -> dict:
         "repeats": repeats,
         "paper_ms_for_200": PAPER_MS,
         "goal_ms_for_200": GOAL_MS,
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "machine": platform.machine(),
-        "processor": platform.processor() or platform.platform(),
+        "provenance": provenance(),
         "rows": rows,
     }
 

@@ -28,7 +28,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -38,6 +37,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from benchmarks._provenance import provenance  # noqa: E402
 from expert.ik import IKSolver  # noqa: E402
 from reachability import MANIPULATION_CHAIN  # noqa: E402
 from toro_envs.robot import Robot  # noqa: E402
@@ -169,8 +169,8 @@ def main(argv: list[str] | None = None) -> int:
         "goals": {"solve_rate": GOAL_RATE, "mean_ms": GOAL_MEAN_MS},
         "ik": ik_results,
         "plan": plan,
-        "machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine(),
-                    "cpus": os.cpu_count(), "loadavg_before": load_before, "loadavg_after": os.getloadavg()},
+        "loadavg_before": load_before,
+        "provenance": provenance(),  # its loadavg is the one after the run
     }
     print(f"IK, TRAC-IK protocol: {args.n} poses, tol {args.tol:g}, timeout {args.timeout * 1e3:g} ms")
     print(f"{'solver':<22}{'solved %':>10}{'mean ms':>10}{'median ms':>11}{'p99 ms':>9}{'iters':>8}  wins")
@@ -187,7 +187,7 @@ def main(argv: list[str] | None = None) -> int:
         print("RRT-Connect in the rect-table scene:")
         for k, v in plan.items():
             print(f"  {k:<30}{v:.4f}" if isinstance(v, float) else f"  {k:<30}{v}")
-    print(f"load average before/after: {load_before} / {report['machine']['loadavg_after']}")
+    print(f"load average before/after: {load_before} / {report['provenance']['loadavg']}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(report, indent=2))
     print(f"wrote {args.out}")

@@ -30,15 +30,19 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import random
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from expert.perception import parse_scene
-from expert.perception import synthetic as syn
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from benchmarks._provenance import provenance  # noqa: E402
+from expert.perception import parse_scene  # noqa: E402
+from expert.perception import synthetic as syn  # noqa: E402
 
 TABLE_Z = 0.75
 SHAPE_CYCLE = ("sphere", "box", "cylinder", "ellipsoid", "bent_cylinder", "rounded_box")
@@ -236,10 +240,7 @@ def summarize(rows: list[dict], scenes, baseline: bool, iterations: int) -> dict
     per_scene = {r["scene"]: r for r in rows}.values()
     out = {
         "command": "benchmarks/bench_perception.py",
-        "machine": {
-            "python": platform.python_version(),
-            "processor": platform.processor() or platform.machine(),
-        },
+        "provenance": provenance(),
         "scenes": len(scenes),
         "objects": len(rows),
         "camera": "320x240, 58x45 deg, 1.05-1.2 m to table centre, pitch 45-60 deg, Xtion noise",
@@ -365,12 +366,12 @@ def main() -> None:
         args.scenes, not args.no_baseline, args.iterations, max(1, args.repeats), args.keep, args.description
     )
     res["keep"], res["description"] = args.keep, args.description or "tabletop.yaml"
-    res["machine"]["load_average_1min"] = [load_before, os.getloadavg()[0]]
+    res["load_average_1min"] = [load_before, os.getloadavg()[0]]
     print_table(res)
     print_goals(res)
     print(
         f"machine load (1-min average, {os.cpu_count()} CPUs) before/after: "
-        f"{res['machine']['load_average_1min'][0]:.1f}/{res['machine']['load_average_1min'][1]:.1f}"
+        f"{res['load_average_1min'][0]:.1f}/{res['load_average_1min'][1]:.1f}"
     )
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

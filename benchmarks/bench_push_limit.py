@@ -28,7 +28,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import platform
 import sys
 import time
 from dataclasses import dataclass
@@ -40,6 +39,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from benchmarks._provenance import provenance  # noqa: E402
 from controllers import BalancingConfig  # noqa: E402
 from toro_envs import constants as C  # noqa: E402
 from toro_envs.scene import SceneConfig, build_scene  # noqa: E402
@@ -169,8 +169,7 @@ def main() -> None:
                                        "fraction_of_limit": survived / limit, "goal_met": survived / limit
                                        >= GOAL_FRACTION, "best_trial": best, "trials": trials}
     results["wall_s"] = time.perf_counter() - t0
-    results["platform"] = {"python": platform.python_version(), "mujoco": mujoco.__version__,
-                           "machine": platform.machine()}
+    results["provenance"] = provenance()
 
     print(f"Hip push limit, {args.duration * 1e3:.0f} ms push at the pelvis, m = {limits['mass_kg']:.2f} kg, "
           f"z_com = {limits['z_com_m']:.3f} m, b = {limits['b_s']:.3f} s")

@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import sys
 import tempfile
 import time
@@ -35,12 +34,14 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from reachability import BatchChainFK, CapabilityMap, ChainIK, body_model_from_mjcf
-from reachability.build import TORO_LINKS, TORO_OBSTACLES, BuildSettings, build_map
-from reachability.maps import MANIPULATION_CHAIN, random_poses, shipped_map_path, toro_model_path
-from reachability.plots import write_figures
-
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from benchmarks._provenance import provenance  # noqa: E402
+from reachability import BatchChainFK, CapabilityMap, ChainIK, body_model_from_mjcf  # noqa: E402
+from reachability.build import TORO_LINKS, TORO_OBSTACLES, BuildSettings, build_map  # noqa: E402
+from reachability.maps import MANIPULATION_CHAIN, random_poses, shipped_map_path, toro_model_path  # noqa: E402
+from reachability.plots import write_figures  # noqa: E402
 
 
 def best_of(fn, repeats: int = 5) -> tuple[float, float]:
@@ -84,10 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=2024)
     args = p.parse_args(argv)
     rng = np.random.default_rng(args.seed)
-    result: dict = {
-        "machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0], "numpy": np.__version__,
-                    "platform": platform.platform()},
-    }
+    result: dict = {"provenance": provenance()}
 
     cmap = CapabilityMap.load()
     shipped = shipped_map_path()
