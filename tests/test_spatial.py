@@ -7,7 +7,15 @@ import pinocchio as pin
 import pytest
 from scipy.spatial.transform import Rotation
 
-from toro_envs.spatial import matrix_to_se2, quat_to_mat, quat_wxyz, rot_z, rotvec_to_mat, se2_to_matrix
+from toro_envs.spatial import (
+    compose_se2,
+    matrix_to_se2,
+    quat_to_mat,
+    quat_wxyz,
+    rot_z,
+    rotvec_to_mat,
+    se2_to_matrix,
+)
 
 RNG_SEED = 7
 
@@ -64,3 +72,13 @@ def test_se2_round_trip_and_frame() -> None:
     # yaw comes back in (-pi, pi]
     np.testing.assert_allclose(matrix_to_se2(se2_to_matrix(0.0, 0.0, 3 * np.pi / 2)), (0.0, 0.0, -np.pi / 2),
                                atol=1e-12)
+
+
+def test_compose_se2_is_the_product_of_the_planar_poses() -> None:
+    rng = np.random.default_rng(RNG_SEED)
+    outer, poses = rng.uniform(-3.0, 3.0, size=3), rng.uniform(-3.0, 3.0, size=(20, 3))
+    composed = compose_se2(outer, poses)
+    for c, p in zip(composed, poses, strict=True):
+        product = se2_to_matrix(*outer) @ se2_to_matrix(*p)
+        np.testing.assert_allclose(se2_to_matrix(*c), product, atol=1e-12)  # yaw is not wrapped: compare poses
+    assert np.array_equal(compose_se2(np.zeros(3), poses), poses)  # the identity keeps the poses bit for bit

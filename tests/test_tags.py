@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from expert.perception.tags import TagDetector, level, locate_table
-from toro_envs.scene import TABLES, ObjectSpec, SceneConfig, build_scene, load_table, se2_to_matrix
+from toro_envs.scene import TABLES, ObjectSpec, SceneConfig, build_scene, load_table
 from toro_envs.sensors import HeadCamera, camera_intrinsics, camera_pose, look_at, place_camera
+from toro_envs.spatial import se2_to_matrix
 from toro_envs.tags import tag_image
 
 WIDTH, HEIGHT = 640, 480  # the Xtion's RGB

@@ -14,7 +14,6 @@ Object sizes follow ``expert.perception.Primitive``: sphere ``[radius]``; box fu
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -23,7 +22,7 @@ import numpy as np
 import yaml
 
 from toro_envs.robot import ASSETS, TORO_SCENE_XML
-from toro_envs.spatial import matrix_to_se2, se2_to_matrix
+from toro_envs.spatial import compose_se2, matrix_to_se2, se2_to_matrix
 from toro_envs.tags import TAG_FAMILY, check_tag_id, sheet_width, tag_image
 
 SCENES = ASSETS / "scenes"
@@ -73,7 +72,7 @@ class TableInfo:
     @property
     def base_candidates_in_tag(self) -> np.ndarray:
         """Candidate pelvis poses (x, y, yaw) in the tag frame, (M, 3): as the YAML stores them."""
-        return _compose_se2(matrix_to_se2(np.linalg.inv(self.marker_in_table)), self.base_candidates)
+        return compose_se2(matrix_to_se2(np.linalg.inv(self.marker_in_table)), self.base_candidates)
 
     def contains_xy(self, xy: np.ndarray, margin: float = 0.0) -> np.ndarray:
         """Whether points (N, 2) in the table frame lie on the top, at least ``margin`` inside."""
@@ -82,17 +81,6 @@ class TableInfo:
             hx, hy = self.top_size[0] / 2 - margin, self.top_size[1] / 2 - margin
             return (np.abs(xy[:, 0]) <= hx) & (np.abs(xy[:, 1]) <= hy)
         return np.linalg.norm(xy, axis=1) <= self.top_size[0] - margin
-
-
-def _compose_se2(outer: np.ndarray, poses: np.ndarray) -> np.ndarray:
-    """Planar poses (M, 3) given in a frame at ``outer`` (x, y, yaw) -> in ``outer``'s parent frame.
-
-    Written out rather than through 4x4 matrices so that an identity ``outer`` returns the poses
-    bit for bit (the stored values stay exactly what the file says).
-    """
-    c, s = math.cos(outer[2]), math.sin(outer[2])
-    x, y = poses[:, 0], poses[:, 1]
-    return np.stack([outer[0] + c * x - s * y, outer[1] + s * x + c * y, outer[2] + poses[:, 2]], axis=1)
 
 
 def _require(d: dict, key: str, where: str):
@@ -133,7 +121,7 @@ def load_table(name: str) -> TableInfo:
     if bases.ndim != 2 or bases.shape[1] != 3 or len(bases) == 0:
         raise ValueError(f"{where}: base_candidates must be a non-empty list of [x, y, yaw]")
     # the file stores the bases in the tag frame; the table frame is what the scene places
-    bases = _compose_se2(matrix_to_se2(marker), bases)
+    bases = compose_se2(matrix_to_se2(marker), bases)
     return TableInfo(name=str(raw.get("name", name)), model_file=SCENES / _require(raw, "model", where),
                      height=float(_require(raw, "height", where)), top_shape=shape, top_size=size,
                      marker_in_table=marker, base_candidates=bases, tag_id=tag_id, tag_size=tag_size)

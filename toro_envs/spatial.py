@@ -76,3 +76,14 @@ def se2_to_matrix(x: float, y: float, yaw: float, z: float = 0.0) -> np.ndarray:
 def matrix_to_se2(t: np.ndarray) -> np.ndarray:
     """Planar part (x, y, yaw) of a 4x4 pose, (3,), [m, m, rad]."""
     return np.array([t[0, 3], t[1, 3], math.atan2(t[1, 0], t[0, 0])])
+
+
+def compose_se2(outer: np.ndarray, poses: np.ndarray) -> np.ndarray:
+    """Planar poses (M, 3) [m, m, rad] given in a frame at ``outer`` (x, y, yaw) -> in ``outer``'s parent frame.
+
+    Written out rather than through 4x4 matrices so that an identity ``outer`` returns the poses
+    bit for bit (the stored values stay exactly what the file says).
+    """
+    c, s = math.cos(outer[2]), math.sin(outer[2])
+    x, y = poses[:, 0], poses[:, 1]
+    return np.stack([outer[0] + c * x - s * y, outer[1] + s * x + c * y, outer[2] + poses[:, 2]], axis=1)

@@ -25,6 +25,7 @@ import numpy as np
 import pupil_apriltags
 
 from toro_envs.scene import TableInfo
+from toro_envs.spatial import rot_z
 from toro_envs.tags import TAG_FAMILY, check_tag_id
 
 BACKENDS = ("pupil", "opencv")
@@ -226,9 +227,7 @@ def locate_table(detector: TagDetector, image: np.ndarray, intrinsics: np.ndarra
 
 def level(pose: np.ndarray) -> np.ndarray:
     """``pose`` (4, 4, world) turned about its origin to z = world up, keeping its x axis' heading."""
-    yaw = np.arctan2(pose[1, 0], pose[0, 0])
-    c, s = np.cos(yaw), np.sin(yaw)
     out = np.eye(4)
-    out[:2, :2] = [[c, -s], [s, c]]
+    out[:3, :3] = rot_z(np.arctan2(pose[1, 0], pose[0, 0]))
     out[:3, 3] = pose[:3, 3]
     return out
