@@ -32,17 +32,22 @@ import argparse
 import dataclasses
 import json
 import os
-import platform
+import sys
 import time
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
-from expert.perception.tags import BACKENDS, TagDetector, locate_table
-from toro_envs.scene import TABLES, SceneConfig, build_scene
-from toro_envs.sensors import HeadCamera, camera_intrinsics, look_at, place_camera
-from toro_envs.tags import BLACK_SQUARE_CELLS, WHITE_MARGIN_CELLS
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from benchmarks._provenance import provenance  # noqa: E402
+from expert.perception.tags import BACKENDS, TagDetector, locate_table  # noqa: E402
+from toro_envs.scene import TABLES, SceneConfig, build_scene  # noqa: E402
+from toro_envs.sensors import HeadCamera, camera_intrinsics, look_at, place_camera  # noqa: E402
+from toro_envs.spatial import rot_z  # noqa: E402
+from toro_envs.tags import BLACK_SQUARE_CELLS, WHITE_MARGIN_CELLS  # noqa: E402
 
 WIDTH, HEIGHT = 640, 480  # the Xtion's RGB
 DISTANCES = (0.8, 1.5, 2.5, 4.0)  # [m]
@@ -82,8 +87,7 @@ class Rig:
         aim = tag + np.array([r * np.cos(a), r * np.sin(a), 0.0])
         pose = look_at(eye, aim, up=(-np.cos(p), -np.sin(p), 0.0))
         roll = np.radians(rng.uniform(-MAX_ROLL, MAX_ROLL))
-        c, s = np.cos(roll), np.sin(roll)
-        pose[:3, :3] = pose[:3, :3] @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+        pose[:3, :3] = pose[:3, :3] @ rot_z(roll)
         place_camera(self.model, self.data, self.camera.cam_id, pose)
         return self.camera.rgb(self.data), pose
 
@@ -214,8 +218,7 @@ def main() -> None:
            "goal": {"distance_m": GOAL_DISTANCE, "pos_mm": GOAL_POS_MM, "rot_deg": GOAL_ROT_DEG, **goal},
            "by_distance": by_distance, "by_angle_at_goal_distance": by_angle_at_goal, "by_tag_size": by_size,
            "rows": main_rows, "size_rows": size_rows,
-           "machine": {"platform": platform.platform(), "cpus": os.cpu_count(),
-                       "mujoco_gl": os.environ.get("MUJOCO_GL")},
+           "mujoco_gl": os.environ.get("MUJOCO_GL"), "provenance": provenance(),
            "wall_s": time.perf_counter() - t0}
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

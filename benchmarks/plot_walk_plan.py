@@ -24,7 +24,6 @@ import argparse
 import json
 import math
 import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -40,6 +39,7 @@ from matplotlib.patches import Polygon  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from benchmarks._provenance import provenance  # noqa: E402
 from controllers import (  # noqa: E402
     FootstepPlanner,
     StepLimits,
@@ -212,8 +212,7 @@ def main() -> None:
         **tick,
         "repeats": args.repeats,
         "load_average": os.getloadavg()[0],
-        "cpus": os.cpu_count(),
-        "python": platform.python_version(),
+        "provenance": provenance(),
     }
     (args.out / "walk_plan.json").write_text(json.dumps(result, indent=2))
     print(f"{'quantity':42s} value")

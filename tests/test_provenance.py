@@ -40,3 +40,11 @@ def test_cpu_model_and_git_commit() -> None:
     assert cpu_model() == next(ln.split(":", 1)[1].strip() for ln in lines if ln.startswith("model name"))
     head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True, check=True)
     assert provenance()["git_commit"] == head.stdout.strip() and len(head.stdout.strip()) == 40
+
+
+def test_every_benchmark_that_writes_json_records_provenance() -> None:
+    scripts = sorted(p for p in (ROOT / "benchmarks").glob("*.py") if not p.name.startswith("_"))
+    writers = [p for p in scripts if "json.dumps(" in p.read_text()]
+    assert len(writers) >= 10
+    missing = [p.name for p in writers if "provenance()" not in p.read_text()]
+    assert not missing, f"benchmarks writing JSON without provenance(): {missing}"
