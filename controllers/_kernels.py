@@ -470,14 +470,18 @@ def bound_pattern(base: np.ndarray, out: np.ndarray, rows: np.ndarray, in_qp: np
     """out = a contact pattern's array base (:class:`Pattern` layout) with per-foot normal force
     bounds (a contact plan): for each foot i in the QP, the stacked rows ``rows[:, i]`` of its f_z
     lower and upper bound get bounds[:, i] = (f_min, f_max) [N], its f_z entry is free unless the two
-    are equal, and its default share of the weight [N] is ``weight f_max / sum(f_max)``."""
+    are equal, its default share of the weight [N] is ``weight f_max / sum(f_max)``, and its entries'
+    cost weights (Q) are scaled by ``max(f_max) / f_max``: a lightly loaded foot takes less of every
+    wrench component (its CoP stays inside the sole), the most loaded foot keeps the weights of Q."""
     out[:] = base
     k = in_qp.shape[0]
     m = 6 * k
     total = 0.0
+    most = 0.0
     for i in range(k):
         if in_qp[i]:
             total += bounds[1, i]
+            most = max(most, bounds[1, i])
     for i in range(k):
         if not in_qp[i]:
             continue
@@ -487,6 +491,7 @@ def bound_pattern(base: np.ndarray, out: np.ndarray, rows: np.ndarray, in_qp: np
         out[1, 6 * i + 2] = 1.0 if f_min != f_max else 0.0
         for c in range(6):
             out[2, 6 * i + c] = weight * f_max / total
+            out[0, 6 * i + c] = base[0, 6 * i + c] * (most / f_max)
 
 
 def ws_size(n: int, k: int, e_count: int, nv: int) -> int:

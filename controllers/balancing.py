@@ -86,8 +86,9 @@ class FootTarget:
         swing: planned in swing: out of the wrench distribution even while it still touches.
         load: load bound in [0, 1]: the foot's normal force f_z <= load ``ContactModel.f_max``; a plan
             ramps it to zero before lift-off and up after touchdown, so loads change continuously.
-            The default distribution shares the weight in proportion to the loads. At 0 the foot is
-            out of the wrench distribution.
+            The default distribution shares the weight in proportion to the loads, and a lightly
+            loaded foot's QP weights grow as 1 / load (relative to the most loaded foot), so that it
+            takes less of every wrench component. At 0 the foot is out of the wrench distribution.
         f_min: its minimum normal force [N] in the distribution (None: ``ContactModel.f_min``),
             lowered to the load bound where that is smaller.
         pose: target pose (4, 4) of the sole in world while the foot is out of the distribution
@@ -350,7 +351,8 @@ class BalancingController:
         """The QP of eqs. (6)-(8) for the current foot placements (sole-frame variables).
 
         bounds: under a contact plan, the feet's normal force bounds (2, k) [N] (f_min, f_max); the
-        default distribution then shares the weight in proportion to f_max.
+        default distribution then shares the weight in proportion to f_max, and each foot's cost
+        weights are scaled by max(f_max) / f_max over the feet in contact.
         """
         k = len(self.foot_ids)
         grasp = np.zeros((6, WRENCH * k))
@@ -373,7 +375,9 @@ class BalancingController:
                 default[col : col + 3] = r.T @ (self.mass * self.g0[:3] * shares[i])
         if bounds is None:
             return build_wrench_qp(grasp, rhs, default, self.qp_weights, self.config.contact, contacts)
-        return build_wrench_qp(grasp, rhs, default, self.qp_weights, self.config.contact, contacts, *bounds)
+        scale = np.where(contacts, bounds[1][contacts].max() / bounds[1], 1.0) if contacts.any() else np.ones(k)
+        return build_wrench_qp(grasp, rhs, default, self.qp_weights * np.repeat(scale, WRENCH), self.config.contact,
+                               contacts, *bounds)
 
     # --- step 5: torques ----------------------------------------------------------------------
     def project_null(self, jac: np.ndarray, tau0: np.ndarray) -> np.ndarray:
@@ -519,6 +523,17 @@ class BalancingController:
             if f.twist is not None:
                 _finite(f.twist, _S6, f"targets.feet[{i}].twist")
 
+    def needs_foot_forces(self, feet: tuple[FootTarget, ...] | None) -> bool:
+        """Whether a tick under this plan may detect a touchdown (a foot planned in stance that has
+        not landed), so that its state must carry ``foot_forces``."""
+        if feet is None:
+            return False
+        landed = self._landed
+        for i, f in enumerate(feet):
+            if not (f.swing or landed[i]):
+                return True
+        return False
+
     def _touchdown(self, i: int, state: RobotState, touching: np.ndarray, target: np.ndarray | None) -> bool:
         """Whether foot i lands this tick: it touches, carries ``touchdown_force`` and is within
         ``touchdown_height`` of its target height (any height without a target)."""
@@ -652,16 +667,18 @@ class BalancingController:
         wk = self._views
         qp0 = pattern["qp0"]
         default = wk.default.copy()
-        x_l, x_u, stacked = qp0.x_l, qp0.x_u, qp0.stacked
-        if pat is not pattern["pat"]:  # this tick's normal force bounds (a contact plan)
+        x_l, x_u, stacked, weights, p = qp0.x_l, qp0.x_u, qp0.stacked, self.qp_weights, qp0.P
+        if pat is not pattern["pat"]:  # this tick's normal force bounds and weights (a contact plan)
             m = WRENCH * self._k
+            weights = pat[0, :m].copy()
+            p = np.diag(2.0 * weights)
             x_l, x_u = x_l.copy(), x_u.copy()
             for i in np.flatnonzero(pattern["contacts"]):
                 x_l[WRENCH * i + 2] = -pat[3 + pattern["bound_rows"][0, i], m]
                 x_u[WRENCH * i + 2] = pat[3 + pattern["bound_rows"][1, i], m]
             stacked = (pat[3:, :m], pat[3:, m])
-        return WrenchQP(P=qp0.P, c=-2.0 * self.qp_weights * default, A=wk.grasp.copy(), b=wk.rhs.copy(), G=qp0.G,
-                        h=qp0.h, x_l=x_l, x_u=x_u, default=default, weights=self.qp_weights, stacked=stacked)
+        return WrenchQP(P=p, c=-2.0 * weights * default, A=wk.grasp.copy(), b=wk.rhs.copy(), G=qp0.G, h=qp0.h,
+                        x_l=x_l, x_u=x_u, default=default, weights=weights, stacked=stacked)
 
 
 def _spring_damper(pose: pin.SE3, twist: np.ndarray, target: np.ndarray, target_twist: np.ndarray,

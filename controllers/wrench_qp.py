@@ -219,10 +219,10 @@ class WrenchSolver:
             # and the last scaling serves (15 % faster on recorded Balance-v0 problems, same accuracy)
             self._qp.settings.preconditioner_reuse_on_update = True
             self._qp.update(c=qp.c, A=a, b=qp.b)
-        elif _same(fixed[:3], self._fixed[:3] if self._fixed else None):
-            # the same pattern with this tick's normal force bounds (a contact plan's load ramp)
+        elif _same(fixed[1:3], self._fixed[1:3] if self._fixed else None):
+            # the same pattern with this tick's weights and normal force bounds (a contact plan's load ramp)
             self._qp.settings.preconditioner_reuse_on_update = True
-            self._qp.update(c=qp.c, A=a, b=qp.b, x_l=qp.x_l, x_u=qp.x_u)
+            self._qp.update(P=np.asfortranarray(qp.P), c=qp.c, A=a, b=qp.b, x_l=qp.x_l, x_u=qp.x_u)
         else:
             self._qp.settings.preconditioner_reuse_on_update = False
             self._qp.update(P=np.asfortranarray(qp.P), c=qp.c, A=a, b=qp.b, G=np.asfortranarray(qp.G),

@@ -3,8 +3,9 @@
 The walking-ready controller's reference scenario, used by its test (tests/test_controller.py) and
 by the walking case of benchmarks/bench_controller_speed.py: shift the CoM over one sole while the
 other foot's load ramps to zero, lift that foot, hold it, move it forward, lower it until the
-controller detects the touchdown (force and height), ramp its load up, and shift the CoM back
-between the feet. Every phase uses minimum-jerk profiles with their velocity and acceleration as
+controller detects the touchdown (force and height), let it settle at a small load, and shift the
+CoM back between the feet while its load ramps up with the shift (the planned load shares follow
+the CoM). Every phase uses minimum-jerk profiles with their velocity and acceleration as
 feedforward (``Targets.com_vel``, ``Targets.com_acc``, ``FootTarget.twist``).
 """
 
@@ -26,9 +27,12 @@ class StepScript:
     Attributes:
         swing: index of the stepping foot in the controller's feet (0 right, 1 left).
         shift_time: CoM shift over the stance sole (and back at the end).
-        unload_from: fraction of the shift after which the swing foot's load ramps to zero.
+        unload_from: fraction of the shift after which the swing foot's load ramps to zero (0: it
+            follows the CoM shift from the start; with the defaults no tick of the step then needs
+            piqp, see benchmarks/bench_controller_speed.py).
         lift_time, hold_time, move_time, land_time: swing phases (lift, hold, move forward, lower).
-        load_time: load ramp of the landed foot from ``min_load`` to 1 after touchdown.
+        load_time: time the landed foot stays at ``min_load`` after its touchdown, before the CoM
+            shifts back (its load then follows the shift from ``min_load`` to 1).
         settle_time: standing at the end.
         lift_height: swing clearance; step_length: forward step.
         land_depth: the lowering target's depth below the sole's start height, so that the foot
@@ -41,7 +45,7 @@ class StepScript:
 
     swing: int = 0
     shift_time: float = 2.5
-    unload_from: float = 0.4
+    unload_from: float = 0.0
     lift_time: float = 0.5
     hold_time: float = 1.0
     move_time: float = 1.0
@@ -131,16 +135,16 @@ def single_step(wbc: WholeBodyControl, hold: Targets, script: StepScript = StepS
             landed_at = k
         if landed_at is not None and (k - landed_at) * dt >= script.load_time:
             break
-        ramp = 0.0 if landed_at is None else min_jerk((k - landed_at) * dt / script.load_time)[0]
-        load = script.min_load + (1.0 - script.min_load) * ramp
-        yield StepTick("land", replace(targets, feet=feet(load=load, f_min=f_min * ramp, pose=pose, twist=twist)))
+        yield StepTick("land", replace(targets, feet=feet(load=script.min_load, f_min=0.0, pose=pose, twist=twist)))
     else:
         raise RuntimeError(f"the lowered foot did not touch down within {script.max_land_time} s")
     twist[:] = 0.0
     mid = np.array([(soles[0].xpos[0] + soles[1].xpos[0]) / 2, (soles[0].xpos[1] + soles[1].xpos[1]) / 2, com0[2]])
     for k in ticks(script.shift_time):
         com_move(over, mid, k * dt, script.shift_time)
-        yield StepTick("shift back", replace(targets, feet=feet()))
+        ramp = min_jerk(k * dt / script.shift_time)[0]
+        load = script.min_load + (1.0 - script.min_load) * ramp
+        yield StepTick("shift back", replace(targets, feet=feet(load=load, f_min=f_min * ramp)))
     vel[:], acc[:] = 0.0, 0.0
     for _ in ticks(script.settle_time):
         yield StepTick("settle", replace(targets, feet=feet()))

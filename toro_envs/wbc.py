@@ -147,8 +147,8 @@ class WholeBodyControl:
         Returns:
             the body-joint torques (25,) [N m].
         """
-        d = self.data
-        tau = self.controller.compute(self._read_state(targets.feet is not None), targets)
+        d, controller = self.data, self.controller
+        tau = controller.compute(self._read_state(controller.needs_foot_forces(targets.feet)), targets)
         ctrl = d.ctrl
         ctrl[self._body_ctrl] = tau
         ctrl[self._neck_ctrl] = self.neck_target
