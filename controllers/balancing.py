@@ -526,8 +526,8 @@ class BalancingController:
     def needs_foot_forces(self, feet: tuple[FootTarget, ...] | None) -> bool:
         """Whether a tick under this plan may detect a touchdown (a foot planned in stance that has
         not landed), so that its state must carry ``foot_forces``."""
-        if feet is None:
-            return False
+        if feet is None or len(feet) != self._k:
+            return False  # no plan, or a malformed one that compute() rejects by name
         landed = self._landed
         for i, f in enumerate(feet):
             if not (f.swing or landed[i]):

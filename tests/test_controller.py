@@ -555,6 +555,8 @@ def test_bad_plans_raise(floor_model: mujoco.MjModel) -> None:
                         ((FootTarget(),), "2 FootTarget")]:
         with pytest.raises(ValueError, match=match):
             ctrl.compute(state, replace(hold, feet=feet))
+    with pytest.raises(ValueError, match="2 FootTarget"):  # through the env's path too
+        wbc.apply(replace(hold, feet=(FootTarget(),) * 3))
     ctrl.compute(state, replace(hold, feet=(FootTarget(swing=True), FootTarget())))
     with pytest.raises(ValueError, match="foot_forces"):  # landing needs the measured forces
         ctrl.compute(state, replace(hold, feet=(FootTarget(), FootTarget())))
