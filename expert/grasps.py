@@ -75,15 +75,17 @@ count in proportion to their sizes in spacing mode at ``HandSpec.default_spacing
 
 from __future__ import annotations
 
-import importlib.resources
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from functools import partial
 from pathlib import Path
-from typing import Any, ClassVar, Protocol
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from expert.hand import HandModel
 
 __all__ = [
     "CLOSURE_SIGNATURE",
@@ -93,7 +95,6 @@ __all__ = [
     "concat_grasps",
     "plan_grasps",
     "shift_grasps",
-    "thumb_geometry",
     "thumb_shifts",
     "with_narrow_fallback",
 ]
@@ -176,20 +177,38 @@ class HandSpec:
         return CLOSURE_SIGNATURE.copy()
 
     @classmethod
-    def ilimb(cls, model_path: str | Path | None = None, **planner_params: Any) -> HandSpec:
-        """The i-limb Revolution of TORO, read from the robot model.
+    def from_hand(cls, hand: HandModel, **planner_params: Any) -> HandSpec:
+        """The hand of a robot model (:class:`expert.hand.HandModel`) as the planner sees it.
 
-        The hand's dimensions come from the MuJoCo custom numerics ``hand_max_opening``,
-        ``hand_finger_width``, ``hand_palm_width``, ``hand_tcp_depth`` and ``hand_length`` of
-        ``assets/toro/toro.xml``, so the planner and the simulated hand cannot disagree.
+        The dimensions are the model's custom numerics ``hand_max_opening``, ``hand_finger_width``,
+        ``hand_palm_width``, ``hand_tcp_depth`` and ``hand_length``, so the planner and the
+        simulated hand cannot disagree.
 
         Args:
-            model_path: MJCF file to read; None reads the shipped ``toro_assets/toro/toro.xml``.
+            hand: the hand read from the model.
             **planner_params: planner-only fields (``pregrasp_distance``, ``safe_edge_distance``,
                 ``support_clearance``, ``default_spacing``) overriding their defaults.
 
-        Returns:
-            The hand spec.
+        Raises:
+            ValueError: planner_params names a field read from the model or no field at all.
+        """
+        bad = set(planner_params) & set(_MODEL_NUMERICS)
+        if bad:
+            raise ValueError(f"{sorted(bad)} come from the model; construct HandSpec(...) to override them")
+        unknown = set(planner_params) - {f.name for f in fields(cls)}
+        if unknown:
+            raise ValueError(f"unknown HandSpec field(s) {sorted(unknown)}; planner fields are "
+                             "pregrasp_distance, safe_edge_distance, support_clearance, default_spacing")
+        values = {field_name: hand.dimensions[numeric] for field_name, numeric in _MODEL_NUMERICS.items()}
+        return cls(**values, **planner_params)
+
+    @classmethod
+    def ilimb(cls, model_path: str | Path | None = None, **planner_params: Any) -> HandSpec:
+        """The i-limb Revolution of TORO, read from the robot model (:meth:`from_hand`).
+
+        Args:
+            model_path: MJCF file to read; None reads the shipped ``toro_assets/toro/toro.xml``.
+            **planner_params: as :meth:`from_hand`.
 
         Raises:
             FileNotFoundError: the model file does not exist.
@@ -197,39 +216,9 @@ class HandSpec:
                 field read from the model or no field at all.
         """
         # Imported here: the planner itself is pure numpy and should not need MuJoCo.
-        import mujoco
+        from expert.hand import HandModel
 
-        model_fields = set(_MODEL_NUMERICS)
-        bad = set(planner_params) & model_fields
-        if bad:
-            raise ValueError(f"{sorted(bad)} come from the model; construct HandSpec(...) to override them")
-        if model_path is None:
-            path = Path(str(importlib.resources.files("toro_assets") / "toro" / "toro.xml"))
-        else:
-            path = Path(model_path)
-        if not path.is_file():
-            raise FileNotFoundError(
-                f"HandSpec.ilimb() reads the hand from {path}, which does not exist. Install the "
-                "robot model (assets/toro/toro.xml) or construct HandSpec(max_opening=..., ...) "
-                "explicitly."
-            )
-        model = mujoco.MjModel.from_xml_path(str(path))
-        values: dict[str, float] = {}
-        for field_name, numeric in _MODEL_NUMERICS.items():
-            try:
-                data = np.asarray(model.numeric(numeric).data, dtype=float)
-            except KeyError as err:
-                raise ValueError(
-                    f"{path} has no custom numeric {numeric!r} (HandSpec.{field_name}); the hand "
-                    "model must declare it in <custom><numeric name=... data=.../></custom>"
-                ) from err
-            if data.size != 1:
-                raise ValueError(f"custom numeric {numeric!r} in {path} must hold one value, has {data.size}")
-            values[field_name] = float(data[0])
-        try:
-            return cls(**values, **planner_params)
-        except TypeError as err:
-            raise ValueError(f"unknown HandSpec field in {sorted(planner_params)}: {err}") from err
+        return cls.from_hand(HandModel.from_mjcf(model_path), **planner_params)
 
 
 @dataclass(frozen=True)
@@ -851,30 +840,6 @@ def plan_grasps(
 # ====================================================================== post-processing
 # What the expert does with a primitive's grasps before selection: the narrow-face fallback and
 # the shift that puts the thumb on the object.
-
-
-def thumb_geometry(model: Any = None) -> tuple[float, float]:
-    """The right thumb's closing plane y_tcp in the TCP frame (negative: on the -y_tcp side of the
-    TCP), and half its distance from the middle of the four fingers, in the open hand of the
-    robot model (a ``mujoco.MjModel``; None: the shipped one) [m]."""
-    # Imported here: the planner itself is pure numpy and should not need MuJoCo.
-    import mujoco
-
-    from toro_envs import constants as C
-    from toro_envs.robot import TORO_XML
-
-    m = model if model is not None else mujoco.MjModel.from_xml_path(str(TORO_XML))
-    d = mujoco.MjData(m)
-    mujoco.mj_kinematics(m, d)
-    tcp = m.site(C.CHAIN_TIP).id
-    rot, pos = d.site_xmat[tcp].reshape(3, 3), d.site_xpos[tcp]
-
-    def y_of(geom: str) -> float:
-        return float((d.geom_xpos[m.geom(geom).id] - pos) @ rot[:, 1])
-
-    fingers = np.mean([y_of(f"r_{f}_dist_col") for f in C.FINGERS[1:]])
-    thumb = y_of("r_thumb_dist_col")
-    return thumb, 0.5 * (fingers - thumb)
 
 
 def shift_grasps(grasps: GraspSet, offset: float | np.ndarray) -> GraspSet:

@@ -58,7 +58,8 @@ import numpy as np
 
 from expert.config import ExpertConfig, seed_planning
 from expert.context import EpisodeContext, EpisodeLog, ExpertParts, PlanningTools
-from expert.grasps import GraspSet, HandSpec, thumb_geometry
+from expert.grasps import GraspSet, HandSpec
+from expert.hand import HandModel
 from expert.selection import HandSpheres, Selection
 from expert.stages import act, command, perceive, plan, reposition
 from expert.stages.plan import GraspPlan
@@ -84,13 +85,14 @@ class GraspExpert:
             raise ValueError("the expert needs an env made with action_mode='wbc_setpoint', obs_mode='pointcloud'")
         seed_planning()
         self.env, self.config = env, config
-        thumb_y, offset = thumb_geometry()
+        hand = HandModel.from_mjcf()  # the hand model, read once
+        thumb_y, offset = hand.thumb_geometry()
         self.parts = ExpertParts(
             config=config, cmap=cmap if cmap is not None else CapabilityMap.load(),
-            hand=HandSpec.ilimb(safe_edge_distance=config.safe_edge_distance),
-            narrow_hand=(HandSpec.ilimb(safe_edge_distance=config.fallback_safe_edge_distance)
+            hand=HandSpec.from_hand(hand, safe_edge_distance=config.safe_edge_distance),
+            narrow_hand=(HandSpec.from_hand(hand, safe_edge_distance=config.fallback_safe_edge_distance)
                          if config.fallback_safe_edge_distance < config.safe_edge_distance else None),
-            spheres=HandSpheres.from_model(), thumb_y=thumb_y,
+            spheres=HandSpheres.from_model(hand), thumb_y=thumb_y,
             thumb_offset=offset if config.thumb_offset is None else config.thumb_offset)
         self._tools: PlanningTools | None = None
 

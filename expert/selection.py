@@ -22,10 +22,7 @@ import mujoco
 import numpy as np
 from scipy.spatial import cKDTree
 
-from toro_envs.robot import TORO_XML
-
-#: The right hand's collision geoms (open hand) that the sphere model covers.
-_HAND_BODIES_PREFIX = ("r_hand", "r_thumb", "r_index", "r_middle", "r_ring", "r_little")
+from expert.hand import HandModel
 
 
 @dataclass(frozen=True)
@@ -41,31 +38,6 @@ class SelectionWeights:
             raise ValueError("selection weights must be >= 0 and not both zero")
         if not self.distance_scale > 0:
             raise ValueError("distance_scale must be positive")
-
-
-def _finger_of(body: str) -> int:
-    """Digit index of a hand body: 0 palm/wrist, 1 thumb, 2-5 index ... little."""
-    for i, name in enumerate(_HAND_BODIES_PREFIX[1:], start=1):
-        if body.startswith(name):
-            return i
-    return 0
-
-
-def _set_closure(m: mujoco.MjModel, d: mujoco.MjData, closure: float) -> None:
-    """Right-hand finger joints at a closure level in [0, 1] of the synchronized closure."""
-    s = float(np.clip(closure, 0.0, 1.0))
-    for j in range(m.njnt):
-        name = m.joint(j).name
-        if name.startswith(_HAND_BODIES_PREFIX[1:]) and name.endswith("_flex"):
-            d.qpos[m.jnt_qposadr[j]] = s * m.jnt_range[j, 1]
-    for e in range(m.neq):  # distal joints coupled to their flexion joint: q1 = c1 q2 (+ c0)
-        if m.eq_type[e] != mujoco.mjtEq.mjEQ_JOINT:
-            continue
-        j1, j2 = m.eq_obj1id[e], m.eq_obj2id[e]
-        if not m.joint(j1).name.startswith(_HAND_BODIES_PREFIX[1:]):
-            continue
-        c = m.eq_data[e]
-        d.qpos[m.jnt_qposadr[j1]] = c[0] + c[1] * d.qpos[m.jnt_qposadr[j2]]
 
 
 @dataclass(frozen=True)
@@ -86,35 +58,27 @@ class HandSpheres:
     level: np.ndarray | None = None
 
     @classmethod
-    def from_model(cls, model: mujoco.MjModel | None = None, margin: float = 0.005,
+    def from_model(cls, hand: HandModel | None = None, margin: float = 0.005,
                    closure: float = 0.0) -> HandSpheres:
         """Covers the right hand's collision geoms with spheres, plus ``margin``.
 
         Args:
-            model: the robot model (None: the shipped one).
+            hand: the hand of the robot model (None: the shipped model's).
             margin: added to every radius [m].
-            closure: finger closure level in [0, 1] (0: open, the model's qpos0; 1: every flexion
-                joint at its closed limit, the coupled distal joints as the model's equality
-                constraints tie them), as the finger controller's one synchronized closure moves them.
+            closure: finger closure level in [0, 1] (:meth:`HandModel.geoms`), as the finger
+                controller's one synchronized closure moves them.
         """
-        m = model if model is not None else mujoco.MjModel.from_xml_path(str(TORO_XML))
-        d = mujoco.MjData(m)
-        _set_closure(m, d, closure)
-        mujoco.mj_kinematics(m, d)
-        tcp = m.site("r_hand_tcp").id
-        r_t, p_t = d.site_xmat[tcp].reshape(3, 3), d.site_xpos[tcp]
+        g = (hand if hand is not None else HandModel.from_mjcf()).geoms(closure)
+        r_t, p_t = g.tcp_rot, g.tcp_pos
         centers, radii, fingers = [], [], []
-        for g in range(m.ngeom):
-            body = m.body(m.geom_bodyid[g]).name
-            if m.geom_contype[g] == 0 or not body.startswith(_HAND_BODIES_PREFIX):
-                continue
-            rot, pos, size = d.geom_xmat[g].reshape(3, 3), d.geom_xpos[g], m.geom_size[g]
-            if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE:
+        for i in range(len(g.names)):
+            rot, pos, size = g.rot[i], g.pos[i], g.sizes[i]
+            if g.types[i] == mujoco.mjtGeom.mjGEOM_CAPSULE:
                 n = max(2, int(np.ceil(2 * size[1] / size[0])) + 1)
                 ts = np.linspace(-size[1], size[1], n)
                 pts = pos + ts[:, None] * rot[:, 2]
                 rs = np.full(n, size[0])
-            elif m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX and min(size) >= 0.005:  # the thin pad is in the palm
+            elif g.types[i] == mujoco.mjtGeom.mjGEOM_BOX and min(size) >= 0.005:  # the thin pad is in the palm
                 r = float(min(size))
                 nx, ny = (max(1, int(np.ceil(size[k] / r))) for k in (0, 1))
                 gx = np.linspace(-size[0] + r, size[0] - r, nx) if nx > 1 else np.zeros(1)
@@ -126,18 +90,18 @@ class HandSpheres:
                 continue
             centers.append((pts - p_t) @ r_t)
             radii.append(rs + margin)
-            fingers.append(np.full(len(rs), _finger_of(body)))
+            fingers.append(np.full(len(rs), g.finger[i]))
         return cls(np.concatenate(centers), np.concatenate(radii), np.concatenate(fingers))
 
     @classmethod
-    def closing_sweep(cls, model: mujoco.MjModel | None = None, margin: float = 0.005,
+    def closing_sweep(cls, hand: HandModel | None = None, margin: float = 0.005,
                       levels: tuple[float, ...] = (0.0, 0.2, 0.4, 0.6, 0.8, 1.0)) -> HandSpheres:
         """The volume the hand sweeps while it closes: the sphere models at several closure levels
         in one. The closing thumb's arc reaches about 2 cm past the TCP along the approach, and a
         tilted hand's fingertips swing down: an open-hand check misses both (they hit the table,
         the object is squeezed out)."""
-        m = model if model is not None else mujoco.MjModel.from_xml_path(str(TORO_XML))
-        parts = [cls.from_model(m, margin, closure=s) for s in levels]
+        hand = hand if hand is not None else HandModel.from_mjcf()
+        parts = [cls.from_model(hand, margin, closure=s) for s in levels]
         # The palm does not move: its spheres once, at the first level.
         keep = [np.ones(len(p.radii), bool) if i == 0 else p.finger > 0 for i, p in enumerate(parts)]
         return cls(np.concatenate([p.centers[k] for p, k in zip(parts, keep, strict=True)]),

@@ -156,10 +156,11 @@ def test_base_rules_choose_bases_the_object_is_reachable_from() -> None:
 def test_thumb_geometry_and_grasp_shifts() -> None:
     """The thumb closes beside the fingers (y_tcp < 0): narrow objects are grasped off the TCP so
     that it lands on them; tall faces and spheres as documented."""
-    from expert.grasps import HandSpec, plan_grasps, shift_grasps, thumb_geometry, thumb_shifts
+    from expert.grasps import HandSpec, plan_grasps, shift_grasps, thumb_shifts
+    from expert.hand import HandModel
     from expert.perception.primitives import Primitive
 
-    thumb_y, offset = thumb_geometry()
+    thumb_y, offset = HandModel.from_mjcf().thumb_geometry()
     assert -0.04 < thumb_y < -0.025 and 0.01 < offset < 0.02
     hand = HandSpec.ilimb(safe_edge_distance=0.008)
     pose = np.eye(4)

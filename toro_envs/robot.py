@@ -39,9 +39,20 @@ def hand_parameters(model: mujoco.MjModel | None = None) -> dict[str, float]:
     Returns:
         ``{"hand_max_opening": ..., "hand_finger_width": ..., "hand_palm_width": ...,
         "hand_tcp_depth": ..., "hand_length": ...}``.
+
+    Raises:
+        ValueError: a numeric is missing or does not hold exactly one value.
     """
     m = model if model is not None else mujoco.MjModel.from_xml_path(str(TORO_XML))
-    return {name: float(m.numeric(name).data[0]) for name in C.HAND_NUMERICS}
+    present = {m.numeric(i).name: m.numeric(i).data for i in range(m.nnumeric)}
+    missing = [name for name in C.HAND_NUMERICS if name not in present]
+    if missing:
+        raise ValueError(f"the model has no custom numeric {missing}; a hand model must declare each of "
+                         f"{list(C.HAND_NUMERICS)} in <custom><numeric name=... data=.../></custom>")
+    for name in C.HAND_NUMERICS:
+        if present[name].size != 1:
+            raise ValueError(f"custom numeric {name!r} must hold one value, has {present[name].size}")
+    return {name: float(present[name][0]) for name in C.HAND_NUMERICS}
 
 
 def joint_speed_limits(model: mujoco.MjModel, joints: tuple[str, ...]) -> np.ndarray:
