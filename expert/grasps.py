@@ -78,7 +78,6 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, fields, replace
-from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
@@ -284,9 +283,20 @@ class GraspSet:
 
 
 # ---------------------------------------------------------------------------------------------
-# Candidates: a family generates, in the primitive's frame, the TCP position, outward normal n,
-# closing direction x, contact depth and width of many grasps at once.
+# Families: one construction per kind, two ways to choose its samples.
+#
+# A family's grasps lie on tracks, its discrete choices (a box face with the closing axis and the
+# thumb's side; a cylinder's side with the thumb one way or the other, or a cap). Along a track
+# they vary in the family's coordinates, each of one kind:
+#   _INTERVAL   a position in [-half, half], half per track [m];
+#   _CIRCLE     an angle in [0, 2 pi) [rad];
+#   _DIRECTION  a unit direction as (z in [-1, 1], azimuth [rad]): two values.
+# ``_Family.build`` turns (track, coordinate values) into candidates: the one construction.
+# Spacing mode chooses the samples on a grid (:func:`_grid`), count mode as the points of a
+# low-discrepancy sequence (:func:`_sequence`).
 # ---------------------------------------------------------------------------------------------
+
+_INTERVAL, _CIRCLE, _DIRECTION = "interval", "circle", "direction"
 
 
 @dataclass
@@ -319,6 +329,39 @@ def _concat(parts: list[_Candidates]) -> _Candidates:
     )
 
 
+@dataclass(frozen=True)
+class _Family:
+    """The grasps of one primitive as tracks of a parameter domain, and their construction.
+
+    Attributes:
+        regions: names of the regions that the candidates' ``region`` indexes.
+        coords: kinds of the coordinates along a track, in sampling order (on a grid the first
+            varies slowest; in count mode it is drawn together with the track).
+        half: half-length of each track's interval coordinate, (T,) [m] (a usable track's may be
+            within rounding of 0, negative).
+        has: which coordinates each track has, (T, len(coords)) bool (a cylinder's caps have no
+            height); a track without one samples it at 0.
+        usable: tracks that have grasps, (T,) bool.
+        weights: share of each track in count mode, (T,) (0 for an unusable track).
+        build: the candidates at (track (M,), coordinate values, one (M,) array per value).
+        reason: why the primitive has no grasps for the hand ("" when it has).
+    """
+
+    regions: tuple[str, ...]
+    coords: tuple[str, ...]
+    half: np.ndarray
+    has: np.ndarray
+    usable: np.ndarray
+    weights: np.ndarray
+    build: Callable[[np.ndarray, tuple[np.ndarray, ...]], _Candidates]
+    reason: str = ""
+
+    @property
+    def dims(self) -> int:
+        """Coordinate values per sample: the dimension of the low-discrepancy sequence."""
+        return sum(2 if kind == _DIRECTION else 1 for kind in self.coords)
+
+
 def _check_spacing(spacing: Any, what: str) -> tuple[float, float]:
     try:
         linear, angular = (float(v) for v in spacing)
@@ -334,22 +377,104 @@ def _circle_steps(angular: float) -> int:
     return max(1, math.ceil(2 * math.pi / angular - 1e-9))
 
 
-def _interval_points(half_span: np.ndarray, linear: float) -> tuple[np.ndarray, np.ndarray]:
-    """Points exactly ``linear`` apart, centred on 0, within [-half_span, half_span] per track.
+def _direction_steps(angular: float) -> int:
+    """Number of Fibonacci-sphere directions about ``angular`` [rad] apart: each covers a
+    hexagonal cell of (sqrt(3)/2) angular^2 sr."""
+    return max(1, round(4 * math.pi / (math.sqrt(3) / 2 * angular**2)))
 
-    Args:
-        half_span: usable half-length of each track, (T,) [m]; negative means no point.
-        linear: spacing [m].
+
+def _grid(fam: _Family, linear: float, angular: float) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+    """Spacing mode: each usable track's coordinates on a grid, tracks in order, the last
+    coordinate fastest.
+
+    Intervals: points exactly ``linear`` [m] apart, centred, within [-half, half]; circles:
+    :func:`_circle_steps` angles from 0; directions: a Fibonacci spiral of
+    :func:`_direction_steps` points.
 
     Returns:
-        (track index of each point (P,), coordinate of each point (P,) [m]).
+        (track of each sample (M,), the coordinate values as in ``_Family.build``).
     """
-    n = np.where(half_span >= -_EPS, np.floor(2 * np.maximum(half_span, 0) / linear + 1e-9) + 1, 0)
-    n = n.astype(int)
-    track = np.repeat(np.arange(half_span.size), n)
-    first = np.cumsum(n) - n
-    j = np.arange(track.size) - first[track]
-    return track, (j - (n[track] - 1) / 2) * linear
+    tracks = np.flatnonzero(fam.usable)
+    counts = np.ones((tracks.size, len(fam.coords)), dtype=int)
+    for c, kind in enumerate(fam.coords):
+        if kind == _INTERVAL:
+            n = np.floor(2 * np.maximum(fam.half[tracks], 0) / linear + 1e-9).astype(int) + 1
+        elif kind == _CIRCLE:
+            n = _circle_steps(angular)
+        else:
+            n = _direction_steps(angular)
+        counts[:, c] = np.where(fam.has[tracks, c], n, 1)
+    per_track = counts.prod(axis=1)
+    row = np.repeat(np.arange(tracks.size), per_track)
+    rest = np.arange(row.size) - (np.cumsum(per_track) - per_track)[row]
+    index: list[np.ndarray] = [rest] * len(fam.coords)
+    for c in reversed(range(len(fam.coords))):  # mixed-radix digits of the sample's place in its track
+        index[c], rest = rest % counts[row, c], rest // counts[row, c]
+    values: list[np.ndarray] = []
+    for c, kind in enumerate(fam.coords):
+        i, n = index[c], counts[row, c]
+        if kind == _INTERVAL:
+            values.append((i - (n - 1) / 2) * linear)
+        elif kind == _CIRCLE:
+            values.append(2 * math.pi * i / n)
+        else:
+            values += [1.0 - (2 * i + 1) / n, i * math.pi * (3.0 - math.sqrt(5.0))]
+    return tracks[row], tuple(values)
+
+
+def _sequence(fam: _Family, u: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+    """Count mode: samples from points ``u`` (M, fam.dims) in [0, 1) of a low-discrepancy sequence.
+
+    ``u[:, 0]`` picks the track (tracks concatenated by weight, :func:`_split_tracks`), and its
+    fraction within the track is the first coordinate; the other columns the remaining ones, in
+    order. Intervals map [0, 1) onto [-half, half], circles onto [0, 2 pi), directions (two
+    columns) area-uniformly onto the sphere.
+
+    Returns:
+        (track of each sample (M,), the coordinate values as in ``_Family.build``).
+    """
+    if fam.weights.size == 1:
+        track, first = np.zeros(u.shape[0], dtype=int), u[:, 0]
+    else:
+        track, first = _split_tracks(u[:, 0], fam.weights)
+    columns = [first, *(u[:, d] for d in range(1, u.shape[1]))]
+    values: list[np.ndarray] = []
+    for kind in fam.coords:
+        x = columns[len(values)]
+        if kind == _INTERVAL:
+            half = fam.half[track]
+            values.append(-half + 2 * half * x)
+        elif kind == _CIRCLE:
+            values.append(2 * math.pi * x)
+        else:
+            values += [1.0 - 2.0 * x, 2 * math.pi * columns[len(values) + 1]]
+    return track, tuple(values)
+
+
+def _split_tracks(u: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Map u in [0, 1) onto tracks concatenated by weight: (track index, fraction within it)."""
+    edges = np.concatenate([[0.0], np.cumsum(weights)]) / weights.sum()
+    track = np.clip(np.searchsorted(edges, u, side="right") - 1, 0, weights.size - 1)
+    # Never land on a zero-weight track (can happen only at a shared edge value).
+    nonzero = np.flatnonzero(weights > 0)
+    track = nonzero[np.clip(np.searchsorted(nonzero, track), 0, nonzero.size - 1)]
+    f = (u - edges[track]) / np.maximum(edges[track + 1] - edges[track], 1e-300)
+    return track, np.clip(f, 0.0, 1.0 - 1e-12)
+
+
+def _kronecker(start: int, n: int, dims: int) -> np.ndarray:
+    """Points start..start+n-1 of the R_d low-discrepancy sequence (Roberts 2018), (n, dims).
+
+    Every prefix of the sequence is evenly spread, so the first valid points after a filter are
+    evenly spread over the valid part of the domain.
+    """
+    # phi_d: the positive root of x^(d+1) = x + 1 (the golden ratio for d = 1).
+    g = 2.0
+    for _ in range(30):
+        g = (1.0 + g) ** (1.0 / (dims + 1))
+    alpha = (1.0 / g) ** np.arange(1, dims + 1)
+    i = np.arange(start, start + n, dtype=float)[:, None]
+    return np.mod(0.5 + i * alpha, 1.0)
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -403,27 +528,18 @@ def _sphere_candidates(
     return _Candidates(tcp, normal, closing, depth, np.full(s.shape, 2 * r), np.zeros(s.shape, dtype=int))
 
 
-def _sphere_feasible(r: float, hand: HandSpec) -> str:
+def _sphere_family(r: float, hand: HandSpec) -> _Family:
+    """One track: the approach direction (outward normal) over the sphere, and the roll about it."""
+    reason = ""
     if 2 * r > hand.max_opening + _EPS:
-        return f"sphere diameter {2 * r:.3f} m exceeds the maximum opening {hand.max_opening:.3f} m"
-    return ""
+        reason = f"sphere diameter {2 * r:.3f} m exceeds the maximum opening {hand.max_opening:.3f} m"
 
+    def build(track: np.ndarray, v: tuple[np.ndarray, ...]) -> _Candidates:
+        return _sphere_candidates(r, hand, *v)
 
-def _sphere_spacing(r: float, hand: HandSpec, linear: float, angular: float) -> _Candidates:
-    del linear  # a sphere has no open interval to space linearly
-    # Fibonacci sphere: each direction covers about (sqrt(3)/2) angular^2 sr (hexagonal cell).
-    m = max(1, round(4 * math.pi / (math.sqrt(3) / 2 * angular**2)))
-    k = _circle_steps(angular)
-    i = np.arange(m)
-    s = 1.0 - (2 * i + 1) / m
-    phi = i * math.pi * (3.0 - math.sqrt(5.0))
-    roll = 2 * math.pi * np.arange(k) / k
-    return _sphere_candidates(r, hand, np.repeat(s, k), np.repeat(phi, k), np.tile(roll, m))
-
-
-def _sphere_sequence(r: float, hand: HandSpec, u: np.ndarray) -> _Candidates:
-    # u0 -> z of the normal (area-uniform), u1 -> azimuth: a Fibonacci-like spiral; u2 -> roll.
-    return _sphere_candidates(r, hand, 1.0 - 2.0 * u[:, 0], 2 * math.pi * u[:, 1], 2 * math.pi * u[:, 2])
+    one = np.ones(1)
+    return _Family(_SPHERE_REGIONS, (_DIRECTION, _CIRCLE), np.zeros(1), np.ones((1, 2), dtype=bool),
+                   one.astype(bool), one, build, reason)
 
 
 # ----------------------------------- cylinder -----------------------------------------------
@@ -482,44 +598,31 @@ def _cylinder_cap(r: float, h: float, hand: HandSpec, roll: np.ndarray, top: np.
     return _Candidates(tcp, normal, closing, depth, np.full(roll.shape, 2 * r), region)
 
 
-def _cylinder_spacing(r: float, h: float, hand: HandSpec, linear: float, angular: float) -> _Candidates:
-    half_height, _, side_ok, cap_ok, _ = _cylinder_limits(r, h, hand)
-    k = _circle_steps(angular)
-    angles = 2 * math.pi * np.arange(k) / k
-    parts = []
-    if side_ok:
-        _, heights = _interval_points(np.array([half_height]), linear)
-        nh = heights.size
-        psi = np.tile(np.repeat(angles, nh), 2)
-        hh = np.tile(heights, 2 * k)
-        sign = np.repeat([1.0, -1.0], k * nh)
-        parts.append(_cylinder_side(r, hand, psi, hh, sign))
-    if cap_ok:
-        parts.append(_cylinder_cap(r, h, hand, np.tile(angles, 2), np.repeat([True, False], k)))
-    return _concat(parts)
+def _cylinder_family(r: float, h: float, hand: HandSpec) -> _Family:
+    """Four tracks: the side with the thumb one way and the other (angle around the axis, height),
+    the top and the bottom cap (roll about the axis)."""
+    half_height, _, side_ok, cap_ok, reason = _cylinder_limits(r, h, hand)
 
+    def build(track: np.ndarray, v: tuple[np.ndarray, ...]) -> _Candidates:
+        angle, height = v
+        side = track < 2
+        parts, order = [], []
+        if side.any():
+            parts.append(_cylinder_side(r, hand, angle[side], height[side], np.where(track[side] == 0, 1.0, -1.0)))
+            order.append(np.flatnonzero(side))
+        if (~side).any():
+            parts.append(_cylinder_cap(r, h, hand, angle[~side], track[~side] == 2))
+            order.append(np.flatnonzero(~side))
+        cand = _concat(parts)
+        return cand if len(parts) == 1 else cand.take(np.argsort(np.concatenate(order), kind="stable"))
 
-def _cylinder_sequence(r: float, h: float, hand: HandSpec, u: np.ndarray) -> _Candidates:
-    half_height, _, side_ok, cap_ok, _ = _cylinder_limits(r, h, hand)
-    # Tracks on u0: side with thumb one way, the other way, top cap, bottom cap; each side track
-    # weighs as many height rings as it has in spacing mode at the default spacing, a cap as one.
-    linear = hand.default_spacing[0]
-    rings = math.floor(2 * max(half_height, 0.0) / linear + 1e-9) + 1
-    weights = np.array([rings * side_ok, rings * side_ok, cap_ok, cap_ok], dtype=float)
-    track, f = _split_tracks(u[:, 0], weights)
-    side = track < 2
-    parts = []
-    if side.any():
-        psi = 2 * math.pi * f[side]
-        height = -half_height + 2 * half_height * u[side, 1]
-        sign = np.where(track[side] == 0, 1.0, -1.0)
-        parts.append(_cylinder_side(r, hand, psi, height, sign))
-    if (~side).any():
-        parts.append(_cylinder_cap(r, h, hand, 2 * math.pi * f[~side], track[~side] == 2))
-    cand = _concat(parts)
-    # Restore the sequence order so that "first valid points" keeps its meaning.
-    order = np.argsort(np.concatenate([np.flatnonzero(side), np.flatnonzero(~side)]), kind="stable")
-    return cand.take(order)
+    # Count mode: each side track weighs as many height rings as it has in spacing mode at the
+    # default spacing, a cap as one.
+    rings = math.floor(2 * max(half_height, 0.0) / hand.default_spacing[0] + 1e-9) + 1
+    usable = np.array([side_ok, side_ok, cap_ok, cap_ok])
+    return _Family(_CYLINDER_REGIONS, (_CIRCLE, _INTERVAL), np.array([half_height, half_height, 0.0, 0.0]),
+                   np.array([[True, True], [True, True], [True, False], [True, False]]), usable,
+                   np.array([rings * side_ok, rings * side_ok, cap_ok, cap_ok], dtype=float), build, reason)
 
 
 # -------------------------------------- box -------------------------------------------------
@@ -557,20 +660,6 @@ def _box_tracks(ext: np.ndarray, hand: HandSpec) -> dict[str, np.ndarray]:
     }
 
 
-def _box_feasible(ext: np.ndarray, hand: HandSpec) -> str:
-    if np.all(ext > hand.max_opening + _EPS):
-        return (
-            f"box extents {np.round(ext, 3).tolist()} m all exceed the maximum opening "
-            f"{hand.max_opening:.3f} m"
-        )
-    if np.all(_box_tracks(ext, hand)["half"] < -_EPS):
-        return (
-            f"box extents {np.round(ext, 3).tolist()} m leave no face where the fingers keep the "
-            f"safe edge distance {hand.safe_edge_distance:.3f} m and the span fits the opening"
-        )
-    return ""
-
-
 def _box_candidates(
     ext: np.ndarray, tracks: dict[str, np.ndarray], track: np.ndarray, c: np.ndarray
 ) -> _Candidates:
@@ -589,53 +678,42 @@ def _box_candidates(
     return _Candidates(tcp, normal, closing, depth, ext[j], tracks["region"][track])
 
 
-def _box_spacing(ext: np.ndarray, hand: HandSpec, linear: float, angular: float) -> _Candidates:
-    del angular  # a box's orientations are discrete: thumb along either edge of each face
+def _box_family(ext: np.ndarray, hand: HandSpec) -> _Family:
+    """The 24 tracks of :func:`_box_tracks`, a position along each (a box's orientations are
+    discrete: the thumb along either edge of each face)."""
     tracks = _box_tracks(ext, hand)
-    track, c = _interval_points(tracks["half"], linear)
-    return _box_candidates(ext, tracks, track, c)
-
-
-def _box_sequence(ext: np.ndarray, hand: HandSpec, u: np.ndarray) -> _Candidates:
-    tracks = _box_tracks(ext, hand)
-    half = np.maximum(tracks["half"], 0.0)
     usable = tracks["half"] >= -_EPS
-    # Tracks concatenated on u0 by length; zero-length usable tracks (a face exactly as wide as
-    # the finger patch plus both safe distances) share equally when no track has length.
+    reason = ""
+    if np.all(ext > hand.max_opening + _EPS):
+        reason = (
+            f"box extents {np.round(ext, 3).tolist()} m all exceed the maximum opening "
+            f"{hand.max_opening:.3f} m"
+        )
+    elif np.all(tracks["half"] < -_EPS):
+        reason = (
+            f"box extents {np.round(ext, 3).tolist()} m leave no face where the fingers keep the "
+            f"safe edge distance {hand.safe_edge_distance:.3f} m and the span fits the opening"
+        )
+    # Count mode: tracks by length; zero-length usable tracks (a face exactly as wide as the
+    # finger patch plus both safe distances) share equally when no track has length.
+    half = np.maximum(tracks["half"], 0.0)
     weights = np.where(usable, 2 * half, 0.0)
     if weights.sum() <= 0:
         weights = usable.astype(float)
-    track, f = _split_tracks(u[:, 0], weights)
-    return _box_candidates(ext, tracks, track, -half[track] + 2 * half[track] * f)
+
+    def build(track: np.ndarray, v: tuple[np.ndarray, ...]) -> _Candidates:
+        return _box_candidates(ext, tracks, track, v[0])
+
+    return _Family(_BOX_REGIONS, (_INTERVAL,), half, np.ones((24, 1), dtype=bool), usable, weights,
+                   build, reason)
 
 
-# ------------------------------------ sampling ----------------------------------------------
-
-
-def _split_tracks(u: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Map u in [0, 1) onto tracks concatenated by weight: (track index, fraction within it)."""
-    edges = np.concatenate([[0.0], np.cumsum(weights)]) / weights.sum()
-    track = np.clip(np.searchsorted(edges, u, side="right") - 1, 0, weights.size - 1)
-    # Never land on a zero-weight track (can happen only at a shared edge value).
-    nonzero = np.flatnonzero(weights > 0)
-    track = nonzero[np.clip(np.searchsorted(nonzero, track), 0, nonzero.size - 1)]
-    f = (u - edges[track]) / np.maximum(edges[track + 1] - edges[track], 1e-300)
-    return track, np.clip(f, 0.0, 1.0 - 1e-12)
-
-
-def _kronecker(start: int, n: int, dims: int) -> np.ndarray:
-    """Points start..start+n-1 of the R_d low-discrepancy sequence (Roberts 2018), (n, dims).
-
-    Every prefix of the sequence is evenly spread, so the first valid points after a filter are
-    evenly spread over the valid part of the domain.
-    """
-    # phi_d: the positive root of x^(d+1) = x + 1 (the golden ratio for d = 1).
-    g = 2.0
-    for _ in range(30):
-        g = (1.0 + g) ** (1.0 / (dims + 1))
-    alpha = (1.0 / g) ** np.arange(1, dims + 1)
-    i = np.arange(start, start + n, dtype=float)[:, None]
-    return np.mod(0.5 + i * alpha, 1.0)
+def _family(kind: str, size: np.ndarray, hand: HandSpec) -> _Family:
+    if kind == "sphere":
+        return _sphere_family(float(size[0]), hand)
+    if kind == "cylinder":
+        return _cylinder_family(float(size[0]), float(size[1]), hand)
+    return _box_family(size, hand)
 
 
 # --------------------------------- support and output ---------------------------------------
@@ -782,27 +860,9 @@ def plan_grasps(
     linear, angular = _check_spacing(spacing if spacing is not None else hand.default_spacing, "spacing")
     up, offset = _support_local(kind, pose, size, support_plane)
 
-    spaced: Callable[[], _Candidates]
-    sequence: Callable[[np.ndarray], _Candidates]
-    if kind == "sphere":
-        r = float(size[0])
-        reason = _sphere_feasible(r, hand)
-        regions, dims = _SPHERE_REGIONS, 3
-        spaced = partial(_sphere_spacing, r, hand, linear, angular)
-        sequence = partial(_sphere_sequence, r, hand)
-    elif kind == "cylinder":
-        r, h = float(size[0]), float(size[1])
-        reason = _cylinder_limits(r, h, hand)[4]
-        regions, dims = _CYLINDER_REGIONS, 2
-        spaced = partial(_cylinder_spacing, r, h, hand, linear, angular)
-        sequence = partial(_cylinder_sequence, r, h, hand)
-    else:
-        reason = _box_feasible(size, hand)
-        regions, dims = _BOX_REGIONS, 1
-        spaced = partial(_box_spacing, size, hand, linear, angular)
-        sequence = partial(_box_sequence, size, hand)
-    if reason:
-        return GraspSet.empty(kind, reason)
+    fam = _family(kind, size, hand)
+    if fam.reason:
+        return GraspSet.empty(kind, fam.reason)
     if count == 0:
         return GraspSet.empty(kind, "count=0 asked for no grasps")
 
@@ -811,11 +871,11 @@ def plan_grasps(
         f"fingertip within {hand.support_clearance:.3f} m of the support plane or below it"
     )
     if count is None:
-        cand = spaced()
+        cand = fam.build(*_grid(fam, linear, angular))
         keep = _support_heights(cand, up, offset, hand) >= hand.support_clearance - _EPS
         if not keep.any():
             return GraspSet.empty(kind, blocked)
-        return _to_world(cand.take(np.flatnonzero(keep)), pose, hand, regions, kind)
+        return _to_world(cand.take(np.flatnonzero(keep)), pose, hand, fam.regions, kind)
 
     # Count mode: walk the low-discrepancy sequence in batches (not per grasp), sizing each
     # batch from the valid fraction seen so far, until count valid grasps are found.
@@ -824,7 +884,7 @@ def plan_grasps(
     max_samples = max(200 * count, 20000)
     while n_found < count and start < max_samples:
         batch = int(min(max_samples - start, math.ceil((count - n_found) / fraction * 1.2) + 16))
-        cand = sequence(_kronecker(start, batch, dims))
+        cand = fam.build(*_sequence(fam, _kronecker(start, batch, fam.dims)))
         keep = np.flatnonzero(_support_heights(cand, up, offset, hand) >= hand.support_clearance - _EPS)
         start += batch
         if keep.size:
@@ -834,7 +894,7 @@ def plan_grasps(
         fraction = max(n_found / start, 1.0 / max_samples)
     if n_found == 0:
         return GraspSet.empty(kind, blocked)
-    return _to_world(_concat(found), pose, hand, regions, kind)
+    return _to_world(_concat(found), pose, hand, fam.regions, kind)
 
 
 # ====================================================================== post-processing
