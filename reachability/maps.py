@@ -373,6 +373,9 @@ class CapabilityMap:
     def is_reachable_numpy(self, poses_in_base: np.ndarray) -> np.ndarray:
         """The numpy reference of :meth:`is_reachable` (same arguments, results and errors).
 
+        The reference that ``tests/test_reachability.py`` compares the compiled query with, bit for
+        bit, and what :meth:`is_reachable` asks for the poses its kernel leaves undecided, for the
+        error message of non-finite entries, and for orientation sets without a compiled table.
         Chunks of float32 array operations: voxel index, octahedral table cell, roll sector.
         """
         flat = _poses(poses_in_base, check=False)
@@ -438,7 +441,11 @@ class CapabilityMap:
         return out
 
     def capability_numpy(self, points_in_base: np.ndarray) -> np.ndarray:
-        """The numpy reference of :meth:`capability` (same arguments, results and errors)."""
+        """The numpy reference of :meth:`capability` (same arguments, results and errors).
+
+        The reference that ``tests/test_reachability.py`` compares the compiled query with, bit for
+        bit; :meth:`capability` calls it only for the error message of non-finite entries.
+        """
         p = _points(points_in_base).astype(np.float32)  # the same rounding as is_reachable
         vox = self._voxel_index(p[:, 0], p[:, 1], p[:, 2])
         return np.take(self._capability, vox).astype(float)

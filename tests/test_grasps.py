@@ -356,6 +356,32 @@ def test_spacing_sphere_directions_and_rolls() -> None:
         np.testing.assert_allclose(_sorted_steps(np.mod(ang, 2 * math.pi)), 2 * math.pi / k, atol=1e-7)
 
 
+@pytest.mark.parametrize(
+    ("kind", "size"),
+    [("sphere", [0.04]), ("cylinder", [0.03, 0.15]), ("cylinder", [0.05, 0.04]), ("box", [0.06, 0.09, 0.16]),
+     ("box", [0.05, 0.2, 0.04])],
+)
+def test_count_and_spacing_sample_one_construction(kind: str, size) -> None:
+    """Both modes choose samples of the same grasps: per region the same widths and TCP depths,
+    TCPs within the fine grid's extent (plus one step), and for a box the same orientations."""
+    linear = 0.005
+    prim = make(kind, np.eye(4), size)
+    grid = plan_grasps(prim, HAND, spacing=(linear, 0.1), support_plane=FAR_BELOW)
+    seq = plan_grasps(prim, HAND, count=3000, support_plane=FAR_BELOW)
+    assert len(seq) == 3000 and set(grid.regions) == set(seq.regions)
+    for region in set(grid.regions):
+        a, b = grid.subset(grid.regions == region), seq.subset(seq.regions == region)
+        np.testing.assert_array_equal(np.unique(np.round(a.widths, 12)), np.unique(np.round(b.widths, 12)))
+        depth = [np.linalg.norm(g.poses[:, :3, 3] - g.contact_points, axis=1) for g in (a, b)]
+        np.testing.assert_allclose(np.unique(np.round(depth[1], 9)), np.unique(np.round(depth[0], 9)))
+        lo, hi = a.poses[:, :3, 3].min(axis=0), a.poses[:, :3, 3].max(axis=0)
+        tcp = b.poses[:, :3, 3]
+        assert np.all(tcp >= lo - linear - 1e-9) and np.all(tcp <= hi + linear + 1e-9)
+        if kind == "box":
+            orient = [{tuple(r) for r in np.round(g.poses[:, :3, :3].reshape(-1, 9), 9)} for g in (a, b)]
+            assert orient[0] == orient[1]
+
+
 @pytest.mark.parametrize("kind", ["sphere", "cylinder", "box"])
 @pytest.mark.parametrize("mode", [{}, {"count": 80}])
 def test_grasps_move_with_the_primitive(kind: str, mode: dict) -> None:
