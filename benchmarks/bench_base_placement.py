@@ -14,9 +14,9 @@ the decision itself, paired and with many landings per scene:
    (:func:`toro_envs.locomotion.draw_positioning_error`); every base gets the same ones.
 4. The judge is IK, not the map: at each landing, the pre-grasp and the grasp of every
    collision-free perceived grasp are solved from the landed pelvis (``IKSolver``, the TRAC-IK
-   protocol: 1e-5, 5 ms, seeded, on an ``IterationClock`` so that the result does not depend on
-   the machine's load). A target outside the chain's reach ball is infeasible without a
-   solve. A landing is *good* when at least one grasp is feasible at both poses.
+   protocol: 1e-5 and 5 ms, seeded; the 5 ms as a budget of 625 attempt-iterations, 8 us each,
+   so that the result does not depend on the machine's load). A target outside the chain's
+   reach ball is infeasible without a solve. A landing is *good* when at least one grasp is feasible at both poses.
 
 Every candidate base within ``--radius`` of the perceived object is judged the same way, which
 gives two references: ``best candidate`` (per scene, the candidate with the most good landings,
@@ -56,7 +56,6 @@ sys.path.insert(0, str(ROOT))
 import toro_envs  # noqa: E402, F401
 from benchmarks._provenance import provenance  # noqa: E402
 from expert.config import BASELINES, ExpertConfig  # noqa: E402
-from expert.ik import IterationClock  # noqa: E402
 from expert.policy import GraspExpert  # noqa: E402
 from expert.stages import command  # noqa: E402
 from reachability import MANIPULATION_CHAIN  # noqa: E402
@@ -67,7 +66,7 @@ from toro_envs.spatial import se2_to_matrix  # noqa: E402
 
 ENV_ID = "TORO/GraspReposition-v0"
 RULES = tuple(b for b in BASELINES if b != "no_reposition")
-IK_TOL, IK_TIMEOUT, IK_CLOCK = 1e-5, 0.005, IterationClock()
+IK_TOL, IK_ITERATIONS = 1e-5, 625  # the TRAC-IK 5 ms at 8 us per attempt-iteration
 
 
 class DecisionProbe(GraspExpert):
@@ -110,9 +109,9 @@ def _feasible(ik, ball, grasps, free: np.ndarray, pelvis: np.ndarray, q0: np.nda
         pre, grasp = grasps.pregrasp_poses[i], grasps.poses[i]
         if any(np.linalg.norm((inv @ t)[:3, 3] - centre) > radius for t in (pre, grasp)):
             continue
-        a = ik.solve(pre, q0, tol=IK_TOL, timeout=IK_TIMEOUT, rng=rng, base_pose=pelvis, clock=IK_CLOCK)
-        if a.success and ik.solve(grasp, a.q, tol=IK_TOL, timeout=IK_TIMEOUT, rng=rng, base_pose=pelvis,
-                                         clock=IK_CLOCK).success:
+        a = ik.solve(pre, q0, tol=IK_TOL, timeout=None, max_iterations=IK_ITERATIONS, rng=rng, base_pose=pelvis)
+        if a.success and ik.solve(grasp, a.q, tol=IK_TOL, timeout=None, max_iterations=IK_ITERATIONS, rng=rng,
+                                  base_pose=pelvis).success:
             n += 1
     return n
 
@@ -236,7 +235,7 @@ def main() -> None:
               f"{t['minus_full']:+7.3f} {dlo:+.3f}..{dhi:+.3f}")
     result = {"env": ENV_ID, "positioning_error": args.positioning_error, "yaw_error": args.yaw_error,
               "landings": args.landings, "first_seed": args.seed, "radius": args.radius,
-              "ik": {"tol": IK_TOL, "timeout_s": IK_TIMEOUT, "clock": "IterationClock"},
+              "ik": {"tol": IK_TOL, "max_iterations": IK_ITERATIONS, "solver": "newton"},
               "wall_s": time.perf_counter() - t0,
               "provenance": provenance(), **summary, "scenes_detail": rows}
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -3,12 +3,13 @@
 The protocol of Beeson & Ames 2015 (TRAC-IK): random joint samples of the chain, uniform inside
 the joint limits, give reachable tip poses by forward kinematics; each pose is solved from the
 nominal configuration (the middle of the joint limits) with a 1e-5 tolerance and a 5 ms timeout.
-Reported: solve rate and mean / median time per pose, for the race of both solvers (the default
-of ``expert.ik.IKSolver``), for each solver alone, and for the race and Newton alone timed by the
-thread's CPU clock (timeout and times exclude preemption by other processes: closer to what a
-quiet machine would see). For each run, the unsolved poses are described by how close their
+Reported: solve rate and mean / median time per pose of ``expert.ik.IKSolver`` (Newton with
+batched random restarts) timed by the wall clock and by the thread's CPU clock (timeout and times
+exclude preemption by other processes: closer to what a quiet machine would see), and with an
+iteration budget of the timeout's worth of attempt-iterations (8 us each, the expert's way:
+repeatable under any load). For each run, the unsolved poses are described by how close their
 joint sample is to a limit (the share with a joint within 2 % of its range, against all poses).
-Goals (issue 8): >= 99.5 % solved and <= 1 ms mean, checked for the race by both clocks.
+Goals (issue 8): >= 99.5 % solved and <= 1 ms mean, checked by both clocks.
 The TRAC-IK paper reports 99.99 % in 0.27 ms on a KUKA LWR 4+ (C++).
 
 Then one RRT-Connect plan in the rectangular-table scene, from the ``stand`` posture to a hand
@@ -21,6 +22,8 @@ Usage::
 
     python benchmarks/bench_ik.py [--n 10000] [--seed 0] [--timeout 0.005] [--tol 1e-5]
                                   [--out benchmarks/results/ik.json] [--no-plan]
+
+(``--n 2000`` takes about a fifth of the time.)
 """
 
 from __future__ import annotations
@@ -44,10 +47,13 @@ from toro_envs.robot import Robot  # noqa: E402
 
 GOAL_RATE = 0.995
 GOAL_MEAN_MS = 1.0
+#: Cost of one attempt-iteration for the iteration-budget run [s] (the CPU time measured on the
+#: project's machine; the expert's budget ``ExpertConfig.ik_iterations`` is counted the same way).
+ITERATION_S = 8e-6
 
 
 def bench_ik(ik: IKSolver, n: int, seed: int, tol: float, timeout: float) -> dict[str, dict]:
-    """Solve rate and times for the race and each solver alone, on the same poses."""
+    """Solve rate and times on the same poses, by the wall clock, the CPU clock and an iteration budget."""
     rng = np.random.default_rng(seed)
     samples = ik.random_configuration(rng, n)
     targets = [ik.fk(q) for q in samples]
@@ -58,21 +64,18 @@ def bench_ik(ik: IKSolver, n: int, seed: int, tol: float, timeout: float) -> dic
         ik.solve(t, nominal, tol=tol, timeout=timeout, rng=rng)
     out = {}
     wall, cpu = time.perf_counter, time.thread_time
-    runs = (("race (newton + sqp)", ("newton", "sqp"), wall), ("newton alone", ("newton",), wall),
-            ("sqp alone", ("sqp",), wall), ("race, CPU-time clock", ("newton", "sqp"), cpu),
-            ("newton, CPU-time clock", ("newton",), cpu))
-    for name, methods, clock in runs:
+    budget = max(1, round(timeout / ITERATION_S))
+    runs = (("wall clock", {"timeout": timeout, "clock": wall}), ("CPU-time clock", {"timeout": timeout, "clock": cpu}),
+            (f"{budget} iterations", {"timeout": None, "max_iterations": budget, "clock": cpu}))
+    for name, budget_args in runs:
         rng = np.random.default_rng(seed + 1)
         ok = np.zeros(n, dtype=bool)
         times = np.empty(n)
         iters = np.empty(n)
-        winners = {"newton": 0, "sqp": 0}
         worst_limit = 0.0
         for i, t in enumerate(targets):
-            res = ik.solve(t, nominal, tol=tol, timeout=timeout, rng=rng, methods=methods, clock=clock)
+            res = ik.solve(t, nominal, tol=tol, rng=rng, **budget_args)
             ok[i], times[i], iters[i] = res.success, res.time, res.iterations
-            if res.success:
-                winners[res.solver] += 1
             worst_limit = max(worst_limit, float(np.max(np.maximum(ik.lower - res.q, res.q - ik.upper))))
         out[name] = {
             "solve_rate": float(ok.mean()),
@@ -81,7 +84,6 @@ def bench_ik(ik: IKSolver, n: int, seed: int, tol: float, timeout: float) -> dic
             "p99_ms": float(np.percentile(times, 99) * 1e3),
             "mean_ms_solved": float(times[ok].mean() * 1e3) if ok.any() else None,
             "mean_iterations": float(iters.mean()),
-            "wins": winners,
             "max_limit_violation_rad": worst_limit,
             "unsolved": int((~ok).sum()),
             "unsolved_near_limit_share": float(near_limit[~ok].mean()) if (~ok).any() else None,
@@ -173,16 +175,16 @@ def main(argv: list[str] | None = None) -> int:
         "provenance": provenance(),  # its loadavg is the one after the run
     }
     print(f"IK, TRAC-IK protocol: {args.n} poses, tol {args.tol:g}, timeout {args.timeout * 1e3:g} ms")
-    print(f"{'solver':<22}{'solved %':>10}{'mean ms':>10}{'median ms':>11}{'p99 ms':>9}{'iters':>8}  wins")
+    print(f"{'budget':<22}{'solved %':>10}{'mean ms':>10}{'median ms':>11}{'p99 ms':>9}{'iters':>8}")
     for name, r in ik_results.items():
         print(f"{name:<22}{100 * r['solve_rate']:>10.2f}{r['mean_ms']:>10.3f}{r['median_ms']:>11.3f}"
-              f"{r['p99_ms']:>9.3f}{r['mean_iterations']:>8.1f}  {r['wins']}")
-    for name in ("race (newton + sqp)", "race, CPU-time clock"):
-        race = ik_results[name]
-        print(f"goals, {name}: >= {100 * GOAL_RATE:.1f} % -> {'met' if race['solve_rate'] >= GOAL_RATE else 'NOT met'}"
-              f"; <= {GOAL_MEAN_MS} ms mean -> {'met' if race['mean_ms'] <= GOAL_MEAN_MS else 'NOT met'}")
-        report["goals"][name] = {"solve_rate_met": race["solve_rate"] >= GOAL_RATE,
-                                 "mean_ms_met": race["mean_ms"] <= GOAL_MEAN_MS}
+              f"{r['p99_ms']:>9.3f}{r['mean_iterations']:>8.1f}")
+    for name in ("wall clock", "CPU-time clock"):
+        r = ik_results[name]
+        print(f"goals, {name}: >= {100 * GOAL_RATE:.1f} % -> {'met' if r['solve_rate'] >= GOAL_RATE else 'NOT met'}"
+              f"; <= {GOAL_MEAN_MS} ms mean -> {'met' if r['mean_ms'] <= GOAL_MEAN_MS else 'NOT met'}")
+        report["goals"][name] = {"solve_rate_met": r["solve_rate"] >= GOAL_RATE,
+                                 "mean_ms_met": r["mean_ms"] <= GOAL_MEAN_MS}
     if plan is not None:
         print("RRT-Connect in the rect-table scene:")
         for k, v in plan.items():

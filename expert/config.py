@@ -7,7 +7,6 @@ from dataclasses import dataclass, field
 
 from ompl import util as ou
 
-from expert.ik import IterationClock
 from expert.selection import SelectionWeights
 
 BASELINES = ("full", "no_reposition", "single_grasp", "no_cube", "nearest_base")
@@ -36,11 +35,10 @@ class ExpertConfig:
         max_attempts: grasp executions per episode before giving up.
         candidates: best-ranked grasps that get IK and motion planning per attempt.
         plan_timeout: RRT-Connect time budget per plan [s].
-        ik_timeout: IK time budget per pose [s], on ``ik_clock``.
-        ik_clock: the IK race's clock: an :class:`~expert.ik.IterationClock` counts the solvers'
-            iterations, so that the same episode makes the same choices on any machine and under
-            any load (the same command gives the same table); None: the wall clock, as TRAC-IK
-            (then the race's winner, and so the episode, can change with the machine's load).
+        ik_iterations: IK budget per pose in attempt-iterations (:class:`~expert.ik.IKResult`):
+            1250 is about 10 ms of the solver's CPU time on the project's machine (8 us each). A
+            budget of work, not of time, so that the same episode makes the same choices on any
+            machine and under any load (the same command gives the same table).
         lift: lift of the hand after closing [m].
         close_time: time given to the hand to close [s].
         hold_time: time the object is held up [s].
@@ -103,8 +101,7 @@ class ExpertConfig:
     max_attempts: int = 3
     candidates: int = 6
     plan_timeout: float = 1.0
-    ik_timeout: float = 0.01
-    ik_clock: IterationClock | None = IterationClock()
+    ik_iterations: int = 1250
     lift: float = 0.15
     close_time: float = 0.9
     hold_time: float = 1.3
@@ -137,5 +134,7 @@ class ExpertConfig:
             raise ValueError(f"baseline={self.baseline!r} is not valid; valid values: {', '.join(BASELINES)}")
         if not self.cube > 0:
             raise ValueError("cube must be positive")
+        if not (isinstance(self.ik_iterations, int) and self.ik_iterations >= 1):
+            raise ValueError(f"ik_iterations must be an integer >= 1, got {self.ik_iterations!r}")
         if self.max_steps is not None and not self.max_steps >= 1:
             raise ValueError(f"max_steps must be None or >= 1, got {self.max_steps!r}")

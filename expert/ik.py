@@ -1,53 +1,36 @@
 """Inverse kinematics of the manipulation chain in the manner of TRAC-IK (paper Sec. V-C, ref. [20]).
 
-TRAC-IK (Beeson & Ames 2015) runs two solvers on the same problem and takes the first answer:
+A Newton solver on the pose error with joint limits (KDL's ``ChainIkSolverPos_NR_JL``, one of
+TRAC-IK's two solvers), restarted from uniformly random configurations when it stalls. It works on
+the pose error ``e = log6(T(q)^-1 T_des)`` (6,) [m, rad] of the tip in its own frame; the step is a
+damped pseudo-inverse, and joints that would leave their range stop at the limit while the other
+joints take over the rest of the error (KDL's plain clamping would stall there).
 
-* a Newton solver on the pose error with joint limits (KDL's ``ChainIkSolverPos_NR_JL``): a
-  pseudo-inverse step, clamped to the limits, restarted from a uniformly random configuration
-  when it stalls (the clamping is what makes plain Newton get stuck at a limit);
-* an SQP solve of the same least-squares problem with the joint limits as constraints, which
-  moves *along* a limit instead of sticking to it, also with random restarts.
+What fails, and the design that follows from it. About 77 % of the benchmark poses are solved by
+the attempt from the nominal seed; the rest need random restarts, and the poses left unsolved
+are those whose joint sample lies near a limit (mostly the waist and the forearm rotation), not
+singular ones: their solutions are a small part of the joint space, and one restart in 10-20
+finds them. So what counts is restarts per millisecond. An iteration is ~2 us of pinocchio and
+~15 us of Python/numpy overhead, so the restarts run as a *batch* of ``_BATCH`` attempts stepped
+in lockstep: the pinocchio calls per attempt, the linear algebra on stacks (K, 6, n), each
+attempt with its own stall test and its own random restart; one attempt-iteration then costs
+~7 us instead of ~18 us. The attempt from the seed stays a single, scalar one (it solves most
+poses in ~8 iterations, where a batch would cost K times more).
 
-Here both work on the pose error ``e = log6(T(q)^-1 T_des)`` (6,) [m, rad] of the tip in its own
-frame. The Newton step is a damped pseudo-inverse; joints that would leave their range stop at
-the limit and the other joints take over the rest of the error (KDL's plain clamping would stall
-there). The "SQP" is a bounded Gauss-Newton/trust-region method: each step solves the box QP
+Why no SQP race. TRAC-IK races this solver against an SQP that moves along the limits instead of
+stopping at them. Here the race (in one thread: two threads would only contend for the GIL) was
+measured and did not pay. On the TRAC-IK protocol Newton alone solved more poses in less time
+(``benchmarks/bench_ik.py``, 10,000 poses, CPU-time clock: 99.91 % in 0.60 ms mean against 99.63 %
+in 0.79 ms for the race, whose SQP had a quarter of the time). In the expert end to end
+(``python -m expert.evaluate --episodes 40 --seed 0``, the two run side by side) both succeeded in
+all 40 episodes, with the same outcome in each, 55 IK failures of candidate grasps for Newton
+alone against 57 for the race, and 1.80 s against 1.85 s of planning per episode. So the solver is
+Newton alone, with its batched restarts.
 
-    min_dq 1/2 ||A dq + e||^2 + 1/2 mu ||dq||^2   s.t.  max(q_lo - q, -r) <= dq <= min(q_hi - q, r)
-
-where ``A = de/dq ~ -J_local`` is the error Jacobian and ``r`` the trust radius, grown on good
-steps and shrunk on bad ones.
-
-What fails, and the design that follows from it. With the old solver (one attempt at a time)
-about 77 % of the benchmark poses are solved by the attempt from the nominal seed; the rest need
-random restarts, and the ~1 % not solved within 5 ms were the poses whose joint sample lies near
-a limit (a joint within 2 % of its range in half of them, against a quarter of all poses; mostly
-the waist and the forearm rotation), not singular ones: their solutions are a small part of the
-joint space, and one restart in 10-20 finds them. So what counts is restarts per millisecond.
-An iteration is ~2 us of pinocchio and ~15 us of Python/numpy overhead, so the restarts run as a
-*batch* of ``_BATCH`` attempts stepped in lockstep: the pinocchio calls per attempt, the linear
-algebra on stacks (K, 6, n), each attempt with its own stall test and its own random restart.
-One attempt-iteration then costs ~7 us (Newton) / ~15 us (SQP) instead of ~18 / ~40 us. The
-attempt from the seed stays a single, scalar one (it solves most poses in ~8 iterations, where a
-batch would cost K times more). The batched SQP solves its box QPs with a vectorized active-set
-method (:func:`_box_qp`); its seed attempt uses piqp, cheaper for one problem.
-
-Why no threads: TRAC-IK races the two solvers in two threads. In Python the work per iteration is
-pinocchio/numpy calls under the GIL, so two threads would only contend for it, and a process pool
-costs more in IPC than the whole 1 ms budget (and the 2 cores are shared with the simulation).
-So the race runs in one thread as two coroutines (generators) stepped in turn: Newton's attempt
-from the seed goes first and alone (racing there would only double the time of the easy poses);
-when it stalls, the solver furthest behind its share of the time so far (``_SHARE``) goes next:
-the SQP's own attempt from the seed (often where Newton stalled at a limit) and Newton's batch,
-then both batches. The first to reach the tolerance wins.
-
-What the race buys (``benchmarks/bench_ik.py`` measures the race and each solver alone on the
-same poses, by wall and by CPU-time clock): the SQP wins about 9 % of the poses that need more
-than Newton's seed attempt (200 of 10,000), some of them by its own attempt from the seed, but on
-one core its time is taken from Newton's batch, and Newton alone still solved a little more
-(CPU-time clock, 10,000 poses: 99.9 % in 0.60 ms mean vs 99.6 % in 0.79 ms for the race). Pass
-``methods=("newton",)`` where every microsecond counts; with two free cores and a compiled
-implementation the race would be the better.
+Budgets. A solve stops at ``max_iterations`` attempt-iterations (an iteration of the seed's
+attempt counts one, one of the batch ``_BATCH``), or at ``timeout`` on ``clock``, whichever
+comes first. An iteration budget alone makes the answer a function of the inputs and the rng's
+state, whatever the machine's load: that is what the expert uses, so that its episodes repeat.
 
 The chain is FK'd with a reduced pinocchio model that keeps only the chain joints (everything
 else, the floating base included, locked), so one FK + Jacobian costs about 1.5 us.
@@ -62,37 +45,23 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-import piqp
 from scipy.linalg import lapack
 
 #: Largest joint step of the Newton solver [rad]: its pseudo-inverse step is unbounded near
 #: singularities; this keeps one bad step from throwing the chain across its range.
 _NEWTON_MAX_STEP = 1.0
-#: Damping of the Newton step and regularization of the SQP step, times the squared error.
+#: Damping of the Newton step, times the squared error.
 _NEWTON_DAMPING = 0.1
-_SQP_DAMPING = 1e-3
-#: Initial / largest / smallest trust radius of the SQP solver [rad].
-_SQP_RADIUS = (0.3, 1.0, 1e-7)
-#: A solver restarts from a random configuration after this many iterations without a 30 %
-#: fall of the error, or after this many iterations in one attempt: from a good start both
-#: converge in about 8 iterations (90 % within 12), so a stalled attempt is most likely in a
+#: An attempt restarts from a random configuration after this many iterations without a 30 %
+#: fall of the error, or after this many iterations in one attempt: from a good start Newton
+#: converges in about 8 iterations (90 % within 12), so a stalled attempt is most likely in a
 #: local minimum at the joint limits. Tuned on the benchmark (3-5 and 15-40 are all within 0.5 %).
 _PATIENCE = 3
 _ATTEMPT_ITERS = 40
-#: Random restarts stepped together by each solver (:meth:`IKSolver._newton_batch`, ``_sqp_batch``):
-#: more amortize the overhead better, but a batch iteration takes K times longer, and a converging
-#: attempt needs ~8 of them (32 -> about 2 ms; 16 and 32 measured within noise of each other).
+#: Random restarts stepped together (:meth:`IKSolver._newton_batch`): more amortize the overhead
+#: better, but a batch iteration takes K times longer, and a converging attempt needs ~8 of them
+#: (32 -> about 2 ms; 16 and 32 measured within noise of each other).
 _BATCH = 32
-#: Solves of the active-set box-QP solver (:func:`_box_qp`) per SQP step. Its answer is exact when
-#: the active set settles within them, else a feasible, inexact step that the trust region's ratio
-#: test accepts or rejects; 4 measured better than 8 (98.9 % vs 96.9 % solved by the SQP alone on
-#: 1000 benchmark poses): the cheaper steps pay for the inexact ones.
-_QP_ITERS = 4
-#: Shares of the time of the two solvers in the race after the seed's attempt. Two threads would
-#: give 0.5 each; on one core a quarter measured better than a half (99.8 % vs 95.5 % solved in
-#: 5 ms on 3000 benchmark poses, CPU-time clock) and than a tenth (the SQP then never wins).
-_SHARE = {"newton": 0.75, "sqp": 0.25}
-
 
 def _limit_step(dq: np.ndarray) -> np.ndarray:
     """``dq`` scaled down so that no joint moves more than ``_NEWTON_MAX_STEP`` [rad]."""
@@ -124,48 +93,6 @@ def _dls_step(a: np.ndarray, e: np.ndarray, damp: float) -> np.ndarray:
     return -np.linalg.lstsq(a, e, rcond=1e-10)[0]
 
 
-def _box_qp(p: np.ndarray, c: np.ndarray, x_l: np.ndarray, x_u: np.ndarray) -> np.ndarray:
-    """Minimizers of ``1/2 x^T P x + c^T x`` subject to ``x_l <= x <= x_u``, for a stack of problems.
-
-    An active-set method, vectorized over the stack: from the unconstrained minimizer, fix the
-    free variables that leave their box at the bound they cross and solve again with them fixed;
-    when the iterate is inside, free the fixed ones whose multiplier has the wrong sign; stop when
-    neither happens (the KKT point) or after ``_QP_ITERS`` solves, returning the last iterate
-    clipped into the box: feasible if not optimal, which the trust region around it tolerates.
-
-    Args:
-        p: Hessians (k, n, n), positive definite.
-        c: linear terms (k, n).
-        x_l, x_u: bounds (k, n), ``x_l <= 0 <= x_u`` (so x = 0 is feasible).
-
-    Returns:
-        The solutions (k, n), inside the bounds.
-    """
-    eye = np.eye(c.shape[1], dtype=bool)
-    at_l = np.zeros(c.shape, dtype=bool)
-    at_u = np.zeros(c.shape, dtype=bool)
-    x = np.linalg.solve(p, -c[..., None])[..., 0]
-    for i in range(_QP_ITERS):
-        if i:
-            free = ~(at_l | at_u)
-            x_fix = np.where(at_l, x_l, np.where(at_u, x_u, 0.0))
-            rhs = np.where(free, -(c + np.einsum("kij,kj->ki", p, x_fix)), x_fix)
-            m = np.where(free[:, :, None] & free[:, None, :], p, eye)  # identity rows/columns for the fixed
-            x = np.linalg.solve(m, rhs[..., None])[..., 0]
-        free = ~(at_l | at_u)
-        low, high = free & (x < x_l), free & (x > x_u)
-        if low.any() or high.any():
-            at_l |= low
-            at_u |= high
-            continue
-        g = np.einsum("kij,kj->ki", p, x) + c  # = -multipliers: >= 0 where at x_l, <= 0 where at x_u
-        wrong_l, wrong_u = at_l & (g < 0), at_u & (g > 0)
-        if not (wrong_l.any() or wrong_u.any()):
-            return x
-        at_l &= ~wrong_l
-        at_u &= ~wrong_u
-    return np.minimum(np.maximum(x, x_l), x_u)
-
 
 class _Attempts:
     """Progress of a batch of K restarting attempts, shared by the batched solvers: each attempt's
@@ -195,6 +122,8 @@ class _Attempts:
         return int(which.sum())
 
 
+
+
 @dataclass(frozen=True)
 class IKResult:
     """Result of one IK solve.
@@ -204,10 +133,10 @@ class IKResult:
             inside the joint limits.
         success: whether the pose error is below the tolerance.
         error: norm of the pose error ``log6(T(q)^-1 T_des)`` at ``q`` [m, rad mixed].
-        iterations: iterations of both solvers together.
+        iterations: attempt-iterations of the solve (one per iteration of the seed's attempt,
+            ``_BATCH`` per iteration of the batch of restarts).
         time: duration of the solve on the clock of :meth:`IKSolver.solve` [s].
-        solver: ``"newton"`` or ``"sqp"`` (the winner), ``""`` on failure.
-        restarts: random restarts of both solvers together.
+        restarts: random restarts.
     """
 
     q: np.ndarray
@@ -215,24 +144,8 @@ class IKResult:
     error: float
     iterations: int
     time: float
-    solver: str
     restarts: int
 
-
-@dataclass(frozen=True)
-class IterationClock:
-    """A clock for :meth:`IKSolver.solve` that advances only with the solvers' work: ``newton`` and
-    ``sqp`` seconds per attempt-iteration (the defaults are the CPU times measured on the project's
-    machine, see the module doc). The race then takes the same turns and gives the same answer on
-    any machine and under any load, which is what makes the expert's episodes repeat; the wall clock
-    (TRAC-IK's) lets the answer depend on how busy the machine is."""
-
-    newton: float = 8e-6
-    sqp: float = 15e-6
-
-    def __post_init__(self) -> None:
-        if not (self.newton > 0 and self.sqp > 0):
-            raise ValueError("IterationClock costs must be positive [s per iteration]")
 
 
 def _check_pose(pose: np.ndarray, name: str) -> np.ndarray:
@@ -325,22 +238,7 @@ class IKSolver:
         shape = (self.n,) if size is None else (size, self.n)
         return self.lower + rng.random(shape) * (self.upper - self.lower)
 
-    def _error(self, data: pin.Data, q_model: np.ndarray, o_m_des: pin.SE3) -> tuple[np.ndarray, pin.SE3]:
-        """Pose error (6,) and the error transform ``T(q)^-1 T_des`` at model-ordered ``q``."""
-        pin.forwardKinematics(self.model, data, q_model)
-        i_m_d = pin.updateFramePlacement(self.model, data, self.tip_id).actInv(o_m_des)
-        return pin.log6(i_m_d).vector, i_m_d
-
-    def _error_jacobian(self, data: pin.Data, q_model: np.ndarray, i_m_d: pin.SE3) -> np.ndarray:
-        """de/dq (6, n) in model order at ``q`` (the error transform from :meth:`_error` there).
-
-        The exact derivative is ``-Jlog6(i_m_d^-1) J_local``; ``Jlog6 = I + O(e)``, so dropping it
-        keeps Newton's convergence quadratic (the step's error stays O(e^2)) and saves a tenth of
-        an iteration.
-        """
-        return -pin.computeFrameJacobian(self.model, data, q_model, self.tip_id, pin.LOCAL)
-
-    # ------------------------------------------------------------------ the two solvers
+    # ------------------------------------------------------------------ the solver
     def _newton(self, q0: np.ndarray, o_m_des: pin.SE3, tol: float, rng: np.random.Generator,
                 stats: list[int]) -> Generator[tuple[float, np.ndarray], None, None]:
         """Newton steps within the limits, then batched random restarts; yields (error, q) per step.
@@ -357,7 +255,7 @@ class IKSolver:
                      stats: list[int]) -> Generator[tuple[float, np.ndarray], None, None]:
         """One Newton attempt from ``q0`` (model order), until it converges or stalls."""
         lo, hi = self.model.lowerPositionLimit, self.model.upperPositionLimit
-        model, data, tip = self.model, self.model.createData(), self.tip_id  # own data: the solvers interleave
+        model, data, tip = self.model, self.data, self.tip_id
         q = np.minimum(np.maximum(q0, lo), hi)
         best_here, stall = math.inf, 0
         for _ in range(_ATTEMPT_ITERS):
@@ -374,7 +272,10 @@ class IKSolver:
                 stall += 1
                 if stall >= _PATIENCE:
                     break
-            a = -pin.getFrameJacobian(model, data, tip, pin.LOCAL)  # de/dq, see _error_jacobian
+            # de/dq: the exact derivative is -Jlog6(i_m_d^-1) J_local; Jlog6 = I + O(e), so dropping
+            # it keeps the convergence quadratic (the step's error stays O(e^2)) and saves a tenth
+            # of an iteration.
+            a = -pin.getFrameJacobian(model, data, tip, pin.LOCAL)
             # Damped pseudo-inverse: the damping ~ error^2 vanishes at the solution (quadratic
             # convergence) and regularizes far from it, where the linearization is poor anyway.
             damp = 1e-10 + _NEWTON_DAMPING * err * err
@@ -451,158 +352,12 @@ class IKSolver:
                 qs[restart] = lo + rng.random((m, n)) * (hi - lo)
                 stats[1] += m
 
-    def _sqp(self, q0: np.ndarray, o_m_des: pin.SE3, tol: float, rng: np.random.Generator,
-             stats: list[int]) -> Generator[tuple[float, np.ndarray], None, None]:
-        """The SQP solver: the attempt from the seed alone, then batched random restarts.
-
-        As :meth:`_newton`: :meth:`_sqp_seed` from ``q0`` (model order), then :meth:`_sqp_batch`.
-        Yields (error, q) per iteration of the seed attempt or of the whole batch.
-        """
-        yield from self._sqp_seed(q0, o_m_des, tol)
-        yield from self._sqp_batch(o_m_des, tol, rng, stats)
-
-    def _sqp_seed(self, q0: np.ndarray, o_m_des: pin.SE3,
-                  tol: float) -> Generator[tuple[float, np.ndarray], None, None]:
-        """One bounded Gauss-Newton attempt from ``q0`` (model order), until it converges or stalls.
-
-        Each step solves the box QP of the module docstring: the unconstrained minimizer (one
-        Cholesky solve) when it respects the bounds, else piqp (which, warm, costs less than the
-        batched active-set solver for a single problem).
-        """
-        lo, hi = self.model.lowerPositionLimit, self.model.upperPositionLimit
-        r0, r_max, r_min = _SQP_RADIUS
-        data = self.model.createData()  # own scratch data: the two solvers interleave
-        eye = np.eye(self.n)
-        solver = piqp.DenseSolver()
-        solver.settings.verbose = False
-        solver.settings.eps_abs = 1e-10
-        solver.settings.eps_rel = 1e-10
-        is_setup = False
-        q = np.minimum(np.maximum(q0, lo), hi)
-        e, i_m_d = self._error(data, q, o_m_des)
-        err = math.sqrt(e @ e)
-        radius, best_here, stall, k = r0, math.inf, 0, 0
-        while True:
-            yield err, q
-            if err < tol:
-                return
-            if err < 0.7 * best_here:
-                best_here, stall = err, 0
-            else:
-                stall += 1
-            k += 1
-            if radius < r_min or stall >= _PATIENCE or k >= _ATTEMPT_ITERS:
-                return
-            a = self._error_jacobian(data, q, i_m_d)
-            p = np.asfortranarray(a.T @ a + (1e-12 + _SQP_DAMPING * err * err) * eye)
-            c = a.T @ e
-            x_l = np.maximum(lo - q, -radius)
-            x_u = np.minimum(hi - q, radius)
-            # The unconstrained minimizer first (one Cholesky solve): when it respects the bounds
-            # it is the QP's solution, and piqp is only needed when a bound is active.
-            dq, info = lapack.dposv(p, -c)[1:]
-            if info != 0 or np.any(dq < x_l) or np.any(dq > x_u):
-                if is_setup:
-                    solver.update(P=p, c=c, x_l=x_l, x_u=x_u)
-                else:
-                    solver.setup(p, c, x_l=x_l, x_u=x_u)
-                    is_setup = True
-                if solver.solve() != piqp.PIQP_SOLVED:
-                    radius *= 0.25
-                    continue
-                dq = solver.result.x
-            q_new = np.minimum(np.maximum(q + dq, lo), hi)
-            e_new, i_m_d_new = self._error(data, q_new, o_m_des)
-            err_new = math.sqrt(e_new @ e_new)
-            # Trust-region ratio: actual vs predicted decrease of 1/2 ||e||^2.
-            res = a @ dq + e
-            predicted = 0.5 * (err * err - res @ res)
-            actual = 0.5 * (err * err - err_new * err_new)
-            ratio = actual / predicted if predicted > 0 else -1.0
-            if ratio > 0.0:
-                q, e, i_m_d, err = q_new, e_new, i_m_d_new, err_new
-                if ratio > 0.75:
-                    radius = min(2.0 * radius, r_max)
-                elif ratio < 0.25:
-                    radius *= 0.5
-            else:
-                radius *= 0.25
-
-
-    def _sqp_batch(self, o_m_des: pin.SE3, tol: float, rng: np.random.Generator,
-                   stats: list[int]) -> Generator[tuple[float, np.ndarray], None, None]:
-        """Bounded Gauss-Newton QP steps in trust regions, ``_BATCH`` attempts stepped together.
-
-        The attempts start from uniform random configurations; each restarts from a new one on its
-        own when its trust region collapses, its error stalls or it runs long. Each step solves the
-        box QP of the module docstring with :func:`_box_qp` for all attempts at once, then one
-        pinocchio pass per attempt gives the error and the Jacobian at the trial point (kept when
-        the trial is accepted). Yields the least error of the batch and its q per iteration.
-        """
-        lo, hi = self.model.lowerPositionLimit, self.model.upperPositionLimit
-        r0, r_max, r_min = _SQP_RADIUS
-        model, data, tip, n, k_n = self.model, self.model.createData(), self.tip_id, self.n, _BATCH
-        cjj, ufp, gfj, log6, local = (pin.computeJointJacobians, pin.updateFramePlacement, pin.getFrameJacobian,
-                                      pin.log6, pin.LOCAL)
-        eye = np.eye(n)
-
-        def evaluate(qs: np.ndarray, e: np.ndarray, a: np.ndarray) -> np.ndarray:
-            """Errors (k, 6) and de/dq (k, 6, n) at qs (k, n), written into e and a; returns ||e|| (k,)."""
-            for k in range(qs.shape[0]):
-                cjj(model, data, qs[k])
-                e[k] = log6(ufp(model, data, tip).actInv(o_m_des)).vector
-                a[k] = gfj(model, data, tip, local)
-            a *= -1.0
-            return np.sqrt(np.einsum("ki,ki->k", e, e))
-
-        qs = lo + rng.random((k_n, n)) * (hi - lo)
-        stats[1] += k_n
-        e, a = np.empty((k_n, 6)), np.empty((k_n, 6, n))
-        err = evaluate(qs, e, a)
-        e_new, a_new = np.empty_like(e), np.empty_like(a)
-        radius = np.full(k_n, r0)
-        book = _Attempts(k_n)
-        while True:
-            i_best = int(err.argmin())
-            stats[0] += k_n - 1  # the caller counts one per yield
-            yield float(err[i_best]), qs[i_best]
-            if err[i_best] < tol:
-                return
-            book.record(err)
-            a_t = a.transpose(0, 2, 1)
-            p = a_t @ a
-            p += (1e-12 + _SQP_DAMPING * err * err)[:, None, None] * eye
-            c = np.einsum("kji,kj->ki", a, e)  # A^T e
-            dq = _box_qp(p, c, np.maximum(lo - qs, -radius[:, None]), np.minimum(hi - qs, radius[:, None]))
-            q_new = np.minimum(np.maximum(qs + dq, lo), hi)
-            err_new = evaluate(q_new, e_new, a_new)
-            # Trust-region ratio: actual vs predicted decrease of 1/2 ||e||^2.
-            res = np.einsum("kij,kj->ki", a, dq) + e
-            predicted = 0.5 * (err * err - np.einsum("ki,ki->k", res, res))
-            actual = 0.5 * (err * err - err_new * err_new)
-            ratio = np.where(predicted > 0, actual / np.where(predicted > 0, predicted, 1.0), -1.0)
-            accept = ratio > 0.0
-            qs = np.where(accept[:, None], q_new, qs)
-            e = np.where(accept[:, None], e_new, e)
-            a = np.where(accept[:, None, None], a_new, a)
-            err = np.where(accept, err_new, err)
-            radius = np.where(ratio > 0.75, np.minimum(2.0 * radius, r_max),
-                              np.where(ratio < 0.25, radius * np.where(accept, 0.5, 0.25), radius))
-            restart = (radius < r_min) | book.exhausted()
-            if restart.any():
-                m = book.restart(restart)
-                q_r = lo + rng.random((m, n)) * (hi - lo)
-                e_r, a_r = np.empty((m, 6)), np.empty((m, 6, n))
-                err_r = evaluate(q_r, e_r, a_r)
-                qs[restart], e[restart], a[restart], err[restart] = q_r, e_r, a_r, err_r
-                radius[restart] = r0
-                stats[1] += m
 
     # ------------------------------------------------------------------ public API
     def solve(self, target: np.ndarray, q_seed: np.ndarray | None = None, tol: float = 1e-5,
-              timeout: float = 0.005, rng: np.random.Generator | None = None,
-              base_pose: np.ndarray | None = None, methods: Sequence[str] = ("newton", "sqp"),
-              clock: Callable[[], float] | IterationClock = time.perf_counter) -> IKResult:
+              timeout: float | None = 0.005, rng: np.random.Generator | None = None,
+              base_pose: np.ndarray | None = None, max_iterations: int | None = None,
+              clock: Callable[[], float] = time.perf_counter) -> IKResult:
         """Joint angles that put the tip at ``target``.
 
         Args:
@@ -610,27 +365,25 @@ class IKSolver:
             q_seed: start configuration of the chain, (n,) [rad]; None takes the middle of the
                 limits. Clamped into the limits.
             tol: success threshold on ``||log6(T(q)^-1 T_des)||`` [m, rad].
-            timeout: wall-time budget [s]; the solve returns the best found when it runs out.
+            timeout: time budget on ``clock`` [s] (wall time by default, as TRAC-IK); None: none.
             rng: random generator for the restarts; None makes a fresh unseeded one.
             base_pose: pose of the base frame in world, (4, 4), if ``target`` is in world.
-            methods: the solvers that race, a non-empty subset of ``("newton", "sqp")`` (one
-                alone is for comparisons).
-            clock: the clock of the timeout and of the time share [s]; wall time by default (as
-                TRAC-IK). ``time.thread_time`` measures the solver's own CPU time, which makes
-                benchmarks on a loaded machine comparable; an :class:`IterationClock` counts the
-                solvers' iterations instead, so that the answer is repeatable.
+            max_iterations: budget of attempt-iterations (see :class:`IKResult`); None: none.
+                With it alone (``timeout=None``) and a seeded ``rng`` the answer is repeatable on
+                any machine and under any load.
+            clock: the clock of the timeout and of ``IKResult.time`` [s]; ``time.thread_time``
+                measures the solver's own CPU time, which makes benchmarks on a loaded machine
+                comparable.
 
         Returns:
-            The :class:`IKResult`. With a seeded ``rng`` and one method the result is
-            deterministic; the race's turns depend on measured time, so its answer can vary.
+            The :class:`IKResult`; the best configuration found when no budget was enough.
 
         Raises:
             ValueError: a target or base pose that is not a finite rigid transform, a seed of the
-                wrong shape or with NaN, non-positive ``tol`` or ``timeout``.
+                wrong shape or with NaN, non-positive ``tol``, ``timeout`` or ``max_iterations``,
+                or neither budget.
         """
-        counted = isinstance(clock, IterationClock)
-        cost = {"newton": clock.newton, "sqp": clock.sqp} if counted else {}
-        t_start = 0.0 if counted else clock()
+        t_start = clock()
         t_des = _check_pose(target, "target")
         if base_pose is not None:
             b = _check_pose(base_pose, "base_pose")
@@ -643,39 +396,28 @@ class IKSolver:
                 raise ValueError(f"q_seed must be finite (no NaN or inf) with shape ({self.n},)")
         if not (tol > 0 and math.isfinite(tol)):
             raise ValueError(f"tol must be positive, got {tol!r}")
-        if not (timeout > 0 and math.isfinite(timeout)):
-            raise ValueError(f"timeout must be positive, got {timeout!r}")
-        if not methods or any(m not in ("newton", "sqp") for m in methods):
-            raise ValueError(f"methods must be a non-empty subset of ('newton', 'sqp'), got {methods!r}")
+        if timeout is not None and not (timeout > 0 and math.isfinite(timeout)):
+            raise ValueError(f"timeout must be positive or None, got {timeout!r}")
+        if max_iterations is not None and not (isinstance(max_iterations, (int, np.integer)) and max_iterations > 0):
+            raise ValueError(f"max_iterations must be a positive integer or None, got {max_iterations!r}")
+        if timeout is None and max_iterations is None:
+            raise ValueError("give a timeout, max_iterations or both: a solve without a budget may never end")
         rng = np.random.default_rng() if rng is None else rng
         o_m_des = self._o_m_base * pin.SE3(t_des[:3, :3].copy(), t_des[:3, 3].copy())
         q0 = self._to_model_q(np.clip(seed, self.lower, self.upper))
-        stats = [0, 0]  # iterations, restarts
-        make = {"newton": self._newton, "sqp": self._sqp}
-        solvers = {m: make[m](q0, o_m_des, tol, rng, stats) for m in methods}
-        used = dict.fromkeys(solvers, 0.0)
-        share = {m: _SHARE[m] for m in solvers}
+        stats = [0, 0]  # attempt-iterations, restarts
+        steps = self._newton(q0, o_m_des, tol, rng, stats)
         best_err, best_q = math.inf, q0
-        deadline = t_start + timeout
-        now = t_start if counted else clock()
-        while now < deadline:
-            # The seed's own attempt goes first and alone: from a good seed Newton converges in a
-            # few iterations, and racing there would only double the time. From the first restart
-            # on, the solver furthest behind its share of the time so far goes next.
-            if stats[1] == 0 and "newton" in solvers:
-                name = "newton"
-            else:
-                name = min(used, key=lambda m: used[m] / share[m])
-            before = stats[0]
-            err, q = next(solvers[name])
+        deadline = math.inf if timeout is None else t_start + timeout
+        budget = math.inf if max_iterations is None else max_iterations
+        while True:
+            err, q = next(steps)
             stats[0] += 1
-            after = now + cost[name] * (stats[0] - before) if counted else clock()
-            used[name] += after - now
-            now = after
-            if err < best_err:
-                best_err, best_q = err, q.copy()
             if err < tol:
                 return IKResult(q=q[self._perm].copy(), success=True, error=err, iterations=stats[0],
-                                time=now - t_start, solver=name, restarts=stats[1])
-        return IKResult(q=best_q[self._perm].copy(), success=False, error=best_err, iterations=stats[0],
-                        time=(now if counted else clock()) - t_start, solver="", restarts=stats[1])
+                                time=clock() - t_start, restarts=stats[1])
+            if err < best_err:
+                best_err, best_q = err, q.copy()
+            if stats[0] >= budget or (timeout is not None and clock() >= deadline):
+                return IKResult(q=best_q[self._perm].copy(), success=False, error=best_err, iterations=stats[0],
+                                time=clock() - t_start, restarts=stats[1])

@@ -7,11 +7,10 @@ import time
 import mujoco
 import numpy as np
 import pinocchio as pin
-import piqp
 import pytest
 
 import expert.ik as ik_module
-from expert.ik import IKSolver, IterationClock
+from expert.ik import IKSolver
 from reachability import MANIPULATION_CHAIN
 from toro_envs.robot import Robot
 
@@ -70,22 +69,7 @@ def test_round_trips_from_other_seeds(ik: IKSolver) -> None:
             solved += 1
             assert res.error < 1e-5
             assert _pose_error(ik.fk(res.q), target) < 1e-5
-            assert res.solver in ("newton", "sqp")
     assert solved >= 59
-
-
-@pytest.mark.parametrize("method", ["newton", "sqp"])
-def test_each_solver_alone_solves(ik: IKSolver, method: str) -> None:
-    """Both racers are real solvers: each alone reaches the tolerance on reachable poses."""
-    rng = np.random.default_rng(1)
-    samples = ik.random_configuration(rng, 15)
-    ok = 0
-    for q in samples:
-        res = ik.solve(ik.fk(q), None, timeout=0.1, rng=rng, methods=(method,), clock=CPU)
-        ok += res.success
-        if res.success:
-            assert res.solver == method and res.error < 1e-5
-    assert ok >= 14
 
 
 def test_solution_near_a_limit(ik: IKSolver) -> None:
@@ -98,53 +82,21 @@ def test_solution_near_a_limit(ik: IKSolver) -> None:
 
 
 def test_random_restarts_solve_what_the_seed_does_not(ik: IKSolver) -> None:
-    """Poses Newton's attempt from the nominal seed does not solve: each solver alone solves them.
-
-    Newton needs its batched random restarts for them; the SQP's own attempt from the seed moves
-    along the limits and solves some of them without restarts.
-    """
+    """Poses the attempt from the nominal seed does not solve: the batched random restarts do."""
     rng = np.random.default_rng(6)
     hard = []
     for q in ik.random_configuration(rng, 200):
-        res = ik.solve(ik.fk(q), None, timeout=0.1, rng=rng, methods=("newton",), clock=CPU)
+        res = ik.solve(ik.fk(q), None, timeout=0.1, rng=rng, clock=CPU)
         if res.restarts > 0:
-            hard.append(q)
+            hard.append((q, res))
         if len(hard) == 4:
             break
     assert len(hard) == 4  # about a quarter of the poses need restarts
-    for method in ("newton", "sqp"):
-        for q in hard:
-            target = ik.fk(q)
-            res = ik.solve(target, None, timeout=0.2, rng=rng, methods=(method,), clock=CPU)
-            assert res.success and res.solver == method
-            if method == "newton":
-                assert res.restarts >= ik_module._BATCH  # the batch's random starts count as restarts
-            assert np.all(res.q >= ik.lower) and np.all(res.q <= ik.upper)
-            assert _pose_error(ik.fk(res.q), target) < 1e-5
-
-
-def test_box_qp_matches_piqp(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The batched active-set box QP of the SQP: always feasible; with enough rounds, piqp's optimum."""
-    rng = np.random.default_rng(7)
-    k, n = 60, 7
-    a = rng.normal(size=(k, 6, n))
-    p = a.transpose(0, 2, 1) @ a + 1e-3 * np.eye(n)  # rank 6 + regularization, as in the IK
-    c = rng.normal(size=(k, n))
-    x_l, x_u = -rng.uniform(0.2, 1.0, (k, n)), rng.uniform(0.2, 1.0, (k, n))
-    x = ik_module._box_qp(p, c, x_l, x_u)
-    assert np.all((x >= x_l) & (x <= x_u))
-    monkeypatch.setattr(ik_module, "_QP_ITERS", 30)
-    x = ik_module._box_qp(p, c, x_l, x_u)
-    assert np.all((x >= x_l) & (x <= x_u))
-    exact = 0
-    for i in range(k):
-        solver = piqp.DenseSolver()
-        solver.settings.verbose = False
-        solver.settings.eps_abs = solver.settings.eps_rel = 1e-10
-        solver.setup(p[i], c[i], x_l=x_l[i], x_u=x_u[i])
-        assert solver.solve() == piqp.PIQP_SOLVED
-        exact += np.abs(solver.result.x - x[i]).max() < 1e-6
-    assert exact >= 0.9 * k
+    for q, res in hard:
+        target = ik.fk(q)
+        assert res.success and res.restarts >= ik_module._BATCH  # the batch's random starts count as restarts
+        assert np.all(res.q >= ik.lower) and np.all(res.q <= ik.upper)
+        assert _pose_error(ik.fk(res.q), target) < 1e-5
 
 
 def test_world_target_with_base_pose(ik: IKSolver) -> None:
@@ -165,7 +117,7 @@ def test_unreachable_pose_fails_within_timeout(ik: IKSolver) -> None:
     t0 = time.perf_counter()
     res = ik.solve(target, None, timeout=timeout, rng=np.random.default_rng(5))
     elapsed = time.perf_counter() - t0
-    assert not res.success and res.solver == ""
+    assert not res.success
     assert res.error > 1.0
     assert np.all(res.q >= ik.lower) and np.all(res.q <= ik.upper)
     assert res.time >= timeout
@@ -174,24 +126,23 @@ def test_unreachable_pose_fails_within_timeout(ik: IKSolver) -> None:
     assert res.restarts > 0
 
 
-def test_iteration_clock_makes_the_race_repeatable(ik: IKSolver) -> None:
-    """On an IterationClock the race takes the same turns whatever the machine's load: equal
-    answers from equal seeds, and a failed solve stops once its counted work reaches the timeout."""
+def test_iteration_budget_is_repeatable(ik: IKSolver) -> None:
+    """With an iteration budget alone the answer depends only on the inputs and the rng: equal
+    answers from equal seeds whatever the machine's load, and a failed solve stops at its budget."""
     rng = np.random.default_rng(11)
-    clock = IterationClock()
-    hard = ik.fk(ik.lower + 0.02 * (ik.upper - ik.lower))  # near the limits: restarts, both solvers
+    budget = 400
+    hard = ik.fk(ik.lower + 0.02 * (ik.upper - ik.lower))  # near the limits: restarts
     far = np.eye(4)
     far[:3, 3] = (3.0, 0.0, 0.0)
     targets = [ik.fk(q) for q in ik.random_configuration(rng, 4)] + [hard, far]
     for target in targets:
-        a, b = (ik.solve(target, None, timeout=0.003, rng=np.random.default_rng(7), clock=clock) for _ in range(2))
-        assert (a.success, a.solver, a.iterations, a.restarts) == (b.success, b.solver, b.iterations, b.restarts)
+        a, b = (ik.solve(target, None, timeout=None, max_iterations=budget, rng=np.random.default_rng(7))
+                for _ in range(2))
+        assert (a.success, a.iterations, a.restarts, a.error) == (b.success, b.iterations, b.restarts, b.error)
         np.testing.assert_array_equal(a.q, b.q)
+        assert a.iterations < budget + ik_module._BATCH
     assert not a.success and a.restarts > 0
-    # The last turn (a batch of restarts at most) ends past the deadline.
-    assert 0.003 <= a.time < 0.003 + ik_module._BATCH * clock.sqp + 1e-12
-    with pytest.raises(ValueError, match="positive"):
-        IterationClock(newton=0.0)
+    assert a.iterations >= budget  # the last batch iteration ends past the budget
 
 
 def test_invalid_inputs(ik: IKSolver) -> None:
@@ -214,8 +165,10 @@ def test_invalid_inputs(ik: IKSolver) -> None:
         ik.solve(good, timeout=0.0)
     with pytest.raises(ValueError, match="tol"):
         ik.solve(good, tol=-1.0)
-    with pytest.raises(ValueError, match="methods"):
-        ik.solve(good, methods=("bfgs",))
+    with pytest.raises(ValueError, match="budget"):
+        ik.solve(good, timeout=None)
+    with pytest.raises(ValueError, match="max_iterations"):
+        ik.solve(good, max_iterations=0)
     with pytest.raises(ValueError, match="NaN"):
         ik.fk(np.full(ik.n, np.nan))
 

@@ -6,8 +6,6 @@ built once per module.
 
 from __future__ import annotations
 
-import time
-
 import mujoco
 import numpy as np
 import pytest
@@ -53,7 +51,7 @@ def _goal_above_box(setup, straight_line_collides: bool = False) -> tuple[np.nda
     """A collision-free IK solution with the TCP 18 cm above the box, approach (z_tcp) down; with
     ``straight_line_collides`` one that the straight joint-space line from the stand cannot reach.
 
-    Newton alone, seeded, is deterministic (the race's schedule depends on measured time).
+    Seeded and on an iteration budget, the IK is deterministic.
     """
     target = np.eye(4)
     target[:3, :3] = [[1, 0, 0], [0, -1, 0], [0, 0, -1]]
@@ -62,8 +60,8 @@ def _goal_above_box(setup, straight_line_collides: bool = False) -> tuple[np.nda
     ik, checker = setup["ik"], setup["planner"].checker
     q_start = setup["planner"].current_chain()
     for _ in range(100):
-        res = ik.solve(target, ik.random_configuration(rng), rng=rng, base_pose=_pelvis(setup["data"]), timeout=0.05,
-                       clock=time.thread_time, methods=("newton",))
+        res = ik.solve(target, ik.random_configuration(rng), rng=rng, base_pose=_pelvis(setup["data"]), timeout=None,
+                       max_iterations=6000)
         if not (res.success and checker.is_valid(res.q)):
             continue
         if straight_line_collides and all(checker.is_valid(q) for q in np.linspace(q_start, res.q, 400)):

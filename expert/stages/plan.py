@@ -210,8 +210,7 @@ def plan_grasp(ctx: EpisodeContext, grasps: GraspSet, selection: Selection,
     q_start = q_now if tools.checker.is_valid(q_now) else escape(ctx, q_now)
     corners = r.sole_corners_xy()
     t0 = time.perf_counter()
-    clock = cfg.ik_clock if cfg.ik_clock is not None else time.perf_counter
-    ik_args = {"timeout": cfg.ik_timeout, "rng": ctx.rng, "clock": clock}
+    ik_args = {"timeout": None, "max_iterations": cfg.ik_iterations, "rng": ctx.rng}
     found, tried = None, 0
     for idx in selection.order:
         if tried >= cfg.candidates:
