@@ -95,7 +95,7 @@ def _dls_step(a: np.ndarray, e: np.ndarray, damp: float) -> np.ndarray:
 
 
 class _Attempts:
-    """Progress of a batch of K restarting attempts, shared by the batched solvers: each attempt's
+    """Progress of a batch of K restarting attempts (:meth:`IKSolver._newton_batch`): each attempt's
     best error so far, iterations without a 30 % improvement on it, and iterations in all."""
 
     def __init__(self, k: int) -> None:

@@ -154,7 +154,7 @@ class GraspExpert:
         if log.attempts >= cfg.max_attempts:
             log.failure = f"grasp failed ({outcome})"
             return False
-        return act.recover(ctx)
+        return act.recover(ctx, found)
 
     def plan_grasp(self, ctx: EpisodeContext, grasps: GraspSet, selection: Selection) -> GraspPlan | None:
         """The first executable grasp of the target (:func:`expert.stages.plan.plan_grasp`)."""

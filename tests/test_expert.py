@@ -56,6 +56,8 @@ def test_expert_needs_the_setpoint_interface() -> None:
         GraspExpert(env)
     with pytest.raises(ValueError, match="baseline"):
         ExpertConfig(baseline="oracle")
+    with pytest.raises(ValueError, match="ik_iterations"):
+        ExpertConfig(ik_iterations=0)
 
 
 def test_wilson_interval() -> None:
