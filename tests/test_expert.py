@@ -16,13 +16,14 @@ from expert.evaluate import wilson
 from expert.policy import GraspExpert
 from expert.stages import act, perceive, plan, reposition
 
-#: Env steps the end-to-end episode may take (8 s simulated at 20 ms).
-STEP_BUDGET = 400
+#: Env steps the end-to-end episode may take (10 s simulated at 20 ms; the episode takes about
+#: 8 s: 7.96 s with the old IK race, 8.2 s with Newton alone).
+STEP_BUDGET = 500
 
 
 def test_expert_grasps_a_sphere_in_reach() -> None:
     """Seed 2 of TORO/Grasp-v0: an apple-like sphere on the rectangular table, within reach. The
-    episode is bounded by an explicit step budget (8 s simulated), far below the env's limit."""
+    episode is bounded by an explicit step budget (10 s simulated), far below the env's limit."""
     env = gym.make("TORO/Grasp-v0", obs_mode="pointcloud", action_mode="wbc_setpoint", camera_fps=None)
     expert = GraspExpert(env, ExpertConfig(max_steps=STEP_BUDGET))
     log = expert.run(2)
