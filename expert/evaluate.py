@@ -4,8 +4,10 @@
         [--baseline full|no_reposition|single_grasp|no_cube|nearest_base|all] [--video]
 
 Writes into ``--out``: ``results.csv`` (one row per finished episode, appended as it goes, so an
-interrupted run keeps what finished and a re-run resumes), ``summary.json``, ``table.md`` (success
-rate with a 95 % Wilson interval by object kind and by baseline) and ``success_by_kind.png``.
+interrupted run keeps what finished and a re-run resumes), ``run_config.json`` (the env and its
+arguments, and the provenance of every run into the folder: ``benchmarks/_provenance.py``),
+``summary.json``, ``table.md`` (success rate with a 95 % Wilson interval by object kind and by
+baseline) and ``success_by_kind.png``.
 The referee (this CLI, not the expert) reads the true object kind from the env for the table.
 
 MuJoCo reads ``MUJOCO_GL`` once, when it is first imported: :func:`main` sets it (default ``egl``,
@@ -26,6 +28,7 @@ import numpy as np
 from tqdm import tqdm
 
 import toro_envs
+from benchmarks._provenance import provenance
 
 
 def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -50,6 +53,21 @@ def read_rows(path: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
+def record_run(path: Path, config: dict) -> None:
+    """Writes ``config`` (what makes episodes comparable: the env and its arguments) to ``path``,
+    with this run's provenance (package versions, CPU, git commit, date) appended to its
+    ``"runs"``, one record per run that added episodes to the folder.
+
+    Raises:
+        ValueError: ``path`` holds another configuration (its episodes must not mix with these).
+    """
+    saved = json.loads(path.read_text()) if path.exists() else {}
+    if saved and {k: v for k, v in saved.items() if k != "runs"} != config:
+        raise ValueError(f"{path.parent} holds episodes of another configuration "
+                         f"({json.dumps({k: v for k, v in saved.items() if k != 'runs'})}): use another --out")
+    path.write_text(json.dumps({**config, "runs": [*saved.get("runs", []), provenance()]}, indent=1))
+
+
 def run(env_id: str, episodes: int, seed: int, out: Path, baselines: list[str], video: bool,
         env_kwargs: dict | None = None) -> list[dict]:
     """Runs the episodes not yet in ``out/results.csv`` and returns all rows.
@@ -66,12 +84,7 @@ def run(env_id: str, episodes: int, seed: int, out: Path, baselines: list[str], 
     fields = ["baseline", "true_kind"] + [f.name for f in dataclasses.fields(EpisodeLog)]
     env_kwargs = dict(env_kwargs or {})
     out.mkdir(parents=True, exist_ok=True)
-    config_path = out / "run_config.json"
-    config = {"env": env_id, "env_kwargs": env_kwargs}
-    if config_path.exists() and json.loads(config_path.read_text()) != config:
-        raise ValueError(f"{out} holds episodes of another configuration ({config_path.read_text().strip()}): "
-                         "use another --out")
-    config_path.write_text(json.dumps(config))
+    record_run(out / "run_config.json", {"env": env_id, "env_kwargs": env_kwargs})
     expert_kwargs = {"cube": float(env_kwargs["positioning_error"])} if env_kwargs.get("positioning_error") else {}
     path = out / "results.csv"
     rows = read_rows(path)
