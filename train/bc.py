@@ -1,0 +1,227 @@
+"""Behaviour cloning from the expert's Minari demonstrations, in plain torch.
+
+    python -m train.bc --dataset toro/grasp/expert-v0 --demos 25 50 100 [--epochs 60] [--eval-episodes 20]
+        [--eval-seed 100000] [--out benchmarks/results/bc_grasp]
+
+For each ``--demos`` n: an MLP is trained on the first n successful episodes of the dataset (state
+observations -> the flattened ``wbc_setpoint`` action, :mod:`expert.record`), observations and actions
+standardized with the training data's mean and std, mean-squared error, Adam; then rolled out on
+``--eval-episodes`` held-out seeds (``--eval-seed`` on, far from the recorded seeds) in the
+dataset's env (``TORO/Grasp-v0``, ``obs_mode="state"``, ``action_mode="wbc_setpoint"``, wrapped in
+:class:`expert.record.FlatSetpoint`) with ``terminate_on_success=True``: the expert too stops at its
+success, so neither is asked to hold the object beyond the task's 1 s. Success is
+``info["is_success"]`` at the last step with the suite's 95 % Wilson interval
+(:func:`expert.evaluate.wilson`). Writes ``<out>/demos<n>/policy.pt``, ``<out>/results.json`` and
+``<out>/table.md`` (success against the number of demonstrations).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from collections import Counter
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import torch
+from gymnasium import spaces
+from torch import nn
+
+import toro_envs  # noqa: F401
+
+#: Floor of the standardization's std (constant observation entries, e.g. unused size slots).
+STD_FLOOR = 1e-6
+#: Seed of the first evaluation episode: far from the recorded seeds (0, 1, ...).
+EVAL_SEED = 100_000
+
+
+@dataclass
+class BCConfig:
+    """Training settings."""
+
+    hidden: tuple[int, ...] = (256, 256)
+    epochs: int = 60
+    batch_size: int = 256
+    lr: float = 1e-3
+    weight_decay: float = 1e-5
+    seed: int = 0
+
+
+def load_demos(dataset_id: str, demos: int | None = None, successful_only: bool = True) -> dict:
+    """(obs, actions) pairs of the first ``demos`` (successful) episodes of a state dataset, with the
+    episode count and seeds."""
+    import minari
+
+    from expert.record import episode_seeds
+
+    data = minari.load_dataset(dataset_id)
+    obs, act, seeds = [], [], []
+    for ep, seed in zip(data.iterate_episodes(), episode_seeds(data), strict=True):
+        if successful_only and not bool(ep.infos["is_success"][-1]):
+            continue
+        if demos is not None and len(seeds) >= demos:
+            break
+        obs.append(ep.observations[:-1])
+        act.append(ep.actions)
+        seeds.append(seed)
+    if demos is not None and len(seeds) < demos:
+        raise ValueError(f"{dataset_id} has {len(seeds)} usable episodes, fewer than the {demos} asked for; "
+                         "record more with python -m expert.record")
+    if not seeds:
+        raise ValueError(f"{dataset_id} has no usable episodes")
+    return {"obs": np.concatenate(obs), "actions": np.concatenate(act), "seeds": seeds,
+            "action_space": data.action_space, "env_spec": data.env_spec}
+
+
+class BCPolicy(nn.Module):
+    """MLP on standardized observations, its output the standardized action."""
+
+    def __init__(self, obs_mean: np.ndarray, obs_std: np.ndarray, act_mean: np.ndarray, act_std: np.ndarray,
+                 hidden: tuple[int, ...]) -> None:
+        super().__init__()
+        for name, v in (("obs_mean", obs_mean), ("obs_std", obs_std), ("act_mean", act_mean), ("act_std", act_std)):
+            self.register_buffer(name, torch.as_tensor(v, dtype=torch.float32))
+        sizes = [len(obs_mean), *hidden]
+        layers: list[nn.Module] = []
+        for a, b in zip(sizes[:-1], sizes[1:], strict=True):
+            layers += [nn.Linear(a, b), nn.ReLU()]
+        layers.append(nn.Linear(sizes[-1], len(act_mean)))
+        self.net = nn.Sequential(*layers)
+        self.hidden = tuple(hidden)
+
+    def forward(self, obs_norm: torch.Tensor) -> torch.Tensor:
+        return self.net(obs_norm)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """The action (flat setpoint, physical units) for one observation."""
+        with torch.no_grad():
+            x = (torch.as_tensor(obs, dtype=torch.float32) - self.obs_mean) / self.obs_std
+            return (self.net(x) * self.act_std + self.act_mean).double().numpy()
+
+
+def _standardizer(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return x.mean(axis=0), np.maximum(x.std(axis=0), STD_FLOOR)
+
+
+def train_bc(obs: np.ndarray, actions: np.ndarray, config: BCConfig) -> tuple[BCPolicy, list[float]]:
+    """Fits a :class:`BCPolicy` by mean-squared error; returns it and the mean loss per epoch."""
+    if len(obs) != len(actions) or len(obs) == 0:
+        raise ValueError(f"obs and actions must be non-empty and of one length, got {len(obs)} and {len(actions)}")
+    torch.manual_seed(config.seed)
+    policy = BCPolicy(*_standardizer(obs), *_standardizer(actions), config.hidden)
+    x = (torch.as_tensor(obs, dtype=torch.float32) - policy.obs_mean) / policy.obs_std
+    y = (torch.as_tensor(actions, dtype=torch.float32) - policy.act_mean) / policy.act_std
+    opt = torch.optim.Adam(policy.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    gen = torch.Generator().manual_seed(config.seed)
+    losses = []
+    for _ in range(config.epochs):
+        order = torch.randperm(len(x), generator=gen)
+        total = 0.0
+        for start in range(0, len(x), config.batch_size):
+            idx = order[start : start + config.batch_size]
+            loss = nn.functional.mse_loss(policy(x[idx]), y[idx])
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            total += loss.item() * len(idx)
+        losses.append(total / len(x))
+    return policy.eval(), losses
+
+
+def _normalized_quats(action: np.ndarray, space: spaces.Dict) -> np.ndarray:
+    """The flat setpoint with its quaternions (``com_quat``, ``hand_quat``) of unit norm."""
+    d = spaces.unflatten(space, action)
+    for key in ("com_quat", "hand_quat"):
+        d[key] = d[key] / np.linalg.norm(d[key])
+    return spaces.flatten(space, d)
+
+
+def make_eval_env(env_spec) -> gym.Env:
+    """The dataset's env with the learner's action interface, ending at success."""
+    from expert.record import FlatSetpoint
+
+    kwargs = {**env_spec.kwargs, "terminate_on_success": True}
+    return FlatSetpoint(gym.make(env_spec.id, **kwargs))
+
+
+def evaluate_bc(policy: BCPolicy, env_spec, episodes: int, seed: int = EVAL_SEED) -> dict:
+    """Rolls the policy out on seeds ``seed, seed + 1, ...``; success rate with its Wilson interval."""
+    from expert.evaluate import wilson
+
+    env = make_eval_env(env_spec)
+    dict_space = env.unwrapped.action_space
+    successes, reasons, lengths = 0, Counter(), []
+    for k in range(episodes):
+        obs, _ = env.reset(seed=seed + k)
+        n = 0
+        while True:
+            obs, _, terminated, truncated, info = env.step(_normalized_quats(policy.act(obs), dict_space))
+            n += 1
+            if terminated or truncated:
+                reasons[info.get("termination") or ("success" if info["is_success"] else "time_limit")] += 1
+                break
+        successes += bool(info["is_success"])
+        lengths.append(n)
+    env.close()
+    low, high = wilson(successes, episodes)
+    return {"episodes": episodes, "seed": seed, "successes": successes, "success_rate": successes / episodes,
+            "success_ci95": [low, high], "mean_length": float(np.mean(lengths)), "endings": dict(reasons)}
+
+
+def save_policy(policy: BCPolicy, path: Path, meta: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.save({"state_dict": policy.state_dict(), "hidden": policy.hidden, "meta": meta}, path)
+
+
+def load_policy(path: Path) -> BCPolicy:
+    blob = torch.load(path, map_location="cpu")
+    sd = blob["state_dict"]
+    policy = BCPolicy(sd["obs_mean"].numpy(), sd["obs_std"].numpy(), sd["act_mean"].numpy(), sd["act_std"].numpy(),
+                      tuple(blob["hidden"]))
+    policy.load_state_dict(sd)
+    return policy.eval()
+
+
+def write_table(results: list[dict], out: Path) -> None:
+    lines = ["| demonstrations | steps | success | 95 % CI | episodes | endings |", "|---|---|---|---|---|---|"]
+    for r in results:
+        ev, (lo, hi) = r["eval"], r["eval"]["success_ci95"]
+        lines.append(f"| {r['demos']} | {r['steps']} | {100 * ev['success_rate']:.0f} % "
+                     f"| {100 * lo:.0f}-{100 * hi:.0f} % | {ev['episodes']} | {ev['endings']} |")
+    (out / "table.md").write_text("\n".join(lines) + "\n")
+
+
+def main(argv: list[str] | None = None) -> None:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    ap = argparse.ArgumentParser(description="Behaviour cloning from the expert's Minari dataset.")
+    ap.add_argument("--dataset", default="toro/grasp/expert-v0")
+    ap.add_argument("--demos", type=int, nargs="+", required=True, help="numbers of demonstrations to train on")
+    ap.add_argument("--epochs", type=int, default=BCConfig.epochs)
+    ap.add_argument("--seed", type=int, default=0, help="training seed")
+    ap.add_argument("--eval-episodes", type=int, default=20)
+    ap.add_argument("--eval-seed", type=int, default=EVAL_SEED)
+    ap.add_argument("--out", type=Path, default=Path("benchmarks/results/bc_grasp"))
+    args = ap.parse_args(argv)
+    config = BCConfig(epochs=args.epochs, seed=args.seed)
+    results = []
+    for n in args.demos:
+        demos = load_demos(args.dataset, n)
+        policy, losses = train_bc(demos["obs"], demos["actions"], config)
+        meta = {"dataset": args.dataset, "demos": n, "seeds": demos["seeds"], "config": asdict(config)}
+        save_policy(policy, args.out / f"demos{n}" / "policy.pt", meta)
+        ev = evaluate_bc(policy, demos["env_spec"], args.eval_episodes, args.eval_seed)
+        results.append({"demos": n, "steps": len(demos["obs"]), "final_loss": losses[-1], "eval": ev,
+                        "config": asdict(config), "dataset": args.dataset})
+        print(f"{n} demos ({len(demos['obs'])} steps, loss {losses[-1]:.4f}): success "
+              f"{100 * ev['success_rate']:.0f} % (95 % CI {100 * ev['success_ci95'][0]:.0f}-"
+              f"{100 * ev['success_ci95'][1]:.0f} %) over {ev['episodes']} held-out episodes", flush=True)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "results.json").write_text(json.dumps(results, indent=2))
+    write_table(results, args.out)
+
+
+if __name__ == "__main__":
+    main()
