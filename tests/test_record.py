@@ -84,7 +84,8 @@ def test_bc_trains_one_epoch_and_rolls_out(datasets):
     def mse(p):
         x = (torch.as_tensor(demos["obs"], dtype=torch.float32) - p.obs_mean) / p.obs_std
         y = (torch.as_tensor(demos["actions"], dtype=torch.float32) - p.act_mean) / p.act_std
-        return float(torch.nn.functional.mse_loss(p(x), y))
+        with torch.no_grad():
+            return torch.nn.functional.mse_loss(p(x), y).item()
 
     assert mse(policy) < 0.5 * mse(untrained)
     result = evaluate_bc(policy, demos["env_spec"], episodes=1, seed=10**5)
