@@ -38,6 +38,9 @@ GRAVITY = 9.81
 LOOKUP_STEP = 1e-3
 """Time grid of the segment lookup table [s] (the 1 kHz control tick)."""
 
+_TAU_MAX = 40.0
+"""Longest time into a piece the evaluation uses, in units of b (e^40 stays finite; e^-40 is rest)."""
+
 STEP_TIME_RANGE = (0.6, 1.0)
 DOUBLE_SUPPORT_RANGE = (0.1, 0.3)
 """Allowed step and double-support durations [s] (estimates for TORO, TORO_SPEC.md Walking)."""
@@ -175,6 +178,29 @@ def dcm_tracking_force(com: np.ndarray, com_vel: np.ndarray, dcm_ref: np.ndarray
     return force
 
 
+@dataclass
+class _Piece:
+    """One piece of the plan in time: its DCM ``poly(tau) + exp e^(tau/b)`` and its contacts.
+
+    ``pair`` is (a, b): in single support (stance, swing); in double support the share of foot b
+    comes from the VRP's place between the soles (:func:`controllers.swing.load_share`).
+    """
+
+    t0: float
+    kind: str
+    step: int
+    feet: np.ndarray
+    pair: tuple[int, int]
+    poly: np.ndarray
+    exp: np.ndarray
+    swing: SwingTrajectory | None = None
+
+
+def _constant(point: np.ndarray) -> np.ndarray:
+    """Polynomial coefficients (4, 3) of a constant DCM."""
+    return np.stack([point, np.zeros(3), np.zeros(3), np.zeros(3)])
+
+
 class WalkPlan:
     """The timed walk of a footstep plan: DCM, VRP, CoM, swing feet and contact schedule in time.
 
@@ -228,7 +254,6 @@ class WalkPlan:
         switch = touchdown + tm.alpha * tm.double_support  # VRP r_k -> r_{k+1}
         # xi_eos[k]: the DCM at the end of r_{k+1}'s interval (its switch); durations between switches
         self.dcm_eos = dcm_recursion(self.vrps, np.full(n, tm.step_time), b) if n else self.vrps.copy()
-        pieces: list[dict] = []
 
         def on_step(k: int, t: float) -> tuple[np.ndarray, np.ndarray]:
             """DCM and velocity at time t on the exponential of step k's VRP."""
@@ -237,50 +262,48 @@ class WalkPlan:
 
         rest = (self.vrps[-1], np.zeros(3))
         end = on_step(0, lift_off[0]) if n else rest
-        pieces.append(self._cubic(0.0, tm.start_time, (self.com_start, np.zeros(3)), end, "start", -1,
-                                  self.feet[0], pair=(1 - stance[0], stance[0]) if n else (1, 0)))
+        pair = (1 - stance[0], stance[0]) if n else (1, 0)
+        pieces = [self._cubic(0.0, tm.start_time, (self.com_start, np.zeros(3)), end, "start", -1, self.feet[0], pair)]
         for k in range(n):
             xi0, _ = on_step(k, lift_off[k])
             swing = SwingTrajectory(self.feet[k, steps[k].foot], steps[k].pose, lift_off[k], tm.single_support,
                                     tm.swing_height, self.floor_z)
-            pieces.append(dict(t0=lift_off[k], kind="single", step=k, feet=self.feet[k], swing=swing,
-                               stance=stance[k], pair=(stance[k], steps[k].foot),
-                               poly=np.stack([self.vrps[k], *np.zeros((3, 3))]), exp=xi0 - self.vrps[k]))
+            pieces.append(_Piece(lift_off[k], "single", k, self.feet[k], (stance[k], steps[k].foot),
+                                 _constant(self.vrps[k]), xi0 - self.vrps[k], swing))
             end = on_step(k + 1, lift_off[k + 1]) if k + 1 < n else rest
             pieces.append(self._cubic(touchdown[k], tm.double_support, on_step(k, touchdown[k]), end, "double", k,
-                                      self.feet[k + 1], pair=(stance[k], steps[k].foot)))
+                                      self.feet[k + 1], (stance[k], steps[k].foot)))
         t_end = tm.start_time + n * tm.step_time
-        last = pieces[-1]
-        pieces.append(dict(t0=t_end, kind="stand", step=n - 1, feet=self.feet[n], swing=None, stance=-1,
-                           pair=last["pair"], poly=np.stack([self.vrps[-1], *np.zeros((3, 3))]), exp=np.zeros(3)))
+        pieces.append(_Piece(t_end, "stand", n - 1, self.feet[n], pieces[-1].pair, _constant(self.vrps[-1]),
+                             np.zeros(3)))
         self.duration = t_end + tm.settle_time
         self._store(pieces)
 
-    def _cubic(self, t0: float, duration: float, start: tuple, end: tuple, kind: str, step: int,
-               feet: np.ndarray, pair: tuple[int, int]) -> dict:
+    @staticmethod
+    def _cubic(t0: float, duration: float, start: tuple, end: tuple, kind: str, step: int, feet: np.ndarray,
+               pair: tuple[int, int]) -> _Piece:
         """A double-support piece: the cubic DCM between two (DCM, velocity) states."""
-        return dict(t0=t0, kind=kind, step=step, feet=feet, swing=None, stance=-1, pair=pair,
-                    poly=hermite_cubic(start[0], start[1], end[0], end[1], duration), exp=np.zeros(3))
+        return _Piece(t0, kind, step, feet, pair, hermite_cubic(start[0], start[1], end[0], end[1], duration),
+                      np.zeros(3))
 
-    def _store(self, pieces: list[dict]) -> None:
+    def _store(self, pieces: list[_Piece]) -> None:
         """Stack the pieces into arrays and chain the CoM through them (continuous, from rest)."""
         b = self.b
         m = len(pieces)
-        self._t0 = np.array([p["t0"] for p in pieces])
-        self._poly = np.stack([p["poly"] for p in pieces])
-        self._exp = np.stack([p["exp"] for p in pieces])
-        self._com_poly = np.stack([_com_polynomial(p["poly"], b) for p in pieces])
+        self._t0 = np.array([p.t0 for p in pieces])
+        self._poly = np.stack([p.poly for p in pieces])
+        self._exp = np.stack([p.exp for p in pieces])
+        self._com_poly = np.stack([_com_polynomial(p.poly, b) for p in pieces])
         self._com_decay = np.empty((m, 3))
-        self._kind = [p["kind"] for p in pieces]
-        self._step = [p["step"] for p in pieces]
-        self._swing = [p["swing"] for p in pieces]
-        self._stance = [p["stance"] for p in pieces]
-        self._pair = [p["pair"] for p in pieces]
-        self._centres = np.stack([p["feet"][:, :2] for p in pieces])
+        self._kind = [p.kind for p in pieces]
+        self._step = [p.step for p in pieces]
+        self._swing = [p.swing for p in pieces]
+        self._pair = [p.pair for p in pieces]
+        self._centres = np.stack([p.feet[:, :2] for p in pieces])
         self._poses = np.empty((m, 2, 4, 4))
         for i, p in enumerate(pieces):
             for f in range(2):
-                x, y, yaw = p["feet"][f]
+                x, y, yaw = p.feet[f]
                 pose_matrix(x, y, self.floor_z, yaw, self._poses[i, f])
         com = self.com_start.copy()
         for i in range(m):
@@ -331,7 +354,7 @@ class WalkPlan:
         t = max(float(t), 0.0)
         i = self.piece_at(t)
         b = self.b
-        tau = t - self._t0[i]
+        tau = min(t - self._t0[i], _TAU_MAX * b)  # only the last piece lasts: its exp term is 0, e^(tau/b) finite
         basis, slope = self._basis, self._slope
         grow, decay = math.exp(tau / b), math.exp(-tau / b)
         basis[1], basis[2], basis[3], basis[4], basis[5] = tau, tau * tau, tau * tau * tau, grow, decay
@@ -352,7 +375,7 @@ class WalkPlan:
         out.swing[:] = False
         swing = self._swing[i]
         if swing is not None:
-            foot = 1 - self._stance[i]
+            foot = self._pair[i][1]
             swing.evaluate(t, out.foot_poses[foot], out.foot_twists[foot])
             out.swing[foot] = True
             out.load_share[foot] = 0.0

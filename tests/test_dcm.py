@@ -123,6 +123,11 @@ def test_start_from_rest_and_stop_between_the_feet(plans, index):
     assert np.linalg.norm(end.com_vel) < 3e-3
     assert end.phase == "stand" and not end.swing.any()
     np.testing.assert_allclose(end.load_share, [0.5, 0.5], atol=1e-9)
+    # long after the end (the robot stands on): finite, and the CoM at rest over the rest point
+    late = plan.sample(plan.duration + 1e4)
+    assert all(np.all(np.isfinite(getattr(late, k))) for k in ("dcm", "dcm_vel", "vrp", "com", "com_vel"))
+    np.testing.assert_allclose(late.com[:2], middle, atol=1e-12)
+    assert np.abs(late.com_vel).max() < 1e-12
 
 
 @pytest.mark.parametrize("index", range(4))
