@@ -45,6 +45,9 @@ STEP_TIME_RANGE = (0.6, 1.0)
 DOUBLE_SUPPORT_RANGE = (0.1, 0.3)
 """Allowed step and double-support durations [s] (estimates for TORO, TORO_SPEC.md Walking)."""
 
+ALPHA_RANGE = (0.2, 0.8)
+"""Allowed fraction of the double support before the VRP switch (the VRP stays on the soles)."""
+
 
 @dataclass(frozen=True)
 class WalkTiming:
@@ -53,7 +56,8 @@ class WalkTiming:
     Attributes:
         step_time: one step, single plus double support [s], in [0.6, 1.0].
         double_support: both feet down between touchdown and the next lift-off [s], in [0.1, 0.3].
-        alpha: fraction of each double support before its VRP switch, in [0, 1].
+        alpha: fraction of each double support before its VRP switch, in [0.2, 0.8] (nearer 0 or 1
+            the cubic's VRP overshoots the soles by up to 9 cm at 0 or 1; 2 cm at 0.1 or 0.9).
         start_time: from standing still to the first lift-off (the DCM shifts onto the first stance
             foot) [s], in [0.3, 3.0].
         settle_time: after the last touchdown's double support, while the CoM comes to rest between
@@ -69,7 +73,7 @@ class WalkTiming:
     swing_height: float = 0.05
 
     def __post_init__(self) -> None:
-        checks = (("step_time", *STEP_TIME_RANGE), ("double_support", *DOUBLE_SUPPORT_RANGE), ("alpha", 0.0, 1.0),
+        checks = (("step_time", *STEP_TIME_RANGE), ("double_support", *DOUBLE_SUPPORT_RANGE), ("alpha", *ALPHA_RANGE),
                   ("start_time", 0.3, 3.0), ("settle_time", 0.0, math.inf), ("swing_height", 0.0, 0.15))
         for name, low, high in checks:
             value = getattr(self, name)

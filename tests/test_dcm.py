@@ -24,6 +24,8 @@ def plans():
     out = [WalkPlan(planner.plan(LEFT, RIGHT, g), Z_COM) for g in goals]
     out.append(WalkPlan(planner.plan(LEFT, RIGHT, goals[0]), Z_COM,
                         WalkTiming(step_time=1.0, double_support=0.3, alpha=0.3, start_time=0.6), com_xy=[0.01, 0.02]))
+    out.append(WalkPlan(planner.plan(LEFT, RIGHT, goals[1]), Z_COM,
+                        WalkTiming(step_time=0.6, double_support=0.1, alpha=0.8, start_time=0.3, settle_time=2.0)))
     return out
 
 
@@ -77,7 +79,7 @@ def test_single_support_follows_the_recursion(plans):
             np.testing.assert_allclose(s.dcm, expect, atol=1e-12)
 
 
-@pytest.mark.parametrize("index", range(4))
+@pytest.mark.parametrize("index", range(5))
 def test_dcm_vrp_and_com_are_continuous(plans, index):
     plan = plans[index]
     ts, tr = _trace(plan)
@@ -85,7 +87,7 @@ def test_dcm_vrp_and_com_are_continuous(plans, index):
     # analytic velocities against finite differences of the positions (midpoint rule)
     for pos, vel in (("dcm", "dcm_vel"), ("com", "com_vel")):
         fd = np.diff(tr[pos], axis=0) / dt
-        np.testing.assert_allclose(fd, 0.5 * (tr[vel][1:] + tr[vel][:-1]), atol=2e-5)
+        np.testing.assert_allclose(fd, 0.5 * (tr[vel][1:] + tr[vel][:-1]), atol=1e-4)  # O(dt^2 jerk)
     # the CoM is the DCM's first-order follower
     np.testing.assert_allclose(tr["com_vel"], -(tr["com"] - tr["dcm"]) / plan.b, atol=1e-12)
     # no jumps across the pieces' boundaries (eps to each side)
@@ -98,12 +100,13 @@ def test_dcm_vrp_and_com_are_continuous(plans, index):
             assert np.abs(getattr(a, key) - getattr(c, key)).max() < 1e-4, (t, key)
         assert np.abs(a.foot_poses - c.foot_poses).max() < 1e-5, t
         assert np.abs(a.foot_twists - c.foot_twists).max() < 1e-4, t
-    # and the fastest changes stay those of smooth motion at 1 ms
-    assert np.abs(np.diff(tr["dcm_vel"], axis=0)).max() < 0.02
-    assert np.abs(np.diff(tr["vrp"], axis=0)).max() < 0.005
+    # the CoM acceleration is the LIP's, (x - r_vrp) / b^2 (no hidden jumps inside a piece)
+    acc = np.diff(tr["com_vel"], axis=0) / dt
+    np.testing.assert_allclose(acc, 0.5 * ((tr["com"] - tr["vrp"])[1:] + (tr["com"] - tr["vrp"])[:-1]) / plan.b**2,
+                               atol=2e-3)
 
 
-@pytest.mark.parametrize("index", range(4))
+@pytest.mark.parametrize("index", range(5))
 def test_start_from_rest_and_stop_between_the_feet(plans, index):
     plan = plans[index]
     s = plan.sample(0.0)
@@ -130,7 +133,7 @@ def test_start_from_rest_and_stop_between_the_feet(plans, index):
     assert np.abs(late.com_vel).max() < 1e-12
 
 
-@pytest.mark.parametrize("index", range(4))
+@pytest.mark.parametrize("index", range(5))
 def test_vrp_stays_on_the_soles_in_contact(plans, index):
     plan = plans[index]
     s = WalkSample()
@@ -146,14 +149,15 @@ def _planar(pose):
     return np.array([pose[0, 3], pose[1, 3], math.atan2(pose[1, 0], pose[0, 0])])
 
 
-@pytest.mark.parametrize("index", range(4))
+@pytest.mark.parametrize("index", range(5))
 def test_contact_schedule_and_load_shares(plans, index):
     plan = plans[index]
     ts, tr = _trace(plan)
     shares, swing = tr["load_share"], tr["swing"]
     np.testing.assert_allclose(shares.sum(axis=1), 1.0, atol=1e-12)
     assert shares.min() >= 0.0 and shares.max() <= 1.0
-    assert np.abs(np.diff(shares, axis=0)).max() < 0.02  # ramps, never jumps
+    # ramps, never jumps: a few times the mean rate of a 0 -> 1 ramp over one double support, per 1 ms tick
+    assert np.abs(np.diff(shares, axis=0)).max() < 4e-3 / plan.timing.double_support
     assert not swing.all(axis=1).any()  # never both feet up
     assert np.all(shares[swing] == 0.0)
     # each swing of the plan is one run of the flag, as long as single support
@@ -213,6 +217,8 @@ def test_timing_is_validated():
         WalkTiming(step_time=1.2)
     with pytest.raises(ValueError, match="double_support"):
         WalkTiming(double_support=0.05)
+    with pytest.raises(ValueError, match="alpha"):
+        WalkTiming(alpha=0.0)
     refused = FootstepPlanner().plan(LEFT, RIGHT, np.array([1.4, 0.0, 0.0]),
                                      [np.array([[1.0, -0.5], [1.8, -0.5], [1.8, 0.5], [1.0, 0.5]])])
     with pytest.raises(ValueError, match="refused"):
