@@ -7,8 +7,9 @@ keeping that orientation. Here:
 - The intermediate pose lies ``approach`` behind the goal along its heading (closer when the walk
   starts closer). Stage 1 faces its direction of travel while the intermediate pose is farther
   than ``omni_distance`` and than the distance needed to turn to the goal orientation, then turns
-  toward the goal orientation while it keeps moving (side or back steps). A goal without
-  translation is a turn in place.
+  toward the goal orientation while it keeps moving (side or back steps). It is planned a second
+  time turning to the goal orientation at once (side or back steps all the way), and the plan
+  with fewer steps is kept. A goal without translation is a turn in place.
 - Where these straight stages would put a sole or a swing too close to an obstacle, OMPL plans a
   path for the pelvis point to the intermediate pose (the shortest of a few RRT-Connect paths, each
   shortcut and smoothed by OMPL's simplifier, on the plane, keeping a disc of radius
@@ -303,14 +304,18 @@ class FootstepPlanner:
         if refusal:
             return _Draft.refused(refusal)
         intermediate = self._intermediate(start, goal)
-        draft = self._steps_through(start, None, intermediate, goal, obstacles)
-        draft.planner = "stages"
-        if draft.ok or not len(obstacles) or draft.blocked_by != "obstacle":
+        drafts = [self._steps_through(start, None, intermediate, goal, obstacles, omni)
+                  for omni in (self.omni_distance, math.inf)]
+        done = [d for d in drafts if d.ok]
+        if done:
+            return min(done, key=lambda d: len(d.steps))  # the first on a tie
+        draft = drafts[0]
+        if not len(obstacles) or draft.blocked_by != "obstacle":
             return draft
         route, reason = self._ompl_path(start.mean(axis=0)[:2], intermediate[:2], obstacles)
         if reason:
             return _Draft.refused(f"straight stages blocked ({draft.reason}); {reason}", planner="ompl")
-        draft = self._steps_through(start, route, intermediate, goal, obstacles)
+        draft = self._steps_through(start, route, intermediate, goal, obstacles, self.omni_distance)
         draft.planner = "ompl"
         return draft
 
@@ -332,11 +337,11 @@ class FootstepPlanner:
         return _compose(goal, np.array([-min(self.approach, max(behind, 0.0)), 0.0, 0.0]))
 
     def _steps_through(self, start: np.ndarray, route: np.ndarray | None, intermediate: np.ndarray,
-                       goal: np.ndarray, obstacles: ConvexSet) -> _Draft:
+                       goal: np.ndarray, obstacles: ConvexSet, omni_distance: float) -> _Draft:
         """Steps along ``route`` (an OMPL polyline (K, 2), or None), to the intermediate pose (stage 1),
         straight to the goal (stage 2), and the closing step."""
         first = route[1] if route is not None else intermediate[:2]
-        walk = _Walk(self, start, obstacles, first_target=first, first_yaw=goal[2])
+        walk = _Walk(self, start, obstacles, first_target=first, first_yaw=goal[2], omni_distance=omni_distance)
         path = [start.mean(axis=0)[:2]]
         if route is not None:
             path.extend(route[1:-1])
@@ -417,8 +422,9 @@ class _Walk:
     """The stepping state: both soles, the walking frame, whose turn it is, and the steps so far."""
 
     def __init__(self, planner: FootstepPlanner, start: np.ndarray, obstacles: ConvexSet,
-                 first_target: np.ndarray, first_yaw: float) -> None:
+                 first_target: np.ndarray, first_yaw: float, omni_distance: float) -> None:
         self.p = planner
+        self.omni_distance = omni_distance
         self.lim = planner.limits
         self.obstacles = obstacles
         self.feet = {side: start[i].copy() for i, side in enumerate(SIDES)}
@@ -435,7 +441,7 @@ class _Walk:
         """The foot on the side of the first turn, else of the first lateral motion; else the right."""
         turn = float(wrap_angle(yaw - mid[2]))
         local = _relative(mid, np.array([target[0], target[1], yaw]))
-        if abs(turn) > 0.5 * self.lim.yaw and np.hypot(local[0], local[1]) < self.p.omni_distance:
+        if abs(turn) > 0.5 * self.lim.yaw and np.hypot(local[0], local[1]) < self.omni_distance:
             return "left" if turn > 0 else "right"
         if abs(local[1]) > 0.02:
             return "left" if local[1] > 0 else "right"
@@ -457,7 +463,7 @@ class _Walk:
         if final_yaw is None:
             return travel
         turn_steps = abs(float(wrap_angle(final_yaw - travel))) / self.lim.yaw
-        if dist > self.p.omni_distance and dist > turn_steps * self.lim.forward:
+        if dist > self.omni_distance and dist > turn_steps * self.lim.forward:
             return travel
         return final_yaw
 

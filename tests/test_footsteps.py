@@ -235,3 +235,13 @@ def test_chained_goals_stop_and_go():
         planners.append(plan.planner)
         feet = plan.feet()[-1]
     assert planners == ["stages", "ompl", "ompl", "stages"]
+
+
+def test_walk_back_steps_backward_when_that_is_shorter():
+    """2 m straight back: 20 back steps of 0.1 m and the closing step (21), where turning round to
+    face the way, walking and turning back takes 26."""
+    planner = FootstepPlanner()
+    plan = planner.plan(LEFT, RIGHT, np.array([-2.0, 0.0, 0.0]))
+    _check_walk(planner, plan)
+    assert len(plan.steps) == 21
+    assert max(abs(s.pose[2]) for s in plan.steps) < 1e-9
