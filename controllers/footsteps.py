@@ -7,9 +7,10 @@ keeping that orientation. Here:
 - The intermediate pose lies ``approach`` behind the goal along its heading (closer when the walk
   starts closer). Stage 1 faces its direction of travel while the intermediate pose is farther
   than ``omni_distance`` and than the distance needed to turn to the goal orientation, then turns
-  toward the goal orientation while it keeps moving (side or back steps). It is planned a second
-  time turning to the goal orientation at once (side or back steps all the way), and the plan
-  with fewer steps is kept. A goal without translation is a turn in place.
+  toward the goal orientation while it keeps moving (side or back steps). It is planned twice more,
+  heading for a point behind the intermediate pose (half its distance, so that the walk curves in
+  behind it) and turning to the goal orientation at once (side or back steps all the way), and
+  the plan with the fewest steps is kept. A goal without translation is a turn in place.
 - Where these straight stages would put a sole or a swing too close to an obstacle, OMPL plans a
   path for the pelvis point to the intermediate pose (the shortest of a few RRT-Connect paths, each
   shortcut and smoothed by OMPL's simplifier, on the plane, keeping a disc of radius
@@ -57,6 +58,9 @@ _TOL = 1e-9
 
 _PATH_RESOLUTION = 0.02
 """Spacing of the OMPL path's validity checks along a motion [m] (the disc keeps a margin anyway)."""
+
+_CURVE = 0.5
+"""Stage 1's curving variant heads this fraction of its distance behind the intermediate pose."""
 
 _PATH_ATTEMPTS = 3
 """RRT-Connect runs (each simplified) of which the shortest path is kept (RRT-Connect is random)."""
@@ -304,8 +308,8 @@ class FootstepPlanner:
         if refusal:
             return _Draft.refused(refusal)
         intermediate = self._intermediate(start, goal)
-        drafts = [self._steps_through(start, None, intermediate, goal, obstacles, omni)
-                  for omni in (self.omni_distance, math.inf)]
+        drafts = [self._steps_through(start, None, intermediate, goal, obstacles, omni, curve)
+                  for omni, curve in ((self.omni_distance, 0.0), (self.omni_distance, _CURVE), (math.inf, 0.0))]
         done = [d for d in drafts if d.ok]
         if done:
             return min(done, key=lambda d: len(d.steps))  # the first on a tie
@@ -337,11 +341,12 @@ class FootstepPlanner:
         return _compose(goal, np.array([-min(self.approach, max(behind, 0.0)), 0.0, 0.0]))
 
     def _steps_through(self, start: np.ndarray, route: np.ndarray | None, intermediate: np.ndarray,
-                       goal: np.ndarray, obstacles: ConvexSet, omni_distance: float) -> _Draft:
+                       goal: np.ndarray, obstacles: ConvexSet, omni_distance: float, curve: float = 0.0) -> _Draft:
         """Steps along ``route`` (an OMPL polyline (K, 2), or None), to the intermediate pose (stage 1),
         straight to the goal (stage 2), and the closing step."""
         first = route[1] if route is not None else intermediate[:2]
-        walk = _Walk(self, start, obstacles, first_target=first, first_yaw=goal[2], omni_distance=omni_distance)
+        walk = _Walk(self, start, obstacles, first_target=first, first_yaw=goal[2], omni_distance=omni_distance,
+                     curve=curve)
         path = [start.mean(axis=0)[:2]]
         if route is not None:
             path.extend(route[1:-1])
@@ -422,9 +427,10 @@ class _Walk:
     """The stepping state: both soles, the walking frame, whose turn it is, and the steps so far."""
 
     def __init__(self, planner: FootstepPlanner, start: np.ndarray, obstacles: ConvexSet,
-                 first_target: np.ndarray, first_yaw: float, omni_distance: float) -> None:
+                 first_target: np.ndarray, first_yaw: float, omni_distance: float, curve: float) -> None:
         self.p = planner
         self.omni_distance = omni_distance
+        self.curve = curve
         self.lim = planner.limits
         self.obstacles = obstacles
         self.feet = {side: start[i].copy() for i, side in enumerate(SIDES)}
@@ -452,6 +458,14 @@ class _Walk:
     def draft(self, reason: str, path: list[np.ndarray]) -> _Draft:
         return _Draft(not reason, reason, tuple(self.steps) if not reason else (), np.array(path),
                       blocked_by=self.blocked_by)
+
+    def _carrot(self, target: np.ndarray, final_yaw: float | None, keep_yaw: bool) -> np.ndarray:
+        """Where stage 1 heads: far from its target, a point ``curve`` x the distance behind it along the
+        goal heading, so that walking forward toward it curves in behind the target; else the target."""
+        dist = float(np.hypot(*(target - self.frame[:2])))
+        if final_yaw is None or keep_yaw or self.curve <= 0.0 or dist <= self.omni_distance:
+            return target
+        return target - self.curve * dist * np.array([math.cos(final_yaw), math.sin(final_yaw)])
 
     def _yaw_target(self, target: np.ndarray, final_yaw: float | None, keep_yaw: bool) -> float:
         """Heading the frame turns toward on this step [rad]."""
@@ -499,9 +513,11 @@ class _Walk:
                 return ""
             if len(self.steps) >= self.lim.max_steps:
                 return f"the walk needs more than max_steps = {self.lim.max_steps} steps"
-            dyaw = float(np.clip(wrap_angle(self._yaw_target(target, final_yaw, keep_yaw) - self.frame[2]),
+            aim_at = self._carrot(target, final_yaw, keep_yaw)
+            dyaw = float(np.clip(wrap_angle(self._yaw_target(aim_at, final_yaw, keep_yaw) - self.frame[2]),
                                  -self.lim.yaw, self.lim.yaw))
-            move, reached = self._frame_step(target, dyaw)
+            move, reached = self._frame_step(aim_at, dyaw)
+            reached = reached and aim_at is target
             yaw_left = 0.0 if final_yaw is None else abs(float(wrap_angle(final_yaw - self.frame[2] - dyaw)))
             if reached and not np.any(np.abs(move) > 1e-9):
                 return ""
