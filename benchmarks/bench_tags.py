@@ -18,6 +18,9 @@ of ``locate_table`` on the image [ms] (detection and pose; one call, single thre
 shared machine: load only ever adds time). Summaries per distance: detection rate, median / p90 /
 max errors over the found views, median / p90 time.
 
+The same views also go to pupil with the principal point at ((W - 1) / 2, (H - 1) / 2) instead of
+``camera_intrinsics``' (W / 2, H / 2), to check the pixel convention of the rendered images.
+
 A second sweep varies the printed tag's size at 4 m (the largest distance) by scaling the tag
 plate's geom (its texture scales with it), to show the size the tables need.
 
@@ -91,11 +94,12 @@ class Rig:
         place_camera(self.model, self.data, self.camera.cam_id, pose)
         return self.camera.rgb(self.data), pose
 
-    def measure(self, rgb: np.ndarray, pose: np.ndarray, backend: str, tag_size: float) -> dict:
+    def measure(self, rgb: np.ndarray, pose: np.ndarray, backend: str, tag_size: float,
+                k: np.ndarray | None = None) -> dict:
         table = dataclasses.replace(self.scene.table, tag_size=tag_size)
         truth = self.scene.table_frame
         t0 = time.perf_counter()
-        loc = locate_table(self.detectors[backend], rgb, self.k, pose, table)
+        loc = locate_table(self.detectors[backend], rgb, self.k if k is None else k, pose, table)
         ms = (time.perf_counter() - t0) * 1e3
         row = {"backend": backend, "found": loc.found, "tag_found": loc.tag.found, "reason": loc.reason,
                "detect_ms": ms}
@@ -115,9 +119,10 @@ def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.degrees(np.arccos(np.clip((np.trace(rel) - 1) / 2, -1.0, 1.0))))
 
 
-def run(views: int, seed: int) -> tuple[list[dict], list[dict]]:
+def run(views: int, seed: int) -> tuple[list[dict], list[dict], list[dict]]:
+    """Rows of the main sweep, of the principal-point check (pupil) and of the size sweep."""
     rng = np.random.default_rng(seed)
-    main_rows, size_rows = [], []
+    main_rows, pp_rows, size_rows = [], [], []
     for table in TABLES:
         rig = Rig(table)
         size = rig.scene.table.tag_size
@@ -128,6 +133,11 @@ def run(views: int, seed: int) -> tuple[list[dict], list[dict]]:
                     for backend in BACKENDS:
                         main_rows.append({"table": table, "distance": distance, "angle": angle, "tag_size": size,
                                           **rig.measure(rgb, pose, backend, size)})
+                    # the other pixel convention for the principal point, (W - 1) / 2, (H - 1) / 2
+                    k = rig.k.copy()
+                    k[:2, 2] -= 0.5
+                    pp_rows.append({"table": table, "distance": distance, "angle": angle, "tag_size": size,
+                                    **rig.measure(rgb, pose, "pupil", size, k)})
         if table == TABLES[0]:
             for s in SIZE_SWEEP:
                 rig.set_tag_size(s)
@@ -138,7 +148,7 @@ def run(views: int, seed: int) -> tuple[list[dict], list[dict]]:
                             size_rows.append({"table": table, "distance": DISTANCES[-1], "angle": angle,
                                               "tag_size": s, **rig.measure(rgb, pose, backend, s)})
         rig.close()
-    return main_rows, size_rows
+    return main_rows, pp_rows, size_rows
 
 
 def _stats(values: list[float]) -> dict:
@@ -189,7 +199,7 @@ def main() -> None:
     ap.add_argument("--out", default="benchmarks/results/tags.json")
     args = ap.parse_args()
     t0 = time.perf_counter()
-    main_rows, size_rows = run(args.views, args.seed)
+    main_rows, pp_rows, size_rows = run(args.views, args.seed)
     by_distance = summarize(main_rows, "distance")
     goal_rows = [r for r in main_rows if r["distance"] == GOAL_DISTANCE]
     by_angle_at_goal = summarize(goal_rows, "angle")
@@ -199,6 +209,13 @@ def main() -> None:
     print_table(by_distance, "distance", "m")
     print(f"\nAt {GOAL_DISTANCE} m, by view angle (goal: <= {GOAL_POS_MM:.0f} mm and {GOAL_ROT_DEG} deg):")
     print_table(by_angle_at_goal, "angle", "deg")
+    pp = [{"distance": dist, "median_pos_err_mm": {
+        conv: _stats([r["pos_err_mm"] for r in rows if r["backend"] == "pupil" and r["distance"] == dist
+                      and r["found"]])["median"] for conv, rows in (("w/2", main_rows), ("(w-1)/2", pp_rows))}}
+          for dist in DISTANCES]
+    print("\nPrincipal point (pupil, median position error [mm]): " + "; ".join(
+        f"{p['distance']} m: (W/2, H/2) {_fmt(p['median_pos_err_mm']['w/2'])}, "
+        f"((W-1)/2, (H-1)/2) {_fmt(p['median_pos_err_mm']['(w-1)/2'])}" for p in pp))
     print(f"\nTag size at {DISTANCES[-1]} m (black square; angles {ANGLES} deg):")
     print_table(by_size, "tag_size", "m")
     goal = {}
@@ -217,7 +234,7 @@ def main() -> None:
                       "max_azimuth_deg": MAX_AZIMUTH, "max_roll_deg": MAX_ROLL},
            "goal": {"distance_m": GOAL_DISTANCE, "pos_mm": GOAL_POS_MM, "rot_deg": GOAL_ROT_DEG, **goal},
            "by_distance": by_distance, "by_angle_at_goal_distance": by_angle_at_goal, "by_tag_size": by_size,
-           "rows": main_rows, "size_rows": size_rows,
+           "principal_point": pp, "rows": main_rows, "pp_rows": pp_rows, "size_rows": size_rows,
            "mujoco_gl": os.environ.get("MUJOCO_GL"), "provenance": provenance(),
            "wall_s": time.perf_counter() - t0}
     out = Path(args.out)

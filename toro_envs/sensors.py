@@ -193,9 +193,9 @@ def camera_intrinsics(model: mujoco.MjModel, camera: int | str, width: int, heig
     """Pinhole matrix K (3, 3) [px] of a MuJoCo camera rendered at ``width`` x ``height``.
 
     MuJoCo renders square pixels with the vertical field of view ``cam_fovy``. The principal point
-    is (width / 2, height / 2): with it, both AprilTag detectors of ``expert.perception.tags`` find
-    rendered tags 3-4 times closer to the truth than with ((width - 1) / 2, (height - 1) / 2)
-    (median position error 0.5 vs 1.6-1.9 mm over 12 views at 0.8-2 m, 640 x 480).
+    is (width / 2, height / 2) in the pixel coordinates that AprilTag detectors report: with it
+    rendered tags are found closer to the truth than with ((width - 1) / 2, (height - 1) / 2)
+    (median position error at 1.5 m and 640 x 480: 0.71 vs 1.94 mm, ``benchmarks/bench_tags.py``).
     """
     fovy = np.radians(model.cam_fovy[model.camera(camera).id])
     focal = 0.5 * height / np.tan(0.5 * fovy)

@@ -13,7 +13,9 @@ forward), converted here and nowhere else. Tag frame: :mod:`toro_envs.tags`. Int
 Two detectors are wrapped: ``"pupil"`` (``pupil_apriltags``, the AprilTag 3 library) and
 ``"opencv"`` (``cv2.aruco`` with the AprilTag dictionary and AprilTag corner refinement, pose by
 ``cv2.solvePnP`` with ``SOLVEPNP_IPPE_SQUARE``). ``benchmarks/bench_tags.py`` compares them on the
-same rendered images; the default is the one it chose.
+same rendered images (640 x 480, 0.8-4 m, up to 60 deg off the normal): the default, ``pupil``,
+found the tag in 118 of 120 views (opencv 113), with position errors at 1.5 m of at most 2.7 mm
+(opencv 5.7 mm), in half the time per image (median 21 vs 47 ms).
 """
 
 from __future__ import annotations
@@ -36,8 +38,8 @@ BORDER_MARGIN_PX = 2.0
 #: the decoding threshold, 0-255 grey levels); weaker decodes are likely misreads.
 MIN_DECISION_MARGIN = 20.0
 #: A table's tag lies face up: a measured normal further than this from world up is a wrong pose
-#: (the flipped solution of a far, oblique tag), not a tilted table [deg]. Measured tilt errors of
-#: right poses stay below about 8 deg up to 4 m (benchmarks/bench_tags.py).
+#: (the flipped solution of a far, oblique tag), not a tilted table [deg]. In benchmarks/bench_tags.py
+#: accepted poses were at most 5 deg off up to 2.5 m and 11 deg at 4 m; the rejected ones 29 and 60 deg.
 MAX_TAG_TILT_DEG = 15.0
 #: OpenCV camera frame (x right, y down, z forward) in MuJoCo's camera frame (x right, y up, -z forward).
 _CV_IN_MJ_CAMERA = np.diag([1.0, -1.0, -1.0, 1.0])
@@ -210,8 +212,8 @@ def locate_table(detector: TagDetector, image: np.ndarray, intrinsics: np.ndarra
     Returns:
         A :class:`TableLocation`: found with the table frame in world, or not found with the reason.
         Tables stand level, so the frame is turned about its origin to z = world up, keeping the
-        heading of its x axis: the tilt is the least well measured part of a tag's pose (about
-        2 deg face on at 1.5 m, where position and heading are within 2 mm and 0.3 deg,
+        heading of its x axis: the tilt is the least well measured part of a tag's pose (up to
+        1.3 deg face on at 1.5 m, where position and heading are within 2.7 mm and 0.13 deg,
         ``benchmarks/bench_tags.py``). A tag measured more than :data:`MAX_TAG_TILT_DEG` from
         face up gives "not found".
     """
