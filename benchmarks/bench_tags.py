@@ -13,7 +13,8 @@ with the true camera pose (``TableInfo.table_from_tag`` of the detection, as ``l
 Measured per view and detector: found or not (and whether the tag was seen at all, before
 ``locate_table``'s face-up check); the located (level) table frame's position error [mm] and
 rotation error [deg] against the scene's true table frame (the truth is level, so this is the
-heading error); the rotation error of the full measured tag pose, tilt included [deg]; the time
+heading error); the same errors of the detector's full pose (tilt included, before
+``fit_face_up``) [mm, deg]; the time
 of ``locate_table`` on the image [ms] (detection and pose; one call, single thread, on a possibly
 shared machine: load only ever adds time). Summaries per distance: detection rate, median / p90 /
 max errors over the found views, median / p90 time.
@@ -103,8 +104,10 @@ class Rig:
         ms = (time.perf_counter() - t0) * 1e3
         row = {"backend": backend, "found": loc.found, "tag_found": loc.tag.found, "reason": loc.reason,
                "detect_ms": ms}
-        if loc.tag.found:  # the full measured pose, tilt included
-            row["tag_rot_err_deg"] = _angle_deg(table.table_from_tag(loc.tag.pose), truth)
+        if loc.tag.found:  # the detector's full pose, tilt included, before fit_face_up
+            full = table.table_from_tag(loc.tag.pose)
+            row["tag_rot_err_deg"] = _angle_deg(full, truth)
+            row["tag_pos_err_mm"] = float(np.linalg.norm(full[:3, 3] - truth[:3, 3]) * 1e3)
         if loc.found:
             row["pos_err_mm"] = float(np.linalg.norm(loc.pose[:3, 3] - truth[:3, 3]) * 1e3)
             row["rot_err_deg"] = _angle_deg(loc.pose, truth)
@@ -170,6 +173,7 @@ def summarize(rows: list[dict], key: str) -> list[dict]:
                         "pos_err_mm": _stats([r["pos_err_mm"] for r in found]),
                         "rot_err_deg": _stats([r["rot_err_deg"] for r in found]),
                         "tag_rot_err_deg": _stats([r["tag_rot_err_deg"] for r in tags]),
+                        "tag_pos_err_mm": _stats([r["tag_pos_err_mm"] for r in tags]),
                         "detect_ms": _stats([r["detect_ms"] for r in sel])})
     return out
 
@@ -180,15 +184,16 @@ def _fmt(x: float | None, spec: str = ".2f") -> str:
 
 def print_table(summary: list[dict], key: str, unit: str) -> None:
     print(f"| detector | {key} [{unit}] | found (tag seen) | position error median / p90 / max [mm] | "
-          "heading error median / p90 / max [deg] | tag rotation error median / p90 [deg] | "
-          "time median / p90 [ms] |")
+          "heading error median / p90 / max [deg] | full pose: position median / max [mm], rotation "
+          "median / p90 [deg] | time median / p90 [ms] |")
     print("|---|---|---|---|---|---|---|")
     for s in summary:
         p, r, g, t = s["pos_err_mm"], s["rot_err_deg"], s["tag_rot_err_deg"], s["detect_ms"]
+        q = s["tag_pos_err_mm"]
         print(f"| {s['backend']} | {s[key]} | {s['found']}/{s['views']} ({100 * s['rate']:.0f} %) ({s['tag_found']}) | "
               f"{_fmt(p['median'])} / {_fmt(p['p90'])} / {_fmt(p['max'])} | "
               f"{_fmt(r['median'], '.3f')} / {_fmt(r['p90'], '.3f')} / {_fmt(r['max'], '.3f')} | "
-              f"{_fmt(g['median'], '.2f')} / {_fmt(g['p90'], '.2f')} | "
+              f"{_fmt(q['median'])} / {_fmt(q['max'])}, {_fmt(g['median'], '.2f')} / {_fmt(g['p90'], '.2f')} | "
               f"{_fmt(t['median'], '.1f')} / {_fmt(t['p90'], '.1f')} |")
 
 

@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from expert.perception.tags import TagDetector, level, locate_table
+from expert.perception.tags import TagDetector, locate_table, square_corners
 from toro_envs.scene import TABLES, ObjectSpec, SceneConfig, build_scene, load_table
 from toro_envs.sensors import HeadCamera, camera_intrinsics, camera_pose, look_at, place_camera
 from toro_envs.spatial import se2_to_matrix
@@ -105,14 +105,11 @@ def test_rendered_tag_gives_the_true_table_frame(table, distance, angle):
     assert np.linalg.norm(loc.pose[:3, 3] - scene.table_frame[:3, 3]) < 0.01
     assert _rotation_deg(loc.pose, scene.table_frame) < 1.0
     assert _rotation_deg(loc.tag.pose, scene.marker_world) < 5.0  # the full pose, tilt included
-
-
-def test_level_keeps_position_and_heading():
-    tilted = se2_to_matrix(0.3, -0.2, 2.5, z=0.9)
-    c, s = np.cos(0.1), np.sin(0.1)
-    tilted[:3, :3] = tilted[:3, :3] @ np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])  # pitched by 0.1 rad
-    out = level(tilted)
-    np.testing.assert_allclose(out, se2_to_matrix(0.3, -0.2, 2.5, z=0.9), atol=1e-12)
+    np.testing.assert_allclose(loc.pose[:3, 2], [0.0, 0.0, 1.0], atol=1e-12)  # fitted face up: level
+    # the corners are in the order of square_corners: the fitted pose reprojects onto them
+    cv = np.linalg.inv(pose @ np.diag([1.0, -1.0, -1.0, 1.0])) @ scene.table_frame @ scene.table.marker_in_table
+    uvw = (square_corners(scene.table.tag_size) @ cv[:3, :3].T + cv[:3, 3]) @ k.T
+    np.testing.assert_allclose(uvw[:, :2] / uvw[:, 2:], loc.tag.corners, atol=1.5)
 
 
 def test_wrong_id_is_not_found(rect_scene):
@@ -133,6 +130,20 @@ def test_tag_cut_by_the_image_border_is_not_found(rect_scene):
     loc = locate_table(TagDetector(), rgb, k, pose, scene.table)
     assert not loc.found and loc.pose is None
     assert "partly visible" in loc.reason or "no tag36h11 tag" in loc.reason
+
+
+def test_tag_at_the_image_border_is_partly_visible():
+    """A tag whose black square reaches the image border is not trusted, even when decoded."""
+    k = np.array([[300.0, 0, 100], [0, 300.0, 100], [0, 0, 1]])
+    det = TagDetector()
+    for cut, found in ((0, True), (6, False)):  # drop `cut` of the 8 px white margin on the left
+        img = np.full((200, 200), 255, dtype=np.uint8)
+        tag = tag_image(0, px_per_cell=8)[:, cut:]
+        img[60:140, : tag.shape[1]] = tag
+        result = det.detect(img, k, tag_id=0, tag_size=0.16)
+        assert result.found == found
+        if not found:
+            assert result.reason == "tag 0 at the image border (partly visible)" and result.pose is None
 
 
 def test_hidden_tag_and_no_table_are_not_found():

@@ -195,7 +195,7 @@ def camera_intrinsics(model: mujoco.MjModel, camera: int | str, width: int, heig
     MuJoCo renders square pixels with the vertical field of view ``cam_fovy``. The principal point
     is (width / 2, height / 2) in the pixel coordinates that AprilTag detectors report: with it
     rendered tags are found closer to the truth than with ((width - 1) / 2, (height - 1) / 2)
-    (median position error at 1.5 m and 640 x 480: 0.71 vs 1.94 mm, ``benchmarks/bench_tags.py``).
+    (median position error at 1.5 m and 640 x 480: 0.41 vs 1.87 mm, ``benchmarks/bench_tags.py``).
     """
     fovy = np.radians(model.cam_fovy[model.camera(camera).id])
     focal = 0.5 * height / np.tan(0.5 * fovy)

@@ -14,8 +14,8 @@ Two detectors are wrapped: ``"pupil"`` (``pupil_apriltags``, the AprilTag 3 libr
 ``"opencv"`` (``cv2.aruco`` with the AprilTag dictionary and AprilTag corner refinement, pose by
 ``cv2.solvePnP`` with ``SOLVEPNP_IPPE_SQUARE``). ``benchmarks/bench_tags.py`` compares them on the
 same rendered images (640 x 480, 0.8-4 m, up to 60 deg off the normal): the default, ``pupil``,
-found the tag in 118 of 120 views (opencv 113), with position errors at 1.5 m of at most 2.7 mm
-(opencv 5.7 mm), in half the time per image (median 21 vs 47 ms).
+found the tag in 118 of 120 views (opencv 113), with position errors at 1.5 m of at most 2.0 mm
+(opencv 5.6 mm), in less time per image (median 40 vs 55 ms on a loaded machine).
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 import pupil_apriltags
+from scipy.optimize import least_squares
 
 from toro_envs.scene import TableInfo
 from toro_envs.spatial import rot_z
@@ -57,7 +58,8 @@ class TagDetection:
         reason: why not (empty when found), e.g. "no tag36h11 tag in the image".
         pose: the tag frame in the camera's frame (MuJoCo convention), or in world when
             :func:`detect_tag` got the camera's pose, (4, 4); None when not found.
-        corners: the tag's black-square corners in the image [px], (4, 2); None when not found.
+        corners: the black square's corners in the image [px], (4, 2), in the order of
+            :func:`square_corners`; None when not found.
         decision_margin: decoding strength (pupil's measure; the OpenCV backend reports nan).
         ids_seen: every tag id decoded in the image, found or not.
     """
@@ -162,15 +164,16 @@ class TagDetector:
             pose = np.eye(4)
             pose[:3, :3] = d.pose_R @ _TAG_IN_PUPIL_TAG
             pose[:3, 3] = np.ravel(d.pose_t)
-            out.append((int(d.tag_id), np.asarray(d.corners, dtype=float), float(d.decision_margin), pose))
+            # pupil lists the corners from the drawn image's top-right, counter-clockwise in the image
+            corners = np.asarray(d.corners, dtype=float)[[1, 0, 3, 2]]
+            out.append((int(d.tag_id), corners, float(d.decision_margin), pose))
         return out
 
     def _cv_detect(self, grey: np.ndarray, k: np.ndarray, size: float) -> list[tuple]:
         corners, ids, _ = self._aruco.detectMarkers(grey)
         if ids is None:
             return []
-        h = size / 2  # SOLVEPNP_IPPE_SQUARE's corner order: top-left, top-right, bottom-right, bottom-left
-        square = np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
+        square = square_corners(size)
         out = []
         for c, i in zip(corners, ids.ravel(), strict=True):
             c = c.reshape(4, 2).astype(float)
@@ -182,6 +185,13 @@ class TagDetector:
             pose[:3, 3] = tvec.ravel()
             out.append((int(i), c, float("nan"), pose))
         return out
+
+
+def square_corners(tag_size: float) -> np.ndarray:
+    """The black square's corners in the tag frame, (4, 3) [m]: the drawn image's top-left,
+    top-right, bottom-right and bottom-left (the order of ``cv2.solvePnP``'s ``SOLVEPNP_IPPE_SQUARE``)."""
+    h = tag_size / 2
+    return np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
 
 
 def _grey(image: np.ndarray) -> np.ndarray:
@@ -211,11 +221,11 @@ def locate_table(detector: TagDetector, image: np.ndarray, intrinsics: np.ndarra
 
     Returns:
         A :class:`TableLocation`: found with the table frame in world, or not found with the reason.
-        Tables stand level, so the frame is turned about its origin to z = world up, keeping the
-        heading of its x axis: the tilt is the least well measured part of a tag's pose (up to
-        1.3 deg face on at 1.5 m, where position and heading are within 2.7 mm and 0.13 deg,
-        ``benchmarks/bench_tags.py``). A tag measured more than :data:`MAX_TAG_TILT_DEG` from
-        face up gives "not found".
+        Tables stand level and their tags lie face up, so the frame comes from
+        :func:`fit_face_up` (level, z = world up): the tilt is the least well measured part of a
+        tag's full pose (up to 1.3 deg face on at 1.5 m, ``benchmarks/bench_tags.py``), and
+        knowing it also improves the position. A tag whose full pose is more than
+        :data:`MAX_TAG_TILT_DEG` from face up gives "not found".
     """
     tag = detector.detect(image, intrinsics, table.tag_id, table.tag_size, camera_pose=camera_pose)
     if not tag.found:
@@ -224,12 +234,41 @@ def locate_table(detector: TagDetector, image: np.ndarray, intrinsics: np.ndarra
     if tilt > MAX_TAG_TILT_DEG:
         return TableLocation(False, f"tag {table.tag_id} measured {tilt:.0f} deg from face up "
                              f"(> {MAX_TAG_TILT_DEG:.0f}): an unreliable pose", None, tag)
-    return TableLocation(True, "", level(table.table_from_tag(tag.pose)), tag)
+    face_up = fit_face_up(tag.corners, intrinsics, camera_pose, table.tag_size, tag.pose)
+    return TableLocation(True, "", table.table_from_tag(face_up), tag)
 
 
-def level(pose: np.ndarray) -> np.ndarray:
-    """``pose`` (4, 4, world) turned about its origin to z = world up, keeping its x axis' heading."""
-    out = np.eye(4)
-    out[:3, :3] = rot_z(np.arctan2(pose[1, 0], pose[0, 0]))
-    out[:3, 3] = pose[:3, 3]
-    return out
+def _face_up(x: np.ndarray) -> np.ndarray:
+    """Pose (4, 4) at position x[:3] with heading x[3] [rad] about world z, z = world up."""
+    pose = np.eye(4)
+    pose[:3, :3] = rot_z(x[3])
+    pose[:3, 3] = x[:3]
+    return pose
+
+
+def fit_face_up(corners: np.ndarray, intrinsics: np.ndarray, camera_pose: np.ndarray, tag_size: float,
+                start: np.ndarray) -> np.ndarray:
+    """The pose (4, 4, world) of a tag lying face up (z = world up), fitted to its image corners.
+
+    Position and heading (4 unknowns, 8 measurements) minimize the reprojection error [px] of the
+    black square's corners, from the pose ``start`` (4, 4, world; the detector's full pose).
+    Knowing the normal removes the tilt-depth coupling that dominates a far tag's error (median
+    position error at 4 m 4.1 mm against 10.0 mm of the full pose, ``benchmarks/bench_tags.py``).
+
+    Args:
+        corners: detected corners (4, 2) [px] in the order of :func:`square_corners`.
+        intrinsics: K (3, 3).
+        camera_pose: the camera frame (MuJoCo convention) in world, (4, 4).
+        tag_size: the black square's width [m].
+        start: the pose to start from, (4, 4, world).
+    """
+    world_in_cv = np.linalg.inv(np.asarray(camera_pose, dtype=float) @ _CV_IN_MJ_CAMERA)
+    square = square_corners(tag_size)
+
+    def residual(x: np.ndarray) -> np.ndarray:
+        pose = world_in_cv @ _face_up(x)
+        uvw = (square @ pose[:3, :3].T + pose[:3, 3]) @ np.asarray(intrinsics).T
+        return (uvw[:, :2] / uvw[:, 2:] - corners).ravel()
+
+    x0 = np.array([*start[:3, 3], np.arctan2(start[1, 0], start[0, 0])])
+    return _face_up(least_squares(residual, x0, x_scale=[0.01, 0.01, 0.01, 0.01]).x)
