@@ -11,8 +11,9 @@ forward), converted here and nowhere else. Tag frame: :mod:`toro_envs.tags`. Int
 :func:`toro_envs.sensors.camera_intrinsics` from a MuJoCo camera's ``fovy`` and the image size.
 
 Two detectors are wrapped: ``"pupil"`` (``pupil_apriltags``, the AprilTag 3 library) and
-``"opencv"`` (``cv2.aruco`` with the AprilTag dictionary and AprilTag corner refinement, pose by
-``cv2.solvePnP`` with ``SOLVEPNP_IPPE_SQUARE``). ``benchmarks/bench_tags.py`` compares them on the
+``"opencv"`` (``cv2.aruco`` with the AprilTag dictionary and AprilTag corner refinement); both
+give the tag's corners, and the pose comes from them in one way: ``cv2.solvePnP`` with
+``SOLVEPNP_IPPE_SQUARE``, then :func:`fit_face_up` for a table's tag. ``benchmarks/bench_tags.py`` compares them on the
 same rendered images (640 x 480, 0.8-4 m, up to 60 deg off the normal): the default, ``pupil``,
 found the tag in 118 of 120 views (opencv 113), with position errors at 1.5 m of at most 2.0 mm
 (opencv 5.6 mm), in less time per image (median 40 vs 55 ms on a loaded machine).
@@ -44,9 +45,6 @@ MIN_DECISION_MARGIN = 20.0
 MAX_TAG_TILT_DEG = 15.0
 #: OpenCV camera frame (x right, y down, z forward) in MuJoCo's camera frame (x right, y up, -z forward).
 _CV_IN_MJ_CAMERA = np.diag([1.0, -1.0, -1.0, 1.0])
-#: Our tag frame (x right, y up of the drawn image, z out of the tag) in pupil_apriltags' tag frame
-#: (which is turned by 180 deg about the normal against OpenCV's drawing and has y down, z into the tag).
-_TAG_IN_PUPIL_TAG = np.diag([-1.0, 1.0, -1.0])
 
 
 @dataclass(frozen=True)
@@ -136,14 +134,14 @@ class TagDetector:
         tag_id = check_tag_id(tag_id)
         if not (np.isfinite(tag_size) and tag_size > 0):
             raise ValueError(f"tag_size is the black square's width in metres (> 0), got {tag_size!r}")
-        found = self._pupil_detect(grey, k, tag_size) if self.backend == "pupil" else self._cv_detect(grey, k, tag_size)
+        found = self._pupil_detect(grey) if self.backend == "pupil" else self._cv_detect(grey)
         ids = tuple(sorted(d[0] for d in found))
         if not found:
             return TagDetection(False, f"no {TAG_FAMILY} tag in the image")
         mine = [d for d in found if d[0] == tag_id]
         if not mine:
             return TagDetection(False, f"tag {tag_id} not in the image (saw ids {list(ids)})", ids_seen=ids)
-        _, corners, margin, pose_cv = max(mine, key=lambda d: d[2] if np.isfinite(d[2]) else 0.0)
+        _, corners, margin = max(mine, key=lambda d: d[2] if np.isfinite(d[2]) else 0.0)
         h, w = grey.shape
         lo, hi = BORDER_MARGIN_PX, np.array([w - 1, h - 1]) - BORDER_MARGIN_PX
         if np.any(corners < lo) or np.any(corners > hi):
@@ -151,40 +149,45 @@ class TagDetector:
         if np.isfinite(margin) and margin < MIN_DECISION_MARGIN:
             return TagDetection(False, f"tag {tag_id} decoded too weakly (decision margin {margin:.1f} < "
                                 f"{MIN_DECISION_MARGIN})", ids_seen=ids)
+        pose_cv = _square_pose(corners, k, tag_size)
+        if pose_cv is None:
+            return TagDetection(False, f"tag {tag_id}: no pose fits its corners", ids_seen=ids)
         pose = _CV_IN_MJ_CAMERA @ pose_cv
         if camera_pose is not None:
             pose = np.asarray(camera_pose, dtype=float) @ pose
         return TagDetection(True, "", pose=pose, corners=corners, decision_margin=margin, ids_seen=ids)
 
-    def _pupil_detect(self, grey: np.ndarray, k: np.ndarray, size: float) -> list[tuple]:
-        """(id, corners (4, 2), decision margin, tag pose in the OpenCV camera (4, 4)) per detection."""
-        params = (k[0, 0], k[1, 1], k[0, 2], k[1, 2])
+    def _pupil_detect(self, grey: np.ndarray) -> list[tuple]:
+        """(id, corners (4, 2) in the order of :func:`square_corners`, decision margin) per detection.
+
+        pupil's own pose estimate is not used: its ambiguity step ("more than one new minima
+        found") is where the AprilTag library has corrupted the heap (AprilRobotics/apriltag#22,
+        #130), and this process aborted twice in tests while it ran.
+        """
         out = []
-        for d in self._pupil.detect(grey, estimate_tag_pose=True, camera_params=params, tag_size=size):
-            pose = np.eye(4)
-            pose[:3, :3] = d.pose_R @ _TAG_IN_PUPIL_TAG
-            pose[:3, 3] = np.ravel(d.pose_t)
+        for d in self._pupil.detect(grey):
             # pupil lists the corners from the drawn image's top-right, counter-clockwise in the image
-            corners = np.asarray(d.corners, dtype=float)[[1, 0, 3, 2]]
-            out.append((int(d.tag_id), corners, float(d.decision_margin), pose))
+            out.append((int(d.tag_id), np.asarray(d.corners, dtype=float)[[1, 0, 3, 2]], float(d.decision_margin)))
         return out
 
-    def _cv_detect(self, grey: np.ndarray, k: np.ndarray, size: float) -> list[tuple]:
+    def _cv_detect(self, grey: np.ndarray) -> list[tuple]:
         corners, ids, _ = self._aruco.detectMarkers(grey)
         if ids is None:
             return []
-        square = square_corners(size)
-        out = []
-        for c, i in zip(corners, ids.ravel(), strict=True):
-            c = c.reshape(4, 2).astype(float)
-            ok, rvec, tvec = cv2.solvePnP(square, c, k, None, flags=cv2.SOLVEPNP_IPPE_SQUARE)
-            if not ok:
-                continue
-            pose = np.eye(4)
-            pose[:3, :3] = cv2.Rodrigues(rvec)[0]
-            pose[:3, 3] = tvec.ravel()
-            out.append((int(i), c, float("nan"), pose))
-        return out
+        return [(int(i), c.reshape(4, 2).astype(float), float("nan"))
+                for c, i in zip(corners, ids.ravel(), strict=True)]
+
+
+def _square_pose(corners: np.ndarray, k: np.ndarray, tag_size: float) -> np.ndarray | None:
+    """The tag frame in the OpenCV camera frame (4, 4) from its corners (``SOLVEPNP_IPPE_SQUARE``),
+    or None when the solver fails."""
+    ok, rvec, tvec = cv2.solvePnP(square_corners(tag_size), corners, k, None, flags=cv2.SOLVEPNP_IPPE_SQUARE)
+    if not ok:
+        return None
+    pose = np.eye(4)
+    pose[:3, :3] = cv2.Rodrigues(rvec)[0]
+    pose[:3, 3] = tvec.ravel()
+    return pose
 
 
 def square_corners(tag_size: float) -> np.ndarray:
