@@ -15,8 +15,8 @@ Two detectors are wrapped: ``"pupil"`` (``pupil_apriltags``, the AprilTag 3 libr
 give the tag's corners, and the pose comes from them in one way: ``cv2.solvePnP`` with
 ``SOLVEPNP_IPPE_SQUARE``, then :func:`fit_face_up` for a table's tag. ``benchmarks/bench_tags.py`` compares them on the
 same rendered images (640 x 480, 0.8-4 m, up to 60 deg off the normal): the default, ``pupil``,
-found the tag in 118 of 120 views (opencv 113), with position errors at 1.5 m of at most 2.0 mm
-(opencv 5.6 mm), in less time per image (median 40 vs 55 ms on a loaded machine).
+found the tag in 120 of 120 views (opencv 113), with position errors at 1.5 m of at most 2.0 mm
+(opencv 5.6 mm), in half the time per image (median 61 vs 113 ms on a loaded machine).
 """
 
 from __future__ import annotations
@@ -41,10 +41,30 @@ BORDER_MARGIN_PX = 2.0
 MIN_DECISION_MARGIN = 20.0
 #: A table's tag lies face up: a measured normal further than this from world up is a wrong pose
 #: (the flipped solution of a far, oblique tag), not a tilted table [deg]. In benchmarks/bench_tags.py
-#: accepted poses were at most 5 deg off up to 2.5 m and 11 deg at 4 m; the rejected ones 29 and 60 deg.
+#: right poses were at most 6 deg off up to 2.5 m and 7 deg at 4 m; the rejected ones 29 and 60 deg.
 MAX_TAG_TILT_DEG = 15.0
 #: OpenCV camera frame (x right, y down, z forward) in MuJoCo's camera frame (x right, y up, -z forward).
 _CV_IN_MJ_CAMERA = np.diag([1.0, -1.0, -1.0, 1.0])
+
+
+class _PupilDetector(pupil_apriltags.Detector):
+    """``pupil_apriltags.Detector`` that frees the C detector before its tag family.
+
+    pupil's own ``__del__`` frees the family first, and the detector's teardown then reads it
+    (``quick_decode_uninit``): intermittent segfaults and heap corruption whenever a detector is
+    collected (the fix of duckietown/lib-dt-apriltags#26 and #33 for the same code; reproduced here:
+    1 in 3 runs of 300 create-detect-delete cycles crashed).
+    """
+
+    def __del__(self) -> None:
+        if self.tag_detector_ptr is None:
+            return
+        self.libc.apriltag_detector_destroy.restype = None
+        self.libc.apriltag_detector_destroy(self.tag_detector_ptr)
+        self.libc.tag36h11_destroy.restype = None
+        for tf in self.tag_families.values():  # only tag36h11 is ever created (TAG_FAMILY)
+            self.libc.tag36h11_destroy(tf)
+        self.tag_detector_ptr = None
 
 
 @dataclass(frozen=True)
@@ -103,8 +123,7 @@ class TagDetector:
         self.backend = backend
         if backend == "pupil":
             # pupil_apriltags registers only the first family of a list: give exactly one
-            self._pupil = pupil_apriltags.Detector(families=TAG_FAMILY, nthreads=threads,
-                                                   quad_decimate=quad_decimate)
+            self._pupil = _PupilDetector(families=TAG_FAMILY, nthreads=threads, quad_decimate=quad_decimate)
         else:
             params = cv2.aruco.DetectorParameters()
             params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_APRILTAG
@@ -226,7 +245,7 @@ def locate_table(detector: TagDetector, image: np.ndarray, intrinsics: np.ndarra
         A :class:`TableLocation`: found with the table frame in world, or not found with the reason.
         Tables stand level and their tags lie face up, so the frame comes from
         :func:`fit_face_up` (level, z = world up): the tilt is the least well measured part of a
-        tag's full pose (up to 1.3 deg face on at 1.5 m, ``benchmarks/bench_tags.py``), and
+        tag's full pose (up to 5.5 deg face on at 1.5 m, ``benchmarks/bench_tags.py``), and
         knowing it also improves the position. A tag whose full pose is more than
         :data:`MAX_TAG_TILT_DEG` from face up gives "not found".
     """
@@ -256,7 +275,7 @@ def fit_face_up(corners: np.ndarray, intrinsics: np.ndarray, camera_pose: np.nda
     Position and heading (4 unknowns, 8 measurements) minimize the reprojection error [px] of the
     black square's corners, from the pose ``start`` (4, 4, world; the detector's full pose).
     Knowing the normal removes the tilt-depth coupling that dominates a far tag's error (median
-    position error at 4 m 4.1 mm against 10.0 mm of the full pose, ``benchmarks/bench_tags.py``).
+    position error at 4 m 4.0 mm against 8.3 mm of the full pose, ``benchmarks/bench_tags.py``).
 
     Args:
         corners: detected corners (4, 2) [px] in the order of :func:`square_corners`.
