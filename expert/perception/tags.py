@@ -16,7 +16,7 @@ give the tag's corners, and the pose comes from them in one way: ``cv2.solvePnP`
 ``SOLVEPNP_IPPE_SQUARE``, then :func:`fit_face_up` for a table's tag. ``benchmarks/bench_tags.py`` compares them on the
 same rendered images (640 x 480, 0.8-4 m, up to 60 deg off the normal): the default, ``pupil``,
 found the tag in 120 of 120 views (opencv 113), with position errors at 1.5 m of at most 2.0 mm
-(opencv 5.6 mm), in half the time per image (median 61 vs 113 ms on a loaded machine).
+(opencv 5.6 mm), in less time per image (median 79 vs 121 ms on a loaded machine).
 """
 
 from __future__ import annotations
