@@ -14,7 +14,8 @@ from expert.config import ExpertConfig
 from expert.evaluate import main as evaluate_main
 from expert.evaluate import wilson
 from expert.policy import GraspExpert
-from expert.stages import act, perceive, plan, reposition
+from expert.stages import act, command, perceive, plan, reposition
+from expert.stages.plan import GraspPlan
 
 #: Env steps the end-to-end episode may take (10 s simulated at 20 ms; the episode takes about
 #: 8 s: 7.96 s with the old IK race, 8.2 s with Newton alone).
@@ -99,7 +100,8 @@ def test_evaluate_cli_writes_tables_and_resumes(tmp_path) -> None:
 def test_stages_on_one_context() -> None:
     """Seed 2 of TORO/Grasp-v0, stage by stage on the episode's context: perception finds the
     sphere where it is (the referee's check), its grasps are counted in the log, and a top grasp
-    is pressed down only as far as the hand stays clear of the table."""
+    is pressed down only as far as the hand stays clear of the table; a failed attempt is
+    recovered from."""
     env = gym.make("TORO/Grasp-v0", obs_mode="pointcloud", action_mode="wbc_setpoint", camera_fps=None)
     expert = GraspExpert(env)
     ctx = expert.start(2)
@@ -119,6 +121,18 @@ def test_stages_on_one_context() -> None:
     side = grasps.poses[int(np.argmax(grasps.poses[:, 2, 2]))]
     np.testing.assert_array_equal(act.pressed(ctx, side), side)  # not from above: not pressed
     assert len(selection.order) == int((selection.collision_free & selection.reachable).sum())
+    # Recovery after a failed attempt (nothing closed on): the open hand stays open, then backs off
+    # to the pre-grasp in back_off_time.
+    q, hand = command.chain_q(ctx), command.hand_target(ctx)
+    pre = hand.copy()
+    pre[2, 3] += 0.05
+    failed = GraspPlan(index=0, motion=None, q_pre=q, q_grasp=q, grasp_pose=hand, pre_pose=pre)
+    steps = ctx.steps
+    assert act.recover(ctx, failed)
+    cfg = ctx.config
+    assert ctx.steps - steps == cfg.open_min_steps + 1 + round(cfg.back_off_time / ctx.dt)
+    np.testing.assert_allclose(command.hand_target(ctx), pre, atol=1e-9)
+    np.testing.assert_allclose(ctx.last_command["hand_pos"], pre[:3, 3], atol=1e-12)
     env.close()
 
 
