@@ -54,13 +54,13 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import toro_envs  # noqa: E402, F401
-from benchmarks._provenance import provenance  # noqa: E402
 from expert.config import BASELINES, ExpertConfig  # noqa: E402
 from expert.policy import GraspExpert  # noqa: E402
 from expert.stages import command  # noqa: E402
 from reachability import MANIPULATION_CHAIN  # noqa: E402
 from reachability.kinematics import BatchChainFK  # noqa: E402
 from toro_envs.locomotion import draw_positioning_error  # noqa: E402
+from toro_envs.provenance import provenance  # noqa: E402
 from toro_envs.robot import TORO_XML, Robot  # noqa: E402
 from toro_envs.spatial import se2_to_matrix  # noqa: E402
 

@@ -29,7 +29,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import toro_envs  # noqa: E402, F401
-from benchmarks._provenance import provenance  # noqa: E402
+from toro_envs.provenance import provenance  # noqa: E402
 
 
 def measure(env_id: str, steps: int, seed: int = 0, **kwargs) -> dict:

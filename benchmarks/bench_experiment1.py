@@ -45,12 +45,12 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import toro_envs  # noqa: E402, F401
-from benchmarks._provenance import provenance  # noqa: E402
 from expert.base_placement import hip_frames, rank_bases  # noqa: E402
 from expert.config import ExpertConfig  # noqa: E402
 from expert.grasps import HandSpec, plan_grasps  # noqa: E402
 from expert.policy import GraspExpert  # noqa: E402
 from reachability import CapabilityMap  # noqa: E402
+from toro_envs.provenance import provenance  # noqa: E402
 
 ENV_ID = "TORO/GraspReposition-v0"
 PAPER_RANK_BASES_MS = 100.0

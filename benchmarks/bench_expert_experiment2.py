@@ -45,7 +45,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from benchmarks._provenance import provenance  # noqa: E402
+from toro_envs.provenance import provenance  # noqa: E402
 
 ENV_ID = "TORO/GraspReposition-v0"
 PAPER_CM = {"com_push": 3.6, "hand_hold": 3.4}

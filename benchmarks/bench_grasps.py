@@ -29,9 +29,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks._provenance import provenance  # noqa: E402
 from expert.grasps import GraspSet, HandSpec, plan_grasps  # noqa: E402
 from expert.perception import Primitive  # noqa: E402
+from toro_envs.provenance import provenance  # noqa: E402
 from toro_envs.spatial import se2_to_matrix  # noqa: E402
 
 PAPER_MS = 10.0

@@ -40,9 +40,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks._provenance import provenance  # noqa: E402
 from expert.ik import IKSolver  # noqa: E402
 from reachability import MANIPULATION_CHAIN  # noqa: E402
+from toro_envs.provenance import provenance  # noqa: E402
 from toro_envs.robot import Robot  # noqa: E402
 
 GOAL_RATE = 0.995

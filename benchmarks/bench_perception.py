@@ -40,9 +40,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks._provenance import provenance  # noqa: E402
 from expert.perception import parse_scene  # noqa: E402
 from expert.perception import synthetic as syn  # noqa: E402
+from toro_envs.provenance import provenance  # noqa: E402
 
 TABLE_Z = 0.75
 SHAPE_CYCLE = ("sphere", "box", "cylinder", "ellipsoid", "bent_cylinder", "rounded_box")

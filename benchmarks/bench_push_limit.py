@@ -39,9 +39,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks._provenance import provenance  # noqa: E402
 from controllers import BalancingConfig  # noqa: E402
 from toro_envs import constants as C  # noqa: E402
+from toro_envs.provenance import provenance  # noqa: E402
 from toro_envs.scene import SceneConfig, build_scene  # noqa: E402
 from toro_envs.wbc import WholeBodyControl  # noqa: E402
 

@@ -37,11 +37,11 @@ import pinocchio as pin
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks._provenance import provenance  # noqa: E402
 from reachability import BatchChainFK, CapabilityMap, ChainIK, body_model_from_mjcf  # noqa: E402
 from reachability.build import TORO_LINKS, TORO_OBSTACLES, BuildSettings, build_map  # noqa: E402
 from reachability.maps import MANIPULATION_CHAIN, random_poses, shipped_map_path, toro_model_path  # noqa: E402
 from reachability.plots import write_figures  # noqa: E402
+from toro_envs.provenance import provenance  # noqa: E402
 
 
 def best_of(fn, repeats: int = 5) -> tuple[float, float]:

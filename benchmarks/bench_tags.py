@@ -46,8 +46,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks._provenance import provenance  # noqa: E402
 from expert.perception.tags import BACKENDS, TagDetector, locate_table  # noqa: E402
+from toro_envs.provenance import provenance  # noqa: E402
 from toro_envs.scene import TABLES, SceneConfig, build_scene  # noqa: E402
 from toro_envs.sensors import HeadCamera, camera_intrinsics, look_at, place_camera  # noqa: E402
 from toro_envs.spatial import rot_z  # noqa: E402

@@ -39,7 +39,6 @@ from matplotlib.patches import Polygon  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks._provenance import provenance  # noqa: E402
 from controllers import (  # noqa: E402
     FootstepPlanner,
     StepLimits,
@@ -49,6 +48,7 @@ from controllers import (  # noqa: E402
     rectangle_corners,
 )
 from toro_envs import constants as C  # noqa: E402
+from toro_envs.provenance import provenance  # noqa: E402
 from toro_envs.scene import SceneConfig, build_scene  # noqa: E402
 
 Z_COM = 0.94  # CoM height of the bent-knee stand [m] (TORO_SPEC.md)

@@ -5,7 +5,7 @@
 
 Writes into ``--out``: ``results.csv`` (one row per finished episode, appended as it goes, so an
 interrupted run keeps what finished and a re-run resumes), ``run_config.json`` (the env and its
-arguments, and the provenance of every run into the folder: ``benchmarks/_provenance.py``),
+arguments, and the provenance of every run into the folder: ``toro_envs/provenance.py``),
 ``summary.json``, ``table.md`` (success rate with a 95 % Wilson interval by object kind and by
 baseline) and ``success_by_kind.png``.
 The referee (this CLI, not the expert) reads the true object kind from the env for the table.
@@ -28,7 +28,7 @@ import numpy as np
 from tqdm import tqdm
 
 import toro_envs
-from benchmarks._provenance import provenance
+from toro_envs.provenance import provenance
 
 
 def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:

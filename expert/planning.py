@@ -42,8 +42,6 @@ from reachability import MANIPULATION_CHAIN, Chain
 from toro_envs.readout import SOLE_CORNER_SITES
 from toro_envs.robot import Robot, joint_speed_limits
 
-ou.setLogLevel(ou.LogLevel.LOG_WARN)
-
 # Collision bit added to the scratch model so that arm/hand geoms collide with the robot's other
 # geoms. The robot's own geoms are contype 2 / conaffinity 1 (they never collide with each other in
 # the simulation); the world's are 1 / 1. With arm geoms at contype 2|4 and the other robot geoms at
@@ -231,6 +229,7 @@ class ChainPlanner:
                  planner_range: float | None = None) -> None:
         if not (resolution > 0 and math.isfinite(resolution)):
             raise ValueError(f"resolution must be positive, got {resolution!r}")
+        ou.setLogLevel(ou.LogLevel.LOG_WARN)  # OMPL's per-solve info lines are noise here (process-wide)
         self.checker = checker
         self.n = len(checker.qpos_adr)
         self.space = ob.RealVectorStateSpace(self.n)

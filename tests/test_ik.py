@@ -123,7 +123,8 @@ def test_unreachable_pose_fails_within_timeout(ik: IKSolver) -> None:
     assert res.time >= timeout
     # One iteration past the deadline at most; a loaded CI machine gets slack for preemption.
     assert elapsed < timeout + 0.1
-    assert res.restarts > 0
+    # How many restarts fit in 5 ms depends on the machine's load (one batch on a busy CI core):
+    # restarts are checked on the iteration budget, where they do not (test below).
 
 
 def test_iteration_budget_is_repeatable(ik: IKSolver) -> None:

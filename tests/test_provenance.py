@@ -1,4 +1,4 @@
-"""benchmarks/_provenance.py: the record every benchmark JSON carries."""
+"""toro_envs/provenance.py: the record every benchmark JSON carries."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import os
 import subprocess
 from pathlib import Path
 
-from benchmarks._provenance import PACKAGES, cpu_model, package_versions, provenance
+from toro_envs.provenance import PACKAGES, cpu_model, package_versions, provenance
 
 ROOT = Path(__file__).resolve().parents[1]
 KEYS = {"packages", "python", "cpu_model", "cpu_count", "cpus_available", "loadavg", "platform", "git_commit",

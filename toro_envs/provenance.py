@@ -1,4 +1,4 @@
-"""Where a benchmark's numbers came from: software versions, machine, code and date.
+"""Where a number came from: software versions, machine, code and date (benchmarks and `expert.evaluate`).
 
 Every ``bench_*.py`` that writes JSON stores ``"provenance": provenance()`` in it, so that a number
 can be traced to the code (git commit, and whether the tree had uncommitted changes), the
