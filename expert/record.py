@@ -271,6 +271,52 @@ def build_datasets(env_id: str, dataset_id: str, staging: Path, seeds: list[int]
     return tuple(made)
 
 
+# ------------------------------------------------------------------------------- replay
+def hand_delta_action(env: gym.Env, setpoint: dict) -> np.ndarray:
+    """The ``hand_delta`` action (7,) that moves the env's current hand target toward a setpoint's
+    ``hand_pos``/``hand_quat`` (increments in units of ``hand_step``/``hand_rot_step``, clipped to
+    [-1, 1]) with its grip; the setpoint's CoM, posture and gaze have no ``hand_delta`` equivalent."""
+    from scipy.spatial.transform import Rotation
+
+    from toro_envs.spatial import quat_to_mat
+
+    u = env.unwrapped
+    target = u.targets.hands[0]
+    dpos = (setpoint["hand_pos"] - target[:3, 3]) / u.hand_step
+    drot = Rotation.from_matrix(quat_to_mat(setpoint["hand_quat"]) @ target[:3, :3].T).as_rotvec() / u.hand_rot_step
+    return np.clip(np.concatenate([dpos, drot, [2.0 * setpoint["grip"][0] - 1.0]]), -1.0, 1.0)
+
+
+def replay_success(env_id: str, episode: dict, mode: str) -> bool:
+    """Replays a staged episode's actions from its seed in the state env, as flat setpoints
+    (``mode="wbc_setpoint"``) or converted to ``hand_delta`` increments step by step
+    (:func:`hand_delta_action`); whether the env reports success at the replay's last step."""
+    if mode not in ("wbc_setpoint", "hand_delta"):
+        raise ValueError(f"mode must be 'wbc_setpoint' or 'hand_delta', got {mode!r}")
+    flat = FlatSetpoint(gym.make(env_id, obs_mode="state", action_mode="wbc_setpoint"))
+    dict_space = flat.env.action_space
+    env = flat if mode == "wbc_setpoint" else gym.make(env_id, obs_mode="state", action_mode="hand_delta")
+    env.reset(seed=int(episode["seed"]))
+    info: dict = {}
+    for a in episode["actions"]:
+        action = a if mode == "wbc_setpoint" else hand_delta_action(env, spaces.unflatten(dict_space, a))
+        _, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            break
+    flat.close()
+    env.close()
+    return bool(info.get("is_success", False))
+
+
+def measure_replay(env_id: str, staging: Path, episodes: int) -> dict:
+    """Replay success of the first ``episodes`` staged expert successes in both action modes."""
+    chosen = [e for e in load_staged(staging) if e["success"][-1]][:episodes]
+    out = {"env": env_id, "episodes": len(chosen), "seeds": [int(e["seed"]) for e in chosen]}
+    for mode in ("wbc_setpoint", "hand_delta"):
+        out[mode] = sum(replay_success(env_id, e, mode) for e in chosen)
+    return out
+
+
 def main(argv: list[str] | None = None) -> None:
     os.environ.setdefault("MUJOCO_GL", "egl")
     ap = argparse.ArgumentParser(description="Record the scripted expert as Minari datasets.")
@@ -281,6 +327,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--staging", type=Path, default=None, help="folder of the staged episodes (resume)")
     ap.add_argument("--points", type=int, default=DATASET_POINTS, help="points per step of the point-cloud variant")
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--replay", type=int, default=0, metavar="K",
+                    help="also replay the first K staged successes as flat setpoints and as hand_delta increments")
     args = ap.parse_args(argv)
     if args.episodes < 1:
         raise SystemExit("--episodes must be >= 1")
@@ -291,6 +339,10 @@ def main(argv: list[str] | None = None) -> None:
     wins = sum(bool(ep.infos["is_success"][-1]) for ep in state.iterate_episodes())
     print(f"recorded {len(done)} new episodes into {staging}; {args.dataset} and {pointcloud_id(args.dataset)}: "
           f"{state.total_episodes} episodes, {state.total_steps} steps, {wins} successful")
+    if args.replay:
+        r = measure_replay(args.env, staging, args.replay)
+        print(f"replay of {r['episodes']} expert successes: {r['wbc_setpoint']} successful as flat setpoints, "
+              f"{r['hand_delta']} as hand_delta increments")
 
 
 if __name__ == "__main__":
