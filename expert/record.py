@@ -23,6 +23,10 @@ an env wrapped in :class:`FlatSetpoint` repeats the expert's episode exactly (ph
 deterministic given the seed). A learner acts in ``TORO/Grasp-v0`` made with ``obs_mode="state",
 action_mode="wbc_setpoint"`` and wrapped in :class:`FlatSetpoint` (the datasets' ``env_spec``
 names the env and its arguments, the wrapper is not in the spec).
+Why not ``hand_delta``: converted step by step to ``hand_delta`` increments
+(:func:`hand_delta_action`; CoM, posture and gaze have no equivalent there), the expert successes
+of seeds 0-9 replay as 7 successes, against 10 of 10 as flat setpoints (:func:`measure_replay`,
+``benchmarks/results/bc_grasp/replay.json``).
 
 **Episodes** end where the expert stops: a success, a fall, the time limit or a failure it gives up
 on. An episode the expert ends before the env does is stored as truncated at its last step.
