@@ -15,10 +15,16 @@ the step (:class:`Relocate`) and for one that runs across env steps (a walk, a l
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
+
+from controllers import FootstepPlanner, FootTarget, WalkPlan, WalkSample, WalkTiming, dcm_tracking_force
+from controllers.dcm import GRAVITY
+from controllers.swing import SIDES
+from toro_envs.scene import se2_to_matrix
 
 if TYPE_CHECKING:
     from toro_envs.envs.base import ToroEnv
@@ -86,6 +92,9 @@ class Relocate:
             self._cooldown_left = self.cooldown
         self._cooldown_left = max(self._cooldown_left - 1, 0)
 
+    def before_substep(self, env: ToroEnv) -> None:
+        """Nothing: a relocation ends within ``before_step``."""
+
     def info(self) -> dict[str, Any]:
         return {"locomotion": self.name, "relocations": self.count, "relocation": self.status}
 
@@ -112,3 +121,228 @@ class Relocate:
         geoms = env.data.contact.geom[: env.data.ncon]
         robot = np.isin(geoms, env.robot_geoms)
         return bool(np.any(robot.any(axis=1) & ~(geoms == env.floor_geom).any(axis=1)))
+
+
+#: Largest distance of a walk's goal from the pelvis [m] (``Walk(max_distance=...)``).
+WALK_MAX_DISTANCE = 3.0
+#: Margin added around the tables' footprints for the footstep planner [m] (``Walk(obstacle_margin=...)``).
+OBSTACLE_MARGIN = 0.05
+#: DCM feedback gain of the tracking law [1/s] (``Walk(dcm_gain=...)``).
+DCM_GAIN = 3.0
+#: Depth below the floor of a landing foot's target until its touchdown is detected [m]: the foot
+#: compliance presses it on with about foot_stiffness x depth (3000 N/m x 0.015 m = 45 N, above the
+#: controller's touchdown force).
+LAND_DEPTH = 0.015
+#: Load bound of a landing foot until its touchdown is confirmed (above zero, so that it can enter the
+#: wrench distribution).
+LANDING_LOAD = 0.02
+#: Samples of a round table top's outline as a polygon.
+ROUND_TABLE_VERTICES = 16
+
+
+def table_footprints(scene: Any, margin: float) -> list[np.ndarray]:
+    """The floor footprint of the scene's table (its top's outline grown by ``margin``) [m], (N, 2)
+    polygons in world; empty without a table."""
+    if scene.table is None:
+        return []
+    frame = scene.table_frame
+    if scene.table.top_shape == "box":
+        hx, hy = scene.table.top_size[0] / 2 + margin, scene.table.top_size[1] / 2 + margin
+        local = np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]])
+    else:  # round: a polygon circumscribing the circle
+        angles = np.linspace(0.0, 2 * np.pi, ROUND_TABLE_VERTICES, endpoint=False)
+        r = (scene.table.top_size[0] + margin) / np.cos(np.pi / ROUND_TABLE_VERTICES)
+        local = r * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    return [local @ frame[:2, :2].T + frame[:2, 3]]
+
+
+def planar_pose(pose: np.ndarray) -> np.ndarray:
+    """(x, y, yaw) of a (4, 4) pose."""
+    return np.array([pose[0, 3], pose[1, 3], np.arctan2(pose[1, 0], pose[0, 0])])
+
+
+class Walk:
+    """The ``walk`` mode: TORO walks to the goal under the balancing controller, across env steps.
+
+    ``before_step`` with a goal plans the footsteps from the measured soles to the goal
+    (:class:`controllers.FootstepPlanner`; obstacles: the table's footprint grown by
+    ``obstacle_margin``) and times them as a DCM walk (:class:`controllers.WalkPlan`). Then every
+    physics substep (:meth:`before_substep`) samples the plan and sets the controller's targets: the
+    plan's CoM and velocity, a CoM acceleration feedforward from the DCM tracking law
+    (:func:`controllers.dcm_tracking_force` on the measured CoM), the pelvis yaw between the
+    planned feet, and per foot the planned swing flag, load bound (the plan's load share) and
+    swing-foot pose and twist. A landing foot's target is pressed ``LAND_DEPTH`` below the floor
+    until the controller confirms its touchdown (sole force and height); the touchdowns are
+    counted. The hand targets and the posture of each command keep applying: the hand targets are
+    read in the walking frame at the env step's start and move with it during the step.
+
+    Status (``info["relocation"]``): ``"walking"`` (``info["walk_progress"]`` in [0, 1]), ``"done"``
+    when the plan has ended, ``"refused: <reason>"`` (goal beyond ``max_distance``, in or near an
+    obstacle, no path; the robot stays), and ``"fell"`` when the env's fall check fires during a
+    walk (the env then ends the episode). A goal given while a walk is under way is ignored.
+
+    Args:
+        timing: the walk's timing (:class:`controllers.WalkTiming`); None: its defaults.
+        planner: the footstep planner; None: :class:`controllers.FootstepPlanner` defaults.
+        max_distance: largest distance of the goal from the pelvis [m].
+        obstacle_margin: margin around the table's footprint [m].
+        dcm_gain: DCM feedback gain [1/s].
+        land_depth: depth of a landing foot's target below the floor before touchdown [m].
+    """
+
+    name = "walk"
+
+    def __init__(self, timing: WalkTiming | None = None, planner: FootstepPlanner | None = None,
+                 max_distance: float = WALK_MAX_DISTANCE, obstacle_margin: float = OBSTACLE_MARGIN,
+                 dcm_gain: float = DCM_GAIN, land_depth: float = LAND_DEPTH) -> None:
+        for key, value in (("max_distance", max_distance), ("obstacle_margin", obstacle_margin),
+                           ("dcm_gain", dcm_gain), ("land_depth", land_depth)):
+            if not (np.isfinite(value) and value >= 0):
+                raise ValueError(f"Walk {key} must be finite and >= 0, got {value!r}")
+        if dcm_gain <= 0:
+            raise ValueError(f"Walk dcm_gain must be > 0 [1/s], got {dcm_gain!r}")
+        self.timing = timing if timing is not None else WalkTiming()
+        self.planner = planner if planner is not None else FootstepPlanner()
+        self.max_distance, self.obstacle_margin = float(max_distance), float(obstacle_margin)
+        self.dcm_gain, self.land_depth = float(dcm_gain), float(land_depth)
+        self.status: str | None = None
+        self.count = 0
+        self.relocated = False
+        self.plan: WalkPlan | None = None
+        self.touchdowns = 0
+        self._sample = WalkSample()
+
+    @property
+    def ready(self) -> bool:
+        """Whether no walk is under way (a new goal would be taken)."""
+        return self.status != "walking"
+
+    @property
+    def walking(self) -> bool:
+        return self.status == "walking"
+
+    def reset(self, env: ToroEnv) -> None:
+        """A new episode: counters cleared, obstacles and the controller's foot order looked up."""
+        self.status, self.count, self.relocated, self.plan, self.touchdowns = None, 0, False, None, 0
+        self._obstacles = table_footprints(env.episode.scene, self.obstacle_margin)
+        feet = env.wbc.controller.config.feet
+        # the plan's feet (controllers.swing.SIDES: left, right) in the controller's foot order
+        self._plan_foot = np.array([SIDES.index("right" if f.startswith("r") else "left") for f in feet])
+        self._soles = [env.data.site(f) for f in feet]
+
+    def before_step(self, env: ToroEnv, goal: np.ndarray | None) -> None:
+        """Starts a walk to ``goal`` (x, y, yaw) [m, m, rad] unless one is under way; reads the hand
+        targets of this step's command in the walking frame."""
+        self.relocated = False
+        if goal is not None and not self.walking:
+            self.status = self._start(env, np.asarray(goal, dtype=float))
+        if self.walking:
+            frame = self._frame_matrix()
+            self._hands_rel = [np.linalg.solve(frame, h) for h in env.targets.hands]
+
+    def info(self) -> dict[str, Any]:
+        progress = 0.0 if self.plan is None else min(self._t / self.plan.duration, 1.0)
+        return {"locomotion": self.name, "relocations": self.count, "relocation": self.status,
+                "walk_progress": progress if self.status is not None else 0.0}
+
+    def fell(self) -> None:
+        """The env's fall check fired: a walk under way ends as ``"fell"``."""
+        if self.walking:
+            self.status = "fell"
+
+    # --- planning ---------------------------------------------------------------------------------
+    def sole_poses(self) -> np.ndarray:
+        """Measured planar sole poses (2, 3) in the plan's foot order (left, right)."""
+        out = np.empty((2, 3))
+        for c, site in enumerate(self._soles):
+            rot = site.xmat.reshape(3, 3)
+            out[self._plan_foot[c]] = site.xpos[0], site.xpos[1], np.arctan2(rot[1, 0], rot[0, 0])
+        return out
+
+    def _start(self, env: ToroEnv, goal: np.ndarray) -> str:
+        if goal.shape != (3,) or not np.all(np.isfinite(goal)):
+            raise ValueError(f"a walk's goal must be a finite pelvis pose (x, y, yaw), got {goal!r}")
+        base = env.base_se2()
+        dist = float(np.hypot(*(goal[:2] - base[:2])))
+        if dist > self.max_distance:
+            return f"refused: the goal is {dist:.2f} m away, beyond the allowed {self.max_distance:.2f} m"
+        soles = self.sole_poses()
+        # the goal is the pelvis pose; the planner's goal is the frame midway between the feet
+        mid = se2_to_matrix(*soles[:, :2].mean(axis=0), base[2])
+        offset = np.linalg.solve(se2_to_matrix(*base), mid)
+        feet_goal = planar_pose(se2_to_matrix(*goal) @ offset)
+        steps = self.planner.plan(soles[0], soles[1], feet_goal, self._obstacles)
+        if not steps.ok:
+            return f"refused: {steps.reason}"
+        ctrl = env.wbc.controller
+        floor_z = float(np.mean([s.xpos[2] for s in self._soles]))
+        com = ctrl.last.com if ctrl.last is not None else env.data.subtree_com[env._pelvis]
+        self.plan = WalkPlan(steps, float(com[2] - floor_z), self.timing, com_xy=com[:2], floor_z=floor_z)
+        self._t, self._ticks, self._dt = 0.0, 0, env.wbc.dt
+        self._rot0, self._yaw0 = env.targets.base_rot.copy(), self._plan_yaw(self.plan.sample(0.0, self._sample))
+        self._landed = np.ones(2, dtype=bool)
+        self.touchdowns = 0
+        return "walking"
+
+    # --- every physics substep ----------------------------------------------------------------------
+    @staticmethod
+    def _plan_yaw(s: WalkSample) -> float:
+        """Yaw of the walking frame: the mean heading of the planned feet [rad]."""
+        a, b = (np.arctan2(p[1, 0], p[0, 0]) for p in s.foot_poses)
+        return float(a + 0.5 * np.arctan2(np.sin(b - a), np.cos(b - a)))
+
+    def _frame_matrix(self) -> np.ndarray:
+        """The walking frame (4, 4) now: midway between the planned feet, turned by their mean yaw."""
+        s = self._sample
+        mid = 0.5 * (s.foot_poses[0, :3, 3] + s.foot_poses[1, :3, 3])
+        return se2_to_matrix(mid[0], mid[1], self._plan_yaw(s))
+
+    def before_substep(self, env: ToroEnv) -> None:
+        """Samples the plan and sets the controller's targets for this physics step."""
+        if not self.walking:
+            return
+        plan, s, ctrl = self.plan, self._sample, env.wbc.controller
+        plan.sample(self._t, s)
+        last = ctrl.last
+        force = dcm_tracking_force(last.com, last.com_vel, s.dcm, s.dcm_vel, plan.b, ctrl.mass, self.dcm_gain)
+        acc = force / ctrl.mass
+        acc[2] -= GRAVITY
+        yaw = self._plan_yaw(s)
+        rot = se2_to_matrix(0.0, 0.0, yaw - self._yaw0)[:3, :3] @ self._rot0
+        omega = np.array([0.0, 0.0, 0.5 * (s.foot_twists[0, 5] + s.foot_twists[1, 5])])
+        frame = self._frame_matrix()
+        hands = tuple(frame @ rel for rel in self._hands_rel)
+        feet = tuple(self._foot_target(env, c, s) for c in range(len(self._soles)))
+        env.targets = replace(env.targets, com=s.com.copy(), com_vel=s.com_vel.copy(), com_acc=acc, base_rot=rot,
+                              base_omega=omega, hands=hands, feet=feet)
+        self._ticks += 1
+        self._t = self._ticks * self._dt
+        if self._t > plan.duration:
+            self._finish(env)
+
+    def _foot_target(self, env: ToroEnv, c: int, s: WalkSample) -> FootTarget:
+        """Controller foot ``c``'s part of the contact plan now; counts a confirmed touchdown."""
+        f = self._plan_foot[c]
+        in_qp = bool(env.wbc.controller.last.in_qp[c]) if env.wbc.controller.last.in_qp is not None else True
+        if s.swing[f]:
+            self._landed[c] = False
+            return FootTarget(swing=True, load=0.0, pose=s.foot_poses[f].copy(), twist=s.foot_twists[f].copy())
+        if not self._landed[c] and in_qp:
+            self._landed[c] = True
+            self.touchdowns += 1
+        share = float(s.load_share[f])
+        f_min = env.wbc.controller.config.contact.f_min * min(1.0, 2.0 * share)
+        pose = s.foot_poses[f].copy()
+        if not self._landed[c]:
+            pose[2, 3] -= self.land_depth  # pressed on until the controller confirms the touchdown
+            share = max(share, LANDING_LOAD)
+        return FootTarget(load=share, f_min=f_min, pose=pose)
+
+    def _finish(self, env: ToroEnv) -> None:
+        """The plan has ended: the controller holds the final stance without a contact plan."""
+        s = self.plan.sample(self.plan.duration, self._sample)
+        env.targets = replace(env.targets, com=s.com.copy(), com_vel=np.zeros(3), com_acc=np.zeros(3),
+                              base_omega=np.zeros(3), feet=None)
+        self.status = "done"
+        self.count += 1
+        self.relocated = True

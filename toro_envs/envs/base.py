@@ -429,6 +429,8 @@ class ToroEnv(gym.Env, EzPickle):
         self.before_step(self._command(action))
         for k in range(self.frame_skip):
             self._before_substep(k)
+            if self.locomotion is not None:
+                self.locomotion.before_substep(self)
             self.wbc.apply(self.targets)
             mujoco.mj_step(self.model, self.data)
         self.episode.steps += 1
