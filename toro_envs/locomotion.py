@@ -2,15 +2,20 @@
 
 A locomotion mode takes the base goal of the env step's :class:`toro_envs.command.Command` in the
 env's ``before_step`` and reports its status in ``info``. The interface, for a move that ends within
-the step (:class:`Relocate`) and for one that runs across env steps (a walk, a later version):
+the step (:class:`Relocate`, the fast approximation) and for one that runs across env steps
+(:class:`Walk`):
 
 * ``reset(env)`` once per episode, after the scene is compiled (ids are looked up there);
 * ``before_step(env, goal)`` once per env step, before the physics substeps: ``goal`` (x, y, yaw)
   [m, m, rad] in world starts a move, None continues (or holds);
-* ``status``: None before the first request, then ``"running"`` (a walk under way), ``"done"``,
-  ``"refused"`` (the goal is not admissible; the robot stays) or ``"fell"``;
+* ``before_substep(env)`` before every physics substep (a walk sets the controller's targets there);
+* ``holds_step``: whether the env step goes on with more substeps (a walk as one macro step);
+* ``fell()``: the env's fall check fired;
+* ``status``: None before the first request, then ``"walking"`` (a walk under way), ``"done"``,
+  ``"refused"`` (``Walk``: ``"refused: <reason>"``; the goal is not admissible, the robot stays) or
+  ``"fell"`` (a walk's fall);
 * ``info()``: the entries the env adds to ``info``: ``locomotion`` (the mode's name),
-  ``relocations`` (moves finished) and ``relocation`` (``status``).
+  ``relocations`` (moves finished) and ``relocation`` (``status``); ``Walk`` adds ``walk_progress``.
 """
 
 from __future__ import annotations
@@ -92,8 +97,14 @@ class Relocate:
             self._cooldown_left = self.cooldown
         self._cooldown_left = max(self._cooldown_left - 1, 0)
 
+    #: A relocation never holds the env step beyond its physics substeps (it ends in ``before_step``).
+    holds_step = False
+
     def before_substep(self, env: ToroEnv) -> None:
         """Nothing: a relocation ends within ``before_step``."""
+
+    def fell(self) -> None:
+        """Nothing: a relocation has ended within its step; a later fall is not its status."""
 
     def info(self) -> dict[str, Any]:
         return {"locomotion": self.name, "relocations": self.count, "relocation": self.status}
@@ -188,13 +199,15 @@ class Walk:
         obstacle_margin: margin around the table's footprint [m].
         dcm_gain: DCM feedback gain [1/s].
         land_depth: depth of a landing foot's target below the floor before touchdown [m].
+        one_step: a walk as one macro step: the env step of the request lasts until the walk ends
+            (or the robot falls), so the next observation is at the goal.
     """
 
     name = "walk"
 
     def __init__(self, timing: WalkTiming | None = None, planner: FootstepPlanner | None = None,
                  max_distance: float = WALK_MAX_DISTANCE, obstacle_margin: float = OBSTACLE_MARGIN,
-                 dcm_gain: float = DCM_GAIN, land_depth: float = LAND_DEPTH) -> None:
+                 dcm_gain: float = DCM_GAIN, land_depth: float = LAND_DEPTH, one_step: bool = False) -> None:
         for key, value in (("max_distance", max_distance), ("obstacle_margin", obstacle_margin),
                            ("dcm_gain", dcm_gain), ("land_depth", land_depth)):
             if not (np.isfinite(value) and value >= 0):
@@ -205,6 +218,7 @@ class Walk:
         self.planner = planner if planner is not None else FootstepPlanner()
         self.max_distance, self.obstacle_margin = float(max_distance), float(obstacle_margin)
         self.dcm_gain, self.land_depth = float(dcm_gain), float(land_depth)
+        self.one_step = bool(one_step)
         self.status: str | None = None
         self.count = 0
         self.relocated = False
@@ -219,7 +233,13 @@ class Walk:
 
     @property
     def walking(self) -> bool:
+        """Whether a walk is under way."""
         return self.status == "walking"
+
+    @property
+    def holds_step(self) -> bool:
+        """Whether the env step goes on with more physics substeps (``one_step`` and walking)."""
+        return self.one_step and self.walking
 
     def reset(self, env: ToroEnv) -> None:
         """A new episode: counters cleared, obstacles and the controller's foot order looked up."""

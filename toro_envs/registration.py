@@ -4,16 +4,18 @@ from __future__ import annotations
 
 from gymnasium.envs.registration import register, registry
 
+#: id -> (entry point, max_episode_steps, kwargs of the version).
 ENV_IDS = {
-    "TORO/Balance-v0": ("toro_envs.envs:BalanceEnv", 500),
-    "TORO/Reach-v0": ("toro_envs.envs:ReachEnv", 150),
-    "TORO/Grasp-v0": ("toro_envs.envs:GraspEnv", 500),
-    "TORO/GraspReposition-v0": ("toro_envs.envs:GraspRepositionEnv", 1000),
+    "TORO/Balance-v0": ("toro_envs.envs:BalanceEnv", 500, {}),
+    "TORO/Reach-v0": ("toro_envs.envs:ReachEnv", 150, {}),
+    "TORO/Grasp-v0": ("toro_envs.envs:GraspEnv", 500, {}),
+    "TORO/GraspReposition-v0": ("toro_envs.envs:GraspRepositionEnv", 1000, {}),
+    "TORO/GraspReposition-v1": ("toro_envs.envs:GraspRepositionEnv", 3000, {"locomotion": "walk"}),
 }
 
 
 def register_envs() -> None:
     """Registers every id once (``import toro_envs`` calls it)."""
-    for env_id, (entry_point, steps) in ENV_IDS.items():
+    for env_id, (entry_point, steps, kwargs) in ENV_IDS.items():
         if env_id not in registry:
-            register(id=env_id, entry_point=entry_point, max_episode_steps=steps)
+            register(id=env_id, entry_point=entry_point, max_episode_steps=steps, kwargs=kwargs)

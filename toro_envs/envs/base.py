@@ -21,7 +21,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
-from controllers import Targets
+from controllers import Targets, support_margin, support_polygon
 from toro_envs import constants as C
 from toro_envs.command import Command
 from toro_envs.readout import RobotReadout
@@ -40,6 +40,12 @@ OBS_BOUND = 1e4
 PHYSICS_DT = 1e-3
 #: Default pelvis height below which the robot has fallen [m] (``fall_height``).
 FALL_HEIGHT = 0.7
+#: Torso tilt from the vertical beyond which the robot has fallen [rad] (``"fall_torso_tilt"``).
+FALL_TILT = 0.6
+#: Horizontal distance of the CoM outside the support polygon of both soles (their corners, whether
+#: touching or not) beyond which the robot has fallen [m] (``"fall_com_outside_support"``): a collapse
+#: that keeps the pelvis above ``fall_height`` and only the feet on the floor.
+FALL_COM_OUTSIDE = 0.15
 #: Default box the ``hand_delta`` hand target stays in, (lo, hi) (x, y, z) [m] in the pelvis' yaw frame with
 #: its origin at the pelvis (``workspace_box``).
 WORKSPACE_BOX = ((-0.2, -0.9, -0.7), (0.9, 0.5, 0.7))
@@ -142,7 +148,10 @@ class ToroEnv(gym.Env, EzPickle):
         camera_fps: the head camera's frame rate in the ``pointcloud``/``rgbd`` observations [Hz]
             (see above); None: frames only at reset and after a relocation, for a scripted policy
             that takes its clouds on demand from :meth:`head_pointcloud`.
-        fall_height: the pelvis below this height [m] ends the episode (``"fall_pelvis_height"``).
+        fall_height: the pelvis below this height [m] ends the episode (``"fall_pelvis_height"``). The
+            other fall checks: a robot geom other than the soles on the floor (``"fall_body_contact"``),
+            the torso tilted beyond ``FALL_TILT`` (``"fall_torso_tilt"``), the CoM beyond
+            ``FALL_COM_OUTSIDE`` outside the soles' support polygon (``"fall_com_outside_support"``).
         workspace_box: (lo, hi) corners (x, y, z) [m] of the box the ``hand_delta`` hand target stays
             in, in the pelvis' yaw frame with its origin at the pelvis.
 
@@ -320,6 +329,8 @@ class ToroEnv(gym.Env, EzPickle):
         scene = build_scene(config)
         self._load_scene(scene, base, rng)
         self._reset_task(rng)
+        if self.locomotion is not None:
+            self.locomotion.reset(self)
         self._evaluation = self._evaluate()
         return self._get_obs(), self._get_reset_info()
 
@@ -373,6 +384,7 @@ class ToroEnv(gym.Env, EzPickle):
         self._chain_idx = np.array([C.BODY_JOINTS.index(j) for j in C.CHAIN_JOINTS])
         self._chain_ranges = m.jnt_range[[m.joint(j).id for j in C.CHAIN_JOINTS]].copy()
         self._pelvis = m.body(C.BASE_BODY).id
+        self._torso = m.body(C.TORSO_BODY).id
         self._free_qpos, self._free_qvel = int(m.joint(C.FREE_JOINT).qposadr[0]), int(m.joint(C.FREE_JOINT).dofadr[0])
         self._tcp_site = m.site(C.CHAIN_TIP).id
         #: qpos of the ``stand`` keyframe (nq,)
@@ -427,12 +439,9 @@ class ToroEnv(gym.Env, EzPickle):
         if self.data is None:
             raise RuntimeError("call reset() before step()")
         self.before_step(self._command(action))
-        for k in range(self.frame_skip):
-            self._before_substep(k)
-            if self.locomotion is not None:
-                self.locomotion.before_substep(self)
-            self.wbc.apply(self.targets)
-            mujoco.mj_step(self.model, self.data)
+        self._substeps()
+        while self.locomotion is not None and self.locomotion.holds_step and self._fall() is None:
+            self._substeps()  # a walk as one macro step: the env step lasts until the walk ends
         self.episode.steps += 1
         self._evaluation = self._evaluate()
         reward, terms = self._reward(action)
@@ -443,8 +452,26 @@ class ToroEnv(gym.Env, EzPickle):
             self.render()
         return self._get_obs(), reward, termination is not None, False, info
 
+    def _substeps(self) -> None:
+        """The physics substeps of one env step, the controller (and the locomotion layer) in the loop."""
+        for k in range(self.frame_skip):
+            self._before_substep(k)
+            if self.locomotion is not None:
+                self.locomotion.before_substep(self)
+            self.wbc.apply(self.targets)
+            mujoco.mj_step(self.model, self.data)
+
     def _termination(self) -> str | None:
-        """Why the episode ends (a fall), or None."""
+        """Why the episode ends (a fall), or None; a walk under way ends as ``"fell"``."""
+        reason = self._fall()
+        if reason is not None and self.locomotion is not None:
+            self.locomotion.fell()
+        return reason
+
+    def _fall(self) -> str | None:
+        """Which fall check fires, or None: the pelvis below ``fall_height``, a robot geom other than
+        the soles on the floor, the torso tilted beyond ``FALL_TILT``, or the CoM farther than
+        ``FALL_COM_OUTSIDE`` outside the soles' support polygon."""
         d = self.data
         if d.xpos[self._pelvis][2] < self.fall_height:
             return "fall_pelvis_height"
@@ -452,6 +479,11 @@ class ToroEnv(gym.Env, EzPickle):
         on_floor = geoms[(geoms == self.floor_geom).any(axis=1)]
         if self._fall_geom[on_floor].any():
             return "fall_body_contact"
+        if d.xmat[self._torso][8] < np.cos(FALL_TILT):  # the torso's z axis against the world's
+            return "fall_torso_tilt"
+        polygon = support_polygon(d.site_xpos[self.wbc.corner_sites.ravel(), :2])
+        if support_margin(d.subtree_com[self._pelvis][:2], polygon) < -FALL_COM_OUTSIDE:
+            return "fall_com_outside_support"
         return None
 
     # --- the action path: action -> one command -> applied in one place ---------------------------

@@ -12,7 +12,7 @@ from gymnasium.utils import EzPickle
 
 from toro_envs import constants as C
 from toro_envs.envs.base import ToroEnv
-from toro_envs.locomotion import Relocate
+from toro_envs.locomotion import Relocate, Walk
 from toro_envs.scene import (
     OBJECT_KINDS,
     TABLES,
@@ -326,51 +326,72 @@ class GraspRepositionEnv(GraspEnv):
     Like :class:`GraspEnv`, but TORO starts at a candidate base of the table from where the
     object is not graspable (out of the right hand's reach zone). The action adds a base
     relocation request: a target pelvis SE(2) pose and a trigger; it becomes the base goal of the
-    step's command. It is executed by the locomotion layer's ``relocate`` mode
-    (:class:`toro_envs.locomotion.Relocate`, ``env.unwrapped.locomotion``) within the step: the
-    robot is moved to the requested pose with a positioning error drawn uniformly from a cube of
-    side ``positioning_error`` (x, y) and +/- ``yaw_error``, then it settles under the balancing
-    controller for ``relocate_settle`` s before control returns (the rest of the step's command is
-    replaced by holding the new stance, hand open, head on :meth:`gaze_point`). This mode does not
-    walk (walking comes in a later version); ``info["locomotion"]`` says ``"relocate"``,
-    ``info["relocations"]`` counts the moves, ``info["relocation"]`` is the last request's status
-    (None, ``"done"``, or ``"refused"`` for a pose that would put the robot into the table).
+    step's command, executed by the locomotion layer (``env.unwrapped.locomotion``, chosen by
+    ``locomotion``):
+
+    * ``"relocate"`` (v0, the fast approximation; :class:`toro_envs.locomotion.Relocate`): within the
+      step the robot is moved to the requested pose with a positioning error drawn uniformly from a
+      cube of side ``positioning_error`` (x, y) and +/- ``yaw_error``, then it settles under the
+      balancing controller for ``relocate_settle`` s before control returns (the rest of the step's
+      command is replaced by holding the new stance, hand open, head on :meth:`gaze_point`);
+      ``info["relocation"]`` is None, ``"done"`` or ``"refused"`` (a pose that would put the robot
+      into the table).
+    * ``"walk"`` (v1; :class:`toro_envs.locomotion.Walk`): TORO walks there under the balancing
+      controller across env steps (the env keeps its step; the arm's targets keep applying and move
+      with the walking frame); ``info["relocation"]`` is ``"walking"`` (``info["walk_progress"]`` in
+      [0, 1]), ``"done"``, ``"refused: <reason>"`` (goal beyond ``walk_range`` m, in or near the
+      table, no path) or ``"fell"``. With ``walk_in_one_step`` the request's env step lasts until
+      the walk ends (a macro step). A request while walking is ignored.
+
+    ``info["locomotion"]`` names the mode, ``info["relocations"]`` counts the finished moves.
 
     ## Action space
     ``hand_delta``: Box[-1, 1]^11 = the 7 hand entries of :class:`ToroEnv` + base request
     (x, y, yaw) normalized to the table centre +/- ``base_range`` m and +/- pi + trigger
-    (> 0.5 relocates; at most once per ``relocate_cooldown`` steps). ``wbc_setpoint``: the Dict of
-    :class:`ToroEnv` + ``base_pose`` (3) absolute (x, y, yaw) in world + ``relocate`` (1) > 0.5.
+    (> 0.5 relocates; ``relocate``: at most once per ``relocate_cooldown`` steps; ``walk``: not while
+    walking). ``wbc_setpoint``: the Dict of :class:`ToroEnv` + ``base_pose`` (3) absolute (x, y, yaw)
+    in world + ``relocate`` (1) > 0.5.
 
     ## Rewards
-    Those of :class:`GraspEnv` + ``relocation = -w_relocation`` for each executed relocation.
+    Those of :class:`GraspEnv` + ``relocation = -w_relocation`` for each finished relocation.
 
     ## Episode end
-    As :class:`GraspEnv`; truncated after 1000 steps (20 s).
+    As :class:`GraspEnv` (a fall while walking included; the fall checks of :class:`ToroEnv`);
+    truncated after 1000 steps (20 s, v0) or 3000 steps (60 s, v1: walks take time).
 
     ## Arguments
-    ``positioning_error`` = 0.2 m (the paper's cube), ``yaw_error`` = 0.1 rad, ``relocate_settle``
-    = 0.5 s, ``base_range`` = 1.2 m, ``relocate_cooldown`` = 25, ``w_relocation`` = 0.5; and those
-    of :class:`GraspEnv`.
+    ``locomotion`` = ``"relocate"`` (``"walk"`` in v1), ``positioning_error`` = 0.2 m (the paper's
+    cube), ``yaw_error`` = 0.1 rad, ``relocate_settle`` = 0.5 s, ``relocate_cooldown`` = 25 (these
+    four: ``relocate`` only), ``walk_range`` = 3.0 m, ``walk_in_one_step`` = False (these two:
+    ``walk`` only), ``base_range`` = 1.2 m, ``w_relocation`` = 0.5; and those of :class:`GraspEnv`.
 
     ## Version history
     * v0: first version (``relocate`` locomotion mode).
       Camera observations (``pointcloud``, ``rgbd``) come at the camera's 30 Hz with ``frame_age``
       (``camera_fps``; before the first release they were rendered every step, ``camera_period``).
+    * v1: relocation requests walk (``walk`` locomotion mode), 3000 steps; fall checks for a collapse
+      with the pelvis up (torso tilt, CoM outside the support polygon; in every version).
     """
 
     extra_action_dim = 4
 
     def __init__(self, positioning_error: float = 0.2, yaw_error: float = 0.1, relocate_settle: float = 0.5,
                  base_range: float = 1.2, relocate_cooldown: int = 25, w_relocation: float = 0.5,
+                 locomotion: str = "relocate", walk_range: float = 3.0, walk_in_one_step: bool = False,
                  **kwargs: Any) -> None:
-        locomotion = Relocate(positioning_error, yaw_error, relocate_settle, relocate_cooldown)
+        if locomotion == "relocate":
+            mode = Relocate(positioning_error, yaw_error, relocate_settle, relocate_cooldown)
+        elif locomotion == "walk":
+            mode = Walk(max_distance=walk_range, one_step=walk_in_one_step)
+        else:
+            raise ValueError(f"locomotion={locomotion!r} is not valid; valid values: 'relocate', 'walk'")
         self.base_range, self.w_relocation = base_range, w_relocation
         super().__init__(**kwargs)
-        self.locomotion = locomotion
+        self.locomotion = mode
         EzPickle.__init__(self, positioning_error=positioning_error, yaw_error=yaw_error,
                           relocate_settle=relocate_settle, base_range=base_range,
-                          relocate_cooldown=relocate_cooldown, w_relocation=w_relocation, **kwargs)
+                          relocate_cooldown=relocate_cooldown, w_relocation=w_relocation, locomotion=locomotion,
+                          walk_range=walk_range, walk_in_one_step=walk_in_one_step, **kwargs)
 
     def _setpoint_space(self) -> dict[str, spaces.Space]:
         sp = super()._setpoint_space()
@@ -386,10 +407,6 @@ class GraspRepositionEnv(GraspEnv):
         far = np.flatnonzero(dist > OUT_OF_REACH)
         return int(rng.choice(far)) if len(far) else int(np.argmax(dist))
 
-    def _reset_task(self, rng: np.random.Generator) -> None:
-        super()._reset_task(rng)
-        self.locomotion.reset(self)
-
     def _base_goal(self, extra: np.ndarray | dict) -> np.ndarray | None:
         """The base request of the action: ``base_pose`` if ``relocate`` > 0.5 (``wbc_setpoint``), or
         the normalized (x, y, yaw) if the trigger > 0.5 and the cooldown is over (``hand_delta``)."""
@@ -403,13 +420,14 @@ class GraspRepositionEnv(GraspEnv):
 
     @property
     def relocate_settle(self) -> float:
-        """Simulated time the robot settles after a relocation [s] (not counted in env steps)."""
-        return self.locomotion.settle_time
+        """Simulated time the robot settles after a relocation [s] (not counted in env steps; 0 when walking)."""
+        return getattr(self.locomotion, "settle_time", 0.0)
 
     @property
     def positioning_error(self) -> float:
-        """Side of the square of the relocation's landing error in x and y [m]."""
-        return self.locomotion.positioning_error
+        """Side of the square of the relocation's landing error in x and y [m] (``relocate``; 0 when
+        walking: a walk's error is measured, ``benchmarks/bench_walking.py``)."""
+        return getattr(self.locomotion, "positioning_error", 0.0)
 
     def _evaluate(self) -> dict[str, Any]:
         ev = super()._evaluate()

@@ -1,0 +1,145 @@
+"""The ``walk`` locomotion mode in the real simulator (issue 14): TORO walks under the balancing
+controller, across env steps, and ``TORO/GraspReposition-v1`` walks for its relocation requests."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+
+import toro_envs  # noqa: F401  (registers the ids)
+from toro_envs.command import Command
+from toro_envs.envs.base import FALL_TILT, ToroEnv, quat_wxyz
+from toro_envs.locomotion import Walk, planar_pose
+from toro_envs.scene import se2_to_matrix
+
+#: Tolerance of a finished walk's pelvis pose against its goal [m], [rad] (the issue's goal for
+#: walks whose last steps are replanned from the measured feet is 5 cm / 3 deg; these walks are not
+#: replanned and must still meet it).
+POS_TOL, YAW_TOL = 0.05, np.radians(3.0)
+
+
+def _relative_goal(env: ToroEnv, dx: float, dy: float, dyaw: float) -> np.ndarray:
+    """A pelvis goal (x, y, yaw) given in the pelvis' current frame."""
+    return planar_pose(se2_to_matrix(*env.base_se2()) @ se2_to_matrix(dx, dy, dyaw))
+
+
+def _pose_error(env: ToroEnv, goal: np.ndarray) -> tuple[float, float]:
+    base = env.base_se2()
+    return float(np.hypot(*(base[:2] - goal[:2]))), float(abs(np.angle(np.exp(1j * (base[2] - goal[2])))))
+
+
+def _only_feet_on_floor(env: ToroEnv) -> bool:
+    d = env.data
+    geoms = d.contact.geom[: d.ncon]
+    robot = np.isin(geoms, env.robot_geoms).any(axis=1)
+    return bool(np.all(np.isin(geoms[robot], np.r_[env.foot_geoms, env.floor_geom])))
+
+
+def test_walk_one_metre_and_a_quarter_turn() -> None:
+    """On the bare floor: 1 m forward and a 90 deg turn ends standing within POS_TOL / YAW_TOL of
+    the goal; status per env step, no NaN, only the feet ever touch the floor, every planned
+    touchdown confirmed by the controller."""
+    env = ToroEnv()
+    env.locomotion = Walk()
+    env.reset(seed=0)
+    goal = _relative_goal(env, 1.0, 0.0, np.pi / 2)
+    env.before_step(Command(env.targets, base_goal=goal))  # the goal enters through the command path
+    walk = env.locomotion
+    assert walk.status == "walking" and not walk.ready
+    steps = len(walk.plan.footsteps.steps)
+    action = np.zeros(7, dtype=np.float32)
+    progress, statuses = [], set()
+    for _ in range(int(np.ceil(walk.plan.duration / env.dt)) + 5):
+        _, _, terminated, _, _ = env.step(action)
+        info = walk.info()
+        statuses.add(info["relocation"])
+        progress.append(info["walk_progress"])
+        assert not terminated and np.all(np.isfinite(env.data.qpos)) and np.all(np.isfinite(env.wbc.last_tau))
+        assert _only_feet_on_floor(env)
+    assert statuses == {"walking", "done"} and walk.count == 1 and walk.ready
+    assert np.all(np.diff(progress) >= 0) and progress[-1] == 1.0
+    assert walk.touchdowns == steps  # each landing confirmed from force and height
+    for _ in range(25):  # it keeps standing after the walk
+        env.step(action)
+    pos, yaw = _pose_error(env, goal)
+    assert pos < POS_TOL and yaw < YAW_TOL, (pos, np.degrees(yaw))
+    assert env.wbc.contacts().all() and env.data.qpos[2] > env.fall_height
+
+
+@pytest.fixture(scope="module")
+def v1() -> gym.Env:
+    env = gym.make("TORO/GraspReposition-v1", action_mode="wbc_setpoint", walk_in_one_step=True)
+    yield env
+    env.close()
+
+
+def _hold_action(env: gym.Env) -> dict:
+    """A ``wbc_setpoint`` action that holds the current targets (no relocation request)."""
+    u = env.unwrapped
+    targets, hand = u.targets, u.targets.hands[0]
+    return {"com": targets.com.copy(), "com_quat": quat_wxyz(targets.base_rot), "hand_pos": hand[:3, 3].copy(),
+            "hand_quat": quat_wxyz(hand[:3, :3]), "hand_vel": np.zeros(6), "posture": targets.posture[u._chain_idx],
+            "grip": np.zeros(1), "gaze": u.gaze_point(), "base_pose": u.base_se2(), "relocate": np.zeros(1)}
+
+
+def test_v1_refuses_a_goal_inside_the_table(v1: gym.Env) -> None:
+    _, info = v1.reset(seed=3, options={"table": "rect_table"})
+    u = v1.unwrapped
+    start = u.base_se2()
+    action = _hold_action(v1)
+    action["base_pose"] = np.array([*info["table"]["frame"][:2, 3], 0.0])  # the table's centre
+    action["relocate"] = np.ones(1)
+    _, _, terminated, _, info = v1.step(action)
+    assert info["locomotion"] == "walk" and info["relocation"].startswith("refused: ")
+    assert "obstacle" in info["relocation"] and info["relocations"] == 0 and not terminated
+    assert np.abs(u.base_se2() - start).max() < 0.01  # the robot stays
+    action["base_pose"] = start + (5.0, 0.0, 0.0)  # beyond walk_range
+    _, _, _, _, info = v1.step(action)
+    assert info["relocation"].startswith("refused: ") and "beyond the allowed" in info["relocation"]
+
+
+def test_v1_walk_in_one_macro_step(v1: gym.Env) -> None:
+    """``walk_in_one_step``: a short walk back from the table ends within the request's env step."""
+    v1.reset(seed=3, options={"table": "rect_table"})
+    u = v1.unwrapped
+    goal = _relative_goal(u, -0.15, 0.0, 0.0)
+    action = _hold_action(v1)
+    action["base_pose"], action["relocate"] = goal, np.ones(1)
+    t0 = u.data.time
+    _, reward, terminated, _, info = v1.step(action)
+    assert info["relocation"] == "done" and info["relocations"] == 1 and not terminated
+    assert info["reward_terms"]["relocation"] == -u.w_relocation
+    assert u.data.time - t0 >= u.locomotion.plan.duration  # the whole walk in one env step
+    pos, yaw = _pose_error(u, goal)
+    assert pos < POS_TOL and yaw < YAW_TOL and _only_feet_on_floor(u)
+
+
+def _tip_forward(env: ToroEnv, angle: float) -> None:
+    """Rotates the whole robot about the line through its soles' front corners by ``angle`` [rad]
+    (a rigid collapse forward over the toes), then forwards the simulator."""
+    d = env.data
+    toes = d.site_xpos[env.wbc.corner_sites[:, :2].ravel()].mean(axis=0)  # front corners (fl, fr)
+    quat, rot = np.empty(4), np.empty(9)
+    mujoco.mju_axisAngle2Quat(quat, np.array([0.0, 1.0, 0.0]), angle)
+    mujoco.mju_quat2Mat(rot, quat)
+    d.qpos[:3] = toes + rot.reshape(3, 3) @ (d.qpos[:3] - toes)
+    base = d.qpos[3:7].copy()
+    mujoco.mju_mulQuat(d.qpos[3:7], quat, base)
+    mujoco.mj_forward(env.model, d)
+
+
+def test_fall_check_catches_a_collapse_with_the_pelvis_up() -> None:
+    """A robot tipped forward over its toes, with the pelvis above ``fall_height`` and nothing but the
+    soles on the floor, is a fall: by the CoM outside the support polygon below the tilt limit, by
+    the tilt beyond it. Standing is not."""
+    env = ToroEnv()
+    env.reset(seed=0)
+    assert env._termination() is None
+    saved = env.data.qpos.copy()
+    for angle, reason in ((0.6 * FALL_TILT, "fall_com_outside_support"), (1.1 * FALL_TILT, "fall_torso_tilt")):
+        env.data.qpos[:] = saved
+        _tip_forward(env, angle)
+        assert env.data.xpos[env._pelvis][2] > env.fall_height and _only_feet_on_floor(env)
+        assert env._termination() == reason
