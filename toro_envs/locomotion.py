@@ -224,6 +224,8 @@ class Walk:
         self.relocated = False
         self.plan: WalkPlan | None = None
         self.touchdowns = 0
+        #: Set to a list to record every tick of a walk (:meth:`_record`; benchmarks); None: nothing.
+        self.trace: list[dict[str, Any]] | None = None
         self._sample = WalkSample()
 
     @property
@@ -335,6 +337,8 @@ class Walk:
         feet = tuple(self._foot_target(env, c, s) for c in range(len(self._soles)))
         env.targets = replace(env.targets, com=s.com.copy(), com_vel=s.com_vel.copy(), com_acc=acc, base_rot=rot,
                               base_omega=omega, hands=hands, feet=feet)
+        if self.trace is not None:
+            self._record(env)
         self._ticks += 1
         self._t = self._ticks * self._dt
         if self._t > plan.duration:
@@ -357,6 +361,18 @@ class Walk:
             pose[2, 3] -= self.land_depth  # pressed on until the controller confirms the touchdown
             share = max(share, LANDING_LOAD)
         return FootTarget(load=share, f_min=f_min, pose=pose)
+
+    def _record(self, env: ToroEnv) -> None:
+        """Appends this tick to :attr:`trace`: the plan's DCM, CoM and VRP, the measured CoM and DCM
+        (of the last physics step), the sole normal forces (controller foot order), the planned
+        swing flags (plan order: left, right), the feet in the wrench distribution and whether the
+        torques hit their limits."""
+        s, last = self._sample, env.wbc.controller.last
+        self.trace.append(dict(t=self._t, dcm=s.dcm.copy(), com=s.com.copy(), vrp=s.vrp.copy(),
+                               com_meas=last.com.copy(), dcm_meas=last.com + self.plan.b * last.com_vel,
+                               forces=env.wbc.sole_forces(),
+                               swing=s.swing.copy(), in_qp=last.in_qp.copy(), saturated=bool(last.saturated),
+                               tau=env.wbc.last_tau.copy()))
 
     def _finish(self, env: ToroEnv) -> None:
         """The plan has ended: the controller holds the final stance without a contact plan."""

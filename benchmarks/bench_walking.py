@@ -1,0 +1,272 @@
+"""Walking in the simulator (issue 14): TORO walks to random goals under the balancing controller.
+
+Walks of the ``walk`` locomotion mode (:class:`toro_envs.locomotion.Walk`), each through the env's
+command path (``ToroEnv.before_step`` with a base goal, then env steps with a zero ``hand_delta``
+action until the walk ends and 0.5 s of standing):
+
+- random goals in ``TORO/GraspReposition-v1`` scenes (seeded; distance 0.5-3 m from the pelvis,
+  heading change up to 180 deg, ``--chain`` goals per scene one after the other without a reset; a
+  goal the planner refuses (in or near the table) is redrawn and counted);
+- a straight 2 m walk and a 180 deg turn in place on the bare floor.
+
+Per walk: success (no fall check fired, only the soles ever touch the floor, no robot contact with
+the table or the object; contacts checked every env step), the final pelvis pose error against the
+goal, the walking speed (goal distance over the time from the first lift-off to the last
+touchdown), the lifting foot's measured normal force at the tick its planned swing starts and the
+peak normal force of a landing foot within ``TOUCHDOWN_WINDOW`` after its planned touchdown (both
+relative to the weight), and whether any torque hit its drive limit. Writes
+``benchmarks/results/walking.json`` and ``walking.png`` (one walk: footsteps, and the DCM, CoM and
+VRP over time, measured against the plan).
+
+The issue's goals: 200 walks with >= 98 % success, p95 error <= 5 cm / 3 deg (with the last steps
+replanned from the measured feet, not done yet), straight speed >= 0.25 m/s.
+
+Usage::
+
+    python benchmarks/bench_walking.py [--scenes 5] [--chain 2] [--seed 0] [--out benchmarks/results]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import gymnasium as gym  # noqa: E402
+
+import toro_envs  # noqa: E402, F401
+from controllers import rectangle_corners  # noqa: E402
+from toro_envs.command import Command  # noqa: E402
+from toro_envs.envs.base import ToroEnv  # noqa: E402
+from toro_envs.locomotion import Walk, planar_pose  # noqa: E402
+from toro_envs.scene import se2_to_matrix  # noqa: E402
+
+TOUCHDOWN_WINDOW = 0.2
+"""Time after a planned touchdown in which the landing foot's peak force is taken [s]."""
+STAND_AFTER = 0.5
+"""Standing after a walk before its final pose is measured [s]."""
+DISTANCE = (0.5, 3.0)
+"""Range of the random goals' distance from the pelvis [m]."""
+MAX_REDRAWS = 20
+"""Refused goals redrawn per walk before the scene's chain stops."""
+
+
+def relative_goal(env: ToroEnv, dx: float, dy: float, dyaw: float) -> np.ndarray:
+    return planar_pose(se2_to_matrix(*env.base_se2()) @ se2_to_matrix(dx, dy, dyaw))
+
+
+def contacts_ok(env: ToroEnv) -> tuple[bool, bool]:
+    """(only the soles touch the floor, no robot geom touches anything but the floor)."""
+    d = env.data
+    geoms = d.contact.geom[: d.ncon]
+    robot = np.isin(geoms, env.robot_geoms)
+    pairs = geoms[robot.any(axis=1)]
+    on_floor = pairs[(pairs == env.floor_geom).any(axis=1)]
+    feet_only = bool(np.all(np.isin(on_floor, np.r_[env.foot_geoms, env.floor_geom])))
+    clear = bool(np.all((pairs == env.floor_geom).any(axis=1) | robot[robot.any(axis=1)].all(axis=1)))
+    return feet_only, clear
+
+
+def run_walk(env: ToroEnv, goal: np.ndarray, action: np.ndarray) -> dict:
+    """One walk to ``goal`` through the command path; its measurements (or the refusal)."""
+    walk: Walk = env.locomotion
+    walk.trace = []
+    env.before_step(Command(env.targets, base_goal=goal))
+    if not walk.walking:
+        return {"refused": walk.status}
+    plan, weight = walk.plan, env.wbc.controller.mass * 9.81
+    start = env.base_se2()
+    feet_only = clear = True
+    termination = None
+    t0 = time.perf_counter()
+    while walk.walking and termination is None:
+        _, _, terminated, _, info = env.step(action)
+        termination = info["termination"]
+        ok = contacts_ok(env)
+        feet_only, clear = feet_only and ok[0], clear and ok[1]
+    for _ in range(int(round(STAND_AFTER / env.dt))):
+        if termination is not None:
+            break
+        _, _, _, _, info = env.step(action)
+        termination = info["termination"]
+        ok = contacts_ok(env)
+        feet_only, clear = feet_only and ok[0], clear and ok[1]
+    wall = time.perf_counter() - t0
+    base = env.base_se2()
+    trace = walk.trace
+    walk.trace = None
+    tm = plan.timing
+    n = len(plan.footsteps.steps)
+    lift, peak = _step_forces(trace, walk, plan, weight)
+    moving = n * tm.step_time - tm.double_support  # first lift-off to last touchdown
+    return {"steps": n, "planner": plan.footsteps.planner, "status": walk.status, "termination": termination,
+            "success": termination is None and walk.status == "done" and feet_only and clear,
+            "feet_only": feet_only, "no_contact": clear,
+            "distance": float(np.hypot(*(goal[:2] - start[:2]))),
+            "turn_deg": float(np.degrees(abs(np.angle(np.exp(1j * (goal[2] - start[2])))))),
+            "pos_error": float(np.hypot(*(base[:2] - goal[:2]))),
+            "yaw_error_deg": float(np.degrees(abs(np.angle(np.exp(1j * (base[2] - goal[2])))))),
+            "speed": float(np.hypot(*(goal[:2] - start[:2])) / moving) if n > 1 else 0.0,
+            "liftoff_load": lift, "touchdown_peak": peak,
+            "saturated_ticks": int(sum(r["saturated"] for r in trace)), "ticks": len(trace),
+            "sim_s": plan.duration, "wall_s": wall, "trace": trace, "plan": plan}
+
+
+def _step_forces(trace: list[dict], walk: Walk, plan, weight: float) -> tuple[list[float], list[float]]:
+    """Per step: the lifting foot's force at its planned lift-off and the landing peak, / weight."""
+    t = np.array([r["t"] for r in trace])
+    swing = np.array([r["swing"] for r in trace])  # plan order (left, right)
+    forces = np.array([r["forces"] for r in trace])  # controller order
+    ctrl_of_plan = np.argsort(walk._plan_foot)  # plan foot -> controller foot
+    lift, peak = [], []
+    for f in range(2):
+        c = ctrl_of_plan[f]
+        starts = np.flatnonzero(swing[1:, f] & ~swing[:-1, f]) + 1
+        ends = np.flatnonzero(~swing[1:, f] & swing[:-1, f]) + 1
+        lift += [float(forces[i, c] / weight) for i in starts]
+        for i in ends:
+            window = (t >= t[i]) & (t <= t[i] + TOUCHDOWN_WINDOW)
+            peak.append(float(forces[window, c].max() / weight))
+    return lift, peak
+
+
+def figure(result: dict, path: Path) -> None:
+    """Footsteps and the DCM / CoM / VRP of one walk, measured against the plan."""
+    tr, plan = result["trace"], result["plan"]
+    t = np.array([r["t"] for r in tr])
+    get = {k: np.array([r[k] for r in tr]) for k in ("dcm", "com", "vrp", "com_meas", "dcm_meas")}
+    fig, axes = plt.subplots(1, 3, figsize=(16, 5))
+    ax = axes[0]
+    for k, step in enumerate(plan.footsteps.steps):
+        poly = rectangle_corners(step.pose)
+        ax.fill(*np.vstack([poly, poly[:1]]).T, alpha=0.25, color="tab:blue" if step.foot == 0 else "tab:red")
+        ax.text(step.pose[0], step.pose[1], str(k), fontsize=6, ha="center")
+    for side in range(2):
+        poly = rectangle_corners(plan.footsteps.start[side])
+        ax.plot(*np.vstack([poly, poly[:1]]).T, "k-", lw=0.8)
+    ax.plot(*get["dcm"][:, :2].T, "b-", lw=1, label="DCM plan")
+    ax.plot(*get["dcm_meas"][:, :2].T, "b:", lw=1, label="DCM measured")
+    ax.plot(*get["com"][:, :2].T, "g-", lw=1, label="CoM plan")
+    ax.plot(*get["com_meas"][:, :2].T, "g:", lw=1, label="CoM measured")
+    ax.plot(*get["vrp"][:, :2].T, "r-", lw=0.6, label="VRP plan")
+    ax.set_aspect("equal")
+    ax.set_title("footsteps (left blue, right red) and DCM / CoM / VRP")
+    ax.legend(fontsize=7)
+    for i, axis in enumerate("xy"):
+        ax = axes[1 + i]
+        for key, style in (("dcm", "b-"), ("dcm_meas", "b:"), ("com", "g-"), ("com_meas", "g:"), ("vrp", "r-")):
+            ax.plot(t, get[key][:, i], style, lw=1, label=key)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel(f"{axis} [m]")
+        ax.legend(fontsize=7)
+    fig.suptitle(f"walk of {result['steps']} steps, {result['distance']:.2f} m, turn {result['turn_deg']:.0f} deg; "
+                 f"final error {100 * result['pos_error']:.1f} cm / {result['yaw_error_deg']:.1f} deg")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def stats(values: list[float]) -> dict:
+    v = np.asarray(values, dtype=float)
+    if not len(v):
+        return {"n": 0}
+    return {"n": int(len(v)), "median": float(np.median(v)), "p95": float(np.percentile(v, 95)),
+            "max": float(v.max())}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--scenes", type=int, default=5, help="GraspReposition-v1 scenes (episodes)")
+    ap.add_argument("--chain", type=int, default=2, help="random goals walked one after the other per scene")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
+    args = ap.parse_args()
+    if args.scenes < 0 or args.chain < 1:
+        ap.error("--scenes must be >= 0 and --chain >= 1")
+    rng = np.random.default_rng(args.seed)
+    results, refusals = [], []
+    env = gym.make("TORO/GraspReposition-v1").unwrapped
+    zero = np.zeros(env.action_space.shape, dtype=np.float32)
+    for scene in range(args.scenes):
+        env.reset(seed=int(rng.integers(2**31)))
+        for link in range(args.chain):
+            for _ in range(MAX_REDRAWS):
+                dist, bearing = rng.uniform(*DISTANCE), rng.uniform(-math.pi, math.pi)
+                dyaw = rng.uniform(-math.pi, math.pi)
+                r = run_walk(env, relative_goal(env, dist * math.cos(bearing), dist * math.sin(bearing), dyaw), zero)
+                if "refused" not in r:
+                    break
+                refusals.append(r["refused"])
+            else:
+                break
+            r.update(scene=scene, link=link, kind="random")
+            results.append(r)
+            print(f"scene {scene} walk {link}: {r['steps']} steps {r['distance']:.2f} m turn {r['turn_deg']:.0f} deg "
+                  f"-> {r['status']} success={r['success']} err {100 * r['pos_error']:.1f} cm "
+                  f"{r['yaw_error_deg']:.1f} deg ({r['wall_s']:.0f} s wall)", flush=True)
+            if r["termination"] is not None:
+                break
+    floor = ToroEnv()
+    floor.locomotion = Walk()
+    zero7 = np.zeros(7, dtype=np.float32)
+    special = {}
+    for kind, rel in (("straight_2m", (2.0, 0.0, 0.0)), ("turn_180", (0.0, 0.0, math.pi))):
+        floor.reset(seed=args.seed)
+        r = run_walk(floor, relative_goal(floor, *rel), zero7)
+        r.update(kind=kind)
+        special[kind] = r
+        print(f"{kind}: {r['steps']} steps -> {r['status']} err {100 * r['pos_error']:.1f} cm "
+              f"{r['yaw_error_deg']:.1f} deg speed {r['speed']:.3f} m/s", flush=True)
+    walks = results + list(special.values())
+    summary = {
+        "random_walks": len(results), "refused_goals": len(refusals), "refusal_reasons": refusals[:10],
+        "success_rate": float(np.mean([r["success"] for r in results])) if results else None,
+        "failures": [{k: r[k] for k in ("scene", "link", "status", "termination", "feet_only", "no_contact")}
+                     for r in results if not r["success"]],
+        "pos_error_m": stats([r["pos_error"] for r in walks if r["success"]]),
+        "yaw_error_deg": stats([r["yaw_error_deg"] for r in walks if r["success"]]),
+        "straight_speed_mps": special["straight_2m"]["speed"],
+        "straight_2m": {k: special["straight_2m"][k] for k in ("status", "success", "pos_error", "yaw_error_deg")},
+        "turn_180_steps": special["turn_180"]["steps"],
+        "turn_180": {k: special["turn_180"][k] for k in ("status", "success", "pos_error", "yaw_error_deg")},
+        "liftoff_load_of_weight": stats([x for r in walks for x in r["liftoff_load"]]),
+        "touchdown_peak_of_weight": stats([x for r in walks for x in r["touchdown_peak"]]),
+        "saturated_ticks": int(sum(r["saturated_ticks"] for r in walks)), "ticks": int(sum(r["ticks"] for r in walks)),
+        "sim_s": float(sum(r["sim_s"] for r in walks)), "wall_s": float(sum(r["wall_s"] for r in walks)),
+        "walks": [{k: v for k, v in r.items() if k not in ("trace", "plan")} for r in walks],
+        "args": vars(args) | {"out": str(args.out)}, "machine": platform.platform(), "cpus": os.cpu_count(),
+    }
+    args.out.mkdir(parents=True, exist_ok=True)
+    shown = max(results, key=lambda r: r["steps"] * r["success"]) if results else special["straight_2m"]
+    figure(shown, args.out / "walking.png")
+    (args.out / "walking.json").write_text(json.dumps(summary, indent=1))
+    print()
+    print(f"| metric | value |\n|---|---|\n| random walks | {len(results)} ({len(refusals)} goals refused, redrawn) |")
+    print(f"| success | {summary['success_rate']} |")
+    for key in ("pos_error_m", "yaw_error_deg", "liftoff_load_of_weight", "touchdown_peak_of_weight"):
+        s = summary[key]
+        print(f"| {key} median / p95 / max | {s.get('median', float('nan')):.4f} / {s.get('p95', float('nan')):.4f}"
+              f" / {s.get('max', float('nan')):.4f} |")
+    print(f"| straight speed | {summary['straight_speed_mps']:.3f} m/s |")
+    print(f"| 180 deg turn in place | {summary['turn_180_steps']} steps |")
+    print(f"| ticks at a torque limit | {summary['saturated_ticks']} of {summary['ticks']} |")
+    print(f"| simulated / wall | {summary['sim_s']:.1f} s / {summary['wall_s']:.1f} s |")
+    print(f"wrote {args.out / 'walking.json'}, {args.out / 'walking.png'}")
+
+
+if __name__ == "__main__":
+    main()
