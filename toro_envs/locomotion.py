@@ -258,6 +258,8 @@ class Walk:
         self.relocated = False
         if goal is not None and not self.walking:
             self.status = self._start(env, np.asarray(goal, dtype=float))
+            if not self.walking:
+                self.plan = None  # refused: no walk, no progress
         if self.walking:
             frame = self._frame_matrix()
             self._hands_rel = [np.linalg.solve(frame, h) for h in env.targets.hands]
