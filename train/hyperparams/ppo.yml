@@ -34,3 +34,11 @@ TORO/GraspReposition-v0:
   learning_rate: 3.0e-4
   gamma: 0.99
   env_kwargs: {terminate_on_success: true}
+TORO/GraspReposition-v1:  # as v0 (not tuned for walking yet)
+  policy: MlpPolicy
+  n_timesteps: 5000000
+  n_steps: 2048
+  batch_size: 256
+  learning_rate: 3.0e-4
+  gamma: 0.99
+  env_kwargs: {terminate_on_success: true}

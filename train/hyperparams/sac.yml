@@ -31,3 +31,11 @@ TORO/GraspReposition-v0:
   batch_size: 256
   learning_starts: 10000
   env_kwargs: {terminate_on_success: true}
+TORO/GraspReposition-v1:  # as v0 (not tuned for walking yet)
+  policy: MlpPolicy
+  n_timesteps: 1000000
+  learning_rate: 3.0e-4
+  buffer_size: 1000000
+  batch_size: 256
+  learning_starts: 10000
+  env_kwargs: {terminate_on_success: true}
