@@ -69,16 +69,21 @@ def relative_goal(env: ToroEnv, dx: float, dy: float, dyaw: float) -> np.ndarray
     return planar_pose(se2_to_matrix(*env.base_se2()) @ se2_to_matrix(dx, dy, dyaw))
 
 
-def contacts_ok(env: ToroEnv) -> tuple[bool, bool]:
-    """(only the soles touch the floor, no robot geom touches anything but the floor)."""
+def contacts_ok(env: ToroEnv) -> tuple[bool, bool, str]:
+    """(only the soles touch the floor, no robot geom touches anything but the floor, the first
+    offending pair's geom names or "")."""
     d = env.data
     geoms = d.contact.geom[: d.ncon]
     robot = np.isin(geoms, env.robot_geoms)
     pairs = geoms[robot.any(axis=1)]
     on_floor = pairs[(pairs == env.floor_geom).any(axis=1)]
     feet_only = bool(np.all(np.isin(on_floor, np.r_[env.foot_geoms, env.floor_geom])))
-    clear = bool(np.all((pairs == env.floor_geom).any(axis=1) | robot[robot.any(axis=1)].all(axis=1)))
-    return feet_only, clear
+    bad = ~((pairs == env.floor_geom).any(axis=1) | robot[robot.any(axis=1)].all(axis=1))
+    bad |= ~np.isin(pairs, np.r_[env.foot_geoms, env.floor_geom]).all(axis=1) & (pairs == env.floor_geom).any(axis=1)
+    names = ""
+    if bad.any():
+        names = " / ".join(env.model.geom(int(g)).name or str(int(g)) for g in pairs[np.flatnonzero(bad)[0]])
+    return feet_only, not bool(bad[~(pairs == env.floor_geom).any(axis=1)].any()), names
 
 
 def run_walk(env: ToroEnv, goal: np.ndarray, action: np.ndarray) -> dict:
@@ -91,20 +96,20 @@ def run_walk(env: ToroEnv, goal: np.ndarray, action: np.ndarray) -> dict:
     plan, weight = walk.plan, env.wbc.controller.mass * 9.81
     start = env.base_se2()
     feet_only = clear = True
-    termination = None
+    termination, touched = None, ""
     t0 = time.perf_counter()
     while walk.walking and termination is None:
         _, _, terminated, _, info = env.step(action)
         termination = info["termination"]
         ok = contacts_ok(env)
-        feet_only, clear = feet_only and ok[0], clear and ok[1]
+        feet_only, clear, touched = feet_only and ok[0], clear and ok[1], touched or ok[2]
     for _ in range(int(round(STAND_AFTER / env.dt))):
         if termination is not None:
             break
         _, _, _, _, info = env.step(action)
         termination = info["termination"]
         ok = contacts_ok(env)
-        feet_only, clear = feet_only and ok[0], clear and ok[1]
+        feet_only, clear, touched = feet_only and ok[0], clear and ok[1], touched or ok[2]
     wall = time.perf_counter() - t0
     base = env.base_se2()
     trace = walk.trace
@@ -115,7 +120,7 @@ def run_walk(env: ToroEnv, goal: np.ndarray, action: np.ndarray) -> dict:
     moving = n * tm.step_time - tm.double_support  # first lift-off to last touchdown
     return {"steps": n, "planner": plan.footsteps.planner, "status": walk.status, "termination": termination,
             "success": termination is None and walk.status == "done" and feet_only and clear,
-            "feet_only": feet_only, "no_contact": clear,
+            "feet_only": feet_only, "no_contact": clear, "touched": touched,
             "distance": float(np.hypot(*(goal[:2] - start[:2]))),
             "turn_deg": float(np.degrees(abs(np.angle(np.exp(1j * (goal[2] - start[2])))))),
             "pos_error": float(np.hypot(*(base[:2] - goal[:2]))),
@@ -235,7 +240,8 @@ def main() -> None:
     summary = {
         "random_walks": len(results), "refused_goals": len(refusals), "refusal_reasons": refusals[:10],
         "success_rate": float(np.mean([r["success"] for r in results])) if results else None,
-        "failures": [{k: r[k] for k in ("scene", "link", "status", "termination", "feet_only", "no_contact")}
+        "failures": [{k: r[k] for k in ("scene", "link", "status", "termination", "feet_only", "no_contact", "touched",
+                                          "steps", "distance", "turn_deg", "saturated_ticks")}
                      for r in results if not r["success"]],
         "pos_error_m": stats([r["pos_error"] for r in walks if r["success"]]),
         "yaw_error_deg": stats([r["yaw_error_deg"] for r in walks if r["success"]]),

@@ -26,7 +26,15 @@ from typing import TYPE_CHECKING, Any
 import mujoco
 import numpy as np
 
-from controllers import FootstepPlanner, FootTarget, WalkPlan, WalkSample, WalkTiming, dcm_tracking_force
+from controllers import (
+    FootstepPlanner,
+    FootTarget,
+    StepLimits,
+    WalkPlan,
+    WalkSample,
+    WalkTiming,
+    dcm_tracking_force,
+)
 from controllers.dcm import GRAVITY
 from controllers.swing import SIDES
 from toro_envs.scene import se2_to_matrix
@@ -136,6 +144,10 @@ class Relocate:
 
 #: Largest distance of a walk's goal from the pelvis [m] (``Walk(max_distance=...)``).
 WALK_MAX_DISTANCE = 3.0
+#: Longest forward step of a walk [m] (``StepLimits.forward`` of the default planner): with the default
+#: ``WalkTiming`` (0.8 s steps), 2 m straight at 0.20 m steps fell (torques at their limits for 482
+#: ticks) and at 0.15 m walked with none (benchmarks/bench_walking.py).
+WALK_STEP_LENGTH = 0.15
 #: Margin added around the tables' footprints for the footstep planner [m] (``Walk(obstacle_margin=...)``).
 OBSTACLE_MARGIN = 0.05
 #: DCM feedback gain of the tracking law [1/s] (``Walk(dcm_gain=...)``).
@@ -194,7 +206,8 @@ class Walk:
 
     Args:
         timing: the walk's timing (:class:`controllers.WalkTiming`); None: its defaults.
-        planner: the footstep planner; None: :class:`controllers.FootstepPlanner` defaults.
+        planner: the footstep planner; None: :class:`controllers.FootstepPlanner` with forward steps
+            of at most ``WALK_STEP_LENGTH``.
         max_distance: largest distance of the goal from the pelvis [m].
         obstacle_margin: margin around the table's footprint [m].
         dcm_gain: DCM feedback gain [1/s].
@@ -215,7 +228,7 @@ class Walk:
         if dcm_gain <= 0:
             raise ValueError(f"Walk dcm_gain must be > 0 [1/s], got {dcm_gain!r}")
         self.timing = timing if timing is not None else WalkTiming()
-        self.planner = planner if planner is not None else FootstepPlanner()
+        self.planner = planner if planner is not None else FootstepPlanner(StepLimits(forward=WALK_STEP_LENGTH))
         self.max_distance, self.obstacle_margin = float(max_distance), float(obstacle_margin)
         self.dcm_gain, self.land_depth = float(dcm_gain), float(land_depth)
         self.one_step = bool(one_step)
