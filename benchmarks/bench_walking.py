@@ -52,8 +52,8 @@ import toro_envs  # noqa: E402, F401
 from controllers import rectangle_corners  # noqa: E402
 from toro_envs.command import Command  # noqa: E402
 from toro_envs.envs.base import ToroEnv  # noqa: E402
-from toro_envs.locomotion import Walk, planar_pose  # noqa: E402
-from toro_envs.scene import se2_to_matrix  # noqa: E402
+from toro_envs.locomotion import Walk  # noqa: E402
+from toro_envs.spatial import matrix_to_se2, se2_to_matrix  # noqa: E402
 
 TOUCHDOWN_WINDOW = 0.2
 """Time after a planned touchdown in which the landing foot's peak force is taken [s]."""
@@ -66,7 +66,7 @@ MAX_REDRAWS = 20
 
 
 def relative_goal(env: ToroEnv, dx: float, dy: float, dyaw: float) -> np.ndarray:
-    return planar_pose(se2_to_matrix(*env.base_se2()) @ se2_to_matrix(dx, dy, dyaw))
+    return matrix_to_se2(se2_to_matrix(*env.base_se2()) @ se2_to_matrix(dx, dy, dyaw))
 
 
 def contacts_ok(env: ToroEnv) -> tuple[bool, bool, str]:

@@ -10,9 +10,9 @@ import pytest
 
 import toro_envs  # noqa: F401  (registers the ids)
 from toro_envs.command import Command
-from toro_envs.envs.base import FALL_TILT, ToroEnv, quat_wxyz
-from toro_envs.locomotion import Walk, planar_pose
-from toro_envs.scene import se2_to_matrix
+from toro_envs.envs.base import FALL_TILT, ToroEnv
+from toro_envs.locomotion import Walk
+from toro_envs.spatial import matrix_to_se2, quat_wxyz, se2_to_matrix
 
 #: Tolerance of a finished walk's pelvis pose against its goal [m], [rad] (the issue's goal for
 #: walks whose last steps are replanned from the measured feet is 5 cm / 3 deg; these walks are not
@@ -22,7 +22,7 @@ POS_TOL, YAW_TOL = 0.05, np.radians(3.0)
 
 def _relative_goal(env: ToroEnv, dx: float, dy: float, dyaw: float) -> np.ndarray:
     """A pelvis goal (x, y, yaw) given in the pelvis' current frame."""
-    return planar_pose(se2_to_matrix(*env.base_se2()) @ se2_to_matrix(dx, dy, dyaw))
+    return matrix_to_se2(se2_to_matrix(*env.base_se2()) @ se2_to_matrix(dx, dy, dyaw))
 
 
 def _pose_error(env: ToroEnv, goal: np.ndarray) -> tuple[float, float]:

@@ -37,7 +37,7 @@ from controllers import (
 )
 from controllers.dcm import GRAVITY
 from controllers.swing import SIDES
-from toro_envs.scene import se2_to_matrix
+from toro_envs.spatial import matrix_to_se2, rot_z, se2_to_matrix
 
 if TYPE_CHECKING:
     from toro_envs.envs.base import ToroEnv
@@ -179,11 +179,6 @@ def table_footprints(scene: Any, margin: float) -> list[np.ndarray]:
     return [local @ frame[:2, :2].T + frame[:2, 3]]
 
 
-def planar_pose(pose: np.ndarray) -> np.ndarray:
-    """(x, y, yaw) of a (4, 4) pose."""
-    return np.array([pose[0, 3], pose[1, 3], np.arctan2(pose[1, 0], pose[0, 0])])
-
-
 class Walk:
     """The ``walk`` mode: TORO walks to the goal under the balancing controller, across env steps.
 
@@ -203,6 +198,13 @@ class Walk:
     when the plan has ended, ``"refused: <reason>"`` (goal beyond ``max_distance``, in or near an
     obstacle, no path; the robot stays), and ``"fell"`` when the env's fall check fires during a
     walk (the env then ends the episode). A goal given while a walk is under way is ignored.
+
+    Not done yet (measured by ``benchmarks/bench_walking.py --scenes 4 --chain 2``): the planner
+    keeps only the soles clear of the table (its top's footprint plus ``obstacle_margin``), not the
+    arms, so walks that start at the table touched its top with a palm in 4 of 6 random walks and 3
+    of those fell (torso tilt); walks in free space (2 m straight, 180 deg in place, 1 m with a
+    90 deg turn) end within about 2 cm and 0.2 deg. The last steps are not replanned from the
+    measured feet.
 
     Args:
         timing: the walk's timing (:class:`controllers.WalkTiming`); None: its defaults.
@@ -307,7 +309,7 @@ class Walk:
         # the goal is the pelvis pose; the planner's goal is the frame midway between the feet
         mid = se2_to_matrix(*soles[:, :2].mean(axis=0), base[2])
         offset = np.linalg.solve(se2_to_matrix(*base), mid)
-        feet_goal = planar_pose(se2_to_matrix(*goal) @ offset)
+        feet_goal = matrix_to_se2(se2_to_matrix(*goal) @ offset)
         steps = self.planner.plan(soles[0], soles[1], feet_goal, self._obstacles)
         if not steps.ok:
             return f"refused: {steps.reason}"
@@ -345,7 +347,7 @@ class Walk:
         acc = force / ctrl.mass
         acc[2] -= GRAVITY
         yaw = self._plan_yaw(s)
-        rot = se2_to_matrix(0.0, 0.0, yaw - self._yaw0)[:3, :3] @ self._rot0
+        rot = rot_z(yaw - self._yaw0) @ self._rot0
         omega = np.array([0.0, 0.0, 0.5 * (s.foot_twists[0, 5] + s.foot_twists[1, 5])])
         frame = self._frame_matrix()
         hands = tuple(frame @ rel for rel in self._hands_rel)

@@ -370,7 +370,9 @@ class GraspRepositionEnv(GraspEnv):
       Camera observations (``pointcloud``, ``rgbd``) come at the camera's 30 Hz with ``frame_age``
       (``camera_fps``; before the first release they were rendered every step, ``camera_period``).
     * v1: relocation requests walk (``walk`` locomotion mode), 3000 steps; fall checks for a collapse
-      with the pelvis up (torso tilt, CoM outside the support polygon; in every version).
+      with the pelvis up (torso tilt, CoM outside the support polygon; in every version). Not
+      reliable yet: a walk that starts at the table can touch its top with a palm and fall (see
+      :class:`toro_envs.locomotion.Walk`, "Not done yet").
     """
 
     extra_action_dim = 4
