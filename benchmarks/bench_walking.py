@@ -31,8 +31,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -49,6 +47,7 @@ sys.path.insert(0, str(ROOT))
 import gymnasium as gym  # noqa: E402
 
 import toro_envs  # noqa: E402, F401
+from benchmarks._provenance import provenance  # noqa: E402
 from controllers import rectangle_corners  # noqa: E402
 from toro_envs.command import Command  # noqa: E402
 from toro_envs.envs.base import ToroEnv  # noqa: E402
@@ -254,7 +253,7 @@ def main() -> None:
         "saturated_ticks": int(sum(r["saturated_ticks"] for r in walks)), "ticks": int(sum(r["ticks"] for r in walks)),
         "sim_s": float(sum(r["sim_s"] for r in walks)), "wall_s": float(sum(r["wall_s"] for r in walks)),
         "walks": [{k: v for k, v in r.items() if k not in ("trace", "plan")} for r in walks],
-        "args": vars(args) | {"out": str(args.out)}, "machine": platform.platform(), "cpus": os.cpu_count(),
+        "args": vars(args) | {"out": str(args.out)}, "provenance": provenance(),
     }
     args.out.mkdir(parents=True, exist_ok=True)
     shown = max(results, key=lambda r: r["steps"] * r["success"]) if results else special["straight_2m"]
