@@ -47,11 +47,11 @@ sys.path.insert(0, str(ROOT))
 import gymnasium as gym  # noqa: E402
 
 import toro_envs  # noqa: E402, F401
-from benchmarks._provenance import provenance  # noqa: E402
 from controllers import rectangle_corners  # noqa: E402
 from toro_envs.command import Command  # noqa: E402
 from toro_envs.envs.base import ToroEnv  # noqa: E402
 from toro_envs.locomotion import Walk  # noqa: E402
+from toro_envs.provenance import provenance  # noqa: E402
 from toro_envs.spatial import matrix_to_se2, se2_to_matrix  # noqa: E402
 
 TOUCHDOWN_WINDOW = 0.2
