@@ -53,8 +53,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-import toro_envs  # noqa: F401  (registers the env ids)
-from toro_envs.envs.base import OBS_BOUND
+import toro_envs  # noqa: F401  (registers the env ids; imports no simulator)
 
 #: Default number of points of the compact point-cloud variant.
 DATASET_POINTS = 512
@@ -226,6 +225,8 @@ def load_staged(staging: Path, seeds: list[int] | None = None) -> list[dict[str,
 
 
 def _spaces(env_id: str, n_state: int, n_proprio: int, points: int) -> dict:
+    from toro_envs.envs.base import OBS_BOUND  # here, not at the top: it imports MuJoCo, which fixes its GL backend
+
     env = FlatSetpoint(gym.make(env_id, obs_mode="state", action_mode="wbc_setpoint"))
     action = env.action_space
     env.close()
@@ -248,8 +249,9 @@ def build_datasets(env_id: str, dataset_id: str, staging: Path, seeds: list[int]
         raise ValueError(f"no staged episodes in {staging}")
     first = episodes[0]
     sp = _spaces(env_id, first["state"].shape[1], first["proprio"].shape[1], first["points"].shape[1])
-    spec = dataclasses.replace(gym.spec(env_id), kwargs={**gym.spec(env_id).kwargs, "obs_mode": "state",
-                                                         "action_mode": "wbc_setpoint"})
+    specs = {mode: dataclasses.replace(gym.spec(env_id), kwargs={**gym.spec(env_id).kwargs, "obs_mode": mode,
+                                                                  "action_mode": "wbc_setpoint"})
+             for mode in ("state", "pointcloud")}
     wins = sum(bool(e["success"][-1]) for e in episodes)
     about = (f"{len(episodes)} episodes of the scripted expert (expert.policy.GraspExpert) on {env_id}, "
              f"{wins} successful. Actions: the wbc_setpoint dict flattened (expert.record.FlatSetpoint).")
@@ -265,7 +267,8 @@ def build_datasets(env_id: str, dataset_id: str, staging: Path, seeds: list[int]
         if did in minari.list_local_datasets():
             minari.delete_dataset(did)
         made.append(minari.create_dataset_from_buffers(
-            did, buffers, env=spec, eval_env=spec, algorithm_name="GraspExpert (scripted)", author="toro-envs",
+            did, buffers, env=specs[variant], eval_env=specs[variant], algorithm_name="GraspExpert (scripted)",
+            author="toro-envs",
             author_email="toro-envs (no e-mail)", code_permalink="expert/record.py", action_space=sp["action"],
             observation_space=sp[variant],
             ref_min_score=REF_MIN_SCORE, ref_max_score=float(np.mean([e["rewards"].sum() for e in episodes])),

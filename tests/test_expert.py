@@ -46,7 +46,7 @@ def test_expert_grasps_a_sphere_in_reach() -> None:
 def test_expert_step_budget_ends_the_episode() -> None:
     env = gym.make("TORO/Grasp-v0", obs_mode="pointcloud", action_mode="wbc_setpoint", camera_fps=None)
     log = GraspExpert(env, ExpertConfig(max_steps=20)).run(2)
-    assert not log.success and log.failure == "step budget" and log.sim_s == pytest.approx(20 * 0.02)
+    assert not log.success and log.failure == "step budget" and log.sim_s == pytest.approx(20 * env.unwrapped.dt)
     with pytest.raises(ValueError, match="max_steps"):
         ExpertConfig(max_steps=0)
     env.close()

@@ -103,7 +103,10 @@ class BCPolicy(nn.Module):
 
 
 def _standardizer(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    return x.mean(axis=0), np.maximum(x.std(axis=0), STD_FLOOR)
+    std = x.std(axis=0)
+    # A column constant in the demonstrations (e.g. a box's third size slot when no box is among them)
+    # is left unscaled: dividing by a tiny std would blow up any other value it takes at evaluation.
+    return x.mean(axis=0), np.where(std < STD_FLOOR, 1.0, std)
 
 
 def train_bc(obs: np.ndarray, actions: np.ndarray, config: BCConfig) -> tuple[BCPolicy, list[float]]:
