@@ -101,7 +101,10 @@ class Relocate:
         """Starts (and, for this mode, finishes) a move when ``goal`` is given."""
         self.relocated = False
         if goal is not None:
-            self.status = self._relocate(env, np.asarray(goal, dtype=float))
+            goal = np.asarray(goal, dtype=float)
+            if goal.shape != (3,) or not np.all(np.isfinite(goal)):
+                raise ValueError(f"a relocation goal is a finite pelvis pose (x, y, yaw) [m, m, rad], got {goal!r}")
+            self.status = self._relocate(env, goal)
             self._cooldown_left = self.cooldown
         self._cooldown_left = max(self._cooldown_left - 1, 0)
 

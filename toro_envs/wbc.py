@@ -128,14 +128,19 @@ class WholeBodyControl:
         if unknown:
             raise ValueError(f"grip for unknown hand sides {sorted(unknown)}; valid sides: {list(C.SIDES)}")
         for side, level in grip.items():
+            if not 0.0 <= float(level) <= 1.0:  # also refuses NaN
+                raise ValueError(f"grip level for hand {side!r} must be in [0, 1] (0 open, 1 closed), got {level!r}")
             self.grip[side] = float(level)
 
     def look_at(self, point: np.ndarray) -> None:
         """Neck servo targets that point the head camera at a world point [m] (yaw, then pitch),
         clipped to the neck's joint ranges."""
+        point = np.asarray(point, float)
+        if point.shape != (3,) or not np.all(np.isfinite(point)):
+            raise ValueError(f"the gaze point must be a finite world point of shape (3,) [m], got {point!r}")
         d = self.data
         torso = d.xmat[self._torso_body].reshape(3, 3)
-        rel = torso.T @ (np.asarray(point, float) - d.xpos[self._neck_body])
+        rel = torso.T @ (point - d.xpos[self._neck_body])
         yaw = np.arctan2(rel[1], rel[0])
         pitch = np.arctan2(-rel[2], np.hypot(rel[0], rel[1]))
         self.neck_target = np.clip([yaw, pitch], self._neck_range[:, 0], self._neck_range[:, 1])

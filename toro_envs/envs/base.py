@@ -442,12 +442,16 @@ class ToroEnv(gym.Env, EzPickle):
         self._substeps()
         while self.locomotion is not None and self.locomotion.holds_step and self._fall() is None:
             self._substeps()  # a walk as one macro step: the env step lasts until the walk ends
+        if self.locomotion is not None and self.locomotion.relocated:
+            self._camera_obs = None  # moved, or a walk ended: the next observation shows the new view
         self.episode.steps += 1
         self._evaluation = self._evaluate()
         reward, terms = self._reward(action)
         termination = self._termination()
         info = {"reward_terms": terms, "is_success": bool(self._evaluation["success"]), "termination": termination,
                 **{k: v for k, v in self._evaluation.items() if k != "success"}}
+        if termination is not None and self.locomotion is not None:
+            info.update(self.locomotion.info())  # a walk that the fall ended reports it (status fell)
         if self.render_mode == "human":
             self.render()
         return self._get_obs(), reward, termination is not None, False, info
@@ -501,8 +505,6 @@ class ToroEnv(gym.Env, EzPickle):
         self._apply_command(command)
         if self.locomotion is not None:
             self.locomotion.before_step(self, command.base_goal)
-            if self.locomotion.relocated:
-                self._camera_obs = None  # the next observation shows the view from the new place
         elif command.base_goal is not None:
             raise ValueError(f"{type(self).__name__} has no locomotion layer; a command's base_goal must be None")
 
