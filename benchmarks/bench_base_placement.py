@@ -77,7 +77,8 @@ class DecisionProbe(GraspExpert):
         if rule is not None:
             return super().choose_base(ctx, grasps, selection, rule=rule)
         free = np.flatnonzero(selection.collision_free)
-        bases = {r: super().choose_base(ctx, grasps, selection, rule=r) for r in RULES}
+        choose = super().choose_base  # zero-argument super() does not work inside a comprehension (Python 3.11)
+        bases = {r: choose(ctx, grasps, selection, rule=r) for r in RULES}
         self.decision = {"grasps": grasps, "free": free, "bases": bases, "pelvis": ctx.readout.pelvis_pose(),
                          "q": command.chain_q(ctx), "target": ctx.target, "table": ctx.table, "ik": ctx.tools.ik}
         return None
