@@ -117,8 +117,7 @@ class HeadCamera:
         flags = self._renderer.scene.flags
         flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
         flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
-        fovy = np.radians(model.cam_fovy[self.cam_id])
-        self.focal = 0.5 * height / np.tan(0.5 * fovy)  # square pixels [px]
+        self.focal = float(camera_intrinsics(model, self.cam_id, width, height)[0, 0])  # square pixels [px]
         u = np.arange(width) + 0.5 - width / 2
         v = np.arange(height) + 0.5 - height / 2
         self._u, self._v = (a.ravel() for a in np.meshgrid(u, v))
