@@ -6,12 +6,12 @@ method reads the current simulation state and returns copies, so nothing a calle
 result changes the simulation.
 
 What it gives is what a real TORO measures or commands itself: joint angles (encoders), the
-pelvis pose (today the simulator's, standing in for the robot's state estimate; the
-walking/odometry issue replaces it), the poses that follow from them by forward kinematics (the
-TCP, the head camera, the collision spheres of its own body, the sole corners), the finger
-closure, and the controller targets it is following. It never gives an object's state: the
-configuration it reports has every non-robot body at the model's default, and the planning model
-names the object bodies that a collision checker must ignore.
+pelvis pose (the simulator's, standing in for the state estimate the controller runs on), its own
+drifting estimate of that pose from leg odometry and the IMU (:meth:`RobotReadout.odometry_pose`),
+the poses that follow from them by forward kinematics (the TCP, the head camera, the collision
+spheres of its own body, the sole corners), the finger closure, and the controller targets it is
+following. It never gives an object's state: the configuration it reports has every non-robot
+body at the model's default, and the planning model names the object bodies that a collision checker must ignore.
 """
 
 from __future__ import annotations
@@ -79,9 +79,9 @@ class RobotReadout:
     """
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, targets: Callable[[], Targets],
-                 object_prefix: str = "object") -> None:
+                 object_prefix: str = "object", odometry: Callable[[], np.ndarray] | None = None) -> None:
         m = model
-        self._model, self._data, self._targets = m, data, targets
+        self._model, self._data, self._targets, self._odometry = m, data, targets, odometry
         self._pelvis = m.body(C.BASE_BODY).id
         self._tcp = m.site(C.CHAIN_TIP).id
         self._camera = m.camera(C.HEAD_CAMERA).id
@@ -109,10 +109,22 @@ class RobotReadout:
         return mask
 
     def pelvis_pose(self) -> np.ndarray:
-        """Pose of the floating base (pelvis) in world, (4, 4). Today the simulator's pelvis pose,
-        standing in for the robot's state estimate (the walking/odometry issue replaces it)."""
+        """Pose of the floating base (pelvis) in world, (4, 4): the simulator's, standing in for the
+        state estimate the controller runs on (its frame is the one of the commands, the head cloud
+        and the planning model). The robot's own drifting estimate is :meth:`odometry_pose`."""
         d = self._data
         return _pose(d.xmat[self._pelvis], d.xpos[self._pelvis])
+
+    def odometry_pose(self) -> np.ndarray:
+        """The robot's own estimate of its pelvis pose in world, (4, 4): leg odometry and the IMU with
+        their drift (:class:`toro_envs.sensors.LegOdometry`; the world is the odometry frame at reset).
+
+        Raises:
+            ValueError: a readout made without an odometry.
+        """
+        if self._odometry is None:
+            raise ValueError("this readout was made without an odometry (pass odometry= to RobotReadout)")
+        return self._odometry()
 
     def base_se2(self) -> np.ndarray:
         """The pelvis pose of :meth:`pelvis_pose` in the floor plane, (x [m], y [m], yaw [rad])."""

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from toro_envs.spatial import matrix_to_se2, rot_z, se2_to_matrix
+
 #: Axial noise sigma_z = A + B (z - Z0)^2 [m] (Nguyen et al. 2012, TORO_SPEC.md).
 XTION_AXIAL_A, XTION_AXIAL_B, XTION_AXIAL_Z0 = 0.0012, 0.0019, 0.4
 
@@ -283,3 +285,141 @@ def fixed_size(points: np.ndarray, n: int, rng: np.random.Generator) -> tuple[np
     out[: len(idx)] = points[idx]
     mask[: len(idx)] = True
     return out, mask
+
+
+#: Leg odometry's position noise per step: sigma of each planar axis as a fraction of the pelvis'
+#: planar travel during the step's stance [1] (drawn at each change of the stance foot).
+ODOMETRY_XY_PER_M = 0.02
+#: Leg odometry's heading noise per step: sigma as a fraction of the stance's turn [1] ...
+ODOMETRY_YAW_PER_RAD = 0.02
+#: ... plus this much per metre of planar travel [rad/m] (the IMU's yaw drift while walking).
+ODOMETRY_YAW_PER_M = 0.005
+#: Draws are truncated at this many sigmas, so that the drift has a hard bound [1].
+ODOMETRY_TRUNCATION = 3.0
+#: Largest planar distance of the pelvis from its stance foot [m]: the lever of a heading error drawn at the foot.
+ODOMETRY_LEVER = 0.3
+#: The stance foot changes when it carries less than this fraction of the soles' total normal force [1].
+ODOMETRY_UNLOADED = 0.2
+
+
+class LegOdometry:
+    """The robot's own estimate of its pelvis pose, from what a robot has: leg odometry and the IMU.
+
+    Leg odometry: the stance foot is held where the estimate put it, and the pelvis follows from the
+    joint kinematics (the stance foot's pose relative to the pelvis, which the joint angles alone
+    fix); the stance foot is the sole that carries the load (the ankle force sensors,
+    :meth:`toro_envs.wbc.WholeBodyControl.sole_forces`), and it changes when it carries less than
+    :data:`ODOMETRY_UNLOADED` of the total: the new stance foot is then placed by the estimate. Roll
+    and pitch come from the IMU (gravity makes them observable, so they do not drift); the heading
+    from the legs.
+
+    Drift model (stated, seeded): at every change of the stance foot (one per step) the new stance
+    foot's planar pose gets an error drawn from a normal distribution truncated at
+    :data:`ODOMETRY_TRUNCATION` sigmas, with sigma = :data:`ODOMETRY_XY_PER_M` x the pelvis' planar
+    travel during the ending stance in x and y, and :data:`ODOMETRY_YAW_PER_RAD` x its turn +
+    :data:`ODOMETRY_YAW_PER_M` x its travel in yaw. Standing still there is no drift. Hence a hard
+    bound, :attr:`bound_xy` [m] and :attr:`bound_yaw` [rad]: the heading error is at most the sum of
+    the yaw draws' bounds, and the position error at most the sum of the position draws' bounds
+    (sqrt(2) x 3 sigma each) plus each yaw draw's bound times the pelvis' travel after it and
+    :data:`ODOMETRY_LEVER` (the lever arms; small angles).
+    A stance foot that slips is not seen by leg odometry and adds to the error beyond this bound.
+
+    A relocation without steps (the ``relocate`` mode's put-down, :meth:`moved`) is counted as the
+    motion that was asked for: a real robot does not know its landing error (that is what looking at
+    the table's tag again is for), so the estimate then differs from the truth by the landing error,
+    and the bounds grow by the mode's largest landing error given there.
+
+    The estimate starts at the true pelvis pose at reset (the odometry frame is the world at reset).
+
+    Args:
+        rng: the seeded generator of the drift draws.
+    """
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self._rng = rng
+        self._stance: int | None = None
+
+    def reset(self, pelvis: np.ndarray, feet: tuple[np.ndarray, np.ndarray], forces: np.ndarray) -> None:
+        """Starts at the true pelvis pose ``pelvis`` (4, 4) with the feet's poses (4, 4) each
+        (right, left) and their normal forces (2,) [N]."""
+        self._stance = int(np.argmax(forces))
+        self.pose = np.array(pelvis, dtype=float)
+        self._place_stance(pelvis, feet[self._stance])
+        self._since = matrix_to_se2(self.pose)  # the estimate at the last change of stance
+        self._bound_xy = self.bound_yaw = 0.0
+        self.steps = 0
+
+    @property
+    def bound_xy(self) -> float:
+        """The most the planar position estimate can be off by now [m] (the drift model's bound)."""
+        return self._bound_xy + self.bound_yaw * ODOMETRY_LEVER
+
+    def update(self, pelvis: np.ndarray, feet: tuple[np.ndarray, np.ndarray], forces: np.ndarray) -> None:
+        """One reading: the pelvis' measured pose ``pelvis`` (4, 4; only its roll and pitch are used,
+        the IMU's), the feet's poses (4, 4; only relative to ``pelvis`` are they used, the joint
+        kinematics) and the soles' normal forces (2,) [N]."""
+        if self._stance is None:
+            raise ValueError("LegOdometry.update before reset(); the env resets it with the scene")
+        total = float(forces.sum())
+        other = 1 - self._stance
+        if total > 0 and forces[self._stance] < ODOMETRY_UNLOADED * total and forces[other] > forces[self._stance]:
+            self._change_stance(pelvis, feet, other)
+        self.pose = self._pelvis_from(pelvis, feet[self._stance])
+
+    def moved(self, before: np.ndarray, goal: np.ndarray, pelvis: np.ndarray, feet: tuple[np.ndarray, np.ndarray],
+              forces: np.ndarray, landing_xy: float, landing_yaw: float) -> None:
+        """A relocation without steps from the pelvis pose ``before`` (4, 4, the controller's frame)
+        to the goal (x, y, yaw) asked for: the estimate moves by the asked motion; then it restarts
+        from the new stance (``pelvis``, ``feet``, ``forces`` as in :meth:`update`). ``landing_xy``
+        [m] and ``landing_yaw`` [rad] are the largest landing errors in x and y each, and in yaw
+        (added to the bounds)."""
+        rel = np.linalg.inv(se2_to_matrix(*matrix_to_se2(before))) @ se2_to_matrix(*goal)
+        believed = se2_to_matrix(*matrix_to_se2(se2_to_matrix(*matrix_to_se2(self.pose)) @ rel))
+        believed[:3, :3] = believed[:3, :3] @ _tilt(pelvis)  # the IMU's roll and pitch
+        believed[2, 3] = pelvis[2, 3]
+        self._stance = int(np.argmax(forces))
+        self.pose = believed
+        self._place_stance(pelvis, feet[self._stance])
+        self._since = matrix_to_se2(self.pose)
+        self._bound_xy += np.hypot(landing_xy, landing_xy) + self.bound_yaw * float(np.hypot(*rel[:2, 3]))
+        self.bound_yaw += landing_yaw
+
+    def _place_stance(self, pelvis: np.ndarray, foot: np.ndarray) -> None:
+        """The stance foot's estimated position (3,) and heading, from the estimate :attr:`pose` and the
+        foot's pose relative to the pelvis (kinematics)."""
+        self._foot_pos = self.pose[:3, :3] @ (pelvis[:3, :3].T @ (foot[:3, 3] - pelvis[:3, 3])) + self.pose[:3, 3]
+        self._foot_yaw = matrix_to_se2(self.pose)[2] + matrix_to_se2(foot)[2] - matrix_to_se2(pelvis)[2]
+
+    def _change_stance(self, pelvis: np.ndarray, feet: tuple[np.ndarray, np.ndarray], new: int) -> None:
+        """The new stance foot placed by the estimate, with the step's drift draw."""
+        self.pose = self._pelvis_from(pelvis, feet[self._stance])
+        self._place_stance(pelvis, feet[new])
+        now = matrix_to_se2(self.pose)
+        travel = float(np.hypot(*(now[:2] - self._since[:2])))
+        turn = abs(float(np.angle(np.exp(1j * (now[2] - self._since[2])))))
+        sigma_xy = ODOMETRY_XY_PER_M * travel
+        sigma_yaw = ODOMETRY_YAW_PER_RAD * turn + ODOMETRY_YAW_PER_M * travel
+        t = ODOMETRY_TRUNCATION
+        dx, dy, dyaw = np.clip(self._rng.standard_normal(3), -t, t) * (sigma_xy, sigma_xy, sigma_yaw)
+        self._foot_pos = self._foot_pos + (dx, dy, 0.0)  # the error is about the foot itself
+        self._foot_yaw += dyaw
+        self._bound_xy += np.sqrt(2) * t * sigma_xy + self.bound_yaw * travel
+        self.bound_yaw += t * sigma_yaw
+        self._stance, self._since = new, now
+        self.steps += 1
+
+    def _pelvis_from(self, pelvis: np.ndarray, foot: np.ndarray) -> np.ndarray:
+        """The pelvis estimate from the stance foot's estimate and the legs' kinematics: the heading
+        from the foot's heading relative to the pelvis, roll and pitch from the IMU (``pelvis``' own);
+        the position is the foot's minus the foot-to-pelvis vector of the kinematics turned by that
+        orientation (a foot that tilts on its edge moves the pelvis estimate only by what it moves)."""
+        yaw = self._foot_yaw - (matrix_to_se2(foot)[2] - matrix_to_se2(pelvis)[2])
+        out = np.eye(4)
+        out[:3, :3] = rot_z(yaw) @ _tilt(pelvis)
+        out[:3, 3] = self._foot_pos - out[:3, :3] @ (pelvis[:3, :3].T @ (foot[:3, 3] - pelvis[:3, 3]))
+        return out
+
+
+def _tilt(pose: np.ndarray) -> np.ndarray:
+    """The rotation of ``pose`` (4, 4) with its heading removed (its roll and pitch), (3, 3)."""
+    return rot_z(-matrix_to_se2(pose)[2]) @ pose[:3, :3]

@@ -26,7 +26,7 @@ from toro_envs import constants as C
 from toro_envs.command import Command
 from toro_envs.readout import RobotReadout
 from toro_envs.scene import Scene, SceneConfig, build_scene
-from toro_envs.sensors import XTION_FPS, DepthNoise, FrameClock, HeadCamera, fixed_size
+from toro_envs.sensors import XTION_FPS, DepthNoise, FrameClock, HeadCamera, LegOdometry, fixed_size
 from toro_envs.spatial import matrix_to_se2, quat_to_mat, quat_wxyz, rotvec_to_mat, se2_to_matrix
 from toro_envs.wbc import WholeBodyControl
 
@@ -229,6 +229,10 @@ class ToroEnv(gym.Env, EzPickle):
         self.episode: EpisodeState | None = None
         self.readout: RobotReadout | None = None
         self._camera: HeadCamera | None = None
+        self._rgb_camera: HeadCamera | None = None
+        #: The robot's own pose estimate (:class:`toro_envs.sensors.LegOdometry`, read through
+        #: ``readout.odometry_pose()``), made anew at every reset; None before the first.
+        self.odometry: LegOdometry | None = None
         self._renderer: mujoco.Renderer | None = None
         self._viewer = None
         self._sensor_rng = np.random.default_rng()
@@ -340,9 +344,10 @@ class ToroEnv(gym.Env, EzPickle):
     def _load_scene(self, scene: Scene, base_se2: np.ndarray, rng: np.random.Generator) -> None:
         """Compiles, places the robot at ``base_se2`` in ``stand`` (arm and waist angles perturbed by
         up to ``reset_noise_scale``) and lets it settle."""
-        if self._camera is not None:
-            self._camera.close()
-            self._camera = None
+        for cam in (self._camera, self._rgb_camera):
+            if cam is not None:
+                cam.close()
+        self._camera = self._rgb_camera = None
         self._camera_obs = None  # the first observation of the episode has a fresh frame
         self._frames.reset()
         if self._renderer is not None:
@@ -364,13 +369,16 @@ class ToroEnv(gym.Env, EzPickle):
         upper = self._upper_qpos  # waist and arms: the legs stay as they are so the feet stay flat
         d.qpos[upper] += rng.uniform(-1, 1, len(upper)) * self.reset_noise_scale
         mujoco.mj_forward(m, d)
-        self.readout = RobotReadout(m, d, lambda: self.targets)
+        self.readout = RobotReadout(m, d, lambda: self.targets, odometry=lambda: self.odometry.pose.copy())
         self.episode = EpisodeState(scene=scene, base_se2=np.asarray(base_se2, float).copy(),
                                     stand_posture=posture.copy())
         self._hold()
         d.qpos[self._neck_qpos] = self.wbc.neck_target  # start already looking there
         mujoco.mj_forward(m, d)
         self.wbc.step(self.targets, int(round(self.settle_time / PHYSICS_DT)))
+        # its own stream, spawned from the sensors' seed: the other draws stay as they were
+        self.odometry = LegOdometry(np.random.default_rng(self._sensor_rng.bit_generator.seed_seq.spawn(1)[0]))
+        self.odometry.reset(*self._odometry_reading())
 
     def _look_up_ids(self) -> None:
         """Addresses and ids of the model elements read during an episode, looked up once per compiled
@@ -387,6 +395,7 @@ class ToroEnv(gym.Env, EzPickle):
         self._torso = m.body(C.TORSO_BODY).id
         self._free_qpos, self._free_qvel = int(m.joint(C.FREE_JOINT).qposadr[0]), int(m.joint(C.FREE_JOINT).dofadr[0])
         self._tcp_site = m.site(C.CHAIN_TIP).id
+        self._sole_sites = [m.site(s).id for s in C.SOLE_SITES]
         #: qpos of the ``stand`` keyframe (nq,)
         self.stand_qpos = m.key_qpos[m.key(C.KEYFRAME).id].copy()
 
@@ -414,6 +423,17 @@ class ToroEnv(gym.Env, EzPickle):
         d.qpos[adr + 3 : adr + 7] = quat_wxyz(world[:3, :3])
         d.qvel[:] = 0.0
         mujoco.mj_forward(m, d)
+
+    def _odometry_reading(self) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray], np.ndarray]:
+        """What the leg odometry reads: the pelvis pose (its IMU's roll and pitch), the soles' poses
+        (right, left; used relative to the pelvis: the joint kinematics) and their normal forces [N]."""
+        d = self.data
+        feet = []
+        for site in self._sole_sites:
+            t = np.eye(4)
+            t[:3, :3], t[:3, 3] = d.site_xmat[site].reshape(3, 3), d.site_xpos[site]
+            feet.append(t)
+        return self.readout.pelvis_pose(), (feet[0], feet[1]), self.wbc.sole_forces()
 
     def base_se2(self) -> np.ndarray:
         """Current pelvis pose (x, y, yaw) in world."""
@@ -464,6 +484,7 @@ class ToroEnv(gym.Env, EzPickle):
                 self.locomotion.before_substep(self)
             self.wbc.apply(self.targets)
             mujoco.mj_step(self.model, self.data)
+        self.odometry.update(*self._odometry_reading())
 
     def _termination(self) -> str | None:
         """Why the episode ends (a fall), or None; a walk under way ends as ``"fell"``."""
@@ -504,7 +525,12 @@ class ToroEnv(gym.Env, EzPickle):
         :mod:`toro_envs.locomotion`). Per-substep work stays in ``_before_substep``."""
         self._apply_command(command)
         if self.locomotion is not None:
+            before = self.readout.pelvis_pose()
             self.locomotion.before_step(self, command.base_goal)
+            if self.locomotion.relocated:  # moved within before_step: a put-down without steps
+                self.odometry.moved(before, command.base_goal, *self._odometry_reading(),
+                                    landing_xy=getattr(self.locomotion, "positioning_error", 0.0) / 2,
+                                    landing_yaw=getattr(self.locomotion, "yaw_error", 0.0))
         elif command.base_goal is not None:
             raise ValueError(f"{type(self).__name__} has no locomotion layer; a command's base_goal must be None")
 
@@ -637,6 +663,18 @@ class ToroEnv(gym.Env, EzPickle):
             return pts.astype(np.float32), np.ones(len(pts), dtype=bool)
         return fixed_size(pts, n, self._sensor_rng)
 
+    #: Size of :meth:`head_rgb`'s image [px]: the Xtion's RGB stream (640 x 480).
+    HEAD_RGB_SIZE = (640, 480)
+
+    def head_rgb(self) -> np.ndarray:
+        """The head camera's RGB image (480, 640, 3) uint8 at the Xtion's colour resolution
+        (:data:`HEAD_RGB_SIZE`), rendered now, on request (e.g. to find a table's AprilTag). Its own
+        renderer, made at the first call of a scene: the observations' camera and speed stay as they are.
+        Its intrinsics: :func:`toro_envs.sensors.camera_intrinsics` at this size."""
+        if self._rgb_camera is None:
+            self._rgb_camera = HeadCamera(self.model, C.HEAD_CAMERA, *self.HEAD_RGB_SIZE, color=True)
+        return self._rgb_camera.rgb(self.data)
+
     # --- rendering --------------------------------------------------------------------------------
     def render(self):
         if self.render_mode is None:
@@ -666,10 +704,10 @@ class ToroEnv(gym.Env, EzPickle):
         return self._renderer.render().copy()
 
     def close(self) -> None:
-        for r in (self._camera, self._renderer):
+        for r in (self._camera, self._rgb_camera, self._renderer):
             if r is not None:
                 r.close()
-        self._camera = self._renderer = None
+        self._camera = self._rgb_camera = self._renderer = None
         if self._viewer is not None:
             self._viewer.close()
             self._viewer = None
