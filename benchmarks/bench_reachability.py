@@ -2,9 +2,9 @@
 
 Measured in one run, each vectorized query beside a plain per-query Python loop:
 
-* build: the shipped map's settings rebuilt into a temporary file (goal <= 3 min on 2 cores),
+* build: the shipped map's settings rebuilt into a temporary file (goal <= 5 min on 2 cores),
   and whether the result is bit-identical to the shipped map (the build is deterministic);
-* file size of the shipped map;
+* file size of the shipped map (goal <= 20 MB);
 * single-pose reachability (goal >= 20,000 queries per ms; the paper reports about 2,000), for
   random poses in the workspace's bounding box (cache-unfriendly) and for grasp-like poses in a
   20 cm region, vectorized vs. ``is_reachable`` called once per pose;
@@ -13,9 +13,10 @@ Measured in one run, each vectorized query beside a plain per-query Python loop:
   ``capability_numpy``; the default paths are compiled with numba), and whether the compiled
   verdicts equal the reference's on the timed poses;
 * the cube query of base placement (20 cm cube), vectorized vs. looped;
-* accuracy: coverage (fresh FK poses reported reachable) and agreement with pinocchio IK on
-  1000 random poses in the workspace's bounding box;
-* the Fig. 6-like pictures.
+* accuracy: coverage (fresh FK poses reported reachable, goal >= 99 %) and agreement with
+  pinocchio IK on 1000 random poses in the workspace's bounding box (goal >= 96 %, issue 16 item 5);
+* the Fig. 6-like pictures;
+* a last table of every number against its goal (:data:`GOALS`), also in the JSON.
 
 Usage: ``python benchmarks/bench_reachability.py [--out benchmarks/results/reachability.json]
 [--skip-build] [--ik-poses 1000]``.
@@ -37,11 +38,40 @@ import pinocchio as pin
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from expert.evaluate import wilson  # noqa: E402
 from reachability import BatchChainFK, CapabilityMap, ChainIK, body_model_from_mjcf  # noqa: E402
 from reachability.build import TORO_LINKS, TORO_OBSTACLES, BuildSettings, build_map  # noqa: E402
 from reachability.maps import MANIPULATION_CHAIN, random_poses, shipped_map_path, toro_model_path  # noqa: E402
 from reachability.plots import write_figures  # noqa: E402
 from toro_envs.provenance import provenance  # noqa: E402
+
+#: Goals of issue 16 item 5: name -> (bound, "min" or "max", unit).
+GOALS = {
+    "agreement_with_ik": (0.96, "min", "fraction"),
+    "fk_reported_reachable": (0.99, "min", "fraction"),
+    "build_seconds": (300.0, "max", "s on 2 cores"),
+    "file_mb": (20.0, "max", "MB"),
+    "is_reachable_per_ms": (20_000.0, "min", "queries/ms, random poses, 1 M vectorized"),
+}
+
+
+def goal_rows(result: dict) -> list[dict]:
+    """Each measured number of :data:`GOALS` beside its goal and whether it is met (absent numbers:
+    ``value`` None, not met)."""
+    values = {
+        "agreement_with_ik": result["accuracy"]["agreement_with_ik"],
+        "fk_reported_reachable": result["accuracy"]["fk_reported_reachable"],
+        "build_seconds": result.get("build", {}).get("seconds"),
+        "file_mb": result["map"]["bytes"] / 1e6,
+        "is_reachable_per_ms": result["queries"][0]["vectorized_per_ms"],
+    }
+    rows = []
+    for name, (bound, kind, unit) in GOALS.items():
+        v = values[name]
+        met = v is not None and (v >= bound if kind == "min" else v <= bound)
+        rows.append({"name": name, "value": v, "goal": f"{'>=' if kind == 'min' else '<='} {bound:g}", "unit": unit,
+                     "met": bool(met)})
+    return rows
 
 
 def best_of(fn, repeats: int = 5) -> tuple[float, float]:
@@ -112,7 +142,8 @@ def main(argv: list[str] | None = None) -> int:
             size = built.save(Path(tmp) / "m.npz").stat().st_size
         same = built.shape == cmap.shape and np.array_equal(built.bits(), cmap.bits())
         result["build"] = {"seconds": seconds, "workers": args.workers, "samples": built.build_info["samples"],
-                           "bytes": size, "identical_to_shipped": bool(same), "goal_seconds": 180,
+                           "bytes": size, "identical_to_shipped": bool(same), "goal_seconds": GOALS["build_seconds"][0],
+                           "load_average_after": os.getloadavg()[0],
                            "coverage": built.build_info["coverage"]}
         del built
 
@@ -169,13 +200,15 @@ def main(argv: list[str] | None = None) -> int:
     ik_ok = ik.reachable(ik_poses, rng)
     ik_seconds = time.perf_counter() - t
     map_ok = cmap.is_reachable(ik_poses)
+    agree = int(np.sum(ik_ok == map_ok))
     result["accuracy"] = {
         "fk_poses": len(q),
         "fk_reported_reachable": fk_cov,
         "ik_poses": args.ik_poses,
         "ik_settings": ik.settings.__dict__,
         "ik_seconds": ik_seconds,
-        "agreement_with_ik": float(np.mean(ik_ok == map_ok)),
+        "agreement_with_ik": agree / args.ik_poses,
+        "agreement_with_ik_95ci": list(wilson(agree, args.ik_poses)),
         "ik_reachable": int(ik_ok.sum()),
         "map_reachable": int(map_ok.sum()),
         "both_reachable": int((ik_ok & map_ok).sum()),
@@ -192,7 +225,7 @@ def main(argv: list[str] | None = None) -> int:
     if "build" in result:
         b = result["build"]
         print(f"build: {b['seconds']:.1f} s with {b['workers']} workers for {b['samples'] / 1e6:.0f} M samples "
-              f"(goal <= 180 s), identical to shipped: {b['identical_to_shipped']}")
+              f"(goal <= 300 s), identical to shipped: {b['identical_to_shipped']}")
     print(f"\nload average before/after the query timing: {load_before} / {os.getloadavg()[0]:.2f} "
           f"on {os.cpu_count()} CPUs (wall-clock rates suffer when other processes run; CPU-time rates less)")
     print(f"{'query':58s} {'vectorized/ms':>14s} {'(CPU time)':>11s} {'loop/ms':>9s} {'speedup':>8s}")
@@ -203,7 +236,13 @@ def main(argv: list[str] | None = None) -> int:
     a = result["accuracy"]
     print(f"\nfresh FK poses reported reachable: {a['fk_reported_reachable']:.4f} of {a['fk_poses']}")
     print(f"agreement with pinocchio IK on {a['ik_poses']} random poses: {a['agreement_with_ik']:.4f} "
+          f"(95 % interval {a['agreement_with_ik_95ci'][0]:.3f}-{a['agreement_with_ik_95ci'][1]:.3f}) "
           f"(IK {a['ik_reachable']}, map {a['map_reachable']}, both {a['both_reachable']}; {a['ik_seconds']:.0f} s)")
+    result["goals"] = goal_rows(result)
+    print(f"\n{'number':24s} {'value':>12s} {'goal':>10s}  met  unit")
+    for g in result["goals"]:
+        v = "-" if g["value"] is None else f"{g['value']:12,.4g}"
+        print(f"{g['name']:24s} {v:>12s} {g['goal']:>10s}  {'yes' if g['met'] else 'NO ':3s}  {g['unit']}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2, default=float) + "\n")
     print(f"\nwrote {args.out}")
