@@ -3,8 +3,9 @@
 The controller runs at every 1 ms physics step, and its numerics are many small products
 (6-vectors, 3x3 rotations, an 18 x 25 Jacobian stack): in numpy each costs a microsecond of call
 overhead, more than its arithmetic. These kernels do the same maths in one compiled call per
-tick; pinocchio still computes the kinematics, M^-1 and the Jacobians, and piqp still solves the
-wrench QP when the closed form does not meet the contact model. The reference form of every step
+tick; :mod:`controllers._dynamics` computes the kinematics, the Jacobians and the factors of M
+before it, and piqp still solves the wrench QP when the closed form does not meet the contact
+model. The reference form of every step
 is the method of the same name in :mod:`controllers.balancing` (tests compare the two).
 
 The kernels take their buffers, constants and state packed in two flat workspaces and one array per
@@ -34,6 +35,8 @@ from typing import NamedTuple
 
 import numpy as np
 from numba import njit
+
+from controllers._dynamics import solve
 
 TICK_DONE, TICK_NEEDS_QP, TICK_BAD_STATE, TICK_BAD_TARGETS = 0, 1, 2, 3
 N_GAINS_FIXED = 41
@@ -155,7 +158,7 @@ def _take_off(rhs: np.ndarray, w: np.ndarray, pose: np.ndarray, com: np.ndarray)
 
 @njit(**_JIT)
 def tick(q: np.ndarray, v: np.ndarray, contacts: np.ndarray, jfull: np.ndarray, jcom: np.ndarray, com: np.ndarray,
-         poses: np.ndarray, minv: np.ndarray, t_com: np.ndarray, t_com_vel: np.ndarray, t_base_rot: np.ndarray,
+         poses: np.ndarray, ld: np.ndarray, t_com: np.ndarray, t_com_vel: np.ndarray, t_base_rot: np.ndarray,
          t_base_omega: np.ndarray, t_com_acc: np.ndarray, t_hands: np.ndarray, t_hand_vels: np.ndarray,
          t_posture: np.ndarray, ws: np.ndarray, iws: np.ndarray, pat: np.ndarray) -> int:
     """One controller tick up to the wrench distribution, and the torques when the closed form holds.
@@ -166,7 +169,8 @@ def tick(q: np.ndarray, v: np.ndarray, contacts: np.ndarray, jfull: np.ndarray, 
         jfull: pinocchio's joint Jacobians in world (data.J), (6, nv).
         jcom: CoM Jacobian (3, nv); com: CoM (3,) [m].
         poses: frame placements (E, 4, 4) of the E = k + h end-effectors, feet then hands.
-        minv: M^-1 (nv, nv), upper triangle valid (pinocchio's computeMinverse).
+        ld: the factors L^T D L of M (nv, nv) (:func:`controllers._dynamics.terms`), read only by
+            the dynamically consistent projector.
         t_*: the targets; t_com_acc (3,) the CoM acceleration feedforward [m/s^2], t_hands (h, 4, 4),
             t_hand_vels (h, 6), t_posture (n,). The targets of feet out of the QP are in the
             workspace (``foot_target``, ``foot_twist``, ``foot_mode``).
@@ -335,12 +339,12 @@ def tick(q: np.ndarray, v: np.ndarray, contacts: np.ndarray, jfull: np.ndarray, 
         worst = max(worst, t)
     if worst > wk.gains[26]:
         return TICK_NEEDS_QP
-    finish(q, v, contacts, poses, minv, t_posture, ws, iws)
+    finish(q, v, contacts, poses, ld, t_posture, ws, iws)
     return TICK_DONE
 
 
 @njit(**_JIT)
-def finish(q: np.ndarray, v: np.ndarray, contacts: np.ndarray, poses: np.ndarray, minv: np.ndarray,
+def finish(q: np.ndarray, v: np.ndarray, contacts: np.ndarray, poses: np.ndarray, ld: np.ndarray,
            t_posture: np.ndarray, ws: np.ndarray, iws: np.ndarray) -> None:
     """Eq. (9) from the sole-frame foot wrenches in the workspace: tau = -J^T F - N tau_null, clipped.
 
@@ -375,17 +379,18 @@ def finish(q: np.ndarray, v: np.ndarray, contacts: np.ndarray, poses: np.ndarray
         dq = v[iw.idx[a]]
         tau0[a] = nul[a] * (q[iw.idx[n + a]] - t_posture[a]) + dmp[a] * dq
     # N tau0 = tau0 - J^T (J W J^T)^-1 J W tau0, W the actuated block of M^-1 (or I)
-    jbt = np.ascontiguousarray(wk.jb.T)
-    if wk.gains[25] != 0.0:
-        wmat = np.empty((n, n))
-        for a in range(n):
-            ia = iw.idx[a]
-            for b in range(n):
-                ib = iw.idx[b]
-                wmat[a, b] = minv[ia, ib] if ia <= ib else minv[ib, ia]
-        wb = np.dot(wmat, jbt)  # (n, 6 E); BLAS beats loops here (measured)
+    if wk.gains[25] != 0.0:  # W J^T column by column: M^-1 on the actuated entries (sparse solves)
+        wb = np.empty((n, rows))
+        col = np.empty(v.shape[0])
+        for r in range(rows):
+            col[:] = 0.0
+            for a in range(n):
+                col[iw.idx[a]] = wk.jb[r, a]
+            solve(ld, iw.dof_parent, col)
+            for a in range(n):
+                wb[a, r] = col[iw.idx[a]]
     else:
-        wb = jbt
+        wb = np.ascontiguousarray(wk.jb.T)
     gram = np.dot(wk.jb, wb)  # (6 E, 6 E)
     y = np.dot(tau0, wb)  # (6 E,) = J W tau0
     if not chol_solve(gram, y):  # a singular stack: least squares
@@ -439,10 +444,12 @@ class Workspace(NamedTuple):
 
 class IntWorkspace(NamedTuple):
     """Views of the int workspace (:func:`iws_views`): ``idx`` (2 n), the actuated joints' velocity
-    then configuration indices; ``masks`` (E, nv), 1 where a velocity entry moves end-effector e."""
+    then configuration indices; ``masks`` (E, nv), 1 where a velocity entry moves end-effector e;
+    ``dof_parent`` (nv), the parent dof of each dof in the tree (-1 at the root), for M's factors."""
 
     idx: np.ndarray
     masks: np.ndarray
+    dof_parent: np.ndarray
 
 
 class Pattern(NamedTuple):
@@ -519,7 +526,8 @@ def ws_views(ws: np.ndarray, n: int, k: int, e_count: int, nv: int) -> Workspace
 @njit(**_JIT)
 def iws_views(iws: np.ndarray, n: int, e_count: int, nv: int) -> IntWorkspace:
     """The :class:`IntWorkspace` views of the flat int workspace iws."""
-    return IntWorkspace(iws[: 2 * n], iws[2 * n : 2 * n + e_count * nv].reshape((e_count, nv)))
+    masks_end = 2 * n + e_count * nv
+    return IntWorkspace(iws[: 2 * n], iws[2 * n : masks_end].reshape((e_count, nv)), iws[masks_end : masks_end + nv])
 
 
 @njit(**_JIT)

@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from controllers import _kernels
+from controllers import _dynamics, _kernels
 from controllers.config import BalancingConfig
 from controllers.wrench_qp import WRENCH, WrenchQP, WrenchSolution, WrenchSolver, build_wrench_qp
 
@@ -266,7 +266,7 @@ class BalancingController:
         self._tau, self._x, self._foot_hold = wk.tau, wk.x, wk.hold
         wk.tau_lo[:], wk.tau_up[:], wk.mg0[:] = -self.torque_limits, self.torque_limits, self.mass * self.g0
         wk.gains[:] = _kernels.pack_gains(config, self.solver.tol, self.mass)
-        self._iws = np.zeros(2 * self.n + n_ee * model.nv, dtype=np.int64)
+        self._iws = np.zeros(2 * self.n + n_ee * model.nv + model.nv, dtype=np.int64)
         iw = _kernels.iws_views(self._iws, self.n, n_ee, model.nv)
         iw.idx[:] = np.concatenate([self.v_idx, self.q_idx])
         for e, fid in enumerate(self._ee_ids):  # the velocity entries that move each end-effector
@@ -274,10 +274,13 @@ class BalancingController:
                 if jid > 0:
                     joint = model.joints[jid]
                     iw.masks[e, joint.idx_v : joint.idx_v + joint.nv] = 1
+        # the rigid-body terms of a tick (controllers._dynamics, the same as pinocchio's), written in place
+        self._dyn_ints, self._dyn_floats = _dynamics.model_constants(model, self._ee_ids)
+        iw.dof_parent[:] = self._dyn_ints[-model.nv :]
         self._poses = np.zeros((n_ee, 4, 4))
-        # pinocchio's data arrays are views of its C++ buffers (eigenpy returns internal references),
-        # updated in place by every call: held once instead of looked up every tick
-        self._pin_arrays = (self.data.J, self.data.Jcom, self.data.com[0], self.data.Minv)
+        self._terms = (np.zeros((6, model.nv)), np.zeros((3, model.nv)), np.zeros(3), self._poses,
+                       np.zeros((model.nv, model.nv)))
+        self._njoints = model.njoints
         self._landed = np.ones(k, dtype=bool)  # contact plan: which feet have landed (FootTarget)
         self._planned = False  # whether the last tick ran under a contact plan
         self._bounds = np.zeros((2, k))  # the plan's normal force bounds of this tick (f_min, f_max) [N]
@@ -412,14 +415,15 @@ class BalancingController:
         its lift-off pose), so eq. (9) is one product ``tau = -J^T F`` over the stack and the
         null-space projector always sees the same J.
 
-        pinocchio computes the kinematics, M^-1 and the Jacobians; the arithmetic between them is
-        one compiled call (:mod:`controllers._kernels`), and piqp solves the wrench QP on the ticks
-        where its closed-form minimum violates the contact model.
+        The kinematics, the Jacobians and the factors of M (pinocchio's quantities of the methods
+        above, from the same model) are one compiled call (:mod:`controllers._dynamics`), the
+        arithmetic after them another (:mod:`controllers._kernels`), and piqp solves the wrench QP on
+        the ticks where its closed-form minimum violates the contact model.
 
         Raises:
             ValueError: a state or target of wrong shape or with NaN/inf, or a bad contact plan.
         """
-        m, d, c = self.model, self.data, self.config
+        m = self.model
         q, v = state.q, state.v
         contacts = state.contacts
         if not (isinstance(contacts, np.ndarray) and contacts.dtype == bool):
@@ -433,13 +437,8 @@ class BalancingController:
             raise ValueError(f"state.contacts must have shape ({self._k},)")
         t = self._kernel_targets(targets)
 
-        pin.jacobianCenterOfMass(m, d, q, False)  # :meth:`kinematics`, with the placements kept
-        poses = self._poses
-        for i, fid in enumerate(self._ee_ids):
-            poses[i] = pin.updateFramePlacement(m, d, fid).homogeneous
-        if c.dynamic_projector:
-            pin.computeMinverse(m, d, q)  # upper triangle only; the kernel reads it so
-        jac, jcom, com, minv = self._pin_arrays
+        jac, jcom, com, poses, ld = terms = self._terms  # :meth:`kinematics` and M's factors, compiled
+        _dynamics.terms(q, self._dyn_ints, self._dyn_floats, self._njoints, *terms)
         bounds = None
         if targets.feet is not None:
             contacts, bounds = self._plan(targets.feet, state, contacts)
@@ -448,12 +447,12 @@ class BalancingController:
         pattern = self._patterns.get(contacts.tobytes() + (b"" if bounds is None else b"b")) \
             or self._pattern(contacts, bounds is not None)
         pat = pattern["pat"] if bounds is None else self._bounded_pattern(pattern, contacts, bounds)
-        code = _kernels.tick(q, v, contacts, jac, jcom, com, poses, minv, *t, self._ws, self._iws, pat)
+        code = _kernels.tick(q, v, contacts, jac, jcom, com, poses, ld, *t, self._ws, self._iws, pat)
         if code == _kernels.TICK_NEEDS_QP:
             qp = self._qp_from_buffers(pattern, pat)
             solution = self.solver.solve(qp, closed_form=False)
             self._x[:] = solution.x
-            _kernels.finish(q, v, contacts, poses, minv, t[-1], self._ws, self._iws)
+            _kernels.finish(q, v, contacts, poses, ld, t[-1], self._ws, self._iws)
         elif code == _kernels.TICK_BAD_STATE:
             raise ValueError(f"state.q must be finite with shape ({m.nq},) and state.v with shape ({m.nv},)")
         elif code == _kernels.TICK_BAD_TARGETS:
