@@ -275,6 +275,24 @@ def solve(ld: np.ndarray, dof_parent: np.ndarray, x: np.ndarray) -> None:
 
 
 @njit(**_JIT)
+def solve_lt_scaled(ld: np.ndarray, dof_parent: np.ndarray, z: np.ndarray) -> None:
+    """z (nv, c) <- D^-1/2 L^-T z in place, for M = L^T D L factored by :func:`factor`: then
+    z^T z = z0^T M^-1 z0 for the original z0 (a Gram matrix of M^-1 without forming it)."""
+    n, cols = z.shape
+    for k in range(n - 1, -1, -1):
+        i = dof_parent[k]
+        while i >= 0:
+            a = ld[k, i]
+            for c in range(cols):
+                z[i, c] -= a * z[k, c]
+            i = dof_parent[i]
+    for k in range(n):
+        s = 1.0 / math.sqrt(ld[k, k])
+        for c in range(cols):
+            z[k, c] *= s
+
+
+@njit(**_JIT)
 def _quat_matrix(x: float, y: float, z: float, w: float, r: np.ndarray) -> None:
     """r (3, 3) = the rotation matrix of a unit quaternion given (x, y, z, w) (pinocchio's order)."""
     r[0, 0], r[0, 1], r[0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)

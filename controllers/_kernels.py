@@ -36,7 +36,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from controllers._dynamics import solve
+from controllers._dynamics import solve_lt_scaled
 
 TICK_DONE, TICK_NEEDS_QP, TICK_BAD_STATE, TICK_BAD_TARGETS = 0, 1, 2, 3
 N_GAINS_FIXED = 41
@@ -378,23 +378,29 @@ def finish(q: np.ndarray, v: np.ndarray, contacts: np.ndarray, poses: np.ndarray
         wk.tau_raw[a] = t
         dq = v[iw.idx[a]]
         tau0[a] = nul[a] * (q[iw.idx[n + a]] - t_posture[a]) + dmp[a] * dq
-    # N tau0 = tau0 - J^T (J W J^T)^-1 J W tau0, W the actuated block of M^-1 (or I)
-    if wk.gains[25] != 0.0:  # W J^T column by column: M^-1 on the actuated entries (sparse solves)
-        wb = np.empty((n, rows))
-        col = np.empty(v.shape[0])
-        for r in range(rows):
-            col[:] = 0.0
-            for a in range(n):
-                col[iw.idx[a]] = wk.jb[r, a]
-            solve(ld, iw.dof_parent, col)
-            for a in range(n):
-                wb[a, r] = col[iw.idx[a]]
+    # N tau0 = tau0 - J^T (J W J^T)^-1 J W tau0, W the actuated block of M^-1 (or I). With
+    # M^-1 = L^-1 D^-1 L^-T (controllers._dynamics), J W J^T = Z^T Z and J W tau0 = Z^T z0 for
+    # [Z | z0] = D^-1/2 L^-T S^T [J^T | tau0], S^T placing the actuated entries among the nv
+    if wk.gains[25] != 0.0:
+        nv = v.shape[0]
+        zj = np.zeros((nv, rows))
+        z0 = np.zeros((nv, 1))
+        for a in range(n):
+            ia = iw.idx[a]
+            for r in range(rows):
+                zj[ia, r] = wk.jb[r, a]
+            z0[ia, 0] = tau0[a]
+        solve_lt_scaled(ld, iw.dof_parent, zj)
+        solve_lt_scaled(ld, iw.dof_parent, z0)
+        gram = np.dot(zj.T, zj)  # (6 E, 6 E); BLAS beats loops here (measured)
+        y = np.dot(zj.T, z0)[:, 0]  # (6 E,) = J W tau0
     else:
-        wb = np.ascontiguousarray(wk.jb.T)
-    gram = np.dot(wk.jb, wb)  # (6 E, 6 E)
-    y = np.dot(tau0, wb)  # (6 E,) = J W tau0
-    if not chol_solve(gram, y):  # a singular stack: least squares
-        y = np.linalg.lstsq(np.dot(wk.jb, wb), np.dot(tau0, wb))[0]
+        gram = np.dot(wk.jb, wk.jb.T)
+        y = np.dot(wk.jb, tau0)
+    x = y.copy()
+    if not chol_solve(gram.copy(), x):  # a singular stack: least squares
+        x = np.linalg.lstsq(gram, y)[0]
+    y = x
     for a in range(n):
         t = 0.0
         for r in range(rows):

@@ -120,7 +120,7 @@ class StateMap:
 
     def from_mj_into(self, qpos: np.ndarray, qvel: np.ndarray, q: np.ndarray, v: np.ndarray) -> None:
         """:meth:`from_mj` written into the caller's q (nq_pin,) and v (nv_pin,) (no allocation)."""
-        _mj_to_pin(qpos, qvel, self.qpos_root, self.qvel_root, self.qpos_idx, self.qvel_idx, q, v)
+        mj_to_pin_into(qpos, qvel, self.qpos_root, self.qvel_root, self.qpos_idx, self.qvel_idx, q, v)
 
     def v_from_mj(self, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
         """pinocchio velocity (nv_pin,) from MuJoCo ``qpos``, ``qvel`` (linear part to the body frame)."""
@@ -218,7 +218,7 @@ class Robot:
 
 
 @njit(cache=True, nogil=True)
-def _mj_to_pin(qpos: np.ndarray, qvel: np.ndarray, a: int, b: int, qpos_idx: np.ndarray, qvel_idx: np.ndarray,
+def mj_to_pin_into(qpos: np.ndarray, qvel: np.ndarray, a: int, b: int, qpos_idx: np.ndarray, qvel_idx: np.ndarray,
                q: np.ndarray, v: np.ndarray) -> None:
     """:meth:`StateMap.from_mj` into q (nq,), v (nv,): quaternion to (x, y, z, w) last, and the
     free joint's world-frame linear velocity to the body frame (R^T of the unit quaternion)."""

@@ -10,6 +10,7 @@ action and the simulator; grip and gaze reach the servos once per env step throu
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import mujoco
@@ -17,8 +18,9 @@ import numpy as np
 from numba import njit
 
 from controllers import BalancingConfig, BalancingController, FingerController, RobotState, Targets
+from controllers.fingers import finger_targets
 from toro_envs import constants as C
-from toro_envs.robot import Robot
+from toro_envs.robot import Robot, mj_to_pin_into
 
 
 def default_config(**overrides) -> BalancingConfig:
@@ -44,7 +46,10 @@ class WholeBodyControl:
         self.controller = BalancingController(self.pin_model, config or default_config(),
                                               torque_limits=self.robot.torque_limits)
         act = self.robot.finger_actuator_ids
-        self.fingers = {s: FingerController(np.zeros(6), model.actuator_ctrlrange[act[s], 1]) for s in C.SIDES}
+        # the fingers' states (closure level, thumb rotation) side by side, for the compiled tick
+        self._finger_state = np.zeros((len(C.SIDES), 2))
+        self.fingers = {s: FingerController(np.zeros(6), model.actuator_ctrlrange[act[s], 1],
+                                            state=self._finger_state[i]) for i, s in enumerate(C.SIDES)}
         self.foot_geoms = np.array([model.geom(f"{s}_foot_col").id for s in C.SIDES])
         self.corner_sites = np.array([[model.site(f"{s}_sole_{c}").id for c in ("fl", "fr", "br", "bl")]
                                       for s in C.SIDES])
@@ -56,10 +61,15 @@ class WholeBodyControl:
         self._neck_range = model.jnt_range[[model.joint(j).id for j in C.NECK_JOINTS]].copy()
         self.thumb_rot = {s: 0.0 for s in C.SIDES}
         self.last_tau = np.zeros(len(C.BODY_JOINTS))
-        # actuator addresses in ctrl: slices where contiguous (cheaper to write every tick)
-        self._body_ctrl = _as_slice(self.robot.body_actuator_ids)
-        self._neck_ctrl = _as_slice(self.robot.neck_actuator_ids)
-        self._finger_ctrl = {s: _as_slice(act[s]) for s in C.SIDES}
+        # what the compiled tick writes: ctrl addresses (body, neck, then each hand's fingers) and the
+        # finger law's constants (open targets, span, largest level change per physics step)
+        self._ctrl_idx = np.concatenate([self.robot.body_actuator_ids, self.robot.neck_actuator_ids,
+                                         *(act[s] for s in C.SIDES)]).astype(np.intp)
+        fingers = [self.fingers[s] for s in C.SIDES]
+        self._finger_law = (np.array([f.open for f in fingers]), np.array([f.span for f in fingers]),
+                            np.array([f.rate * self.dt for f in fingers]))
+        self._finger_cmd = np.zeros((len(C.SIDES), 2))  # grip, thumb rotation per hand
+        self._qpos, self._qvel, self._ctrl = data.qpos, data.qvel, data.ctrl  # views, fixed for data's life
         # geom id -> which sole it is, so that contacts() is one lookup over the contact list
         self._sole_of_geom = np.zeros((model.ngeom, len(C.SIDES)), dtype=bool)
         self._sole_of_geom[self.foot_geoms, np.arange(len(C.SIDES))] = True
@@ -94,14 +104,12 @@ class WholeBodyControl:
         return RobotState(*self.smap.from_mj(d.qpos, d.qvel), self.contacts(), self.sole_forces() if forces else None)
 
     def _read_state(self, forces: bool) -> RobotState:
-        """:meth:`state` written into the buffers of ``self._state`` (the per-tick path of :meth:`apply`)."""
-        d, st = self.data, self._state
-        self.smap.from_mj_into(d.qpos, d.qvel, st.q, st.v)
-        contacts = st.contacts
-        contacts[:] = False
+        """:meth:`state` written into the buffers of ``self._state`` (the per-tick path of :meth:`apply`):
+        the state conversion and the soles' contact flags in one compiled call."""
+        d, st, sm = self.data, self._state, self.smap
         n = d.ncon
-        if n:
-            _sole_contacts(d.contact.geom, n, self._sole_of_geom, contacts)
+        _read_tick(self._qpos, self._qvel, d.contact.geom if n else _NO_CONTACTS, n, sm.qpos_root, sm.qvel_root,
+                   sm.qpos_idx, sm.qvel_idx, self._sole_of_geom, st.q, st.v, st.contacts)
         st.foot_forces = self.sole_forces() if forces else None
         return st
 
@@ -131,6 +139,7 @@ class WholeBodyControl:
             if not 0.0 <= float(level) <= 1.0:  # also refuses NaN
                 raise ValueError(f"grip level for hand {side!r} must be in [0, 1] (0 open, 1 closed), got {level!r}")
             self.grip[side] = float(level)
+            self._finger_cmd[C.SIDES.index(side), 0] = float(level)
 
     def look_at(self, point: np.ndarray) -> None:
         """Neck servo targets that point the head camera at a world point [m] (yaw, then pitch),
@@ -152,13 +161,14 @@ class WholeBodyControl:
         Returns:
             the body-joint torques (25,) [N m].
         """
-        d, controller = self.data, self.controller
+        controller = self.controller
         tau = controller.compute(self._read_state(controller.needs_foot_forces(targets.feet)), targets)
-        ctrl = d.ctrl
-        ctrl[self._body_ctrl] = tau
-        ctrl[self._neck_ctrl] = self.neck_target
-        for s in C.SIDES:
-            ctrl[self._finger_ctrl[s]] = self.fingers[s].compute(self.grip[s], self.thumb_rot[s], self.dt)
+        cmd, thumb = self._finger_cmd, self.thumb_rot
+        right, left = thumb["r"], thumb["l"]  # C.SIDES order
+        if not (math.isfinite(right) and math.isfinite(left)):
+            raise ValueError(f"thumb rotation targets must be finite [rad], got {thumb!r}")
+        cmd[0, 1], cmd[1, 1] = right, left
+        _write_tick(self._ctrl, self._ctrl_idx, tau, self.neck_target, self._finger_state, *self._finger_law, cmd)
         self.last_tau = tau
         return tau
 
@@ -169,11 +179,39 @@ class WholeBodyControl:
             mujoco.mj_step(self.model, self.data)
 
 
-def _as_slice(ids: np.ndarray) -> slice | np.ndarray:
-    """A slice equal to the index array ids when they are consecutive, else ids."""
-    if len(ids) and np.array_equal(ids, np.arange(ids[0], ids[0] + len(ids))):
-        return slice(int(ids[0]), int(ids[0]) + len(ids))
-    return ids
+_NO_CONTACTS = np.zeros((0, 2), dtype=np.int32)  # d.contact.geom's type, for a tick without contacts
+
+
+@njit(cache=True, nogil=True)
+def _read_tick(qpos: np.ndarray, qvel: np.ndarray, geom: np.ndarray, n: int, a: int, b: int, qpos_idx: np.ndarray,
+               qvel_idx: np.ndarray, sole_of_geom: np.ndarray, q: np.ndarray, v: np.ndarray,
+               contacts: np.ndarray) -> None:
+    """The controller's state of a tick: pinocchio (q, v) from (qpos, qvel) (:meth:`StateMap.from_mj_into`,
+    root addresses a, b) and which soles the first n contacts touch (``contacts``, (2,) bool)."""
+    mj_to_pin_into(qpos, qvel, a, b, qpos_idx, qvel_idx, q, v)
+    contacts[:] = False
+    _sole_contacts(geom, n, sole_of_geom, contacts)
+
+
+@njit(cache=True, nogil=True)
+def _write_tick(ctrl: np.ndarray, idx: np.ndarray, tau: np.ndarray, neck: np.ndarray, finger_state: np.ndarray,
+                finger_open: np.ndarray, finger_span: np.ndarray, finger_step: np.ndarray, cmd: np.ndarray) -> None:
+    """The controls of a tick into ctrl at the addresses idx (body torques, neck targets, then each hand's
+    finger targets after one step of :func:`controllers.fingers.finger_targets`, per hand: state (2,),
+    law constants, command (grip, thumb rotation))."""
+    k = 0
+    for i in range(tau.shape[0]):
+        ctrl[idx[k]] = tau[i]
+        k += 1
+    for i in range(neck.shape[0]):
+        ctrl[idx[k]] = neck[i]
+        k += 1
+    out = np.empty(finger_open.shape[1])
+    for s in range(finger_state.shape[0]):
+        finger_targets(finger_state[s], finger_open[s], finger_span[s], finger_step[s], cmd[s, 0], cmd[s, 1], out)
+        for i in range(out.shape[0]):
+            ctrl[idx[k]] = out[i]
+            k += 1
 
 
 @njit(cache=True, nogil=True)
