@@ -54,9 +54,11 @@ def model_constants(model: pin.Model, frame_ids: tuple[int, ...]) -> tuple[np.nd
     ints = np.zeros(N_INT * nj + n_e + nv, dtype=np.int64)
     floats = np.zeros(N_FLOAT * nj + N_FRAME * n_e + nv)
     data = model.createData()
+    if nj < 2 or model.joints[1].nq != 7 or model.joints[1].nv != 6:
+        raise ValueError("the compiled dynamics need a free flyer as the model's first joint")
     for i in range(1, nj):
         joint = model.joints[i]
-        kind = FREE if (i == 1 and joint.nq == 7 and joint.nv == 6) else REVOLUTE
+        kind = FREE if i == 1 else REVOLUTE
         if kind == REVOLUTE and (joint.nq != 1 or joint.nv != 1):
             raise ValueError(f"joint {model.names[i]!r} ({joint.shortname()}) is neither the free flyer nor revolute; "
                              "the compiled dynamics handle a free-flying tree of revolute joints only")

@@ -576,3 +576,74 @@ def test_sole_forces_match_mujoco(floor_model: mujoco.MjModel) -> None:
             expected[s] += f[0] if g in d.contact.geom[c] else 0.0
     np.testing.assert_allclose(wbc.sole_forces(), expected, rtol=1e-12)
     assert abs(expected.sum() - wbc.controller.mass * 9.81) < 0.02 * wbc.controller.mass * 9.81
+
+
+# --- the compiled rigid-body terms and the action layer's compiled tick ---------------------------
+def test_compiled_rigid_body_terms_match_pinocchio() -> None:
+    """controllers._dynamics against pinocchio on random configurations of the controller's model:
+    placements, data.J, CoM and its Jacobian, and M^-1 through the tree factorization."""
+    from controllers import _dynamics
+    from toro_envs.robot import Robot
+
+    pm = Robot().pin_model(lock_fingers=True)
+    pd = pm.createData()
+    fids = tuple(pm.getFrameId(f) for f in (*C.SOLE_SITES, C.CHAIN_TIP))
+    ints, floats = _dynamics.model_constants(pm, fids)
+    dof_parent = ints[-pm.nv :]
+    jfull, jcom, com = np.zeros((6, pm.nv)), np.zeros((3, pm.nv)), np.zeros(3)
+    poses, ld = np.zeros((len(fids), 4, 4)), np.zeros((pm.nv, pm.nv))
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q = pin.randomConfiguration(pm, -3 * np.ones(pm.nq), 3 * np.ones(pm.nq))
+        _dynamics.terms(q, ints, floats, pm.njoints, jfull, jcom, com, poses, ld)
+        pin.jacobianCenterOfMass(pm, pd, q, False)
+        np.testing.assert_allclose(jfull, pd.J, atol=1e-12)
+        np.testing.assert_allclose(jcom, pd.Jcom, atol=1e-12)
+        np.testing.assert_allclose(com, pd.com[0], atol=1e-12)
+        for e, fid in enumerate(fids):
+            np.testing.assert_allclose(poses[e], pin.updateFramePlacement(pm, pd, fid).homogeneous, atol=1e-12)
+        minv = pin.computeMinverse(pm, pd, q)
+        minv = np.triu(minv) + np.triu(minv, 1).T
+        b = rng.normal(size=pm.nv)
+        x = b.copy()
+        _dynamics.solve(ld, dof_parent, x)
+        np.testing.assert_allclose(x, minv @ b, rtol=1e-9, atol=1e-12)
+        z = rng.normal(size=(pm.nv, 4))
+        zs = z.copy()
+        _dynamics.solve_lt_scaled(ld, dof_parent, zs)
+        np.testing.assert_allclose(zs.T @ zs, z.T @ minv @ z, rtol=1e-9, atol=1e-9)
+
+
+def test_compiled_dynamics_refuses_other_joints() -> None:
+    from controllers import _dynamics
+
+    with pytest.raises(ValueError, match="free flyer"):  # a fixed-base arm
+        _dynamics.model_constants(pin.buildSampleModelManipulator(), ())
+    model = pin.Model()
+    base = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "base")
+    model.addJoint(base, pin.JointModelPX(), pin.SE3.Identity(), "slider")
+    with pytest.raises(ValueError, match="slider"):
+        _dynamics.model_constants(model, ())
+
+
+def test_apply_writes_the_tick_controls(floor_model: mujoco.MjModel) -> None:
+    """WholeBodyControl.apply's compiled write: body torques, neck targets, and each hand's finger
+    targets as a FingerController with the same commands gives them."""
+    wbc, targets = _standing(floor_model)
+    wbc.set_grip({"r": 1.0})
+    wbc.thumb_rot["l"] = 0.3
+    ref = {s: FingerController(wbc.fingers[s].open, wbc.fingers[s].closed) for s in C.SIDES}
+    act = wbc.robot.finger_actuator_ids
+    for _ in range(50):
+        tau = wbc.apply(targets)
+        mujoco.mj_step(wbc.model, wbc.data)
+        np.testing.assert_array_equal(wbc.data.ctrl[wbc.robot.body_actuator_ids], tau)
+        np.testing.assert_array_equal(wbc.data.ctrl[wbc.robot.neck_actuator_ids], wbc.neck_target)
+        for s in C.SIDES:
+            expected = ref[s].compute(wbc.grip[s], wbc.thumb_rot[s], wbc.dt)
+            np.testing.assert_array_equal(wbc.data.ctrl[act[s]], expected)
+            assert wbc.fingers[s].level == ref[s].level
+    assert wbc.fingers["r"].level == pytest.approx(50 * wbc.dt / 0.8) and wbc.fingers["l"].level == 0.0
+    wbc.thumb_rot["r"] = float("nan")
+    with pytest.raises(ValueError, match="thumb"):
+        wbc.apply(targets)
