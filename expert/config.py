@@ -1,26 +1,13 @@
-"""Settings of the scripted expert (:class:`ExpertConfig`), its baselines and its planner seed."""
+"""Settings of the scripted expert (:class:`ExpertConfig`) and its baselines."""
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass, field
 
-from ompl import util as ou
-
+from expert.planning import RRT_ITERATIONS
 from expert.selection import SelectionWeights
 
 BASELINES = ("full", "no_reposition", "single_grasp", "no_cube", "nearest_base")
-#: The seed of OMPL's process-wide random generator (see :func:`seed_planning`).
-PLANNING_SEED = 1
-
-
-@functools.cache
-def seed_planning(seed: int = PLANNING_SEED) -> None:
-    """Seeds OMPL's process-wide generator, once per process. OMPL takes a seed only before its
-    first random number, so the program calls this where it starts (the CLI's ``main()``, the
-    expert's constructor): a fresh process running the same episodes in the same order then plans
-    the same paths."""
-    ou.RNG.setSeed(seed)
 
 
 @dataclass(frozen=True)
@@ -34,7 +21,9 @@ class ExpertConfig:
         max_relocations: repositionings per episode before giving up.
         max_attempts: grasp executions per episode before giving up.
         candidates: best-ranked grasps that get IK and motion planning per attempt.
-        plan_timeout: RRT-Connect time budget per plan [s].
+        plan_iterations: RRT-Connect's budget per plan [iterations]; a budget of work, not of
+            time, and each plan seeded from its inputs (:meth:`expert.planning.ChainPlanner.plan`),
+            so that a plan does not depend on the machine's load or on the episodes run before.
         ik_iterations: IK budget per pose in attempt-iterations (:class:`~expert.ik.IKResult`):
             1250 is about 10 ms of the solver's CPU time on the project's machine (8 us each). A
             budget of work, not of time, so that the same episode makes the same choices on any
@@ -100,7 +89,7 @@ class ExpertConfig:
     max_relocations: int = 3
     max_attempts: int = 3
     candidates: int = 6
-    plan_timeout: float = 1.0
+    plan_iterations: int = RRT_ITERATIONS
     ik_iterations: int = 1250
     lift: float = 0.15
     close_time: float = 0.9
@@ -134,6 +123,8 @@ class ExpertConfig:
             raise ValueError(f"baseline={self.baseline!r} is not valid; valid values: {', '.join(BASELINES)}")
         if not self.cube > 0:
             raise ValueError("cube must be positive")
+        if not (isinstance(self.plan_iterations, int) and self.plan_iterations >= 1):
+            raise ValueError(f"plan_iterations must be an integer >= 1, got {self.plan_iterations!r}")
         if not (isinstance(self.ik_iterations, int) and self.ik_iterations >= 1):
             raise ValueError(f"ik_iterations must be an integer >= 1, got {self.ik_iterations!r}")
         if self.max_steps is not None and not self.max_steps >= 1:

@@ -1,7 +1,7 @@
 """Evaluation CLI: runs the scripted expert for N seeded episodes and writes benchmark tables.
 
     python -m expert.evaluate --env TORO/GraspReposition-v0 --episodes 100 --seed 0 --out runs/eval \\
-        [--baseline full|no_reposition|single_grasp|no_cube|nearest_base|all] [--video]
+        [--baseline full|no_reposition|single_grasp|no_cube|nearest_base|all] [--video] [--workers N]
 
 Writes into ``--out``: ``results.csv`` (one row per finished episode, appended as it goes, so an
 interrupted run keeps what finished and a re-run resumes), ``run_config.json`` (the env and its
@@ -9,6 +9,12 @@ arguments, and the provenance of every run into the folder: ``toro_envs/provenan
 ``summary.json``, ``table.md`` (success rate with a 95 % Wilson interval by object kind and by
 baseline) and ``success_by_kind.png``.
 The referee (this CLI, not the expert) reads the true object kind from the env for the table.
+
+``--workers N`` (N > 1) runs the episodes on N Ray actors (``ray.init(num_cpus=N)`` on this
+machine, or the cluster of ``RAY_ADDRESS``: :mod:`expert.parallel`); rows are written as episodes
+end, in the order they end. The rows are the same as those of a run in one process for the same
+seeds, but for the timing columns (:data:`TIMING_COLUMNS`): the expert's IK and RRT run on
+iteration budgets and each plan is seeded from its inputs.
 
 MuJoCo reads ``MUJOCO_GL`` once, when it is first imported: :func:`main` sets it (default ``egl``,
 offscreen) before it imports the env and the expert, so that importing this module has no side
@@ -20,6 +26,7 @@ from __future__ import annotations
 import argparse
 import csv
 import dataclasses
+import functools
 import json
 import os
 from pathlib import Path
@@ -29,6 +36,10 @@ from tqdm import tqdm
 
 import toro_envs
 from toro_envs.provenance import provenance
+
+#: Columns of ``results.csv`` that measure time spent [s]: they differ between runs of the same
+#: episodes (load, machine); every other column is the same for the same seeds.
+TIMING_COLUMNS = ("perception_s", "planning_s", "rank_bases_s", "wall_s")
 
 
 def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -68,49 +79,83 @@ def record_run(path: Path, config: dict) -> None:
     path.write_text(json.dumps({**config, "runs": [*saved.get("runs", []), provenance()]}, indent=1))
 
 
+class EpisodeRunner:
+    """One baseline's env and expert in one process; ``runner(seed)`` runs that episode and
+    returns its row of ``results.csv`` (the work of a worker, :mod:`expert.parallel`).
+
+    Args:
+        env_id, env_kwargs: the env (``env_kwargs`` go to ``gym.make``, see :func:`run`).
+        baseline: the expert's baseline.
+        video_dir: record the first episode into this folder; None: no video.
+    """
+
+    def __init__(self, env_id: str, env_kwargs: dict, baseline: str, video_dir: Path | None = None) -> None:
+        import gymnasium as gym
+
+        from expert.config import ExpertConfig
+        from expert.policy import GraspExpert
+
+        kwargs = dict(obs_mode="pointcloud", action_mode="wbc_setpoint", camera_fps=None, **env_kwargs)
+        env = gym.make(env_id, **kwargs, **({"render_mode": "rgb_array"} if video_dir else {}))
+        if video_dir:
+            env = gym.wrappers.RecordVideo(env, str(video_dir), episode_trigger=_first_episode, disable_logger=True)
+        cube = {"cube": float(env_kwargs["positioning_error"])} if env_kwargs.get("positioning_error") else {}
+        self.env, self.baseline = env, baseline
+        self.expert = GraspExpert(env, ExpertConfig(baseline=baseline, **cube))
+
+    def __call__(self, seed: int) -> dict:
+        log = self.expert.run(seed)
+        row = {"baseline": self.baseline, "true_kind": self.env.unwrapped.object_spec.kind, **dataclasses.asdict(log)}
+        row["plan_failures"] = json.dumps(row["plan_failures"])
+        return row
+
+    def close(self) -> None:
+        self.env.close()
+
+
 def run(env_id: str, episodes: int, seed: int, out: Path, baselines: list[str], video: bool,
-        env_kwargs: dict | None = None) -> list[dict]:
+        env_kwargs: dict | None = None, workers: int = 1) -> list[dict]:
     """Runs the episodes not yet in ``out/results.csv`` and returns all rows.
 
     ``env_kwargs`` go to ``gym.make`` (e.g. ``positioning_error``); the expert's uncertainty cube
     follows the env's ``positioning_error`` when one is given (it knows its locomotion's error).
+    With ``workers`` > 1 the episodes run on that many Ray actors (:mod:`expert.parallel`); each
+    row is written as its episode ends, so the file's order is the order of arrival. The rows are
+    those of a run in this process (the episodes are repeatable), but for the timing columns
+    (:data:`TIMING_COLUMNS`).
+
+    Raises:
+        ValueError: ``video`` with ``workers`` > 1 (the video is of one process's first episode).
     """
-    import gymnasium as gym
-
-    from expert.config import ExpertConfig
     from expert.context import EpisodeLog
-    from expert.policy import GraspExpert
+    from expert.parallel import run_jobs
 
+    if video and workers > 1:
+        raise ValueError("--video records in this process: use it with --workers 1")
     fields = ["baseline", "true_kind"] + [f.name for f in dataclasses.fields(EpisodeLog)]
     env_kwargs = dict(env_kwargs or {})
     out.mkdir(parents=True, exist_ok=True)
     record_run(out / "run_config.json", {"env": env_id, "env_kwargs": env_kwargs})
-    expert_kwargs = {"cube": float(env_kwargs["positioning_error"])} if env_kwargs.get("positioning_error") else {}
     path = out / "results.csv"
     rows = read_rows(path)
     done = {(r["baseline"], int(r["seed"])) for r in rows}
+    jobs = [(b, s) for b in baselines for s in range(seed, seed + episodes) if (b, s) not in done]
+    make = functools.partial(_make_runner, env_id, env_kwargs, out if video else None)
     new_file = not path.exists()
     with open(path, "a", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=fields)
         if new_file:
             writer.writeheader()
-        for baseline in baselines:
-            kwargs = dict(obs_mode="pointcloud", action_mode="wbc_setpoint", camera_fps=None, **env_kwargs)
-            env = gym.make(env_id, **kwargs, **({"render_mode": "rgb_array"} if video else {}))
-            if video:
-                env = gym.wrappers.RecordVideo(env, str(out / f"video_{baseline}"), episode_trigger=_first_episode,
-                                               disable_logger=True)
-            expert = GraspExpert(env, ExpertConfig(baseline=baseline, **expert_kwargs))
-            todo = [s for s in range(seed, seed + episodes) if (baseline, s) not in done]
-            for s in tqdm(todo, desc=f"{env_id} [{baseline}]", unit="episode"):
-                log = expert.run(s)
-                row = {"baseline": baseline, "true_kind": env.unwrapped.object_spec.kind, **dataclasses.asdict(log)}
-                row["plan_failures"] = json.dumps(row["plan_failures"])
-                writer.writerow(row)
-                f.flush()  # an interrupted run keeps every finished episode
-                rows.append({k: str(v) for k, v in row.items()})
-            env.close()
+        for row in tqdm(run_jobs(make, jobs, workers), total=len(jobs), desc=f"{env_id} [{', '.join(baselines)}]",
+                        unit="episode"):
+            writer.writerow(row)
+            f.flush()  # an interrupted run keeps every finished episode
+            rows.append({k: str(v) for k, v in row.items()})
     return rows
+
+
+def _make_runner(env_id: str, env_kwargs: dict, video_root: Path | None, baseline: str) -> EpisodeRunner:
+    return EpisodeRunner(env_id, env_kwargs, baseline, video_root / f"video_{baseline}" if video_root else None)
 
 
 def summarize(rows: list[dict], env_id: str, out: Path) -> dict:
@@ -188,9 +233,8 @@ def _plot(summary: dict, path: Path) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from expert.config import BASELINES, seed_planning
+    from expert.config import BASELINES
 
-    seed_planning()
     ap = argparse.ArgumentParser(description="Run the scripted expert and write benchmark tables.")
     ap.add_argument("--env", default="TORO/GraspReposition-v0", choices=list(toro_envs.ENV_IDS)[2:])
     ap.add_argument("--episodes", type=int, default=10)
@@ -200,11 +244,17 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--video", action="store_true", help="record the first episode of each baseline")
     ap.add_argument("--env-kwargs", type=json.loads, default={},
                     help='JSON dict for gym.make, e.g. \'{"positioning_error": 0.4}\' (the expert\'s cube follows it)')
+    ap.add_argument("--workers", type=int, default=1,
+                    help="episodes at a time: 1 in this process, N > 1 on N Ray actors (RAY_ADDRESS: a cluster)")
     args = ap.parse_args(argv)
     if args.episodes < 1:
         ap.error("--episodes must be >= 1")
+    if args.workers < 1:
+        ap.error("--workers must be >= 1")
+    if args.video and args.workers > 1:
+        ap.error("--video records in this process: use it with --workers 1")
     baselines = list(BASELINES) if args.baseline == "all" else [args.baseline]
-    rows = run(args.env, args.episodes, args.seed, args.out, baselines, args.video, args.env_kwargs)
+    rows = run(args.env, args.episodes, args.seed, args.out, baselines, args.video, args.env_kwargs, args.workers)
     # The tables cover every episode of the folder (one configuration, see run_config.json), so a
     # baseline run later into the same folder joins the earlier ones instead of replacing them.
     summarize(rows, args.env, args.out)

@@ -11,7 +11,10 @@ Pieces, each usable alone:
 
 * :class:`SceneCollisionChecker`: MuJoCo's own collision detection on a scratch copy of the
   scene's model and data (the simulation is never touched).
-* :class:`ChainPlanner`: RRT-Connect + OMPL's path simplifier in the chain's joint box.
+* :class:`ChainPlanner`: RRT-Connect + OMPL's path simplifier in the chain's joint box; repeatable:
+  each plan's random numbers are seeded from its inputs and its budget is iterations, not time
+  (:mod:`controllers.ompl_seeding`), so the same plan comes out the same in any process, after
+  any other episodes, under any load.
 * :func:`time_parametrize`: a quintic smoothstep per segment, stretched so that no joint
   exceeds its speed limit.
 * :func:`cartesian_trajectory`: hand poses and CoM positions along a joint trajectory
@@ -38,6 +41,7 @@ from ompl import geometric as og
 from ompl import util as ou
 
 from controllers import com_is_valid, support_margin, support_polygon
+from controllers.ompl_seeding import IterationBudget, input_seed, seed_plan
 from reachability import MANIPULATION_CHAIN, Chain
 from toro_envs.readout import SOLE_CORNER_SITES
 from toro_envs.robot import Robot, joint_speed_limits
@@ -144,6 +148,11 @@ class SceneCollisionChecker:
             raise ValueError(f"qpos must be finite with shape ({self.model.nq},)")
         self._base_qpos = qpos.copy()
 
+    @property
+    def configuration(self) -> np.ndarray:
+        """The configuration of :meth:`set_state` (nq_mj,), a copy."""
+        return self._base_qpos.copy()
+
     def _collide(self, q: np.ndarray) -> None:
         d = self.data
         d.qpos[:] = self._base_qpos
@@ -193,6 +202,13 @@ class SceneCollisionChecker:
 
 
 # ====================================================================== sampling-based planning
+#: RRT-Connect's budget per plan [iterations]: one sample, one extension and one connection attempt
+#: each (:meth:`ChainPlanner.plan`). In 16 episodes of GraspReposition-v0 (seeds 0-15) the plans
+#: that succeeded within the former 1 s wall-clock budget took 1-83 iterations, and an iteration
+#: took 8-140 ms under a load of 12 on the 2-core machine; 200 leaves room for the harder ones.
+RRT_ITERATIONS = 200
+
+
 @dataclass(frozen=True)
 class PlanResult:
     """Result of one joint-space plan.
@@ -204,6 +220,8 @@ class PlanResult:
         planning_time: time in RRT-Connect [s].
         simplify_time: time in the path simplifier [s].
         status: OMPL's planner status as text, or the reason of the failure.
+        iterations: RRT-Connect iterations run (0 when start or goal are invalid).
+        seed: the OMPL seed of this plan (from its inputs, :func:`controllers.ompl_seeding.input_seed`).
     """
 
     success: bool
@@ -212,6 +230,8 @@ class PlanResult:
     planning_time: float
     simplify_time: float
     status: str
+    iterations: int = 0
+    seed: int = 0
 
 
 class ChainPlanner:
@@ -270,32 +290,43 @@ class ChainPlanner:
                 out[j, i] = s[i]
         return out
 
-    def plan(self, q_start: np.ndarray, q_goal: np.ndarray, timeout: float = 2.0, simplify: bool = True) -> PlanResult:
+    def plan(self, q_start: np.ndarray, q_goal: np.ndarray, iterations: int = RRT_ITERATIONS,
+             simplify: bool = True, timeout: float | None = None) -> PlanResult:
         """A collision-free joint path from ``q_start`` to ``q_goal`` (7,) [rad].
+
+        Repeatable: OMPL is seeded from the start, the goal and the checker's robot state
+        (:func:`~controllers.ompl_seeding.seed_plan`), and the search ends after ``iterations``;
+        the same call gives the same path in any process and under any load (with ``timeout``
+        left at None).
 
         Args:
             q_start: start angles of the chain.
             q_goal: goal angles of the chain (e.g. from IK).
-            timeout: wall-time budget of RRT-Connect [s] (simplification comes on top).
+            iterations: RRT-Connect's budget [iterations].
             simplify: run OMPL's ``PathSimplifier.simplifyMax`` (shortcutting, vertex reduction,
-                B-spline smoothing, all collision-checked).
+                B-spline smoothing, all collision-checked; its random numbers are seeded too).
+            timeout: an extra wall-time cap on RRT-Connect [s] (simplification comes on top);
+                None: none. A cap that ends a search makes the plan depend on the machine's load.
 
         Returns:
-            The :class:`PlanResult`; ``success`` is False when the planner timed out or found only
-            an approximate path, or when start or goal are invalid (``status`` says which).
+            The :class:`PlanResult`; ``success`` is False when the budget ran out or only an
+            approximate path was found, or when start or goal are invalid (``status`` says which).
 
         Raises:
-            ValueError: NaN or wrong shapes.
+            ValueError: NaN or wrong shapes, a budget < 1.
         """
         q_start = np.asarray(q_start, dtype=float)
         q_goal = np.asarray(q_goal, dtype=float)
         for name, q in (("q_start", q_start), ("q_goal", q_goal)):
             if q.shape != (self.n,) or not np.all(np.isfinite(q)):
                 raise ValueError(f"{name} must be finite (no NaN or inf) with shape ({self.n},)")
+        budget = IterationBudget(iterations)
         empty = np.zeros((0, self.n))
         for name, q in (("start", q_start), ("goal", q_goal)):
             if not self.checker.is_valid(q):
                 return PlanResult(False, empty, empty, 0.0, 0.0, f"invalid {name}: {self.checker.collisions(q)}")
+        seed = input_seed(q_start, q_goal, self.checker.configuration)
+        seed_plan(seed)  # before the planner, its sampler and the simplifier are constructed
         pdef = ob.ProblemDefinition(self.si)
         pdef.setStartAndGoalStates(self._state(q_start), self._state(q_goal))
         planner = og.RRTConnect(self.si)
@@ -303,18 +334,20 @@ class ChainPlanner:
             planner.setRange(float(self.planner_range))
         planner.setProblemDefinition(pdef)
         planner.setup()
+        stop = budget.condition if timeout is None else ob.plannerOrTerminationCondition(
+            budget.condition, ob.timedPlannerTerminationCondition(float(timeout)))
         t0 = time.perf_counter()
-        status = planner.solve(float(timeout))
+        status = planner.solve(stop)
         t_plan = time.perf_counter() - t0
         if not pdef.hasExactSolution():
-            return PlanResult(False, empty, empty, t_plan, 0.0, status.asString())
+            return PlanResult(False, empty, empty, t_plan, 0.0, status.asString(), budget.used, seed)
         path = pdef.getSolutionPath()
         raw = self._to_array(path)
         t1 = time.perf_counter()
         if simplify:
             og.PathSimplifier(self.si).simplifyMax(path)
         t_simp = time.perf_counter() - t1
-        return PlanResult(True, self._to_array(path), raw, t_plan, t_simp, status.asString())
+        return PlanResult(True, self._to_array(path), raw, t_plan, t_simp, status.asString(), budget.used, seed)
 
 
 # ====================================================================== time parametrization
@@ -532,16 +565,17 @@ class MotionPlanner:
         """Chain angles (n,) [rad] in the current state."""
         return self._qpos[self.checker.qpos_adr].copy()
 
-    def plan(self, q_goal: np.ndarray, q_start: np.ndarray | None = None,
-             timeout: float = 2.0) -> tuple[PlanResult, PlannedMotion | None]:
-        """Plans to ``q_goal`` (n,) [rad] from ``q_start`` (default: the current chain angles).
+    def plan(self, q_goal: np.ndarray, q_start: np.ndarray | None = None, iterations: int = RRT_ITERATIONS,
+             timeout: float | None = None) -> tuple[PlanResult, PlannedMotion | None]:
+        """Plans to ``q_goal`` (n,) [rad] from ``q_start`` (default: the current chain angles);
+        ``iterations`` and ``timeout`` as in :meth:`ChainPlanner.plan`.
 
         Returns:
             The :class:`PlanResult` and, on success, the :class:`PlannedMotion` (else None). The
             motion is not yet CoM-checked: execute it only if :func:`check_com` finds it valid.
         """
         q_start = self.current_chain() if q_start is None else np.asarray(q_start, dtype=float)
-        result = self.planner.plan(q_start, q_goal, timeout=timeout)
+        result = self.planner.plan(q_start, q_goal, iterations=iterations, timeout=timeout)
         if not result.success:
             return result, None
         traj = time_parametrize(result.path, self.vmax, dt=self.dt, speed_scale=self.speed_scale)

@@ -56,7 +56,7 @@ import time
 
 import numpy as np
 
-from expert.config import ExpertConfig, seed_planning
+from expert.config import ExpertConfig
 from expert.context import EpisodeContext, EpisodeLog, ExpertParts, PlanningTools
 from expert.grasps import GraspSet, HandSpec
 from expert.hand import HandModel
@@ -83,7 +83,6 @@ class GraspExpert:
         u = env.unwrapped
         if u.action_mode != "wbc_setpoint" or u.obs_mode != "pointcloud":
             raise ValueError("the expert needs an env made with action_mode='wbc_setpoint', obs_mode='pointcloud'")
-        seed_planning()
         self.env, self.config = env, config
         hand = HandModel.from_mjcf()  # the hand model, read once
         thumb_y, offset = hand.thumb_geometry()

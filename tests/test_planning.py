@@ -172,6 +172,59 @@ def test_invalid_requests(setup) -> None:
     assert not result.success and "invalid goal" in result.status
 
 
+def test_plans_repeat_whatever_ran_before(setup) -> None:
+    """A plan is a function of its inputs: the same request gives the same path after other plans
+    and other OMPL random numbers in the process, and from another planner object."""
+    from ompl import geometric as og
+    from ompl import util as ou
+
+    from expert.planning import ChainPlanner
+
+    planner = setup["planner"].planner
+    q_start = setup["planner"].current_chain()
+    q_goal, _ = _goal_above_box(setup, straight_line_collides=True)
+    first = planner.plan(q_start, q_goal)
+    assert first.success and first.iterations >= 1, first.status
+    # Other work in between: another plan, OMPL generators drawn from, a simplifier made.
+    other = q_goal + 0.02
+    assert planner.plan(q_start, other).success
+    [ou.RNG().uniform01() for _ in range(5)]
+    og.PathSimplifier(planner.si)
+    for again in (planner.plan(q_start, q_goal), ChainPlanner(planner.checker, resolution=planner.resolution)
+                  .plan(q_start, q_goal)):
+        np.testing.assert_array_equal(again.raw_path, first.raw_path)
+        np.testing.assert_array_equal(again.path, first.path)
+        assert again.iterations == first.iterations and again.seed == first.seed
+    # Another request is seeded differently.
+    assert planner.plan(q_start, other).seed != first.seed
+
+
+def test_iteration_budget() -> None:
+    from controllers.ompl_seeding import MAX_SEED, IterationBudget, input_seed, seed_plan
+
+    budget = IterationBudget(3)
+    assert [budget.condition() for _ in range(5)] == [False, False, False, True, True]
+    assert budget.used == 3
+    with pytest.raises(ValueError, match="iterations"):
+        IterationBudget(0)
+    with pytest.raises(ValueError, match="seed"):
+        seed_plan(0)
+    a = np.arange(7.0)
+    assert input_seed(a, a) == input_seed(a.copy(), a.copy())
+    assert input_seed(a, a) != input_seed(a, a + 1e-12)
+    assert input_seed(a[:3], a[3:]) != input_seed(a[:4], a[4:])
+    assert 1 <= input_seed(a) <= MAX_SEED
+
+
+def test_rrt_stops_at_its_budget(setup) -> None:
+    planner = setup["planner"].planner
+    q_goal, _ = _goal_above_box(setup, straight_line_collides=True)
+    result = planner.plan(setup["planner"].current_chain(), q_goal, iterations=1, simplify=False)
+    assert result.iterations == 1
+    with pytest.raises(ValueError, match="iterations"):
+        planner.plan(setup["planner"].current_chain(), q_goal, iterations=0)
+
+
 # ---------------------------------------------------------------------- time parametrization
 def test_time_parametrization_respects_speed_limits(setup) -> None:
     vmax = joint_speed_limits(setup["scene"].model, MANIPULATION_CHAIN.joints)

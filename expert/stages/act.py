@@ -129,7 +129,7 @@ def retreat(ctx: EpisodeContext) -> bool:
     tools, cfg = ctx.tools, ctx.config
     tools.checker.set_state(ctx.readout.configuration())
     q = command.chain_q(ctx)
-    back = tools.rrt.plan(q, ctx.home_q, timeout=cfg.plan_timeout) if tools.checker.is_valid(q) else None
+    back = tools.rrt.plan(q, ctx.home_q, iterations=cfg.plan_iterations) if tools.checker.is_valid(q) else None
     if back is None or not back.success:
         return True
     traj = time_parametrize(back.path, tools.vmax, dt=ctx.dt, speed_scale=cfg.transit_speed)

@@ -184,7 +184,7 @@ def _transit(ctx: EpisodeContext, q_start: np.ndarray | None, q_now: np.ndarray,
     tools, cfg = ctx.tools, ctx.config
     if q_start is None:
         return "start_collides"
-    result = tools.rrt.plan(q_start, q_pre, timeout=cfg.plan_timeout)
+    result = tools.rrt.plan(q_start, q_pre, iterations=cfg.plan_iterations)
     if not result.success:
         return "rrt"
     if q_start is not q_now:
