@@ -35,16 +35,20 @@ Per episode: ``seed`` (minari's episode metadata, :func:`episode_seeds`), and in
 ``infos["is_success"][-1]``.
 
 **Resumable and parallel**: each finished episode is written at once to ``--staging`` as
-``seed_<seed>.npz``; a rerun skips the seeds already there, ``--workers`` processes record disjoint
-seeds into the same folder (multiprocessing; 1 worker runs in this process). The datasets are
-(re)built from every staged episode at the end, so stopping and rerunning loses at most the
-episodes in progress. Minari writes under ``MINARI_DATASETS_PATH`` (default ``~/.minari/datasets``).
+``seed_<seed>.npz``; a rerun skips the seeds already there. ``--workers N`` (N > 1) records on N
+Ray actors (:mod:`expert.parallel`: ``ray.init(num_cpus=N)`` here, or the cluster of
+``RAY_ADDRESS``); the episodes come back to this process, which stages them as they arrive
+(1 worker runs in this process). An episode is the same in either path (the expert is
+repeatable). The datasets are (re)built from every staged episode at the end, so stopping and
+rerunning loses at most the episodes in progress. Minari writes under ``MINARI_DATASETS_PATH``
+(default ``~/.minari/datasets``).
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import os
 import re
 from pathlib import Path
@@ -163,38 +167,51 @@ def staged_seeds(staging: Path) -> set[int]:
     return {int(m.group(1)) for p in staging.glob("seed_*.npz") if (m := _SEED_FILE.search(p.name))}
 
 
-def record_seeds(env_id: str, seeds: list[int], staging: Path, points: int = DATASET_POINTS) -> list[int]:
-    """Runs the expert for each seed and stages each episode as it finishes; returns the seeds."""
-    from expert.policy import GraspExpert
+class EpisodeRecorder:
+    """The expert on a :class:`Recorder` env in one process; ``recorder(seed)`` runs that episode
+    and returns its arrays (:meth:`Episode.arrays`), the work of a worker (:mod:`expert.parallel`)."""
 
-    staging.mkdir(parents=True, exist_ok=True)
-    env = Recorder(gym.make(env_id, obs_mode="pointcloud", action_mode="wbc_setpoint", camera_fps=None), points)
-    expert = GraspExpert(env)
-    for seed in seeds:
-        expert.run(seed)
-        tmp = staging / f".seed_{seed:06d}.tmp.npz"
-        np.savez_compressed(tmp, **env.episode.arrays())
-        tmp.replace(staging / f"seed_{seed:06d}.npz")  # whole episodes only
-    env.close()
-    return seeds
+    def __init__(self, env_id: str, points: int = DATASET_POINTS) -> None:
+        from expert.policy import GraspExpert
+
+        self.env = Recorder(gym.make(env_id, obs_mode="pointcloud", action_mode="wbc_setpoint", camera_fps=None),
+                            points)
+        self.expert = GraspExpert(self.env)
+
+    def __call__(self, seed: int) -> dict[str, np.ndarray]:
+        self.expert.run(seed)
+        return self.env.episode.arrays()
+
+    def close(self) -> None:
+        self.env.close()
 
 
-def _record_worker(job: tuple) -> list[int]:
-    return record_seeds(*job)
+def _make_recorder(env_id: str, points: int, key: None) -> EpisodeRecorder:
+    return EpisodeRecorder(env_id, points)
+
+
+def stage(staging: Path, episode: dict[str, np.ndarray]) -> None:
+    """Writes one episode's arrays to ``staging/seed_<seed>.npz`` (whole episodes only: written
+    under another name, then renamed)."""
+    seed = int(episode["seed"])
+    tmp = staging / f".seed_{seed:06d}.tmp.npz"
+    np.savez_compressed(tmp, **episode)
+    tmp.replace(staging / f"seed_{seed:06d}.npz")
 
 
 def record(env_id: str, seeds: list[int], staging: Path, points: int = DATASET_POINTS, workers: int = 1) -> list[int]:
-    """Records the seeds not yet staged, with ``workers`` processes; returns the seeds recorded now."""
-    todo = sorted(set(seeds) - staged_seeds(staging))
-    if workers < 1:
-        raise ValueError(f"workers must be >= 1, got {workers!r}")
-    if workers == 1 or len(todo) <= 1:
-        return record_seeds(env_id, todo, staging, points)
-    import multiprocessing as mp
+    """Records the seeds not yet staged, in this process (``workers`` = 1) or on ``workers`` Ray
+    actors (:mod:`expert.parallel`), staging each episode as it arrives; returns the seeds
+    recorded now, sorted."""
+    from expert.parallel import run_jobs
 
-    jobs = [(env_id, todo[k::workers], staging, points) for k in range(workers)]
-    with mp.get_context("spawn").Pool(workers) as pool:
-        return sorted(s for done in pool.map(_record_worker, jobs) for s in done)
+    todo = sorted(set(seeds) - staged_seeds(staging))
+    staging.mkdir(parents=True, exist_ok=True)
+    done = []
+    for episode in run_jobs(functools.partial(_make_recorder, env_id, points), [(None, s) for s in todo], workers):
+        stage(staging, episode)
+        done.append(int(episode["seed"]))
+    return sorted(done)
 
 
 # ------------------------------------------------------------------------------- datasets
