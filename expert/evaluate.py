@@ -140,7 +140,7 @@ def run(env_id: str, episodes: int, seed: int, out: Path, baselines: list[str], 
     rows = read_rows(path)
     done = {(r["baseline"], int(r["seed"])) for r in rows}
     jobs = [(b, s) for b in baselines for s in range(seed, seed + episodes) if (b, s) not in done]
-    make = functools.partial(_make_runner, env_id, env_kwargs, out if video else None)
+    make = functools.partial(make_runner, env_id, env_kwargs, out if video else None)
     new_file = not path.exists()
     with open(path, "a", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=fields)
@@ -154,7 +154,9 @@ def run(env_id: str, episodes: int, seed: int, out: Path, baselines: list[str], 
     return rows
 
 
-def _make_runner(env_id: str, env_kwargs: dict, video_root: Path | None, baseline: str) -> EpisodeRunner:
+def make_runner(env_id: str, env_kwargs: dict, video_root: Path | None, baseline: str) -> EpisodeRunner:
+    """The :class:`EpisodeRunner` of a baseline (the ``make`` of :func:`expert.parallel.run_jobs`;
+    its video, if ``video_root``, goes to ``video_root/video_<baseline>``)."""
     return EpisodeRunner(env_id, env_kwargs, baseline, video_root / f"video_{baseline}" if video_root else None)
 
 
