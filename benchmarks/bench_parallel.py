@@ -6,6 +6,9 @@ seeds once in this process (1 worker) and once on two Ray actors (``ray.init(num
 and stopped within the run: Ray's start, the actors' imports and their experts' construction count
 against it, as they do for a user). Reported per run: wall time, episodes per hour, the time to
 the first row, the 1-minute load average before and after; per round the ratio of the rates.
+Beside the whole runs, the steady rate leaves out Ray's start: workers / mean wall time of an
+episode (the ``wall_s`` column, measured inside each episode, so it counts the CPU the workers
+share with each other and with the machine's other load).
 Repeatability: every run's rows (all columns but the timing ones, ``expert.evaluate.TIMING_COLUMNS``)
 are compared with the first run's, and once more with the seeds run in reverse order in this
 process (so that every episode but one plans after other episodes than before).
@@ -49,7 +52,9 @@ def timed_run(env_id: str, seeds: list[int], workers: int) -> dict:
         arrivals.append(time.perf_counter() - t0)
         rows[row["seed"]] = row
     wall = time.perf_counter() - t0
+    episode_s = sum(r["wall_s"] for r in rows.values()) / len(rows)
     return {"workers": workers, "order": seeds, "wall_s": wall, "episodes_per_hour": 3600 * len(seeds) / wall,
+            "episode_wall_s": episode_s, "steady_episodes_per_hour": 3600 * workers / episode_s,
             "first_row_s": arrivals[0], "load_before": load0, "load_after": os.getloadavg()[0], "rows": rows}
 
 
@@ -80,21 +85,26 @@ def main(argv: list[str] | None = None) -> None:
     for run in runs:
         run["rows_equal_first"] = untimed(run["rows"]) == reference
         run["rows_differing"] = sorted(s for s in reference if untimed(run["rows"]).get(s) != reference[s])
-    ratios = [runs[2 * r + 1]["episodes_per_hour"] / runs[2 * r]["episodes_per_hour"] for r in range(args.rounds)]
+    def ratios_of(key: str) -> list[float]:
+        return [runs[2 * r + 1][key] / runs[2 * r][key] for r in range(args.rounds)]
+
+    ratios, steady = ratios_of("episodes_per_hour"), ratios_of("steady_episodes_per_hour")
     result = {"env": args.env, "seeds": seeds, "workers": args.workers, "goal_speedup": GOAL_SPEEDUP,
-              "speedup_per_round": ratios, "all_rows_equal": all(run["rows_equal_first"] for run in runs),
+              "speedup_per_round": ratios, "steady_speedup_per_round": steady,
+              "all_rows_equal": all(run["rows_equal_first"] for run in runs),
               "cpus": os.cpu_count(), "runs": [{k: v for k, v in run.items() if k != "rows"} for run in runs],
               "rows": {str(s): r for s, r in runs[0]["rows"].items()},
               "args": vars(args) | {"out": str(args.out)}, "provenance": provenance()}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=1, default=str))
-    print("\n| run | workers | wall [s] | episodes/h | first row [s] | load 1 min | rows = first run |\n"
-          "|---|---|---|---|---|---|---|")
+    print("\n| run | workers | wall [s] | episodes/h | first row [s] | episode [s] | steady episodes/h | "
+          "load 1 min | rows = first run |\n|---|---|---|---|---|---|---|---|---|")
     for run in runs:
         print(f"| {run['round']} | {run['workers']} | {run['wall_s']:.0f} | {run['episodes_per_hour']:.0f} | "
-              f"{run['first_row_s']:.0f} | {run['load_before']:.1f}-{run['load_after']:.1f} | "
-              f"{run['rows_equal_first']} |")
-    print(f"speedup {args.workers} vs 1 worker per round: {', '.join(f'{x:.2f}' for x in ratios)} "
+              f"{run['first_row_s']:.0f} | {run['episode_wall_s']:.1f} | {run['steady_episodes_per_hour']:.0f} | "
+              f"{run['load_before']:.1f}-{run['load_after']:.1f} | {run['rows_equal_first']} |")
+    print(f"speedup {args.workers} vs 1 worker per round, whole runs: {', '.join(f'{x:.2f}' for x in ratios)}; "
+          f"steady (workers / mean episode wall time): {', '.join(f'{x:.2f}' for x in steady)} "
           f"(goal >= {GOAL_SPEEDUP}); all rows equal: {result['all_rows_equal']}; wrote {args.out}")
 
 

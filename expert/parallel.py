@@ -11,7 +11,8 @@ path and in any worker, whatever ran before it there.
 
 Ray: ``ray.init(num_cpus=workers)`` starts Ray on this machine for the run (and stops it after).
 With ``RAY_ADDRESS`` set (e.g. ``RAY_ADDRESS=ray://head:10001`` or ``auto`` for a cluster started
-with ``ray start``) the actors run on that cluster instead, one CPU each. The workers import the
+with ``ray start``) the actors run on that cluster instead, one CPU each (its workers' niceness is
+the cluster's: Ray's default puts them 15 levels below normal). The workers import the
 packages from the checkout the driver imported them from (``PYTHONPATH`` in Ray's runtime env):
 on a cluster every node needs that checkout at the same path (a shared file system), or
 toro-envs installed. Results travel back to the driver, which alone writes files.
@@ -27,6 +28,9 @@ from typing import Any
 
 #: Ray's object store when Ray is started here [bytes]: results are rows and single episodes.
 OBJECT_STORE_BYTES = 256 * 1024**2
+
+#: Niceness of Ray's workers relative to the driver when Ray is started here (Ray's default: 15).
+WORKER_NICENESS = 0
 
 Job = tuple[Hashable, int]
 Make = Callable[[Hashable], Callable[[int], Any]]
@@ -77,7 +81,11 @@ def connect(workers: int) -> bool:
     if os.environ.get("RAY_ADDRESS"):
         ray.init(**common)  # ray.init reads RAY_ADDRESS
     else:
-        ray.init(num_cpus=workers, object_store_memory=OBJECT_STORE_BYTES, **common)
+        # Ray runs its workers 15 niceness levels below the driver by default (RayConfig
+        # worker_niceness); on a machine shared with other work that starves the episodes
+        # (2 workers did 0.54x the episodes per hour of one process at a load of 21).
+        ray.init(num_cpus=workers, object_store_memory=OBJECT_STORE_BYTES,
+                 _system_config={"worker_niceness": WORKER_NICENESS}, **common)
     return True
 
 
