@@ -8,6 +8,8 @@ from gymnasium.envs.registration import register, registry
 ENV_IDS = {
     "TORO/Balance-v0": ("toro_envs.envs:BalanceEnv", 500, {}),
     "TORO/Reach-v0": ("toro_envs.envs:ReachEnv", 150, {}),
+    "TORO/Reach-v1": ("toro_envs.envs:ReachEnv", 100,
+                      {"start": "ready", "goal_error_obs": True, "target_leash": 0.05, "w_rot": 0.5}),
     "TORO/Grasp-v0": ("toro_envs.envs:GraspEnv", 500, {}),
     "TORO/GraspReposition-v0": ("toro_envs.envs:GraspRepositionEnv", 1000, {}),
     "TORO/GraspReposition-v1": ("toro_envs.envs:GraspRepositionEnv", 3000, {"locomotion": "walk"}),

@@ -1,18 +1,22 @@
 """Evaluate a trained SB3 policy and plot its learning curve.
 
-    python -m train.evaluate --run runs/train/TORO_Reach-v0/ppo_seed0 [--episodes 20] [--seed 1000]
+    python -m train.evaluate --run runs/train/TORO_Reach-v1/sac_seed0 [--episodes 20] [--seed 1000]
         [--model model.zip] [--stochastic]
+    python -m train.evaluate --curves runs/train/TORO_Reach-v1/sac_seed* --out curves.png
 
 Reads the run folder that :mod:`train.train` wrote (``config.yml``, ``model.zip``, the Monitor
-file), runs ``--episodes`` seeded episodes (seeds ``seed, seed + 1, ...``; keep them apart from
-the training seed) with the deterministic policy unless ``--stochastic``, and writes into the run
-folder:
+files, ``vecnormalize.pkl`` whose observation statistics it applies), runs ``--episodes`` seeded
+episodes (seeds ``seed, seed + 1, ...``; keep them apart from the training seed) with the
+deterministic policy unless ``--stochastic``, and writes into the run folder:
 
 - ``eval.json``: success rate (``info["is_success"]`` at the episode's last step) with its 95 %
   Wilson interval, mean return and length, fall rate (terminations whose reason starts with
   ``fall``), and the termination reasons;
 - ``learning_curve.png``: the training episodes' return per step and length against the
-  environment steps (from ``monitor.monitor.csv``).
+  environment steps (from the Monitor files).
+
+``--curves`` plots the EvalCallback's success rate (``evaluations.npz``) of several runs, their
+mean and the spread, against the environment steps.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ import argparse
 import csv
 import json
 import os
+import pickle
 from collections import Counter
 from pathlib import Path
 
@@ -46,13 +51,14 @@ def evaluate(run: Path, episodes: int = 20, seed: int = 1000, model_file: str = 
     config = yaml.safe_load(config_path.read_text())
     cls = {"ppo": PPO, "sac": SAC}[config["algo"]]
     model = cls.load(run / model_file, device="cpu")
+    normalize = _normalization(run, model_file)
     env = gym.make(config["env"], **config["env_kwargs"])
     returns, lengths, successes, reasons = [], [], 0, Counter()
     for k in range(episodes):
         obs, _ = env.reset(seed=seed + k)
         total, n, info = 0.0, 0, {}
         while True:
-            action, _ = model.predict(obs, deterministic=deterministic)
+            action, _ = model.predict(obs if normalize is None else normalize(obs), deterministic=deterministic)
             obs, reward, terminated, truncated, info = env.step(action)
             total += float(reward)
             n += 1
@@ -72,13 +78,35 @@ def evaluate(run: Path, episodes: int = 20, seed: int = 1000, model_file: str = 
             "fall_rate": falls / episodes, "terminations": dict(reasons)}
 
 
+def _normalization(run: Path, model_file: str):
+    """The observation normalization of the model (VecNormalize statistics saved with it), or None.
+
+    A checkpoint ``checkpoints/model_N_steps.zip`` has its own ``model_vecnormalize_N_steps.pkl``;
+    ``model.zip`` and ``best_model.zip`` use the final ``vecnormalize.pkl``."""
+    model = run / model_file
+    stats = model.with_name(model.name.replace("model_", "model_vecnormalize_").replace(".zip", ".pkl"))
+    if model.parent.name != "checkpoints" or not stats.exists():
+        stats = run / "vecnormalize.pkl"
+    if not stats.exists():
+        return None
+    with stats.open("rb") as f:
+        vec_normalize = pickle.load(f)  # written by train.train (VecNormalize.save)
+    return vec_normalize.normalize_obs
+
+
+def _monitor_rows(run: Path) -> list[tuple[float, float, int]]:
+    """(wall time, return, length) of every training episode of the run's Monitor files, in time order."""
+    rows = []
+    for path in sorted(run.glob("monitor/*.monitor.csv")) + sorted(run.glob("monitor.monitor.csv")):
+        with path.open() as f:
+            rows += [(float(r[2]), float(r[0]), int(r[1]))
+                     for r in list(csv.reader(line for line in f if not line.startswith("#")))[1:]]
+    return sorted(rows)
+
+
 def learning_curve(run: Path, out: Path, window: int = 40) -> Path | None:
     """Plots the Monitor episodes (return per step, length) against environment steps."""
-    monitor = run / "monitor.monitor.csv"
-    if not monitor.exists():
-        return None
-    with monitor.open() as f:
-        rows = list(csv.reader(line for line in f if not line.startswith("#")))[1:]
+    rows = _monitor_rows(run)
     if not rows:
         return None
     import matplotlib
@@ -86,8 +114,8 @@ def learning_curve(run: Path, out: Path, window: int = 40) -> Path | None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    ret = np.array([float(r[0]) for r in rows])
-    length = np.array([int(r[1]) for r in rows])
+    ret = np.array([r[1] for r in rows])
+    length = np.array([r[2] for r in rows])
     steps = np.cumsum(length) / 1000.0
     kernel = np.ones(min(window, len(rows))) / min(window, len(rows))
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
@@ -103,15 +131,50 @@ def learning_curve(run: Path, out: Path, window: int = 40) -> Path | None:
     return out
 
 
+def success_curves(runs: list[Path], out: Path) -> Path:
+    """Plots the EvalCallback success rate of each run and their mean against environment steps."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5, 3.2))
+    curves = []
+    for run in runs:
+        path = run / "evaluations.npz"
+        if not path.exists():
+            raise FileNotFoundError(f"{path} not found: --curves takes run folders written by train.train")
+        data = np.load(path)
+        success = data["successes"].mean(axis=1)
+        ax.plot(data["timesteps"] / 1000.0, 100 * success, alpha=0.4, label=run.name)
+        curves.append((data["timesteps"], success))
+    n = min(len(t) for t, _ in curves)
+    mean = np.mean([s[:n] for _, s in curves], axis=0)
+    ax.plot(curves[0][0][:n] / 1000.0, 100 * mean, "k", lw=2, label=f"mean of {len(curves)}")
+    ax.set(xlabel="environment steps [thousands]", ylabel="evaluation success [%]", ylim=(-2, 102))
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
 def main(argv: list[str] | None = None) -> None:
     os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering without a display, unless chosen
     ap = argparse.ArgumentParser(description="Evaluate a trained SB3 policy of a TORO env.")
-    ap.add_argument("--run", type=Path, required=True, help="run folder written by train.train")
+    ap.add_argument("--run", type=Path, help="run folder written by train.train")
+    ap.add_argument("--curves", type=Path, nargs="+", help="run folders: plot their evaluation success instead")
+    ap.add_argument("--out", type=Path, default=Path("success_curves.png"), help="figure of --curves")
     ap.add_argument("--episodes", type=int, default=20)
     ap.add_argument("--seed", type=int, default=1000, help="first episode seed (keep apart from training)")
     ap.add_argument("--model", default="model.zip", help="model file in the run folder (or checkpoints/...)")
     ap.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
     args = ap.parse_args(argv)
+    if args.curves:
+        print(f"wrote {success_curves(args.curves, args.out)}")
+        return
+    if args.run is None:
+        raise SystemExit("give --run RUN_FOLDER (or --curves RUN_FOLDER ...)")
     if args.episodes < 1:
         raise SystemExit("--episodes must be >= 1")
     summary = evaluate(args.run, args.episodes, args.seed, args.model, not args.stochastic)

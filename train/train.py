@@ -1,13 +1,20 @@
 """Train an SB3 agent on a TORO env (rl-baselines3-zoo conventions).
 
-    python -m train.train --env TORO/Reach-v0 --algo ppo --seed 0 [--timesteps N]
-        [--env-kwargs '{"obs_mode": "state"}'] [--out runs/train]
+    python -m train.train --env TORO/Reach-v1 --algo ppo --seed 0 [--timesteps N]
+        [--env-kwargs '{"obs_mode": "state"}'] [--out runs/train] [--eval-every 10000] [--eval-episodes 10]
 
-Hyperparameters come from ``train/hyperparams/<algo>.yml`` keyed by env id (YAML, safe-loaded);
-every run saves its resolved config (``config.yml``) next to the model, checkpoints every
-``--checkpoint-every`` steps (an interrupted run keeps them; ``--resume`` continues from the
-newest), and the final model as ``model.zip``. Image and point-cloud observations need a custom
-feature extractor; these scripts use the flat ``state`` observation.
+Hyperparameters come from ``train/hyperparams/<algo>.yml`` keyed by env id (YAML, safe-loaded), in
+rl_zoo3's format, so that ``python -m rl_zoo3.train --algo ppo --env TORO/Reach-v1 --gym-packages
+toro_envs -conf train/hyperparams/ppo.yml`` trains from the same file. ``n_envs`` copies of the env
+run in a ``DummyVecEnv`` (``--vec-env subproc``: one process each), ``normalize: true`` wraps them in
+``VecNormalize`` (observations and rewards; its statistics are saved as ``vecnormalize.pkl``).
+Every run saves its resolved config (``config.yml``) next to the model, evaluates the deterministic
+policy every ``--eval-every`` steps on ``--eval-episodes`` episodes of a separately seeded env
+(``EvalCallback``: ``evaluations.npz`` with the success flags, ``best_model.zip``), checkpoints every
+``--checkpoint-every`` steps (an interrupted run keeps them; ``--resume`` continues from the newest),
+logs to TensorBoard (``tb/``), shows a progress bar (``--progress``) and saves the final model as
+``model.zip``. Image and point-cloud observations need a custom feature extractor; these scripts use
+the flat ``state`` observation.
 """
 
 from __future__ import annotations
@@ -18,7 +25,6 @@ import os
 from importlib.resources import files
 from pathlib import Path
 
-import gymnasium as gym
 import yaml
 
 import toro_envs
@@ -37,36 +43,58 @@ def load_hyperparams(algo: str, env_id: str) -> dict:
     return dict(table[env_id])
 
 
+#: Seed offset of the EvalCallback's env, so that its episodes differ from the training episodes.
+EVAL_SEED_OFFSET = 10_000
+#: The YAML keys that configure the envs, not the algorithm (rl_zoo3's names).
+ENV_KEYS = ("env_kwargs", "n_envs", "normalize", "n_timesteps", "policy")
+
+
 def train(env_id: str, algo: str, seed: int, out: Path, timesteps: int | None = None,
-          env_kwargs: dict | None = None, checkpoint_every: int = 50_000, resume: bool = False) -> Path:
+          env_kwargs: dict | None = None, checkpoint_every: int = 50_000, resume: bool = False,
+          eval_every: int = 10_000, eval_episodes: int = 10, vec_env: str = "dummy", progress: bool = False) -> Path:
     """Trains and returns the run folder (``out/<env>/<algo>_seed<seed>``)."""
     from stable_baselines3 import PPO, SAC
-    from stable_baselines3.common.callbacks import CheckpointCallback
-    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
     hp = load_hyperparams(algo, env_id)
-    kwargs = {**hp.pop("env_kwargs", {}), **(env_kwargs or {})}
+    kwargs = {**hp.get("env_kwargs", {}), **(env_kwargs or {})}
     kwargs.setdefault("obs_mode", "state")
-    n_timesteps = int(timesteps if timesteps is not None else hp.pop("n_timesteps"))
-    hp.pop("n_timesteps", None)
-    policy = hp.pop("policy")
+    n_timesteps = int(timesteps if timesteps is not None else hp["n_timesteps"])
+    n_envs, normalize, policy = int(hp.get("n_envs", 1)), bool(hp.get("normalize", False)), hp["policy"]
+    algo_kwargs = {k: v for k, v in hp.items() if k not in ENV_KEYS}
     run = out / env_id.replace("/", "_") / f"{algo}_seed{seed}"
     run.mkdir(parents=True, exist_ok=True)
     config = {"env": env_id, "algo": algo, "seed": seed, "n_timesteps": n_timesteps, "policy": policy,
-              "hyperparams": hp, "env_kwargs": kwargs}
+              "n_envs": n_envs, "normalize": normalize, "hyperparams": algo_kwargs, "env_kwargs": kwargs}
     (run / "config.yml").write_text(yaml.safe_dump(config, sort_keys=False))
-    env = Monitor(gym.make(env_id, **kwargs), str(run / "monitor"))
+    vec_cls = {"dummy": DummyVecEnv, "subproc": SubprocVecEnv}[vec_env]
+    env = make_vec_env(env_id, n_envs, seed=seed, monitor_dir=str(run / "monitor"), env_kwargs=kwargs,
+                       vec_env_cls=vec_cls)
+    eval_env = make_vec_env(env_id, 1, seed=seed + EVAL_SEED_OFFSET, env_kwargs=kwargs)
+    stats = run / "vecnormalize.pkl"
+    if normalize:
+        gamma = float(algo_kwargs.get("gamma", 0.99))  # the discount of the normalized returns
+        env = VecNormalize.load(str(stats), env) if resume and stats.exists() else VecNormalize(env, gamma=gamma)
+        eval_env = VecNormalize(eval_env, training=False, norm_reward=False)  # EvalCallback syncs the statistics
     cls = {"ppo": PPO, "sac": SAC}[algo]
     checkpoints = sorted((run / "checkpoints").glob("*.zip"), key=lambda p: p.stat().st_mtime)
     if resume and checkpoints:
-        model = cls.load(checkpoints[-1], env=env)
+        model = cls.load(checkpoints[-1], env=env, tensorboard_log=str(run / "tb"))
     else:
-        model = cls(policy, env, seed=seed, verbose=0, device="cpu", **hp)
-    callback = CheckpointCallback(save_freq=max(checkpoint_every, 1), save_path=str(run / "checkpoints"),
-                                  name_prefix="model")
-    model.learn(total_timesteps=n_timesteps, callback=callback, reset_num_timesteps=not resume)
+        model = cls(policy, env, seed=seed, verbose=0, device="cpu", tensorboard_log=str(run / "tb"), **algo_kwargs)
+    callbacks = [CheckpointCallback(save_freq=max(checkpoint_every // n_envs, 1), save_path=str(run / "checkpoints"),
+                                    name_prefix="model", save_vecnormalize=normalize),
+                 EvalCallback(eval_env, n_eval_episodes=eval_episodes, eval_freq=max(eval_every // n_envs, 1),
+                              log_path=str(run), best_model_save_path=str(run), verbose=0)]
+    model.learn(total_timesteps=n_timesteps, callback=callbacks, reset_num_timesteps=not resume,
+                progress_bar=progress)
     model.save(run / "model.zip")
+    if normalize:
+        env.save(str(stats))
     env.close()
+    eval_env.close()
     return run
 
 
@@ -83,9 +111,13 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--out", type=Path, default=Path("runs/train"))
     ap.add_argument("--checkpoint-every", type=int, default=50_000)
     ap.add_argument("--resume", action="store_true")
+    ap.add_argument("--eval-every", type=int, default=10_000, help="env steps between EvalCallback evaluations")
+    ap.add_argument("--eval-episodes", type=int, default=10, help="episodes per EvalCallback evaluation")
+    ap.add_argument("--vec-env", default="dummy", choices=("dummy", "subproc"))
+    ap.add_argument("--progress", action="store_true", help="show a progress bar (tqdm and rich)")
     args = ap.parse_args(argv)
     run = train(args.env, args.algo, args.seed, args.out, args.timesteps, args.env_kwargs, args.checkpoint_every,
-                args.resume)
+                args.resume, args.eval_every, args.eval_episodes, args.vec_env, args.progress)
     print(f"saved {run / 'model.zip'} and {run / 'config.yml'}")
 
 

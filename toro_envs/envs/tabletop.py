@@ -1,4 +1,4 @@
-"""Table-top tasks: TORO/Reach-v0, TORO/Grasp-v0, TORO/GraspReposition-v0."""
+"""Table-top tasks: TORO/Reach-v0/v1, TORO/Grasp-v0, TORO/GraspReposition-v0."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
 from toro_envs import constants as C
-from toro_envs.envs.base import ToroEnv
+from toro_envs.envs.base import PHYSICS_DT, ToroEnv
 from toro_envs.locomotion import Relocate, Walk
 from toro_envs.scene import (
     OBJECT_KINDS,
@@ -28,6 +28,14 @@ from toro_envs.spatial import matrix_to_se2, quat_wxyz, rot_z, se2_to_matrix
 REACH_ZONE = ((0.30, 0.45), (-0.30, -0.08))
 #: length scale of the bounded distance rewards, 1 - tanh(d / REWARD_LENGTH) [m]
 REWARD_LENGTH = 0.2
+#: Reach-v1's start: the right TCP this far above the table top [m], palm down, at READY_XY in the pelvis
+#: frame (x ahead, y left) [m], above the table and clear of its edge.
+READY_CLEARANCE = 0.12
+READY_XY = (0.28, -0.22)
+#: Damped least squares of the ready pose: iterations, damping [m], and the tolerance [m, rad] it must reach.
+READY_IK_ITERATIONS = 60
+READY_IK_DAMPING = 0.05
+READY_IK_TOL = 0.01
 #: The object this far below the table top [m] has fallen off the table (``"object_dropped"``).
 DROP_DEPTH = 0.05
 #: GraspReposition starts at a candidate base farther than this from the object [m] (out of reach).
@@ -100,7 +108,9 @@ class ReachEnv(TableTopEnv):
     ``hand_delta`` (default) or ``wbc_setpoint``, see :class:`ToroEnv`.
 
     ## Observation space
-    Proprioception (91) + goal: target position (3) and quaternion (w, x, y, z) (4).
+    Proprioception (91) + goal: target position (3) and quaternion (w, x, y, z) (4); with
+    ``goal_error_obs`` (v1) also the goal relative to the TCP in world, the action's frame: position
+    error ``p* - p`` (3) [m] and rotation error ``R* R^T`` as a rotation vector (3) [rad].
 
     ## Rewards
     ``reward = distance + orientation + success + alive`` with ``distance = w_dist * (1 -
@@ -112,16 +122,28 @@ class ReachEnv(TableTopEnv):
     ## Starting state
     ``stand`` at the table's first candidate base (facing it); rectangular or round table, height
     in ``table_height``; target: position in the pelvis frame x in [0.30, 0.45] m, y in
-    [-0.30, -0.08] m, 5-25 cm above the table; palm down, random yaw of +/-0.6 rad.
+    [-0.30, -0.08] m, 5-25 cm above the table; palm down, random yaw of +/-0.6 rad. The hand:
+    ``start="stand"`` (v0) hangs beside the thigh, below the table top and about 1.9 rad from the
+    target's orientation; ``start="ready"`` (v1) is raised above the table (``READY_XY``,
+    ``READY_CLEARANCE``), palm down facing ahead, the arm placed by inverse kinematics before the
+    settling.
 
     ## Episode end
-    Terminated on a fall; truncated after 150 steps (3 s). ``info["is_success"]`` inside the tolerance.
+    Terminated on a fall; truncated after 150 steps (3 s; v1: 100 steps, 2 s). ``info["is_success"]``
+    inside the tolerance.
 
     ## Arguments
     ``table`` (None: random), ``table_height``, ``pos_tol``, ``rot_tol``, ``w_dist`` = 1,
-    ``w_rot`` = 0.1, ``w_success`` = 1, ``w_alive`` = 0.1; and those of :class:`ToroEnv`.
+    ``w_rot`` = 0.1, ``w_success`` = 1, ``w_alive`` = 0.1, ``start`` ("stand" or "ready"),
+    ``goal_error_obs`` (False); and those of :class:`ToroEnv`.
 
     ## Version history
+    * v1: the hand starts raised above the table (``start="ready"``), the observation has the goal
+      error (``goal_error_obs``), the hand target is leashed to 5 cm of the TCP (``target_leash``),
+      ``w_rot`` = 0.5, 100 steps. Measured on v0 with a scripted policy that moves the target
+      straight toward the goal at full action: the hand hits the table's edge from below and 6 of
+      10 episodes fall; going up first reaches the goals but 10 of 10 fall (the target running
+      15 cm ahead of the hand tips the torso), 0 of 8 with a 5 cm leash (README "Training").
     * v0: first version (before the first release the distance and orientation terms became
       bounded rewards instead of penalties).
       Camera observations (``pointcloud``, ``rgbd``) come at the camera's 30 Hz with ``frame_age``
@@ -129,14 +151,20 @@ class ReachEnv(TableTopEnv):
     """
 
     goal_dim = 7
+    starts = ("stand", "ready")
 
     def __init__(self, pos_tol: float = 0.02, rot_tol: float = 0.2, w_dist: float = 1.0, w_rot: float = 0.1,
-                 w_success: float = 1.0, w_alive: float = 0.1, **kwargs: Any) -> None:
+                 w_success: float = 1.0, w_alive: float = 0.1, start: str = "stand", goal_error_obs: bool = False,
+                 **kwargs: Any) -> None:
+        if start not in self.starts:
+            raise ValueError(f"start={start!r} is not valid; valid values: {', '.join(self.starts)}")
         self.pos_tol, self.rot_tol = pos_tol, rot_tol
         self.w_dist, self.w_rot, self.w_success, self.w_alive = w_dist, w_rot, w_success, w_alive
+        self.start, self.goal_error_obs = start, bool(goal_error_obs)
+        self.goal_dim = 13 if self.goal_error_obs else 7
         super().__init__(**kwargs)
         EzPickle.__init__(self, pos_tol=pos_tol, rot_tol=rot_tol, w_dist=w_dist, w_rot=w_rot, w_success=w_success,
-                          w_alive=w_alive, **kwargs)
+                          w_alive=w_alive, start=start, goal_error_obs=goal_error_obs, **kwargs)
 
     def _scene_config(self, rng: np.random.Generator) -> tuple[SceneConfig, np.ndarray]:
         name, height, pose = self._sample_table(rng)
@@ -150,13 +178,55 @@ class ReachEnv(TableTopEnv):
         pos = base[:3, :3] @ np.array([xy[0], xy[1], 0.0]) + base[:3, 3]
         pos[2] = self.episode.scene.table_height + rng.uniform(0.05, 0.25)
         yaw = self.episode.base_se2[2] + rng.uniform(-0.6, 0.6)
-        # Palm down (TCP z toward the floor), closing direction x horizontal.
-        rot = np.array([[np.cos(yaw), np.sin(yaw), 0.0], [np.sin(yaw), -np.cos(yaw), 0.0], [0.0, 0.0, -1.0]])
         self.goal = np.eye(4)
-        self.goal[:3, :3], self.goal[:3, 3] = rot, pos
+        self.goal[:3, :3], self.goal[:3, 3] = _palm_down(yaw), pos
+        if self.start == "ready":
+            self._start_ready()
+
+    def _ready_pose(self) -> np.ndarray:
+        """The TCP pose of ``start="ready"`` in world: above the table at ``READY_XY``, palm down."""
+        base = se2_to_matrix(*self.episode.base_se2)
+        pose = np.eye(4)
+        pose[:3, 3] = base[:3, :3] @ np.array([*READY_XY, 0.0]) + base[:3, 3]
+        pose[2, 3] = self.episode.scene.table_height + READY_CLEARANCE
+        pose[:3, :3] = _palm_down(self.episode.base_se2[2])
+        return pose
+
+    def _start_ready(self) -> None:
+        """Places the chain (waist and right arm) so that the TCP is at :meth:`_ready_pose` (damped least
+        squares on the chain's joints, within their ranges), makes it the posture the controller holds, and settles."""
+        m, d = self.model, self.data
+        joints = [m.joint(j) for j in C.CHAIN_JOINTS]
+        qadr = np.array([j.qposadr[0] for j in joints])
+        dadr = np.array([j.dofadr[0] for j in joints])
+        lo, hi = np.array([j.range for j in joints]).T
+        goal = self._ready_pose()
+        jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+        for _ in range(READY_IK_ITERATIONS):
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            err = np.concatenate([goal[:3, 3] - d.site_xpos[self._tcp_site],
+                                  _rotvec(goal[:3, :3] @ d.site_xmat[self._tcp_site].reshape(3, 3).T)])
+            if np.linalg.norm(err) < READY_IK_TOL:
+                break
+            mujoco.mj_jacSite(m, d, jp, jr, self._tcp_site)
+            jac = np.vstack([jp, jr])[:, dadr]
+            step = jac.T @ np.linalg.solve(jac @ jac.T + READY_IK_DAMPING**2 * np.eye(6), err)
+            d.qpos[qadr] = np.clip(d.qpos[qadr] + step, lo, hi)
+        d.qvel[dadr] = 0.0
+        mujoco.mj_forward(m, d)
+        body = [C.BODY_JOINTS.index(j.name) for j in joints]
+        self.episode.stand_posture[body] = d.qpos[qadr]
+        self._hold()
+        self.wbc.step(self.targets, int(round(self.settle_time / PHYSICS_DT)))
 
     def _goal_obs(self) -> np.ndarray:
-        return np.concatenate([self.goal[:3, 3], quat_wxyz(self.goal[:3, :3])])
+        goal = np.concatenate([self.goal[:3, 3], quat_wxyz(self.goal[:3, :3])])
+        if not self.goal_error_obs:
+            return goal
+        d, tcp = self.data, self._tcp_site
+        return np.concatenate([goal, self.goal[:3, 3] - d.site_xpos[tcp],
+                               _rotvec(self.goal[:3, :3] @ d.site_xmat[tcp].reshape(3, 3).T)])
 
     def _errors(self) -> tuple[float, float]:
         d, tcp = self.data, self._tcp_site
@@ -175,6 +245,19 @@ class ReachEnv(TableTopEnv):
                  "orientation": self.w_rot * (1.0 - ev["angle"] / math.pi),
                  "success": self.w_success * float(ev["success"]), "alive": self.w_alive}
         return sum(terms.values()), terms
+
+
+def _palm_down(yaw: float) -> np.ndarray:
+    """The TCP orientation with the palm down (z toward the floor), closing direction x horizontal at ``yaw``."""
+    return np.array([[np.cos(yaw), np.sin(yaw), 0.0], [np.sin(yaw), -np.cos(yaw), 0.0], [0.0, 0.0, -1.0]])
+
+
+def _rotvec(rot: np.ndarray) -> np.ndarray:
+    """The rotation vector (axis times angle) [rad] of a rotation matrix."""
+    quat, vec = np.empty(4), np.empty(3)
+    mujoco.mju_mat2Quat(quat, rot.ravel())
+    mujoco.mju_quat2Vel(vec, quat, 1.0)
+    return vec
 
 
 class GraspEnv(TableTopEnv):

@@ -39,3 +39,14 @@ TORO/GraspReposition-v1:  # as v0 (not tuned for walking yet)
   batch_size: 256
   learning_starts: 10000
   env_kwargs: {terminate_on_success: true}
+TORO/Reach-v1:  # tuned for few env steps: the machine gives about 10-15 env steps/s (see README "Training")
+  policy: MlpPolicy
+  n_timesteps: 1000000
+  normalize: true
+  learning_rate: 1.0e-3
+  buffer_size: 300000
+  batch_size: 256
+  learning_starts: 1000
+  gamma: 0.95
+  tau: 0.02
+  env_kwargs: {}
