@@ -61,3 +61,40 @@ def test_entry_points_choose_the_gl_backend_in_main_not_on_import(module: str) -
     out = subprocess.run([sys.executable, "-c", code, module], env=env, capture_output=True, text=True, check=True,
                          cwd=ROOT)
     assert out.stdout.split() == ["None", "False"], out.stderr
+
+
+def test_train_vector_envs_normalization_and_evaluation(tmp_path) -> None:
+    """Reach-v1's PPO entry: 4 envs in a vector env, VecNormalize saved and applied by train.evaluate,
+    EvalCallback results with success flags, TensorBoard events, checkpoints with their statistics."""
+    import json
+
+    import numpy as np
+
+    from train.evaluate import main as evaluate_main
+
+    main(["--env", "TORO/Reach-v1", "--algo", "ppo", "--timesteps", "64", "--out", str(tmp_path), "--eval-every",
+          "32", "--eval-episodes", "1", "--checkpoint-every", "32", "--env-kwargs", '{"max_episode_steps": 8}'])
+    run = tmp_path / "TORO_Reach-v1" / "ppo_seed0"
+    config = yaml.safe_load((run / "config.yml").read_text())
+    assert config["n_envs"] == 4 and config["normalize"] and "n_envs" not in config["hyperparams"]
+    assert len(list((run / "monitor").glob("*.monitor.csv"))) == 4
+    evaluations = np.load(run / "evaluations.npz")
+    assert evaluations["successes"].shape[1] == 1 and (run / "best_model.zip").exists()
+    assert list((run / "tb").rglob("events.out.tfevents.*"))
+    assert list((run / "checkpoints").glob("model_vecnormalize_*_steps.pkl"))
+    evaluate_main(["--run", str(run), "--episodes", "1"])
+    assert json.loads((run / "eval.json").read_text())["mean_length"] == 8
+    evaluate_main(["--curves", str(run), "--out", str(tmp_path / "curves.png")])
+    assert (tmp_path / "curves.png").stat().st_size > 1000
+
+
+def test_rl_zoo3_trains_from_our_yaml(tmp_path) -> None:
+    """`python -m rl_zoo3.train --algo sac --env TORO/Reach-v1 --gym-packages toro_envs -conf
+    train/hyperparams/sac.yml` reads our file as is and saves a model."""
+    env = {**os.environ, "MUJOCO_GL": "egl"}
+    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "sac", "--env", "TORO/Reach-v1", "--gym-packages",
+           "toro_envs", "-conf", str(ROOT / "train" / "hyperparams" / "sac.yml"), "-n", "64", "-f", str(tmp_path),
+           "--eval-freq", "-1", "--env-kwargs", "max_episode_steps:32"]
+    out = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert list(tmp_path.rglob("TORO-Reach-v1.zip")) and list(tmp_path.rglob("vecnormalize.pkl"))

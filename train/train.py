@@ -45,6 +45,9 @@ def load_hyperparams(algo: str, env_id: str) -> dict:
 
 #: Seed offset of the EvalCallback's env, so that its episodes differ from the training episodes.
 EVAL_SEED_OFFSET = 10_000
+#: torch threads of the learner: on this project's 2 shared cores, 2 threads spin-wait for each other (a
+#: 256-sample update of a 256x256 MLP took over 2 s with 2 threads at nice 15, 0.15 s with 1).
+TORCH_THREADS = 1
 #: The YAML keys that configure the envs, not the algorithm (rl_zoo3's names).
 ENV_KEYS = ("env_kwargs", "n_envs", "normalize", "n_timesteps", "policy")
 
@@ -53,11 +56,13 @@ def train(env_id: str, algo: str, seed: int, out: Path, timesteps: int | None = 
           env_kwargs: dict | None = None, checkpoint_every: int = 50_000, resume: bool = False,
           eval_every: int = 10_000, eval_episodes: int = 10, vec_env: str = "dummy", progress: bool = False) -> Path:
     """Trains and returns the run folder (``out/<env>/<algo>_seed<seed>``)."""
+    import torch
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
+    torch.set_num_threads(TORCH_THREADS)
     hp = load_hyperparams(algo, env_id)
     kwargs = {**hp.get("env_kwargs", {}), **(env_kwargs or {})}
     kwargs.setdefault("obs_mode", "state")

@@ -42,16 +42,16 @@ TORO/GraspReposition-v1:  # as v0 (not tuned for walking yet)
   learning_rate: 3.0e-4
   gamma: 0.99
   env_kwargs: {terminate_on_success: true}
-TORO/Reach-v1:
+TORO/Reach-v1:  # for short runs: the shared machine gives about 15 env steps/s (README "Training")
   policy: MlpPolicy
   n_timesteps: 1000000
   n_envs: 4
   normalize: true
-  n_steps: 256
-  batch_size: 256
+  n_steps: 128
+  batch_size: 128
   n_epochs: 10
   learning_rate: 3.0e-4
   gamma: 0.95
-  gae_lambda: 0.95
+  gae_lambda: 0.9
   ent_coef: 0.0
   env_kwargs: {}
