@@ -9,6 +9,7 @@ Policies (all at full action where the error is large):
 - ``random``: uniform actions in [-1, 1]^7;
 - ``straight``: the hand target moved straight toward the goal and turned toward its orientation,
   ``a = clip((p* - p) / hand_step)``, ``clip(rotvec(R* R^T) / hand_rot_step)``;
+- ``position``: as ``straight`` without turning (the orientation left as it starts);
 - ``up_first``: as ``straight`` but straight up while the TCP is below the table top +
   ``UP_FIRST_CLEARANCE`` and more than ``UP_FIRST_RADIUS`` from the goal horizontally.
 
@@ -31,7 +32,7 @@ import numpy as np
 UP_FIRST_CLEARANCE = 0.08
 #: ... and farther than this from the goal horizontally [m].
 UP_FIRST_RADIUS = 0.05
-POLICIES = ("zero", "random", "straight", "up_first")
+POLICIES = ("zero", "random", "straight", "position", "up_first")
 
 
 def _rotvec(rot: np.ndarray) -> np.ndarray:
@@ -51,6 +52,8 @@ def scripted_action(env, policy: str, rng: np.random.Generator) -> np.ndarray:
     a = np.zeros(7)
     a[:3] = np.clip((u.goal[:3, 3] - tcp) / u.hand_step, -1.0, 1.0)
     a[3:6] = np.clip(_rotvec(u.goal[:3, :3] @ u.data.site_xmat[u._tcp_site].reshape(3, 3).T) / u.hand_rot_step, -1, 1)
+    if policy == "position":
+        a[3:6] = 0.0
     a[6] = -1.0  # hand open
     below = tcp[2] < u.episode.scene.table_height + UP_FIRST_CLEARANCE
     if policy == "up_first" and below and np.linalg.norm((u.goal[:3, 3] - tcp)[:2]) > UP_FIRST_RADIUS:
