@@ -18,9 +18,17 @@ jumps by ``b p / m``; the largest impulse a flat-footed robot can capture puts x
 computed from the model's ``stand`` CoM and foot geometry (the collision box of each sole). The
 goal is >= 80 % of that limit in each direction.
 
+Walking (issue 14): the same 0.1 s hip push at the middle of a single support of a straight walk
+(``toro_envs.locomotion.Walk`` with its defaults, ``WALK_DISTANCE`` forward on the bare floor),
+sagittal (forward) and lateral (outward, toward the stance foot's side: the DCM is pushed past the
+stance sole while the next footstep stays where it was planned). The footsteps are not changed. A
+push counts as survived when the walk ends ``done`` with no fall check fired, both soles on the floor
+and the pelvis within ``WALK_GOAL_TOL`` of the walk's goal. The goal is >= 8 N s.
+
 Usage::
 
     python benchmarks/bench_push_limit.py [--out benchmarks/results/push_limit.json] [--iters 9]
+        [--cases standing walking] [--walk-iters 6]
 """
 
 from __future__ import annotations
@@ -41,12 +49,26 @@ sys.path.insert(0, str(ROOT))
 
 from controllers import BalancingConfig  # noqa: E402
 from toro_envs import constants as C  # noqa: E402
+from toro_envs.command import Command  # noqa: E402
+from toro_envs.envs.base import ToroEnv  # noqa: E402
+from toro_envs.locomotion import Walk  # noqa: E402
 from toro_envs.provenance import provenance  # noqa: E402
 from toro_envs.scene import SceneConfig, build_scene  # noqa: E402
+from toro_envs.spatial import matrix_to_se2, se2_to_matrix  # noqa: E402
 from toro_envs.wbc import WholeBodyControl  # noqa: E402
 
 GOAL_FRACTION = 0.8
 DIRECTIONS = {"sagittal": np.array([1.0, 0.0, 0.0]), "lateral": np.array([0.0, 1.0, 0.0])}
+WALK_GOAL_NS = 8.0
+"""The issue's goal for a push while walking, without changing the footsteps [N s]."""
+WALK_DISTANCE = 1.0
+"""Length of the straight walk a walking push hits [m]."""
+WALK_PUSH_STEP = 2
+"""Index of the step whose single support the push hits (its middle); by then the walk is periodic."""
+WALK_GOAL_TOL = 0.10
+"""Largest pelvis distance from the walk's goal for a pushed walk to count as survived [m]."""
+WALK_PUSH_MAX_NS = 40.0
+"""Upper end of the walking bisection [N s]."""
 
 
 @dataclass(frozen=True)
@@ -145,6 +167,70 @@ def bisect_limit(model: mujoco.MjModel, direction: np.ndarray, f_hi: float, iter
     return best, trials
 
 
+def walk_push_trial(direction: str, impulse: float, duration: float = 0.1) -> dict:
+    """One straight walk with a hip push of ``impulse`` N s over ``duration`` s at the middle of step
+    ``WALK_PUSH_STEP``'s single support; ``direction`` "sagittal" (forward) or "lateral" (toward the
+    stance foot's side)."""
+    env = ToroEnv()
+    env.locomotion = walk = Walk()
+    env.reset(seed=0)
+    goal = matrix_to_se2(se2_to_matrix(*env.base_se2()) @ se2_to_matrix(WALK_DISTANCE, 0.0, 0.0))
+    env.before_step(Command(env.targets, base_goal=goal))
+    plan = walk.plan
+    tm = plan.timing
+    step = plan.footsteps.steps[WALK_PUSH_STEP]
+    t_push = tm.start_time + WALK_PUSH_STEP * tm.step_time + 0.5 * tm.single_support - 0.5 * duration
+    heading = se2_to_matrix(*env.base_se2())[:3, :3]
+    stance_side = 1.0 if step.side == "right" else -1.0  # the stance foot is the other one: left is +y
+    push = heading @ (DIRECTIONS["sagittal"] if direction == "sagittal" else stance_side * DIRECTIONS["lateral"])
+    force = impulse / duration
+    pelvis = env.model.body(C.BASE_BODY).id
+    action = np.zeros(env.action_space.shape, dtype=np.float32)
+    termination = None
+    steps_after = int(round(STAND_AFTER_WALK / env.dt))
+    while (walk.walking or steps_after > 0) and termination is None:
+        t = walk._t if walk.walking else math.inf
+        env.data.xfrc_applied[pelvis, :3] = force * push if t_push <= t < t_push + duration - 1e-9 else 0.0
+        _, _, _, _, info = env.step(action)
+        termination = info["termination"]
+        steps_after -= not walk.walking
+    error = float(np.hypot(*(env.base_se2()[:2] - goal[:2])))
+    survived = (termination is None and walk.status == "done" and bool(env.wbc.contacts().all())
+                and error <= WALK_GOAL_TOL)
+    return {"impulse_Ns": impulse, "survived": bool(survived), "termination": termination, "status": walk.status,
+            "goal_error_m": error, "stance": "left" if step.side == "right" else "right", "push_time_s": t_push}
+
+
+STAND_AFTER_WALK = 1.0
+"""Standing after a pushed walk before it is judged [s]."""
+
+
+def bisect_walk_limit(direction: str, iters: int, duration: float) -> tuple[dict | None, list[dict]]:
+    """Largest surviving walking push in [0, WALK_PUSH_MAX_NS] by bisection; (best trial, all trials)."""
+    lo, hi, best, trials = 0.0, WALK_PUSH_MAX_NS, None, []
+    for _ in range(iters):
+        mid = 0.5 * (lo + hi)
+        t = walk_push_trial(direction, mid, duration)
+        trials.append(t)
+        print(f"  walking {direction} {mid:.2f} N s: survived={t['survived']} ({t['termination'] or t['status']})",
+              flush=True)
+        if t["survived"]:
+            lo, best = mid, t
+        else:
+            hi = mid
+    return best, trials
+
+
+def walking_limits(iters: int, duration: float) -> dict:
+    out = {}
+    for name in DIRECTIONS:
+        best, trials = bisect_walk_limit(name, iters, duration)
+        survived = 0.0 if best is None else best["impulse_Ns"]
+        out[name] = {"survived_impulse_Ns": survived, "goal_Ns": WALK_GOAL_NS, "goal_met": survived >= WALK_GOAL_NS,
+                     "resolution_Ns": WALK_PUSH_MAX_NS / 2**iters, "best_trial": best, "trials": trials}
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "push_limit.json")
@@ -153,6 +239,8 @@ def main() -> None:
     parser.add_argument("--lift-tol", type=float, default=Tolerances.lift)
     parser.add_argument("--slip-tol", type=float, default=Tolerances.slip)
     parser.add_argument("--return-tol", type=float, default=Tolerances.back)
+    parser.add_argument("--cases", nargs="+", choices=("standing", "walking"), default=["standing", "walking"])
+    parser.add_argument("--walk-iters", type=int, default=6, help="bisection steps of a walking push")
     args = parser.parse_args()
     tol = Tolerances(args.lift_tol, args.slip_tol, args.return_tol)
 
@@ -161,13 +249,15 @@ def main() -> None:
     results = {"tolerances_m": {"lift": tol.lift, "slip": tol.slip, "return": tol.back},
                "duration_s": args.duration, "capture": limits, "directions": {}}
     t0 = time.perf_counter()
-    for name, u in DIRECTIONS.items():
+    for name, u in DIRECTIONS.items() if "standing" in args.cases else ():
         limit = limits[name]["impulse_limit_Ns"]
         best, trials = bisect_limit(model, u, 2.0 * limit / args.duration, args.iters, args.duration, tol)
         survived = 0.0 if best is None else best["impulse_Ns"]
         results["directions"][name] = {"survived_impulse_Ns": survived, "capture_limit_Ns": limit,
                                        "fraction_of_limit": survived / limit, "goal_met": survived / limit
                                        >= GOAL_FRACTION, "best_trial": best, "trials": trials}
+    if "walking" in args.cases:
+        results["walking"] = walking_limits(args.walk_iters, args.duration)
     results["wall_s"] = time.perf_counter() - t0
     results["provenance"] = provenance()
 
@@ -180,6 +270,9 @@ def main() -> None:
         print(f"{name:<10} {r['survived_impulse_Ns']:>15.2f} {r['capture_limit_Ns']:>16.2f} "
               f"{r['fraction_of_limit']:>8.0%} {'>=80%':>6} {b['max_lift_m'] * 1e3:>10.2f} "
               f"{b['max_slip_m'] * 1e3:>10.2f} {b['peak_com_m'] * 1e2:>14.2f}")
+    for name, r in results.get("walking", {}).items():
+        print(f"walking {name:<10} survived {r['survived_impulse_Ns']:.2f} N s (+{r['resolution_Ns']:.2f}), "
+              f"goal >= {WALK_GOAL_NS:.0f} N s: {'met' if r['goal_met'] else 'not met'}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=2))
     print(f"wrote {args.out}")

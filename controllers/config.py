@@ -107,7 +107,10 @@ class BalancingConfig:
             (3,) each [N/m, N s/m, Nm/rad, Nm s/rad] of a foot that follows a target out of the
             wrench distribution (a swing foot, ``controllers.FootTarget.pose``). Stiffer than the
             hand: a swing foot must keep up with its trajectory (TORO_SPEC.md, one-foot probe:
-            3000 N/m and 150 Nm/rad halved the lag of the hand's gains).
+            3000 N/m and 150 Nm/rad halved the lag of the hand's gains). Damping 400 N s/m (about
+            critical for the leg's few kg at the sole): with 120 the swing foot lagged its path by up to
+            3.6 cm and caught up with forces that drove the hip pitch drives (100 Nm) to their limits
+            on 0.20 m steps (benchmarks/bench_walking.py).
         max_foot_force: clamp of that foot compliance force [N].
     """
 
@@ -134,7 +137,7 @@ class BalancingConfig:
     dynamic_projector: bool = True
     max_hand_force: float = 200.0
     foot_stiffness: np.ndarray = field(default_factory=lambda: np.array([3000.0, 3000.0, 3000.0]))
-    foot_damping: np.ndarray = field(default_factory=lambda: np.array([120.0, 120.0, 120.0]))
+    foot_damping: np.ndarray = field(default_factory=lambda: np.array([400.0, 400.0, 400.0]))
     foot_rot_stiffness: np.ndarray = field(default_factory=lambda: np.array([150.0, 150.0, 150.0]))
     foot_rot_damping: np.ndarray = field(default_factory=lambda: np.array([6.0, 6.0, 6.0]))
     max_foot_force: float = 300.0

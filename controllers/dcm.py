@@ -51,11 +51,16 @@ ALPHA_RANGE = (0.2, 0.8)
 
 @dataclass(frozen=True)
 class WalkTiming:
-    """Timing of a walk. The defaults are estimates for TORO, not measured values.
+    """Timing of a walk. The defaults are measured on the model (benchmarks/bench_walking.py).
 
     Attributes:
-        step_time: one step, single plus double support [s], in [0.6, 1.0].
+        step_time: one step, single plus double support [s], in [0.6, 1.0]. 0.7 s: with 0.20 m steps
+            0.26 m/s on the 2 m straight walk; 0.6 s and 1.0 s walk too (tests/test_gait.py).
         double_support: both feet down between touchdown and the next lift-off [s], in [0.1, 0.3].
+            0.1 s: the swing gets the rest of the step, so the swing leg accelerates less (its peak
+            acceleration goes as 1 / single_support^2). With 0.2 s and 0.20 m steps of 0.8 s the
+            swing leg's deceleration moved the stance sole's centre of pressure onto its heel edge
+            late in single support and the hip pitch drives (100 Nm) saturated; the walk fell.
         alpha: fraction of each double support before its VRP switch, in [0.2, 0.8] (nearer 0 or 1
             the cubic's VRP overshoots the soles by up to 9 cm at 0 or 1; 2 cm at 0.1 or 0.9).
         start_time: from standing still to the first lift-off (the DCM shifts onto the first stance
@@ -65,8 +70,8 @@ class WalkTiming:
         swing_height: sole clearance above the floor at mid-swing [m], in [0, 0.15].
     """
 
-    step_time: float = 0.8
-    double_support: float = 0.2
+    step_time: float = 0.7
+    double_support: float = 0.1
     alpha: float = 0.5
     start_time: float = 1.0
     settle_time: float = 1.5

@@ -111,7 +111,7 @@ def test_v1_walk_in_one_macro_step(v1: gym.Env) -> None:
     _, reward, terminated, _, info = v1.step(action)
     assert info["relocation"] == "done" and info["relocations"] == 1 and not terminated
     assert info["reward_terms"]["relocation"] == -u.w_relocation
-    assert u.data.time - t0 >= u.locomotion.plan.duration  # the whole walk in one env step
+    assert u.data.time - t0 >= u.locomotion.plan.duration - 1e-6  # the whole walk in one env step (float time)
     pos, yaw = _pose_error(u, goal)
     assert pos < POS_TOL and yaw < YAW_TOL and _only_feet_on_floor(u)
 

@@ -148,9 +148,9 @@ class Relocate:
 #: Largest distance of a walk's goal from the pelvis [m] (``Walk(max_distance=...)``).
 WALK_MAX_DISTANCE = 3.0
 #: Longest forward step of a walk [m] (``StepLimits.forward`` of the default planner): with the default
-#: ``WalkTiming`` (0.8 s steps), 2 m straight at 0.20 m steps fell (torques at their limits for 482
-#: ticks) and at 0.15 m walked with none (benchmarks/bench_walking.py).
-WALK_STEP_LENGTH = 0.15
+#: ``WalkTiming`` (0.7 s steps, 0.1 s double support) and foot damping, 2 m straight at 0.20 m steps
+#: walks with no torque at its limit; 0.25 m steps hit the limits (benchmarks/bench_walking.py).
+WALK_STEP_LENGTH = 0.20
 #: Margin added around the tables' footprints for the footstep planner [m] (``Walk(obstacle_margin=...)``).
 OBSTACLE_MARGIN = 0.05
 #: DCM feedback gain of the tracking law [1/s] (``Walk(dcm_gain=...)``).
