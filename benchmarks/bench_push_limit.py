@@ -263,8 +263,9 @@ def main() -> None:
 
     print(f"Hip push limit, {args.duration * 1e3:.0f} ms push at the pelvis, m = {limits['mass_kg']:.2f} kg, "
           f"z_com = {limits['z_com_m']:.3f} m, b = {limits['b_s']:.3f} s")
-    print(f"{'direction':<10} {'survived [N s]':>15} {'DCM limit [N s]':>16} {'fraction':>9} {'goal':>6} "
-          f"{'lift [mm]':>10} {'slip [mm]':>10} {'peak CoM [cm]':>14}")
+    if results["directions"]:
+        print(f"{'direction':<10} {'survived [N s]':>15} {'DCM limit [N s]':>16} {'fraction':>9} {'goal':>6} "
+              f"{'lift [mm]':>10} {'slip [mm]':>10} {'peak CoM [cm]':>14}")
     for name, r in results["directions"].items():
         b = r["best_trial"] or {"max_lift_m": float("nan"), "max_slip_m": float("nan"), "peak_com_m": float("nan")}
         print(f"{name:<10} {r['survived_impulse_Ns']:>15.2f} {r['capture_limit_Ns']:>16.2f} "
