@@ -280,7 +280,7 @@ class BalancingController:
         self._poses = np.zeros((n_ee, 4, 4))
         self._terms = (np.zeros((6, model.nv)), np.zeros((3, model.nv)), np.zeros(3), self._poses,
                        np.zeros((model.nv, model.nv)))
-        self._njoints = model.njoints
+        self._terms_args = (self._dyn_ints, self._dyn_floats, model.njoints, *self._terms)
         self._landed = np.ones(k, dtype=bool)  # contact plan: which feet have landed (FootTarget)
         self._planned = False  # whether the last tick ran under a contact plan
         self._bounds = np.zeros((2, k))  # the plan's normal force bounds of this tick (f_min, f_max) [N]
@@ -437,8 +437,8 @@ class BalancingController:
             raise ValueError(f"state.contacts must have shape ({self._k},)")
         t = self._kernel_targets(targets)
 
-        jac, jcom, com, poses, ld = terms = self._terms  # :meth:`kinematics` and M's factors, compiled
-        _dynamics.terms(q, self._dyn_ints, self._dyn_floats, self._njoints, *terms)
+        jac, jcom, com, poses, ld = self._terms  # :meth:`kinematics` and M's factors, compiled
+        _dynamics.terms(q, *self._terms_args)
         bounds = None
         if targets.feet is not None:
             contacts, bounds = self._plan(targets.feet, state, contacts)

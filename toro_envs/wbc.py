@@ -78,6 +78,9 @@ class WholeBodyControl:
         self._state = RobotState(np.empty(self.pin_model.nq), np.empty(self.pin_model.nv),
                                  np.zeros(len(C.SIDES), dtype=bool))
         self._forces = np.zeros(len(C.SIDES))
+        sm, st = self.smap, self._state
+        self._read_args = (sm.qpos_root, sm.qvel_root, sm.qpos_idx, sm.qvel_idx, self._sole_of_geom, st.q, st.v,
+                           st.contacts)  # the constant arguments of the per-tick read, looked up once
 
     # --- reading the simulator ----------------------------------------------------------------
     def contacts(self) -> np.ndarray:
@@ -106,10 +109,9 @@ class WholeBodyControl:
     def _read_state(self, forces: bool) -> RobotState:
         """:meth:`state` written into the buffers of ``self._state`` (the per-tick path of :meth:`apply`):
         the state conversion and the soles' contact flags in one compiled call."""
-        d, st, sm = self.data, self._state, self.smap
+        d, st = self.data, self._state
         n = d.ncon
-        _read_tick(self._qpos, self._qvel, d.contact.geom if n else _NO_CONTACTS, n, sm.qpos_root, sm.qvel_root,
-                   sm.qpos_idx, sm.qvel_idx, self._sole_of_geom, st.q, st.v, st.contacts)
+        _read_tick(self._qpos, self._qvel, d.contact.geom if n else _NO_CONTACTS, n, *self._read_args)
         st.foot_forces = self.sole_forces() if forces else None
         return st
 
