@@ -8,6 +8,10 @@ machine at times; only a ratio of interleaved blocks means anything):
 - ``wbc.step``: :meth:`toro_envs.wbc.WholeBodyControl.step`: MuJoCo -> pinocchio state
   conversion and contact detection, the controller, writing ``ctrl``, and ``mj_step``;
 - ``compute``: :meth:`controllers.BalancingController.compute` alone (the controller tick);
+- ``apply``: :meth:`toro_envs.wbc.WholeBodyControl.apply` alone, without stepping (the state read,
+  ``compute`` and the control write); ``interleave = wbc.step - bare - apply`` is what the loop costs
+  beyond its parts: MuJoCo's step and the controller evicting each other's code and data from the
+  caches when they alternate every tick;
 - ``ratio = wbc.step / bare`` per block; the medians over blocks are reported. Goals (issue 14):
   <= 1.6 standing, <= 2.2 walking.
 
@@ -80,6 +84,11 @@ def _computes(ctrl, state, targets, n: int) -> None:
         ctrl.compute(state, targets)
 
 
+def _applies(wbc: WholeBodyControl, targets, n: int) -> None:
+    for _ in range(n):
+        wbc.apply(targets)
+
+
 def measure(model: mujoco.MjModel, blocks: int, steps: int, push: bool) -> dict:
     """Interleaved blocks of bare and controlled steps; per-step times [us] and their ratio."""
     wbc, targets = _standing(model)
@@ -87,7 +96,8 @@ def measure(model: mujoco.MjModel, blocks: int, steps: int, push: bool) -> dict:
     bare = mujoco.MjData(model)
     pelvis = model.body(C.BASE_BODY).id
     wbc.step(targets, 300)  # settle, and warm every cache
-    rows = {k: [] for k in ("bare_wall", "bare_cpu", "step_wall", "step_cpu", "compute_wall", "compute_cpu")}
+    rows = {k: [] for k in ("bare_wall", "bare_cpu", "step_wall", "step_cpu", "compute_wall", "compute_cpu",
+                            "apply_wall", "apply_cpu")}
     methods = []
     for b in range(blocks):
         if push and b % 5 == 0:  # a 15 N s push every fifth block, so the blocks after it recover
@@ -97,7 +107,8 @@ def measure(model: mujoco.MjModel, blocks: int, steps: int, push: bool) -> dict:
         mujoco.mj_copyData(bare, model, d)
         for key, (wall, cpu), n in (("bare", _timed(_bare_steps, model, bare, steps), steps),
                                     ("step", _timed(wbc.step, targets, steps), steps),
-                                    ("compute", _timed(_computes, ctrl, wbc.state(), targets, steps // 4), steps // 4)):
+                                    ("compute", _timed(_computes, ctrl, wbc.state(), targets, steps // 4), steps // 4),
+                                    ("apply", _timed(_applies, wbc, targets, steps // 4), steps // 4)):
             rows[f"{key}_wall"].append(wall / n)
             rows[f"{key}_cpu"].append(cpu / n)
         methods.append(ctrl.last.solution.method)
@@ -185,15 +196,18 @@ def main() -> None:
         }
     print("Controller speed: medians over interleaved blocks, per physics step; ratio = wbc.step / bare mj_step "
           "(goals: standing <= 1.6, walking <= 2.2), by wall clock and by this process's CPU time")
-    print(f"{'scene':<11} {'case':<9} {'bare [us]':>10} {'wbc.step [us]':>14} {'compute [us]':>13} "
-          f"{'ratio wall':>11} {'ratio CPU':>10} {'CPU-ratio IQR':>14}")
+    print(f"{'scene':<11} {'case':<9} {'bare [us]':>10} {'wbc.step [us]':>14} {'compute [us]':>13} {'apply [us]':>11} "
+          f"{'interleave [us]':>16} {'ratio wall':>11} {'ratio CPU':>10} {'CPU-ratio IQR':>14}")
     for name, r in results["scenes"].items():
         for case in ("standing", "pushed", "walking"):
             x = r[case]
             iqr = x["ratio_cpu_iqr"]
             compute = f"{x['compute_cpu_us']:>13.1f}" if "compute_cpu_us" in x else f"{'-':>13}"
+            apply = f"{x['apply_cpu_us']:>11.1f}" if "apply_cpu_us" in x else f"{'-':>11}"
+            interleave = (f"{x['step_cpu_us'] - x['bare_cpu_us'] - x['apply_cpu_us']:>16.1f}" if "apply_cpu_us" in x
+                          else f"{'-':>16}")
             print(f"{name:<11} {case:<9} {x['bare_cpu_us']:>10.1f} {x['step_cpu_us']:>14.1f} "
-                  f"{compute} {x['ratio_wall_median']:>11.2f} {x['ratio_cpu_median']:>10.2f} "
+                  f"{compute} {apply} {interleave} {x['ratio_wall_median']:>11.2f} {x['ratio_cpu_median']:>10.2f} "
                   f"{iqr[0]:>7.2f}-{iqr[1]:<6.2f}")
         print(f"{'':<11} walking wrench-distribution paths per tick: {r['walking']['qp_method_counts']}")
         print(f"{'':<11} wrench-distribution paths per tick: {r['qp_usage']}")
