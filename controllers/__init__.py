@@ -9,7 +9,7 @@ from controllers.config import BalancingConfig, ContactModel, ControllerConfigEr
 from controllers.dcm import WalkPlan, WalkSample, WalkTiming, dcm_recursion, dcm_tracking_force
 from controllers.fingers import FingerController
 from controllers.footprints import ConvexSet, convex_polygon, polygon_distance, rectangle_corners
-from controllers.footsteps import Footstep, FootstepPlan, FootstepPlanner, StepLimits
+from controllers.footsteps import BodyClearance, Footstep, FootstepPlan, FootstepPlanner, StepLimits
 from controllers.support import com_is_valid, support_margin, support_polygon
 from controllers.swing import SIDES, SwingTrajectory, load_share, swing_footprint
 from controllers.wrench_qp import WrenchQP, WrenchSolution, WrenchSolver, build_wrench_qp
@@ -35,6 +35,7 @@ __all__ = [
     "convex_polygon",
     "polygon_distance",
     "rectangle_corners",
+    "BodyClearance",
     "Footstep",
     "FootstepPlan",
     "FootstepPlanner",

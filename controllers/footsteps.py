@@ -65,6 +65,23 @@ _CURVE = 0.5
 _PATH_ATTEMPTS = 3
 """RRT-Connect runs (each simplified) of which the shortest path is kept (RRT-Connect is random)."""
 
+BODY_SWEEP_SAMPLES = 3
+"""Walking-frame poses checked between a step's start and end for :class:`BodyClearance`."""
+
+_RETREAT_STEPS = 8
+"""Most steps of the retreat that backs a walk's body away from an obstacle before it turns."""
+
+_BODY_PATH_MARGIN = 0.05
+"""Added to the bodies' turning disc (radius plus clearance) on the OMPL path, at the retreat's end and
+at an intermediate pose moved back for the bodies [m]: the steps cut the path's curves."""
+
+_APPROACH_EXTRA = 0.6
+_APPROACH_STEP = 0.1
+"""How much farther than ``approach`` behind the goal the intermediate pose may lie, and in what steps [m]."""
+
+_APPROACH_SHARES = (1.0, 0.5, 0.0)
+"""Shares of the approach distance tried for the intermediate pose until it is clear."""
+
 _SHRINK = 0.8
 _SHRINK_TRIES = 12
 """A step that breaks a limit is shortened by this factor up to this many times."""
@@ -171,6 +188,58 @@ class FootstepPlan:
         return out
 
 
+class BodyClearance:
+    """The robot's body above the soles as the planner keeps it clear of obstacles at one height band.
+
+    While walking, the upper body keeps its hand and posture targets in the walking frame, so the
+    planar outline of the robot's parts at an obstacle's height moves rigidly with that frame. The
+    planner places ``outline`` at every walking-frame pose along the walk (each step's start, end
+    and ``BODY_SWEEP_SAMPLES`` poses between) and keeps it ``clearance`` from ``obstacles``. A walk
+    that starts closer (a robot standing at a table with its hands near the top) may only move
+    away until it is clear: no step brings the outline closer while it is inside the clearance.
+
+    Args:
+        outline: convex polygon (V, 2) [m] in the walking frame (the frame midway between the soles,
+            x along their mean heading), e.g. the hull of the robot's geoms at a table top's height.
+        obstacles: convex polygons (N_i, 2) [m] in world that the outline keeps clear of.
+        clearance: smallest distance of the outline to the obstacles [m].
+        name: what the outline is, for refusal reasons (e.g. ``"the body at the table top"``).
+    """
+
+    def __init__(self, outline: np.ndarray, obstacles: Sequence[np.ndarray], clearance: float,
+                 name: str = "the body") -> None:
+        if not (math.isfinite(clearance) and clearance >= 0.0):
+            raise ValueError(f"BodyClearance clearance must be finite and >= 0 [m], got {clearance!r}")
+        self.outline = convex_polygon(outline, f"{name} outline")
+        self.obstacles = ConvexSet([convex_polygon(o, f"{name} obstacle {i}") for i, o in enumerate(obstacles)])
+        self.clearance = float(clearance)
+        self.name = name
+        #: Largest distance of the outline from the walking frame's origin [m] (its turning radius).
+        self.radius = float(np.linalg.norm(self.outline, axis=1).max())
+
+    def gap(self, frame: np.ndarray) -> float:
+        """Distance [m] of the outline placed at the walking frame ``frame`` (x, y, yaw) to the obstacles:
+        exact below ``clearance``, above it possibly a lower bound (the frame's distance less
+        :attr:`radius`)."""
+        bound = self.obstacles.point_distance(frame[:2]) - self.radius
+        if bound >= self.clearance:
+            return bound
+        c, s = math.cos(frame[2]), math.sin(frame[2])
+        return self.obstacles.polygon_distance(self.outline @ np.array([[c, s], [-s, c]]) + frame[:2])
+
+    def sweep_gap(self, start: np.ndarray, end: np.ndarray) -> float:
+        """Smallest :meth:`gap` [m] along the walking frame's move from ``start`` to ``end`` (both (3,));
+        a lower bound where the whole move stays beyond ``clearance``."""
+        move = math.hypot(end[0] - start[0], end[1] - start[1])
+        bound = self.obstacles.point_distance(start[:2]) - self.radius - move
+        if bound >= self.clearance:
+            return bound
+        turn = float(wrap_angle(end[2] - start[2]))
+        return min(self.gap(np.array([start[0] + u * (end[0] - start[0]), start[1] + u * (end[1] - start[1]),
+                                      start[2] + u * turn]))
+                   for u in np.linspace(0.0, 1.0, BODY_SWEEP_SAMPLES + 2)[1:])
+
+
 def _compose(frame: np.ndarray, local: np.ndarray) -> np.ndarray:
     """The planar pose ``frame`` (+) ``local`` (3,)."""
     c, s = math.cos(frame[2]), math.sin(frame[2])
@@ -225,7 +294,7 @@ class FootstepPlanner:
 
     # ------------------------------------------------------------------ public
     def plan(self, left: np.ndarray, right: np.ndarray, goal: np.ndarray,
-             obstacles: Sequence[np.ndarray] = ()) -> FootstepPlan:
+             obstacles: Sequence[np.ndarray] = (), bodies: Sequence[BodyClearance] = ()) -> FootstepPlan:
         """Footsteps from the current soles to both feet side by side about the goal pelvis pose.
 
         Args:
@@ -234,6 +303,8 @@ class FootstepPlanner:
                 ``goal (+) (0, +-separation / 2, 0)``.
             obstacles: convex obstacle footprints, each (N_i, 2) [m] (any vertex order; the margin
                 of the caller's own choice already added, ``clearance`` comes on top).
+            bodies: the robot's body above the soles (:class:`BodyClearance`), each kept clear of
+                its own obstacles at every walking-frame pose; the goal is refused if it is not.
 
         Returns:
             A :class:`FootstepPlan`; ``ok`` False with a ``reason`` when the goal is inside or too
@@ -247,7 +318,7 @@ class FootstepPlanner:
         start = np.stack([_planar_pose(left, "left"), _planar_pose(right, "right")])
         goal = _planar_pose(goal, "goal")
         obstacles = ConvexSet([convex_polygon(o, f"obstacle {i}") for i, o in enumerate(obstacles)])
-        plan = self._plan(start, goal, obstacles)
+        plan = self._plan(start, goal, obstacles, tuple(bodies))
         return FootstepPlan(plan.ok, plan.reason, plan.steps, start, goal, plan.path, plan.planner,
                             time.perf_counter() - t0)
 
@@ -279,9 +350,9 @@ class FootstepPlanner:
         Checked on the sole poses sampled along the swing's floor path (its height is ignored).
         """
         lim = self.limits
-        stance_sole = rectangle_corners(stance, lim.sole_size)
+        stance_sole = ConvexSet([rectangle_corners(stance, lim.sole_size)])
         for pose in swing_path_se2(swing_start, landing, np.linspace(0.0, 1.0, SWING_FOOTPRINT_SAMPLES)):
-            gap = polygon_distance(stance_sole, rectangle_corners(pose, lim.sole_size))
+            gap = stance_sole.polygon_distance(rectangle_corners(pose, lim.sole_size))
             if gap < 0.5 * lim.min_gap - _TOL:
                 return f"the swing passes {gap:.3f} m from the stance sole, below min_gap / 2"
         return ""
@@ -303,27 +374,34 @@ class FootstepPlanner:
         return ""
 
     # ------------------------------------------------------------------ stages
-    def _plan(self, start: np.ndarray, goal: np.ndarray, obstacles: ConvexSet) -> _Draft:
-        refusal = self._goal_refusal(goal, obstacles)
+    def _plan(self, start: np.ndarray, goal: np.ndarray, obstacles: ConvexSet,
+              bodies: tuple[BodyClearance, ...]) -> _Draft:
+        refusal = self._goal_refusal(goal, obstacles, bodies)
         if refusal:
             return _Draft.refused(refusal)
-        intermediate = self._intermediate(start, goal)
-        drafts = [self._steps_through(start, None, intermediate, goal, obstacles, omni, curve)
-                  for omni, curve in ((self.omni_distance, 0.0), (self.omni_distance, _CURVE), (math.inf, 0.0))]
-        done = [d for d in drafts if d.ok]
-        if done:
-            return min(done, key=lambda d: len(d.steps))  # the first on a tie
-        draft = drafts[0]
-        if not len(obstacles) or draft.blocked_by != "obstacle":
-            return draft
-        route, reason = self._ompl_path(start.mean(axis=0)[:2], intermediate[:2], obstacles)
-        if reason:
-            return _Draft.refused(f"straight stages blocked ({draft.reason}); {reason}", planner="ompl")
-        draft = self._steps_through(start, route, intermediate, goal, obstacles, self.omni_distance)
-        draft.planner = "ompl"
-        return draft
+        intermediate = self._intermediate(start, goal, obstacles, bodies)
+        variants = ((self.omni_distance, 0.0), (self.omni_distance, _CURVE), (math.inf, 0.0))
+        first = last = None
+        # straight stages, then an OMPL path; then both again after a retreat of the body from the
+        # obstacles (a body that starts near one cannot turn there)
+        for retreat in (False, True) if bodies else (False,):
+            drafts = [self._steps_through(start, intermediate, goal, obstacles, bodies, omni, curve, retreat=retreat)
+                      for omni, curve in variants]
+            done = [d for d in drafts if d.ok]
+            if done:
+                return min(done, key=lambda d: len(d.steps))  # the first on a tie
+            first = first or drafts[0]
+            if drafts[0].blocked_by != "obstacle":
+                break
+            last = self._steps_through(start, intermediate, goal, obstacles, bodies, self.omni_distance,
+                                       retreat=retreat, ompl=True)
+            if last.ok:
+                return last
+        if last is None:
+            return first
+        return _Draft.refused(f"straight stages blocked ({first.reason}); {last.reason}", planner="ompl")
 
-    def _goal_refusal(self, goal: np.ndarray, obstacles: ConvexSet) -> str:
+    def _goal_refusal(self, goal: np.ndarray, obstacles: ConvexSet, bodies: tuple[BodyClearance, ...] = ()) -> str:
         """Why the goal cannot be a stance ("" if it can)."""
         for i, obs in enumerate(obstacles.polygons):
             if point_polygon_distance(goal[:2], obs) == 0.0:
@@ -333,47 +411,104 @@ class FootstepPlanner:
             if gap < self.clearance:
                 return (f"goal {side} sole is {gap:.3f} m from an obstacle, below the clearance "
                         f"{self.clearance} m; move the goal away from it")
+        for body in bodies:
+            gap = body.gap(goal)
+            if gap < body.clearance:
+                return (f"at the goal {body.name} is {gap:.3f} m from an obstacle, below its clearance "
+                        f"{body.clearance} m; move the goal away from it (or the hands closer to the body)")
         return ""
 
-    def _intermediate(self, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
-        """Stage 1's target: ``approach`` behind the goal, or level with the start if that is closer."""
-        behind = -_relative(goal, _mid_pose(start))[0]
-        return _compose(goal, np.array([-min(self.approach, max(behind, 0.0)), 0.0, 0.0]))
+    def _intermediate(self, start: np.ndarray, goal: np.ndarray, obstacles: ConvexSet,
+                      bodies: tuple[BodyClearance, ...] = ()) -> np.ndarray:
+        """Stage 1's target: ``approach`` behind the goal, or level with the start if that is closer.
 
-    def _steps_through(self, start: np.ndarray, route: np.ndarray | None, intermediate: np.ndarray,
-                       goal: np.ndarray, obstacles: ConvexSet, omni_distance: float, curve: float = 0.0) -> _Draft:
-        """Steps along ``route`` (an OMPL polyline (K, 2), or None), to the intermediate pose (stage 1),
-        straight to the goal (stage 2), and the closing step."""
-        first = route[1] if route is not None else intermediate[:2]
-        walk = _Walk(self, start, obstacles, first_target=first, first_yaw=goal[2], omni_distance=omni_distance,
-                     curve=curve)
+        A walk that turns by more than one step's yaw to a goal where a body could not turn in place
+        (:func:`_turn_clear`) has it ``approach`` or farther behind the goal (in ``_APPROACH_STEP``
+        up to ``_APPROACH_EXTRA`` more) where the bodies can turn, whatever the start, so that they
+        turn to the goal orientation there and walk straight in; else it lies closer to the goal (half,
+        then none of ``approach``) where the feet or a body would not be clear (a goal that faces
+        away from an obstacle has it behind).
+        """
+        turn = abs(float(wrap_angle(goal[2] - _mid_pose(start)[2])))
+        if bodies and turn > self.limits.yaw and not _turn_clear(goal, bodies):
+            for extra in np.arange(0.0, _APPROACH_EXTRA + 1e-9, _APPROACH_STEP):
+                pose = _compose(goal, np.array([-(self.approach + extra), 0.0, 0.0]))
+                if _turn_clear(pose, bodies):
+                    return pose
+        behind = min(self.approach, max(-_relative(goal, _mid_pose(start))[0], 0.0))
+        for share in _APPROACH_SHARES:
+            pose = _compose(goal, np.array([-share * behind, 0.0, 0.0]))
+            if not self._goal_refusal(pose, obstacles, bodies):
+                break
+        return pose
+
+    def _steps_through(self, start: np.ndarray, intermediate: np.ndarray, goal: np.ndarray, obstacles: ConvexSet,
+                       bodies: tuple[BodyClearance, ...], omni_distance: float, curve: float = 0.0,
+                       retreat: bool = False, ompl: bool = False) -> _Draft:
+        """Steps (after a retreat of the body from obstacles, if ``retreat``) along an OMPL path to the
+        intermediate pose (if ``ompl``), to the intermediate pose (stage 1), straight to the goal
+        (stage 2), and the closing step."""
+        planner = "ompl" if ompl else "stages"
+        route = None
+        if ompl and not retreat:
+            route, reason = self._ompl_path(start.mean(axis=0)[:2], intermediate[:2], obstacles, bodies)
+            if reason:
+                return _Draft.refused(reason, planner)
+        walk = _Walk(self, start, obstacles, bodies, first_target=intermediate[:2] if route is None else route[1],
+                     first_yaw=goal[2], omni_distance=omni_distance, curve=curve)
         path = [start.mean(axis=0)[:2]]
+        if retreat:
+            reason = walk.retreat()
+            path.append(walk.frame[:2].copy())
+            if reason:
+                return walk.draft(reason, path, planner)
+            if ompl:
+                route, reason = self._ompl_path(walk.frame[:2].copy(), intermediate[:2], obstacles, bodies)
+                if reason:
+                    return walk.draft(reason, path, planner)
         if route is not None:
             path.extend(route[1:-1])
             reason = walk.follow(route)
             if reason:
-                return walk.draft(reason, path)
+                return walk.draft(reason, path, planner)
         reason = walk.to(intermediate[:2], goal[2], line=goal)
         path.append(intermediate[:2])
         if reason:
-            return walk.draft(reason, path)
+            return walk.draft(reason, path, planner)
         reason = walk.to(goal[:2], goal[2], keep_yaw=True)  # stage 2: straight, keeping the orientation
         path.append(goal[:2])
-        return walk.draft(reason or walk.close(goal), path)
+        return walk.draft(reason or walk.close(goal), path, planner)
 
     # ------------------------------------------------------------------ OMPL
-    def _ompl_path(self, start_xy: np.ndarray, goal_xy: np.ndarray,
-                   obstacles: ConvexSet) -> tuple[np.ndarray, str]:
-        """A polyline (K, 2) for the pelvis point from start to goal keeping a disc clear; (path, reason)."""
-        radius = self.body_radius
-        for point in (start_xy, goal_xy):
-            # the walk may start (and stage 2 begins) nearer to an obstacle than body_radius
-            radius = min(radius, 0.999 * obstacles.point_distance(point))
-        if radius <= 0.0:
-            return np.zeros((0, 2)), "the walk starts or its intermediate pose lies inside an obstacle"
-        checker = _DiscChecker(obstacles, radius)
-        pts = np.concatenate([np.stack([start_xy, goal_xy]), *obstacles.polygons])
-        margin = 2.0 * self.body_radius + 1.0
+    def _ompl_path(self, start_xy: np.ndarray, goal_xy: np.ndarray, obstacles: ConvexSet,
+                   bodies: tuple[BodyClearance, ...] = ()) -> tuple[np.ndarray, str]:
+        """A polyline (K, 2) for the pelvis point from start to goal keeping discs clear; (path, reason).
+
+        The soles' disc of ``body_radius`` keeps clear of ``obstacles``, and a disc of the bodies'
+        largest turning radius plus clearance plus ``_BODY_PATH_MARGIN`` keeps clear of all the
+        bodies' obstacles (the steps turn to face along the path); within a radius of the start and
+        the goal a disc shrinks to what they leave.
+        """
+        sets = [(obstacles, self.body_radius)]
+        if bodies:  # one disc for all bodies: their turning radius plus clearance from all their obstacles
+            sets.append((ConvexSet([p for b in bodies for p in b.obstacles.polygons]),
+                         max(b.radius + b.clearance for b in bodies) + _BODY_PATH_MARGIN))
+        checks = []
+        for obs, radius in sets:
+            if not len(obs):
+                continue
+            # the walk may start (and stage 2 begins) nearer to an obstacle than the radius: within the
+            # radius of those ends the disc shrinks to what they leave
+            near = min(radius, *(0.999 * obs.point_distance(point) for point in (start_xy, goal_xy)))
+            if near <= 0.0:
+                return np.zeros((0, 2)), "the walk starts or its intermediate pose lies inside an obstacle"
+            checks.append(_DiscChecker(obs, radius, near, (start_xy, goal_xy)))
+        if not checks:
+            return np.array([start_xy, goal_xy]), ""
+        checker = _AllChecker(checks)
+        pts = np.concatenate([np.stack([start_xy, goal_xy]), *obstacles.polygons,
+                              *(p for b in bodies for p in b.obstacles.polygons)])
+        margin = 2.0 * max([self.body_radius] + [b.radius + b.clearance for b in bodies]) + 1.0
         space = ob.RealVectorStateSpace(2)
         bounds = ob.RealVectorBounds(2)
         for i in range(2):
@@ -427,8 +562,10 @@ class _Walk:
     """The stepping state: both soles, the walking frame, whose turn it is, and the steps so far."""
 
     def __init__(self, planner: FootstepPlanner, start: np.ndarray, obstacles: ConvexSet,
-                 first_target: np.ndarray, first_yaw: float, omni_distance: float, curve: float) -> None:
+                 bodies: tuple[BodyClearance, ...], first_target: np.ndarray, first_yaw: float,
+                 omni_distance: float, curve: float) -> None:
         self.p = planner
+        self.bodies = bodies
         self.omni_distance = omni_distance
         self.curve = curve
         self.lim = planner.limits
@@ -442,6 +579,7 @@ class _Walk:
         # the walking frame puts the stance (non-swinging) sole at its nominal place
         half = _side_sign(self.side) * 0.5 * self.lim.separation
         self.frame = _compose(self.feet[_other(self.side)], np.array([0.0, half, 0.0]))
+        self.body_gaps = [b.gap(self.frame) for b in bodies]
 
     def _first_side(self, mid: np.ndarray, target: np.ndarray, yaw: float) -> str:
         """The foot on the side of the first turn, else of the first lateral motion; else the right."""
@@ -455,9 +593,47 @@ class _Walk:
             return "left" if turn > 0 else "right"
         return "right"
 
-    def draft(self, reason: str, path: list[np.ndarray]) -> _Draft:
-        return _Draft(not reason, reason, tuple(self.steps) if not reason else (), np.array(path),
+    def draft(self, reason: str, path: list[np.ndarray], planner: str = "stages") -> _Draft:
+        return _Draft(not reason, reason, tuple(self.steps) if not reason else (), np.array(path), planner,
                       blocked_by=self.blocked_by)
+
+    def body_violation(self, frame: np.ndarray) -> str:
+        """Which body the walking frame's move to ``frame`` brings too close to its obstacles ("" if none):
+        below its clearance, or closer than it already was when it started inside it."""
+        for body, now in zip(self.bodies, self.body_gaps, strict=True):
+            gap = body.sweep_gap(self.frame, frame)
+            if gap < min(body.clearance, now) - _TOL:
+                return f"{body.name} would pass {gap:.3f} m from an obstacle (clearance {body.clearance} m)"
+        return ""
+
+    def retreat(self) -> str:
+        """Back straight away from the bodies' obstacles (no turn) until each body could turn in place
+        clear of them (its turning radius plus clearance plus ``_BODY_PATH_MARGIN`` from the
+        obstacles); "" or why not."""
+        for _ in range(_RETREAT_STEPS):
+            away = self._away_direction()
+            if away is None:
+                return ""
+            local = _relative(self.frame, np.array([*(self.frame[:2] + away), 0.0]))[:2]
+            move, _ = self._frame_step(self.frame[:2] + away * (self.lim.forward + self.lim.backward), 0.0)
+            if not np.any(np.abs(move[:2]) > 1e-9) or local @ move[:2] <= 0.0:
+                return "the retreat from an obstacle makes no progress"
+            reason, _ = self._place(move)
+            if reason:
+                return f"retreat: {reason}"
+        return ""
+
+    def _away_direction(self) -> np.ndarray | None:
+        """Unit direction (2,) from the nearest too-near body obstacle's centroid to the frame, or None
+        when every body has its turning radius plus clearance free around the frame."""
+        for body in self.bodies:
+            if _turn_clear(self.frame, (body,)):
+                continue
+            polygons = body.obstacles.polygons
+            nearest = polygons[int(np.argmin([point_polygon_distance(self.frame[:2], p) for p in polygons]))]
+            d = self.frame[:2] - nearest.mean(axis=0)
+            return d / max(float(np.hypot(*d)), 1e-9)
+        return None
 
     def _carrot(self, target: np.ndarray, final_yaw: float | None, keep_yaw: bool) -> np.ndarray:
         """Where stage 1 heads: far from its target, a point ``curve`` x the distance behind it along the
@@ -583,7 +759,7 @@ class _Walk:
                 if why:
                     continue
                 why = self.p.obstacle_violation(self.feet[self.side], landing, self.obstacles,
-                                                self.start_clearance[self.side])
+                                                self.start_clearance[self.side]) or self.body_violation(frame)
                 if why:
                     hit = True
                     continue
@@ -596,6 +772,7 @@ class _Walk:
         self.steps.append(Footstep(self.side, landing))
         self.feet[self.side] = landing
         self.start_clearance[self.side] = math.inf
+        self.body_gaps = [b.gap(frame) for b in self.bodies]
         self.frame = frame
         self.side = _other(self.side)
 
@@ -622,17 +799,40 @@ class _Walk:
 
 
 class _DiscChecker:
-    """OMPL validity: the disc about the pelvis point keeps ``radius`` from every obstacle."""
+    """OMPL validity: the disc about the pelvis point keeps ``radius`` from every obstacle, and
+    ``near`` (<= ``radius``) within ``radius`` of the path's ``ends``."""
 
-    def __init__(self, obstacles: ConvexSet, radius: float) -> None:
+    def __init__(self, obstacles: ConvexSet, radius: float, near: float | None = None,
+                 ends: Sequence[np.ndarray] = ()) -> None:
         self.obstacles = obstacles
         self.radius = radius
+        self.near = radius if near is None else near
+        self.ends = [(float(e[0]), float(e[1])) for e in ends]
         self._point = np.empty(2)
 
     def valid(self, x: float, y: float) -> bool:
         self._point[0] = x
         self._point[1] = y
-        return self.obstacles.point_distance(self._point) >= self.radius
+        dist = self.obstacles.point_distance(self._point)
+        if dist >= self.radius:
+            return True
+        return dist >= self.near and any(math.hypot(x - ex, y - ey) < self.radius for ex, ey in self.ends)
+
+
+class _AllChecker:
+    """OMPL validity: every disc checker holds."""
+
+    def __init__(self, checkers: list[_DiscChecker]) -> None:
+        self.checkers = checkers
+
+    def valid(self, x: float, y: float) -> bool:
+        return all(c.valid(x, y) for c in self.checkers)
+
+
+def _turn_clear(frame: np.ndarray, bodies: Sequence[BodyClearance]) -> bool:
+    """Whether every body could turn in place at ``frame`` (3,): its turning radius plus clearance plus
+    ``_BODY_PATH_MARGIN`` free of its obstacles."""
+    return all(b.obstacles.point_distance(frame[:2]) >= b.radius + b.clearance + _BODY_PATH_MARGIN for b in bodies)
 
 
 def _ompl_state(space: ob.StateSpace, xy: np.ndarray) -> ob.State:

@@ -245,3 +245,47 @@ def test_walk_back_steps_backward_when_that_is_shorter():
     _check_walk(planner, plan)
     assert len(plan.steps) == 21
     assert max(abs(s.pose[2]) for s in plan.steps) < 1e-9
+
+
+def _frames(plan) -> list[np.ndarray]:
+    """The walking frame (mid-point of the soles, mean yaw) after each step and at the start."""
+    out = []
+    for feet in plan.feet():
+        yaw = feet[1, 2] + 0.5 * math.remainder(feet[0, 2] - feet[1, 2], 2 * math.pi)
+        out.append(np.array([*feet[:, :2].mean(axis=0), yaw]))
+    return out
+
+
+#: The body at a table top's height in the walking frame [m]: 0.3 m ahead (forearms and hands held
+#: forward), 0.45 m to each side, 0.15 m behind.
+ARMS_FORWARD = np.array([[0.30, 0.45], [-0.15, 0.45], [-0.15, -0.45], [0.30, -0.45]])
+
+
+def test_the_body_at_table_height_keeps_its_clearance():
+    """A robot standing at a table with its arms held forward (BodyClearance): walking to the other
+    side of the table, the body's outline keeps its clearance from the top at every stance (checked
+    here from the feet; the plan without the body sweeps the arms into it), and a goal
+    where the arms would reach into the top is refused with a reason naming the body."""
+    from controllers.footsteps import BodyClearance
+
+    planner = FootstepPlanner()
+    top = TABLE_TOP
+    body = BodyClearance(ARMS_FORWARD, [top], clearance=0.05, name="the arms")
+    start_pose = np.array([0.60, 0.0, 0.0])  # 0.4 m before the top's edge: the arms 0.1 m from it
+    assert body.gap(start_pose) == pytest.approx(0.10, abs=1e-9)
+    left, right = planner.goal_feet(start_pose)
+    goal = np.array([2.2, 0.0, math.pi])  # the other side, facing the table
+    plan = planner.plan(left, right, goal, [top], bodies=[body])
+    _check_walk(planner, plan, [top])
+    frames = _frames(plan)
+    assert np.allclose(frames[-1][:2], goal[:2], atol=1e-6)
+    assert abs(math.remainder(frames[-1][2] - goal[2], 2 * math.pi)) < 1e-6
+    gaps = [polygon_distance(convex_polygon(ARMS_FORWARD @ np.array([[math.cos(f[2]), math.sin(f[2])],
+                                                                     [-math.sin(f[2]), math.cos(f[2])]]) + f[:2]),
+                             convex_polygon(top)) for f in frames]
+    assert min(gaps) >= 0.05 - 1e-6, np.round(gaps, 3)
+    # the same walk without the body turns at once near the table, sweeping the arms through the top
+    bare = planner.plan(left, right, goal, [top])
+    assert bare.ok and min(body.gap(f) for f in _frames(bare)) < 0.05
+    too_close = planner.plan(left, right, np.array([0.75, 0.0, 0.0]), [top], bodies=[body])
+    assert not too_close.ok and "the arms" in too_close.reason and "goal" in too_close.reason

@@ -51,7 +51,10 @@ def test_walk_one_metre_and_a_quarter_turn() -> None:
     steps = len(walk.plan.footsteps.steps)
     action = np.zeros(7, dtype=np.float32)
     progress, statuses = [], set()
-    for _ in range(int(np.ceil(walk.plan.duration / env.dt)) + 5):
+    # the planned steps, standing settle_time, and a correction replanned from the measured feet
+    for _ in range(int(np.ceil((2 * walk.plan.duration + walk.settle_time) / env.dt))):
+        if walk.ready:
+            break
         _, _, terminated, _, _ = env.step(action)
         info = walk.info()
         statuses.add(info["relocation"])
@@ -60,7 +63,7 @@ def test_walk_one_metre_and_a_quarter_turn() -> None:
         assert _only_feet_on_floor(env)
     assert statuses == {"walking", "done"} and walk.count == 1 and walk.ready
     assert np.all(np.diff(progress) >= 0) and progress[-1] == 1.0
-    assert walk.touchdowns == steps  # each landing confirmed from force and height
+    assert walk.touchdowns == walk.planned_steps >= steps  # each landing (a correction's too) confirmed
     for _ in range(25):  # it keeps standing after the walk
         env.step(action)
     pos, yaw = _pose_error(env, goal)

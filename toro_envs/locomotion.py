@@ -27,6 +27,7 @@ import mujoco
 import numpy as np
 
 from controllers import (
+    BodyClearance,
     FootstepPlanner,
     FootTarget,
     StepLimits,
@@ -153,6 +154,13 @@ WALK_MAX_DISTANCE = 3.0
 WALK_STEP_LENGTH = 0.20
 #: Margin added around the tables' footprints for the footstep planner [m] (``Walk(obstacle_margin=...)``).
 OBSTACLE_MARGIN = 0.05
+#: Step sequences replanned from the measured feet after a walk's planned steps (``Walk(corrections=...)``).
+WALK_CORRECTIONS = 1
+#: Pose error (position [m], yaw [rad]) after the planned steps beyond which the steps are replanned
+#: from the measured feet (``Walk(correct_tolerance=...)``).
+CORRECT_TOLERANCE = (0.01, np.radians(1.0))
+#: Standing time after the planned steps before the pose error is measured for a correction [s].
+WALK_SETTLE = 0.4
 #: DCM feedback gain of the tracking law [1/s] (``Walk(dcm_gain=...)``).
 DCM_GAIN = 3.0
 #: Depth below the floor of a landing foot's target until its touchdown is detected [m]: the foot
@@ -164,6 +172,113 @@ LAND_DEPTH = 0.015
 LANDING_LOAD = 0.02
 #: Samples of a round table top's outline as a polygon.
 ROUND_TABLE_VERTICES = 16
+#: Smallest distance of the robot's body above the soles (arms and hands at their targets, torso,
+#: thighs) to the scene's fixed geoms while walking [m] (``Walk(body_clearance=...)``): 3 cm for the
+#: pelvis' sideways sway with the DCM plus 2 cm; the hull of the body at a table top's height
+#: stands 7.8-12.8 cm from the top at the tables' candidate bases (hands hanging beside the thighs).
+BODY_CLEARANCE = 0.05
+#: The robot's parts this close above or below a fixed geom's height range count at its height [m].
+BODY_HEIGHT_MARGIN = 0.03
+_BOX, _CAPSULE, _SPHERE, _CYLINDER = (int(t) for t in (mujoco.mjtGeom.mjGEOM_BOX, mujoco.mjtGeom.mjGEOM_CAPSULE,
+                                                         mujoco.mjtGeom.mjGEOM_SPHERE, mujoco.mjtGeom.mjGEOM_CYLINDER))
+#: Vertices of the polygon circumscribing a capsule's or sphere's disc in the body's outline.
+DISC_VERTICES = 8
+
+
+def _disc(centre: np.ndarray, radius: float, vertices: int) -> np.ndarray:
+    """Vertices (V, 2) of the regular polygon circumscribing the disc of ``radius`` about ``centre[:2]``."""
+    angles = np.linspace(0.0, 2 * np.pi, vertices, endpoint=False)
+    return centre[:2] + radius / np.cos(np.pi / vertices) * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+
+
+def geom_floor_points(model: mujoco.MjModel, data: mujoco.MjData, geom: int, z_low: float,
+                      z_high: float) -> np.ndarray | None:
+    """Floor-plane points (N, 2) [m] whose convex hull covers the part of ``geom`` between the heights
+    ``z_low`` and ``z_high`` [m] (world), or None when it lies wholly above or below them.
+
+    Exact for boxes (their corners; a box that reaches into the band counts whole) and for upright
+    cylinders; a capsule or sphere counts the discs of its segment's part within the band grown by
+    its radius.
+
+    Raises:
+        ValueError: a geom type other than box, capsule, sphere or cylinder.
+    """
+    kind, size = int(model.geom_type[geom]), model.geom_size[geom]
+    pos, rot = data.geom_xpos[geom], data.geom_xmat[geom].reshape(3, 3)
+    if kind in (_CAPSULE, _SPHERE):
+        r = float(size[0])
+        half = float(size[1]) if kind == _CAPSULE else 0.0
+        a, b = pos - half * rot[:, 2], pos + half * rot[:, 2]
+        lo, hi = z_low - r, z_high + r
+        if max(a[2], b[2]) < lo or min(a[2], b[2]) > hi:
+            return None
+        dz = b[2] - a[2]
+        u = (0.0, 1.0) if abs(dz) < 1e-9 else sorted(((lo - a[2]) / dz, (hi - a[2]) / dz))
+        u0, u1 = max(u[0], 0.0), min(u[1], 1.0)
+        return np.concatenate([_disc(a + u0 * (b - a), r, DISC_VERTICES), _disc(a + u1 * (b - a), r, DISC_VERTICES)])
+    if kind == _BOX:
+        corners = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)]) * size @ rot.T + pos
+        return None if corners[:, 2].max() < z_low or corners[:, 2].min() > z_high else corners[:, :2]
+    if kind == _CYLINDER:
+        ends = pos[None] + np.array([[-1.0], [1.0]]) * float(size[1]) * rot[:, 2]
+        if ends[:, 2].max() + float(size[0]) < z_low or ends[:, 2].min() - float(size[0]) > z_high:
+            return None
+        return np.concatenate([_disc(e, float(size[0]), ROUND_TABLE_VERTICES) for e in ends])
+    raise _unknown_geom(model, geom)
+
+
+def _unknown_geom(model: mujoco.MjModel, geom: int) -> ValueError:
+    return ValueError(f"geom {model.geom(geom).name or geom} has type {int(model.geom_type[geom])}; the walk's "
+                      "clearance check knows boxes, capsules, spheres and cylinders: give the collision geom one "
+                      "of those types")
+
+
+def _height_range(model: mujoco.MjModel, data: mujoco.MjData, geom: int) -> tuple[float, float]:
+    """Lowest and highest world z [m] of a box, capsule, sphere or cylinder geom."""
+    kind, size = int(model.geom_type[geom]), model.geom_size[geom]
+    pos, rot = data.geom_xpos[geom], data.geom_xmat[geom].reshape(3, 3)
+    if kind == _BOX:
+        reach = float(np.abs(rot[2]) @ size)
+    elif kind == _CYLINDER:
+        reach = float(size[1]) * abs(rot[2, 2]) + float(size[0]) * np.sqrt(max(1.0 - rot[2, 2] ** 2, 0.0))
+    elif kind in (_CAPSULE, _SPHERE):
+        reach = (float(size[1]) * abs(rot[2, 2]) if kind == _CAPSULE else 0.0) + float(size[0])
+    else:
+        raise _unknown_geom(model, geom)
+    return float(pos[2] - reach), float(pos[2] + reach)
+
+
+def body_clearances(env: ToroEnv, frame: np.ndarray, clearance: float = BODY_CLEARANCE,
+                    height_margin: float = BODY_HEIGHT_MARGIN) -> list[BodyClearance]:
+    """The robot's body as the footstep planner keeps it clear of the scene's fixed geoms (the table's
+    top and legs), one :class:`controllers.BodyClearance` per height range of those geoms.
+
+    For each height range [z_low, z_high] of a fixed colliding geom other than the floor, the outline
+    is the convex hull, in the walking frame ``frame`` (x, y, yaw) [m, m, rad], of every robot
+    collision geom's part within [z_low - height_margin, z_high + height_margin] as the robot stands
+    now (arms and hands at their current targets); the obstacles are those geoms' floor outlines.
+    """
+    m, d = env.model, env.data
+    static = [g for g in range(m.ngeom) if m.body_weldid[m.geom_bodyid[g]] == 0 and g != env.floor_geom
+              and (m.geom_contype[g] or m.geom_conaffinity[g])]
+    robot = [g for g in env.robot_geoms if m.geom_contype[g] or m.geom_conaffinity[g]]
+    bands: dict[tuple[float, float], list[int]] = {}
+    for g in static:
+        lo, hi = _height_range(m, d, g)
+        bands.setdefault((round(lo, 3), round(hi, 3)), []).append(g)
+    to_frame = np.linalg.inv(se2_to_matrix(*frame))
+    out = []
+    for (lo, hi), geoms in bands.items():
+        parts = [p for p in (geom_floor_points(m, d, g, lo - height_margin, hi + height_margin) for g in robot)
+                 if p is not None]
+        if not parts:
+            continue
+        pts = np.concatenate(parts)
+        local = pts @ to_frame[:2, :2].T + to_frame[:2, 3]
+        names = ", ".join(sorted({m.geom(g).name or str(g) for g in geoms}))
+        out.append(BodyClearance(local, [geom_floor_points(m, d, g, -np.inf, np.inf) for g in geoms], clearance,
+                                 name=f"the body at the height of {names}"))
+    return out
 
 
 def table_footprints(scene: Any, margin: float) -> list[np.ndarray]:
@@ -180,6 +295,12 @@ def table_footprints(scene: Any, margin: float) -> list[np.ndarray]:
         r = (scene.table.top_size[0] + margin) / np.cos(np.pi / ROUND_TABLE_VERTICES)
         local = r * np.stack([np.cos(angles), np.sin(angles)], axis=1)
     return [local @ frame[:2, :2].T + frame[:2, 3]]
+
+
+def _mid_sole_pose(soles: np.ndarray) -> np.ndarray:
+    """The walking frame (x, y, yaw) between two planar sole poses (2, 3): mid-point, mean yaw."""
+    yaw = soles[1, 2] + 0.5 * float(np.angle(np.exp(1j * (soles[0, 2] - soles[1, 2]))))
+    return np.array([*soles[:, :2].mean(axis=0), yaw])
 
 
 class Walk:
@@ -217,6 +338,8 @@ class Walk:
         obstacle_margin: margin around the table's footprint [m].
         dcm_gain: DCM feedback gain [1/s].
         land_depth: depth of a landing foot's target below the floor before touchdown [m].
+        body_clearance: smallest distance of the body above the soles (its outline at each fixed
+            geom's height, :func:`body_clearances`) to those geoms along the walk [m].
         one_step: a walk as one macro step: the env step of the request lasts until the walk ends
             (or the robot falls), so the next observation is at the goal.
     """
@@ -225,9 +348,11 @@ class Walk:
 
     def __init__(self, timing: WalkTiming | None = None, planner: FootstepPlanner | None = None,
                  max_distance: float = WALK_MAX_DISTANCE, obstacle_margin: float = OBSTACLE_MARGIN,
-                 dcm_gain: float = DCM_GAIN, land_depth: float = LAND_DEPTH, one_step: bool = False) -> None:
+                 dcm_gain: float = DCM_GAIN, land_depth: float = LAND_DEPTH, one_step: bool = False,
+                 body_clearance: float = BODY_CLEARANCE, corrections: int = WALK_CORRECTIONS,
+                 correct_tolerance: tuple[float, float] = CORRECT_TOLERANCE, settle_time: float = WALK_SETTLE) -> None:
         for key, value in (("max_distance", max_distance), ("obstacle_margin", obstacle_margin),
-                           ("dcm_gain", dcm_gain), ("land_depth", land_depth)):
+                           ("dcm_gain", dcm_gain), ("land_depth", land_depth), ("body_clearance", body_clearance)):
             if not (np.isfinite(value) and value >= 0):
                 raise ValueError(f"Walk {key} must be finite and >= 0, got {value!r}")
         if dcm_gain <= 0:
@@ -236,6 +361,24 @@ class Walk:
         self.planner = planner if planner is not None else FootstepPlanner(StepLimits(forward=WALK_STEP_LENGTH))
         self.max_distance, self.obstacle_margin = float(max_distance), float(obstacle_margin)
         self.dcm_gain, self.land_depth = float(dcm_gain), float(land_depth)
+        self.body_clearance = float(body_clearance)
+        if int(corrections) != corrections or corrections < 0:
+            raise ValueError(f"Walk corrections must be an integer >= 0, got {corrections!r}")
+        if len(correct_tolerance) != 2 or not all(np.isfinite(v) and v >= 0 for v in correct_tolerance):
+            raise ValueError(f"Walk correct_tolerance must be (position [m], yaw [rad]) >= 0, "
+                             f"got {correct_tolerance!r}")
+        if not (np.isfinite(settle_time) and settle_time >= 0):
+            raise ValueError(f"Walk settle_time must be finite and >= 0 [s], got {settle_time!r}")
+        self.corrections, self.correct_tolerance = int(corrections), tuple(float(v) for v in correct_tolerance)
+        self.settle_time = float(settle_time)
+        self.corrections_left = 0
+        self.goal: np.ndarray | None = None
+        #: The pose error (distance [m], yaw [rad]) after the planned walk, before a correction (None: none yet).
+        self.uncorrected_error: tuple[float, float] | None = None
+        #: Why the last correction was refused ("" if none was).
+        self.correction_refusal = ""
+        #: Steps planned in this walk, the correction's included.
+        self.planned_steps = 0
         self.one_step = bool(one_step)
         self.status: str | None = None
         self.count = 0
@@ -264,6 +407,7 @@ class Walk:
     def reset(self, env: ToroEnv) -> None:
         """A new episode: counters cleared, obstacles and the controller's foot order looked up."""
         self.status, self.count, self.relocated, self.plan, self.touchdowns = None, 0, False, None, 0
+        self.planned_steps, self.corrections_left, self.uncorrected_error, self.correction_refusal = 0, 0, None, ""
         self._obstacles = table_footprints(env.episode.scene, self.obstacle_margin)
         feet = env.wbc.controller.config.feet
         # the plan's feet (controllers.swing.SIDES: left, right) in the controller's foot order
@@ -284,6 +428,8 @@ class Walk:
 
     def info(self) -> dict[str, Any]:
         progress = 0.0 if self.plan is None else min(self._t / self.plan.duration, 1.0)
+        if self.plan is not None and self.corrections_left < self.corrections:
+            progress = 1.0  # the correcting steps after the planned walk
         return {"locomotion": self.name, "relocations": self.count, "relocation": self.status,
                 "walk_progress": progress if self.status is not None else 0.0}
 
@@ -308,12 +454,26 @@ class Walk:
         dist = float(np.hypot(*(goal[:2] - base[:2])))
         if dist > self.max_distance:
             return f"refused: the goal is {dist:.2f} m away, beyond the allowed {self.max_distance:.2f} m"
+        self.goal, self.corrections_left = goal.copy(), self.corrections
+        self.uncorrected_error: tuple[float, float] | None = None
+        self.touchdowns = self.planned_steps = 0
+        return self._plan_leg(env)
+
+    def pose_error(self, env: ToroEnv) -> tuple[float, float]:
+        """The pelvis' distance [m] and absolute yaw difference [rad] to the walk's goal now."""
+        base = env.base_se2()
+        return float(np.hypot(*(base[:2] - self.goal[:2]))), abs(float(np.angle(np.exp(1j * (base[2] - self.goal[2])))))
+
+    def _plan_leg(self, env: ToroEnv) -> str:
+        """Plans footsteps from the measured soles to :attr:`goal` and starts them ("walking"), or why not."""
+        base, goal = env.base_se2(), self.goal
         soles = self.sole_poses()
         # the goal is the pelvis pose; the planner's goal is the frame midway between the feet
         mid = se2_to_matrix(*soles[:, :2].mean(axis=0), base[2])
         offset = np.linalg.solve(se2_to_matrix(*base), mid)
         feet_goal = matrix_to_se2(se2_to_matrix(*goal) @ offset)
-        steps = self.planner.plan(soles[0], soles[1], feet_goal, self._obstacles)
+        bodies = body_clearances(env, _mid_sole_pose(soles), self.body_clearance)
+        steps = self.planner.plan(soles[0], soles[1], feet_goal, self._obstacles, bodies)
         if not steps.ok:
             return f"refused: {steps.reason}"
         ctrl = env.wbc.controller
@@ -323,7 +483,8 @@ class Walk:
         self._t, self._ticks, self._dt = 0.0, 0, env.wbc.dt
         self._rot0, self._yaw0 = env.targets.base_rot.copy(), self._plan_yaw(self.plan.sample(0.0, self._sample))
         self._landed = np.ones(2, dtype=bool)
-        self.touchdowns = 0
+        self._settle_ticks = 0
+        self.planned_steps += len(steps.steps)
         return "walking"
 
     # --- every physics substep ----------------------------------------------------------------------
@@ -362,7 +523,7 @@ class Walk:
         self._ticks += 1
         self._t = self._ticks * self._dt
         if self._t > plan.duration:
-            self._finish(env)
+            self._end_of_leg(env)
 
     def _foot_target(self, env: ToroEnv, c: int, s: WalkSample) -> FootTarget:
         """Controller foot ``c``'s part of the contact plan now; counts a confirmed touchdown."""
@@ -394,11 +555,39 @@ class Walk:
                                swing=s.swing.copy(), in_qp=last.in_qp.copy(), saturated=bool(last.saturated),
                                tau=env.wbc.last_tau.copy()))
 
-    def _finish(self, env: ToroEnv) -> None:
-        """The plan has ended: the controller holds the final stance without a contact plan."""
+    def _hold_final_stance(self, env: ToroEnv) -> None:
+        """The controller holds the plan's final stance without a contact plan."""
         s = self.plan.sample(self.plan.duration, self._sample)
         env.targets = replace(env.targets, com=s.com.copy(), com_vel=np.zeros(3), com_acc=np.zeros(3),
                               base_omega=np.zeros(3), feet=None)
+
+    def _end_of_leg(self, env: ToroEnv) -> None:
+        """Past the plan's end: with corrections left, the robot stands ``settle_time``, then replans
+        the steps from the measured feet if the pelvis is beyond ``correct_tolerance`` of the goal;
+        else (or within tolerance, or the correction refused) the walk is done."""
+        if self.corrections_left <= 0:
+            self._finish(env)
+            return
+        if self._settle_ticks == 0:
+            self._hold_final_stance(env)
+        self._settle_ticks += 1
+        if self._settle_ticks * self._dt < self.settle_time:
+            return
+        error = self.pose_error(env)
+        if self.uncorrected_error is None:
+            self.uncorrected_error = error
+        self.corrections_left -= 1
+        if error[0] <= self.correct_tolerance[0] and error[1] <= self.correct_tolerance[1]:
+            self._finish(env)
+            return
+        status = self._plan_leg(env)
+        if status != "walking":  # the correction is refused (e.g. too close to the table): stay
+            self.correction_refusal = status
+            self._finish(env)
+
+    def _finish(self, env: ToroEnv) -> None:
+        """The walk has ended: the controller holds the final stance without a contact plan."""
+        self._hold_final_stance(env)
         self.status = "done"
         self.count += 1
         self.relocated = True
