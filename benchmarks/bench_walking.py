@@ -33,6 +33,7 @@ import json
 import math
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import matplotlib
@@ -52,6 +53,7 @@ from toro_envs.command import Command  # noqa: E402
 from toro_envs.envs.base import ToroEnv  # noqa: E402
 from toro_envs.locomotion import Walk  # noqa: E402
 from toro_envs.provenance import provenance  # noqa: E402
+from toro_envs.scene import SceneConfig  # noqa: E402
 from toro_envs.spatial import matrix_to_se2, se2_to_matrix  # noqa: E402
 
 TOUCHDOWN_WINDOW = 0.2
@@ -62,6 +64,8 @@ DISTANCE = (0.5, 3.0)
 """Range of the random goals' distance from the pelvis [m]."""
 MAX_REDRAWS = 20
 """Refused goals redrawn per walk before the scene's chain stops."""
+FAR = 30.0
+"""Distance of the far floor scenes' start from the world origin [m]."""
 
 
 def relative_goal(env: ToroEnv, dx: float, dy: float, dyaw: float) -> np.ndarray:
@@ -111,6 +115,8 @@ def run_walk(env: ToroEnv, goal: np.ndarray, action: np.ndarray) -> dict:
         feet_only, clear, touched = feet_only and ok[0], clear and ok[1], touched or ok[2]
     wall = time.perf_counter() - t0
     base = env.base_se2()
+    # the error after the planned steps, before the correction replanned from the measured feet
+    uncorrected = walk.uncorrected_error or walk.pose_error(env)
     trace = walk.trace
     walk.trace = None
     tm = plan.timing
@@ -124,10 +130,12 @@ def run_walk(env: ToroEnv, goal: np.ndarray, action: np.ndarray) -> dict:
             "turn_deg": float(np.degrees(abs(np.angle(np.exp(1j * (goal[2] - start[2])))))),
             "pos_error": float(np.hypot(*(base[:2] - goal[:2]))),
             "yaw_error_deg": float(np.degrees(abs(np.angle(np.exp(1j * (base[2] - goal[2])))))),
+            "uncorrected_pos_error": uncorrected[0], "uncorrected_yaw_error_deg": float(np.degrees(uncorrected[1])),
+            "corrected": walk.planned_steps > n,
             "speed": float(np.hypot(*(goal[:2] - start[:2])) / moving) if n > 1 else 0.0,
             "liftoff_load": lift, "touchdown_peak": peak,
             "saturated_ticks": int(sum(r["saturated"] for r in trace)), "ticks": len(trace),
-            "sim_s": plan.duration, "wall_s": wall, "trace": trace, "plan": plan}
+            "sim_s": len(trace) * env.wbc.dt, "wall_s": wall, "trace": trace, "plan": plan}
 
 
 def _step_forces(trace: list[dict], walk: Walk, plan, weight: float) -> tuple[list[float], list[float]]:
@@ -192,82 +200,143 @@ def stats(values: list[float]) -> dict:
             "max": float(v.max())}
 
 
+class FarFloorEnv(ToroEnv):
+    """The bare floor with the robot started at ``start`` (x, y, yaw) far from the world origin."""
+
+    start = np.zeros(3)
+
+    def _scene_config(self, rng: np.random.Generator) -> tuple[SceneConfig, np.ndarray]:
+        return SceneConfig(table=None), self.start.copy()
+
+
+def _row(r: dict) -> dict:
+    return {k: v for k, v in r.items() if k not in ("trace", "plan")}
+
+
+def run_chain(task: tuple[int, int, int, bool]) -> tuple[list[dict], list[str], dict | None]:
+    """One scene (``index``, its seed, walks in it, far floor or table scene): the chain of random
+    walks without a reset; (rows, refusal reasons, the longest successful walk with its trace)."""
+    index, seed, chain, far = task
+    rng = np.random.default_rng(seed)
+    if far:
+        env = FarFloorEnv()
+        angle = rng.uniform(-math.pi, math.pi)
+        env.start = np.array([FAR * math.cos(angle), FAR * math.sin(angle), rng.uniform(-math.pi, math.pi)])
+        env.locomotion = Walk()
+        zero = np.zeros(7, dtype=np.float32)
+    else:
+        env = gym.make("TORO/GraspReposition-v1").unwrapped
+        zero = np.zeros(env.action_space.shape, dtype=np.float32)
+    env.reset(seed=int(rng.integers(2**31)))
+    rows, refusals, best = [], [], None
+    for link in range(chain):
+        for _ in range(MAX_REDRAWS):
+            dist, bearing = rng.uniform(*DISTANCE), rng.uniform(-math.pi, math.pi)
+            dyaw = rng.uniform(-math.pi, math.pi)
+            r = run_walk(env, relative_goal(env, dist * math.cos(bearing), dist * math.sin(bearing), dyaw), zero)
+            if "refused" not in r:
+                break
+            refusals.append(r["refused"])
+        else:
+            break
+        r.update(scene=index, link=link, kind="far_floor" if far else "table")
+        print(f"scene {index} ({r['kind']}) walk {link}: {r['steps']} steps {r['distance']:.2f} m turn "
+              f"{r['turn_deg']:.0f} deg -> {r['status']} success={r['success']} err {100 * r['pos_error']:.1f} cm "
+              f"{r['yaw_error_deg']:.1f} deg (uncorrected {100 * r['uncorrected_pos_error']:.1f} cm) "
+              f"{r['touched'] or ''} ({r['wall_s']:.0f} s wall)", flush=True)
+        if r["success"] and (best is None or r["steps"] > best["steps"]):
+            best = r
+        rows.append(_row(r))
+        if r["termination"] is not None:
+            break
+    env.close()
+    return rows, refusals, best
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--scenes", type=int, default=5, help="GraspReposition-v1 scenes (episodes)")
-    ap.add_argument("--chain", type=int, default=2, help="random goals walked one after the other per scene")
+    ap.add_argument("--walks", type=int, default=200, help="random walks in all (chains of --chain walks)")
+    ap.add_argument("--chain", type=int, default=3, help="random walks one after the other per scene, no reset")
+    ap.add_argument("--far-share", type=float, default=0.25,
+                    help=f"share of the scenes on the bare floor {FAR:.0f} m from the world origin (others: tables)")
+    ap.add_argument("--workers", type=int, default=1, help="processes running scenes in parallel")
+    ap.add_argument("--no-special", action="store_true", help="skip the 2 m straight walk and the 180 deg turn")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     args = ap.parse_args()
-    if args.scenes < 0 or args.chain < 1:
-        ap.error("--scenes must be >= 0 and --chain >= 1")
+    if args.walks < 0 or args.chain < 1 or not 0.0 <= args.far_share <= 1.0 or args.workers < 1:
+        ap.error("--walks must be >= 0, --chain >= 1, --far-share in [0, 1], --workers >= 1")
     rng = np.random.default_rng(args.seed)
-    results, refusals = [], []
-    env = gym.make("TORO/GraspReposition-v1").unwrapped
-    zero = np.zeros(env.action_space.shape, dtype=np.float32)
-    for scene in range(args.scenes):
-        env.reset(seed=int(rng.integers(2**31)))
-        for link in range(args.chain):
-            for _ in range(MAX_REDRAWS):
-                dist, bearing = rng.uniform(*DISTANCE), rng.uniform(-math.pi, math.pi)
-                dyaw = rng.uniform(-math.pi, math.pi)
-                r = run_walk(env, relative_goal(env, dist * math.cos(bearing), dist * math.sin(bearing), dyaw), zero)
-                if "refused" not in r:
-                    break
-                refusals.append(r["refused"])
-            else:
-                break
-            r.update(scene=scene, link=link, kind="random")
-            results.append(r)
-            print(f"scene {scene} walk {link}: {r['steps']} steps {r['distance']:.2f} m turn {r['turn_deg']:.0f} deg "
-                  f"-> {r['status']} success={r['success']} err {100 * r['pos_error']:.1f} cm "
-                  f"{r['yaw_error_deg']:.1f} deg ({r['wall_s']:.0f} s wall)", flush=True)
-            if r["termination"] is not None:
-                break
-    floor = ToroEnv()
-    floor.locomotion = Walk()
-    zero7 = np.zeros(7, dtype=np.float32)
+    scenes = math.ceil(args.walks / args.chain)
+    far = rng.random(scenes) < args.far_share
+    tasks = [(i, int(rng.integers(2**31)), min(args.chain, args.walks - i * args.chain), bool(far[i]))
+             for i in range(scenes)]
+    t0 = time.perf_counter()
+    if args.workers > 1:
+        with ProcessPoolExecutor(args.workers) as pool:
+            outcomes = list(pool.map(run_chain, tasks))
+    else:
+        outcomes = [run_chain(t) for t in tasks]
+    results = [row for rows, _, _ in outcomes for row in rows]
+    refusals = [why for _, whys, _ in outcomes for why in whys]
+    bests = [b for _, _, b in outcomes if b is not None]
     special = {}
-    for kind, rel in (("straight_2m", (2.0, 0.0, 0.0)), ("turn_180", (0.0, 0.0, math.pi))):
-        floor.reset(seed=args.seed)
-        r = run_walk(floor, relative_goal(floor, *rel), zero7)
-        r.update(kind=kind)
-        special[kind] = r
-        print(f"{kind}: {r['steps']} steps -> {r['status']} err {100 * r['pos_error']:.1f} cm "
-              f"{r['yaw_error_deg']:.1f} deg speed {r['speed']:.3f} m/s", flush=True)
-    walks = results + list(special.values())
+    if not args.no_special:
+        floor = ToroEnv()
+        floor.locomotion = Walk()
+        zero7 = np.zeros(7, dtype=np.float32)
+        for kind, rel in (("straight_2m", (2.0, 0.0, 0.0)), ("turn_180", (0.0, 0.0, math.pi))):
+            floor.reset(seed=args.seed)
+            r = run_walk(floor, relative_goal(floor, *rel), zero7)
+            r.update(kind=kind)
+            special[kind] = r
+            print(f"{kind}: {r['steps']} steps -> {r['status']} err {100 * r['pos_error']:.1f} cm "
+                  f"{r['yaw_error_deg']:.1f} deg speed {r['speed']:.3f} m/s", flush=True)
+    walks = results + [_row(r) for r in special.values()]
+    ok = [r for r in walks if r["success"]]
     summary = {
         "random_walks": len(results), "refused_goals": len(refusals), "refusal_reasons": refusals[:10],
         "success_rate": float(np.mean([r["success"] for r in results])) if results else None,
-        "failures": [{k: r[k] for k in ("scene", "link", "status", "termination", "feet_only", "no_contact", "touched",
-                                          "steps", "distance", "turn_deg", "saturated_ticks")}
+        "success_by_kind": {k: float(np.mean([r["success"] for r in results if r["kind"] == k]))
+                            for k in ("table", "far_floor") if any(r["kind"] == k for r in results)},
+        "walks_by_kind": {k: sum(r["kind"] == k for r in results) for k in ("table", "far_floor")},
+        "failures": [{k: r[k] for k in ("scene", "kind", "link", "status", "termination", "feet_only", "no_contact",
+                                          "touched", "steps", "distance", "turn_deg", "saturated_ticks")}
                      for r in results if not r["success"]],
-        "pos_error_m": stats([r["pos_error"] for r in walks if r["success"]]),
-        "yaw_error_deg": stats([r["yaw_error_deg"] for r in walks if r["success"]]),
-        "straight_speed_mps": special["straight_2m"]["speed"],
-        "straight_2m": {k: special["straight_2m"][k] for k in ("status", "success", "pos_error", "yaw_error_deg")},
-        "turn_180_steps": special["turn_180"]["steps"],
-        "turn_180": {k: special["turn_180"][k] for k in ("status", "success", "pos_error", "yaw_error_deg")},
+        "pos_error_m": stats([r["pos_error"] for r in ok]),
+        "yaw_error_deg": stats([r["yaw_error_deg"] for r in ok]),
+        "uncorrected_pos_error_m": stats([r["uncorrected_pos_error"] for r in ok]),
+        "uncorrected_yaw_error_deg": stats([r["uncorrected_yaw_error_deg"] for r in ok]),
+        "corrected_walks": int(sum(r["corrected"] for r in ok)),
         "liftoff_load_of_weight": stats([x for r in walks for x in r["liftoff_load"]]),
         "touchdown_peak_of_weight": stats([x for r in walks for x in r["touchdown_peak"]]),
         "saturated_ticks": int(sum(r["saturated_ticks"] for r in walks)), "ticks": int(sum(r["ticks"] for r in walks)),
-        "sim_s": float(sum(r["sim_s"] for r in walks)), "wall_s": float(sum(r["wall_s"] for r in walks)),
-        "walks": [{k: v for k, v in r.items() if k not in ("trace", "plan")} for r in walks],
-        "args": vars(args) | {"out": str(args.out)}, "provenance": provenance(),
+        "sim_s": float(sum(r["sim_s"] for r in walks)), "walk_wall_s": float(sum(r["wall_s"] for r in walks)),
+        "wall_s": time.perf_counter() - t0,
+        "walks": walks, "args": vars(args) | {"out": str(args.out)}, "provenance": provenance(),
     }
+    if special:
+        summary |= {
+            "straight_speed_mps": special["straight_2m"]["speed"],
+            "straight_2m": {k: special["straight_2m"][k] for k in ("status", "success", "pos_error", "yaw_error_deg")},
+            "turn_180_steps": special["turn_180"]["steps"],
+            "turn_180": {k: special["turn_180"][k] for k in ("status", "success", "pos_error", "yaw_error_deg")}}
     args.out.mkdir(parents=True, exist_ok=True)
-    shown = max(results, key=lambda r: r["steps"] * r["success"]) if results else special["straight_2m"]
-    figure(shown, args.out / "walking.png")
+    shown = max(bests, key=lambda r: r["steps"]) if bests else special.get("straight_2m")
+    if shown is not None:
+        figure(shown, args.out / "walking.png")
     (args.out / "walking.json").write_text(json.dumps(summary, indent=1))
     print()
     print(f"| metric | value |\n|---|---|\n| random walks | {len(results)} ({len(refusals)} goals refused, redrawn) |")
-    print(f"| success | {summary['success_rate']} |")
-    for key in ("pos_error_m", "yaw_error_deg", "liftoff_load_of_weight", "touchdown_peak_of_weight"):
+    print(f"| success | {summary['success_rate']} {summary['success_by_kind']} |")
+    for key in ("pos_error_m", "yaw_error_deg", "uncorrected_pos_error_m", "uncorrected_yaw_error_deg",
+                "liftoff_load_of_weight", "touchdown_peak_of_weight"):
         s = summary[key]
         print(f"| {key} median / p95 / max | {s.get('median', float('nan')):.4f} / {s.get('p95', float('nan')):.4f}"
               f" / {s.get('max', float('nan')):.4f} |")
-    print(f"| straight speed | {summary['straight_speed_mps']:.3f} m/s |")
-    print(f"| 180 deg turn in place | {summary['turn_180_steps']} steps |")
+    if special:
+        print(f"| straight speed | {summary['straight_speed_mps']:.3f} m/s |")
+        print(f"| 180 deg turn in place | {summary['turn_180_steps']} steps |")
     print(f"| ticks at a torque limit | {summary['saturated_ticks']} of {summary['ticks']} |")
     print(f"| simulated / wall | {summary['sim_s']:.1f} s / {summary['wall_s']:.1f} s |")
     print(f"wrote {args.out / 'walking.json'}, {args.out / 'walking.png'}")

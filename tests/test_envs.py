@@ -253,6 +253,7 @@ def test_grasp_reposition_starts_out_of_reach_and_relocates() -> None:
     action["base_pose"], action["relocate"] = inside, np.ones(1)
     _, _, _, _, info = env.step(action)
     assert info["relocation"] == "refused" and info["relocations"] == 1
+    assert "table" in info["relocation_refusal"]  # the reason names what the robot would touch
     env.close()
 
 

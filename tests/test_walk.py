@@ -10,7 +10,7 @@ import pytest
 
 import toro_envs  # noqa: F401  (registers the ids)
 from toro_envs.command import Command
-from toro_envs.envs.base import FALL_TILT, ToroEnv
+from toro_envs.envs.base import FALL_TILT, FALL_WHILE_WALKING, ToroEnv
 from toro_envs.locomotion import Walk
 from toro_envs.spatial import matrix_to_se2, quat_wxyz, se2_to_matrix
 
@@ -95,12 +95,12 @@ def test_v1_refuses_a_goal_inside_the_table(v1: gym.Env) -> None:
     action["base_pose"] = np.array([*info["table"]["frame"][:2, 3], 0.0])  # the table's centre
     action["relocate"] = np.ones(1)
     _, _, terminated, _, info = v1.step(action)
-    assert info["locomotion"] == "walk" and info["relocation"].startswith("refused: ")
-    assert "obstacle" in info["relocation"] and info["relocations"] == 0 and not terminated
+    assert info["locomotion"] == "walk" and info["relocation"] == "refused"  # one form with Relocate's
+    assert "obstacle" in info["relocation_refusal"] and info["relocations"] == 0 and not terminated
     assert np.abs(u.base_se2() - start).max() < 0.01  # the robot stays
     action["base_pose"] = start + (5.0, 0.0, 0.0)  # beyond walk_range
     _, _, _, _, info = v1.step(action)
-    assert info["relocation"].startswith("refused: ") and "beyond the allowed" in info["relocation"]
+    assert info["relocation"] == "refused" and "beyond the allowed" in info["relocation_refusal"]
 
 
 def test_v1_walk_in_one_macro_step(v1: gym.Env) -> None:
@@ -146,3 +146,26 @@ def test_fall_check_catches_a_collapse_with_the_pelvis_up() -> None:
         _tip_forward(env, angle)
         assert env.data.xpos[env._pelvis][2] > env.fall_height and _only_feet_on_floor(env)
         assert env._termination() == reason
+
+
+def test_a_fall_while_walking_ends_the_episode_with_its_own_reason() -> None:
+    """A robot tipped over mid-walk: the episode ends as ``fall_while_walking`` (the check that fired
+    in ``info["fall_check"]``), the walk as ``"fell"``; the same tip while standing is the check's own
+    reason."""
+    env = ToroEnv()
+    env.locomotion = Walk()
+    env.reset(seed=0)
+    saved = env.data.qpos.copy()
+    _tip_forward(env, 1.1 * FALL_TILT)
+    assert env._termination() == "fall_torso_tilt"  # standing: no walk under way
+    env.data.qpos[:] = saved
+    mujoco.mj_forward(env.model, env.data)
+    env.before_step(Command(env.targets, base_goal=_relative_goal(env, 1.0, 0.0, 0.0)))
+    assert env.locomotion.walking
+    action = np.zeros(7, dtype=np.float32)
+    env.step(action)
+    _tip_forward(env, 1.1 * FALL_TILT)
+    _, _, terminated, _, info = env.step(action)
+    assert terminated and info["termination"] == FALL_WHILE_WALKING and info["termination"].startswith("fall")
+    assert info["fall_check"] in ("fall_torso_tilt", "fall_body_contact", "fall_pelvis_height")
+    assert info["relocation"] == "fell" and info["relocation_refusal"] == ""

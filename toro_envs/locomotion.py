@@ -10,12 +10,15 @@ the step (:class:`Relocate`, the fast approximation) and for one that runs acros
   [m, m, rad] in world starts a move, None continues (or holds);
 * ``before_substep(env)`` before every physics substep (a walk sets the controller's targets there);
 * ``holds_step``: whether the env step goes on with more substeps (a walk as one macro step);
-* ``fell()``: the env's fall check fired;
+* ``fell()``: the env's fall check fired; returns whether a move was under way (the env then ends
+  the episode as ``"fall_while_walking"``);
 * ``status``: None before the first request, then ``"walking"`` (a walk under way), ``"done"``,
-  ``"refused"`` (``Walk``: ``"refused: <reason>"``; the goal is not admissible, the robot stays) or
+  ``"refused"`` (the goal is not admissible, the robot stays; the same form for both modes) or
   ``"fell"`` (a walk's fall);
+* ``refusal``: why the last request was refused, "" if it was not;
 * ``info()``: the entries the env adds to ``info``: ``locomotion`` (the mode's name),
-  ``relocations`` (moves finished) and ``relocation`` (``status``); ``Walk`` adds ``walk_progress``.
+  ``relocations`` (moves finished), ``relocation`` (``status``) and ``relocation_refusal``
+  (``refusal`` while ``status`` is ``"refused"``, else ""); ``Walk`` adds ``walk_progress``.
 """
 
 from __future__ import annotations
@@ -80,6 +83,8 @@ class Relocate:
         self.positioning_error, self.yaw_error = positioning_error, yaw_error
         self.settle_time, self.cooldown = settle_time, int(cooldown)
         self.status: str | None = None
+        #: Why the last request was refused ("" if it was not).
+        self.refusal = ""
         self.count = 0
         self.relocated = False
         self._cooldown_left = 0
@@ -91,7 +96,7 @@ class Relocate:
 
     def reset(self, env: ToroEnv) -> None:
         """A new episode in a newly compiled scene: counters cleared, the robot's qpos looked up."""
-        self.status, self.count, self.relocated, self._cooldown_left = None, 0, False, 0
+        self.status, self.refusal, self.count, self.relocated, self._cooldown_left = None, "", 0, False, 0
         m, scene = env.model, env.episode.scene
         self._robot_q = np.ones(m.nq, dtype=bool)  # the qpos entries of the robot (not the objects')
         for body in scene.object_bodies:
@@ -115,11 +120,13 @@ class Relocate:
     def before_substep(self, env: ToroEnv) -> None:
         """Nothing: a relocation ends within ``before_step``."""
 
-    def fell(self) -> None:
-        """Nothing: a relocation has ended within its step; a later fall is not its status."""
+    def fell(self) -> bool:
+        """False: a relocation has ended within its step; a later fall is not its status."""
+        return False
 
     def info(self) -> dict[str, Any]:
-        return {"locomotion": self.name, "relocations": self.count, "relocation": self.status}
+        return {"locomotion": self.name, "relocations": self.count, "relocation": self.status,
+                "relocation_refusal": self.refusal if self.status == "refused" else ""}
 
     def _relocate(self, env: ToroEnv, goal: np.ndarray) -> str:
         m, d = env.model, env.data
@@ -127,9 +134,11 @@ class Relocate:
         saved = (d.qpos.copy(), d.qvel.copy())
         d.qpos[self._robot_q] = env.stand_qpos[self._robot_q]
         env._place_robot(landing)
-        if self._clashes(env):  # the robot would stand in the table or on the object: refuse, restore
+        clash = self._clash(env)
+        if clash:  # the robot would stand in the table or on the object: refuse, restore
             d.qpos[:], d.qvel[:] = saved
             mujoco.mj_forward(m, d)
+            self.refusal = f"at the goal the robot would touch {clash}"
             return "refused"
         env.wbc.fingers["r"].reset(0.0)
         env._hold()
@@ -139,11 +148,15 @@ class Relocate:
         return "done"
 
     @staticmethod
-    def _clashes(env: ToroEnv) -> bool:
-        """Whether a robot geom touches anything but the floor (robot geoms never touch each other)."""
+    def _clash(env: ToroEnv) -> str:
+        """The first contact of a robot geom with anything but the floor and the robot, as "A / B"
+        geom names ("" if none)."""
         geoms = env.data.contact.geom[: env.data.ncon]
         robot = np.isin(geoms, env.robot_geoms)
-        return bool(np.any(robot.any(axis=1) & ~(geoms == env.floor_geom).any(axis=1)))
+        bad = np.flatnonzero(robot.any(axis=1) & ~robot.all(axis=1) & ~(geoms == env.floor_geom).any(axis=1))
+        if not len(bad):
+            return ""
+        return " / ".join(env.model.geom(int(g)).name or str(int(g)) for g in geoms[bad[0]])
 
 
 #: Largest distance of a walk's goal from the pelvis [m] (``Walk(max_distance=...)``).
@@ -281,6 +294,10 @@ def body_clearances(env: ToroEnv, frame: np.ndarray, clearance: float = BODY_CLE
     return out
 
 
+#: The prefix of a refusal from :meth:`Walk._start` / :meth:`Walk._plan_leg` (split off into ``refusal``).
+_REFUSED = "refused: "
+
+
 def table_footprints(scene: Any, margin: float) -> list[np.ndarray]:
     """The floor footprint of the scene's table (its top's outline grown by ``margin``) [m], (N, 2)
     polygons in world; empty without a table."""
@@ -318,17 +335,23 @@ class Walk:
     counted. The hand targets and the posture of each command keep applying: the hand targets are
     read in the walking frame at the env step's start and move with it during the step.
 
-    Status (``info["relocation"]``): ``"walking"`` (``info["walk_progress"]`` in [0, 1]), ``"done"``
-    when the plan has ended, ``"refused: <reason>"`` (goal beyond ``max_distance``, in or near an
-    obstacle, no path; the robot stays), and ``"fell"`` when the env's fall check fires during a
-    walk (the env then ends the episode). A goal given while a walk is under way is ignored.
+    The whole body keeps clear, not only the soles: at the walk's start the robot's collision geoms
+    as they stand (arms and hands at their current targets, which then move with the walking frame)
+    are measured at the height of each fixed geom of the scene (the table's top, its legs)
+    (:func:`body_clearances`), and the planner keeps each outline ``body_clearance`` from those
+    geoms at every walking-frame pose (:class:`controllers.BodyClearance`); a walk that starts at
+    the table backs away before it turns.
 
-    Not done yet (measured by ``benchmarks/bench_walking.py --scenes 4 --chain 2``): the planner
-    keeps only the soles clear of the table (its top's footprint plus ``obstacle_margin``), not the
-    arms, so walks that start at the table touched its top with a palm in 4 of 6 random walks and 3
-    of those fell (torso tilt); walks in free space (2 m straight, 180 deg in place, 1 m with a
-    90 deg turn) end within about 2 cm and 0.2 deg. The last steps are not replanned from the
-    measured feet.
+    After the planned steps the robot stands ``settle_time``; if the pelvis is then farther than
+    ``correct_tolerance`` from the goal, the steps are replanned from the measured feet to the goal
+    and walked (``corrections`` times at most); :attr:`uncorrected_error` keeps the error before.
+
+    Status (``info["relocation"]``): ``"walking"`` (``info["walk_progress"]`` in [0, 1]; 1 during
+    a correction), ``"done"`` when the walk has ended, ``"refused"`` with the reason in
+    ``info["relocation_refusal"]`` (goal beyond ``max_distance``, the soles or the body in or near
+    an obstacle, no path; the robot stays), and ``"fell"`` when the env's fall check fires during a
+    walk (the env then ends the episode as ``"fall_while_walking"``). A goal given while a walk is
+    under way is ignored.
 
     Args:
         timing: the walk's timing (:class:`controllers.WalkTiming`); None: its defaults.
@@ -381,6 +404,8 @@ class Walk:
         self.planned_steps = 0
         self.one_step = bool(one_step)
         self.status: str | None = None
+        #: Why the last request was refused ("" if it was not).
+        self.refusal = ""
         self.count = 0
         self.relocated = False
         self.plan: WalkPlan | None = None
@@ -407,6 +432,7 @@ class Walk:
     def reset(self, env: ToroEnv) -> None:
         """A new episode: counters cleared, obstacles and the controller's foot order looked up."""
         self.status, self.count, self.relocated, self.plan, self.touchdowns = None, 0, False, None, 0
+        self.refusal = ""
         self.planned_steps, self.corrections_left, self.uncorrected_error, self.correction_refusal = 0, 0, None, ""
         self._obstacles = table_footprints(env.episode.scene, self.obstacle_margin)
         feet = env.wbc.controller.config.feet
@@ -420,8 +446,9 @@ class Walk:
         self.relocated = False
         if goal is not None and not self.walking:
             self.status = self._start(env, np.asarray(goal, dtype=float))
-            if not self.walking:
-                self.plan = None  # refused: no walk, no progress
+            self.refusal = ""
+            if self.status.startswith(_REFUSED):  # no walk, no progress; the reason goes to relocation_refusal
+                self.status, self.refusal, self.plan = "refused", self.status[len(_REFUSED):], None
         if self.walking:
             frame = self._frame_matrix()
             self._hands_rel = [np.linalg.solve(frame, h) for h in env.targets.hands]
@@ -431,12 +458,15 @@ class Walk:
         if self.plan is not None and self.corrections_left < self.corrections:
             progress = 1.0  # the correcting steps after the planned walk
         return {"locomotion": self.name, "relocations": self.count, "relocation": self.status,
+                "relocation_refusal": self.refusal if self.status == "refused" else "",
                 "walk_progress": progress if self.status is not None else 0.0}
 
-    def fell(self) -> None:
-        """The env's fall check fired: a walk under way ends as ``"fell"``."""
+    def fell(self) -> bool:
+        """The env's fall check fired: a walk under way ends as ``"fell"``; whether one was."""
         if self.walking:
             self.status = "fell"
+            return True
+        return False
 
     # --- planning ---------------------------------------------------------------------------------
     def sole_poses(self) -> np.ndarray:

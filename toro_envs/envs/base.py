@@ -46,6 +46,9 @@ FALL_TILT = 0.6
 #: touching or not) beyond which the robot has fallen [m] (``"fall_com_outside_support"``): a collapse
 #: that keeps the pelvis above ``fall_height`` and only the feet on the floor.
 FALL_COM_OUTSIDE = 0.15
+#: The termination reason of a fall while the locomotion layer walks (``info["fall_check"]`` names
+#: the check that fired); it starts with ``"fall"`` like the other falls.
+FALL_WHILE_WALKING = "fall_while_walking"
 #: Default box the ``hand_delta`` hand target stays in, (lo, hi) (x, y, z) [m] in the pelvis' yaw frame with
 #: its origin at the pelvis (``workspace_box``).
 WORKSPACE_BOX = ((-0.2, -0.9, -0.7), (0.9, 0.5, 0.7))
@@ -152,6 +155,8 @@ class ToroEnv(gym.Env, EzPickle):
             other fall checks: a robot geom other than the soles on the floor (``"fall_body_contact"``),
             the torso tilted beyond ``FALL_TILT`` (``"fall_torso_tilt"``), the CoM beyond
             ``FALL_COM_OUTSIDE`` outside the soles' support polygon (``"fall_com_outside_support"``).
+            A fall while a walk is under way ends the episode as ``"fall_while_walking"``
+            (``FALL_WHILE_WALKING``); every fall puts the check that fired in ``info["fall_check"]``.
         workspace_box: (lo, hi) corners (x, y, z) [m] of the box the ``hand_delta`` hand target stays
             in, in the pelvis' yaw frame with its origin at the pelvis.
 
@@ -467,9 +472,12 @@ class ToroEnv(gym.Env, EzPickle):
         self.episode.steps += 1
         self._evaluation = self._evaluate()
         reward, terms = self._reward(action)
+        self._fall_check = None
         termination = self._termination()
         info = {"reward_terms": terms, "is_success": bool(self._evaluation["success"]), "termination": termination,
                 **{k: v for k, v in self._evaluation.items() if k != "success"}}
+        if self._fall_check is not None:
+            info["fall_check"] = self._fall_check
         if termination is not None and self.locomotion is not None:
             info.update(self.locomotion.info())  # a walk that the fall ended reports it (status fell)
         if self.render_mode == "human":
@@ -487,10 +495,12 @@ class ToroEnv(gym.Env, EzPickle):
         self.odometry.update(*self._odometry_reading())
 
     def _termination(self) -> str | None:
-        """Why the episode ends (a fall), or None; a walk under way ends as ``"fell"``."""
+        """Why the episode ends (a fall), or None. A walk under way ends as ``"fell"`` and the
+        episode as ``FALL_WHILE_WALKING``; the check that fired is kept for ``info["fall_check"]``."""
         reason = self._fall()
-        if reason is not None and self.locomotion is not None:
-            self.locomotion.fell()
+        self._fall_check = reason
+        if reason is not None and self.locomotion is not None and self.locomotion.fell():
+            return FALL_WHILE_WALKING
         return reason
 
     def _fall(self) -> str | None:

@@ -422,9 +422,11 @@ class GraspRepositionEnv(GraspEnv):
     * ``"walk"`` (v1; :class:`toro_envs.locomotion.Walk`): TORO walks there under the balancing
       controller across env steps (the env keeps its step; the arm's targets keep applying and move
       with the walking frame); ``info["relocation"]`` is ``"walking"`` (``info["walk_progress"]`` in
-      [0, 1]), ``"done"``, ``"refused: <reason>"`` (goal beyond ``walk_range`` m, in or near the
-      table, no path) or ``"fell"``. With ``walk_in_one_step`` the request's env step lasts until
-      the walk ends (a macro step). A request while walking is ignored.
+      [0, 1]), ``"done"``, ``"refused"`` (goal beyond ``walk_range`` m, the feet or the arms in or
+      near the table, no path) or ``"fell"`` (the episode ends as ``"fall_while_walking"``). With
+      ``walk_in_one_step`` the request's env step lasts until the walk ends (a macro step). A
+      request while walking is ignored.
+    * Both: a refusal's reason is in ``info["relocation_refusal"]`` ("" otherwise).
 
     ``info["locomotion"]`` names the mode, ``info["relocations"]`` counts the finished moves.
 
@@ -453,9 +455,10 @@ class GraspRepositionEnv(GraspEnv):
       Camera observations (``pointcloud``, ``rgbd``) come at the camera's 30 Hz with ``frame_age``
       (``camera_fps``; before the first release they were rendered every step, ``camera_period``).
     * v1: relocation requests walk (``walk`` locomotion mode), 3000 steps; fall checks for a collapse
-      with the pelvis up (torso tilt, CoM outside the support polygon; in every version). Not
-      reliable yet: a walk that starts at the table can touch its top with a palm and fall (see
-      :class:`toro_envs.locomotion.Walk`, "Not done yet").
+      with the pelvis up (torso tilt, CoM outside the support polygon; in every version). Walks keep
+      the arms clear of the table and correct their last steps from the measured feet
+      (:class:`toro_envs.locomotion.Walk`; measured by ``benchmarks/bench_walking.py``). Refusals of
+      both modes are ``"refused"`` with the reason in ``info["relocation_refusal"]``.
     """
 
     extra_action_dim = 4
