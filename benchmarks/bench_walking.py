@@ -4,26 +4,31 @@ Walks of the ``walk`` locomotion mode (:class:`toro_envs.locomotion.Walk`), each
 command path (``ToroEnv.before_step`` with a base goal, then env steps with a zero ``hand_delta``
 action until the walk ends and 0.5 s of standing):
 
-- random goals in ``TORO/GraspReposition-v1`` scenes (seeded; distance 0.5-3 m from the pelvis,
-  heading change up to 180 deg, ``--chain`` goals per scene one after the other without a reset; a
-  goal the planner refuses (in or near the table) is redrawn and counted);
+- ``--walks`` random goals (seeded; distance 0.5-3 m from the pelvis, heading change up to 180 deg,
+  ``--chain`` goals per scene one after the other without a reset; a goal the planner refuses (the
+  feet or the body in or near the table) is redrawn and counted), in ``TORO/GraspReposition-v1``
+  scenes (the walks start at the table) and, for ``--far-share`` of the scenes, on the bare floor
+  ``FAR`` m from the world origin; ``--workers`` processes run the scenes;
 - a straight 2 m walk and a 180 deg turn in place on the bare floor.
 
 Per walk: success (no fall check fired, only the soles ever touch the floor, no robot contact with
-the table or the object; contacts checked every env step), the final pelvis pose error against the
-goal, the walking speed (goal distance over the time from the first lift-off to the last
-touchdown), the lifting foot's measured normal force at the tick its planned swing starts and the
-peak normal force of a landing foot within ``TOUCHDOWN_WINDOW`` after its planned touchdown (both
+the table or the object; contacts checked every env step; robot self-contacts are reported, not
+failed), the final pelvis pose error against the goal and the error after the planned steps
+before the walk's correction replanned from the measured feet, the walking speed (goal distance
+over the time from the first lift-off to the last touchdown), the lifting foot's measured normal
+force at the tick its planned swing starts and the peak normal force of a landing foot within
+``TOUCHDOWN_WINDOW`` after its planned touchdown (both
 relative to the weight), and whether any torque hit its drive limit. Writes
 ``benchmarks/results/walking.json`` and ``walking.png`` (one walk: footsteps, and the DCM, CoM and
 VRP over time, measured against the plan).
 
 The issue's goals: 200 walks with >= 98 % success, p95 error <= 5 cm / 3 deg (with the last steps
-replanned from the measured feet, not done yet), straight speed >= 0.25 m/s.
+replanned from the measured feet), straight speed >= 0.25 m/s.
 
 Usage::
 
-    python benchmarks/bench_walking.py [--scenes 5] [--chain 2] [--seed 0] [--out benchmarks/results]
+    python benchmarks/bench_walking.py [--walks 200] [--chain 3] [--far-share 0.25] [--workers 1]
+                                       [--no-special] [--seed 0] [--out benchmarks/results]
 """
 
 from __future__ import annotations
@@ -72,9 +77,17 @@ def relative_goal(env: ToroEnv, dx: float, dy: float, dyaw: float) -> np.ndarray
     return matrix_to_se2(se2_to_matrix(*env.base_se2()) @ se2_to_matrix(dx, dy, dyaw))
 
 
+def self_contact(env: ToroEnv) -> str:
+    """The first contact between two robot geoms now, as "A / B" names ("" if none)."""
+    d = env.data
+    geoms = d.contact.geom[: d.ncon]
+    both = np.flatnonzero(np.isin(geoms, env.robot_geoms).all(axis=1))
+    return " / ".join(env.model.geom(int(g)).name for g in geoms[both[0]]) if len(both) else ""
+
+
 def contacts_ok(env: ToroEnv) -> tuple[bool, bool, str]:
-    """(only the soles touch the floor, no robot geom touches anything but the floor, the first
-    offending pair's geom names or "")."""
+    """(only the soles touch the floor, no robot geom touches anything but the floor and the robot,
+    the first offending pair's geom names or "")."""
     d = env.data
     geoms = d.contact.geom[: d.ncon]
     robot = np.isin(geoms, env.robot_geoms)
@@ -99,13 +112,14 @@ def run_walk(env: ToroEnv, goal: np.ndarray, action: np.ndarray) -> dict:
     plan, weight = walk.plan, env.wbc.controller.mass * 9.81
     start = env.base_se2()
     feet_only = clear = True
-    termination, touched = None, ""
+    termination, touched, selfc = None, "", ""
     t0 = time.perf_counter()
     while walk.walking and termination is None:
         _, _, terminated, _, info = env.step(action)
         termination = info["termination"]
         ok = contacts_ok(env)
         feet_only, clear, touched = feet_only and ok[0], clear and ok[1], touched or ok[2]
+        selfc = selfc or self_contact(env)
     for _ in range(int(round(STAND_AFTER / env.dt))):
         if termination is not None:
             break
@@ -113,6 +127,7 @@ def run_walk(env: ToroEnv, goal: np.ndarray, action: np.ndarray) -> dict:
         termination = info["termination"]
         ok = contacts_ok(env)
         feet_only, clear, touched = feet_only and ok[0], clear and ok[1], touched or ok[2]
+        selfc = selfc or self_contact(env)
     wall = time.perf_counter() - t0
     base = env.base_se2()
     # the error after the planned steps, before the correction replanned from the measured feet
@@ -125,7 +140,7 @@ def run_walk(env: ToroEnv, goal: np.ndarray, action: np.ndarray) -> dict:
     moving = n * tm.step_time - tm.double_support  # first lift-off to last touchdown
     return {"steps": n, "planner": plan.footsteps.planner, "status": walk.status, "termination": termination,
             "success": termination is None and walk.status == "done" and feet_only and clear,
-            "feet_only": feet_only, "no_contact": clear, "touched": touched,
+            "feet_only": feet_only, "no_contact": clear, "touched": touched, "self_contact": selfc,
             "distance": float(np.hypot(*(goal[:2] - start[:2]))),
             "turn_deg": float(np.degrees(abs(np.angle(np.exp(1j * (goal[2] - start[2])))))),
             "pos_error": float(np.hypot(*(base[:2] - goal[:2]))),
@@ -308,6 +323,7 @@ def main() -> None:
         "uncorrected_pos_error_m": stats([r["uncorrected_pos_error"] for r in ok]),
         "uncorrected_yaw_error_deg": stats([r["uncorrected_yaw_error_deg"] for r in ok]),
         "corrected_walks": int(sum(r["corrected"] for r in ok)),
+        "self_contacts": [r["self_contact"] for r in walks if r["self_contact"]],
         "liftoff_load_of_weight": stats([x for r in walks for x in r["liftoff_load"]]),
         "touchdown_peak_of_weight": stats([x for r in walks for x in r["touchdown_peak"]]),
         "saturated_ticks": int(sum(r["saturated_ticks"] for r in walks)), "ticks": int(sum(r["ticks"] for r in walks)),

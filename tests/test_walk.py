@@ -11,7 +11,7 @@ import pytest
 import toro_envs  # noqa: F401  (registers the ids)
 from toro_envs.command import Command
 from toro_envs.envs.base import FALL_TILT, FALL_WHILE_WALKING, ToroEnv
-from toro_envs.locomotion import Walk
+from toro_envs.locomotion import WALK_SETTLE_MAX, Walk
 from toro_envs.spatial import matrix_to_se2, quat_wxyz, se2_to_matrix
 
 #: Tolerance of a finished walk's pelvis pose against its goal [m], [rad] (the issue's goal for
@@ -31,10 +31,13 @@ def _pose_error(env: ToroEnv, goal: np.ndarray) -> tuple[float, float]:
 
 
 def _only_feet_on_floor(env: ToroEnv) -> bool:
+    """Whether the robot touches nothing but the floor, and that with its soles (self-contacts, e.g.
+    a forearm brushing the torso, are allowed)."""
     d = env.data
     geoms = d.contact.geom[: d.ncon]
-    robot = np.isin(geoms, env.robot_geoms).any(axis=1)
-    return bool(np.all(np.isin(geoms[robot], np.r_[env.foot_geoms, env.floor_geom])))
+    robot = np.isin(geoms, env.robot_geoms)
+    outside = robot.any(axis=1) & ~robot.all(axis=1)
+    return bool(np.all(np.isin(geoms[outside], np.r_[env.foot_geoms, env.floor_geom])))
 
 
 def test_walk_one_metre_and_a_quarter_turn() -> None:
@@ -52,7 +55,7 @@ def test_walk_one_metre_and_a_quarter_turn() -> None:
     action = np.zeros(7, dtype=np.float32)
     progress, statuses = [], set()
     # the planned steps, standing settle_time, and a correction replanned from the measured feet
-    for _ in range(int(np.ceil((2 * walk.plan.duration + walk.settle_time) / env.dt))):
+    for _ in range(int(np.ceil((2 * walk.plan.duration + 2 * WALK_SETTLE_MAX) / env.dt))):
         if walk.ready:
             break
         _, _, terminated, _, _ = env.step(action)

@@ -172,8 +172,15 @@ WALK_CORRECTIONS = 1
 #: Pose error (position [m], yaw [rad]) after the planned steps beyond which the steps are replanned
 #: from the measured feet (``Walk(correct_tolerance=...)``).
 CORRECT_TOLERANCE = (0.01, np.radians(1.0))
-#: Standing time after the planned steps before the pose error is measured for a correction [s].
+#: Shortest standing time after the planned steps before the walk is done or corrected [s].
 WALK_SETTLE = 0.4
+#: Pelvis speed below which the robot has settled after the planned steps [m/s] (measured: after a
+#: walk in GraspReposition-v1 the pelvis stood 2.5 cm beside its final place and came back at about
+#: 1 cm/s while the CoM stayed over the feet; a correction measured 0.4 s after the last step
+#: overshot to the other side).
+WALK_SETTLE_SPEED = 0.005
+#: Longest standing time after the planned steps before the walk is done or corrected [s].
+WALK_SETTLE_MAX = 3.0
 #: DCM feedback gain of the tracking law [1/s] (``Walk(dcm_gain=...)``).
 DCM_GAIN = 3.0
 #: Depth below the floor of a landing foot's target until its touchdown is detected [m]: the foot
@@ -342,9 +349,12 @@ class Walk:
     geoms at every walking-frame pose (:class:`controllers.BodyClearance`); a walk that starts at
     the table backs away before it turns.
 
-    After the planned steps the robot stands ``settle_time``; if the pelvis is then farther than
-    ``correct_tolerance`` from the goal, the steps are replanned from the measured feet to the goal
-    and walked (``corrections`` times at most); :attr:`uncorrected_error` keeps the error before.
+    After the planned steps the robot stands until it has settled (at least ``settle_time``, until
+    the pelvis moves slower than ``WALK_SETTLE_SPEED``, at most ``WALK_SETTLE_MAX``); if the pelvis
+    is then farther than ``correct_tolerance`` from the goal, the steps are replanned from the
+    measured feet to the goal and walked (``corrections`` times at most), and the robot settles
+    again; :attr:`uncorrected_error` keeps the error before the correction. The walk is done when
+    the robot has settled at its goal.
 
     Status (``info["relocation"]``): ``"walking"`` (``info["walk_progress"]`` in [0, 1]; 1 during
     a correction), ``"done"`` when the walk has ended, ``"refused"`` with the reason in
@@ -438,6 +448,7 @@ class Walk:
         feet = env.wbc.controller.config.feet
         # the plan's feet (controllers.swing.SIDES: left, right) in the controller's foot order
         self._plan_foot = np.array([SIDES.index("right" if f.startswith("r") else "left") for f in feet])
+        self._root_dof = int(env.model.joint(env.model.body_jntadr[env._pelvis]).dofadr[0])
         self._soles = [env.data.site(f) for f in feet]
 
     def before_step(self, env: ToroEnv, goal: np.ndarray | None) -> None:
@@ -592,28 +603,32 @@ class Walk:
                               base_omega=np.zeros(3), feet=None)
 
     def _end_of_leg(self, env: ToroEnv) -> None:
-        """Past the plan's end: with corrections left, the robot stands ``settle_time``, then replans
-        the steps from the measured feet if the pelvis is beyond ``correct_tolerance`` of the goal;
-        else (or within tolerance, or the correction refused) the walk is done."""
-        if self.corrections_left <= 0:
-            self._finish(env)
-            return
+        """Past the plan's end: the robot stands until it has settled (:meth:`_settled`); then, with
+        corrections left and the pelvis beyond ``correct_tolerance`` of the goal, the steps are
+        replanned from the measured feet and walked; else (or the correction refused) the walk is done."""
         if self._settle_ticks == 0:
             self._hold_final_stance(env)
         self._settle_ticks += 1
-        if self._settle_ticks * self._dt < self.settle_time:
+        if not self._settled(env):
             return
         error = self.pose_error(env)
         if self.uncorrected_error is None:
             self.uncorrected_error = error
-        self.corrections_left -= 1
-        if error[0] <= self.correct_tolerance[0] and error[1] <= self.correct_tolerance[1]:
-            self._finish(env)
-            return
-        status = self._plan_leg(env)
-        if status != "walking":  # the correction is refused (e.g. too close to the table): stay
-            self.correction_refusal = status
-            self._finish(env)
+        if self.corrections_left > 0 and (error[0] > self.correct_tolerance[0] or error[1] > self.correct_tolerance[1]):
+            self.corrections_left -= 1
+            status = self._plan_leg(env)
+            if status == "walking":
+                return
+            self.correction_refusal = status  # refused (e.g. too close to the table): the robot stays
+        self._finish(env)
+
+    def _settled(self, env: ToroEnv) -> bool:
+        """Whether the robot has stood ``settle_time`` and its pelvis moves slower than
+        ``WALK_SETTLE_SPEED`` (the upper body leans back over the feet for a second or two after the
+        last step), or it has stood ``WALK_SETTLE_MAX``."""
+        t = self._settle_ticks * self._dt
+        speed = float(np.hypot(*env.data.qvel[self._root_dof : self._root_dof + 2]))
+        return t >= self.settle_time and (speed < WALK_SETTLE_SPEED or t >= WALK_SETTLE_MAX)
 
     def _finish(self, env: ToroEnv) -> None:
         """The walk has ended: the controller holds the final stance without a contact plan."""
