@@ -10,7 +10,7 @@ from controllers import FootstepPlanner, StepLimits, WalkTiming
 from controllers.dcm import STEP_TIME_RANGE
 from toro_envs.command import Command
 from toro_envs.envs.base import ToroEnv
-from toro_envs.locomotion import Walk
+from toro_envs.locomotion import WALK_SETTLE_MAX, Walk
 from toro_envs.spatial import matrix_to_se2, se2_to_matrix
 
 #: Tolerance of the finished walk's pelvis pose against its goal [m] (the issue's 5 cm).
@@ -34,10 +34,13 @@ def test_walk_one_metre_at_the_ends_of_the_step_time_range(step_time: float) -> 
     walk.trace = []  # every physics tick of the walk
     assert walk.walking and walk.plan.timing.step_time == step_time
     action = np.zeros(7, dtype=np.float32)
-    for _ in range(int(np.ceil(walk.plan.duration / env.dt)) + 25):
+    # the planned steps, standing until settled and, beyond 1 cm of the goal, a correction
+    for _ in range(int(np.ceil((2 * walk.plan.duration + 2 * WALK_SETTLE_MAX) / env.dt))):
+        if walk.ready:
+            break
         _, _, terminated, _, _ = env.step(action)
         assert not terminated
-    assert walk.status == "done" and walk.touchdowns == len(walk.plan.footsteps.steps)
+    assert walk.status == "done" and walk.touchdowns == walk.planned_steps
     assert not any(tick["saturated"] for tick in walk.trace)
     assert np.hypot(*(env.base_se2()[:2] - goal[:2])) < POS_TOL
     assert env.wbc.contacts().all() and env.data.qpos[2] > env.fall_height

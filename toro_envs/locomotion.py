@@ -194,11 +194,13 @@ LANDING_LOAD = 0.02
 ROUND_TABLE_VERTICES = 16
 #: Smallest distance of the robot's body above the soles (arms and hands at their targets, torso,
 #: thighs) to the scene's fixed geoms while walking [m] (``Walk(body_clearance=...)``): 3 cm for the
-#: pelvis' sideways sway with the DCM plus 2 cm; the hull of the body at a table top's height
-#: stands 7.8-12.8 cm from the top at the tables' candidate bases (hands hanging beside the thighs).
+#: pelvis' sideways sway with the DCM plus 2 cm (the hull at the candidate bases: ``BODY_HEIGHT_MARGIN``).
 BODY_CLEARANCE = 0.05
-#: The robot's parts this close above or below a fixed geom's height range count at its height [m].
-BODY_HEIGHT_MARGIN = 0.03
+#: The robot's parts this close above or below a fixed geom's height range count at its height [m]:
+#: with 3 cm, hands hanging 5-15 cm below a table top went under it while walking and one palm touched
+#: it from below (1 of 15 walks, bench_walking.py); with 15 cm the body's hull at the top's height
+#: stands 6.1-8.5 cm from the top at the tables' candidate bases (above ``BODY_CLEARANCE``).
+BODY_HEIGHT_MARGIN = 0.15
 _BOX, _CAPSULE, _SPHERE, _CYLINDER = (int(t) for t in (mujoco.mjtGeom.mjGEOM_BOX, mujoco.mjtGeom.mjGEOM_CAPSULE,
                                                          mujoco.mjtGeom.mjGEOM_SPHERE, mujoco.mjtGeom.mjGEOM_CYLINDER))
 #: Vertices of the polygon circumscribing a capsule's or sphere's disc in the body's outline.
