@@ -108,7 +108,7 @@ def run_walk(env: ToroEnv, goal: np.ndarray, action: np.ndarray) -> dict:
     walk.trace = []
     env.before_step(Command(env.targets, base_goal=goal))
     if not walk.walking:
-        return {"refused": walk.status}
+        return {"refused": walk.refusal}
     plan, weight = walk.plan, env.wbc.controller.mass * 9.81
     start = env.base_se2()
     feet_only = clear = True
