@@ -49,28 +49,33 @@ from toro_envs.provenance import provenance  # noqa: E402
 GOALS = {
     "agreement_with_ik": (0.96, "min", "fraction"),
     "fk_reported_reachable": (0.99, "min", "fraction"),
-    "build_seconds": (300.0, "max", "s on 2 cores"),
+    "build_seconds_idle_cores": (300.0, "max", "s on 2 idle cores, from the build's CPU times"),
     "file_mb": (20.0, "max", "MB"),
-    "is_reachable_per_ms": (20_000.0, "min", "queries/ms, random poses, 1 M vectorized"),
+    "is_reachable_per_ms_cpu": (20_000.0, "min", "queries/ms of CPU time, random poses, 1 M vectorized"),
 }
 
 
 def goal_rows(result: dict) -> list[dict]:
-    """Each measured number of :data:`GOALS` beside its goal and whether it is met (absent numbers:
-    ``value`` None, not met)."""
+    """Each measured number of :data:`GOALS` beside its goal and whether it is met (a number not
+    measured in this run, e.g. the build time of a map built before builds recorded their CPU
+    times: ``value`` and ``met`` None)."""
     values = {
         "agreement_with_ik": result["accuracy"]["agreement_with_ik"],
         "fk_reported_reachable": result["accuracy"]["fk_reported_reachable"],
-        "build_seconds": result.get("build", {}).get("seconds"),
+        # The timed build's, or (--skip-build) the shipped map's own build record.
+        "build_seconds_idle_cores": (result["build"]["seconds_idle_cores"] if "build" in result
+                                     else result["map"]["build_info"].get("build_seconds_idle_cores")),
         "file_mb": result["map"]["bytes"] / 1e6,
-        "is_reachable_per_ms": result["queries"][0]["vectorized_per_ms"],
+        # By CPU time: on a loaded machine the wall-clock rate measures the other processes too (both
+        # are in the query table above).
+        "is_reachable_per_ms_cpu": result["queries"][0]["vectorized_per_ms_cpu"],
     }
     rows = []
     for name, (bound, kind, unit) in GOALS.items():
         v = values[name]
-        met = v is not None and (v >= bound if kind == "min" else v <= bound)
+        met = None if v is None else bool(v >= bound if kind == "min" else v <= bound)
         rows.append({"name": name, "value": v, "goal": f"{'>=' if kind == 'min' else '<='} {bound:g}", "unit": unit,
-                     "met": bool(met)})
+                     "met": met})
     return rows
 
 
@@ -144,6 +149,8 @@ def main(argv: list[str] | None = None) -> int:
         result["build"] = {"seconds": seconds, "workers": args.workers, "samples": built.build_info["samples"],
                            "bytes": size, "identical_to_shipped": bool(same), "goal_seconds": GOALS["build_seconds"][0],
                            "load_average_after": os.getloadavg()[0],
+                           "cpu_seconds": built.build_info["build_cpu_seconds"],
+                           "seconds_idle_cores": built.build_info["build_seconds_idle_cores"],
                            "coverage": built.build_info["coverage"]}
         del built
 
@@ -225,7 +232,8 @@ def main(argv: list[str] | None = None) -> int:
     if "build" in result:
         b = result["build"]
         print(f"build: {b['seconds']:.1f} s with {b['workers']} workers for {b['samples'] / 1e6:.0f} M samples "
-              f"(goal <= 300 s), identical to shipped: {b['identical_to_shipped']}")
+              f"under a load of {b['load_average_after']:.1f} ({b['seconds_idle_cores']:.0f} s on idle cores by "
+              f"its CPU times; goal <= 300 s), identical to shipped: {b['identical_to_shipped']}")
     print(f"\nload average before/after the query timing: {load_before} / {os.getloadavg()[0]:.2f} "
           f"on {os.cpu_count()} CPUs (wall-clock rates suffer when other processes run; CPU-time rates less)")
     print(f"{'query':58s} {'vectorized/ms':>14s} {'(CPU time)':>11s} {'loop/ms':>9s} {'speedup':>8s}")
@@ -241,8 +249,9 @@ def main(argv: list[str] | None = None) -> int:
     result["goals"] = goal_rows(result)
     print(f"\n{'number':24s} {'value':>12s} {'goal':>10s}  met  unit")
     for g in result["goals"]:
-        v = "-" if g["value"] is None else f"{g['value']:12,.4g}"
-        print(f"{g['name']:24s} {v:>12s} {g['goal']:>10s}  {'yes' if g['met'] else 'NO ':3s}  {g['unit']}")
+        v = "not timed" if g["value"] is None else f"{g['value']:12,.4g}"
+        met = "-  " if g["value"] is None else ("yes" if g["met"] else "NO ")
+        print(f"{g['name']:24s} {v:>12s} {g['goal']:>10s}  {met}  {g['unit']}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2, default=float) + "\n")
     print(f"\nwrote {args.out}")

@@ -1,13 +1,15 @@
 """Reachability and capability maps (Porges et al. 2014): offline builder and fast queries.
 
 The map of a kinematic chain says, for TCP poses in the chain's base frame, whether they are
-reachable (by voxel and orientation bin) and how dexterous the chain is at a point (the
-capability index, the fraction of a voxel's orientations that are reachable). The paper uses it
-to filter and rank grasps (Sec. III-C) and to choose where the robot stands (Sec. IV).
+reachable (by voxel and orientation bin, in two staggered grids) and how dexterous the chain is
+at a point (the capability index, the fraction of a voxel's orientations that are reachable).
+The paper uses it to filter and rank grasps (Sec. III-C) and to choose where the robot stands
+(Sec. IV).
 
 Modules:
     kinematics: vectorized forward kinematics of a chain read from a pinocchio model.
-    orientations: the orientation set of a voxel (200 approach directions x 12 roll bins).
+    orientations: the orientation set of a voxel (200 approach directions x 12 roll bins), and the
+        staggered grid's directions.
     collision: sphere-vs-primitive self-collision model from the MJCF collision geoms.
     maps: :class:`CapabilityMap` (file format, loading with checks, vectorized queries).
     build: the builder CLI, ``python -m reachability.build`` (forward sampling).

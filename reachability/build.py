@@ -27,7 +27,15 @@ IK completion (optional, ``--ik-fill N``)
 -----------------------------------------
 After sampling, up to N empty bins that are surrounded by reachable ones (holes left by the
 finite sampling, see :func:`ik_complete`) are tried with pinocchio IK; it costs milliseconds per
-bin, so the shipped map (whose 400 M samples already cover 99 % of the pose mass) does without.
+bin, so the shipped map (whose 1000 M samples already cover 99 % of the pose mass) does without.
+
+Staggered grid
+--------------
+Every sample is binned twice: into the primary grid and into the staggered one (voxels shifted by
+half a voxel, :func:`~reachability.orientations.staggered_directions`, roll sectors shifted by
+half a sector; see ``reachability.maps``). The staggered grid's sectors are counted as 12 and
+stored as pairs of 24 (its bits ``2j - 1`` and ``2j`` (mod 24) are both those of shifted sector
+``j``), so that it is queried as an ordinary 24-sector set.
 
 The map's coverage is checked at the end: the fraction of TCP poses of fresh collision-free
 random configurations (a seed stream the build never uses) that the map reports reachable; it is
@@ -41,10 +49,11 @@ import json
 import math
 import multiprocessing as mp
 import os
+import resource
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -55,7 +64,7 @@ from reachability.collision import BodyModel, body_model_from_mjcf
 from reachability.ik import ChainIK
 from reachability.kinematics import BatchChainFK, Chain
 from reachability.maps import MANIPULATION_CHAIN, CapabilityMap, file_sha256, shipped_map_path, toro_model_path
-from reachability.orientations import N_DIRECTIONS, N_ROLLS, OrientationSet
+from reachability.orientations import N_DIRECTIONS, N_ROLLS, OrientationSet, staggered_directions
 
 #: TORO defaults for the body model: the right arm's links, and the rest of the body (legs in the
 #: ``stand`` posture, the left arm hanging as in ``stand``).
@@ -65,9 +74,9 @@ TORO_OBSTACLES = (
     "r_thigh_rot_link", "r_knee_link", "r_foot", "l_thigh_rot_link", "l_knee_link", "l_foot",
     "l_upperarm_rot_link", "l_forearm_rot_link", "l_hand",
 )
-#: Samples of the shipped map (see the module docstring; about 2 minutes on 2 cores).
-DEFAULT_SAMPLES = 400_000_000
-DEFAULT_COPIES = 16
+#: Samples of the shipped map (see the module docstring and the README for the build time).
+DEFAULT_SAMPLES = 1_000_000_000
+DEFAULT_COPIES = 32
 _COVERAGE_SAMPLES = 200_000
 _COVERAGE_KEY = 2**31 - 1  # spawn key of the coverage check's seed stream, never a chunk index
 
@@ -91,6 +100,8 @@ class BuildSettings:
             :func:`ik_complete`.
         ik_fill_neighbours: an empty bin is a candidate when at least this many of the 6 voxels
             next to it have the same orientation bin set.
+        stagger: also build the staggered grid (see the module docstring); ``min_hits`` applies
+            to both grids, IK completion to the primary one.
     """
 
     resolution: float = 0.05
@@ -104,6 +115,7 @@ class BuildSettings:
     min_hits: int = 1
     ik_fill: int = 0
     ik_fill_neighbours: int = 4
+    stagger: bool = True
 
     def __post_init__(self) -> None:
         if not self.resolution > 0:
@@ -139,6 +151,91 @@ class _Grid:
         shape = tuple(int(round(v)) for v in (hi - lo) / resolution)
         return cls(lo, shape, resolution)
 
+    def staggered(self) -> _Grid:
+        """The grid shifted by half a voxel along x, y and z (one voxel more per axis, covering this one)."""
+        return _Grid(self.origin - 0.5 * self.resolution, tuple(v + 1 for v in self.shape), self.resolution)
+
+    @property
+    def strides(self) -> tuple[int, int, int]:
+        """Flat-index strides of the axes."""
+        return (self.shape[1] * self.shape[2], self.shape[2], 1)
+
+
+@dataclass
+class _Binning:
+    """One grid of the map: the flat (voxel, orientation) bin of TCP samples.
+
+    Attributes:
+        grid: the voxels.
+        orientations: the orientation set the map's queries use.
+        paired_rolls: the staggered grid's rolls: ``orientations`` has 2 m sectors, a sample counts
+            in shifted sector ``j = ((k + 1) // 2) mod m`` of its sector k, and the map sets bits
+            ``2j - 1`` and ``2j`` (see the module docstring).
+    """
+
+    grid: _Grid
+    orientations: OrientationSet
+    paired_rolls: bool = False
+
+    @property
+    def n_rolls(self) -> int:
+        """Roll sectors counted per direction."""
+        return self.orientations.n_rolls // 2 if self.paired_rolls else self.orientations.n_rolls
+
+    @property
+    def bins_per_voxel(self) -> int:
+        """Orientation bins counted per voxel."""
+        return self.orientations.n_directions * self.n_rolls
+
+    @property
+    def size(self) -> int:
+        """Number of (voxel, orientation) bins counted."""
+        return int(np.prod(self.grid.shape)) * self.bins_per_voxel
+
+    def flat_bins(self, entries: dict) -> np.ndarray:
+        """Flat (voxel, orientation) index (N,) int64 of TCP samples given by their entries."""
+        g = self.grid
+        vox = None
+        for a in range(3):
+            i = ((entries[("p", a)] - g.origin[a]) * (1.0 / g.resolution)).astype(np.int64)
+            np.clip(i, 0, g.shape[a] - 1, out=i)
+            vox = i * g.strides[a] if vox is None else vox + i * g.strides[a]
+        d, k = self.orientations.direction_roll(
+            (entries[(0, 2)], entries[(1, 2)], entries[(2, 2)]),
+            entries[(0, 0)], entries[(0, 1)], entries[(1, 0)], entries[(1, 1)],
+        )
+        if self.paired_rolls:
+            k = (k + 1) // 2
+            k[k == self.n_rolls] = 0
+        return (vox * self.orientations.n_directions + d) * self.n_rolls + k
+
+    def map_bits(self, hits: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The map's bits of this grid from the counted ones, cropped to the occupied voxels (with an
+        empty border voxel where the grid allows).
+
+        Args:
+            hits: which bins were hit, (size,) bool.
+
+        Returns:
+            ``(origin, bits)``: lower corner (3,) [m] and bits (nx, ny, nz, orientations.size) bool.
+        """
+        g = self.grid
+        bits = hits.reshape(*g.shape, self.bins_per_voxel)
+        occ = np.argwhere(bits.any(axis=3))
+        if occ.size == 0:
+            raise RuntimeError("no collision-free sample: check the chain, the limits and the body model")
+        lo = np.maximum(occ.min(axis=0) - 1, 0)
+        hi = np.minimum(occ.max(axis=0) + 2, g.shape)
+        bits = bits[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]]
+        if self.paired_rolls:
+            m = self.n_rolls
+            b = bits.reshape(*bits.shape[:3], self.orientations.n_directions, m)
+            out = np.empty((*b.shape[:4], 2 * m), dtype=bool)
+            out[..., 0::2] = b  # bit 2j
+            out[..., 1::2] = np.roll(b, -1, axis=4)  # bit 2j + 1 belongs to shifted sector j + 1
+            bits = out.reshape(*bits.shape[:3], self.orientations.size)
+        return g.origin + lo * g.resolution, np.ascontiguousarray(bits)
+
 
 @dataclass
 class _Sampler:
@@ -146,15 +243,9 @@ class _Sampler:
 
     kin: BatchChainFK
     body: BodyModel
-    orientations: OrientationSet
-    grid: _Grid
+    binnings: tuple[_Binning, ...]
     settings: BuildSettings
     dtype: type = np.float32
-    _strides: tuple[int, int, int] = field(init=False)
-
-    def __post_init__(self) -> None:
-        s = self.grid.shape
-        self._strides = (s[1] * s[2], s[2], 1)
 
     def poses(self, rng: np.random.Generator, n: int, copies: int) -> tuple[dict, np.ndarray]:
         """Collision-free TCP samples: rotation entries and positions (see :meth:`flat_bins`).
@@ -206,22 +297,8 @@ class _Sampler:
             bad[:, cand] |= body.collides(base_frames, "base").reshape(copies, cand.size)
         return {k: v.ravel() for k, v in entries.items()}, ~bad.ravel()
 
-    def flat_bins(self, entries: dict) -> np.ndarray:
-        """Flat (voxel, orientation) index (N,) int64 of TCP samples given by their entries."""
-        g = self.grid
-        vox = None
-        for a in range(3):
-            i = ((entries[("p", a)] - g.origin[a]) * (1.0 / g.resolution)).astype(np.int64)
-            np.clip(i, 0, g.shape[a] - 1, out=i)
-            vox = i * self._strides[a] if vox is None else vox + i * self._strides[a]
-        o = self.orientations.bins_from_entries(
-            (entries[(0, 2)], entries[(1, 2)], entries[(2, 2)]),
-            entries[(0, 0)], entries[(0, 1)], entries[(1, 0)], entries[(1, 1)],
-        )
-        return vox * self.orientations.size + o
-
-    def run_chunks(self, chunks: list[int], on_chunk: Callable[[], None] | None = None) -> np.ndarray:
-        """The bins hit by the samples of ``chunks``, (n_voxels * n_orientations,).
+    def run_chunks(self, chunks: list[int], on_chunk: Callable[[], None] | None = None) -> list[np.ndarray]:
+        """The bins hit by the samples of ``chunks``, one (binning.size,) array per binning.
 
         Returns:
             bool hits when ``settings.min_hits == 1``, else uint8 hit counts saturating at 255
@@ -229,27 +306,33 @@ class _Sampler:
             often anyway).
         """
         s = self.settings
-        size = int(np.prod(self.grid.shape)) * self.orientations.size
         counting = s.min_hits > 1
-        hit = np.zeros(size, dtype=np.uint8 if counting else bool)
+        hits = [np.zeros(b.size, dtype=np.uint8 if counting else bool) for b in self.binnings]
         for c in chunks:
             rng = np.random.default_rng(np.random.SeedSequence(s.seed, spawn_key=(c,)))
             entries, valid = self.poses(rng, s.chunk, s.copies)
-            idx = self.flat_bins(entries)[valid]
-            if counting:
-                cnt = hit[idx]
-                hit[idx] = cnt + (cnt < 255)
-            else:
-                hit[idx] = True
+            entries = {k: v[valid] for k, v in entries.items()}
+            for b, hit in zip(self.binnings, hits, strict=True):
+                idx = b.flat_bins(entries)
+                if counting:
+                    cnt = hit[idx]
+                    hit[idx] = cnt + (cnt < 255)
+                else:
+                    hit[idx] = True
             if on_chunk is not None:
                 on_chunk()
-        return hit
+        return hits
 
 
-def _merge(total: np.ndarray | None, part: np.ndarray, counting: bool) -> np.ndarray:
-    """Combines the results of two workers: saturating sum of counts, or OR of packed bits."""
+def _merge_all(total: list[np.ndarray] | None, part: list[np.ndarray], counting: bool) -> list[np.ndarray]:
+    """Combines two workers' results, binning by binning (see :func:`_merge`)."""
     if total is None:
         return part
+    return [_merge(t, p, counting) for t, p in zip(total, part, strict=True)]
+
+
+def _merge(total: np.ndarray, part: np.ndarray, counting: bool) -> np.ndarray:
+    """Combines the results of two workers: saturating sum of counts, or OR of packed bits."""
     if not counting:
         return np.bitwise_or(total, part, out=total)
     step = 1 << 24  # in slices: a uint16 copy of 300 M counts would double the memory
@@ -264,7 +347,7 @@ def _worker(sampler: _Sampler, chunks: list[int], counter, results) -> None:
             counter.value += 1
 
     out = sampler.run_chunks(chunks, tick)
-    results.put(out if out.dtype == np.uint8 else np.packbits(out))
+    results.put([h if h.dtype == np.uint8 else np.packbits(h) for h in out])
 
 
 def build_map(
@@ -297,11 +380,16 @@ def build_map(
         the map, with settings, timing and coverage in ``build_info``.
     """
     s = settings if settings is not None else BuildSettings()
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), _cpu_seconds()
     kin = BatchChainFK(model, chain)
     body = body_model_from_mjcf(str(model_path), model, kin, link_bodies, obstacle_bodies, q_ref, s.margin)
     orient = OrientationSet.default(s.n_directions, s.n_rolls)
-    sampler = _Sampler(kin, body, orient, _Grid.around(kin, s.resolution), s)
+    grid = _Grid.around(kin, s.resolution)
+    binnings = [_Binning(grid, orient)]
+    if s.stagger:
+        binnings.append(_Binning(grid.staggered(), OrientationSet.from_directions(
+            staggered_directions(s.n_directions), 2 * s.n_rolls), paired_rolls=True))
+    sampler = _Sampler(kin, body, tuple(binnings), s)
     chunks = list(range(s.n_chunks))
     workers = max(1, min(int(workers), len(chunks)))
     bar = tqdm(total=len(chunks), desc="sampling", unit="chunk", disable=not progress, file=sys.stderr)
@@ -325,7 +413,7 @@ def build_map(
                 if not any(p.is_alive() for p in procs) and results.empty():
                     raise RuntimeError("a map build worker died") from None
             if part is not None:
-                merged = _merge(merged, part, counting)
+                merged = _merge_all(merged, part, counting)
                 got += 1
             bar.update(counter.value - bar.n)
         for p in procs:
@@ -333,28 +421,19 @@ def build_map(
         bar.update(counter.value - bar.n)
     bar.close()
 
-    g = sampler.grid
-    n_bins = int(np.prod(g.shape)) * orient.size
-    if counting:
-        bits_flat = merged >= s.min_hits
-    elif merged.dtype == bool:
-        bits_flat = merged
-    else:  # packed by the workers (flat, big-endian)
-        bits_flat = np.unpackbits(merged, count=n_bins).view(bool)
-    del merged
-    bits_flat = bits_flat.reshape(*g.shape, orient.size)
-    occ = np.argwhere(bits_flat.any(axis=3))
-    if occ.size == 0:
-        raise RuntimeError("no collision-free sample: check the chain, the limits and the body model")
-    lo = np.maximum(occ.min(axis=0) - 1, 0)
-    hi = np.minimum(occ.max(axis=0) + 2, g.shape)
-    bits = bits_flat[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]]
-    origin = g.origin + lo * g.resolution
+    grids = []
+    for b, hits in zip(binnings, merged, strict=True):
+        if counting:
+            hits = hits >= s.min_hits
+        elif hits.dtype != bool:  # packed by the workers (flat, big-endian)
+            hits = np.unpackbits(hits, count=b.size).view(bool)
+        grids.append(b.map_bits(hits))
+    del merged, hits
+    origin, bits = grids[0]
     fill = None
     if s.ik_fill > 0:
         ik = ChainIK(model, kin, body)
-        bits = np.ascontiguousarray(bits)
-        fill = ik_complete(bits, origin, g.resolution, orient, ik, s.ik_fill, s.ik_fill_neighbours, s.seed,
+        fill = ik_complete(bits, origin, s.resolution, orient, ik, s.ik_fill, s.ik_fill_neighbours, s.seed,
                            progress)
     info = {
         "settings": asdict(s),
@@ -365,12 +444,30 @@ def build_map(
         "ik_fill": fill,
         "build_seconds": None,
     }
-    cmap = CapabilityMap.from_bits(
-        origin, g.resolution, bits, orient, chain, file_sha256(model_path), Path(model_path).name, info,
-    )
+    sha, name = file_sha256(model_path), Path(model_path).name
+    stagger = None
+    if s.stagger:
+        stagger = CapabilityMap.from_bits(grids[1][0], s.resolution, grids[1][1], binnings[1].orientations, chain,
+                                          sha, name)
+    cmap = CapabilityMap.from_bits(origin, s.resolution, bits, orient, chain, sha, name, info, stagger)
     cmap.build_info["build_seconds"] = round(time.perf_counter() - t0, 2)
-    cmap.build_info["coverage"] = round(float(coverage(cmap, sampler)), 5)
+    parent, children = _cpu_seconds() - cpu0
+    cmap.build_info["build_cpu_seconds"] = {"main": round(float(parent), 2), "workers": round(float(children), 2)}
+    # On free cores the workers run side by side and the main process's own work (setup, merging,
+    # the coverage check) runs alone: the wall-clock time the build would take on `workers` idle
+    # cores, from CPU times that do not depend on the machine's load.
+    cmap.build_info["build_seconds_idle_cores"] = round(float(parent + children / max(workers, 1)), 2)
+    both, primary = coverage(cmap, sampler)
+    cmap.build_info["coverage"] = round(float(both), 5)
+    cmap.build_info["coverage_primary_grid"] = round(float(primary), 5)
     return cmap
+
+
+def _cpu_seconds() -> np.ndarray:
+    """CPU time (2,) of this process and of its finished (joined) children, [s]: what a build costs on a
+    shared machine, where its wall-clock time depends on the other processes."""
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return np.array([me.ru_utime + me.ru_stime, kids.ru_utime + kids.ru_stime])
 
 
 def ik_complete(
@@ -436,8 +533,9 @@ def ik_complete(
     return {"candidates": n_cand, "tried": int(len(cand)), "solved": solved}
 
 
-def coverage(cmap: CapabilityMap, sampler: _Sampler, n: int = _COVERAGE_SAMPLES) -> float:
-    """Fraction of fresh collision-free random TCP poses that ``cmap`` reports reachable."""
+def coverage(cmap: CapabilityMap, sampler: _Sampler, n: int = _COVERAGE_SAMPLES) -> np.ndarray:
+    """Fraction of fresh collision-free random TCP poses that ``cmap`` reports reachable: (2,), by
+    the map (both grids) and by its primary grid alone."""
     rng = np.random.default_rng(np.random.SeedSequence(sampler.settings.seed, spawn_key=(_COVERAGE_KEY,)))
     entries, valid = sampler.poses(rng, n, 1)
     # The sampler keeps only the pose entries the map reads; the others stay 0 (not a rotation,
@@ -447,7 +545,10 @@ def coverage(cmap: CapabilityMap, sampler: _Sampler, n: int = _COVERAGE_SAMPLES)
         i, j = (key[1], 3) if key[0] == "p" else key
         poses[:, i, j] = v[valid]
     poses[:, 3, 3] = 1.0
-    return float(cmap.is_reachable(poses).mean()) if len(poses) else 0.0
+    if not len(poses):
+        return np.zeros(2)
+    by_grid = cmap.grid_verdicts(poses)
+    return np.array([by_grid.all(axis=1).mean(), by_grid[:, 0].mean()])
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -499,7 +600,9 @@ def main(argv: list[str] | None = None) -> int:
         "grid": list(cmap.shape),
         "samples": info["samples"],
         "build_seconds": info["build_seconds"],
+        "build_seconds_idle_cores": info["build_seconds_idle_cores"],
         "coverage": info["coverage"],
+        "coverage_primary_grid": info["coverage_primary_grid"],
     }))
     if args.plots is not None:
         from reachability.plots import write_figures

@@ -8,7 +8,8 @@ in the chain's base frame (``pelvis`` for TORO). Every voxel carries the same
 30 deg = 2400 orientations). One bit per (voxel, orientation) says whether a TCP pose in that voxel
 with an orientation in that bin was reached by a collision-free configuration of the chain:
 
-* **reachability** of a pose = the bit of its voxel and orientation bin;
+* **reachability** of a pose = the bit of its voxel and orientation bin (in both grids, see the
+  staggered grid below);
 * **capability** of a voxel = the fraction of its 2400 orientation bins that are reachable, in
   [0, 1] (the paper's dexterity index).
 
@@ -19,11 +20,32 @@ not for the flange as in the paper (whose Fig. 6 shows arm-end voxels "without c
 hand"). Grasp poses are TCP poses, so they are queried as they are, with no hand offset to
 subtract and no error from binning a point 12 cm away from the one that matters.
 
+The staggered grid (issue 16 item 5)
+------------------------------------
+A bin is reachable when any part of it is, so a pose in the unreachable part of a bin that is
+partly reachable gets a false "yes"; those poses lie in a layer about half a bin wide outside the
+workspace's boundary, in position, direction and roll alike. Finer bins thin that layer but need
+more samples for the same coverage (a bin no sample hit is a false "no"). The map therefore
+carries a second, **staggered** grid of the same bin size (:attr:`CapabilityMap.stagger`): its
+voxels shifted by half a voxel along x, y and z, its directions another Fibonacci set
+(:func:`~reachability.orientations.staggered_directions`), its 30 deg roll sectors shifted by
+half a sector (stored as 24 sectors of 15 deg whose bits come in pairs ``(2j - 1, 2j)``, so that
+its queries are those of an ordinary 24-sector set). A pose is reachable when its bins in **both**
+grids are: the overlap of the two bins is about half as wide as either along each axis, so the
+false-"yes" layer thins as with finer bins, while each grid's bins, as large as before, are hit
+as often as before. On 4000 random box poses judged by IK (a one-off design check of issue 16,
+not the benchmark's poses), the shipped map's false "yes" fall from 7.8 % of the poses (primary
+grid alone, same samples) to 4.9 %, its false "no" rise from 0.3 % to 0.6 %: agreement 94.5 %
+(the issue-7 map: 92.8 %). Less than halved, because the reachable part of a partly reachable
+bin is not a half-space. ``capability``,
+``cube_query`` and the bits read the primary grid alone (their meaning does not change).
+
 Queries are vectorized over poses (or points) and run in chunks that stay in cache. Poses and
 points are in the base frame, poses as 4x4 homogeneous matrices (DESIGN.md). ``is_reachable``
 reads its own copy of the bits: one word per (occupied voxel, direction) whose bit ``k`` is roll
-sector ``k`` (uint16 for 12 rolls, 12 MB for the shipped map), all empty voxels sharing one zero
-row, so a verdict is a voxel gather, a direction-table gather and one shift.
+sector ``k`` (uint16 for 12 rolls, 12 MB for the shipped map's primary grid; uint32, 24 MB, for
+its staggered grid's 24), all empty voxels sharing one zero row, so a verdict is a voxel gather, a
+direction-table gather and one shift per grid.
 
 Accuracy (what a bin verdict means)
 -----------------------------------
@@ -31,16 +53,14 @@ A bin is reachable when some collision-free sample fell into it, so the verdict 
 pose can be wrong in two ways: a rare bin no sample hit (a false "no"; the builder reports the
 fraction of fresh random FK poses the map accepts, 0.99 for the shipped map), and a pose in a bin
 of which only a part is reachable (a false "yes", at the workspace's boundary in position or,
-mostly, in the 30 deg roll sectors). Against pinocchio IK on random poses in the workspace's box
-(about 11 % of which are reachable) the shipped map agrees on 92-94 %
-(``benchmarks/bench_reachability.py``); almost all disagreements are false "yes" (IK with 60
-restarts and no early stop confirms about 1 in 10 of them). Those bins are partly reachable: IK
-on random poses inside them reaches about 40 % on average, so even an oracle that set exactly
-the bins more than half reachable would agree on only about 96 %. Rules from the samples alone
-trade false "yes" for false "no": requiring more hits per bin (``min_hits``), or keeping a bin
-only when most of its 14 neighbours (6 voxels, 2 roll sectors, 6 directions) are set, reaches
-95.0 % agreement with 95.3 % coverage at best (96.4 % coverage: 94.8 %), measured on 5000 IK
-poses; finer bins than the issue's layout would do better.
+in position, direction or roll; the staggered grid above is what thins that layer). With one
+grid (the issue-7 map, 400 M samples) pinocchio IK on random poses in the workspace's box (about
+11 % of which are reachable) agreed on 92-94 %, almost all disagreements false "yes"; in those
+bins the reachable part was spread over the three kinds of bin edge alike (IK on the poses moved
+within their bin only in position, only in direction or only in roll reached 22 %, 19 % and 26 %
+of the time), so finer roll sectors alone gained little: at equal coverage 24 or 32 sectors, 300
+directions or 4 cm voxels each cut the false "yes" by only 15-20 %. The measured numbers of the
+shipped map are in the README (``benchmarks/bench_reachability.py``).
 
 File format
 -----------
@@ -49,7 +69,9 @@ One ``.npz`` (read with ``allow_pickle=False``; no code in data files) with the 
 resolution), the bits of the voxels that have any (row ``r`` of ``bits`` belongs to voxel
 ``voxels[r]``, packed little-endian along the orientation index), the orientation set (its
 directions and roll count), the chain (base, tip, joint names), the SHA-256 of the model file it
-was built from, and the build settings as JSON text.
+was built from, and the build settings as JSON text; and, under the keys of :data:`STAGGER_KEYS`,
+the staggered grid's origin, shape, voxels, bits, directions and roll count (all or none of them;
+format 2: format 1 had no staggered grid).
 """
 
 from __future__ import annotations
@@ -68,7 +90,7 @@ from reachability import _kernels
 from reachability.kinematics import Chain
 from reachability.orientations import OrientationSet
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 FILE_KEYS = (
     "format_version",
     "origin",
@@ -83,6 +105,9 @@ FILE_KEYS = (
     "model_name",
     "build_info",
 )
+#: The staggered grid's arrays (see the module docstring); a file has all of them or none.
+STAGGER_KEYS = ("stagger_origin", "stagger_shape", "stagger_voxels", "stagger_bits", "stagger_directions",
+                "stagger_n_rolls")
 
 #: TORO's manipulation chain (DESIGN.md): waist + right arm, base ``pelvis``, tip ``r_hand_tcp``; the
 #: one place that names it (``toro_envs.constants`` reads ``CHAIN_JOINTS``, ``CHAIN_BASE`` and
@@ -177,6 +202,8 @@ class CapabilityMap:
         model_sha256: hash of the model file it was built from.
         model_name: file name of that model (for messages).
         build_info: build settings and statistics (JSON-serializable).
+        stagger: the staggered grid (a map of the same chain, model and resolution without a
+            staggered grid of its own; see the module docstring), or None: one grid.
     """
 
     def __init__(
@@ -190,7 +217,14 @@ class CapabilityMap:
         model_sha256: str,
         model_name: str = "",
         build_info: dict | None = None,
+        stagger: CapabilityMap | None = None,
     ) -> None:
+        if stagger is not None and (stagger.stagger is not None or stagger.chain != chain
+                                    or stagger.model_sha256 != model_sha256 or stagger.resolution != float(resolution)):
+            raise ValueError("the staggered grid must be a map of the same chain, model and resolution "
+                             "without a staggered grid of its own")
+        #: The staggered grid, or None (see the module docstring).
+        self.stagger = stagger
         shape = tuple(int(v) for v in shape)
         bpv = (orientations.size + 7) // 8
         packed = np.asarray(packed, dtype=np.uint8).reshape(*shape, bpv)
@@ -269,6 +303,7 @@ class CapabilityMap:
         model_sha256: str,
         model_name: str = "",
         build_info: dict | None = None,
+        stagger: CapabilityMap | None = None,
     ) -> CapabilityMap:
         """A map from unpacked bits (nx, ny, nz, n_orientations) bool (see the class arguments)."""
         bits = np.asarray(bits, dtype=bool)
@@ -276,7 +311,7 @@ class CapabilityMap:
             raise ValueError(f"bits must have shape (nx, ny, nz, {orientations.size}), got {bits.shape}")
         packed = np.packbits(bits, axis=3, bitorder="little")
         return cls(origin, bits.shape[:3], resolution, packed, orientations, chain, model_sha256, model_name,
-                   build_info)
+                   build_info, stagger)
 
     # ------------------------------------------------------------------ properties
 
@@ -335,12 +370,15 @@ class CapabilityMap:
         return self.orientations.bins(r[:, :3, :3])
 
     def is_reachable(self, poses_in_base: np.ndarray) -> np.ndarray:
-        """Whether TCP poses are reachable, by their voxel and orientation bin.
+        """Whether TCP poses are reachable, by their voxel and orientation bin in each grid.
 
-        One compiled pass over the poses (:func:`reachability._kernels.is_reachable`); it gives
-        the verdicts of :meth:`is_reachable_numpy`, the reference, exactly, and leaves the rare
-        poses it cannot decide bit-exactly (a roll within 4e-6 rad of a sector border whose two
-        sectors differ, a non-rotation) to it.
+        A pose is reachable when its bin is in the primary grid and, where the map has one, in
+        the staggered grid (module docstring); the staggered grid is asked only about the poses the
+        primary grid accepts. One compiled pass over the poses per grid
+        (:func:`reachability._kernels.is_reachable`); it gives the verdicts of
+        :meth:`is_reachable_numpy`, the reference, exactly, and leaves the rare poses it cannot
+        decide bit-exactly (a roll within 4e-6 rad of a sector border whose two sectors differ, a
+        non-rotation) to it.
 
         Args:
             poses_in_base: TCP poses in the base frame, (N, 4, 4) (or one (4, 4)), [m].
@@ -353,8 +391,28 @@ class CapabilityMap:
                 column, and ``R[0:2, 0:2]``; the others do not change the answer).
         """
         flat = _poses(poses_in_base, check=False)
+        out = self._grid_is_reachable(flat)
+        return out if self.stagger is None else self._and_stagger(out, flat, self.stagger._grid_is_reachable)
+
+    def grid_verdicts(self, poses_in_base: np.ndarray) -> np.ndarray:
+        """Each grid's own verdict on TCP poses, (N, 1) or, with a staggered grid, (N, 2) bool (primary,
+        staggered); :meth:`is_reachable` is their AND (same arguments and errors)."""
+        flat = _poses(poses_in_base, check=False)
+        grids = (self,) if self.stagger is None else (self, self.stagger)
+        return np.stack([g._grid_is_reachable(flat) for g in grids], axis=1)
+
+    def _and_stagger(self, out: np.ndarray, flat: np.ndarray, grid_query) -> np.ndarray:
+        """``out`` (N,) bool AND the staggered grid's verdicts (``grid_query`` of (M, 16) poses), asked
+        only for the poses ``out`` accepts; returns ``out``."""
+        idx = np.flatnonzero(out)
+        if idx.size:
+            out[idx] = grid_query(flat[idx])
+        return out
+
+    def _grid_is_reachable(self, flat: np.ndarray) -> np.ndarray:
+        """Verdicts (N,) bool of this grid alone (no staggered grid) for poses (N, 16), compiled."""
         if self._k_bands is None:
-            return self.is_reachable_numpy(flat.reshape(-1, 4, 4))
+            return self._grid_is_reachable_numpy(flat)
         n = flat.shape[0]
         out = np.empty(n, dtype=bool)
         undecided = np.empty(n, dtype=np.int64)
@@ -363,11 +421,11 @@ class CapabilityMap:
                                            self._k_vox_row, self._words, o.n_directions, self._k_lut2, o.lut_size,
                                            self._k_roll, self._k_bands, out, undecided)
         if bad >= 0:
-            self.is_reachable_numpy(flat.reshape(-1, 4, 4))  # raises the reference's ValueError
+            self._grid_is_reachable_numpy(flat)  # raises the reference's ValueError
             raise AssertionError("the compiled and the numpy paths disagree on non-finite entries")
         if n_und:
             idx = undecided[:n_und]
-            out[idx] = self.is_reachable_numpy(flat[idx].reshape(-1, 4, 4))
+            out[idx] = self._grid_is_reachable_numpy(flat[idx])
         return out
 
     def is_reachable_numpy(self, poses_in_base: np.ndarray) -> np.ndarray:
@@ -376,9 +434,15 @@ class CapabilityMap:
         The reference that ``tests/test_reachability.py`` compares the compiled query with, bit for
         bit, and what :meth:`is_reachable` asks for the poses its kernel leaves undecided, for the
         error message of non-finite entries, and for orientation sets without a compiled table.
-        Chunks of float32 array operations: voxel index, octahedral table cell, roll sector.
+        Chunks of float32 array operations: voxel index, octahedral table cell, roll sector; the
+        staggered grid is asked as in :meth:`is_reachable`.
         """
         flat = _poses(poses_in_base, check=False)
+        out = self._grid_is_reachable_numpy(flat)
+        return out if self.stagger is None else self._and_stagger(out, flat, self.stagger._grid_is_reachable_numpy)
+
+    def _grid_is_reachable_numpy(self, flat: np.ndarray) -> np.ndarray:
+        """Verdicts (N,) bool of this grid alone for poses (N, 16), the numpy reference."""
         n = flat.shape[0]
         out = np.empty(n, dtype=bool)
         m0 = min(_CHUNK, n)
@@ -512,26 +576,35 @@ class CapabilityMap:
         """Writes the map to one compressed ``.npz`` (see the module docstring); returns the path."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        packed = self._bits.reshape(self.n_voxels, self._bytes_per_voxel)
-        voxels = np.flatnonzero(self._capability > 0).astype(np.int32)
+        arrays = {
+            "format_version": np.int64(FORMAT_VERSION),
+            **self._grid_arrays(""),
+            "resolution": np.float64(self.resolution),
+            "chain": self.chain.as_strings(),
+            "model_sha256": np.str_(self.model_sha256),
+            "model_name": np.str_(self.model_name),
+            "build_info": np.str_(json.dumps(self.build_info, sort_keys=True)),
+        }
+        if self.stagger is not None:
+            arrays.update(self.stagger._grid_arrays("stagger_"))
         tmp = path.with_name(path.name + ".tmp.npz")
-        np.savez_compressed(
-            tmp,
-            format_version=np.int64(FORMAT_VERSION),
-            origin=self.origin,
-            shape=np.array(self.shape, dtype=np.int64),
-            resolution=np.float64(self.resolution),
-            voxels=voxels,
-            bits=packed[voxels],
-            directions=self.orientations.directions,
-            n_rolls=np.int64(self.orientations.n_rolls),
-            chain=self.chain.as_strings(),
-            model_sha256=np.str_(self.model_sha256),
-            model_name=np.str_(self.model_name),
-            build_info=np.str_(json.dumps(self.build_info, sort_keys=True)),
-        )
+        np.savez_compressed(tmp, **arrays)
         tmp.replace(path)  # a crash mid-write never leaves a half-written map under the real name
         return path
+
+    def _grid_arrays(self, prefix: str) -> dict[str, np.ndarray]:
+        """This grid's arrays of the file (origin, shape, occupied voxels and their bits, orientation set),
+        their keys prefixed by ``prefix``."""
+        packed = self._bits.reshape(self.n_voxels, self._bytes_per_voxel)
+        voxels = np.flatnonzero(self._capability > 0).astype(np.int32)
+        return {
+            f"{prefix}origin": self.origin,
+            f"{prefix}shape": np.array(self.shape, dtype=np.int64),
+            f"{prefix}voxels": voxels,
+            f"{prefix}bits": packed[voxels],
+            f"{prefix}directions": self.orientations.directions,
+            f"{prefix}n_rolls": np.int64(self.orientations.n_rolls),
+        }
 
     @classmethod
     def load(
@@ -567,9 +640,12 @@ class CapabilityMap:
         try:
             with np.load(path, allow_pickle=False) as z:
                 missing = [k for k in FILE_KEYS if k not in z.files]
+                stagger_keys = [k for k in STAGGER_KEYS if k in z.files]
+                if stagger_keys and len(stagger_keys) < len(STAGGER_KEYS):
+                    missing += [k for k in STAGGER_KEYS if k not in z.files]
                 if missing:
                     raise MapFileError(f"map file {path} lacks {missing}; {_rebuild_hint(path)}")
-                data = {k: z[k] for k in FILE_KEYS}
+                data = {k: z[k] for k in (*FILE_KEYS, *stagger_keys)}
         except MapError:
             raise
         except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError) as exc:
@@ -579,23 +655,14 @@ class CapabilityMap:
             if version != FORMAT_VERSION:
                 raise MapFileError(f"map file {path} has format {version}, this code reads {FORMAT_VERSION}; "
                                    f"{_rebuild_hint(path)}")
-            shape = tuple(int(s) for s in data["shape"])
-            origin = np.asarray(data["origin"], dtype=float).reshape(3)
             resolution = float(data["resolution"])
-            directions = np.asarray(data["directions"], dtype=float)
-            n_rolls = int(data["n_rolls"])
-            voxels = np.asarray(data["voxels"])
-            packed = np.asarray(data["bits"])
+            if not resolution > 0:
+                raise MapFileError(f"map file {path} has inconsistent arrays; {_rebuild_hint(path)}")
+            grid = _grid_from_arrays(data, "", path)
+            stagger_grid = _grid_from_arrays(data, "stagger_", path) if "stagger_bits" in data else None
             file_chain = Chain.from_strings(data["chain"])
             sha, name = str(data["model_sha256"]), str(data["model_name"])
             info = json.loads(str(data["build_info"]))
-            orient = OrientationSet.from_directions(directions, n_rolls)
-            n_vox = int(np.prod(shape))
-            bpv = (orient.size + 7) // 8
-            if (len(shape) != 3 or min(shape) < 1 or not resolution > 0 or voxels.ndim != 1
-                    or packed.shape != (voxels.size, bpv) or packed.dtype != np.uint8
-                    or (voxels.size and (voxels.min() < 0 or voxels.max() >= n_vox))):
-                raise MapFileError(f"map file {path} has inconsistent arrays; {_rebuild_hint(path)}")
         except MapError:
             raise
         except (ValueError, TypeError, IndexError, json.JSONDecodeError) as exc:
@@ -615,11 +682,40 @@ class CapabilityMap:
                     f"map file {path} was built from a different model file ({name}, sha256 {sha[:12]}...) "
                     f"than {mpath} (sha256 {current[:12]}...): the map is stale; {_rebuild_hint(path)}"
                 )
-        full = np.zeros((n_vox, bpv), dtype=np.uint8)
-        full[voxels] = packed
-        out = cls(origin, shape, resolution, full, orient, file_chain, sha, name, info)
+        stagger = None
+        if stagger_grid is not None:
+            stagger = cls(stagger_grid[0], stagger_grid[1], resolution, stagger_grid[2], stagger_grid[3], file_chain,
+                          sha, name)
+        out = cls(grid[0], grid[1], resolution, grid[2], grid[3], file_chain, sha, name, info, stagger)
         out.source = path
         return out
+
+
+def _grid_from_arrays(data: dict, prefix: str, path: Path) -> tuple:
+    """``(origin, shape, packed bits of every voxel, orientation set)`` of one grid of a map file's
+    arrays (keys prefixed by ``prefix``).
+
+    Raises:
+        MapFileError: inconsistent arrays (shape, voxel indices, bytes per voxel).
+        ValueError, TypeError, IndexError: arrays that are not what they should be (the caller
+            reports them as a corrupt file).
+    """
+    shape = tuple(int(s) for s in data[f"{prefix}shape"])
+    origin = np.asarray(data[f"{prefix}origin"], dtype=float).reshape(3)
+    voxels = np.asarray(data[f"{prefix}voxels"])
+    packed = np.asarray(data[f"{prefix}bits"])
+    orient = OrientationSet.from_directions(np.asarray(data[f"{prefix}directions"], dtype=float),
+                                            int(data[f"{prefix}n_rolls"]))
+    n_vox = int(np.prod(shape))
+    bpv = (orient.size + 7) // 8
+    if (len(shape) != 3 or min(shape) < 1 or voxels.ndim != 1
+            or packed.shape != (voxels.size, bpv) or packed.dtype != np.uint8
+            or (voxels.size and (voxels.min() < 0 or voxels.max() >= n_vox))):
+        raise MapFileError(f"map file {path} has inconsistent arrays ({'staggered' if prefix else 'primary'} grid); "
+                           f"{_rebuild_hint(path)}")
+    full = np.zeros((n_vox, bpv), dtype=np.uint8)
+    full[voxels] = packed
+    return origin, shape, full, orient
 
 
 _POPCOUNT = np.array([bin(i).count("1") for i in range(256)], dtype=np.uint8)

@@ -53,6 +53,14 @@ def fibonacci_sphere(n: int) -> np.ndarray:
     return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
 
 
+def staggered_directions(n: int) -> np.ndarray:
+    """The staggered grid's ``n`` directions (see ``reachability.maps``), (n, 3): :func:`fibonacci_sphere`
+    turned by 90 deg about x, so that the spiral's poles lie on -/+y and its cell borders cross those of
+    the unturned set (whose poles are on the z axis, the approach of top grasps)."""
+    d = fibonacci_sphere(n)
+    return np.stack([d[:, 0], -d[:, 2], d[:, 1]], axis=1)
+
+
 def helper_axis(directions: np.ndarray) -> np.ndarray:
     """Index (n,) of the roll helper axis per direction: 0 (world x), or 1 (world y) near +/-x."""
     return (np.abs(directions[:, 0]) > 0.9).astype(np.int8)

@@ -34,8 +34,8 @@ from reachability import (
 )
 from reachability.build import TORO_LINKS, TORO_OBSTACLES
 from reachability.kinematics import Chain
-from reachability.maps import MANIPULATION_CHAIN, random_poses, shipped_map_path, toro_model_path
-from reachability.orientations import OrientationSet
+from reachability.maps import FORMAT_VERSION, MANIPULATION_CHAIN, random_poses, shipped_map_path, toro_model_path
+from reachability.orientations import N_DIRECTIONS, N_ROLLS, OrientationSet, staggered_directions
 
 MODEL = toro_model_path()
 SMALL = BuildSettings(resolution=0.10, samples=400_000, copies=8, seed=3)
@@ -171,9 +171,39 @@ def test_body_model_flags_arm_through_the_body(pm, kin, body):
 def test_shipped_map_is_for_the_chain_and_model(shipped):
     assert shipped.chain == MANIPULATION_CHAIN
     assert shipped.resolution == pytest.approx(0.05)
-    assert shipped.orientations.size == 2400
+    assert shipped.orientations.size == N_DIRECTIONS * N_ROLLS == 2400
     assert shipped.source == shipped_map_path()
-    assert shipped_map_path().stat().st_size < 8e6
+    assert shipped_map_path().stat().st_size <= 20e6  # the goal of issue 16 item 5
+
+
+def test_shipped_map_has_the_staggered_grid(shipped):
+    st = shipped.stagger
+    assert st is not None and st.stagger is None and st.resolution == shipped.resolution
+    # Voxels shifted by half a voxel along every axis against the primary grid.
+    np.testing.assert_allclose(((st.origin - shipped.origin) / shipped.resolution) % 1.0, 0.5, atol=1e-9)
+    np.testing.assert_allclose(st.orientations.directions, staggered_directions(N_DIRECTIONS))
+    # 12 sectors shifted by half a sector, stored as pairs of 24: bits 2j - 1 and 2j are equal.
+    assert st.orientations.n_rolls == 2 * N_ROLLS
+    b = st.bits().reshape(*st.shape, N_DIRECTIONS, 2 * N_ROLLS)
+    np.testing.assert_array_equal(b[..., 0::2], np.roll(b, 1, axis=4)[..., 0::2])
+    # Both grids see the same workspace (their occupied boxes differ by less than a voxel or two).
+    for a, c in zip(shipped.workspace_bounds(), st.workspace_bounds(), strict=True):
+        assert np.all(np.abs(a - c) <= 2 * shipped.resolution)
+
+
+def test_reachable_means_reachable_in_both_grids(shipped):
+    rng = np.random.default_rng(8)
+    lo, hi = shipped.workspace_bounds()
+    poses = random_poses(rng, 100_000, lo, hi)
+    by_grid = shipped.grid_verdicts(poses)
+    assert by_grid.shape == (len(poses), 2)
+    ok = shipped.is_reachable(poses)
+    np.testing.assert_array_equal(ok, by_grid.all(axis=1))
+    np.testing.assert_array_equal(shipped.is_reachable_numpy(poses), ok)
+    # The staggered grid alone, as a map of its own, gives the same second column.
+    np.testing.assert_array_equal(shipped.stagger.is_reachable(poses), by_grid[:, 1])
+    # Each grid rejects some poses the other accepts (the overlap of the two bins is what is kept).
+    assert (by_grid[:, 0] & ~by_grid[:, 1]).sum() > 100 and (by_grid[:, 1] & ~by_grid[:, 0]).sum() > 100
 
 
 def test_fk_poses_of_fresh_samples_are_reachable(shipped, kin, body):
@@ -202,28 +232,32 @@ def test_map_agrees_with_pinocchio_ik(shipped, pm, kin, body):
     ik = ChainIK(pm, kin, body)
     ik_ok = ik.reachable(poses, rng)
     map_ok = shipped.is_reachable(poses)
-    # The map answers for a bin (5 cm voxel x 14 deg direction cell x 30 deg roll sector): a bin
-    # is reachable when some pose in it is, so exact poses near the workspace's boundary in a
-    # reachable bin can be out of reach. That costs 6-8 % of random box poses (the benchmark
-    # measures 0.936 on 1000; the issue's goal of 0.95 needs finer roll bins, see maps.py).
+    # The map answers for a pair of overlapping bins (5 cm voxel x 14 deg direction cell x 30 deg
+    # roll sector in each grid): exact poses near the workspace's boundary in a reachable pair can
+    # be out of reach. The benchmark measures the agreement on 1000 poses (README); the shipped map
+    # agrees on 0.93 of these 200 (14 disagreements, 5 of them IK-reachable poses it misses).
     agreement = np.mean(ik_ok == map_ok)
     assert agreement >= 0.90, (agreement, ik_ok.sum(), map_ok.sum(), (ik_ok & map_ok).sum())
-    # Most IK-reachable poses are reported reachable (misses come from the finite sampling).
-    assert (ik_ok & map_ok).sum() >= 0.85 * ik_ok.sum() > 0
+    # Most IK-reachable poses are reported reachable (misses come from the finite sampling and,
+    # near the boundary, from the pair of bins that must both be hit: 5 % of 460 IK-reachable
+    # design poses; 5 of these 30).
+    assert (ik_ok & map_ok).sum() >= 0.8 * ik_ok.sum() > 0
     # Random poses are mostly out of reach; check the map's positives separately, so that a map
     # that says "no" everywhere fails: a pose at a random point of a reachable bin's voxel with
-    # the bin's representative orientation is confirmed by IK in about 60 % of the bins (many
-    # set bins lie at the boundary, where only part of a bin is reachable; a map with random
-    # bits would be confirmed far less often).
+    # the bin's representative orientation, where the map accepts it, is confirmed by IK in about
+    # 60 % of the bins (many set bins lie at the boundary, where only part of a bin is reachable;
+    # a map with random bits would be confirmed far less often).
     b = shipped.bits()
     idx = np.argwhere(b)
-    sel = idx[rng.choice(len(idx), 40, replace=False)]
-    pos = np.zeros((40, 4, 4))
+    sel = idx[rng.choice(len(idx), 200, replace=False)]
+    pos = np.zeros((200, 4, 4))
     pos[:, :3, :3] = shipped.orientations.rotations()[sel[:, 3]]
-    pos[:, :3, 3] = shipped.origin + (sel[:, :3] + rng.uniform(0.1, 0.9, (40, 3))) * shipped.resolution
+    pos[:, :3, 3] = shipped.origin + (sel[:, :3] + rng.uniform(0.1, 0.9, (200, 3))) * shipped.resolution
     pos[:, 3, 3] = 1.0
-    assert shipped.is_reachable(pos).all()
-    assert ik.reachable(pos, rng).mean() >= 0.4
+    assert shipped.grid_verdicts(pos)[:, 0].all()
+    pos = pos[shipped.is_reachable(pos)][:40]
+    assert len(pos) == 40
+    assert ik.reachable(pos, rng).mean() >= 0.5
 
 
 def test_capability_higher_at_chest_than_at_hip_height(shipped):
@@ -238,16 +272,27 @@ def test_capability_higher_at_chest_than_at_hip_height(shipped):
     assert c_chest.mean() > c_hip.mean() + 0.05
 
 
+def _grid_bits_of(grid: CapabilityMap, poses: np.ndarray) -> np.ndarray:
+    """The bit (N,) of each pose's voxel and orientation bin in one grid, from its unpacked bits and
+    float32 entries as the queries read them (indices clamped into the grid)."""
+    p32 = poses.astype(np.float32)
+    vox = np.clip(np.floor((p32[:, :3, 3] - grid.origin) / grid.resolution).astype(int), 0, np.array(grid.shape) - 1)
+    return grid.bits()[vox[:, 0], vox[:, 1], vox[:, 2], grid.orientations.bins(p32[:, :3, :3])]
+
+
 def test_queries_match_a_per_pose_loop(shipped):
     rng = np.random.default_rng(8)
     lo, hi = shipped.workspace_bounds()
     poses = random_poses(rng, 300, lo, hi)
-    bits, cap = shipped.bits(), shipped.capability_grid()
-    o = shipped.orientations
+    cap = shipped.capability_grid()
+    bits = [g.bits() for g in (shipped, shipped.stagger)]
     for p in poses:
+        want = True
+        for g, gb in zip((shipped, shipped.stagger), bits, strict=True):
+            v = np.floor((p[:3, 3] - g.origin) / g.resolution).astype(int)
+            want &= bool(gb[tuple(v) + (int(g.orientations.bins(p[None, :3, :3])[0]),)])
+        assert shipped.is_reachable(p)[0] == want
         v = np.floor((p[:3, 3] - shipped.origin) / shipped.resolution).astype(int)
-        b = int(o.bins(p[None, :3, :3])[0])
-        assert shipped.is_reachable(p)[0] == bits[tuple(v) + (b,)]
         assert shipped.capability(p[:3, 3])[0] == pytest.approx(cap[tuple(v)])
     # A vectorized call equals single calls.
     many = shipped.is_reachable(poses)
@@ -273,19 +318,17 @@ def test_fast_reachability_layout_matches_the_bits(shipped):
     # 10 um off voxel faces (exactly on a face, float32 rounding may pick either voxel).
     poses[12_000:13_000, :3, 3] = shipped.origin + rng.integers(0, 20, (1000, 3)) * shipped.resolution + \
         rng.choice([-1e-5, 1e-5], (1000, 3))
-    p32 = poses.astype(np.float32)
-    vox = np.clip(np.floor((p32[:, :3, 3] - shipped.origin) / shipped.resolution).astype(int), 0,
-                  np.array(shipped.shape) - 1)
-    b = shipped.orientations.bins(p32[:, :3, :3])
-    ref = shipped.bits()[vox[:, 0], vox[:, 1], vox[:, 2], b]
+    by_grid = np.stack([_grid_bits_of(g, poses) for g in (shipped, shipped.stagger)], axis=1)
+    np.testing.assert_array_equal(shipped.grid_verdicts(poses), by_grid)
+    ref = by_grid.all(axis=1)
     got = shipped.is_reachable(poses)
     assert ref[:10_000].sum() > 100 and ref.sum() > 1000
     np.testing.assert_array_equal(got, ref)
     np.testing.assert_array_equal(shipped.is_reachable(poses[::-1]), ref[::-1])  # other chunk borders
     # The helper-axis directions are the ones near +/-x, and the fast path's direction is the
     # orientation set's.
-    d = b // shipped.orientations.n_rolls
-    assert shipped.orientations.helper[d[:10_000]].mean() > 0.3
+    d = shipped.orientations.bins(poses[:10_000, :3, :3].astype(np.float32)) // shipped.orientations.n_rolls
+    assert shipped.orientations.helper[d].mean() > 0.3
 
 
 def _rolled_to(poses: np.ndarray, targets: np.ndarray, row: int) -> np.ndarray:
@@ -459,12 +502,30 @@ def test_build_is_deterministic_and_independent_of_workers(pm, small):
     b = build_map(pm, MANIPULATION_CHAIN, MODEL, settings=tiny, workers=2, progress=False)
     assert a.shape == b.shape and np.array_equal(a.origin, b.origin)
     assert np.array_equal(a.bits(), b.bits())
+    assert a.stagger.shape == b.stagger.shape and np.array_equal(a.stagger.bits(), b.stagger.bits())
     other = build_map(pm, MANIPULATION_CHAIN, MODEL, settings=BuildSettings(**{**tiny.__dict__, "seed": 6}), workers=1,
                       progress=False)
     assert not (other.shape == a.shape and np.array_equal(other.bits(), a.bits()))
     # The small map: a coarse grid still shows capability falling off towards the boundary.
     assert 0 < small.capability_grid().max() <= 1
-    assert 0.1 < small.build_info["coverage"] <= 1.0
+    assert 0.02 < small.build_info["coverage"] < small.build_info["coverage_primary_grid"] <= 1.0
+
+
+def test_build_bins_every_sample_in_both_grids(pm, kin, body):
+    # A map of one chunk's samples: each of them is reachable in both grids (the builder's bins
+    # are the queries' bins), and the staggered grid's 24 sectors come in pairs.
+    tiny = BuildSettings(resolution=0.05, samples=2048, copies=1, seed=11, chunk=2048)
+    cmap = build_map(pm, MANIPULATION_CHAIN, MODEL, settings=tiny, workers=1, progress=False)
+    rng = np.random.default_rng(np.random.SeedSequence(11, spawn_key=(0,)))
+    q_rest = rng.uniform(kin.lower[1:], kin.upper[1:], size=(2048, kin.nq - 1))
+    q0 = rng.uniform(kin.lower[0], kin.upper[0], size=(1, 2048))
+    q = np.concatenate([q0.T, q_rest], axis=1)
+    q = q[~body.collides(kin.joint_frames(q))]
+    poses = kin.fk(q)
+    assert cmap.grid_verdicts(poses).mean() > 0.99  # float32 binning: a sample on a bin border may differ
+    st = cmap.stagger.bits().reshape(*cmap.stagger.shape, N_DIRECTIONS, 2 * N_ROLLS)
+    np.testing.assert_array_equal(st[..., 0::2], np.roll(st, 1, axis=4)[..., 0::2])
+    assert cmap.stagger.bits().sum() == 2 * cmap.stagger.bits()[..., 0::2].sum()
 
 
 def test_ik_completion_fills_holes_that_ik_reaches(pm, kin, body, small):
@@ -495,6 +556,9 @@ def test_save_load_round_trip(small, tmp_path):
     np.testing.assert_array_equal(back.origin, small.origin)
     np.testing.assert_array_equal(back.bits(), small.bits())
     np.testing.assert_array_equal(back.orientations.directions, small.orientations.directions)
+    np.testing.assert_array_equal(back.stagger.origin, small.stagger.origin)
+    np.testing.assert_array_equal(back.stagger.bits(), small.stagger.bits())
+    np.testing.assert_array_equal(back.stagger.orientations.directions, small.stagger.orientations.directions)
     assert back.chain == small.chain and back.model_sha256 == small.model_sha256
     assert back.build_info == small.build_info
     rng = np.random.default_rng(3)
@@ -549,6 +613,22 @@ def test_corrupt_and_missing_files_give_clear_errors(small, tmp_path):
     inconsistent = tmp_path / "inconsistent.npz"
     np.savez(inconsistent, **fields)
     with pytest.raises(MapFileError, match="inconsistent"):
+        CapabilityMap.load(inconsistent)
+    # A map of the earlier format (one grid, format 1), and a staggered grid with a key missing.
+    with np.load(tmp_path / "m.npz", allow_pickle=False) as z:
+        fields = {k: z[k] for k in z.files}
+    old = tmp_path / "old.npz"
+    np.savez(old, **{**{k: v for k, v in fields.items() if not k.startswith("stagger_")},
+                     "format_version": np.int64(1)})
+    with pytest.raises(MapFileError, match=f"format 1, this code reads {FORMAT_VERSION}.*python -m reachability.build"):
+        CapabilityMap.load(old)
+    part = tmp_path / "part.npz"
+    np.savez(part, **{k: v for k, v in fields.items() if k != "stagger_bits"})
+    with pytest.raises(MapFileError, match="lacks.*stagger_bits.*python -m reachability.build"):
+        CapabilityMap.load(part)
+    fields["stagger_bits"] = fields["stagger_bits"][:, :7]
+    np.savez(inconsistent, **fields)
+    with pytest.raises(MapFileError, match="inconsistent arrays \\(staggered grid\\)"):
         CapabilityMap.load(inconsistent)
 
 
