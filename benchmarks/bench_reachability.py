@@ -19,7 +19,7 @@ Measured in one run, each vectorized query beside a plain per-query Python loop:
 * a last table of every number against its goal (:data:`GOALS`), also in the JSON.
 
 Usage: ``python benchmarks/bench_reachability.py [--out benchmarks/results/reachability.json]
-[--skip-build] [--ik-poses 1000]``.
+[--skip-build] [--skip-accuracy] [--ik-poses 1000]``.
 """
 
 from __future__ import annotations
@@ -60,8 +60,8 @@ def goal_rows(result: dict) -> list[dict]:
     measured in this run, e.g. the build time of a map built before builds recorded their CPU
     times: ``value`` and ``met`` None)."""
     values = {
-        "agreement_with_ik": result["accuracy"]["agreement_with_ik"],
-        "fk_reported_reachable": result["accuracy"]["fk_reported_reachable"],
+        "agreement_with_ik": result.get("accuracy", {}).get("agreement_with_ik"),
+        "fk_reported_reachable": result.get("accuracy", {}).get("fk_reported_reachable"),
         # The timed build's, or (--skip-build) the shipped map's own build record.
         "build_seconds_idle_cores": (result["build"]["seconds_idle_cores"] if "build" in result
                                      else result["map"]["build_info"].get("build_seconds_idle_cores")),
@@ -116,6 +116,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--figures", type=Path, default=ROOT / "benchmarks" / "results", help="folder for the PNGs")
     p.add_argument("--skip-build", action="store_true", help="do not time the map build")
     p.add_argument("--workers", type=int, default=2, help="processes for the timed build")
+    p.add_argument("--skip-accuracy", action="store_true", help="do not measure FK coverage and IK agreement")
     p.add_argument("--ik-poses", type=int, default=1000)
     p.add_argument("--seed", type=int, default=2024)
     args = p.parse_args(argv)
@@ -196,35 +197,36 @@ def main(argv: list[str] | None = None) -> int:
     result["paper_per_ms"] = 2_000
 
     # ---------------------------------------------------------------- accuracy
-    kin = BatchChainFK(model, MANIPULATION_CHAIN)
-    body = body_model_from_mjcf(str(model_path), model, kin, TORO_LINKS, TORO_OBSTACLES)
-    q = kin.sample(rng, 400_000)
-    q = q[~body.collides(kin.joint_frames(q))][:200_000]
-    fk_cov = float(cmap.is_reachable(kin.fk(q)).mean())
-    ik = ChainIK(model, kin, body)
-    ik_poses = random_poses(rng, args.ik_poses, lo, hi)
-    t = time.perf_counter()
-    ik_ok = ik.reachable(ik_poses, rng)
-    ik_seconds = time.perf_counter() - t
-    map_ok = cmap.is_reachable(ik_poses)
-    agree = int(np.sum(ik_ok == map_ok))
-    result["accuracy"] = {
-        "fk_poses": len(q),
-        "fk_reported_reachable": fk_cov,
-        "ik_poses": args.ik_poses,
-        "ik_settings": ik.settings.__dict__,
-        "ik_seconds": ik_seconds,
-        "agreement_with_ik": agree / args.ik_poses,
-        "agreement_with_ik_95ci": list(wilson(agree, args.ik_poses)),
-        "ik_reachable": int(ik_ok.sum()),
-        "map_reachable": int(map_ok.sum()),
-        "both_reachable": int((ik_ok & map_ok).sum()),
-        "map_only": int((map_ok & ~ik_ok).sum()),
-        "ik_only": int((ik_ok & ~map_ok).sum()),
-    }
+    if not args.skip_accuracy:
+        kin = BatchChainFK(model, MANIPULATION_CHAIN)
+        body = body_model_from_mjcf(str(model_path), model, kin, TORO_LINKS, TORO_OBSTACLES)
+        q = kin.sample(rng, 400_000)
+        q = q[~body.collides(kin.joint_frames(q))][:200_000]
+        fk_cov = float(cmap.is_reachable(kin.fk(q)).mean())
+        ik = ChainIK(model, kin, body)
+        ik_poses = random_poses(rng, args.ik_poses, lo, hi)
+        t = time.perf_counter()
+        ik_ok = ik.reachable(ik_poses, rng)
+        ik_seconds = time.perf_counter() - t
+        map_ok = cmap.is_reachable(ik_poses)
+        agree = int(np.sum(ik_ok == map_ok))
+        result["accuracy"] = {
+            "fk_poses": len(q),
+            "fk_reported_reachable": fk_cov,
+            "ik_poses": args.ik_poses,
+            "ik_settings": ik.settings.__dict__,
+            "ik_seconds": ik_seconds,
+            "agreement_with_ik": agree / args.ik_poses,
+            "agreement_with_ik_95ci": list(wilson(agree, args.ik_poses)),
+            "ik_reachable": int(ik_ok.sum()),
+            "map_reachable": int(map_ok.sum()),
+            "both_reachable": int((ik_ok & map_ok).sum()),
+            "map_only": int((map_ok & ~ik_ok).sum()),
+            "ik_only": int((ik_ok & ~map_ok).sum()),
+        }
 
-    figures = write_figures(cmap, args.figures / "reachability_fig6")
-    result["figures"] = [str(f.relative_to(ROOT)) if f.is_relative_to(ROOT) else str(f) for f in figures]
+        figures = write_figures(cmap, args.figures / "reachability_fig6")
+        result["figures"] = [str(f.relative_to(ROOT)) if f.is_relative_to(ROOT) else str(f) for f in figures]
 
     # ---------------------------------------------------------------- report
     print(f"shipped map: {result['map']['file']}, {result['map']['bytes'] / 1e6:.2f} MB, grid {cmap.shape}, "
@@ -241,15 +243,17 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{r['query']:58s} {r['vectorized_per_ms']:14,.0f} {r['vectorized_per_ms_cpu']:11,.0f} "
               f"{r['loop_per_ms']:9,.1f} {r['speedup']:7,.0f}x")
     print(f"compiled verdicts equal the numpy reference's on both pose sets: {same}")
-    a = result["accuracy"]
-    print(f"\nfresh FK poses reported reachable: {a['fk_reported_reachable']:.4f} of {a['fk_poses']}")
-    print(f"agreement with pinocchio IK on {a['ik_poses']} random poses: {a['agreement_with_ik']:.4f} "
-          f"(95 % interval {a['agreement_with_ik_95ci'][0]:.3f}-{a['agreement_with_ik_95ci'][1]:.3f}) "
-          f"(IK {a['ik_reachable']}, map {a['map_reachable']}, both {a['both_reachable']}; {a['ik_seconds']:.0f} s)")
+    a = result.get("accuracy")
+    if a is not None:
+        print(f"\nfresh FK poses reported reachable: {a['fk_reported_reachable']:.4f} of {a['fk_poses']}")
+        print(f"agreement with pinocchio IK on {a['ik_poses']} random poses: {a['agreement_with_ik']:.4f} "
+              f"(95 % interval {a['agreement_with_ik_95ci'][0]:.3f}-{a['agreement_with_ik_95ci'][1]:.3f}) "
+              f"(IK {a['ik_reachable']}, map {a['map_reachable']}, both {a['both_reachable']}; "
+              f"{a['ik_seconds']:.0f} s)")
     result["goals"] = goal_rows(result)
     print(f"\n{'number':24s} {'value':>12s} {'goal':>10s}  met  unit")
     for g in result["goals"]:
-        v = "not timed" if g["value"] is None else f"{g['value']:12,.4g}"
+        v = "not measured" if g["value"] is None else f"{g['value']:12,.4g}"
         met = "-  " if g["value"] is None else ("yes" if g["met"] else "NO ")
         print(f"{g['name']:24s} {v:>12s} {g['goal']:>10s}  {met}  {g['unit']}")
     args.out.parent.mkdir(parents=True, exist_ok=True)

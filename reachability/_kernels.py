@@ -136,8 +136,12 @@ def _sector_code(d: float, bands: np.ndarray) -> int:
 
 @njit(**_JIT)
 def _sector_codes(d: np.ndarray, out: np.ndarray, bands: np.ndarray) -> None:
-    """out[i] = :func:`_sector_code` (d[i]) for 1-D arrays; the issue's 12 sectors (3 per quadrant)
-    with the bands in scalars, which LLVM vectorizes."""
+    """out[i] = :func:`_sector_code` (d[i]) for 1-D arrays; 12 sectors (3 per quadrant, the primary
+    grid) and 24 (6 per quadrant, the staggered grid) with the bands in scalars, which LLVM
+    vectorizes."""
+    if bands.shape[0] == 12:
+        _sector_codes_24(d, out, bands)
+        return
     if bands.shape[0] != 6:
         for i in range(d.shape[0]):
             out[i] = _sector_code(d[i], bands)
@@ -149,6 +153,23 @@ def _sector_codes(d: np.ndarray, out: np.ndarray, bands: np.ndarray) -> None:
         r = x - quad
         k = 3 * quad + np.int64(r > a_hi) + np.int64(r > b_hi)
         near = (x >= 4.0) | (r <= c0) | (r >= c1) | ((r >= a_lo) & (r <= a_hi)) | ((r >= b_lo) & (r <= b_hi))
+        out[i] = -1 if near else k
+
+
+@njit(**_JIT)
+def _sector_codes_24(d: np.ndarray, out: np.ndarray, bands: np.ndarray) -> None:
+    """:func:`_sector_codes` for 24 sectors (6 per quadrant), the bands in scalars."""
+    c0, c1 = bands[0], bands[11]
+    a_lo, a_hi, b_lo, b_hi, e_lo, e_hi = bands[1], bands[2], bands[3], bands[4], bands[5], bands[6]
+    f_lo, f_hi, g_lo, g_hi = bands[7], bands[8], bands[9], bands[10]
+    for i in range(d.shape[0]):
+        x = d[i]
+        quad = min(int(x), 4)
+        r = x - quad
+        k = 6 * quad + np.int64(r > a_hi) + np.int64(r > b_hi) + np.int64(r > e_hi) + np.int64(r > f_hi) \
+            + np.int64(r > g_hi)
+        near = (x >= 4.0) | (r <= c0) | (r >= c1) | ((r >= a_lo) & (r <= a_hi)) | ((r >= b_lo) & (r <= b_hi)) \
+            | ((r >= e_lo) & (r <= e_hi)) | ((r >= f_lo) & (r <= f_hi)) | ((r >= g_lo) & (r <= g_hi))
         out[i] = -1 if near else k
 
 

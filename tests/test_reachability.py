@@ -399,10 +399,10 @@ def test_compiled_queries_equal_the_numpy_reference(shipped):
 
 
 def test_compiled_reachability_for_other_roll_counts():
-    # 8 rolls (2 per quadrant: the compiled path's general band loop) and 6 (not a multiple of 4:
-    # the numpy path) on a random map.
+    # 8 rolls (2 per quadrant: the compiled path's general band loop), 24 (6 per quadrant: the
+    # staggered grid's own loop) and 6 (not a multiple of 4: the numpy path) on a random map.
     rng = np.random.default_rng(5)
-    for n_rolls in (8, 6):
+    for n_rolls in (8, 24, 6):
         o = OrientationSet.default(60, n_rolls)
         bits = rng.random((6, 5, 4, o.size)) < 0.4
         bits[[0, -1]] = bits[:, [0, -1]] = bits[:, :, [0, -1]] = False
