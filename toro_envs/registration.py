@@ -13,6 +13,7 @@ ENV_IDS = {
     "TORO/Grasp-v0": ("toro_envs.envs:GraspEnv", 500, {}),
     "TORO/GraspReposition-v0": ("toro_envs.envs:GraspRepositionEnv", 1000, {}),
     "TORO/GraspReposition-v1": ("toro_envs.envs:GraspRepositionEnv", 3000, {"locomotion": "walk"}),
+    "TORO/GraspClutter-v0": ("toro_envs.envs:GraspClutterEnv", 1000, {}),
 }
 
 

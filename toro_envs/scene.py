@@ -27,6 +27,10 @@ from toro_envs.tags import TAG_FAMILY, check_tag_id, sheet_width, tag_image
 
 SCENES = ASSETS / "scenes"
 TABLES = ("rect_table", "round_table")
+#: The tables of the cluttered task (``TORO/GraspClutter-v0``): three sizes, sparser candidate bases.
+CLUTTER_TABLES = ("cafe_table", "long_table", "round_cafe_table")
+#: Every table :func:`load_table` knows.
+KNOWN_TABLES = TABLES + CLUTTER_TABLES
 OBJECT_KINDS = ("sphere", "box", "cylinder")
 _TOP_THICKNESS = 0.04  # [m], as in the table XML files
 #: Thickness of the plate the table's tag is printed on [m] (its face lies this high above the top).
@@ -35,6 +39,10 @@ TAG_PLATE_THICKNESS = 0.001
 _TAG_TEXTURE_PX_PER_CELL = 16
 _OBJECT_RGBA = {"sphere": (0.75, 0.12, 0.10, 1.0), "box": (0.15, 0.45, 0.75, 1.0),
                 "cylinder": (0.20, 0.62, 0.25, 1.0)}
+#: Named object colours (RGB in [0, 1]) of the scenes that name their objects by colour; five hues
+#: at least 50 deg apart (red 0, yellow 52, green 126, blue 223, purple 287 deg).
+OBJECT_COLOURS = {"red": (0.80, 0.10, 0.10), "yellow": (0.85, 0.75, 0.10), "green": (0.15, 0.60, 0.20),
+                  "blue": (0.12, 0.30, 0.80), "purple": (0.55, 0.20, 0.70)}
 
 
 @dataclass(frozen=True)
@@ -95,8 +103,8 @@ def load_table(name: str) -> TableInfo:
     Raises:
         ValueError: unknown table name, or a file that does not match the schema (names the key).
     """
-    if name not in TABLES:
-        raise ValueError(f"unknown table {name!r}; valid tables: {', '.join(TABLES)}")
+    if name not in KNOWN_TABLES:
+        raise ValueError(f"unknown table {name!r}; valid tables: {', '.join(KNOWN_TABLES)}")
     path = SCENES / f"{name}.yaml"
     with open(path) as f:
         raw = yaml.safe_load(f)
@@ -152,6 +160,7 @@ class ObjectSpec:
         mass: [kg].
         friction: sliding friction coefficient.
         pose: initial pose of the object's centre in world, (4, 4).
+        colour: a name of :data:`OBJECT_COLOURS`, or None (the kind's default colour).
     """
 
     kind: str
@@ -159,6 +168,7 @@ class ObjectSpec:
     mass: float = 0.2
     friction: float = 1.0
     pose: np.ndarray = field(default_factory=lambda: np.eye(4))
+    colour: str | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in OBJECT_KINDS:
@@ -174,6 +184,25 @@ class ObjectSpec:
         pose = np.asarray(self.pose, dtype=float)
         if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
             raise ValueError("object pose must be a finite 4x4 matrix")
+        if self.colour is not None and self.colour not in OBJECT_COLOURS:
+            raise ValueError(f"unknown object colour {self.colour!r}; valid colours: {', '.join(OBJECT_COLOURS)}")
+
+    @property
+    def rgba(self) -> tuple[float, float, float, float]:
+        """The geom's colour: the named one, else the kind's default."""
+        return (*OBJECT_COLOURS[self.colour], 1.0) if self.colour is not None else _OBJECT_RGBA[self.kind]
+
+    @property
+    def footprint_radius(self) -> float:
+        """Radius of a circle around the object's centre that covers its footprint on the table [m]
+        (a lying cylinder's axis lies flat, an upright one's is vertical)."""
+        s = self.size
+        if self.kind == "sphere":
+            return float(s[0])
+        if self.kind == "box":
+            return float(np.hypot(s[0], s[1]) / 2)
+        lying = abs(float(np.asarray(self.pose)[2, 2])) < 0.5
+        return float(np.hypot(s[0], s[1] / 2)) if lying else float(s[0])
 
     @property
     def half_height(self) -> float:
@@ -308,7 +337,7 @@ def build_scene(config: SceneConfig = SceneConfig()) -> Scene:
         gtype = {"sphere": mujoco.mjtGeom.mjGEOM_SPHERE, "box": mujoco.mjtGeom.mjGEOM_BOX,
                  "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER}[obj.kind]
         body.add_geom(name=f"{name}_geom", type=gtype, size=obj.mj_size(), mass=obj.mass,
-                      friction=[obj.friction, 0.02, 0.001], condim=4, rgba=_OBJECT_RGBA[obj.kind])
+                      friction=[obj.friction, 0.02, 0.001], condim=4, rgba=obj.rgba)
         names.append(name)
     return Scene(model=spec.compile(), config=config, table=table, table_frame=frame, table_height=height,
                  object_bodies=tuple(names))

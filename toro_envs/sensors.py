@@ -275,9 +275,10 @@ def _offscreen_renderer(model: mujoco.MjModel, width: int, height: int, samples:
 
 
 def fixed_size(points: np.ndarray, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """Seeded subsampling or zero-padding of (M, 3) points to (n, 3), with a validity mask (n,)."""
+    """Seeded subsampling or zero-padding of (M, 3) points to (n, 3), with a validity mask (n,); rows of
+    any width (M, k) -> (n, k) alike (points with their colours)."""
     m = len(points)
-    out = np.zeros((n, 3), dtype=np.float32)
+    out = np.zeros((n, *np.shape(points)[1:]), dtype=np.float32)
     mask = np.zeros(n, dtype=bool)
     if m == 0:
         return out, mask

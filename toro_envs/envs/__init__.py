@@ -2,6 +2,7 @@
 
 from toro_envs.envs.balance import BalanceEnv
 from toro_envs.envs.base import ToroEnv
+from toro_envs.envs.clutter import GraspClutterEnv
 from toro_envs.envs.tabletop import GraspEnv, GraspRepositionEnv, ReachEnv
 
-__all__ = ["BalanceEnv", "GraspEnv", "GraspRepositionEnv", "ReachEnv", "ToroEnv"]
+__all__ = ["BalanceEnv", "GraspClutterEnv", "GraspEnv", "GraspRepositionEnv", "ReachEnv", "ToroEnv"]

@@ -14,6 +14,7 @@ from toro_envs import constants as C
 from toro_envs.envs.base import PHYSICS_DT, ToroEnv
 from toro_envs.locomotion import Relocate, Walk
 from toro_envs.scene import (
+    KNOWN_TABLES,
     OBJECT_KINDS,
     TABLES,
     ObjectSpec,
@@ -48,10 +49,13 @@ SIZE_RANGES = {"sphere": ((0.030, 0.045),), "box": ((0.04, 0.07), (0.04, 0.07), 
 class TableTopEnv(ToroEnv):
     """Common part of the table-top tasks: the table, its stored semantic information, the start."""
 
+    #: The tables a reset draws from when no table is chosen (any of ``KNOWN_TABLES`` can be chosen).
+    table_pool: tuple[str, ...] = TABLES
+
     def __init__(self, table: str | None = None, table_height: tuple[float, float] = (0.85, 0.95),
                  **kwargs: Any) -> None:
-        if table is not None and table not in TABLES:
-            raise ValueError(f"table={table!r} is not valid; valid values: None (random), {', '.join(TABLES)}")
+        if table is not None and table not in KNOWN_TABLES:
+            raise ValueError(f"table={table!r} is not valid; valid values: None (random), {', '.join(KNOWN_TABLES)}")
         if not (0.5 <= table_height[0] <= table_height[1] <= 1.2):
             raise ValueError(f"table_height must be (min, max) within [0.5, 1.2] m, got {table_height!r}")
         self.table_choice, self.table_height_range = table, table_height
@@ -60,9 +64,10 @@ class TableTopEnv(ToroEnv):
     reset_options = ("table", "table_height")
 
     def _sample_table(self, rng: np.random.Generator) -> tuple[str, float, tuple[float, float, float]]:
-        name = self._options.get("table") or self.table_choice or TABLES[int(rng.integers(len(TABLES)))]
-        if name not in TABLES:
-            raise ValueError(f"options['table']={name!r} is not valid; valid values: {', '.join(TABLES)}")
+        pool = self.table_pool
+        name = self._options.get("table") or self.table_choice or pool[int(rng.integers(len(pool)))]
+        if name not in KNOWN_TABLES:
+            raise ValueError(f"options['table']={name!r} is not valid; valid values: {', '.join(KNOWN_TABLES)}")
         height = float(rng.uniform(*self.table_height_range))
         height = float(self._options.get("table_height", height))
         return name, height, (0.0, 0.0, 0.0)
