@@ -113,6 +113,8 @@ class EpisodeContext:
         rng: the episode's generator (IK restarts, escapes from the planner's clearance).
         table: the table's stored semantic information (``info["table"]`` at reset).
         obs, info: the last observation and ``info``.
+        task: the task's naming of its target (``info["task"]`` at reset: ``kind``, ``colour``,
+            ``text``, ``description``), or None: the target is the object nearest the work area.
         gaze: the world point the head looks at, sent with every command, (3,) [m] (set at the
             start: the work area).
         home_q: the chain's angles at the start (where a retreat goes), (7,) [rad] (set at the start).
@@ -122,7 +124,8 @@ class EpisodeContext:
         sim_time: simulated time, relocations' settling included [s].
         last_command: the last ``wbc_setpoint`` action sent, or None.
         scene: the parsed scene in which the target was found, or None.
-        target: the target primitive (the object nearest the right hand's work area), or None.
+        target: the target primitive (the one the task names, else the object nearest the right
+            hand's work area), or None.
         failed: indices of the grasps that failed from the current base (cleared on relocation).
         plan_failures: why candidate grasps were not executable, counts by reason.
         closed_at: the hand pose where the hand closed in the current attempt, or None.
@@ -139,6 +142,7 @@ class EpisodeContext:
     table: dict
     obs: Any
     info: dict
+    task: dict | None = None
     gaze: np.ndarray | None = None
     home_q: np.ndarray | None = None
     done: bool = False

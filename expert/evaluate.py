@@ -2,12 +2,15 @@
 
     python -m expert.evaluate --env TORO/GraspReposition-v0 --episodes 100 --seed 0 --out runs/eval \\
         [--baseline full|no_reposition|single_grasp|no_cube|nearest_base|all] [--video] [--workers N]
+        [--weights FILE]
 
 Writes into ``--out``: ``results.csv`` (one row per finished episode, appended as it goes, so an
 interrupted run keeps what finished and a re-run resumes), ``run_config.json`` (the env and its
 arguments, and the provenance of every run into the folder: ``toro_envs/provenance.py``),
 ``summary.json``, ``table.md`` (success rate with a 95 % Wilson interval by object kind and by
-baseline) and ``success_by_kind.png``.
+baseline) and ``success_by_kind.png``. ``--weights FILE`` runs the expert with the grasp-selection
+weights of a weights file (:meth:`expert.selection.SelectionWeights.load`; recorded in
+``run_config.json``).
 The referee (this CLI, not the expert) reads the true object kind from the env for the table.
 
 ``--workers N`` (N > 1) runs the episodes on N Ray actors (``ray.init(num_cpus=N)`` on this
@@ -87,9 +90,12 @@ class EpisodeRunner:
         env_id, env_kwargs: the env (``env_kwargs`` go to ``gym.make``, see :func:`run`).
         baseline: the expert's baseline.
         video_dir: record the first episode into this folder; None: no video.
+        weights: the expert's grasp-selection weights (``expert.selection.SelectionWeights``); None:
+            the paper's.
     """
 
-    def __init__(self, env_id: str, env_kwargs: dict, baseline: str, video_dir: Path | None = None) -> None:
+    def __init__(self, env_id: str, env_kwargs: dict, baseline: str, video_dir: Path | None = None,
+                 weights=None) -> None:
         import gymnasium as gym
 
         from expert.config import ExpertConfig
@@ -100,8 +106,9 @@ class EpisodeRunner:
         if video_dir:
             env = gym.wrappers.RecordVideo(env, str(video_dir), episode_trigger=_first_episode, disable_logger=True)
         cube = {"cube": float(env_kwargs["positioning_error"])} if env_kwargs.get("positioning_error") else {}
+        chosen = {"weights": weights} if weights is not None else {}
         self.env, self.baseline = env, baseline
-        self.expert = GraspExpert(env, ExpertConfig(baseline=baseline, **cube))
+        self.expert = GraspExpert(env, ExpertConfig(baseline=baseline, **cube, **chosen))
 
     def __call__(self, seed: int) -> dict:
         log = self.expert.run(seed)
@@ -114,7 +121,7 @@ class EpisodeRunner:
 
 
 def run(env_id: str, episodes: int, seed: int, out: Path, baselines: list[str], video: bool,
-        env_kwargs: dict | None = None, workers: int = 1) -> list[dict]:
+        env_kwargs: dict | None = None, workers: int = 1, weights=None) -> list[dict]:
     """Runs the episodes not yet in ``out/results.csv`` and returns all rows.
 
     ``env_kwargs`` go to ``gym.make`` (e.g. ``positioning_error``); the expert's uncertainty cube
@@ -122,7 +129,8 @@ def run(env_id: str, episodes: int, seed: int, out: Path, baselines: list[str], 
     With ``workers`` > 1 the episodes run on that many Ray actors (:mod:`expert.parallel`); each
     row is written as its episode ends, so the file's order is the order of arrival. The rows are
     those of a run in this process (the episodes are repeatable), but for the timing columns
-    (:data:`TIMING_COLUMNS`).
+    (:data:`TIMING_COLUMNS`). ``weights``: the expert's ``SelectionWeights`` (None: the paper's;
+    recorded in ``run_config.json`` when given).
 
     Raises:
         ValueError: ``video`` with ``workers`` > 1 (the video is of one process's first episode).
@@ -135,12 +143,15 @@ def run(env_id: str, episodes: int, seed: int, out: Path, baselines: list[str], 
     fields = ["baseline", "true_kind"] + [f.name for f in dataclasses.fields(EpisodeLog)]
     env_kwargs = dict(env_kwargs or {})
     out.mkdir(parents=True, exist_ok=True)
-    record_run(out / "run_config.json", {"env": env_id, "env_kwargs": env_kwargs})
+    config = {"env": env_id, "env_kwargs": env_kwargs}
+    if weights is not None:
+        config["weights"] = dataclasses.asdict(weights)
+    record_run(out / "run_config.json", config)
     path = out / "results.csv"
     rows = read_rows(path)
     done = {(r["baseline"], int(r["seed"])) for r in rows}
     jobs = [(b, s) for b in baselines for s in range(seed, seed + episodes) if (b, s) not in done]
-    make = functools.partial(make_runner, env_id, env_kwargs, out if video else None)
+    make = functools.partial(make_runner, env_id, env_kwargs, out if video else None, weights=weights)
     new_file = not path.exists()
     with open(path, "a", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=fields)
@@ -154,10 +165,12 @@ def run(env_id: str, episodes: int, seed: int, out: Path, baselines: list[str], 
     return rows
 
 
-def make_runner(env_id: str, env_kwargs: dict, video_root: Path | None, baseline: str) -> EpisodeRunner:
+def make_runner(env_id: str, env_kwargs: dict, video_root: Path | None, baseline: str, *,
+                weights=None) -> EpisodeRunner:
     """The :class:`EpisodeRunner` of a baseline (the ``make`` of :func:`expert.parallel.run_jobs`;
-    its video, if ``video_root``, goes to ``video_root/video_<baseline>``)."""
-    return EpisodeRunner(env_id, env_kwargs, baseline, video_root / f"video_{baseline}" if video_root else None)
+    its video, if ``video_root``, goes to ``video_root/video_<baseline>``; ``weights``: see :func:`run`)."""
+    return EpisodeRunner(env_id, env_kwargs, baseline, video_root / f"video_{baseline}" if video_root else None,
+                         weights)
 
 
 def summarize(rows: list[dict], env_id: str, out: Path) -> dict:
@@ -248,6 +261,9 @@ def main(argv: list[str] | None = None) -> None:
                     help='JSON dict for gym.make, e.g. \'{"positioning_error": 0.4}\' (the expert\'s cube follows it)')
     ap.add_argument("--workers", type=int, default=1,
                     help="episodes at a time: 1 in this process, N > 1 on N Ray actors (RAY_ADDRESS: a cluster)")
+    ap.add_argument("--weights", type=Path, default=None,
+                    help="grasp-selection weights file (JSON, expert.selection.SelectionWeights.save); "
+                         "default: the paper's 0.7 capability + 0.3 closeness")
     args = ap.parse_args(argv)
     if args.episodes < 1:
         ap.error("--episodes must be >= 1")
@@ -256,7 +272,11 @@ def main(argv: list[str] | None = None) -> None:
     if args.video and args.workers > 1:
         ap.error("--video records in this process: use it with --workers 1")
     baselines = list(BASELINES) if args.baseline == "all" else [args.baseline]
-    rows = run(args.env, args.episodes, args.seed, args.out, baselines, args.video, args.env_kwargs, args.workers)
+    from expert.selection import SelectionWeights
+
+    weights = None if args.weights is None else SelectionWeights.load(args.weights)  # a bad file: ValueError naming it
+    rows = run(args.env, args.episodes, args.seed, args.out, baselines, args.video, args.env_kwargs, args.workers,
+               weights)
     # The tables cover every episode of the folder (one configuration, see run_config.json), so a
     # baseline run later into the same folder joins the earlier ones instead of replacing them.
     summarize(rows, args.env, args.out)

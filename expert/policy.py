@@ -105,7 +105,7 @@ class GraspExpert:
             self._tools = plan.planning_tools(readout)
         ctx = EpisodeContext(env=self.env, readout=readout, parts=self.parts, tools=self._tools,
                              log=EpisodeLog(seed=seed), rng=np.random.default_rng(seed), table=info["table"],
-                             obs=obs, info=info)
+                             obs=obs, info=info, task=info.get("task"))
         ctx.gaze, ctx.home_q = perceive.work_point(ctx), command.chain_q(ctx)
         return ctx
 

@@ -30,7 +30,8 @@ _UNITS = {"m": 1.0, "cm": 100.0, "mm": 1000.0}  # divisors: 35 / 100 is 0.35 exa
 _LENGTH = re.compile(r"^\s*([-+]?\d*\.?\d+(?:[eE][-+]?\d+)?)\s*(m|cm|mm)?\s*$")
 
 _SCHEMA: dict[str, tuple[str, ...]] = {
-    "": ("plane", "volume", "object", "fitting"),
+    "": ("plane", "volume", "object", "fitting", "target"),
+    "target": ("kind", "colour"),
     "plane": ("name", "distance", "min_points"),
     "volume": ("name", "outside_of", "clearance", "max_height"),
     "object": ("name", "shapes", "in", "precluster", "constraints"),
@@ -74,6 +75,9 @@ class SceneDescription:
         min_coverage: least fraction of the visible surface that must be seen.
         hypotheses: RANSAC hypotheses per shape and cluster.
         seed: seed of the random sampling, for repeatable results.
+        target_kind: the kind of the object the task names (``target.kind``), or None: no target.
+        target_colour: its colour name (``target.colour``, one of
+            ``expert.perception.colour.COLOUR_HUES``), or None (any colour).
     """
 
     plane_name: str = "table"
@@ -93,6 +97,8 @@ class SceneDescription:
     min_coverage: float = 0.45
     hypotheses: int = 96
     seed: int = 0
+    target_kind: str | None = None
+    target_colour: str | None = None
 
 
 def _check_keys(section: str, mapping: Any) -> dict:
@@ -249,7 +255,23 @@ def parse_description(data: Any) -> SceneDescription:
         kw["hypotheses"] = _int("fitting.hypotheses", fit["hypotheses"], 1)
     if "seed" in fit:
         kw["seed"] = _int("fitting.seed", fit["seed"], 0)
+    if "target" in top:
+        kw.update(_target(top["target"]))
     return SceneDescription(**{**d.__dict__, **kw})
+
+
+def _target(section: Any) -> dict[str, str | None]:
+    """The ``target`` section: the object the task names, by ``kind`` (required) and ``colour``."""
+    from .colour import COLOUR_HUES
+
+    tgt = _check_keys("target", section)
+    kind = tgt.get("kind")
+    if kind not in KINDS:
+        raise ValueError(f"scene description: target.kind must be one of {list(KINDS)}, got {kind!r}")
+    colour = tgt.get("colour")
+    if colour is not None and colour not in COLOUR_HUES:
+        raise ValueError(f"scene description: target.colour must be one of {list(COLOUR_HUES)}, got {colour!r}")
+    return {"target_kind": kind, "target_colour": colour}
 
 
 @functools.lru_cache(maxsize=1)

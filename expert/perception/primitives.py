@@ -193,6 +193,8 @@ class Primitive:
         coverage: fraction of the surface that the camera should see which has points near it.
         score: selection cost (lower is better); comparable only among fits of the same points.
         points: the points assigned to this shape, (N, 3) world [m].
+        colour: the colour name of its points (``expert.perception.colour``), None when the cloud had
+            no colours or they have no name.
     """
 
     kind: str
@@ -203,6 +205,7 @@ class Primitive:
     coverage: float = 0.0
     score: float = 0.0
     points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    colour: str | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:

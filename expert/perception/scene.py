@@ -34,6 +34,7 @@ import open3d as o3d
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from . import fitting
+from .colour import find_target, points_colour
 from .description import SceneDescription, load_description
 from .primitives import Plane, Primitive
 
@@ -66,6 +67,9 @@ class ParsedScene:
         clusters: the pre-clusters that were fitted, each (Ni, 3) world [m].
         dropped: number of non-finite input points that were ignored.
         timings: seconds per stage ("plane", "cluster", "fit", "total").
+        target: the object the description's ``target`` names (:func:`~.colour.find_target`), or
+            None (no target named, or not found: ``target_reason`` says why).
+        target_reason: why ``target`` is None although the description names one ("" otherwise).
     """
 
     plane: Plane | None
@@ -76,6 +80,8 @@ class ParsedScene:
     clusters: list[np.ndarray] = field(default_factory=list)
     dropped: int = 0
     timings: dict[str, float] = field(default_factory=dict)
+    target: Primitive | None = None
+    target_reason: str = ""
 
 
 def _empty(
@@ -501,7 +507,8 @@ def _rest_on(prim: Primitive, height: float) -> None:
         prim.size[1] = top - height
 
 
-def parse_scene(points: np.ndarray, description=None, *, viewpoint: np.ndarray | None = None) -> ParsedScene:
+def parse_scene(points: np.ndarray, description=None, *, viewpoint: np.ndarray | None = None,
+                colours: np.ndarray | None = None) -> ParsedScene:
     """Find the dominant plane and the primitive shapes on it.
 
     Args:
@@ -512,6 +519,9 @@ def parse_scene(points: np.ndarray, description=None, *, viewpoint: np.ndarray |
         viewpoint: camera position in world, (3,) [m]. Optional: it orients the plane and lets
             the single-view checks use the true viewing direction; without it the direction is
             estimated per shape from the seen surface.
+        colours: RGB of the points, (N, 3) or (H, W, 3) in [0, 255], or None: each primitive's
+            ``colour`` is named from its points' (``expert.perception.colour``), and the target the
+            description names (``target.kind``, ``target.colour``) is looked up by them.
 
     Returns:
         the parsed scene; when nothing is found, ``objects`` is empty and ``reason`` says why.
@@ -533,6 +543,12 @@ def parse_scene(points: np.ndarray, description=None, *, viewpoint: np.ndarray |
     finite = np.all(np.isfinite(pts), axis=1)
     dropped = int((~finite).sum())
     pts = pts[finite]
+    rgb = None
+    if colours is not None:
+        rgb = np.asarray(colours).reshape(-1, 3)
+        if len(rgb) != len(finite):
+            raise ValueError(f"parse_scene: colours must have one RGB per point ({len(finite)}), got {len(rgb)}")
+        rgb = rgb[finite]
     if len(pts) == 0:
         return _empty(
             "empty cloud: no points" if dropped == 0 else f"empty cloud: all {dropped} points are not finite",
@@ -614,6 +630,7 @@ def parse_scene(points: np.ndarray, description=None, *, viewpoint: np.ndarray |
             coverage=c.coverage,
             score=c.cost,
             points=pts[vol[c.assigned]],
+            colour=None if rgb is None else points_colour(rgb[vol[c.assigned]]),
         )
         objects.append(prim)
     rest_mask[vol[assigned]] = False
@@ -629,11 +646,16 @@ def parse_scene(points: np.ndarray, description=None, *, viewpoint: np.ndarray |
             reason = f"no acceptable shape in {len(clusters)} cluster(s)" + (
                 f"; e.g. {rejected[0][0]}: {rejected[0][1]}" if rejected else ""
             )
+    target, target_reason = None, ""
+    if desc.target_kind is not None:
+        target, target_reason = find_target(objects, desc.target_kind, desc.target_colour)
     return ParsedScene(
         plane=plane,
         objects=objects,
         obstacles=pts[rest_mask],
         reason=reason,
+        target=target,
+        target_reason=target_reason,
         rejected=rejected,
         clusters=clusters,
         dropped=dropped,

@@ -37,6 +37,9 @@ from toro_envs.robot import Robot, joint_speed_limits
 PLANNER_CLEARANCE = 0.01
 #: RRT-Connect's joint-space collision-check step [rad].
 PLANNER_RESOLUTION = 0.03
+#: Least distance of the open hand's sphere model from the target's perceived neighbours along a
+#: transit [m] (less than the target's ``transit_clearance``: the hand goes between them).
+NEIGHBOUR_CLEARANCE = 0.01
 
 
 @dataclass
@@ -98,7 +101,8 @@ def select(ctx: EpisodeContext, grasps: GraspSet, primitive: Primitive, scene: P
     r = ctx.readout
     selection = select_grasps(grasps, ctx.parts.cmap, r.pelvis_pose(), r.tcp_pose(), ctx.parts.spheres,
                               plane=scene.plane, neighbours=others,
-                              obstacles=obstacles_apart_from(scene.obstacles, primitive), weights=ctx.config.weights)
+                              obstacles=obstacles_apart_from(scene.obstacles, primitive), weights=ctx.config.weights,
+                              max_opening=ctx.parts.hand.max_opening)
     log = ctx.log
     log.grasps_generated = len(grasps)
     log.grasps_collision_free = int(selection.collision_free.sum())
@@ -107,26 +111,37 @@ def select(ctx: EpisodeContext, grasps: GraspSet, primitive: Primitive, scene: P
 
 
 def path_clear_of(ctx: EpisodeContext, motion: PlannedMotion, primitive: Primitive) -> bool:
-    """The hand along the whole transit keeps ``transit_clearance`` from the target: the
+    """The hand along the whole transit keeps ``transit_clearance`` from the target (and
+    :data:`NEIGHBOUR_CLEARANCE` from its neighbours, :func:`keep_out_objects`): the
     compliant hand lags its setpoints by up to 2-3 cm and 0.2 rad on a fast transit (10 cm
     from the TCP that is 2 cm), and the fitted primitive is off by about 1 cm."""
     spheres = ctx.parts.spheres
     centres = spheres.in_world(motion.hand).reshape(-1, 3)
     radii = np.tile(spheres.radii, len(motion.hand))
-    return bool(np.all(primitive.signed_distance(centres) > radii + ctx.config.transit_clearance))
+    return all(np.all(obj.signed_distance(centres) > radii + clearance)
+               for obj, clearance in keep_out_objects(ctx, primitive))
+
+
+def keep_out_objects(ctx: EpisodeContext, primitive: Primitive) -> list[tuple[Primitive, float]]:
+    """What the hand keeps away from along a transit, with the distance [m]: the target
+    (``transit_clearance``) and its perceived neighbours (:data:`NEIGHBOUR_CLEARANCE`)."""
+    others = [] if ctx.scene is None else [o for o in ctx.scene.objects if o is not primitive]
+    return [(primitive, ctx.config.transit_clearance)] + [(o, NEIGHBOUR_CLEARANCE) for o in others]
 
 
 def hand_clear_of(ctx: EpisodeContext, primitive: Primitive) -> Callable:
     """The planner's extra validity test: the open hand keeps ``transit_clearance`` from the
-    perceived target (the simulator's geoms of the object are not the planner's to know)."""
+    perceived target and :data:`NEIGHBOUR_CLEARANCE` from its perceived neighbours (the
+    simulator's geoms of the objects are not the planner's to know)."""
     checker = ctx.tools.checker
     tcp = checker.model.site(C.CHAIN_TIP).id
     spheres = ctx.parts.spheres
-    centers, radii = spheres.centers, spheres.radii + ctx.config.transit_clearance
+    centers = spheres.centers
+    objects = keep_out_objects(ctx, primitive)
 
     def keep_out(data) -> bool:
         world = centers @ data.site_xmat[tcp].reshape(3, 3).T + data.site_xpos[tcp]
-        return bool(np.all(primitive.signed_distance(world) > radii))
+        return all(np.all(obj.signed_distance(world) > spheres.radii + clearance) for obj, clearance in objects)
 
     return keep_out
 
