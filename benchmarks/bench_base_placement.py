@@ -30,8 +30,11 @@ the base ``full`` picks, and the paired difference from ``full`` with its bootst
 Usage::
 
     MUJOCO_GL=egl python benchmarks/bench_base_placement.py [--scenes 80] [--seed 1000]
-        [--landings 12] [--positioning-error 0.2] [--workers 2]
+        [--landings 12] [--positioning-error 0.2] [--workers 2] [--env TORO/GraspReposition-v0]
         [--out benchmarks/results/base_placement.json]
+
+``--env TORO/GraspClutter-v0`` judges the cluttered task (its grasps collision-free also against
+the target's perceived neighbours).
 """
 
 from __future__ import annotations
@@ -93,8 +96,8 @@ def reach_ball() -> tuple[np.ndarray, float]:
     return BatchChainFK(robot.pin_full, MANIPULATION_CHAIN).reach_bound()
 
 
-def _init(positioning_error: float, yaw_error: float, ball: tuple[np.ndarray, float]) -> None:
-    env = gym.make(ENV_ID, obs_mode="pointcloud", action_mode="wbc_setpoint", camera_fps=None,
+def _init(positioning_error: float, yaw_error: float, ball: tuple[np.ndarray, float], env_id: str = ENV_ID) -> None:
+    env = gym.make(env_id, obs_mode="pointcloud", action_mode="wbc_setpoint", camera_fps=None,
                    positioning_error=positioning_error, yaw_error=yaw_error)
     expert = DecisionProbe(env, ExpertConfig(cube=positioning_error))
     _worker.update(env=env, expert=expert, ball=ball, error=(positioning_error, yaw_error))
@@ -199,6 +202,7 @@ def main() -> None:
     ap.add_argument("--radius", type=float, default=0.9,
                     help="candidates within this distance of the perceived object are judged [m]")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--env", default=ENV_ID, choices=["TORO/GraspReposition-v0", "TORO/GraspClutter-v0"])
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "base_placement.json")
     args = ap.parse_args()
     if args.scenes < 1 or args.landings < 1 or args.workers < 1:
@@ -208,7 +212,7 @@ def main() -> None:
 
     t0 = time.perf_counter()
     jobs = [(s, args.landings, args.radius) for s in range(args.seed, args.seed + args.scenes)]
-    init = (args.positioning_error, args.yaw_error, reach_ball())
+    init = (args.positioning_error, args.yaw_error, reach_ball(), args.env)
     rows: list[dict] = []
     if args.workers == 1:
         _init(*init)
@@ -223,8 +227,9 @@ def main() -> None:
     if args.workers > 1:
         pool.close()
     summary = summarize(rows)
-    print(f"{ENV_ID}, E = {args.positioning_error} m, yaw +-{args.yaw_error} rad, {args.landings} landings per scene, "
-          f"{summary['scenes_judged']} of {summary['scenes']} scenes judged (skipped: {summary['skipped']})")
+    print(f"{args.env}, E = {args.positioning_error} m, yaw +-{args.yaw_error} rad, "
+          f"{args.landings} landings per scene, {summary['scenes_judged']} of {summary['scenes']} scenes judged "
+          f"(skipped: {summary['skipped']})")
     print(f"{'rule':28s} {'P(good landing)':>16s} {'95 % CI':>13s} {'grasps':>7s} {'= full':>7s} "
           f"{'- full':>7s} {'95 % CI':>15s}")
     for name, t in summary["table"].items():
@@ -234,7 +239,7 @@ def main() -> None:
         same = f"{t['same_base_as_full']:7.2f}" if "same_base_as_full" in t else f"{'-':>7s}"
         print(f"{name:28s} {t['p_good_landing']:16.3f} {lo:6.3f}-{hi:.3f} {grasps} {same} "
               f"{t['minus_full']:+7.3f} {dlo:+.3f}..{dhi:+.3f}")
-    result = {"env": ENV_ID, "positioning_error": args.positioning_error, "yaw_error": args.yaw_error,
+    result = {"env": args.env, "positioning_error": args.positioning_error, "yaw_error": args.yaw_error,
               "landings": args.landings, "first_seed": args.seed, "radius": args.radius,
               "ik": {"tol": IK_TOL, "max_iterations": IK_ITERATIONS, "solver": "newton"},
               "wall_s": time.perf_counter() - t0,

@@ -158,3 +158,10 @@ def test_features_and_quality(env) -> None:
     assert np.argmax(tilted.quality(base)) == np.argmax(feats["clearance"])
     assert set(FEATURES) == {"capability", "closeness", *paper.used(), "top_down", "height", "clearance",
                              "opening_margin"}
+
+
+def test_shipped_paper_weights_file_is_the_default() -> None:
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "expert" / "weights" / "paper.json"
+    assert SelectionWeights.load(path) == SelectionWeights()

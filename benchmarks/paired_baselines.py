@@ -1,0 +1,96 @@
+"""Paired comparison of the expert's baselines from ``expert.evaluate`` result folders.
+
+Every baseline runs the same seeds, so each seed is one scene seen by every rule: the difference in
+success between ``full`` and a baseline is taken per seed (paired), with a bootstrap 95 % interval
+over the seeds that both rules ran (resampled seeds, seeded). Also each rule's rate with its
+Wilson interval, and the discordant pairs (seeds where exactly one of the two succeeded).
+
+Usage::
+
+    python benchmarks/paired_baselines.py DIR [DIR ...] [--out benchmarks/results/clutter_paired.json]
+
+where each DIR holds a ``results.csv`` of ``expert.evaluate`` (one folder with ``--baseline all``,
+or one folder per baseline).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from expert.evaluate import wilson  # noqa: E402
+from toro_envs.provenance import provenance  # noqa: E402
+
+BOOTSTRAP = 10_000
+
+
+def load(dirs: list[Path]) -> dict[str, dict[int, bool]]:
+    """Success per baseline and seed from the folders' ``results.csv``."""
+    out: dict[str, dict[int, bool]] = {}
+    for d in dirs:
+        path = d / "results.csv"
+        if not path.is_file():
+            raise ValueError(f"{d}: no results.csv (run python -m expert.evaluate --out {d} first)")
+        with open(path, newline="") as f:
+            for row in csv.DictReader(f):
+                out.setdefault(row["baseline"], {})[int(row["seed"])] = row["success"] == "True"
+    return out
+
+
+def paired(a: dict[int, bool], b: dict[int, bool], rng: np.random.Generator) -> dict:
+    """Paired difference a - b over the common seeds, with its bootstrap 95 % interval."""
+    seeds = sorted(set(a) & set(b))
+    x = np.array([a[s] for s in seeds], dtype=float)
+    y = np.array([b[s] for s in seeds], dtype=float)
+    d = x - y
+    idx = rng.integers(0, len(d), size=(BOOTSTRAP, len(d)))
+    boot = d[idx].mean(axis=1)
+    lo, hi = np.quantile(boot, [0.025, 0.975])
+    return {"seeds": len(seeds), "difference": float(d.mean()), "ci95": [float(lo), float(hi)],
+            "only_first": int((d > 0).sum()), "only_second": int((d < 0).sum())}
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("dirs", type=Path, nargs="+")
+    ap.add_argument("--reference", default="full")
+    ap.add_argument("--seed", type=int, default=0, help="bootstrap seed")
+    ap.add_argument("--out", type=Path, default=None)
+    args = ap.parse_args(argv)
+    res = load(args.dirs)
+    if args.reference not in res:
+        raise ValueError(f"no episodes of the reference {args.reference!r}; found: {sorted(res)}")
+    rng = np.random.default_rng(args.seed)
+    table = {}
+    print(f"| rule | episodes | success | 95 % CI | {args.reference} - rule (paired) | 95 % CI | only {args.reference} "
+          "| only rule |")
+    print("|---|---|---|---|---|---|---|---|")
+    for rule, runs in res.items():
+        k, n = sum(runs.values()), len(runs)
+        lo, hi = wilson(k, n)
+        entry = {"episodes": n, "successes": k, "rate": k / n, "ci95": [lo, hi]}
+        if rule != args.reference:
+            entry["paired"] = paired(res[args.reference], runs, rng)
+        table[rule] = entry
+        p = entry.get("paired")
+        diff = (f"{100 * p['difference']:+.1f} | {100 * p['ci95'][0]:+.1f} to {100 * p['ci95'][1]:+.1f} | "
+                f"{p['only_first']} | {p['only_second']}") if p else "- | - | - | -"
+        print(f"| {rule} | {n} | {100 * k / n:.1f} % | {100 * lo:.1f}-{100 * hi:.1f} % | {diff} |")
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps({"dirs": [str(d) for d in args.dirs], "reference": args.reference,
+                                        "bootstrap": BOOTSTRAP, "rules": table, "provenance": provenance()},
+                                       indent=1))
+        print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
