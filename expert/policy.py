@@ -6,8 +6,10 @@ The expert acts only through the env's public interface, exactly these parts of 
 * actions: ``wbc_setpoint`` dicts through ``env.step`` (``base_pose``/``relocate`` where
   ``env.action_space`` has them); ``env.reset(seed=...)``;
 * ``info``: ``info["table"]`` (the table's stored semantic information: frame, top shape and
-  size, candidate base poses), ``is_success``, ``termination``, ``relocation``;
-* ``u.head_pointcloud(None)`` (the head camera's full-resolution cloud) and ``u.gaze_point()``
+  size, candidate base poses), ``is_success``, ``termination``, ``relocation``; ``info["task"]``
+  where the task names its target (GraspClutter);
+* ``u.head_pointcloud(None)`` (the head camera's full-resolution cloud; with a named target
+  ``u.head_pointcloud_colours(None)``, the same with each point's RGB) and ``u.gaze_point()``
   (the work area in front of the right hand);
 * ``u.readout`` (:class:`toro_envs.readout.RobotReadout`, what the robot knows of itself): pelvis,
   TCP and camera poses, chain joint angles, finger closure, the controller targets in force,
@@ -25,9 +27,13 @@ failed from here, the plan failures, the last command sent, the log, ...):
 
 1. PERCEIVE (:mod:`~expert.stages.perceive`): look at the table's work area (then around the
    table top if nothing is found), fit primitives to the cloud with the robot's own body filtered
-   out; the target is the object nearest the right hand's work area.
+   out; the target is the one the task names (``info["task"]``, GraspClutter: kind and colour,
+   looked up by the scene description's ``target`` section in the coloured cloud), else the object
+   nearest the right hand's work area. The other objects are obstacles for grasp selection and the
+   transit (:func:`expert.stages.plan.keep_out_objects`).
 2. PLAN (:mod:`~expert.stages.plan`): grasps, selection (collisions, the reachability map,
-   0.7 capability + 0.3 closeness), IK at the pre-grasp and grasp poses and an RRT-Connect path
+   0.7 capability + 0.3 closeness, or the weights of ``ExpertConfig.weights`` over the features
+   of :data:`expert.selection.FEATURES`), IK at the pre-grasp and grasp poses and an RRT-Connect path
    to the pre-grasp for the best grasps; the CoM of the planned motion is checked against the
    support polygon.
 3. REPOSITION (:mod:`~expert.stages.reposition`; no reachable or no executable grasp): rank the
