@@ -47,13 +47,10 @@ def points_colour(colours: np.ndarray) -> str | None:
 
 def find_target(objects: list, kind: str, colour: str | None) -> tuple[object | None, str]:
     """The object a description names: of its ``kind`` and ``colour`` (the one with most points if
-    several), else the only one of its colour (a touching or half-seen object can be fitted as
-    another kind; the colour is the surer cue). (object, "") or (None, why)."""
+    several). A neighbour of the same colour but another kind is never taken for it (the target
+    may be out of view). (object, "") or (None, why)."""
     both = [o for o in objects if o.kind == kind and (colour is None or o.colour == colour)]
     if both:
         return max(both, key=lambda o: len(o.points)), ""
-    by_colour = [o for o in objects if colour is not None and o.colour == colour]
-    if len(by_colour) == 1:
-        return by_colour[0], ""
     seen = ", ".join(f"{o.colour or 'uncoloured'} {o.kind}" for o in objects) or "nothing"
     return None, f"no {colour + ' ' if colour else ''}{kind} among the objects found ({seen})"

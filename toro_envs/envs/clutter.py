@@ -30,12 +30,20 @@ from toro_envs.spatial import matrix_to_se2, rot_z, se2_to_matrix
 TARGET_ZONE = ((0.28, 0.50), (-0.36, 0.0))
 #: How many neighbours share the table with the target (inclusive range).
 NEIGHBOURS = (1, 4)
-#: Share of the neighbours placed right beside the target (blocking approach directions); the rest
-#: lie anywhere on the top.
+#: Share of the neighbours placed right beside the target (blocking approach directions), at most
+#: ``NEAR_MAX`` of them; the rest lie anywhere on the top, ``FAR_GAP`` from the target.
 NEAR_SHARE = 0.6
+#: Most neighbours beside the target. Their bearings from it lie within ``NEAR_ARC``, so that the
+#: other side stays open: the target can be grasped, but only from some sides (and so from some
+#: bases). With two or three around it every side was blocked for the i-limb hand.
+NEAR_MAX = 2
+#: The arc the bearings of the neighbours beside the target lie in [rad] (120 deg).
+NEAR_ARC = 2.0 * np.pi / 3.0
 #: Clear gap between the footprints of the target and a neighbour beside it [m]: less than the
 #: hand's width, so that side of the target is blocked for a side grasp.
 NEAR_GAP = (0.03, 0.10)
+#: Least clear gap between the target's footprint and a neighbour that is not beside it [m].
+FAR_GAP = 0.12
 #: Least clear gap between any two objects' footprints [m].
 MIN_GAP = 0.02
 #: Least distance of an object's footprint from the edge of the top [m] (objects near edges).
@@ -59,9 +67,10 @@ def describe_target(kind: str, colour: str) -> dict[str, Any]:
 class GraspClutterEnv(GraspRepositionEnv):
     """## Description
     A cluttered table top: the target (named by the task, by its kind and colour, e.g. "the red
-    box") among 1-4 other objects on the same table. Some neighbours stand right beside the target
-    (3-10 cm clear gap, less than a hand's width) and block approach directions, the others lie
-    anywhere on the top, near the edges too. The tables are of three sizes (``cafe_table`` 0.60 x
+    box") among 1-4 other objects on the same table. Up to two neighbours stand right beside the
+    target (3-10 cm clear gap, less than a hand's width, on one side of it: their bearings within
+    120 deg) and block approach directions, the others lie anywhere on the top (at least 12 cm
+    from the target), near the edges too. The tables are of three sizes (``cafe_table`` 0.60 x
     0.80 m, ``long_table`` 0.80 x 1.60 m, ``round_cafe_table`` 0.50 m radius) with sparser
     candidate bases than ``rect_table``'s (6, 8 and 6; 0.40-0.55 m or 60 deg apart), so that the
     choice of base decides more. The target lies where the right hand can reach from at least one
@@ -180,9 +189,10 @@ class GraspClutterEnv(GraspRepositionEnv):
 
     def _neighbours(self, rng: np.random.Generator, info: TableInfo, frame: np.ndarray,
                     target: ObjectSpec) -> tuple[ObjectSpec, ...]:
-        """``options["neighbours"]``, or 1-4 random objects: beside the target (``NEAR_SHARE``) or
-        anywhere on the top, ``MIN_GAP`` apart, each with a (kind, colour) pair of its own. A
-        neighbour that finds no free place in ``_PLACEMENT_TRIES`` draws is left out."""
+        """``options["neighbours"]``, or 1-4 random objects: beside the target (``NEAR_SHARE``, at
+        most ``NEAR_MAX``, bearings within ``NEAR_ARC``) or anywhere on the top ``FAR_GAP`` from
+        it, ``MIN_GAP`` apart, each with a (kind, colour) pair of its own. A neighbour that finds
+        no free place in ``_PLACEMENT_TRIES`` draws is left out."""
         if "neighbours" in self._options:
             return tuple(self._fixed(s, frame, f"options['neighbours'][{i}]")
                          for i, s in enumerate(self._options["neighbours"]))
@@ -190,17 +200,19 @@ class GraspClutterEnv(GraspRepositionEnv):
         placed = [target]
         pairs = {(target.kind, target.colour)}
         target_xy = (inv @ target.pose)[:2, 3]
+        arc_centre = rng.uniform(-np.pi, np.pi)
+        n_near = 0
         for _ in range(int(rng.integers(self.neighbour_range[0], self.neighbour_range[1] + 1))):
             kind, colour = target.kind, target.colour
             while (kind, colour) in pairs:
                 kind = OBJECT_KINDS[int(rng.integers(len(OBJECT_KINDS)))]
                 colour = COLOURS[int(rng.integers(len(COLOURS)))]
-            near = rng.uniform() < NEAR_SHARE
+            near = n_near < NEAR_MAX and rng.uniform() < NEAR_SHARE
             for _ in range(_PLACEMENT_TRIES):
                 spec = self._random_object(rng, kind, colour, NEIGHBOUR_SIZE_RANGES, frame, np.zeros(2), 0.2)
                 if near:
                     gap = target.footprint_radius + spec.footprint_radius + rng.uniform(*NEAR_GAP)
-                    angle = rng.uniform(-np.pi, np.pi)
+                    angle = arc_centre + rng.uniform(-0.5, 0.5) * NEAR_ARC
                     xy = target_xy + gap * np.array([np.cos(angle), np.sin(angle)])
                 else:
                     xy = self._anywhere(rng, info)
@@ -208,6 +220,7 @@ class GraspClutterEnv(GraspRepositionEnv):
                 if self._free(spec, placed, info, inv, near):
                     placed.append(spec)
                     pairs.add((kind, colour))
+                    n_near += near
                     break
         return tuple(placed[1:])
 
@@ -227,13 +240,14 @@ class GraspClutterEnv(GraspRepositionEnv):
 
     @staticmethod
     def _free(spec: ObjectSpec, placed: list[ObjectSpec], info: TableInfo, inv: np.ndarray, near: bool) -> bool:
-        """On the top (``EDGE_MARGIN`` inside) and ``MIN_GAP`` from every placed object."""
+        """On the top (``EDGE_MARGIN`` inside), ``MIN_GAP`` from every placed object and, unless
+        ``near``, ``FAR_GAP`` from the target (``placed[0]``)."""
         xy = (inv @ spec.pose)[:2, 3]
         if not info.contains_xy(xy[None], margin=spec.footprint_radius + EDGE_MARGIN)[0]:
             return False
-        for other in placed:
+        for i, other in enumerate(placed):
             gap = np.linalg.norm(xy - (inv @ other.pose)[:2, 3]) - spec.footprint_radius - other.footprint_radius
-            if gap < MIN_GAP:
+            if gap < (FAR_GAP if i == 0 and not near else MIN_GAP):
                 return False
         return True
 
