@@ -49,7 +49,7 @@ def test_yaml_text_and_file(tmp_path) -> None:
 @pytest.mark.parametrize(
     "data, key, allowed",
     [
-        ({"objects": {}}, "'objects'", "['plane', 'volume', 'object', 'fitting']"),
+        ({"objects": {}}, "'objects'", "['plane', 'volume', 'object', 'fitting', 'target']"),
         ({"object": {"precluster": {"eps": 0.03}}}, "'object.precluster.eps'", "['distance', 'min_points']"),
         ({"object": {"constraints": {"extents": {"w": [0.02, 0.3]}}}}, "extents.w", "['x', 'y', 'z']"),
         ({"object": {"shapes": ["sphere", "cone"]}}, "object.shapes", "['sphere', 'box', 'cylinder']"),

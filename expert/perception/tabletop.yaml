@@ -44,3 +44,9 @@ fitting:
   min_coverage: 0.45     # of the surface the camera should see
   hypotheses: 96         # RANSAC hypotheses per shape
   seed: 0                # fixed seed: the same cloud gives the same result
+
+# Optional: the object the task names (TORO/GraspClutter-v0 gives this section in info["task"]):
+#   target:
+#     kind: box            # sphere, box or cylinder
+#     colour: red          # red, yellow, green, blue, purple (expert.perception.colour); optional
+# parse_scene(points, description, colours=rgb) then returns it as ParsedScene.target.
