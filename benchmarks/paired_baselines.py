@@ -1,9 +1,10 @@
 """Paired comparison of the expert's baselines from ``expert.evaluate`` result folders.
 
-Every baseline runs the same seeds, so each seed is one scene seen by every rule: the difference in
-success between ``full`` and a baseline is taken per seed (paired), with a bootstrap 95 % interval
-over the seeds that both rules ran (resampled seeds, seeded). Also each rule's rate with its
-Wilson interval, and the discordant pairs (seeds where exactly one of the two succeeded).
+Every baseline runs the same seeds, so each seed is one scene seen by every rule. Only the seeds
+that every rule given ran are used (an interrupted run leaves rules with different counts). The
+difference in success between ``full`` and a baseline is taken per seed (paired), with a bootstrap
+95 % interval over the seeds (resampled seeds, seeded). Also each rule's rate with its Wilson
+interval, and the discordant pairs (seeds where exactly one of the two succeeded).
 
 Usage::
 
@@ -68,6 +69,9 @@ def main(argv: list[str] | None = None) -> None:
     res = load(args.dirs)
     if args.reference not in res:
         raise ValueError(f"no episodes of the reference {args.reference!r}; found: {sorted(res)}")
+    common = set.intersection(*(set(r) for r in res.values()))
+    res = {rule: {s: ok for s, ok in runs.items() if s in common} for rule, runs in res.items()}
+    print(f"{len(common)} seeds every rule ran ({min(common)}-{max(common)})" if common else "no common seeds")
     rng = np.random.default_rng(args.seed)
     table = {}
     print(f"| rule | episodes | success | 95 % CI | {args.reference} - rule (paired) | 95 % CI | only {args.reference} "
@@ -87,6 +91,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps({"dirs": [str(d) for d in args.dirs], "reference": args.reference,
+                                        "seeds": sorted(common),
                                         "bootstrap": BOOTSTRAP, "rules": table, "provenance": provenance()},
                                        indent=1))
         print(f"wrote {args.out}")
