@@ -55,3 +55,11 @@ TORO/Reach-v1:  # for short runs: the shared machine gives about 15 env steps/s 
   gae_lambda: 0.9
   ent_coef: 0.0
   env_kwargs: {}
+TORO/GraspClutter-v0:  # as GraspReposition-v0 (not tuned for the cluttered task)
+  policy: MlpPolicy
+  n_timesteps: 5000000
+  n_steps: 2048
+  batch_size: 256
+  learning_rate: 3.0e-4
+  gamma: 0.99
+  env_kwargs: {terminate_on_success: true}

@@ -50,3 +50,11 @@ TORO/Reach-v1:  # tuned for few env steps: the machine gives about 10-15 env ste
   gamma: 0.95
   tau: 0.02
   env_kwargs: {}
+TORO/GraspClutter-v0:  # as GraspReposition-v0 (not tuned for the cluttered task)
+  policy: MlpPolicy
+  n_timesteps: 1000000
+  learning_rate: 3.0e-4
+  buffer_size: 1000000
+  batch_size: 256
+  learning_starts: 10000
+  env_kwargs: {terminate_on_success: true}
