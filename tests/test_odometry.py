@@ -16,6 +16,8 @@ from toro_envs.spatial import matrix_to_se2, se2_to_matrix
 SLIP = 2e-3
 #: ... and turns [rad].
 YAW_SLIP = 2e-3
+#: Env steps a walk may take beyond its plan: settling (<= 3 s) and one corrective walk [env steps].
+WALK_END_STEPS = 400
 
 
 def _errors(env: ToroEnv) -> tuple[float, float]:
@@ -39,7 +41,10 @@ def test_odometry_drift_stays_within_its_bound_over_a_short_walk() -> None:
     goal = matrix_to_se2(se2_to_matrix(*env.base_se2()) @ se2_to_matrix(0.6, 0.0, np.pi / 4))
     env.before_step(Command(env.targets, base_goal=goal))
     worst = 0.0
-    for _ in range(int(np.ceil(env.locomotion.plan.duration / env.dt)) + 10):
+    # the planned steps, then the walk's settling and its correction from the measured feet
+    for _ in range(int(np.ceil(env.locomotion.plan.duration / env.dt)) + WALK_END_STEPS):
+        if env.locomotion.status != "walking":
+            break
         _, _, terminated, _, _ = env.step(action)
         assert not terminated
         pos, yaw = _errors(env)
