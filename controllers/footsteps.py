@@ -597,11 +597,14 @@ class _Walk:
         return _Draft(not reason, reason, tuple(self.steps) if not reason else (), np.array(path), planner,
                       blocked_by=self.blocked_by)
 
-    def body_violation(self, frame: np.ndarray) -> str:
+    def body_violation(self, frame: np.ndarray, stance: np.ndarray, landing: np.ndarray) -> str:
         """Which body the walking frame's move to ``frame`` brings too close to its obstacles ("" if none):
-        below its clearance, or closer than it already was when it started inside it."""
+        below its clearance, or closer than it already was when it started inside it. Checked along
+        the frame's move and at the pose midway between the soles after the step (``stance``,
+        ``landing``; where the pelvis stands in the double support that follows)."""
+        between = _mid_pose(np.array([stance, landing]))
         for body, now in zip(self.bodies, self.body_gaps, strict=True):
-            gap = body.sweep_gap(self.frame, frame)
+            gap = min(body.sweep_gap(self.frame, frame), body.gap(between))
             if gap < min(body.clearance, now) - _TOL:
                 return f"{body.name} would pass {gap:.3f} m from an obstacle (clearance {body.clearance} m)"
         return ""
@@ -758,8 +761,9 @@ class _Walk:
                     stance, self.feet[self.side], landing)
                 if why:
                     continue
-                why = self.p.obstacle_violation(self.feet[self.side], landing, self.obstacles,
-                                                self.start_clearance[self.side]) or self.body_violation(frame)
+                why = (self.p.obstacle_violation(self.feet[self.side], landing, self.obstacles,
+                                                 self.start_clearance[self.side])
+                       or self.body_violation(frame, stance, landing))
                 if why:
                     hit = True
                     continue
