@@ -22,8 +22,10 @@ if TYPE_CHECKING:
     from expert.grasps import HandSpec
     from expert.ik import IKSolver
     from expert.perception import ParsedScene, Plane, Primitive
+    from expert.perception.tags import TagDetector
     from expert.planning import ChainPlanner, SceneCollisionChecker, WholeBodyKinematics
     from expert.selection import HandSpheres
+    from expert.stages.localize import TableEstimate
     from reachability import CapabilityMap
     from toro_envs.readout import RobotReadout
     from toro_envs.robot import Robot
@@ -44,6 +46,8 @@ class EpisodeLog:
     grasps_reachable: int = 0
     grasps_executable: int = 0
     perception_s: float = 0.0
+    localize_s: float = 0.0  # finding the table's tag (images, detection)
+    sightings: int = 0  # times the table's tag was found
     planning_s: float = 0.0
     rank_bases_s: float = 0.0
     wall_s: float = 0.0
@@ -66,6 +70,7 @@ class ExpertParts:
         spheres: the open hand's sphere model in its TCP frame (collision checks).
         thumb_y: the thumb's closing plane y_tcp in the TCP frame [m] (negative).
         thumb_offset: the most a grasp is moved toward the thumb's side [m].
+        tags: the AprilTag detector (made once: :mod:`expert.stages.localize`).
     """
 
     config: ExpertConfig
@@ -75,6 +80,7 @@ class ExpertParts:
     spheres: HandSpheres
     thumb_y: float
     thumb_offset: float
+    tags: TagDetector
 
 
 @dataclass(frozen=True)
@@ -111,7 +117,9 @@ class EpisodeContext:
         tools: the planning structures of this scene.
         log: the episode's row, filled as it goes.
         rng: the episode's generator (IK restarts, escapes from the planner's clearance).
-        table: the table's stored semantic information (``info["table"]`` at reset).
+        table_estimate: what the expert knows of the table (stored semantics, last sighting).
+        table: the table's semantics in the controller's frame from the last sighting of its tag
+            (:func:`expert.stages.localize.localize`); None before the first.
         obs, info: the last observation and ``info``.
         task: the task's naming of its target (``info["task"]`` at reset: ``kind``, ``colour``,
             ``text``, ``description``), or None: the target is the object nearest the work area.
@@ -131,6 +139,7 @@ class EpisodeContext:
         closed_at: the hand pose where the hand closed in the current attempt, or None.
         retreated: the arm went back to its start posture once to look again.
         refusals: relocations the env refused (they do not count).
+        refused_bases: bases (x, y, yaw) whose walk was refused (not asked for again).
     """
 
     env: Any
@@ -139,10 +148,11 @@ class EpisodeContext:
     tools: PlanningTools
     log: EpisodeLog
     rng: np.random.Generator
-    table: dict
+    table_estimate: TableEstimate
     obs: Any
     info: dict
     task: dict | None = None
+    table: dict | None = None
     gaze: np.ndarray | None = None
     home_q: np.ndarray | None = None
     done: bool = False
@@ -157,6 +167,7 @@ class EpisodeContext:
     closed_at: np.ndarray | None = None
     retreated: bool = False
     refusals: int = 0
+    refused_bases: list = field(default_factory=list)
 
     @property
     def config(self) -> ExpertConfig:

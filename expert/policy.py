@@ -5,17 +5,19 @@ The expert acts only through the env's public interface, exactly these parts of 
 
 * actions: ``wbc_setpoint`` dicts through ``env.step`` (``base_pose``/``relocate`` where
   ``env.action_space`` has them); ``env.reset(seed=...)``;
-* ``info``: ``info["table"]`` (the table's stored semantic information: frame, top shape and
-  size, candidate base poses), ``is_success``, ``termination``, ``relocation``; ``info["task"]``
-  where the task names its target (GraspClutter);
+* ``info``: ``info["table"]["name"]`` only (which table's stored semantics to load, relative to
+  its tag; never the table's true frame: the table is found by its tag, :mod:`expert.stages.localize`),
+  ``is_success``, ``termination``, ``relocation``; ``info["task"]`` where the task names its
+  target (GraspClutter);
 * ``u.head_pointcloud(None)`` (the head camera's full-resolution cloud; with a named target
-  ``u.head_pointcloud_colours(None)``, the same with each point's RGB) and ``u.gaze_point()``
-  (the work area in front of the right hand);
+  ``u.head_pointcloud_colours(None)``, the same with each point's RGB), ``u.head_rgb()`` (its
+  640 x 480 RGB image, for the tag) and ``u.gaze_point()`` (where the head looks at the start);
 * ``u.readout`` (:class:`toro_envs.readout.RobotReadout`, what the robot knows of itself): pelvis,
-  TCP and camera poses, chain joint angles, finger closure, the controller targets in force,
-  its own collision spheres, the sole corners, its configuration with objects unknown and the
-  planning model (robot and tables; the checker ignores the objects);
-* the env's settings: ``u.action_mode``, ``u.obs_mode``, ``u.dt``, ``u.gaze_xy`` and,
+  TCP and camera poses, its odometry's pose estimate, chain joint angles, finger closure, the
+  controller targets in force, its own collision spheres, the sole corners, its configuration
+  with objects unknown and the planning model (robot and tables; the checker ignores the objects);
+* the env's settings: ``u.action_mode``, ``u.obs_mode``, ``u.dt``, ``u.gaze_xy``,
+  ``u.positioning_error`` and,
   with relocation, ``u.relocate_settle``.
 
 It never reads the object's true pose; the observations it receives are not used beyond the
@@ -25,6 +27,9 @@ Stages of one episode, each a module of :mod:`expert.stages` over one documented
 :class:`~expert.context.EpisodeContext` (the table, the target and its parsed scene, the grasps
 failed from here, the plan failures, the last command sent, the log, ...):
 
+0. LOCALIZE (:mod:`~expert.stages.localize`; at the start and after every relocation): find the
+   table by its AprilTag in the head camera's RGB image (searching with the neck where it is not
+   where expected), its stored semantics placed by the tag; the odometry carries it in between.
 1. PERCEIVE (:mod:`~expert.stages.perceive`): look at the table's work area (then around the
    table top if nothing is found), fit primitives to the cloud with the robot's own body filtered
    out; the target is the one the task names (``info["task"]``, GraspClutter: kind and colour,
@@ -38,7 +43,8 @@ failed from here, the plan failures, the last command sent, the log, ...):
    support polygon.
 3. REPOSITION (:mod:`~expert.stages.reposition`; no reachable or no executable grasp): rank the
    table's candidate hip frames with Algorithm 1 over all non-colliding grasps, ask the env to
-   relocate there, and perceive again (bounded).
+   relocate there (a walk in v1: wait while it walks), localize the table again and perceive again
+   (bounded).
 4. ACT (:mod:`~expert.stages.act`): follow the planned motion to the pre-grasp, move in, close,
    lift, hold. Failed grasps are detected from proprioception and the next grasp is tried (the
    paper's future work, here done); when the arm then hides the object from the head camera, it
@@ -66,8 +72,9 @@ from expert.config import ExpertConfig
 from expert.context import EpisodeContext, EpisodeLog, ExpertParts, PlanningTools
 from expert.grasps import GraspSet, HandSpec
 from expert.hand import HandModel
+from expert.perception.tags import TagDetector
 from expert.selection import HandSpheres, Selection
-from expert.stages import act, command, perceive, plan, reposition
+from expert.stages import act, command, localize, perceive, plan, reposition
 from expert.stages.plan import GraspPlan
 from reachability import CapabilityMap
 
@@ -98,21 +105,24 @@ class GraspExpert:
             narrow_hand=(HandSpec.from_hand(hand, safe_edge_distance=config.fallback_safe_edge_distance)
                          if config.fallback_safe_edge_distance < config.safe_edge_distance else None),
             spheres=HandSpheres.from_model(hand), thumb_y=thumb_y,
-            thumb_offset=offset if config.thumb_offset is None else config.thumb_offset)
+            thumb_offset=offset if config.thumb_offset is None else config.thumb_offset, tags=TagDetector())
         self._tools: PlanningTools | None = None
 
     # ---------------------------------------------------------------- the episode
     def start(self, seed: int) -> EpisodeContext:
         """``env.reset(seed=seed)`` and the new episode's context (the planning structures are
-        built for the new scene)."""
+        built for the new scene), the table localized by its tag (``ctx.table`` None when not
+        found: ``ctx.log.failure`` says why)."""
         obs, info = self.env.reset(seed=seed)
         readout = self.env.unwrapped.readout
         if self._tools is None or self._tools.model is not readout.planning_model().model:
             self._tools = plan.planning_tools(readout)
         ctx = EpisodeContext(env=self.env, readout=readout, parts=self.parts, tools=self._tools,
-                             log=EpisodeLog(seed=seed), rng=np.random.default_rng(seed), table=info["table"],
-                             obs=obs, info=info, task=info.get("task"))
-        ctx.gaze, ctx.home_q = perceive.work_point(ctx), command.chain_q(ctx)
+                             log=EpisodeLog(seed=seed), rng=np.random.default_rng(seed),
+                             table_estimate=localize.TableEstimate.from_info(info), obs=obs, info=info,
+                             task=info.get("task"))
+        ctx.gaze, ctx.home_q = self.env.unwrapped.gaze_point(), command.chain_q(ctx)  # where the head looks
+        localize.localize(ctx)
         return ctx
 
     def run(self, seed: int) -> EpisodeLog:
@@ -126,6 +136,8 @@ class GraspExpert:
     def cycle(self, ctx: EpisodeContext) -> bool:
         """One perceive - plan - (reposition | act) cycle; False when the episode ends here."""
         log, cfg = ctx.log, ctx.config
+        if ctx.table is None:  # the table was not found (the failure says why)
+            return False
         # ============================== PERCEIVE ==============================
         primitive, scene = perceive.perceive(ctx)
         if ctx.done:
@@ -187,9 +199,16 @@ class GraspExpert:
         ctx.failed.clear()
         if not reposition.relocate(ctx, base):
             return False
-        if ctx.info.get("relocation") == "refused" and ctx.refusals < cfg.max_relocations:
-            # The positioning error drawn would have put the robot into the table: nothing
-            # moved, so this one does not count; the next request draws a new error.
+        if ctx.info.get("relocation") == "done":
+            # the paper's cycle: where the table is from here comes from its tag, not the odometry
+            return localize.localize(ctx)
+        if str(ctx.info.get("relocation")).startswith("refused") and ctx.refusals < cfg.max_relocations:
+            # v0: the positioning error drawn would have put the robot into the table; v1: the walk
+            # was refused (its reason follows the colon). Nothing moved, so this one does not
+            # count; the next request draws a new error (v0) or asks for another base (a walk's
+            # refusal does not change by asking again).
+            if not ctx.env.unwrapped.positioning_error > 0:
+                ctx.refused_bases.append(np.asarray(base, float))
             ctx.refusals += 1
             log.relocations -= 1
         return True

@@ -13,14 +13,19 @@ import numpy as np
 from expert.context import EpisodeContext
 from expert.perception import ParsedScene, Primitive, parse_scene
 from expert.stages import command
+from toro_envs.spatial import se2_to_matrix
 
 #: Points closer than this to one of the robot's own collision spheres are the robot [m].
 SELF_FILTER_MARGIN = 0.03
 
 
 def work_point(ctx: EpisodeContext) -> np.ndarray:
-    """The table top in front of the right hand (where the env's head looks by default)."""
-    return ctx.env.unwrapped.gaze_point()
+    """The table top in front of the right hand (the env's ``gaze_xy`` in the pelvis frame, at the
+    height of the localized table's top)."""
+    base = se2_to_matrix(*ctx.readout.base_se2())
+    point = base[:3, :3] @ np.array([*ctx.env.unwrapped.gaze_xy, 0.0]) + base[:3, 3]
+    point[2] = ctx.table["height"]
+    return point
 
 
 def gaze_points(ctx: EpisodeContext) -> list[np.ndarray]:

@@ -51,10 +51,19 @@ def choose_base(ctx: EpisodeContext, grasps: GraspSet, selection: Selection,
     for j in np.argsort(-d):  # the best frame that is not where the robot already stands
         if d[j] <= 0:
             return None
-        if (np.linalg.norm(cands[j, :2] - here[:2]) > SAME_BASE_DISTANCE
-                or abs(np.cos(cands[j, 2] - here[2]) - 1) > SAME_BASE_TURN):
+        if not same_base(cands[j], here) and not refused(ctx, cands[j]):
             return cands[j]
     return None
+
+
+def same_base(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether two bases (x, y, yaw) are the same (:data:`SAME_BASE_DISTANCE`, :data:`SAME_BASE_TURN`)."""
+    return bool(np.linalg.norm(a[:2] - b[:2]) <= SAME_BASE_DISTANCE and abs(np.cos(a[2] - b[2]) - 1) <= SAME_BASE_TURN)
+
+
+def refused(ctx: EpisodeContext, base: np.ndarray) -> bool:
+    """Whether a walk to ``base`` was refused in this episode."""
+    return any(same_base(base, r) for r in ctx.refused_bases)
 
 
 def nearest_base(ctx: EpisodeContext, cands: np.ndarray) -> np.ndarray | None:
@@ -68,14 +77,20 @@ def nearest_base(ctx: EpisodeContext, cands: np.ndarray) -> np.ndarray | None:
     work = np.array([se2_to_matrix(*c)[:2, :2] @ gaze_xy + c[:2] for c in cands])
     dist = np.linalg.norm(work - ctx.target.pose[:2, 3], axis=1)
     for j in np.argsort(dist):
-        if np.linalg.norm(cands[j, :2] - here[:2]) > SAME_BASE_DISTANCE:
+        if np.linalg.norm(cands[j, :2] - here[:2]) > SAME_BASE_DISTANCE and not refused(ctx, cands[j]):
             return cands[j]
     return None
 
 
 def relocate(ctx: EpisodeContext, base: np.ndarray) -> bool:
-    """Asks the env to relocate the base to ``base`` (x, y, yaw), holding the hand and the chain;
-    False once the episode is over (``info["relocation"]`` says whether the env moved)."""
+    """Asks the env to relocate the base to ``base`` (x, y, yaw), holding the hand and the chain, and
+    waits while it walks (``info["relocation"] == "walking"``, v1); False once the episode is over
+    (``info["relocation"]`` says whether the env moved: ``"done"``, ``"refused..."``, ``"fell"``)."""
     ctx.gaze = work_point(ctx)
     hand, posture = command.hand_target(ctx), command.chain_q(ctx)
-    return command.step(ctx, command.setpoint(ctx, hand, posture, relocate=np.asarray(base, float)))
+    if not command.step(ctx, command.setpoint(ctx, hand, posture, relocate=np.asarray(base, float))):
+        return False
+    while ctx.info.get("relocation") == "walking":
+        if not command.hold(ctx, 1):
+            return False
+    return True
