@@ -1,0 +1,86 @@
+"""The expert finds the table by its AprilTag (issue 15): in the real renderer and detector, never
+from the env's true table frame; a tag it cannot see gives "table not found" with the reason."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+
+import toro_envs  # noqa: F401  (registers the ids)
+from expert.config import ExpertConfig
+from expert.policy import GraspExpert
+from toro_envs.envs.base import TableSemantics
+from toro_envs.spatial import matrix_to_se2, se2_to_matrix
+
+#: Tolerance of the localized table frame against the truth [m], [deg] (bench_tags: <= 2 mm at 1.5 m).
+POS_TOL, YAW_TOL_DEG = 0.01, 1.0
+#: Timing columns of a log (they differ between runs).
+TIMES = ("perception_s", "planning_s", "rank_bases_s", "localize_s", "wall_s")
+
+
+def _make() -> gym.Env:
+    return gym.make("TORO/GraspReposition-v0", obs_mode="pointcloud", action_mode="wbc_setpoint", camera_fps=None)
+
+
+class _MovedTable(gym.Wrapper):
+    """Reports a table frame (and bases, marker) 0.5 m and 0.3 rad away from the truth in ``info``."""
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        t = dict(info["table"])
+        off = se2_to_matrix(0.5, -0.3, 0.3)
+        t["frame"], t["marker"] = off @ t["frame"], off @ t["marker"]
+        t["base_candidates"] = np.array([matrix_to_se2(off @ se2_to_matrix(*b)) for b in t["base_candidates"]])
+        return obs, {**info, "table": TableSemantics(**t)}
+
+
+class _HiddenTag(gym.Wrapper):
+    """The table's tag sunk under the table top after every reset (nothing of it can be seen)."""
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        u = self.env.unwrapped
+        u.model.geom_pos[u.model.geom("table_tag").id, 2] -= 0.2
+        mujoco.mj_forward(u.model, u.data)
+        return obs, info
+
+
+def test_expert_finds_the_table_by_its_tag() -> None:
+    """The table frame and candidate bases from the tag in the 640 x 480 head image lie within
+    POS_TOL / YAW_TOL_DEG of the truth."""
+    env = _make()
+    ctx = GraspExpert(env).start(4)
+    truth = env.unwrapped.table_info()
+    assert ctx.table is not None and ctx.log.sightings == 1
+    err = np.linalg.inv(truth["frame"]) @ ctx.table["frame"]
+    assert np.linalg.norm(err[:3, 3]) < POS_TOL
+    assert abs(np.degrees(np.arctan2(err[1, 0], err[0, 0]))) < YAW_TOL_DEG
+    assert np.allclose(ctx.table["base_candidates"][:, :2], truth["base_candidates"][:, :2], atol=POS_TOL)
+    assert abs(ctx.table["height"] - truth["height"]) < POS_TOL
+    env.close()
+
+
+def test_expert_uses_no_true_table_pose() -> None:
+    """With the true table pose in ``info`` moved far away, the expert's episode (bounded) is the
+    same, row for row: it reads only the table's name."""
+    logs = []
+    for env in (_make(), _MovedTable(_make())):
+        logs.append(dataclasses.asdict(GraspExpert(env, ExpertConfig(max_steps=150)).run(4)))
+        env.close()
+    for log in logs:
+        for k in TIMES:
+            log.pop(k)
+    assert logs[0] == logs[1]
+    assert logs[0]["sightings"] >= 1
+
+
+def test_hidden_tag_gives_table_not_found() -> None:
+    """A tag that cannot be seen: the head searches, then the episode ends with the reason."""
+    env = _HiddenTag(_make())
+    log = GraspExpert(env).run(4)
+    assert not log.success and log.sightings == 0 and log.attempts == 0
+    assert log.failure == "table not found: no tag36h11 tag in the image", log.failure
+    env.close()
