@@ -60,6 +60,7 @@ def test_expert_finds_the_table_by_its_tag() -> None:
     assert abs(np.degrees(np.arctan2(err[1, 0], err[0, 0]))) < YAW_TOL_DEG
     assert np.allclose(ctx.table["base_candidates"][:, :2], truth["base_candidates"][:, :2], atol=POS_TOL)
     assert abs(ctx.table["height"] - truth["height"]) < POS_TOL
+    assert env.unwrapped.head_rgb().shape == (480, 640, 3)  # the Xtion's colour resolution
     env.close()
 
 
