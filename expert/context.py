@@ -140,6 +140,7 @@ class EpisodeContext:
         retreated: the arm went back to its start posture once to look again.
         refusals: relocations the env refused (they do not count).
         refused_bases: bases (x, y, yaw) whose walk was refused (not asked for again).
+        last_refusal: the last refused walk's status (``"refused: <reason>"``), or None.
     """
 
     env: Any
@@ -168,6 +169,7 @@ class EpisodeContext:
     retreated: bool = False
     refusals: int = 0
     refused_bases: list = field(default_factory=list)
+    last_refusal: str | None = None
 
     @property
     def config(self) -> ExpertConfig:

@@ -189,11 +189,13 @@ class GraspExpert:
             log.failure = "no reachable grasp" if not len(selection.order) else "no executable grasp"
             return False
         if log.relocations >= cfg.max_relocations:
-            log.failure = "no executable grasp after repositioning"
+            log.failure = ("no executable grasp after repositioning" if ctx.last_refusal is None
+                           else f"no executable grasp; the last walk {ctx.last_refusal}")
             return False
         base = self.choose_base(ctx, grasps, selection)
         if base is None:
-            log.failure = "no base with reachable grasps"
+            log.failure = ("no base with reachable grasps" if ctx.last_refusal is None
+                           else f"no base with reachable grasps left; the last walk {ctx.last_refusal}")
             return False
         log.relocations += 1
         ctx.failed.clear()
@@ -202,13 +204,14 @@ class GraspExpert:
         if ctx.info.get("relocation") == "done":
             # the paper's cycle: where the table is from here comes from its tag, not the odometry
             return localize.localize(ctx)
-        if str(ctx.info.get("relocation")).startswith("refused") and ctx.refusals < cfg.max_relocations:
+        status = str(ctx.info.get("relocation"))
+        if status.startswith("refused") and not ctx.env.unwrapped.positioning_error > 0:
+            ctx.refused_bases.append(np.asarray(base, float))  # a walk's refusal stays: ask for another base
+            ctx.last_refusal = status
+        if status.startswith("refused") and ctx.refusals < cfg.max_relocations:
             # v0: the positioning error drawn would have put the robot into the table; v1: the walk
             # was refused (its reason follows the colon). Nothing moved, so this one does not
-            # count; the next request draws a new error (v0) or asks for another base (a walk's
-            # refusal does not change by asking again).
-            if not ctx.env.unwrapped.positioning_error > 0:
-                ctx.refused_bases.append(np.asarray(base, float))
+            # count; the next request draws a new error (v0) or asks for another base.
             ctx.refusals += 1
             log.relocations -= 1
         return True

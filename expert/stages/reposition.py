@@ -15,12 +15,14 @@ from expert.grasps import GraspSet
 from expert.selection import Selection
 from expert.stages import command
 from expert.stages.perceive import work_point
-from toro_envs.spatial import se2_to_matrix
+from toro_envs.spatial import matrix_to_se2, se2_to_matrix
 
 #: A candidate base nearer than this to the robot's base is where it stands [m].
 SAME_BASE_DISTANCE = 0.05
 #: ... and so is one turned less than this from it, as 1 - cos(yaw difference) [1].
 SAME_BASE_TURN = 0.01
+#: A walk refused where the robot stands is asked for again after a walk this far back [m].
+BACK_OFF = 0.3
 
 
 def choose_base(ctx: EpisodeContext, grasps: GraspSet, selection: Selection,
@@ -85,7 +87,24 @@ def nearest_base(ctx: EpisodeContext, cands: np.ndarray) -> np.ndarray | None:
 def relocate(ctx: EpisodeContext, base: np.ndarray) -> bool:
     """Asks the env to relocate the base to ``base`` (x, y, yaw), holding the hand and the chain, and
     waits while it walks (``info["relocation"] == "walking"``, v1); False once the episode is over
-    (``info["relocation"]`` says whether the env moved: ``"done"``, ``"refused..."``, ``"fell"``)."""
+    (``info["relocation"]`` says whether the env moved: ``"done"``, ``"refused..."``, ``"fell"``).
+    A walk refused with a reason (v1) is asked for again once after a walk of :data:`BACK_OFF` back."""
+    if not _move(ctx, base):
+        return False
+    if str(ctx.info.get("relocation")).startswith("refused:"):
+        # A walk refused at the table (no first step clear of it): step back from the table first,
+        # then ask again from there (the footstep planner routes around the table).
+        back = matrix_to_se2(se2_to_matrix(*ctx.readout.base_se2()) @ se2_to_matrix(-BACK_OFF, 0.0, 0.0))
+        if not _move(ctx, back):
+            return False
+        if ctx.info.get("relocation") == "done" and not _move(ctx, base):
+            return False
+    return True
+
+
+def _move(ctx: EpisodeContext, base: np.ndarray) -> bool:
+    """One relocation request to ``base`` (x, y, yaw), waiting while it walks; False once the
+    episode is over."""
     ctx.gaze = work_point(ctx)
     hand, posture = command.hand_target(ctx), command.chain_q(ctx)
     if not command.step(ctx, command.setpoint(ctx, hand, posture, relocate=np.asarray(base, float))):
