@@ -42,7 +42,7 @@ from toro_envs.provenance import provenance
 
 #: Columns of ``results.csv`` that measure time spent [s]: they differ between runs of the same
 #: episodes (load, machine); every other column is the same for the same seeds.
-TIMING_COLUMNS = ("perception_s", "planning_s", "rank_bases_s", "wall_s")
+TIMING_COLUMNS = ("perception_s", "planning_s", "rank_bases_s", "localize_s", "wall_s")
 
 
 def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
