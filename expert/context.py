@@ -140,7 +140,7 @@ class EpisodeContext:
         retreated: the arm went back to its start posture once to look again.
         refusals: relocations the env refused (they do not count).
         refused_bases: bases (x, y, yaw) whose walk was refused (not asked for again).
-        last_refusal: the last refused walk's status (``"refused: <reason>"``), or None.
+        last_refusal: the last refused walk, ``"refused: <info['relocation_refusal']>"``, or None.
     """
 
     env: Any

@@ -207,7 +207,7 @@ class GraspExpert:
         status = str(ctx.info.get("relocation"))
         if status.startswith("refused") and not ctx.env.unwrapped.positioning_error > 0:
             ctx.refused_bases.append(np.asarray(base, float))  # a walk's refusal stays: ask for another base
-            ctx.last_refusal = status
+            ctx.last_refusal = f"refused: {ctx.info.get('relocation_refusal', '')}"
         if status.startswith("refused") and ctx.refusals < cfg.max_relocations:
             # v0: the positioning error drawn would have put the robot into the table; v1: the walk
             # was refused (its reason follows the colon). Nothing moved, so this one does not

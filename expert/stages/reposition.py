@@ -88,10 +88,11 @@ def relocate(ctx: EpisodeContext, base: np.ndarray) -> bool:
     """Asks the env to relocate the base to ``base`` (x, y, yaw), holding the hand and the chain, and
     waits while it walks (``info["relocation"] == "walking"``, v1); False once the episode is over
     (``info["relocation"]`` says whether the env moved: ``"done"``, ``"refused..."``, ``"fell"``).
-    A walk refused with a reason (v1) is asked for again once after a walk of :data:`BACK_OFF` back."""
+    A refused walk (v1; the reason in ``info["relocation_refusal"]``) is asked for again once after a
+    walk of :data:`BACK_OFF` back."""
     if not _move(ctx, base):
         return False
-    if str(ctx.info.get("relocation")).startswith("refused:"):
+    if ctx.info.get("relocation") == "refused" and not ctx.env.unwrapped.positioning_error > 0:
         # A walk refused at the table (no first step clear of it): step back from the table first,
         # then ask again from there (the footstep planner routes around the table).
         back = matrix_to_se2(se2_to_matrix(*ctx.readout.base_se2()) @ se2_to_matrix(-BACK_OFF, 0.0, 0.0))
