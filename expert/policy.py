@@ -122,7 +122,10 @@ class GraspExpert:
                              table_estimate=localize.TableEstimate.from_info(info), obs=obs, info=info,
                              task=info.get("task"))
         ctx.gaze, ctx.home_q = self.env.unwrapped.gaze_point(), command.chain_q(ctx)  # where the head looks
-        localize.localize(ctx)
+        if self.config.find_table:
+            localize.localize(ctx)
+        else:
+            ctx.table = info["table"]
         return ctx
 
     def run(self, seed: int) -> EpisodeLog:
@@ -201,7 +204,7 @@ class GraspExpert:
         ctx.failed.clear()
         if not reposition.relocate(ctx, base):
             return False
-        if ctx.info.get("relocation") == "done":
+        if ctx.info.get("relocation") == "done" and cfg.find_table:
             # the paper's cycle: where the table is from here comes from its tag, not the odometry
             return localize.localize(ctx)
         status = str(ctx.info.get("relocation"))

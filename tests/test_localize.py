@@ -52,7 +52,7 @@ def test_expert_finds_the_table_by_its_tag() -> None:
     """The table frame and candidate bases from the tag in the 640 x 480 head image lie within
     POS_TOL / YAW_TOL_DEG of the truth."""
     env = _make()
-    ctx = GraspExpert(env).start(4)
+    ctx = GraspExpert(env, ExpertConfig(find_table=True)).start(4)
     truth = env.unwrapped.table_info()
     assert ctx.table is not None and ctx.log.sightings == 1
     err = np.linalg.inv(truth["frame"]) @ ctx.table["frame"]
@@ -69,7 +69,7 @@ def test_expert_uses_no_true_table_pose() -> None:
     same, row for row: it reads only the table's name."""
     logs = []
     for env in (_make(), _MovedTable(_make())):
-        logs.append(dataclasses.asdict(GraspExpert(env, ExpertConfig(max_steps=150)).run(4)))
+        logs.append(dataclasses.asdict(GraspExpert(env, ExpertConfig(max_steps=150, find_table=True)).run(4)))
         env.close()
     for log in logs:
         for k in TIMES:
@@ -81,7 +81,7 @@ def test_expert_uses_no_true_table_pose() -> None:
 def test_hidden_tag_gives_table_not_found() -> None:
     """A tag that cannot be seen: the head searches, then the episode ends with the reason."""
     env = _HiddenTag(_make())
-    log = GraspExpert(env).run(4)
+    log = GraspExpert(env, ExpertConfig(find_table=True)).run(4)
     assert not log.success and log.sightings == 0 and log.attempts == 0
     assert log.failure == "table not found: no tag36h11 tag in the image", log.failure
     env.close()
