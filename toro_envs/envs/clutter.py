@@ -16,13 +16,11 @@ from toro_envs.scene import (
     OBJECT_COLOURS,
     OBJECT_KINDS,
     ObjectSpec,
-    SceneConfig,
     TableInfo,
-    load_table,
     place_on_table,
 )
 from toro_envs.sensors import HeadCamera, fixed_size
-from toro_envs.spatial import matrix_to_se2, rot_z, se2_to_matrix
+from toro_envs.spatial import rot_z
 
 #: Where the target may lie, in the pelvis frame of one candidate base [m] (x ahead, y left): the
 #: right hand's reach zone at table height grown toward the far side (``REACH_ZONE`` of the other
@@ -138,21 +136,12 @@ class GraspClutterEnv(GraspRepositionEnv):
         return space
 
     # --- scene ----------------------------------------------------------------------------------
-    def _scene_config(self, rng: np.random.Generator) -> tuple[SceneConfig, np.ndarray]:
-        name, height, pose = self._sample_table(rng)
-        info = load_table(name)
-        frame = se2_to_matrix(*pose, z=height)
-        object_base = int(rng.integers(len(info.base_candidates)))
-        self.object_spec = self._target(rng, info, frame, info.base_candidates[object_base])
+    def _scene_objects(self, rng: np.random.Generator, info: TableInfo, frame: np.ndarray,
+                       base: np.ndarray) -> tuple[ObjectSpec, ...]:
+        """The named target (placed for ``base``), then its neighbours."""
+        self.object_spec = self._target(rng, info, frame, base)
         self.neighbour_specs = self._neighbours(rng, info, frame, self.object_spec)
-        bases = np.array([matrix_to_se2(frame @ se2_to_matrix(*b)) for b in info.base_candidates])
-        start = self._choose_start(rng, bases, object_base)
-        if "start_base" in self._options:
-            start = int(self._options["start_base"])
-            if not 0 <= start < len(bases):
-                raise ValueError(f"options['start_base'] must be a candidate index in [0, {len(bases) - 1}]")
-        objects = (self.object_spec, *self.neighbour_specs)
-        return SceneConfig(table=name, table_pose=pose, table_height=height, objects=objects), bases[start]
+        return (self.object_spec, *self.neighbour_specs)
 
     @staticmethod
     def _fixed(spec: dict, frame: np.ndarray, where: str) -> ObjectSpec:

@@ -346,15 +346,22 @@ class GraspEnv(TableTopEnv):
         info: TableInfo = load_table(name)
         frame = se2_to_matrix(*pose, z=height)
         object_base = int(rng.integers(len(info.base_candidates))) if self.random_object_base else 0
-        self.object_spec = self._sample_object(rng, info, frame, info.base_candidates[object_base])
+        objects = self._scene_objects(rng, info, frame, info.base_candidates[object_base])
         bases = np.array([matrix_to_se2(frame @ se2_to_matrix(*b)) for b in info.base_candidates])
         start = self._choose_start(rng, bases, object_base)
         if "start_base" in self._options:
             start = int(self._options["start_base"])
             if not 0 <= start < len(bases):
                 raise ValueError(f"options['start_base'] must be a candidate index in [0, {len(bases) - 1}]")
-        config = SceneConfig(table=name, table_pose=pose, table_height=height, objects=(self.object_spec,))
+        config = SceneConfig(table=name, table_pose=pose, table_height=height, objects=objects)
         return config, bases[start]
+
+    def _scene_objects(self, rng: np.random.Generator, info: TableInfo, frame: np.ndarray,
+                       base: np.ndarray) -> tuple[ObjectSpec, ...]:
+        """The episode's objects on the table (the task's object first, set as ``object_spec``),
+        placed for the candidate ``base`` (x, y, yaw in the table frame)."""
+        self.object_spec = self._sample_object(rng, info, frame, base)
+        return (self.object_spec,)
 
     def _reset_task(self, rng: np.random.Generator) -> None:
         m = self.model
