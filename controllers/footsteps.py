@@ -429,13 +429,13 @@ class FootstepPlanner:
         then none of ``approach``) where the feet or a body would not be clear (a goal that faces
         away from an obstacle has it behind).
         """
-        turn = abs(float(wrap_angle(goal[2] - _mid_pose(start)[2])))
+        turn = abs(float(wrap_angle(goal[2] - mid_pose(start)[2])))
         if bodies and turn > self.limits.yaw and not _turn_clear(goal, bodies):
             for extra in np.arange(0.0, _APPROACH_EXTRA + 1e-9, _APPROACH_STEP):
                 pose = _compose(goal, np.array([-(self.approach + extra), 0.0, 0.0]))
                 if _turn_clear(pose, bodies):
                     return pose
-        behind = min(self.approach, max(-_relative(goal, _mid_pose(start))[0], 0.0))
+        behind = min(self.approach, max(-_relative(goal, mid_pose(start))[0], 0.0))
         for share in _APPROACH_SHARES:
             pose = _compose(goal, np.array([-share * behind, 0.0, 0.0]))
             if not self._goal_refusal(pose, obstacles, bodies):
@@ -575,7 +575,7 @@ class _Walk:
                                 for side in SIDES}
         self.steps: list[Footstep] = []
         self.blocked_by = ""
-        self.side = self._first_side(_mid_pose(start), first_target, first_yaw)
+        self.side = self._first_side(mid_pose(start), first_target, first_yaw)
         # the walking frame puts the stance (non-swinging) sole at its nominal place
         half = _side_sign(self.side) * 0.5 * self.lim.separation
         self.frame = _compose(self.feet[_other(self.side)], np.array([0.0, half, 0.0]))
@@ -602,7 +602,7 @@ class _Walk:
         below its clearance, or closer than it already was when it started inside it. Checked along
         the frame's move and at the pose midway between the soles after the step (``stance``,
         ``landing``; where the pelvis stands in the double support that follows)."""
-        between = _mid_pose(np.array([stance, landing]))
+        between = mid_pose(np.array([stance, landing]))
         for body, now in zip(self.bodies, self.body_gaps, strict=True):
             gap = min(body.sweep_gap(self.frame, frame), body.gap(between))
             if gap < min(body.clearance, now) - _TOL:
@@ -885,7 +885,7 @@ def _drop_collinear(points: np.ndarray, tol: float = 1e-3) -> np.ndarray:
     return np.array([*keep, points[-1]])
 
 
-def _mid_pose(feet: np.ndarray) -> np.ndarray:
+def mid_pose(feet: np.ndarray) -> np.ndarray:
     """The pelvis pose between two soles (2, 3): mid-point, mean yaw."""
     yaw = feet[1, 2] + 0.5 * float(wrap_angle(feet[0, 2] - feet[1, 2]))
     return np.array([0.5 * (feet[0, 0] + feet[1, 0]), 0.5 * (feet[0, 1] + feet[1, 1]), float(wrap_angle(yaw))])

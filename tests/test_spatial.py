@@ -82,3 +82,13 @@ def test_compose_se2_is_the_product_of_the_planar_poses() -> None:
         product = se2_to_matrix(*outer) @ se2_to_matrix(*p)
         np.testing.assert_allclose(se2_to_matrix(*c), product, atol=1e-12)  # yaw is not wrapped: compare poses
     assert np.array_equal(compose_se2(np.zeros(3), poses), poses)  # the identity keeps the poses bit for bit
+
+
+def test_mat_to_rotvec_matches_scipy():
+    """mat_to_rotvec inverts rotvec_to_mat for angles in [0, pi) and agrees with scipy."""
+    from toro_envs.spatial import mat_to_rotvec
+
+    rng = np.random.default_rng(4)
+    for r in [np.zeros(3), *rng.uniform(-1.7, 1.7, size=(50, 3))]:
+        m = rotvec_to_mat(r)
+        np.testing.assert_allclose(mat_to_rotvec(m), Rotation.from_matrix(m).as_rotvec(), atol=1e-9)

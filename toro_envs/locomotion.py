@@ -40,6 +40,7 @@ from controllers import (
     dcm_tracking_force,
 )
 from controllers.dcm import GRAVITY
+from controllers.footsteps import mid_pose
 from controllers.swing import SIDES
 from toro_envs.spatial import matrix_to_se2, rot_z, se2_to_matrix
 
@@ -323,12 +324,6 @@ def table_footprints(scene: Any, margin: float) -> list[np.ndarray]:
     return [local @ frame[:2, :2].T + frame[:2, 3]]
 
 
-def _mid_sole_pose(soles: np.ndarray) -> np.ndarray:
-    """The walking frame (x, y, yaw) between two planar sole poses (2, 3): mid-point, mean yaw."""
-    yaw = soles[1, 2] + 0.5 * float(np.angle(np.exp(1j * (soles[0, 2] - soles[1, 2]))))
-    return np.array([*soles[:, :2].mean(axis=0), yaw])
-
-
 class Walk:
     """The ``walk`` mode: TORO walks to the goal under the balancing controller, across env steps.
 
@@ -515,7 +510,7 @@ class Walk:
         mid = se2_to_matrix(*soles[:, :2].mean(axis=0), base[2])
         offset = np.linalg.solve(se2_to_matrix(*base), mid)
         feet_goal = matrix_to_se2(se2_to_matrix(*goal) @ offset)
-        bodies = body_clearances(env, _mid_sole_pose(soles), self.body_clearance)
+        bodies = body_clearances(env, mid_pose(soles), self.body_clearance)
         steps = self.planner.plan(soles[0], soles[1], feet_goal, self._obstacles, bodies)
         if not steps.ok:
             return f"refused: {steps.reason}"

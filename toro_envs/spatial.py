@@ -58,6 +58,14 @@ def rotvec_to_mat(r: np.ndarray) -> np.ndarray:
     return quat_to_mat(q)
 
 
+def mat_to_rotvec(rot: np.ndarray) -> np.ndarray:
+    """Rotation matrix (3, 3) -> rotation vector (3,) [rad] (axis times angle, angle in [0, pi])."""
+    quat, vec = np.empty(4), np.empty(3)
+    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(rot, dtype=float).ravel())
+    mujoco.mju_quat2Vel(vec, quat, 1.0)
+    return vec
+
+
 def rot_z(theta: float) -> np.ndarray:
     """Rotation (3, 3) by ``theta`` [rad] about z."""
     c, s = np.cos(theta), np.sin(theta)

@@ -28,17 +28,13 @@ from pathlib import Path
 
 import numpy as np
 
+from toro_envs.spatial import mat_to_rotvec
+
 #: ``up_first`` goes straight up while the TCP is below the table top plus this [m] ...
 UP_FIRST_CLEARANCE = 0.08
 #: ... and farther than this from the goal horizontally [m].
 UP_FIRST_RADIUS = 0.05
 POLICIES = ("zero", "random", "straight", "position", "up_first")
-
-
-def _rotvec(rot: np.ndarray) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
-
-    return Rotation.from_matrix(rot).as_rotvec()
 
 
 def scripted_action(env, policy: str, rng: np.random.Generator) -> np.ndarray:
@@ -51,7 +47,8 @@ def scripted_action(env, policy: str, rng: np.random.Generator) -> np.ndarray:
     tcp = u.data.site_xpos[u._tcp_site]
     a = np.zeros(7)
     a[:3] = np.clip((u.goal[:3, 3] - tcp) / u.hand_step, -1.0, 1.0)
-    a[3:6] = np.clip(_rotvec(u.goal[:3, :3] @ u.data.site_xmat[u._tcp_site].reshape(3, 3).T) / u.hand_rot_step, -1, 1)
+    rot_error = u.goal[:3, :3] @ u.data.site_xmat[u._tcp_site].reshape(3, 3).T
+    a[3:6] = np.clip(mat_to_rotvec(rot_error) / u.hand_rot_step, -1, 1)
     if policy == "position":
         a[3:6] = 0.0
     a[6] = -1.0  # hand open

@@ -23,7 +23,7 @@ from toro_envs.scene import (
     load_table,
     place_on_table,
 )
-from toro_envs.spatial import matrix_to_se2, quat_wxyz, rot_z, se2_to_matrix
+from toro_envs.spatial import mat_to_rotvec, matrix_to_se2, quat_wxyz, rot_z, se2_to_matrix
 
 #: Where the right hand works well at table height, in the pelvis frame [m] (x ahead, y left).
 REACH_ZONE = ((0.30, 0.45), (-0.30, -0.08))
@@ -211,7 +211,7 @@ class ReachEnv(TableTopEnv):
             mujoco.mj_kinematics(m, d)
             mujoco.mj_comPos(m, d)
             err = np.concatenate([goal[:3, 3] - d.site_xpos[self._tcp_site],
-                                  _rotvec(goal[:3, :3] @ d.site_xmat[self._tcp_site].reshape(3, 3).T)])
+                                  mat_to_rotvec(goal[:3, :3] @ d.site_xmat[self._tcp_site].reshape(3, 3).T)])
             if np.linalg.norm(err) < READY_IK_TOL:
                 break
             mujoco.mj_jacSite(m, d, jp, jr, self._tcp_site)
@@ -231,7 +231,7 @@ class ReachEnv(TableTopEnv):
             return goal
         d, tcp = self.data, self._tcp_site
         return np.concatenate([goal, self.goal[:3, 3] - d.site_xpos[tcp],
-                               _rotvec(self.goal[:3, :3] @ d.site_xmat[tcp].reshape(3, 3).T)])
+                               mat_to_rotvec(self.goal[:3, :3] @ d.site_xmat[tcp].reshape(3, 3).T)])
 
     def _errors(self) -> tuple[float, float]:
         d, tcp = self.data, self._tcp_site
@@ -255,14 +255,6 @@ class ReachEnv(TableTopEnv):
 def _palm_down(yaw: float) -> np.ndarray:
     """The TCP orientation with the palm down (z toward the floor), closing direction x horizontal at ``yaw``."""
     return np.array([[np.cos(yaw), np.sin(yaw), 0.0], [np.sin(yaw), -np.cos(yaw), 0.0], [0.0, 0.0, -1.0]])
-
-
-def _rotvec(rot: np.ndarray) -> np.ndarray:
-    """The rotation vector (axis times angle) [rad] of a rotation matrix."""
-    quat, vec = np.empty(4), np.empty(3)
-    mujoco.mju_mat2Quat(quat, rot.ravel())
-    mujoco.mju_quat2Vel(vec, quat, 1.0)
-    return vec
 
 
 class GraspEnv(TableTopEnv):
