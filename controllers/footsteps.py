@@ -99,8 +99,15 @@ class StepLimits:
         lateral: largest outward step beyond the nominal separation (landing sole |y|) [m].
         inward: how much closer than the nominal separation the landing sole may come (the feet of a
             turn in place come 7 mm closer at 0.35 rad) [m].
-        yaw: largest relative yaw of the landing sole to the stance sole [rad]. A turn by an angle
-            ``a`` in place then takes ``ceil(|a| / yaw) + 1`` steps (the last one closes the feet).
+        yaw: largest relative yaw of the landing sole to the stance sole [rad] of a step that moves
+            the walking frame (see :meth:`max_yaw`).
+        turn_yaw: largest relative yaw of a step that turns in place (the walking frame moves at most
+            ``turn_reach``) [rad]: a turn by an angle ``a`` in place takes ``ceil(|a| / turn_yaw) + 1``
+            steps (the last one closes the feet), 7 for 180 deg at 0.53 rad. The planner turns this
+            far only where the body's turning disc is clear of obstacles; next to a table a wide
+            first turn leaves the other foot no place to land (it keeps ``yaw`` there).
+        turn_reach: largest move of the walking frame (the mid-point between the soles, see
+            :meth:`max_yaw`) of a step that counts as turning in place [m].
         separation: nominal distance between the sole centres, feet side by side [m].
         min_gap: smallest distance between the two sole rectangles, whatever their yaw [m].
         max_steps: most steps of one plan.
@@ -112,13 +119,16 @@ class StepLimits:
     lateral: float = 0.10
     inward: float = 0.02
     yaw: float = 0.35
+    turn_yaw: float = 0.53
+    turn_reach: float = 0.03
     separation: float = 0.226
     min_gap: float = 0.03
     max_steps: int = 40
     sole_size: tuple[float, float] = SOLE_SIZE
 
     def __post_init__(self) -> None:
-        for name in ("forward", "backward", "lateral", "inward", "yaw", "separation", "min_gap"):
+        for name in ("forward", "backward", "lateral", "inward", "yaw", "turn_yaw", "turn_reach", "separation",
+                     "min_gap"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"StepLimits.{name} must be finite and >= 0, got {value!r}")
@@ -126,6 +136,9 @@ class StepLimits:
             raise ValueError("StepLimits.forward and StepLimits.yaw must be positive to make progress")
         if self.yaw >= math.pi / 2:
             raise ValueError(f"StepLimits.yaw must be below pi/2 rad, got {self.yaw!r}")
+        if not self.yaw <= self.turn_yaw < math.pi / 2:
+            raise ValueError(f"StepLimits.turn_yaw must lie in [yaw, pi/2) rad, got {self.turn_yaw!r} "
+                             f"(yaw {self.yaw!r})")
         if not (isinstance(self.max_steps, int) and self.max_steps >= 1):
             raise ValueError(f"StepLimits.max_steps must be an int >= 1, got {self.max_steps!r}")
         if len(self.sole_size) != 2 or min(self.sole_size) <= 0.0:
@@ -133,6 +146,24 @@ class StepLimits:
         if self.separation - self.inward <= self.sole_size[1] + self.min_gap:
             raise ValueError("StepLimits.separation - inward must exceed the sole width plus min_gap "
                              "(the feet would touch side by side)")
+
+    def max_yaw(self, frame_move: float) -> float:
+        """Largest relative yaw [rad] of a step whose walking frame moves ``frame_move`` [m]: ``turn_yaw``
+        for a turn in place (at most ``turn_reach``), else ``yaw``.
+
+        The walking frame of a step is the stance sole's nominal partner place before it and the
+        landing sole's after it (:func:`step_frame_move`)."""
+        return self.turn_yaw if frame_move <= self.turn_reach + _TOL else self.yaw
+
+
+def step_frame_move(stance: np.ndarray, landing: np.ndarray, side: str, separation: float) -> float:
+    """How far [m] a step of foot ``side`` from beside ``stance`` to ``landing`` (both (3,) sole poses)
+    moves the walking frame: from ``separation / 2`` beside the stance sole (toward the swing side)
+    to ``separation / 2`` beside the landing sole (toward the stance side)."""
+    half = np.array([0.0, _side_sign(side) * 0.5 * separation, 0.0])
+    before = _compose(stance, half)
+    after = _compose(landing, -half)
+    return math.hypot(after[0] - before[0], after[1] - before[1])
 
 
 @dataclass(frozen=True)
@@ -337,8 +368,9 @@ class FootstepPlanner:
         if lateral > lim.separation + lim.lateral + _TOL or lateral < lim.separation - lim.inward - _TOL:
             return (f"lateral distance {lateral:.3f} m outside [{lim.separation - lim.inward:.3f}, "
                     f"{lim.separation + lim.lateral:.3f}] (crossing or too wide)")
-        if abs(rel[2]) > lim.yaw + _TOL:
-            return f"relative yaw {rel[2]:.3f} rad beyond {lim.yaw}"
+        yaw = lim.max_yaw(step_frame_move(stance, landing, side, lim.separation))
+        if abs(rel[2]) > yaw + _TOL:
+            return f"relative yaw {rel[2]:.3f} rad beyond {yaw}"
         gap = polygon_distance(rectangle_corners(stance, lim.sole_size), rectangle_corners(landing, lim.sole_size))
         if gap < lim.min_gap - _TOL:
             return f"soles {gap:.3f} m apart, below min_gap {lim.min_gap}"
@@ -693,9 +725,10 @@ class _Walk:
             if len(self.steps) >= self.lim.max_steps:
                 return f"the walk needs more than max_steps = {self.lim.max_steps} steps"
             aim_at = self._carrot(target, final_yaw, keep_yaw)
-            dyaw = float(np.clip(wrap_angle(self._yaw_target(aim_at, final_yaw, keep_yaw) - self.frame[2]),
-                                 -self.lim.yaw, self.lim.yaw))
-            move, reached = self._frame_step(aim_at, dyaw)
+            move, reached = self._frame_step(aim_at, 0.0)
+            most = self._yaw_limit(move) if reached else self.lim.yaw
+            move[2] = dyaw = float(np.clip(wrap_angle(self._yaw_target(aim_at, final_yaw, keep_yaw) - self.frame[2]),
+                                           -most, most))
             reached = reached and aim_at is target
             yaw_left = 0.0 if final_yaw is None else abs(float(wrap_angle(final_yaw - self.frame[2] - dyaw)))
             if reached and not np.any(np.abs(move) > 1e-9):
@@ -705,6 +738,16 @@ class _Walk:
                 return reason
             if reached and not shortened and yaw_left < 1e-9:
                 return ""
+
+    def _yaw_limit(self, move: np.ndarray) -> float:
+        """Largest turn [rad] of the walking frame's ``move`` (3,) that reaches its target:
+        :meth:`StepLimits.max_yaw` of its translation (``turn_yaw`` for a turn in place) where the
+        frame's disc of ``body_radius`` is clear of the obstacles and every body could turn in place
+        (:func:`_turn_clear`), else ``yaw``. (Steps still on their way keep ``yaw``: where the
+        inward limit shortens them they would turn ahead of their travel.)"""
+        clear = (self.obstacles.point_distance(self.frame[:2]) >= self.p.body_radius
+                 and _turn_clear(self.frame, self.bodies))
+        return self.lim.max_yaw(float(np.hypot(move[0], move[1]))) if clear else self.lim.yaw
 
     def follow(self, route: np.ndarray) -> str:
         """Step along a polyline (K, 2) facing along it, until its end is one look-ahead away; "" or why not.

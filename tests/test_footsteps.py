@@ -44,7 +44,14 @@ def _check_walk(planner: FootstepPlanner, plan, obstacles=()):
         outward = rel[1] if step.side == "left" else -rel[1]
         assert -lim.backward - 1e-9 <= rel[0] <= lim.forward + 1e-9, (k, rel)
         assert lim.separation - lim.inward - 1e-9 <= outward <= lim.separation + lim.lateral + 1e-9, (k, rel)
-        assert abs(rel[2]) <= lim.yaw + 1e-9, (k, rel)
+        # a turn in place (the mid-point between the soles moves at most turn_reach) may turn turn_yaw
+        c, s = math.cos(stance[2]), math.sin(stance[2])
+        sign = 1.0 if step.side == "left" else -1.0
+        frame_before = stance[:2] + sign * 0.5 * lim.separation * np.array([-s, c])
+        c, s = math.cos(step.pose[2]), math.sin(step.pose[2])
+        frame_after = step.pose[:2] - sign * 0.5 * lim.separation * np.array([-s, c])
+        in_place = np.hypot(*(frame_after - frame_before)) <= lim.turn_reach + 1e-9
+        assert abs(rel[2]) <= (lim.turn_yaw if in_place else lim.yaw) + 1e-9, (k, rel)
         soles = [rectangle_corners(stance, lim.sole_size), rectangle_corners(step.pose, lim.sole_size)]
         assert polygon_distance(*soles) >= lim.min_gap - 1e-9, f"step {k}: soles too close"
         lift = before[step.foot]
@@ -105,6 +112,8 @@ def test_step_limits_are_validated():
         StepLimits(separation=0.12)
     with pytest.raises(ValueError, match="max_steps"):
         StepLimits(max_steps=0)
+    with pytest.raises(ValueError, match="turn_yaw"):
+        StepLimits(yaw=0.4, turn_yaw=0.3)
     with pytest.raises(ValueError, match="finite planar pose"):
         FootstepPlanner().plan(LEFT, RIGHT, np.array([1.0, np.nan, 0.0]))
 
@@ -139,18 +148,48 @@ def test_first_swing_foot_is_on_the_side_of_the_motion():
 
 
 def test_turn_in_place_takes_the_fewest_steps_the_yaw_limit_allows():
-    """180 deg in place: ceil(pi / yaw) frames of turn plus one closing step, never more.
-
-    With the default 0.35 rad that is 10 steps; 8 steps need yaw >= pi / 7 = 0.449 rad.
-    """
-    for yaw in (0.35, math.pi / 7 + 1e-6):
-        planner = FootstepPlanner(StepLimits(yaw=yaw))
-        plan = planner.plan(LEFT, RIGHT, np.array([0.0, 0.0, math.pi]))
-        _check_walk(planner, plan)
-        assert len(plan.steps) == math.ceil(math.pi / yaw) + 1
-        mids = plan.feet()[:, :, :2].mean(axis=1)
-        assert np.abs(mids).max() < 0.07  # it turns on the spot
+    """180 deg in place: ceil(pi / turn_yaw) frames of turn plus one closing step, never more (the
+    issue's goal: at most 8; the default 0.53 rad gives 7)."""
+    for turn_yaw in (0.35, math.pi / 7 + 1e-6, StepLimits().turn_yaw):
+        planner = FootstepPlanner(StepLimits(yaw=min(0.35, turn_yaw), turn_yaw=turn_yaw))
+        for goal_yaw in (math.pi, -math.pi + 1e-3):
+            plan = planner.plan(LEFT, RIGHT, np.array([0.0, 0.0, goal_yaw]))
+            _check_walk(planner, plan)
+            assert len(plan.steps) == math.ceil(abs(goal_yaw) / turn_yaw) + 1
+            mids = plan.feet()[:, :, :2].mean(axis=1)
+            assert np.abs(mids).max() < 0.03  # it turns on the spot (the soles' mean yaw differs by a step's turn)
     assert len(plan.steps) <= 8
+
+
+def _step_turns(plan) -> np.ndarray:
+    """Relative yaw [rad] of each step's landing sole to its stance sole."""
+    feet = plan.feet()
+    return np.array([abs(math.remainder(s.pose[2] - feet[k, 1 - s.foot, 2], 2 * math.pi))
+                     for k, s in enumerate(plan.steps)])
+
+
+def test_turns_on_the_way_and_near_a_table_keep_the_walking_yaw_limit():
+    """Only a turn in place in the open takes the in-place limit: turning while walking keeps ``yaw``,
+    and so does every step whose walking frame starts within the body's disc of a table (standing
+    2 cm from its edge a wide first turn leaves the other foot no place to land)."""
+    planner = FootstepPlanner()
+    lim = planner.limits
+    walking = planner.plan(LEFT, RIGHT, np.array([2.0, 0.5, math.pi]))
+    _check_walk(planner, walking)
+    assert lim.yaw - 1e-9 <= _step_turns(walking).max() <= lim.yaw + 1e-9
+    left, right = np.array([0.88, 0.113, 0.0]), np.array([0.88, -0.113, 0.0])
+    plan = planner.plan(left, right, np.array([0.3, 0.0, math.pi]), [TABLE_TOP])
+    _check_walk(planner, plan, [TABLE_TOP])
+    feet, turns = plan.feet(), _step_turns(plan)
+    near = []
+    for k, step in enumerate(plan.steps):
+        stance = feet[k, 1 - step.foot]
+        sign = 1.0 if step.side == "left" else -1.0
+        frame = stance[:2] + sign * 0.5 * lim.separation * np.array([-math.sin(stance[2]), math.cos(stance[2])])
+        near.append(point_polygon_distance(frame, convex_polygon(TABLE_TOP)) < planner.body_radius)
+    near = np.array(near)
+    assert near.any() and turns[near].max() <= lim.yaw + 1e-9
+    assert turns[~near].max() > lim.yaw + 0.1  # and it turns faster once clear of the table
 
 
 def test_straight_walk_reaches_a_quarter_metre_per_second():
