@@ -15,7 +15,9 @@ keeping that orientation. Here:
   path for the pelvis point to the intermediate pose (the shortest of a few RRT-Connect paths, each
   shortcut and smoothed by OMPL's simplifier, on the plane, keeping a disc of radius
   ``body_radius`` clear: the feet turn about the pelvis, so position alone decides), and the steps
-  follow it facing along it (aiming a look-ahead further on) before stage 2.
+  follow it facing along it (aiming a look-ahead further on) before stage 2. The path is
+  repeatable: OMPL is seeded from the path's inputs and each run has an iteration budget
+  (:mod:`controllers.ompl_seeding`), so the same feet, goal and obstacles give the same footsteps.
 - Each step moves a *walking frame* (a virtual pelvis) toward its target within the step limits and
   puts the swing foot at its nominal place beside that frame; steps alternate feet and the walk
   ends with a closing step that sets both feet side by side about the goal.
@@ -51,6 +53,7 @@ from controllers.footprints import (
     rectangle_corners,
     wrap_angle,
 )
+from controllers.ompl_seeding import IterationBudget, input_seed, seed_plan
 from controllers.swing import SIDES, SWING_FOOTPRINT_SAMPLES, swing_footprint, swing_path_se2
 
 _TOL = 1e-9
@@ -64,6 +67,12 @@ _CURVE = 0.5
 
 _PATH_ATTEMPTS = 3
 """RRT-Connect runs (each simplified) of which the shortest path is kept (RRT-Connect is random)."""
+
+PATH_ITERATIONS = 2000
+"""RRT-Connect's budget per run of the OMPL path [iterations] (``FootstepPlanner(path_iterations=...)``):
+a budget of work, not of time, so that a walk plan does not depend on the machine's load. The paths
+around the GraspReposition tables and the tests' boxes took 1-44 iterations, 0.1-1 ms each on the
+2-core machine (the former 1 s wall-clock budget was about 1000-5000 of them)."""
 
 BODY_SWEEP_SAMPLES = 3
 """Walking-frame poses checked between a step's start and end for :class:`BodyClearance`."""
@@ -305,23 +314,27 @@ class FootstepPlanner:
             steps sideways or back instead of turning to face its way [m].
         body_radius: radius of the disc about the pelvis point that the OMPL path keeps clear of
             obstacles (the feet and their swings about the walking frame) [m].
-        path_timeout: wall-time budget of OMPL's RRT-Connect [s].
+        path_iterations: budget of each RRT-Connect run of the OMPL path [iterations]
+            (:data:`PATH_ITERATIONS`). With the OMPL seed taken from the path's inputs
+            (:mod:`controllers.ompl_seeding`), the same inputs give the same footsteps in any
+            process, after any other plans and under any load.
     """
 
     def __init__(self, limits: StepLimits | None = None, clearance: float = 0.03, approach: float = 0.30,
-                 omni_distance: float = 0.50, body_radius: float = 0.32, path_timeout: float = 1.0) -> None:
+                 omni_distance: float = 0.50, body_radius: float = 0.32,
+                 path_iterations: int = PATH_ITERATIONS) -> None:
         self.limits = limits if limits is not None else StepLimits()
         for name, value in (("clearance", clearance), ("approach", approach), ("omni_distance", omni_distance),
-                            ("body_radius", body_radius), ("path_timeout", path_timeout)):
+                            ("body_radius", body_radius)):
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"FootstepPlanner {name} must be finite and >= 0, got {value!r}")
-        if path_timeout <= 0.0:
-            raise ValueError(f"FootstepPlanner path_timeout must be positive [s], got {path_timeout!r}")
+        if not (isinstance(path_iterations, int) and path_iterations >= 1):
+            raise ValueError(f"FootstepPlanner path_iterations must be an integer >= 1, got {path_iterations!r}")
         self.clearance = float(clearance)
         self.approach = float(approach)
         self.omni_distance = float(omni_distance)
         self.body_radius = float(body_radius)
-        self.path_timeout = float(path_timeout)
+        self.path_iterations = path_iterations
 
     # ------------------------------------------------------------------ public
     def plan(self, left: np.ndarray, right: np.ndarray, goal: np.ndarray,
@@ -553,6 +566,10 @@ class FootstepPlanner:
         si.setStateValidityCheckingResolution(min(1.0, _PATH_RESOLUTION / space.getMaximumExtent()))
         si.setup()
         ou.setLogLevel(ou.LogLevel.LOG_WARN)  # RRT-Connect's per-solve info lines are noise here
+        # repeatable: the random numbers of the runs below (planners, samplers, simplifiers, made in
+        # this order) come from the path's inputs, and each run ends after an iteration budget
+        seed_plan(input_seed(start_xy, goal_xy, *(c.radius for c in checks), *(c.near for c in checks),
+                             *(p for obs, _ in sets for p in obs.polygons)))
         best, status = None, "no attempt"
         for _ in range(_PATH_ATTEMPTS):
             pdef = ob.ProblemDefinition(si)
@@ -560,9 +577,9 @@ class FootstepPlanner:
             planner = og.RRTConnect(si)
             planner.setProblemDefinition(pdef)
             planner.setup()
-            status = planner.solve(self.path_timeout).asString()
+            status = planner.solve(IterationBudget(self.path_iterations).condition).asString()
             if not pdef.hasExactSolution():
-                continue
+                break  # a run that used the whole budget: the others would too (and cost as much)
             path = pdef.getSolutionPath()
             og.PathSimplifier(si).simplifyMax(path)  # shortcuts, vertex reduction, B-spline smoothing
             points = np.array([[path.getState(j)[0], path.getState(j)[1]] for j in range(path.getStateCount())])

@@ -328,3 +328,39 @@ def test_the_body_at_table_height_keeps_its_clearance():
     assert bare.ok and min(body.gap(f) for f in _frames(bare)) < 0.05
     too_close = planner.plan(left, right, np.array([0.75, 0.0, 0.0]), [top], bodies=[body])
     assert not too_close.ok and "the arms" in too_close.reason and "goal" in too_close.reason
+
+
+# ---------------------------------------------------------------------- repeatability
+def _ompl_walks():
+    """Two walks that need the OMPL path: round the table with its legs, and round a box to a turned goal."""
+    legs = [np.array([[x - 0.03, y - 0.03], [x + 0.03, y - 0.03], [x + 0.03, y + 0.03], [x - 0.03, y + 0.03]])
+            for x in (1.05, 1.75) for y in (-0.45, 0.45)]
+    box = np.array([[1.5, 0.3], [0.9, 0.3], [0.9, -0.4], [1.5, -0.4]])
+    return [(LEFT, RIGHT, np.array([3.0, 0.0, 0.0]), [TABLE_TOP, *legs]),
+            (LEFT, RIGHT, np.array([2.6, 0.5, 2.0]), [box])]
+
+
+def _steps(plan) -> np.ndarray:
+    assert plan.ok and plan.planner == "ompl", plan.reason
+    return np.array([[s.foot, *s.pose] for s in plan.steps])
+
+
+def test_walk_plans_are_repeatable_in_any_call_order():
+    """The same inputs give the same footsteps (OMPL seeded from the path's inputs, an iteration
+    budget): twice in a row, after other plans, and with the planner's other walks in between."""
+    planner = FootstepPlanner()
+    walks = _ompl_walks()
+    first = [_steps(planner.plan(*w)) for w in walks]
+    again = [_steps(planner.plan(*w)) for w in walks]
+    reverse = [_steps(planner.plan(*w)) for w in reversed(walks)][::-1]
+    other = FootstepPlanner()
+    other.plan(LEFT, RIGHT, np.array([2.2, -0.9, 1.0]), [TABLE_TOP])  # an unrelated plan in between
+    fresh = [_steps(other.plan(*w)) for w in walks]
+    for k, steps in enumerate(first):
+        for name, repeat in (("again", again[k]), ("reverse", reverse[k]), ("fresh", fresh[k])):
+            assert steps.shape == repeat.shape and np.array_equal(steps, repeat), (k, name)
+
+
+def test_path_iterations_are_validated():
+    with pytest.raises(ValueError, match="path_iterations"):
+        FootstepPlanner(path_iterations=0)

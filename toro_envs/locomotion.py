@@ -18,7 +18,9 @@ the step (:class:`Relocate`, the fast approximation) and for one that runs acros
 * ``refusal``: why the last request was refused, "" if it was not;
 * ``info()``: the entries the env adds to ``info``: ``locomotion`` (the mode's name),
   ``relocations`` (moves finished), ``relocation`` (``status``) and ``relocation_refusal``
-  (``refusal`` while ``status`` is ``"refused"``, else ""); ``Walk`` adds ``walk_progress``.
+  (``refusal`` while ``status`` is ``"refused"``, else ""); ``Walk`` adds ``walk_progress`` and
+  ``walk_error`` (the last finished walk's pelvis error against its goal, [distance m, yaw rad],
+  measured by the simulator when it was done; None before: a measurement for tables, not a sensor).
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ import numpy as np
 
 from controllers import (
     BodyClearance,
+    FootstepPlan,
     FootstepPlanner,
     FootTarget,
     StepLimits,
@@ -405,6 +408,9 @@ class Walk:
         self.goal: np.ndarray | None = None
         #: The pose error (distance [m], yaw [rad]) after the planned walk, before a correction (None: none yet).
         self.uncorrected_error: tuple[float, float] | None = None
+        #: The pose error (distance [m], yaw [rad]) of the last finished walk, measured when it was done
+        #: (after its correction; None: no walk done yet). A measurement (ground truth), in ``info``.
+        self.final_error: tuple[float, float] | None = None
         #: Why the last correction was refused ("" if none was).
         self.correction_refusal = ""
         #: Steps planned in this walk, the correction's included.
@@ -441,6 +447,7 @@ class Walk:
         self.status, self.count, self.relocated, self.plan, self.touchdowns = None, 0, False, None, 0
         self.refusal = ""
         self.planned_steps, self.corrections_left, self.uncorrected_error, self.correction_refusal = 0, 0, None, ""
+        self.final_error = None
         self._obstacles = table_footprints(env.episode.scene, self.obstacle_margin)
         feet = env.wbc.controller.config.feet
         # the plan's feet (controllers.swing.SIDES: left, right) in the controller's foot order
@@ -467,7 +474,8 @@ class Walk:
             progress = 1.0  # the correcting steps after the planned walk
         return {"locomotion": self.name, "relocations": self.count, "relocation": self.status,
                 "relocation_refusal": self.refusal if self.status == "refused" else "",
-                "walk_progress": progress if self.status is not None else 0.0}
+                "walk_progress": progress if self.status is not None else 0.0,
+                "walk_error": None if self.final_error is None else [float(v) for v in self.final_error]}
 
     def fell(self) -> bool:
         """The env's fall check fired: a walk under way ends as ``"fell"``; whether one was."""
@@ -502,16 +510,23 @@ class Walk:
         base = env.base_se2()
         return float(np.hypot(*(base[:2] - self.goal[:2]))), abs(float(np.angle(np.exp(1j * (base[2] - self.goal[2])))))
 
-    def _plan_leg(self, env: ToroEnv) -> str:
-        """Plans footsteps from the measured soles to :attr:`goal` and starts them ("walking"), or why not."""
-        base, goal = env.base_se2(), self.goal
+    def plan_footsteps(self, env: ToroEnv, goal: np.ndarray) -> FootstepPlan:
+        """The footsteps from the measured soles to the pelvis pose ``goal`` (x, y, yaw) [m, m, rad], as
+        a walk would plan them now (the table's footprint and the body's outlines as obstacles);
+        nothing is started. The same robot state and goal give the same plan (the planner is
+        repeatable, :class:`controllers.FootstepPlanner`)."""
+        base = env.base_se2()
         soles = self.sole_poses()
         # the goal is the pelvis pose; the planner's goal is the frame midway between the feet
         mid = se2_to_matrix(*soles[:, :2].mean(axis=0), base[2])
         offset = np.linalg.solve(se2_to_matrix(*base), mid)
         feet_goal = matrix_to_se2(se2_to_matrix(*goal) @ offset)
         bodies = body_clearances(env, mid_pose(soles), self.body_clearance)
-        steps = self.planner.plan(soles[0], soles[1], feet_goal, self._obstacles, bodies)
+        return self.planner.plan(soles[0], soles[1], feet_goal, self._obstacles, bodies)
+
+    def _plan_leg(self, env: ToroEnv) -> str:
+        """Plans footsteps from the measured soles to :attr:`goal` and starts them ("walking"), or why not."""
+        steps = self.plan_footsteps(env, self.goal)
         if not steps.ok:
             return f"refused: {steps.reason}"
         ctrl = env.wbc.controller
@@ -629,6 +644,7 @@ class Walk:
 
     def _finish(self, env: ToroEnv) -> None:
         """The walk has ended: the controller holds the final stance without a contact plan."""
+        self.final_error = self.pose_error(env)
         self._hold_final_stance(env)
         self.status = "done"
         self.count += 1
