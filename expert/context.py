@@ -56,6 +56,9 @@ class EpisodeLog:
     termination: str = ""
     plan_failures: dict = field(default_factory=dict)  # why candidate grasps were not executable
     outcomes: list = field(default_factory=list)  # outcome of each grasp execution
+    # each finished walk's pelvis error against the base asked for, [distance m, yaw rad]
+    # (info["walk_error"], v1: the simulator's measurement for the table, never used by the expert)
+    walk_errors: list = field(default_factory=list)
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,8 @@ The expert acts only through the env's public interface, exactly these parts of 
 * ``info``: ``info["table"]["name"]`` only (which table's stored semantics to load, relative to
   its tag; never the table's true frame: the table is found by its tag, :mod:`expert.stages.localize`),
   ``is_success``, ``termination``, ``relocation``; ``info["task"]`` where the task names its
-  target (GraspClutter);
+  target (GraspClutter); ``info["walk_error"]`` (v1) is copied into the log's ``walk_errors`` for
+  the results table and used for nothing else;
 * ``u.head_pointcloud(None)`` (the head camera's full-resolution cloud; with a named target
   ``u.head_pointcloud_colours(None)``, the same with each point's RGB), ``u.head_rgb()`` (its
   640 x 480 RGB image, for the tag) and ``u.gaze_point()`` (where the head looks at the start);

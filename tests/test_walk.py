@@ -120,6 +120,7 @@ def test_v1_walk_in_one_macro_step(v1: gym.Env) -> None:
     assert u.data.time - t0 >= u.locomotion.plan.duration - 1e-6  # the whole walk in one env step (float time)
     pos, yaw = _pose_error(u, goal)
     assert pos < POS_TOL and yaw < YAW_TOL and _only_feet_on_floor(u)
+    assert info["walk_error"] == pytest.approx([pos, yaw], abs=2e-3)  # measured when the walk was done
 
 
 def _tip_forward(env: ToroEnv, angle: float) -> None:

@@ -113,4 +113,6 @@ def _move(ctx: EpisodeContext, base: np.ndarray) -> bool:
     while ctx.info.get("relocation") == "walking":
         if not command.hold(ctx, 1):
             return False
+    if ctx.info.get("relocation") == "done" and ctx.info.get("walk_error") is not None:
+        ctx.log.walk_errors.append([round(v, 5) for v in ctx.info["walk_error"]])  # for the table only
     return True
