@@ -8,7 +8,9 @@ column is RTF(env) / RTF(Humanoid-v5). CPU time leaves out the time other proces
 cores of a shared machine (the wall-clock figures are in the JSON too, as ``*_wall``). Random
 actions; resets are excluded from the timing. The camera modes run the head camera at its default
 rate (``camera_fps``, the Xtion's 30 Hz); the "frames/s sim" column is the delivered camera rate, the
-number of fresh frames (``frame_age`` 0) per simulated second of the timed steps.
+number of fresh frames (``frame_age`` 0) per simulated second of the timed steps. ``pointcloud`` runs
+twice, with each of the clouds of ``pointcloud_rendering`` (``exact``, ``fast``;
+``toro_envs.sensors.CLOUD_RENDERINGS``).
 """
 
 from __future__ import annotations
@@ -31,6 +33,10 @@ sys.path.insert(0, str(ROOT))
 import toro_envs  # noqa: E402, F401
 from toro_envs.provenance import provenance  # noqa: E402
 
+#: The observation modes measured: (obs_mode, further env kwargs).
+MODES = (("state", {}), ("pointcloud", {"pointcloud_rendering": "exact"}),
+         ("pointcloud", {"pointcloud_rendering": "fast"}), ("rgbd", {}))
+
 
 def measure(env_id: str, steps: int, seed: int = 0, **kwargs) -> dict:
     env = gym.make(env_id, **kwargs)
@@ -51,7 +57,8 @@ def measure(env_id: str, steps: int, seed: int = 0, **kwargs) -> dict:
     camera_less = kwargs.get("obs_mode", "state") == "state"
     env.close()
     sps, sps_wall = done_steps / cpu, done_steps / wall
-    return {"env": env_id, "obs_mode": kwargs.get("obs_mode", "-"), "steps": done_steps, "steps_per_s": sps,
+    return {"env": env_id, "obs_mode": kwargs.get("obs_mode", "-"),
+            "pointcloud_rendering": kwargs.get("pointcloud_rendering"), "steps": done_steps, "steps_per_s": sps,
             "dt": dt, "rtf": sps * dt, "steps_per_s_wall": sps_wall, "rtf_wall": sps_wall * dt,
             "camera_frames_per_sim_s": None if camera_less else frames / (done_steps * dt)}
 
@@ -64,19 +71,20 @@ def main() -> None:
     ref = measure("Humanoid-v5", args.steps * 10)
     rows = []
     for env_id in toro_envs.ENV_IDS:
-        for mode in ("state", "pointcloud", "rgbd"):
-            rows.append(measure(env_id, args.steps, obs_mode=mode))
+        for mode, kwargs in MODES:
+            rows.append(measure(env_id, args.steps, obs_mode=mode, **kwargs))
     ref_after = measure("Humanoid-v5", args.steps * 10)  # load may change during the run: bracket it
     ref_rtf = float(np.mean([ref["rtf"], ref_after["rtf"]]))
     ref_rtf_wall = float(np.mean([ref["rtf_wall"], ref_after["rtf_wall"]]))
     print("per second of CPU time of this process")
-    print(f"{'env':28s} {'obs':11s} {'steps/s':>9s} {'RTF':>7s} {'RTF / Humanoid-v5':>18s} {'frames/s sim':>13s}")
-    print(f"{'Humanoid-v5':28s} {'-':11s} {ref['steps_per_s']:9.0f} {ref_rtf:7.1f} {1.0:18.3f}")
+    print(f"{'env':28s} {'obs':17s} {'steps/s':>9s} {'RTF':>7s} {'RTF / Humanoid-v5':>18s} {'frames/s sim':>13s}")
+    print(f"{'Humanoid-v5':28s} {'-':17s} {ref['steps_per_s']:9.0f} {ref_rtf:7.1f} {1.0:18.3f}")
     for r in rows:
         r["rtf_ratio"] = r["rtf"] / ref_rtf
         r["rtf_ratio_wall"] = r["rtf_wall"] / ref_rtf_wall
         hz = r["camera_frames_per_sim_s"]
-        print(f"{r['env']:28s} {r['obs_mode']:11s} {r['steps_per_s']:9.1f} {r['rtf']:7.2f} {r['rtf_ratio']:18.3f} "
+        obs = r["obs_mode"] + (f" {r['pointcloud_rendering']}" if r["pointcloud_rendering"] else "")
+        print(f"{r['env']:28s} {obs:17s} {r['steps_per_s']:9.1f} {r['rtf']:7.2f} {r['rtf_ratio']:18.3f} "
               f"{'-' if hz is None else f'{hz:.1f}':>13s}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps({"reference": {"env": "Humanoid-v5", "rtf": ref_rtf, "rtf_wall": ref_rtf_wall,

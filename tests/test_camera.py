@@ -6,10 +6,20 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 import toro_envs  # noqa: F401
 from toro_envs import constants as C
-from toro_envs.sensors import XTION_FPS, DepthNoise, FrameClock, HeadCamera, noisy_depth
+from toro_envs.envs.base import FLOOR_CLEARANCE
+from toro_envs.sensors import (
+    CLOUD_RENDERINGS,
+    XTION_FPS,
+    CloudRendering,
+    DepthNoise,
+    FrameClock,
+    HeadCamera,
+    noisy_depth,
+)
 
 #: Simulated time over which the camera rate is counted [s].
 RATE_WINDOW = 1.0
@@ -54,10 +64,11 @@ def test_frame_clock_checks_its_rate() -> None:
         clock.age(3)
 
 
-def test_pointcloud_observations_follow_the_camera_rate() -> None:
+@pytest.mark.parametrize("rendering", ["exact", "fast"])
+def test_pointcloud_observations_follow_the_camera_rate(rendering: str) -> None:
     """Over 1 s of simulated time a fresh cloud comes 30 +- 1 times, at the expected capture times, and the
     observation between two captures is the previous frame, bit for bit."""
-    env = gym.make("TORO/Grasp-v0", obs_mode="pointcloud", pointcloud_size=1024)
+    env = gym.make("TORO/Grasp-v0", obs_mode="pointcloud", pointcloud_size=1024, pointcloud_rendering=rendering)
     assert env.unwrapped.camera_fps == XTION_FPS
     obs, _ = env.reset(seed=2)
     env.action_space.seed(2)
@@ -163,3 +174,56 @@ def test_depth_only_rendering_gives_the_same_cloud(env_id: str) -> None:
     for renderer in (*cameras.values(), plain_renderer):
         renderer.close()
     env.close()
+
+
+#: Largest distance of a sampled noise-free point from the exact noise-free cloud's nearest point [m]
+#: (the same pixel's point by the same formula, stored as float32: rounding only).
+SAME_POINT = 1e-6
+#: Largest median distance of a noisy sampled point from the noise-free cloud [m]: the Xtion's noise is a
+#: few millimetres at the table's 1 m (axial 1.3 mm, 3 mm depth steps, 0.8 px lateral about 2.5 mm).
+NOISY_MEDIAN = 0.006
+
+
+def test_sampled_points_are_pixels_of_the_exact_cloud_with_the_sensor_noise() -> None:
+    """Without noise every sampled point is a point of the exact cloud (floor removed, fixed size, seeded);
+    with noise the points move by the sensor's millimetres, not more, and differ from the noise-free ones."""
+    env = gym.make("TORO/Grasp-v0", obs_mode="state")
+    env.reset(seed=3)
+    u = env.unwrapped
+    camera = HeadCamera(u.model, C.HEAD_CAMERA, color=False)
+    exact = camera.points(u.data, camera.depth(u.data, None, np.random.default_rng(0)), None,
+                          np.random.default_rng(0), min_z=FLOOR_CLEARANCE)
+    tree = cKDTree(exact)
+    n = 2048
+    clean, mask = camera.sampled_points(u.data, n, None, np.random.default_rng(5), min_z=FLOOR_CLEARANCE)
+    assert clean.shape == (n, 3) and clean.dtype == np.float32 and mask.all()
+    assert tree.query(clean)[0].max() < SAME_POINT
+    assert len(np.unique(clean, axis=0)) == n and np.all(clean[:, 2] > FLOOR_CLEARANCE)
+    again, _ = camera.sampled_points(u.data, n, None, np.random.default_rng(5), min_z=FLOOR_CLEARANCE)
+    np.testing.assert_array_equal(clean, again)
+    noisy, _ = camera.sampled_points(u.data, n, DepthNoise(), np.random.default_rng(5), min_z=FLOOR_CLEARANCE)
+    moved = tree.query(noisy)[0]
+    assert np.median(moved) < NOISY_MEDIAN and np.mean(moved > 1e-4) > 0.5
+    everything, mask = camera.sampled_points(u.data, len(exact) + 100, None, np.random.default_rng(5),
+                                             min_z=FLOOR_CLEARANCE)
+    assert abs(int(mask.sum()) - len(exact)) <= 1e-3 * len(exact)  # all candidates, zero-padded
+    assert np.all(everything[~mask] == 0)
+    camera.close()
+    env.close()
+
+
+def test_fast_rendering_keeps_the_models_primitives_and_checks_its_settings() -> None:
+    env = gym.make("TORO/Reach-v0", obs_mode="pointcloud", pointcloud_rendering="fast", pointcloud_size=256)
+    obs, _ = env.reset(seed=1)
+    quality = env.unwrapped.model.vis.quality
+    assert (quality.numslices, quality.numstacks) == (28, 16)  # put back after the coarse camera was made
+    assert env.observation_space.contains(obs) and obs["mask"].all()
+    assert np.all(obs["points"][:, 2] > FLOOR_CLEARANCE - NOISY_MEDIAN)
+    env.close()
+    assert CLOUD_RENDERINGS["exact"] == CloudRendering()
+    with pytest.raises(ValueError, match="pointcloud_rendering"):
+        gym.make("TORO/Reach-v0", obs_mode="pointcloud", pointcloud_rendering="quick")
+    with pytest.raises(ValueError, match="primitive_slices"):
+        CloudRendering(primitive_slices=2)
+    with pytest.raises(ValueError, match="8 x 8"):
+        CloudRendering(4, 4)

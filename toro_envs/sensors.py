@@ -35,6 +35,41 @@ TICK_TOL = 1e-9
 
 
 @dataclass(frozen=True)
+class CloudRendering:
+    """How a fixed-size observation cloud is made from the head camera's depth frames.
+
+    Attributes:
+        width, height: depth image size [px].
+        sample_first: draw the cloud's pixels before the noise and the noise for those alone
+            (:meth:`HeadCamera.sampled_points`); False: every pixel's noise, then the sample
+            (:meth:`HeadCamera.points` and :func:`fixed_size`).
+        primitive_slices: facets around the axis of the rendered spheres, capsules and cylinders
+            (MuJoCo's ``numslices``; ``numstacks`` half of it); None: the model's (28 and 16). A
+            circle of radius r drawn with k facets is off by at most r (1 - cos(pi / k)): at 14,
+            2.5 % of r, 1 mm on the arm's 4 cm capsules, below the Xtion's axial noise of 1.2 mm
+            at 0.4 m and its 3 mm depth steps at 1 m.
+    """
+
+    width: int = 320
+    height: int = 240
+    sample_first: bool = False
+    primitive_slices: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.width < 8 or self.height < 8:
+            raise ValueError(f"a cloud's depth image must be at least 8 x 8 px, got {self.width} x {self.height}")
+        if self.primitive_slices is not None and self.primitive_slices < 4:
+            raise ValueError(f"primitive_slices must be >= 4 (or None: the model's), got {self.primitive_slices}")
+
+
+#: The observation clouds by name (the envs' ``pointcloud_rendering``): ``"exact"`` the Xtion's 320 x 240
+#: mode, every pixel's noise, the model's primitives (the cloud of ``head_pointcloud``); ``"fast"`` a
+#: 160 x 120 depth image, its pixels sampled before the noise, primitives with 14 facets (about 40 % of
+#: the exact cloud's cost per frame, ``benchmarks/bench_envs.py``).
+CLOUD_RENDERINGS = {"exact": CloudRendering(), "fast": CloudRendering(160, 120, sample_first=True, primitive_slices=14)}
+
+
+@dataclass(frozen=True)
 class DepthNoise:
     """Noise applied to rendered depth.
 
@@ -105,15 +140,18 @@ class HeadCamera:
             multisampled as MuJoCo's default offscreen buffer (``offsamples``). False: depth only,
             without multisampling; the depth images are the same (the depth of a multisampled
             buffer is read from one sample), at a fraction of the rendering cost.
+        primitive_slices: facets of the rendered spheres, capsules and cylinders
+            (:attr:`CloudRendering.primitive_slices`); None: the model's.
     """
 
     def __init__(self, model: mujoco.MjModel, camera: str = "head_rgbd", width: int = 320, height: int = 240,
-                 color: bool = True) -> None:
+                 color: bool = True, primitive_slices: int | None = None) -> None:
         self.model = model
         self.cam_id = model.camera(camera).id
         self.width, self.height = width, height
         self.color = color
-        self._renderer = _offscreen_renderer(model, width, height, model.vis.quality.offsamples if color else 0)
+        self._renderer = _offscreen_renderer(model, width, height, model.vis.quality.offsamples if color else 0,
+                                             primitive_slices)
         # Software (Mesa) rendering spends most of its time on shadows and the floor's reflection,
         # which a depth sensor's colour stream does not need.
         flags = self._renderer.scene.flags
@@ -170,20 +208,48 @@ class HeadCamera:
         if noise is not None and noise.scale > 0:  # lateral noise in pixels
             u = u + rng.normal(size=u.shape) * XTION_LATERAL_PX * noise.scale
             v = v + rng.normal(size=v.shape) * XTION_LATERAL_PX * noise.scale
-        # MuJoCo cameras look along -z with x right and y up. Each world axis is one pass over flat
-        # arrays: a tall (M, 3) @ (3, 3) BLAS call goes multi-threaded and is ten times slower on a
-        # busy machine.
         rot, pos = data.cam_xmat[self.cam_id].reshape(3, 3), data.cam_xpos[self.cam_id]
         scale = z / self.focal
         x, y = u * scale, -v * scale
 
         def world(axis: int, keep: np.ndarray | slice) -> np.ndarray:
-            r = rot[axis]
-            return x[keep] * r[0] - z[keep] * r[2] + y[keep] * r[1] + pos[axis]
+            return _world_axis(rot, pos, axis, x[keep], y[keep], z[keep])
 
         height = world(2, slice(None))
         keep = height > min_z
         return np.column_stack([world(0, keep), world(1, keep), height[keep]])
+
+    def sampled_points(self, data: mujoco.MjData, n: int, noise: DepthNoise | None, rng: np.random.Generator,
+                       min_z: float = -np.inf) -> tuple[np.ndarray, np.ndarray]:
+        """A fixed-size world-frame cloud (n, 3) float32 [m] and its validity mask (n,) bool from a frame
+        rendered now, its pixels sampled *before* the noise is drawn: the pixels whose noise-free depth
+        is in ``noise``'s range and whose noise-free point is above the world height ``min_z`` [m] are
+        the candidates; n of them are drawn with ``rng`` (all of them, zero-padded, if fewer), and only
+        those get the sensor's noise (axial, quantisation and lateral, as :func:`noisy_depth` and
+        :meth:`points`). Each point has the same noise distribution as in :meth:`points` followed by
+        :func:`fixed_size`; which points are candidates is decided on the noise-free depth (a point that
+        the noise takes out of range or below ``min_z`` stays in the cloud). The cost of a frame is the
+        rendering plus work on n points instead of every pixel."""
+        self._update(data)
+        z = self._render_depth().ravel()
+        rot, pos = data.cam_xmat[self.cam_id].reshape(3, 3), data.cam_xpos[self.cam_id]
+        lo, hi = (noise.min_range, noise.max_range) if noise is not None else (0.0, np.inf)
+        # The height of a pixel's point is linear in its depth: pos_z + z (u r_zx - v r_zy) / f - z r_zz.
+        height = z * ((self._u * rot[2, 0] - self._v * rot[2, 1]) / self.focal - rot[2, 2]) + pos[2]
+        candidates = np.flatnonzero((z > 0) & (z >= lo) & (z <= hi) & (height > min_z))
+        if len(candidates) > n:
+            candidates = candidates[rng.choice(len(candidates), size=n, replace=False)]
+        z = _axial_noise(z[candidates], noise, rng)
+        u, v = self._u[candidates], self._v[candidates]
+        if noise is not None and noise.scale > 0:
+            u = u + rng.normal(size=u.shape) * XTION_LATERAL_PX * noise.scale
+            v = v + rng.normal(size=v.shape) * XTION_LATERAL_PX * noise.scale
+        x, y = u * (z / self.focal), -v * (z / self.focal)
+        out = np.zeros((n, 3), dtype=np.float32)
+        mask = np.zeros(n, dtype=bool)
+        out[: len(z)] = np.column_stack([_world_axis(rot, pos, axis, x, y, z) for axis in range(3)])
+        mask[: len(z)] = True
+        return out, mask
 
     def intrinsics(self) -> np.ndarray:
         """Pinhole matrix K (3, 3) [px] of the image (:func:`camera_intrinsics`)."""
@@ -252,26 +318,49 @@ def place_camera(model: mujoco.MjModel, data: mujoco.MjData, camera_id: int, pos
 def noisy_depth(z: np.ndarray, noise: DepthNoise | None, rng: np.random.Generator) -> np.ndarray:
     """Rendered depth (H, W) [m] -> the sensor's depth image (H, W) float32 [m]: axial noise, disparity
     quantisation, and 0 outside the valid range (``noise``; None: exact depth, every finite depth valid)."""
-    if noise is not None and noise.scale > 0:
-        z = z + rng.normal(size=z.shape) * noise.scale * xtion_axial_sigma(z)
-        if noise.quantize:
-            step = XTION_QUANT_AT_1M * z**2
-            z = np.round(z / step) * step
+    z = _axial_noise(z, noise, rng)
     lo, hi = (noise.min_range, noise.max_range) if noise is not None else (0.0, np.inf)
     z[(z < lo) | (z > hi) | ~np.isfinite(z)] = 0.0
     return z.astype(np.float32)
 
 
-def _offscreen_renderer(model: mujoco.MjModel, width: int, height: int, samples: int) -> mujoco.Renderer:
-    """A renderer whose offscreen buffer is (width, height) with ``samples`` multisampling; the model's
-    own buffer settings (which the env's viewer renderer reads) are put back."""
-    vis = model.vis
-    saved = vis.global_.offwidth, vis.global_.offheight, vis.quality.offsamples
-    vis.global_.offwidth, vis.global_.offheight, vis.quality.offsamples = width, height, samples
+def _axial_noise(z: np.ndarray, noise: DepthNoise | None, rng: np.random.Generator) -> np.ndarray:
+    """Rendered depths [m] (any shape) with the Xtion's axial noise and disparity quantisation (``noise``;
+    None or scale 0: unchanged), float64."""
+    if noise is not None and noise.scale > 0:
+        z = z + rng.normal(size=z.shape) * noise.scale * xtion_axial_sigma(z)
+        if noise.quantize:
+            step = XTION_QUANT_AT_1M * z**2
+            z = np.round(z / step) * step
+    return z
+
+
+def _world_axis(rot: np.ndarray, pos: np.ndarray, axis: int, x: np.ndarray, y: np.ndarray,
+                z: np.ndarray) -> np.ndarray:
+    """World coordinate ``axis`` of camera-frame points given by their image-plane offsets x, y and depth z
+    [m] (MuJoCo cameras look along -z with x right and y up) for the camera at ``rot`` (3, 3), ``pos`` (3,).
+    One pass over flat arrays per axis: a tall (M, 3) @ (3, 3) BLAS call goes multi-threaded and is ten
+    times slower on a busy machine."""
+    r = rot[axis]
+    return x * r[0] - z * r[2] + y * r[1] + pos[axis]
+
+
+def _offscreen_renderer(model: mujoco.MjModel, width: int, height: int, samples: int,
+                        slices: int | None = None) -> mujoco.Renderer:
+    """A renderer whose offscreen buffer is (width, height) with ``samples`` multisampling and, unless
+    ``slices`` is None, primitives of ``slices`` facets (``numstacks`` half of it; MuJoCo builds them
+    into the renderer's context); the model's own settings (which the env's viewer renderer reads) are
+    put back."""
+    vis, quality = model.vis, model.vis.quality
+    saved = vis.global_.offwidth, vis.global_.offheight, quality.offsamples, quality.numslices, quality.numstacks
+    vis.global_.offwidth, vis.global_.offheight, quality.offsamples = width, height, samples
+    if slices is not None:
+        quality.numslices, quality.numstacks = slices, max(2, slices // 2)
     try:
         return mujoco.Renderer(model, height, width)
     finally:
-        vis.global_.offwidth, vis.global_.offheight, vis.quality.offsamples = saved
+        (vis.global_.offwidth, vis.global_.offheight, quality.offsamples, quality.numslices,
+         quality.numstacks) = saved
 
 
 def fixed_size(points: np.ndarray, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:

@@ -26,7 +26,7 @@ from toro_envs import constants as C
 from toro_envs.command import Command
 from toro_envs.readout import RobotReadout
 from toro_envs.scene import Scene, SceneConfig, build_scene
-from toro_envs.sensors import XTION_FPS, DepthNoise, FrameClock, HeadCamera, LegOdometry, fixed_size
+from toro_envs.sensors import CLOUD_RENDERINGS, XTION_FPS, DepthNoise, FrameClock, HeadCamera, LegOdometry, fixed_size
 from toro_envs.spatial import matrix_to_se2, quat_to_mat, quat_wxyz, rotvec_to_mat, se2_to_matrix
 from toro_envs.wbc import WholeBodyControl
 
@@ -52,6 +52,8 @@ FALL_WHILE_WALKING = "fall_while_walking"
 #: Default box the ``hand_delta`` hand target stays in, (lo, hi) (x, y, z) [m] in the pelvis' yaw frame with
 #: its origin at the pelvis (``workspace_box``).
 WORKSPACE_BOX = ((-0.2, -0.9, -0.7), (0.9, 0.5, 0.7))
+#: Points of the head camera's clouds at or below this world height [m] are the floor's and left out.
+FLOOR_CLEARANCE = 0.02
 #: Size of the proprioceptive part of every observation (see ToroEnv docs).
 PROPRIO_DIM = 25 + 2 + 25 + 13 + 6 + 10 + 7 + 3
 
@@ -159,6 +161,12 @@ class ToroEnv(gym.Env, EzPickle):
             (``FALL_WHILE_WALKING``); every fall puts the check that fired in ``info["fall_check"]``.
         workspace_box: (lo, hi) corners (x, y, z) [m] of the box the ``hand_delta`` hand target stays
             in, in the pelvis' yaw frame with its origin at the pelvis.
+        pointcloud_rendering: how the ``pointcloud`` observation's cloud is made, a name of
+            :data:`toro_envs.sensors.CLOUD_RENDERINGS`: ``"exact"`` (default) the cloud of
+            :meth:`head_pointcloud` (320 x 240, every pixel's noise, then N points); ``"fast"`` a
+            160 x 120 depth frame of coarser primitives whose N pixels are drawn before their noise
+            (:meth:`toro_envs.sensors.HeadCamera.sampled_points`), for learning. The expert's on-demand
+            clouds (:meth:`head_pointcloud`) are the exact ones in either case.
 
     Attributes:
         readout: what the robot knows of itself in the current scene (a read-only
@@ -182,14 +190,15 @@ class ToroEnv(gym.Env, EzPickle):
                  width: int = 480, height: int = 360, settle_time: float = 0.1, hand_step: float = 0.01,
                  hand_rot_step: float = 0.05, target_leash: float = 0.15, reset_noise_scale: float = 0.005,
                  camera_fps: float | None = XTION_FPS, fall_height: float = FALL_HEIGHT,
-                 workspace_box: tuple[tuple[float, float, float], tuple[float, float, float]] = WORKSPACE_BOX) -> None:
+                 workspace_box: tuple[tuple[float, float, float], tuple[float, float, float]] = WORKSPACE_BOX,
+                 pointcloud_rendering: str = "exact") -> None:
         # Subclasses call EzPickle.__init__ again with all their arguments (pickling re-creates them).
         EzPickle.__init__(self, obs_mode=obs_mode, action_mode=action_mode, render_mode=render_mode,
                           control_dt=control_dt, pointcloud_size=pointcloud_size, sensor_noise=sensor_noise,
                           width=width, height=height, settle_time=settle_time, hand_step=hand_step,
                           hand_rot_step=hand_rot_step, target_leash=target_leash,
                           reset_noise_scale=reset_noise_scale, camera_fps=camera_fps, fall_height=fall_height,
-                          workspace_box=workspace_box)
+                          workspace_box=workspace_box, pointcloud_rendering=pointcloud_rendering)
         _check_choice("obs_mode", obs_mode, OBS_MODES)
         _check_choice("action_mode", action_mode, self.action_modes())
         if render_mode is not None:
@@ -206,6 +215,8 @@ class ToroEnv(gym.Env, EzPickle):
         self.obs_mode, self.action_mode, self.render_mode = obs_mode, action_mode, render_mode
         self._dt = float(control_dt)
         self.pointcloud_size = pointcloud_size
+        _check_choice("pointcloud_rendering", pointcloud_rendering, tuple(CLOUD_RENDERINGS))
+        self.pointcloud_rendering = CLOUD_RENDERINGS[pointcloud_rendering]
         self.noise = DepthNoise(scale=sensor_noise)
         self.width, self.height = width, height
         self.settle_time = settle_time
@@ -235,6 +246,7 @@ class ToroEnv(gym.Env, EzPickle):
         self.readout: RobotReadout | None = None
         self._camera: HeadCamera | None = None
         self._rgb_camera: HeadCamera | None = None
+        self._obs_camera: HeadCamera | None = None
         #: The robot's own pose estimate (:class:`toro_envs.sensors.LegOdometry`, read through
         #: ``readout.odometry_pose()``), made anew at every reset; None before the first.
         self.odometry: LegOdometry | None = None
@@ -349,10 +361,10 @@ class ToroEnv(gym.Env, EzPickle):
     def _load_scene(self, scene: Scene, base_se2: np.ndarray, rng: np.random.Generator) -> None:
         """Compiles, places the robot at ``base_se2`` in ``stand`` (arm and waist angles perturbed by
         up to ``reset_noise_scale``) and lets it settle."""
-        for cam in (self._camera, self._rgb_camera):
+        for cam in (self._camera, self._rgb_camera, self._obs_camera):
             if cam is not None:
                 cam.close()
-        self._camera = self._rgb_camera = None
+        self._camera = self._rgb_camera = self._obs_camera = None
         self._camera_obs = None  # the first observation of the episode has a fresh frame
         self._frames.reset()
         if self._renderer is not None:
@@ -644,6 +656,10 @@ class ToroEnv(gym.Env, EzPickle):
                 "frame_age": np.array([self._frames.age(steps)])}
 
     def _render_camera_obs(self) -> dict[str, np.ndarray]:
+        if self.obs_mode == "pointcloud" and self.pointcloud_rendering.sample_first:
+            points, mask = self._cloud_camera().sampled_points(self.data, self.pointcloud_size, self.noise,
+                                                               self._sensor_rng, min_z=FLOOR_CLEARANCE)
+            return {"points": points, "mask": mask.astype(np.int8)}
         if self.obs_mode == "pointcloud":
             points, mask = self.head_pointcloud(self.pointcloud_size)
             return {"points": points, "mask": mask.astype(np.int8)}
@@ -656,7 +672,17 @@ class ToroEnv(gym.Env, EzPickle):
             self._camera = HeadCamera(self.model, C.HEAD_CAMERA, color=self.obs_mode == "rgbd")
         return self._camera
 
-    def head_pointcloud(self, n: int | None = None, min_height: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
+    def _cloud_camera(self) -> HeadCamera:
+        """The depth-only camera of the ``pointcloud`` observation when it is not the exact cloud's
+        (``pointcloud_rendering``), made at its first use in a scene."""
+        if self._obs_camera is None:
+            r = self.pointcloud_rendering
+            self._obs_camera = HeadCamera(self.model, C.HEAD_CAMERA, r.width, r.height, color=False,
+                                          primitive_slices=r.primitive_slices)
+        return self._obs_camera
+
+    def head_pointcloud(self, n: int | None = None,
+                        min_height: float = FLOOR_CLEARANCE) -> tuple[np.ndarray, np.ndarray]:
         """The head camera's cloud in world [m], floor removed (z > ``min_height`` [m]), from a frame
         rendered now, whatever ``camera_fps`` (on demand; the observation's frame stays as it was).
 
@@ -714,10 +740,10 @@ class ToroEnv(gym.Env, EzPickle):
         return self._renderer.render().copy()
 
     def close(self) -> None:
-        for r in (self._camera, self._rgb_camera, self._renderer):
+        for r in (self._camera, self._rgb_camera, self._obs_camera, self._renderer):
             if r is not None:
                 r.close()
-        self._camera = self._rgb_camera = self._renderer = None
+        self._camera = self._rgb_camera = self._obs_camera = self._renderer = None
         if self._viewer is not None:
             self._viewer.close()
             self._viewer = None
