@@ -1,4 +1,4 @@
-"""TORO/Reach-v1 against v0: the raised start and the goal error in the observation."""
+"""TORO/Reach-v1 against v0: the raised start and the goal error in the observation; v2: goals the arm can hold."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ import toro_envs
 from toro_envs import constants as C
 from toro_envs.envs.base import PROPRIO_DIM
 from toro_envs.envs.tabletop import READY_CLEARANCE
+from train.diagnose_reach import target_action
 
 
 def test_reach_v1_starts_raised_above_the_table_with_the_goal_error_observed() -> None:
@@ -49,3 +50,46 @@ def test_reach_v0_is_unchanged_by_v1() -> None:
     assert "TORO/Reach-v1" in toro_envs.ENV_IDS
     with pytest.raises(ValueError, match="start='sit' is not valid"):
         gym.make("TORO/Reach-v1", start="sit")
+
+
+def _goal_yaw(env) -> float:
+    """The goal's yaw from the robot's heading [rad]."""
+    u = env.unwrapped
+    g = u.goal
+    return float(np.angle(np.exp(1j * (np.arctan2(g[1, 0], g[0, 0]) - u.episode.base_se2[2]))))
+
+
+def _run_target_policy(env, seed: int) -> dict:
+    """One episode of the scripted ``target`` policy: the last step's info."""
+    env.reset(seed=seed)
+    while True:
+        _, _, terminated, truncated, info = env.step(target_action(env))
+        if terminated or truncated:
+            return info
+
+
+def test_reach_v2_goals_turn_toward_the_body_and_the_controller_holds_them() -> None:
+    """v2 draws goal yaws in [0, 0.6] rad (v1 in +/-0.6); moving the hand target straight to the goal ends
+    every v2 episode inside the tolerance, while a v1 goal turned outward (seed 5000, -0.51 rad) leaves
+    the hand short with r_shoulder_abd at its lower limit, the cause v2 removes."""
+    v1, v2 = gym.make("TORO/Reach-v1"), gym.make("TORO/Reach-v2")
+    yaws = {}
+    for name, env in (("v1", v1), ("v2", v2)):
+        yaws[name] = []
+        for seed in range(8):
+            env.reset(seed=seed)
+            yaws[name].append(_goal_yaw(env))
+    assert min(yaws["v2"]) >= 0.0 and max(yaws["v2"]) <= 0.6 and min(yaws["v1"]) < -0.1
+    assert v2.observation_space == v1.observation_space and v2.spec.max_episode_steps == 100
+    for seed in (5000, 5001, 5002):
+        info = _run_target_policy(v2, seed)
+        assert info["is_success"] and info["termination"] is None, (seed, info["distance"], info["angle"])
+    info = _run_target_policy(v1, 5000)
+    u = v1.unwrapped
+    abd = u.model.joint("r_shoulder_abd")
+    assert _goal_yaw(v1) < -0.4 and not info["is_success"] and info["distance"] > 0.03
+    assert u.data.qpos[abd.qposadr[0]] - abd.range[0] < 0.01
+    with pytest.raises(ValueError, match="goal_yaw"):
+        gym.make("TORO/Reach-v2", goal_yaw=(0.6, 0.0))
+    v1.close()
+    v2.close()

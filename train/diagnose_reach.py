@@ -11,7 +11,10 @@ Policies (all at full action where the error is large):
   ``a = clip((p* - p) / hand_step)``, ``clip(rotvec(R* R^T) / hand_rot_step)``;
 - ``position``: as ``straight`` without turning (the orientation left as it starts);
 - ``up_first``: as ``straight`` but straight up while the TCP is below the table top +
-  ``UP_FIRST_CLEARANCE`` and more than ``UP_FIRST_RADIUS`` from the goal horizontally.
+  ``UP_FIRST_CLEARANCE`` and more than ``UP_FIRST_RADIUS`` from the goal horizontally;
+- ``target``: the controller's hand target (not the TCP) moved straight to the goal pose and held
+  there, ``a = clip((p* - p_target) / hand_step)``, ``clip(rotvec(R* R_target^T) / hand_rot_step)``:
+  the compliant hand settles on its target instead of being driven past it.
 
 Prints one row per episode and a summary (success at the last step, success at any step, return and
 its reward terms, falls, the start's distance and angle, the largest TCP motion in one step) and
@@ -34,7 +37,17 @@ from toro_envs.spatial import mat_to_rotvec
 UP_FIRST_CLEARANCE = 0.08
 #: ... and farther than this from the goal horizontally [m].
 UP_FIRST_RADIUS = 0.05
-POLICIES = ("zero", "random", "straight", "position", "up_first")
+POLICIES = ("zero", "random", "straight", "position", "up_first", "target")
+
+
+def target_action(env) -> np.ndarray:
+    """The ``target`` policy's action: the hand target moved toward the goal pose, hand open."""
+    u = env.unwrapped
+    target = u.targets.hands[0]
+    a = np.full(7, -1.0)
+    a[:3] = np.clip((u.goal[:3, 3] - target[:3, 3]) / u.hand_step, -1.0, 1.0)
+    a[3:6] = np.clip(mat_to_rotvec(u.goal[:3, :3] @ target[:3, :3].T) / u.hand_rot_step, -1.0, 1.0)
+    return a.astype(np.float32)
 
 
 def scripted_action(env, policy: str, rng: np.random.Generator) -> np.ndarray:
@@ -44,6 +57,8 @@ def scripted_action(env, policy: str, rng: np.random.Generator) -> np.ndarray:
         return np.zeros(7, dtype=np.float32)
     if policy == "random":
         return rng.uniform(-1.0, 1.0, 7).astype(np.float32)
+    if policy == "target":
+        return target_action(env)
     tcp = u.data.site_xpos[u._tcp_site]
     a = np.zeros(7)
     a[:3] = np.clip((u.goal[:3, 3] - tcp) / u.hand_step, -1.0, 1.0)

@@ -27,6 +27,8 @@ from toro_envs.spatial import mat_to_rotvec, matrix_to_se2, quat_wxyz, rot_z, se
 
 #: Where the right hand works well at table height, in the pelvis frame [m] (x ahead, y left).
 REACH_ZONE = ((0.30, 0.45), (-0.30, -0.08))
+#: Reach's default goal yaw range from the robot's heading, (lo, hi) [rad] (v0, v1; ``goal_yaw``).
+GOAL_YAW = (-0.6, 0.6)
 #: length scale of the bounded distance rewards, 1 - tanh(d / REWARD_LENGTH) [m]
 REWARD_LENGTH = 0.2
 #: Reach-v1's start: the right TCP this far above the table top [m], palm down, at READY_XY in the pelvis
@@ -127,7 +129,8 @@ class ReachEnv(TableTopEnv):
     ## Starting state
     ``stand`` at the table's first candidate base (facing it); rectangular or round table, height
     in ``table_height``; target: position in the pelvis frame x in [0.30, 0.45] m, y in
-    [-0.30, -0.08] m, 5-25 cm above the table; palm down, random yaw of +/-0.6 rad. The hand:
+    [-0.30, -0.08] m, 5-25 cm above the table; palm down, yaw from the robot's heading uniform in
+    ``goal_yaw`` (v0, v1: +/-0.6 rad; v2: 0 to 0.6 rad, turned toward the body). The hand:
     ``start="stand"`` (v0) hangs beside the thigh, below the table top and about 1.9 rad from the
     target's orientation; ``start="ready"`` (v1) is raised above the table (``READY_XY``,
     ``READY_CLEARANCE``), palm down facing ahead, the arm placed by inverse kinematics before the
@@ -140,9 +143,14 @@ class ReachEnv(TableTopEnv):
     ## Arguments
     ``table`` (None: random), ``table_height``, ``pos_tol``, ``rot_tol``, ``w_dist`` = 1,
     ``w_rot`` = 0.1, ``w_success`` = 1, ``w_alive`` = 0.1, ``start`` ("stand" or "ready"),
-    ``goal_error_obs`` (False); and those of :class:`ToroEnv`.
+    ``goal_error_obs`` (False), ``goal_yaw`` (``GOAL_YAW``); and those of :class:`ToroEnv`.
 
     ## Version history
+    * v2: v1 with the goal's yaw from the robot's heading in [0, 0.6] rad (was +/-0.6). Measured
+      (README "Training"): the right arm cannot turn the palm-down hand outward (negative yaw) from
+      the ready pose: ``r_shoulder_abd`` runs into its lower limit (-0.26 rad) and the hand stops
+      6-15 cm short; every failure of a scripted policy that moves the hand target straight to the
+      goal (``train.diagnose_reach --policy target``) on v1 ended so.
     * v1: the hand starts raised above the table (``start="ready"``), the observation has the goal
       error (``goal_error_obs``), the hand target is leashed to 5 cm of the TCP (``target_leash``),
       ``w_rot`` = 0.5, 100 steps. Measured on v0 with a scripted policy that moves the target
@@ -160,16 +168,19 @@ class ReachEnv(TableTopEnv):
 
     def __init__(self, pos_tol: float = 0.02, rot_tol: float = 0.2, w_dist: float = 1.0, w_rot: float = 0.1,
                  w_success: float = 1.0, w_alive: float = 0.1, start: str = "stand", goal_error_obs: bool = False,
-                 **kwargs: Any) -> None:
+                 goal_yaw: tuple[float, float] = GOAL_YAW, **kwargs: Any) -> None:
         if start not in self.starts:
             raise ValueError(f"start={start!r} is not valid; valid values: {', '.join(self.starts)}")
+        if not (len(goal_yaw) == 2 and -np.pi <= goal_yaw[0] <= goal_yaw[1] <= np.pi):
+            raise ValueError(f"goal_yaw must be (lo, hi) with -pi <= lo <= hi <= pi [rad], got {goal_yaw!r}")
+        self.goal_yaw = (float(goal_yaw[0]), float(goal_yaw[1]))
         self.pos_tol, self.rot_tol = pos_tol, rot_tol
         self.w_dist, self.w_rot, self.w_success, self.w_alive = w_dist, w_rot, w_success, w_alive
         self.start, self.goal_error_obs = start, bool(goal_error_obs)
         self.goal_dim = 13 if self.goal_error_obs else 7
         super().__init__(**kwargs)
         EzPickle.__init__(self, pos_tol=pos_tol, rot_tol=rot_tol, w_dist=w_dist, w_rot=w_rot, w_success=w_success,
-                          w_alive=w_alive, start=start, goal_error_obs=goal_error_obs, **kwargs)
+                          w_alive=w_alive, start=start, goal_error_obs=goal_error_obs, goal_yaw=goal_yaw, **kwargs)
 
     def _scene_config(self, rng: np.random.Generator) -> tuple[SceneConfig, np.ndarray]:
         name, height, pose = self._sample_table(rng)
@@ -182,7 +193,7 @@ class ReachEnv(TableTopEnv):
         xy = np.array([rng.uniform(*REACH_ZONE[0]), rng.uniform(*REACH_ZONE[1])])
         pos = base[:3, :3] @ np.array([xy[0], xy[1], 0.0]) + base[:3, 3]
         pos[2] = self.episode.scene.table_height + rng.uniform(0.05, 0.25)
-        yaw = self.episode.base_se2[2] + rng.uniform(-0.6, 0.6)
+        yaw = self.episode.base_se2[2] + rng.uniform(*self.goal_yaw)
         self.goal = np.eye(4)
         self.goal[:3, :3], self.goal[:3, 3] = _palm_down(yaw), pos
         if self.start == "ready":

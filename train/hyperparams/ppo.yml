@@ -55,6 +55,19 @@ TORO/Reach-v1:  # for short runs: the shared machine gives about 15 env steps/s 
   gae_lambda: 0.9
   ent_coef: 0.0
   env_kwargs: {}
+TORO/Reach-v2:  # as Reach-v1 (the goals v2 changes; README "Training")
+  policy: MlpPolicy
+  n_timesteps: 1000000
+  n_envs: 4
+  normalize: true
+  n_steps: 128
+  batch_size: 128
+  n_epochs: 10
+  learning_rate: 3.0e-4
+  gamma: 0.95
+  gae_lambda: 0.9
+  ent_coef: 0.0
+  env_kwargs: {}
 TORO/GraspClutter-v0:  # as GraspReposition-v0 (not tuned for the cluttered task)
   policy: MlpPolicy
   n_timesteps: 5000000
