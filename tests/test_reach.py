@@ -69,9 +69,10 @@ def _run_target_policy(env, seed: int) -> dict:
 
 
 def test_reach_v2_goals_turn_toward_the_body_and_the_controller_holds_them() -> None:
-    """v2 draws goal yaws in [0, 0.6] rad (v1 in +/-0.6); moving the hand target straight to the goal ends
-    every v2 episode inside the tolerance, while a v1 goal turned outward (seed 5000, -0.51 rad) leaves
-    the hand short with r_shoulder_abd at its lower limit, the cause v2 removes."""
+    """v2 draws goal yaws in [0, 0.6] rad (v1 in +/-0.6) and observes the goal relative to the hand target;
+    moving the hand target straight to the goal ends every v2 episode inside the tolerance, while a v1 goal
+    turned outward (seed 5000, -0.51 rad) leaves the hand short with r_shoulder_abd at its lower limit, the
+    cause v2 removes."""
     v1, v2 = gym.make("TORO/Reach-v1"), gym.make("TORO/Reach-v2")
     yaws = {}
     for name, env in (("v1", v1), ("v2", v2)):
@@ -80,7 +81,12 @@ def test_reach_v2_goals_turn_toward_the_body_and_the_controller_holds_them() -> 
             env.reset(seed=seed)
             yaws[name].append(_goal_yaw(env))
     assert min(yaws["v2"]) >= 0.0 and max(yaws["v2"]) <= 0.6 and min(yaws["v1"]) < -0.1
-    assert v2.observation_space == v1.observation_space and v2.spec.max_episode_steps == 100
+    assert v2.observation_space.shape == (PROPRIO_DIM + 19,) and v2.spec.max_episode_steps == 100
+    obs, _ = v2.reset(seed=3)
+    target = v2.unwrapped.targets.hands[0]
+    np.testing.assert_allclose(obs[-6:-3], obs[PROPRIO_DIM : PROPRIO_DIM + 3] - target[:3, 3], atol=1e-12)
+    rot_err = Rotation.from_quat(obs[PROPRIO_DIM + 3 : PROPRIO_DIM + 7], scalar_first=True)
+    np.testing.assert_allclose(obs[-3:], (rot_err * Rotation.from_matrix(target[:3, :3]).inv()).as_rotvec(), atol=1e-6)
     for seed in (5000, 5001, 5002):
         info = _run_target_policy(v2, seed)
         assert info["is_success"] and info["termination"] is None, (seed, info["distance"], info["angle"])

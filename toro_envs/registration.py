@@ -12,7 +12,7 @@ ENV_IDS = {
                       {"start": "ready", "goal_error_obs": True, "target_leash": 0.05, "w_rot": 0.5}),
     "TORO/Reach-v2": ("toro_envs.envs:ReachEnv", 100,
                       {"start": "ready", "goal_error_obs": True, "target_leash": 0.05, "w_rot": 0.5,
-                       "goal_yaw": (0.0, 0.6)}),
+                       "goal_yaw": (0.0, 0.6), "target_error_obs": True}),
     "TORO/Grasp-v0": ("toro_envs.envs:GraspEnv", 500, {}),
     "TORO/GraspReposition-v0": ("toro_envs.envs:GraspRepositionEnv", 1000, {}),
     "TORO/GraspReposition-v1": ("toro_envs.envs:GraspRepositionEnv", 3000, {"locomotion": "walk"}),

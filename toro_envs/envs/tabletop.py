@@ -117,7 +117,9 @@ class ReachEnv(TableTopEnv):
     ## Observation space
     Proprioception (91) + goal: target position (3) and quaternion (w, x, y, z) (4); with
     ``goal_error_obs`` (v1) also the goal relative to the TCP in world, the action's frame: position
-    error ``p* - p`` (3) [m] and rotation error ``R* R^T`` as a rotation vector (3) [rad].
+    error ``p* - p`` (3) [m] and rotation error ``R* R^T`` as a rotation vector (3) [rad]; with
+    ``target_error_obs`` (v2) then the goal relative to the controller's hand target, which the
+    ``hand_delta`` action moves, the same way (6).
 
     ## Rewards
     ``reward = distance + orientation + success + alive`` with ``distance = w_dist * (1 -
@@ -143,10 +145,12 @@ class ReachEnv(TableTopEnv):
     ## Arguments
     ``table`` (None: random), ``table_height``, ``pos_tol``, ``rot_tol``, ``w_dist`` = 1,
     ``w_rot`` = 0.1, ``w_success`` = 1, ``w_alive`` = 0.1, ``start`` ("stand" or "ready"),
-    ``goal_error_obs`` (False), ``goal_yaw`` (``GOAL_YAW``); and those of :class:`ToroEnv`.
+    ``goal_error_obs`` (False), ``goal_yaw`` (``GOAL_YAW``), ``target_error_obs`` (False); and those of
+    :class:`ToroEnv`.
 
     ## Version history
-    * v2: v1 with the goal's yaw from the robot's heading in [0, 0.6] rad (was +/-0.6). Measured
+    * v2: v1 with the goal's yaw from the robot's heading in [0, 0.6] rad (was +/-0.6) and the goal
+      relative to the hand target in the observation (``target_error_obs``, 19 goal entries). Measured
       (README "Training"): the right arm cannot turn the palm-down hand outward (negative yaw) from
       the ready pose: ``r_shoulder_abd`` runs into its lower limit (-0.26 rad) and the hand stops
       6-15 cm short; every failure of a scripted policy that moves the hand target straight to the
@@ -168,7 +172,7 @@ class ReachEnv(TableTopEnv):
 
     def __init__(self, pos_tol: float = 0.02, rot_tol: float = 0.2, w_dist: float = 1.0, w_rot: float = 0.1,
                  w_success: float = 1.0, w_alive: float = 0.1, start: str = "stand", goal_error_obs: bool = False,
-                 goal_yaw: tuple[float, float] = GOAL_YAW, **kwargs: Any) -> None:
+                 goal_yaw: tuple[float, float] = GOAL_YAW, target_error_obs: bool = False, **kwargs: Any) -> None:
         if start not in self.starts:
             raise ValueError(f"start={start!r} is not valid; valid values: {', '.join(self.starts)}")
         if not (len(goal_yaw) == 2 and -np.pi <= goal_yaw[0] <= goal_yaw[1] <= np.pi):
@@ -177,10 +181,12 @@ class ReachEnv(TableTopEnv):
         self.pos_tol, self.rot_tol = pos_tol, rot_tol
         self.w_dist, self.w_rot, self.w_success, self.w_alive = w_dist, w_rot, w_success, w_alive
         self.start, self.goal_error_obs = start, bool(goal_error_obs)
-        self.goal_dim = 13 if self.goal_error_obs else 7
+        self.target_error_obs = bool(target_error_obs)
+        self.goal_dim = 7 + 6 * self.goal_error_obs + 6 * self.target_error_obs
         super().__init__(**kwargs)
         EzPickle.__init__(self, pos_tol=pos_tol, rot_tol=rot_tol, w_dist=w_dist, w_rot=w_rot, w_success=w_success,
-                          w_alive=w_alive, start=start, goal_error_obs=goal_error_obs, goal_yaw=goal_yaw, **kwargs)
+                          w_alive=w_alive, start=start, goal_error_obs=goal_error_obs, goal_yaw=goal_yaw,
+                          target_error_obs=target_error_obs, **kwargs)
 
     def _scene_config(self, rng: np.random.Generator) -> tuple[SceneConfig, np.ndarray]:
         name, height, pose = self._sample_table(rng)
@@ -237,12 +243,14 @@ class ReachEnv(TableTopEnv):
         self.wbc.step(self.targets, int(round(self.settle_time / PHYSICS_DT)))
 
     def _goal_obs(self) -> np.ndarray:
-        goal = np.concatenate([self.goal[:3, 3], quat_wxyz(self.goal[:3, :3])])
-        if not self.goal_error_obs:
-            return goal
-        d, tcp = self.data, self._tcp_site
-        return np.concatenate([goal, self.goal[:3, 3] - d.site_xpos[tcp],
-                               mat_to_rotvec(self.goal[:3, :3] @ d.site_xmat[tcp].reshape(3, 3).T)])
+        parts = [self.goal[:3, 3], quat_wxyz(self.goal[:3, :3])]
+        if self.goal_error_obs:
+            d, tcp = self.data, self._tcp_site
+            parts += _pose_error(self.goal, d.site_xpos[tcp], d.site_xmat[tcp].reshape(3, 3))
+        if self.target_error_obs:
+            target = self.targets.hands[0]
+            parts += _pose_error(self.goal, target[:3, 3], target[:3, :3])
+        return np.concatenate(parts)
 
     def _errors(self) -> tuple[float, float]:
         d, tcp = self.data, self._tcp_site
@@ -261,6 +269,12 @@ class ReachEnv(TableTopEnv):
                  "orientation": self.w_rot * (1.0 - ev["angle"] / math.pi),
                  "success": self.w_success * float(ev["success"]), "alive": self.w_alive}
         return sum(terms.values()), terms
+
+
+def _pose_error(goal: np.ndarray, pos: np.ndarray, rot: np.ndarray) -> list[np.ndarray]:
+    """The goal (4, 4) relative to a pose in world: position error ``p* - p`` (3) [m] and rotation error
+    ``R* R^T`` as a rotation vector (3) [rad]."""
+    return [goal[:3, 3] - pos, mat_to_rotvec(goal[:3, :3] @ rot.T)]
 
 
 def _palm_down(yaw: float) -> np.ndarray:
