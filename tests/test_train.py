@@ -98,3 +98,26 @@ def test_rl_zoo3_trains_from_our_yaml(tmp_path) -> None:
     out = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=ROOT)
     assert out.returncode == 0, out.stderr[-2000:]
     assert list(tmp_path.rglob("TORO-Reach-v1.zip")) and list(tmp_path.rglob("vecnormalize.pkl"))
+
+
+def test_baselines_roll_out_on_the_evaluation_seeds(tmp_path) -> None:
+    """``train.evaluate --baseline``: the zero action and seeded random actions on the seeds a trained
+    policy is evaluated on; the same seeds give the same summary, another seed another one."""
+    import json
+
+    from train.evaluate import baseline
+    from train.evaluate import main as evaluate_main
+
+    kwargs = {"env_id": "TORO/Reach-v2", "episodes": 1, "seed": 7}
+    out = tmp_path / "zero.json"
+    evaluate_main(["--baseline", "zero", "--env", "TORO/Reach-v2", "--episodes", "1", "--seed", "7",
+                   "--out-json", str(out)])
+    zero = json.loads(out.read_text())
+    assert zero["algo"] == "baseline_zero" and zero["episodes"] == 1 and zero["seed"] == 7
+    assert zero["mean_length"] > 0 and sum(zero["terminations"].values()) == 1
+    first, again = baseline(policy="random", **kwargs), baseline(policy="random", **kwargs)
+    assert first == again and first["mean_return"] != zero["mean_return"]
+    with pytest.raises(ValueError, match="valid values"):
+        baseline(policy="expert", **kwargs)
+    with pytest.raises(SystemExit, match="--env"):
+        evaluate_main(["--baseline", "zero"])

@@ -3,6 +3,7 @@
     python -m train.evaluate --run runs/train/TORO_Reach-v1/sac_seed0 [--episodes 20] [--seed 1000]
         [--model model.zip] [--stochastic]
     python -m train.evaluate --curves runs/train/TORO_Reach-v1/sac_seed* --out curves.png
+    python -m train.evaluate --baseline zero --env TORO/Balance-v0 [--episodes 20] [--seed 1000] [--out-json F]
 
 Reads the run folder that :mod:`train.train` wrote (``config.yml``, ``model.zip``, the Monitor
 files, ``vecnormalize.pkl`` whose observation statistics it applies), runs ``--episodes`` seeded
@@ -14,6 +15,10 @@ deterministic policy unless ``--stochastic``, and writes into the run folder:
   ``fall``), and the termination reasons;
 - ``learning_curve.png``: the training episodes' return per step and length against the
   environment steps (from the Monitor files).
+
+``--baseline zero|random`` rolls out the zero action or uniform random actions (seeded by ``--seed``)
+in ``--env`` on the same seeds instead, the untrained references of a table (paired seeds), and writes
+``--out-json`` (default ``runs/baselines/<env>_<baseline>.json``).
 
 ``--curves`` plots the EvalCallback's success rate (``evaluations.npz``) of several runs, their
 mean and the spread, against the environment steps.
@@ -41,10 +46,6 @@ def evaluate(run: Path, episodes: int = 20, seed: int = 1000, model_file: str = 
     """Rolls out the run's policy for ``episodes`` seeded episodes; returns the summary of eval.json."""
     from stable_baselines3 import PPO, SAC
 
-    # The one Wilson interval of the suite; imported here because expert.evaluate imports MuJoCo,
-    # whose GL backend main() chooses first.
-    from expert.evaluate import wilson
-
     config_path = run / "config.yml"
     if not config_path.exists():
         raise FileNotFoundError(f"{config_path} not found: --run must be a folder written by train.train")
@@ -53,13 +54,28 @@ def evaluate(run: Path, episodes: int = 20, seed: int = 1000, model_file: str = 
     model = cls.load(run / model_file, device="cpu")
     normalize = _normalization(run, model_file)
     env = gym.make(config["env"], **config["env_kwargs"])
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        return model.predict(obs if normalize is None else normalize(obs), deterministic=deterministic)[0]
+
+    summary = rollouts(env, act, episodes, seed)
+    env.close()
+    return {"env": config["env"], "algo": config["algo"], "train_seed": config["seed"],
+            "n_timesteps": config["n_timesteps"], "model": model_file, "deterministic": deterministic, **summary}
+
+
+def rollouts(env: gym.Env, act, episodes: int, seed: int) -> dict:
+    """``episodes`` episodes of ``act(obs) -> action`` on seeds ``seed, seed + 1, ...``: success rate
+    (``info["is_success"]`` at the last step) with its 95 % Wilson interval, mean return and length, fall
+    rate (terminations whose reason starts with ``fall``) and the termination reasons."""
+    from expert.evaluate import wilson  # the suite's one Wilson interval (imports MuJoCo: not at import time)
+
     returns, lengths, successes, reasons = [], [], 0, Counter()
     for k in range(episodes):
         obs, _ = env.reset(seed=seed + k)
         total, n, info = 0.0, 0, {}
         while True:
-            action, _ = model.predict(obs if normalize is None else normalize(obs), deterministic=deterministic)
-            obs, reward, terminated, truncated, info = env.step(action)
+            obs, reward, terminated, truncated, info = env.step(act(obs))
             total += float(reward)
             n += 1
             if terminated or truncated:
@@ -68,14 +84,33 @@ def evaluate(run: Path, episodes: int = 20, seed: int = 1000, model_file: str = 
         successes += bool(info.get("is_success", False))
         returns.append(total)
         lengths.append(n)
-    env.close()
     low, high = wilson(successes, episodes)
     falls = sum(v for k, v in reasons.items() if str(k).startswith("fall"))
-    return {"env": config["env"], "algo": config["algo"], "train_seed": config["seed"],
-            "n_timesteps": config["n_timesteps"], "model": model_file, "episodes": episodes, "seed": seed,
-            "deterministic": deterministic, "success_rate": successes / episodes, "success_ci95": [low, high],
+    return {"episodes": episodes, "seed": seed, "success_rate": successes / episodes, "success_ci95": [low, high],
             "mean_return": float(np.mean(returns)), "mean_length": float(np.mean(lengths)),
             "fall_rate": falls / episodes, "terminations": dict(reasons)}
+
+
+#: The untrained reference policies of ``--baseline``.
+BASELINES = ("zero", "random")
+
+
+def baseline(env_id: str, policy: str, episodes: int, seed: int) -> dict:
+    """The zero action or seeded uniform random actions (``policy``) in ``env_id`` (Box actions)."""
+    if policy not in BASELINES:
+        raise ValueError(f"baseline {policy!r} is not valid; valid values: {', '.join(BASELINES)}")
+    env = gym.make(env_id)
+    space = env.action_space
+    if not isinstance(space, gym.spaces.Box):
+        raise ValueError(f"{env_id}'s action space is {type(space).__name__}; --baseline needs a Box")
+    space.seed(seed)
+
+    def act(_obs: np.ndarray) -> np.ndarray:
+        return np.zeros(space.shape, dtype=space.dtype) if policy == "zero" else space.sample()
+
+    summary = rollouts(env, act, episodes, seed)
+    env.close()
+    return {"env": env_id, "algo": f"baseline_{policy}", **summary}
 
 
 def _normalization(run: Path, model_file: str):
@@ -169,7 +204,22 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seed", type=int, default=1000, help="first episode seed (keep apart from training)")
     ap.add_argument("--model", default="model.zip", help="model file in the run folder (or checkpoints/...)")
     ap.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
+    ap.add_argument("--baseline", choices=BASELINES, help="roll out this untrained policy in --env instead")
+    ap.add_argument("--env", help="env id of --baseline")
+    ap.add_argument("--out-json", type=Path, help="summary file of --baseline")
     args = ap.parse_args(argv)
+    if args.baseline:
+        if args.env is None:
+            raise SystemExit("--baseline needs --env ENV_ID")
+        summary = baseline(args.env, args.baseline, args.episodes, args.seed)
+        out = args.out_json or Path("runs/baselines") / f"{args.env.replace('/', '_')}_{args.baseline}.json"
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(summary, indent=2))
+        print(f"{args.env} {args.baseline}: success {100 * summary['success_rate']:.0f} % (95 % CI "
+              f"{100 * summary['success_ci95'][0]:.0f}-{100 * summary['success_ci95'][1]:.0f} %) over "
+              f"{args.episodes} episodes, mean return {summary['mean_return']:.1f}, falls "
+              f"{100 * summary['fall_rate']:.0f} % {summary['terminations']}; wrote {out}")
+        return
     if args.curves:
         print(f"wrote {success_curves(args.curves, args.out)}")
         return
