@@ -249,6 +249,8 @@ class DecisionExpert(GraspExpert):
             pass
         if self._decision is None:
             self.finish(ctx, 0.0)
+        else:
+            ctx.done = False  # paused at the decision, not over: a grasp can be executed from here
         return self._decision, ctx
 
     def plan_grasp(self, ctx: EpisodeContext, grasps: GraspSet, selection: Selection) -> GraspPlan | None:

@@ -19,9 +19,17 @@ ENV_IDS = {
     "TORO/GraspClutter-v0": ("toro_envs.envs:GraspClutterEnv", 1000, {}),
 }
 
+#: Ids whose env lives in ``expert`` (its episodes are the expert's decisions): registered by a
+#: string entry point that Gymnasium imports only at ``gymnasium.make``, so that ``toro_envs``
+#: never imports ``expert`` (DESIGN.md). Not in ``ENV_IDS``: they are not ``ToroEnv``s (no
+#: ``obs_mode`` / ``action_mode``).
+EXPERT_ENV_IDS = {
+    "TORO/GraspWeights-v0": ("expert.weights_env:GraspWeightsEnv", None, {}),  # one step, ended by the env
+}
+
 
 def register_envs() -> None:
     """Registers every id once (``import toro_envs`` calls it)."""
-    for env_id, (entry_point, steps, kwargs) in ENV_IDS.items():
+    for env_id, (entry_point, steps, kwargs) in {**ENV_IDS, **EXPERT_ENV_IDS}.items():
         if env_id not in registry:
             register(id=env_id, entry_point=entry_point, max_episode_steps=steps, kwargs=kwargs)
