@@ -11,7 +11,9 @@ Usage::
     python benchmarks/paired_baselines.py DIR [DIR ...] [--out benchmarks/results/clutter_paired.json]
 
 where each DIR holds a ``results.csv`` of ``expert.evaluate`` (one folder with ``--baseline all``,
-or one folder per baseline).
+or one folder per baseline). ``--labels A B ...`` names the folders' rows (one label per DIR, in
+place of the ``baseline`` column): two runs of the same baseline, e.g. the paper's and learned
+grasp-selection weights (``--labels paper learned --reference learned``).
 """
 
 from __future__ import annotations
@@ -33,16 +35,19 @@ from toro_envs.provenance import provenance  # noqa: E402
 BOOTSTRAP = 10_000
 
 
-def load(dirs: list[Path]) -> dict[str, dict[int, bool]]:
-    """Success per baseline and seed from the folders' ``results.csv``."""
+def load(dirs: list[Path], labels: list[str] | None = None) -> dict[str, dict[int, bool]]:
+    """Success per baseline (or per folder's label) and seed from the folders' ``results.csv``."""
+    if labels is not None and len(labels) != len(dirs):
+        raise ValueError(f"--labels names {len(labels)} folders, but {len(dirs)} are given: one label per DIR")
     out: dict[str, dict[int, bool]] = {}
-    for d in dirs:
+    for i, d in enumerate(dirs):
         path = d / "results.csv"
         if not path.is_file():
             raise ValueError(f"{d}: no results.csv (run python -m expert.evaluate --out {d} first)")
         with open(path, newline="") as f:
             for row in csv.DictReader(f):
-                out.setdefault(row["baseline"], {})[int(row["seed"])] = row["success"] == "True"
+                rule = row["baseline"] if labels is None else labels[i]
+                out.setdefault(rule, {})[int(row["seed"])] = row["success"] == "True"
     return out
 
 
@@ -65,8 +70,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--reference", default="full")
     ap.add_argument("--seed", type=int, default=0, help="bootstrap seed")
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--labels", nargs="+", default=None, help="a name per DIR in place of its baseline column")
     args = ap.parse_args(argv)
-    res = load(args.dirs)
+    res = load(args.dirs, args.labels)
     if args.reference not in res:
         raise ValueError(f"no episodes of the reference {args.reference!r}; found: {sorted(res)}")
     common = set.intersection(*(set(r) for r in res.values()))
@@ -90,8 +96,8 @@ def main(argv: list[str] | None = None) -> None:
         print(f"| {rule} | {n} | {100 * k / n:.1f} % | {100 * lo:.1f}-{100 * hi:.1f} % | {diff} |")
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps({"dirs": [str(d) for d in args.dirs], "reference": args.reference,
-                                        "seeds": sorted(common),
+        args.out.write_text(json.dumps({"dirs": [str(d) for d in args.dirs], "labels": args.labels,
+                                        "reference": args.reference, "seeds": sorted(common),
                                         "bootstrap": BOOTSTRAP, "rules": table, "provenance": provenance()},
                                        indent=1))
         print(f"wrote {args.out}")
