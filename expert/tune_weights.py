@@ -16,7 +16,8 @@ expert would really get (only the end-to-end run knows it otherwise).
 One Optuna trial scores a weight vector on every training scene, so a budget of ``--episodes``
 scene evaluations is ``episodes // len(train)`` trials (the SB3 tuner of
 ``train/train_grasp_weights.py`` gets the same number of episodes of ``TORO/GraspWeights-v0``).
-The first trial is the paper's weights (``enqueue_trial``).
+The first trial is the paper's weights (``enqueue_trial``); the weights written are those of
+:func:`best_weights` (of the best-scoring trials, the nearest the paper's).
 """
 
 from __future__ import annotations
@@ -102,6 +103,22 @@ def tune_optuna(records: list[SceneRecord], trials: int, sampler: str = "tpe", s
     return study
 
 
+def best_weights(study) -> tuple[SelectionWeights, int]:
+    """Of the trials with the best score, the one nearest the paper's weights (both scaled to sum
+    1, the ranking does not change with the scale): many weight vectors tie on a few dozen scenes,
+    and the nearest moves least from what the paper measured. (weights, trial number)."""
+    done = [t for t in study.trials if t.value is not None]
+    top = max(t.value for t in done)
+    paper = SelectionWeights().vector() / SelectionWeights().vector().sum()
+
+    def gap(t) -> float:
+        w = np.array([t.params[f] for f in FEATURES])
+        return float(np.linalg.norm(w / w.sum() - paper)) if w.sum() > 0 else np.inf
+
+    best = min((t for t in done if t.value == top), key=lambda t: (gap(t), t.number))
+    return SelectionWeights.from_vector([best.params[f] for f in FEATURES]), best.number
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description="Tune grasp-selection weights with Optuna on recorded outcomes.")
     ap.add_argument("--train", type=Path, required=True, help="training outcomes (.npz, expert.record_outcomes)")
@@ -114,11 +131,10 @@ def main(argv: list[str] | None = None) -> None:
     train, train_made_by = load_records(args.train)
     trials = max(1, args.episodes // max(len(train), 1))
     study = tune_optuna(train, trials, args.sampler, args.seed)
-    best = study.best_trial
-    weights = SelectionWeights.from_vector([best.params[f] for f in FEATURES])
+    weights, best = best_weights(study)
     heldout = load_records(args.heldout)[0] if args.heldout else []
     result = {"train": score(train, weights), "train_paper": score(train, SelectionWeights()),
-              "trials": trials, "episodes": trials * len(train), "best_trial": best.number}
+              "trials": trials, "episodes": trials * len(train), "best_trial": best}
     if heldout:
         result.update(heldout=score(heldout, weights), heldout_paper=score(heldout, SelectionWeights()))
     weights.save(args.out, {"command": " ".join(["python -m expert.tune_weights", *sys.argv[1:]]),

@@ -23,7 +23,7 @@ from expert.outcomes import (
     state_sha,
 )
 from expert.selection import FEATURES, SelectionWeights
-from expert.tune_weights import outcome_spread, scene_score, score, tune_optuna
+from expert.tune_weights import best_weights, outcome_spread, scene_score, score, tune_optuna
 from expert.weights_env import weights_from_action
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -93,8 +93,8 @@ def test_score_spread_and_optuna_on_a_handmade_record() -> None:
     study = tune_optuna(recs, trials=25, sampler="tpe", seed=0)
     assert study.trials[0].value == pytest.approx(0.2)  # the first trial: the paper's weights
     assert study.best_value == 1.0
-    best = SelectionWeights.from_vector([study.best_params[f] for f in FEATURES])
-    assert best.clearance > 0
+    best, number = best_weights(study)
+    assert best.clearance > 0 and study.trials[number].value == 1.0
 
 
 def test_records_round_trip_and_a_bad_file_is_named(tmp_path: Path) -> None:
