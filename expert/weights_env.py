@@ -95,6 +95,12 @@ class GraspWeightsEnv(gym.Env):
         self._scene = self._expert.decide(scene_seed)
         return np.zeros(1, np.float32), {"scene_seed": scene_seed, "decided": self._scene[0] is not None}
 
+    @property
+    def decision(self):
+        """``mode="simulate"``: (the :class:`~expert.outcomes.Decision` or None, the episode context)
+        that ``reset`` reached; ``mode="record"``: the recorded scene. None after ``step``."""
+        return self._scene
+
     def step(self, action):
         if self._scene is None:
             raise RuntimeError("call reset() before step()")

@@ -12,10 +12,10 @@ import pytest
 
 import toro_envs  # noqa: F401 - registers the ids
 from expert.outcomes import (
-    DecisionExpert,
     SceneRecord,
     execute_candidate,
     execute_forked,
+    fork_run,
     interleaved,
     load_records,
     physics_state,
@@ -42,24 +42,34 @@ def _feature_rows(*rows: dict) -> np.ndarray:
     return np.array([[r.get(f, 0.0) for f in FEATURES] for r in rows])
 
 
+def _step_reward(env, action) -> dict:
+    _, reward, _, _, info = env.step(action)
+    return {"reward": reward, "outcome": info["outcome"]}
+
+
 def test_a_saved_decision_replays_a_grasp_outcome_exactly() -> None:
     """Two forked executions of the same grasp from the decision, and the execution in this process
     after them, give the same outcome and the same final object poses to the bit; each child
-    started from the decision's physics state (``mj_getState``)."""
-    env = gym.make("TORO/GraspClutter-v0", obs_mode="pointcloud", action_mode="wbc_setpoint", camera_fps=None)
-    expert = DecisionExpert(env)
-    decision, ctx = expert.decide(REPLAY_SEED)
-    assert decision is not None, ctx.log.failure
-    before = physics_state(env)
+    started from the decision's physics state (``mj_getState``). The decision is reached by
+    ``TORO/GraspWeights-v0`` in ``mode="simulate"``, whose step with the paper's weights (in a third
+    child) executes that grasp with the same outcome."""
+    env = gym.make("TORO/GraspWeights-v0", mode="simulate", seeds=[REPLAY_SEED])
+    _, info = env.reset(seed=0)
+    decision, ctx = env.unwrapped.decision
+    assert info == {"scene_seed": REPLAY_SEED, "decided": True}, ctx.log.failure
+    clutter = ctx.env
+    before = physics_state(clutter)
     first = execute_forked(ctx, decision.chosen)
     second = execute_forked(ctx, decision.chosen)
-    assert np.array_equal(physics_state(env), before)  # the children changed nothing here
+    stepped = fork_run(lambda: _step_reward(env, np.zeros(len(FEATURES))))
+    assert np.array_equal(physics_state(clutter), before)  # the children changed nothing here
     here = execute_candidate(ctx, decision.chosen)
     env.close()
     assert first.start_state_sha == second.start_state_sha == here.start_state_sha == state_sha(before)
     assert first.outcome == second.outcome == here.outcome
     assert first.object_qpos == second.object_qpos == here.object_qpos
     assert first.sim_s == here.sim_s > 1.0
+    assert stepped == {"reward": float(first.success), "outcome": first.outcome}
 
 
 def test_scene_score_ranks_passes_over_and_breaks_ties() -> None:
