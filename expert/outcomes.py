@@ -213,13 +213,15 @@ class SceneRecord:
 @dataclass
 class Decision:
     """The expert stopped at its grasp decision: the context, the grasps, the selection (paper
-    ranking), all features and the expert's own executable choice (``chosen``)."""
+    ranking), all features, the expert's own executable choice (``chosen``) and the grasps planned
+    from here since."""
 
     ctx: EpisodeContext
     grasps: GraspSet
     selection: Selection
     features: dict[str, np.ndarray]
     chosen: GraspPlan
+    tried: set[int] = field(default_factory=set)  # grasps planned (IK and RRT) from here
 
     @property
     def valid(self) -> np.ndarray:
@@ -278,6 +280,21 @@ def interleaved(orders: list[np.ndarray]) -> list[int]:
     return out
 
 
+def plan_candidates(decision: Decision, orders: dict[str, np.ndarray], candidates: int) -> dict[int, GraspPlan]:
+    """Plans grasps in :func:`interleaved` order of the rankings until ``candidates`` are
+    executable (or every valid grasp is tried); the executable ones' plans by grasp index (the
+    grasps tried are added to ``decision.tried``)."""
+    plans: dict[int, GraspPlan] = {}
+    for g in interleaved(list(orders.values())):  # each ranking's best first, then each one's second, ...
+        if len(plans) >= candidates:
+            break
+        found = decision.plan(g)
+        decision.tried.add(g)
+        if found is not None:
+            plans[g] = found
+    return plans
+
+
 def record_scene(expert: DecisionExpert, seed: int, candidates: int = 6) -> SceneRecord:
     """The scene of ``seed``: its decision and up to ``candidates`` executable grasps executed
     from it, each in a forked child (module docstring)."""
@@ -293,14 +310,9 @@ def record_scene(expert: DecisionExpert, seed: int, candidates: int = 6) -> Scen
     executable, success = np.full(n, -1, np.int8), np.full(n, -1, np.int8)
     outcome, named = np.full(n, "", "<U64"), [[] for _ in range(n)]
     orders = {name: ranked(valid, decision.features, w) for name, w in rankings(seed).items()}
-    plans: dict[int, GraspPlan] = {}
-    for g in interleaved(list(orders.values())):  # each ranking's best first, then each one's second, ...
-        if len(plans) >= candidates:
-            break
-        found = decision.plan(g)
-        executable[where[g]] = int(found is not None)
-        if found is not None:
-            plans[g] = found
+    plans = plan_candidates(decision, orders, candidates)
+    for g in decision.tried:
+        executable[where[g]] = int(g in plans)
     for name, order in orders.items():  # the ranking's first executable grasp among those planned
         top = next((int(g) for g in order if executable[where[int(g)]] == 1), None)
         if top is not None:
