@@ -4,6 +4,7 @@ and the shipped weights files."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import gymnasium as gym
@@ -158,3 +159,22 @@ def test_weights_from_action_and_the_shipped_weights_files() -> None:
 def test_interleaved_takes_each_rankings_best_first() -> None:
     assert interleaved([np.array([2, 0, 1]), np.array([2, 1]), np.array([0])]) == [2, 0, 1]
     assert interleaved([np.array([3, 1]), np.array([1, 3])]) == [3, 1]
+
+
+def test_both_tuners_write_weights_files_from_a_record(tmp_path: Path) -> None:
+    """``expert.tune_weights`` and ``train.train_grasp_weights`` on a hand-made record write weights
+    files that load, with the run that made them and the same episode budget."""
+    from expert.tune_weights import main as optuna_main
+    from train.train_grasp_weights import main as ppo_main
+
+    good, bad = {"clearance": 1.0, "capability": 0.3}, {"capability": 0.9, "closeness": 0.8}
+    path = tmp_path / "o.npz"
+    save_records(path, [_record(s, _feature_rows(bad, good), [1, 1], [0, 1]) for s in range(4)], {"command": "t"})
+    optuna_main(["--train", str(path), "--episodes", "64", "--out", str(tmp_path / "tpe.json")])
+    ppo_main(["--train", str(path), "--episodes", "64", "--out", str(tmp_path / "ppo.json")])
+    for name in ("tpe", "ppo"):
+        SelectionWeights.load(tmp_path / f"{name}.json")
+        made_by = json.loads((tmp_path / f"{name}.json").read_text())["made_by"]
+        assert made_by["result"]["episodes"] == 64 and made_by["result"]["train_paper"]["score"] == 0.0
+    tpe = json.loads((tmp_path / "tpe.json").read_text())["made_by"]["result"]
+    assert tpe["train"]["score"] == 1.0  # 16 trials find that clearance decides
