@@ -34,7 +34,8 @@ def record(seeds: list[int], candidates: int, out: Path) -> list:
     if made_by and made_by.get("settings") != settings:
         raise ValueError(f"{out} holds records made with {made_by.get('settings')}, not {settings}: use another --out")
     done = {r.seed for r in records}
-    runs = [*made_by.get("runs", []), {"command": " ".join(sys.argv), "provenance": provenance()}]
+    runs = [*made_by.get("runs", []), {"command": " ".join(["python -m expert.record_outcomes", *sys.argv[1:]]),
+                                       "provenance": provenance()}]
     env = gym.make(ENV_ID, obs_mode="pointcloud", action_mode="wbc_setpoint", camera_fps=None)
     expert = DecisionExpert(env)
     out.parent.mkdir(parents=True, exist_ok=True)
