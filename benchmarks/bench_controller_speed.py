@@ -26,10 +26,16 @@ touchdown, shift back), each tick's ``wbc.step`` timed on its own (the script's 
 the controller's cost), against bare blocks from the same states. ``--profile`` prints the
 cProfile table of the controlled loop.
 
+The scenes carry the robot's self-contact pairs (:data:`toro_envs.robot.SELF_CONTACT_PAIRS`); their
+cost is measured on its own (``self_contacts``): quiet standing and the scripted step on the same
+scene compiled with and without the pairs, bare ``mj_step`` and ``wbc.step`` of both in interleaved
+blocks from the same states.
+
 Usage::
 
     python benchmarks/bench_controller_speed.py [--out benchmarks/results/controller_speed.json]
                                                 [--blocks 40] [--steps 200] [--profile]
+                                                [--only-self-contacts]
 """
 
 from __future__ import annotations
@@ -160,6 +166,74 @@ def measure_walking(model: mujoco.MjModel, steps: int) -> dict:
     return out
 
 
+def self_contact_cost(config: SceneConfig, blocks: int, steps: int) -> dict:
+    """Per-step CPU times [us] of the scene compiled with and without the self-contact pairs, in
+    interleaved blocks from the same states: bare ``mj_step`` and ``wbc.step``, in quiet standing and
+    along the scripted step (its states and targets recorded first on the scene with the pairs).
+
+    Returns:
+        ``{"standing": {...}, "walking": {...}}``, each with ``bare_with_cpu_us``, ``bare_without_cpu_us``,
+        ``step_with_cpu_us``, ``step_without_cpu_us`` (medians) and the medians of the per-block ratios
+        with / without (``bare_ratio``, ``step_ratio``).
+    """
+    models = {"with": build_scene(config).model, "without": build_scene(config, self_contacts=False).model}
+    if models["with"].npair == models["without"].npair:
+        raise RuntimeError("the scene has no self-contact pairs to measure")
+    source, hold = _standing(models["with"])
+    source.step(hold, 300)
+    standing = []
+    for _ in range(blocks):  # block start states of quiet standing, each with its targets
+        standing.append((_snapshot(source.data), [hold] * steps))
+        source.step(hold, steps)
+    source, hold = _standing(models["with"])
+    source.step(hold, 300)
+    walking, block = [], []
+    for tick in single_step(source, hold):
+        if not block:
+            start = _snapshot(source.data)
+        block.append(tick.targets)
+        source.step(tick.targets)
+        if len(block) == steps:
+            walking.append((start, block))
+            block = []
+    out = {}
+    for case, starts in (("standing", standing), ("walking", walking)):
+        wbcs = {v: WholeBodyControl(m, mujoco.MjData(m)) for v, m in models.items()}
+        bares = {v: mujoco.MjData(m) for v, m in models.items()}
+        rows = {f"{k}_{v}": [] for k in ("bare", "step") for v in models}
+        for state, targets in starts:
+            for v, model in models.items():
+                _restore(bares[v], model, state)
+                rows[f"bare_{v}"].append(_timed(_bare_steps, model, bares[v], len(targets))[1] / len(targets))
+                _restore(wbcs[v].data, model, state)
+                rows[f"step_{v}"].append(_timed(_step_along, wbcs[v], targets)[1] / len(targets))
+        r = {k: np.array(v) for k, v in rows.items()}
+        out[case] = {**{f"{k}_cpu_us": float(np.median(v) * 1e6) for k, v in r.items()},
+                     "bare_ratio": float(np.median(r["bare_with"] / r["bare_without"])),
+                     "step_ratio": float(np.median(r["step_with"] / r["step_without"])), "blocks": len(starts)}
+    return out
+
+
+_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+"""What a snapshot keeps: the whole integration state (the same for both compilations: the pairs add none)."""
+
+
+def _snapshot(data: mujoco.MjData) -> np.ndarray:
+    state = np.empty(mujoco.mj_stateSize(data.model, _STATE))
+    mujoco.mj_getState(data.model, data, state, _STATE)
+    return state
+
+
+def _restore(data: mujoco.MjData, model: mujoco.MjModel, state: np.ndarray) -> None:
+    mujoco.mj_setState(model, data, state, _STATE)
+    mujoco.mj_forward(model, data)
+
+
+def _step_along(wbc: WholeBodyControl, targets: list) -> None:
+    for t in targets:
+        wbc.step(t)
+
+
 def qp_usage(model: mujoco.MjModel) -> dict:
     """Which wrench-distribution path each tick took: quiet standing and 1 s after a 15 N s push."""
     wbc, targets = _standing(model)
@@ -176,13 +250,34 @@ def qp_usage(model: mujoco.MjModel) -> dict:
     return out
 
 
+def _print_self_contacts(cost: dict) -> None:
+    print("Self-contact pairs: CPU time per step with / without them, medians of interleaved blocks")
+    print(f"{'scene':<11} {'case':<9} {'bare with':>10} {'without':>8} {'ratio':>6} {'wbc.step with':>14} "
+          f"{'without':>8} {'ratio':>6}")
+    for name, r in cost.items():
+        for case, x in r.items():
+            print(f"{name:<11} {case:<9} {x['bare_with_cpu_us']:>10.1f} {x['bare_without_cpu_us']:>8.1f} "
+                  f"{x['bare_ratio']:>6.3f} {x['step_with_cpu_us']:>14.1f} {x['step_without_cpu_us']:>8.1f} "
+                  f"{x['step_ratio']:>6.3f}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "controller_speed.json")
     parser.add_argument("--blocks", type=int, default=40)
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--profile", action="store_true", help="print the cProfile table of the controlled loop")
+    parser.add_argument("--only-self-contacts", action="store_true",
+                        help="measure only the cost of the self-contact pairs (into --out)")
     args = parser.parse_args()
+    if args.only_self_contacts:
+        results = {"self_contacts": {name: self_contact_cost(cfg, args.blocks, args.steps)
+                                     for name, cfg in SCENES.items()}, "provenance": provenance()}
+        _print_self_contacts(results["self_contacts"])
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(results, indent=2))
+        print(f"wrote {args.out}")
+        return
 
     results: dict = {"goal_ratio": GOAL_RATIO, "scenes": {}, "provenance": provenance()}
     for name, cfg in SCENES.items():
@@ -194,6 +289,7 @@ def main() -> None:
             "walking": measure_walking(model, args.steps),
             "qp_usage": qp_usage(model),
         }
+    results["self_contacts"] = {name: self_contact_cost(cfg, args.blocks, args.steps) for name, cfg in SCENES.items()}
     print("Controller speed: medians over interleaved blocks, per physics step; ratio = wbc.step / bare mj_step "
           "(goals: standing <= 1.6, walking <= 2.2), by wall clock and by this process's CPU time")
     print(f"{'scene':<11} {'case':<9} {'bare [us]':>10} {'wbc.step [us]':>14} {'compute [us]':>13} {'apply [us]':>11} "
@@ -212,6 +308,7 @@ def main() -> None:
         print(f"{'':<11} walking wrench-distribution paths per tick: {r['walking']['qp_method_counts']}")
         print(f"{'':<11} wrench-distribution paths per tick: {r['qp_usage']}")
     print("(times: CPU time per step)")
+    _print_self_contacts(results["self_contacts"])
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=2))
     print(f"wrote {args.out}")

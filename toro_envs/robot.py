@@ -55,6 +55,39 @@ def hand_parameters(model: mujoco.MjModel | None = None) -> dict[str, float]:
     return {name: float(present[name][0]) for name in C.HAND_NUMERICS}
 
 
+#: The robot's own geoms that may touch each other (issue 14), as explicit MuJoCo contact pairs: the
+#: feet and shanks with each other (a swing foot passing the stance leg) and each forearm and palm
+#: with the torso, the pelvis and both thighs. In ``toro.xml`` every robot geom has contype 2 and
+#: conaffinity 1, so no two of them collide by their bits; explicit pairs collide whatever the bits.
+#: They are added where the scene is compiled (:func:`add_self_contacts`), not in ``toro.xml``, whose
+#: hash the shipped reachability map is checked against. The fingers are left out (their pad
+#: contacts are for grasping; a hand reaches the thighs with its palm first in the postures used).
+SELF_CONTACT_PAIRS: tuple[tuple[str, str], ...] = (
+    ("l_foot_col", "r_foot_col"), ("l_foot_col", "r_shank_col"), ("r_foot_col", "l_shank_col"),
+    ("l_shank_col", "r_shank_col"),
+    *((f"{s}_{part}_col", other) for s in C.SIDES for part in ("forearm", "palm")
+      for other in ("torso_col", "pelvis_col", "r_thigh_col", "l_thigh_col")),
+)
+#: Friction of a self-contact pair (MuJoCo's pair order: two tangential, spin, two rolling; condim 3
+#: uses the tangential ones): the robot's shells sliding on each other (an estimate; the soles' 1.0
+#: is rubber on the floor).
+SELF_CONTACT_FRICTION = (0.5, 0.5, 0.005, 0.0001, 0.0001)
+
+
+def add_self_contacts(spec: mujoco.MjSpec) -> None:
+    """Adds :data:`SELF_CONTACT_PAIRS` to a scene's spec as contact pairs (condim 3) named ``self:A:B``.
+
+    Raises:
+        ValueError: a geom of the pairs is not in the spec (a model without TORO's collision geoms).
+    """
+    names = {g.name for g in spec.geoms}
+    missing = sorted({g for pair in SELF_CONTACT_PAIRS for g in pair} - names)
+    if missing:
+        raise ValueError(f"the self-contact pairs need TORO's collision geoms {missing}, not in this model")
+    for a, b in SELF_CONTACT_PAIRS:
+        spec.add_pair(name=f"self:{a}:{b}", geomname1=a, geomname2=b, condim=3, friction=SELF_CONTACT_FRICTION)
+
+
 def joint_speed_limits(model: mujoco.MjModel, joints: tuple[str, ...]) -> np.ndarray:
     """Speed limits of the named joints, (len(joints),), [rad/s] (custom numerics ``vmax_*``)."""
     return np.array([model.numeric(f"vmax_{j}").data[0] for j in joints])

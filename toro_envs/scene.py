@@ -21,7 +21,7 @@ import mujoco
 import numpy as np
 import yaml
 
-from toro_envs.robot import ASSETS, TORO_SCENE_XML
+from toro_envs.robot import ASSETS, TORO_SCENE_XML, add_self_contacts
 from toro_envs.spatial import compose_se2, matrix_to_se2, se2_to_matrix
 from toro_envs.tags import TAG_FAMILY, check_tag_id, sheet_width, tag_image
 
@@ -303,16 +303,20 @@ def _rescale_table(spec: mujoco.MjSpec, prefix: str, height: float) -> None:
             g.pos[2] = -height + g.size[1]
 
 
-def build_scene(config: SceneConfig = SceneConfig()) -> Scene:
+def build_scene(config: SceneConfig = SceneConfig(), self_contacts: bool = True) -> Scene:
     """Compiles the MuJoCo model of a scene.
 
     The robot's ``stand`` keyframe stays valid: objects' free joints are appended after the
-    robot's and the keyframe is padded with their initial poses.
+    robot's and the keyframe is padded with their initial poses. With ``self_contacts`` the robot's
+    self-contact pairs (:data:`toro_envs.robot.SELF_CONTACT_PAIRS`) are added (without them, no two
+    robot geoms collide: for measuring their cost, benchmarks/bench_controller_speed.py).
 
     Raises:
         ValueError: unknown table, non-positive height.
     """
     spec = mujoco.MjSpec.from_file(str(TORO_SCENE_XML))
+    if self_contacts:
+        add_self_contacts(spec)
     table, frame, height = None, None, 0.0
     if config.table is not None:
         table = load_table(config.table)

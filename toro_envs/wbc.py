@@ -70,35 +70,40 @@ class WholeBodyControl:
                             np.array([f.rate * self.dt for f in fingers]))
         self._finger_cmd = np.zeros((len(C.SIDES), 2))  # grip, thumb rotation per hand
         self._qpos, self._qvel, self._ctrl = data.qpos, data.qvel, data.ctrl  # views, fixed for data's life
-        # geom id -> which sole it is, so that contacts() is one lookup over the contact list
+        # geom id -> which sole it is, so that contacts() is one lookup over the contact list; a sole's
+        # contact with another robot geom (the other foot, a shank: toro_envs.robot.SELF_CONTACT_PAIRS)
+        # is no support and counts neither as a contact nor in the sole forces
         self._sole_of_geom = np.zeros((model.ngeom, len(C.SIDES)), dtype=bool)
         self._sole_of_geom[self.foot_geoms, np.arange(len(C.SIDES))] = True
+        root = model.body_rootid[model.geom_bodyid]
+        self._robot_geom = root == root[self.foot_geoms[0]]
         self._elliptic = model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
         # the state apply() hands the controller, rewritten in place every tick (no allocation)
         self._state = RobotState(np.empty(self.pin_model.nq), np.empty(self.pin_model.nv),
                                  np.zeros(len(C.SIDES), dtype=bool))
         self._forces = np.zeros(len(C.SIDES))
         sm, st = self.smap, self._state
-        self._read_args = (sm.qpos_root, sm.qvel_root, sm.qpos_idx, sm.qvel_idx, self._sole_of_geom, st.q, st.v,
-                           st.contacts)  # the constant arguments of the per-tick read, looked up once
+        self._read_args = (sm.qpos_root, sm.qvel_root, sm.qpos_idx, sm.qvel_idx, self._sole_of_geom, self._robot_geom,
+                           st.q, st.v, st.contacts)  # the constant arguments of the per-tick read, looked up once
 
     # --- reading the simulator ----------------------------------------------------------------
     def contacts(self) -> np.ndarray:
-        """Which soles touch anything, (2,) bool (right, left)."""
+        """Which soles touch anything but the robot itself (the floor, a table's leg), (2,) bool (right, left)."""
         out = np.zeros(len(self.foot_geoms), dtype=bool)
         n = self.data.ncon
         if n:
-            _sole_contacts(self.data.contact.geom, n, self._sole_of_geom, out)
+            _sole_contacts(self.data.contact.geom, n, self._sole_of_geom, self._robot_geom, out)
         return out
 
     def sole_forces(self) -> np.ndarray:
-        """Normal forces of the soles' contacts in the last physics step, (2,) [N] (right, left):
-        what TORO's ankle force/torque sensors measure, for touchdown detection."""
+        """Normal forces of the soles' contacts with anything but the robot in the last physics step, (2,)
+        [N] (right, left): what TORO's ankle force/torque sensors measure of the ground, for touchdown
+        detection."""
         out = np.zeros(len(self.foot_geoms))
         d = self.data
         if d.ncon:
             _sole_normal_forces(d.contact.geom, d.contact.efc_address, d.contact.dim, d.ncon, d.efc_force,
-                                self._sole_of_geom, self._elliptic, out)
+                                self._sole_of_geom, self._robot_geom, self._elliptic, out)
         return out
 
     def state(self, forces: bool = False) -> RobotState:
@@ -186,13 +191,14 @@ _NO_CONTACTS = np.zeros((0, 2), dtype=np.int32)  # d.contact.geom's type, for a 
 
 @njit(cache=True, nogil=True)
 def _read_tick(qpos: np.ndarray, qvel: np.ndarray, geom: np.ndarray, n: int, a: int, b: int, qpos_idx: np.ndarray,
-               qvel_idx: np.ndarray, sole_of_geom: np.ndarray, q: np.ndarray, v: np.ndarray,
+               qvel_idx: np.ndarray, sole_of_geom: np.ndarray, robot_geom: np.ndarray, q: np.ndarray, v: np.ndarray,
                contacts: np.ndarray) -> None:
     """The controller's state of a tick: pinocchio (q, v) from (qpos, qvel) (:meth:`StateMap.from_mj_into`,
-    root addresses a, b) and which soles the first n contacts touch (``contacts``, (2,) bool)."""
+    root addresses a, b) and which soles the first n contacts touch (``contacts``, (2,) bool; see
+    :func:`_sole_contacts`)."""
     mj_to_pin_into(qpos, qvel, a, b, qpos_idx, qvel_idx, q, v)
     contacts[:] = False
-    _sole_contacts(geom, n, sole_of_geom, contacts)
+    _sole_contacts(geom, n, sole_of_geom, robot_geom, contacts)
 
 
 @njit(cache=True, nogil=True)
@@ -217,9 +223,12 @@ def _write_tick(ctrl: np.ndarray, idx: np.ndarray, tau: np.ndarray, neck: np.nda
 
 
 @njit(cache=True, nogil=True)
-def _sole_contacts(geom: np.ndarray, n: int, sole_of_geom: np.ndarray, out: np.ndarray) -> None:
-    """out[s] |= any of the first n contacts (geom pairs, (ncon, 2)) involves sole s's geom."""
+def _sole_contacts(geom: np.ndarray, n: int, sole_of_geom: np.ndarray, robot_geom: np.ndarray, out: np.ndarray) -> None:
+    """out[s] |= any of the first n contacts (geom pairs, (ncon, 2)) involves sole s's geom and a geom that
+    is not the robot's (``robot_geom``, (ngeom,) bool): a self-contact is no support."""
     for c in range(n):
+        if robot_geom[geom[c, 0]] and robot_geom[geom[c, 1]]:
+            continue
         for g in (geom[c, 0], geom[c, 1]):
             for s in range(out.shape[0]):
                 if sole_of_geom[g, s]:
@@ -228,15 +237,16 @@ def _sole_contacts(geom: np.ndarray, n: int, sole_of_geom: np.ndarray, out: np.n
 
 @njit(cache=True, nogil=True)
 def _sole_normal_forces(geom: np.ndarray, efc_address: np.ndarray, dim: np.ndarray, n: int, efc_force: np.ndarray,
-                        sole_of_geom: np.ndarray, elliptic: bool, out: np.ndarray) -> None:
-    """out[s] += the normal force [N] of each of the first n contacts that involves sole s's geom.
+                        sole_of_geom: np.ndarray, robot_geom: np.ndarray, elliptic: bool, out: np.ndarray) -> None:
+    """out[s] += the normal force [N] of each of the first n contacts that involves sole s's geom and a
+    geom that is not the robot's (``robot_geom``, (ngeom,) bool; self-contacts are left out).
 
     An elliptic cone's first constraint row of a contact is its normal force; a pyramidal cone's
     normal force is the sum of its 2 (dim - 1) edge rows (one row for a frictionless contact).
     """
     for c in range(n):
         adr = efc_address[c]
-        if adr < 0:  # excluded or beyond the margin: no constraint
+        if adr < 0 or (robot_geom[geom[c, 0]] and robot_geom[geom[c, 1]]):  # no constraint, or a self-contact
             continue
         if elliptic or dim[c] == 1:
             f = efc_force[adr]
