@@ -68,6 +68,13 @@ class WalkTiming:
         settle_time: after the last touchdown's double support, while the CoM comes to rest between
             the feet [s], >= 0.
         swing_height: sole clearance above the floor at mid-swing [m], in [0, 0.15].
+        swing_sink: depth below the floor at which the swing foot's height target ends [m], in
+            [0, 0.03] (:class:`~controllers.swing.SwingTrajectory`). 0.01: the landing foot touches
+            down 1-2 ms after the planned touchdown; with 0 it touched down 17-50 ms late (the foot
+            lags its target through the foot compliance), which shortened the load transfer of the
+            double support (2 m straight walk, 180 deg turn in place, a 1.7 m walk turning 132 deg;
+            the lift-off loads and touchdown peaks stayed the same, 1.5-1.8 % and 1.01-1.04 x the
+            weight at most).
     """
 
     step_time: float = 0.7
@@ -76,10 +83,12 @@ class WalkTiming:
     start_time: float = 1.0
     settle_time: float = 1.5
     swing_height: float = 0.05
+    swing_sink: float = 0.01
 
     def __post_init__(self) -> None:
         checks = (("step_time", *STEP_TIME_RANGE), ("double_support", *DOUBLE_SUPPORT_RANGE), ("alpha", *ALPHA_RANGE),
-                  ("start_time", 0.3, 3.0), ("settle_time", 0.0, math.inf), ("swing_height", 0.0, 0.15))
+                  ("start_time", 0.3, 3.0), ("settle_time", 0.0, math.inf), ("swing_height", 0.0, 0.15),
+                  ("swing_sink", 0.0, 0.03))
         for name, low, high in checks:
             value = getattr(self, name)
             if not (math.isfinite(value) or high == math.inf) or not (low <= value <= high):
@@ -276,7 +285,7 @@ class WalkPlan:
         for k in range(n):
             xi0, _ = on_step(k, lift_off[k])
             swing = SwingTrajectory(self.feet[k, steps[k].foot], steps[k].pose, lift_off[k], tm.single_support,
-                                    tm.swing_height, self.floor_z)
+                                    tm.swing_height, self.floor_z, tm.swing_sink)
             pieces.append(_Piece(lift_off[k], "single", k, self.feet[k], (stance[k], steps[k].foot),
                                  _constant(self.vrps[k]), xi0 - self.vrps[k], swing))
             end = on_step(k + 1, lift_off[k + 1]) if k + 1 < n else rest

@@ -4,8 +4,11 @@ A swing lifts the foot off its old pose, carries it at up to ``height`` above th
 straight floor line to its landing pose (yaw interpolated) and puts it down flat, with zero velocity
 and acceleration at lift-off and touchdown. Its time law is the quintic smoothstep
 ``s(u) = 10 u^3 - 15 u^4 + 6 u^5`` of the normalized time ``u`` in [0, 1]; the height adds the bump
-``64 u^3 (1 - u)^3`` (1 at mid-swing, flat at both ends). Because the floor path depends on ``s``
-only, its footprint (:func:`swing_footprint`) can be checked against obstacles without the timing.
+``64 u^3 (1 - u)^3`` (1 at mid-swing, flat at both ends), less ``sink s(u)``: the target ends
+``sink`` below the floor, so that the foot, which follows it through a compliance and lags it,
+reaches the floor at the planned touchdown (with ``sink`` 0 it landed 20-50 ms late). Because the
+floor path depends on ``s`` only, its footprint (:func:`swing_footprint`) can be checked against
+obstacles without the timing.
 
 Load shares: in single support the stance foot carries everything (1) and the swing foot nothing
 (0); in double support the share of a foot is the fraction that puts the centre of pressure at the
@@ -92,6 +95,7 @@ class SwingTrajectory:
         duration: swing (single-support) time [s], > 0.
         height: clearance of the sole above the floor at mid-swing [m], >= 0.
         floor_z: height of the sole frame on the floor [m].
+        sink: depth below the floor at which the height target ends [m], >= 0 (module docstring).
     """
 
     start: np.ndarray
@@ -100,12 +104,15 @@ class SwingTrajectory:
     duration: float
     height: float
     floor_z: float = 0.0
+    sink: float = 0.0
 
     def __post_init__(self) -> None:
         if not (self.duration > 0.0 and np.isfinite(self.duration)):
             raise ValueError(f"swing duration must be positive [s], got {self.duration!r}")
         if not (self.height >= 0.0 and np.isfinite(self.height)):
             raise ValueError(f"swing height must be >= 0 [m], got {self.height!r}")
+        if not (self.sink >= 0.0 and np.isfinite(self.sink)):
+            raise ValueError(f"swing sink must be >= 0 [m] (a depth below the floor), got {self.sink!r}")
         for name in ("start", "end"):
             pose = np.asarray(getattr(self, name), dtype=float)
             if pose.shape != (3,) or not np.all(np.isfinite(pose)):
@@ -118,19 +125,19 @@ class SwingTrajectory:
     def evaluate(self, t: float, pose: np.ndarray, twist: np.ndarray) -> None:
         """Write the sole's desired pose (4, 4) and twist (6,) = (v, omega) in world at time ``t`` [s].
 
-        Before lift-off the foot rests at ``start``, after touchdown at ``end``.
+        Before lift-off the foot rests at ``start``, after touchdown at ``end`` (``sink`` below the floor).
         """
         u = min(max((t - self.t0) / self.duration, 0.0), 1.0)
         s, ds = _smoothstep(u)
         h, dh = _bump(u)
         d = self._delta
         x, y, yaw = self.start + s * d
-        pose_matrix(x, y, self.floor_z + self.height * h, yaw, pose)
+        pose_matrix(x, y, self.floor_z + self.height * h - self.sink * s, yaw, pose)
         rate = 1.0 / self.duration
         twist[:] = 0.0
         twist[0] = d[0] * ds * rate
         twist[1] = d[1] * ds * rate
-        twist[2] = self.height * dh * rate
+        twist[2] = (self.height * dh - self.sink * ds) * rate
         twist[5] = d[2] * ds * rate
 
     def footprint(self, size=SOLE_SIZE, samples: int = SWING_FOOTPRINT_SAMPLES) -> np.ndarray:

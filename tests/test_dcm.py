@@ -98,7 +98,13 @@ def test_dcm_vrp_and_com_are_continuous(plans, index):
         plan.sample(t + eps, c)
         for key in ("dcm", "dcm_vel", "vrp", "com", "com_vel", "load_share"):
             assert np.abs(getattr(a, key) - getattr(c, key)).max() < 1e-4, (t, key)
-        assert np.abs(a.foot_poses - c.foot_poses).max() < 1e-5, t
+        # the poses too, but for the landing foot's height target: the swing's ends swing_sink below
+        # the floor, the stance pose after it lies on the floor
+        jump = np.abs(a.foot_poses - c.foot_poses)
+        landing = a.swing & ~c.swing
+        assert np.all(jump[landing, 2, 3] <= plan.timing.swing_sink + 1e-9), t
+        jump[landing, 2, 3] = 0.0
+        assert jump.max() < 1e-5, t
         assert np.abs(a.foot_twists - c.foot_twists).max() < 1e-4, t
     # the CoM acceleration is the LIP's, (x - r_vrp) / b^2 (no hidden jumps inside a piece)
     acc = np.diff(tr["com_vel"], axis=0) / dt
@@ -201,6 +207,28 @@ def test_swing_trajectory_lifts_and_lands_flat_at_rest():
     np.testing.assert_allclose((pose[:3, 3] - p0) / 1e-6, twist[:3], atol=1e-5)
     with pytest.raises(ValueError, match="duration"):
         SwingTrajectory(np.zeros(3), np.ones(3), 0.0, 0.0, 0.05)
+
+
+def test_swing_target_sinks_below_the_floor_by_touchdown():
+    """With ``sink`` the height target ends that far below the floor, at rest, and its vertical twist
+    is still the derivative of the height (the foot lags the target: this makes it land on time)."""
+    swing = SwingTrajectory(np.array([0.0, -0.1, 0.0]), np.array([0.3, -0.1, 0.0]), t0=0.0, duration=0.6,
+                            height=0.05, floor_z=0.02, sink=0.01)
+    pose, twist = np.eye(4), np.zeros(6)
+    swing.evaluate(0.0, pose, twist)
+    assert pose[2, 3] == pytest.approx(0.02) and np.abs(twist).max() < 1e-12
+    swing.evaluate(0.6, pose, twist)
+    assert pose[2, 3] == pytest.approx(0.01) and np.abs(twist).max() < 1e-12
+    for t in (0.1, 0.45, 0.58):
+        swing.evaluate(t, pose, twist)
+        z0, vz = pose[2, 3], twist[2]
+        swing.evaluate(t + 1e-6, pose, twist)
+        assert (pose[2, 3] - z0) / 1e-6 == pytest.approx(vz, abs=1e-5)
+    assert WalkTiming().swing_sink == pytest.approx(0.01)
+    with pytest.raises(ValueError, match="sink"):
+        SwingTrajectory(np.zeros(3), np.ones(3), 0.0, 0.6, 0.05, sink=-0.01)
+    with pytest.raises(ValueError, match="swing_sink"):
+        WalkTiming(swing_sink=0.05)
 
 
 def test_load_share_is_the_vrp_position_between_the_feet():
