@@ -65,9 +65,8 @@ class ExpertConfig:
             ``close_time`` [1]; it opens at least ``open_min_steps`` env steps.
         open_min_steps: env steps the hand opens at least before its closure is looked at.
         find_table: find the table by its AprilTag (:mod:`expert.stages.localize`) at the start and
-            after every relocation, never reading its true frame; False (the default until every
-            task's tags are visible: GraspClutter's objects can stand on the tag) takes the table's
-            semantics from ``info["table"]``.
+            after every relocation, never reading its true frame (the default); False is the oracle
+            baseline: the table's semantics from ``info["table"]`` (``expert.evaluate --no-find-table``).
         max_steps: env steps after which the expert ends the episode itself (failure "step budget",
             e.g. to bound a test); None: only the env ends it (its time limit, a fall).
         max_approach_jump: largest change of a joint angle between the IK solutions at the
@@ -121,7 +120,7 @@ class ExpertConfig:
     open_min_steps: int = 15
     max_approach_jump: float = 0.8
     max_steps: int | None = None
-    find_table: bool = False
+    find_table: bool = True
 
     def __post_init__(self) -> None:
         if self.baseline not in BASELINES:

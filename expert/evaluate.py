@@ -2,7 +2,7 @@
 
     python -m expert.evaluate --env TORO/GraspReposition-v0 --episodes 100 --seed 0 --out runs/eval \\
         [--baseline full|no_reposition|single_grasp|no_cube|nearest_base|all] [--video] [--workers N]
-        [--weights FILE]
+        [--weights FILE] [--no-find-table]
 
 Writes into ``--out``: ``results.csv`` (one row per finished episode, appended as it goes, so an
 interrupted run keeps what finished and a re-run resumes), ``run_config.json`` (the env and its
@@ -10,7 +10,9 @@ arguments, and the provenance of every run into the folder: ``toro_envs/provenan
 ``summary.json``, ``table.md`` (success rate with a 95 % Wilson interval by object kind and by
 baseline) and ``success_by_kind.png``. ``--weights FILE`` runs the expert with the grasp-selection
 weights of a weights file (:meth:`expert.selection.SelectionWeights.load`; recorded in
-``run_config.json``).
+``run_config.json``). ``--no-find-table`` is the oracle baseline: the expert reads the table's
+frame from ``info["table"]`` instead of finding it by its tag (``ExpertConfig.find_table``; the
+default finds it; recorded in ``run_config.json``).
 The referee (this CLI, not the expert) reads the true object kind from the env for the table.
 
 ``--workers N`` (N > 1) runs the episodes on N Ray actors (``ray.init(num_cpus=N)`` on this
@@ -92,10 +94,12 @@ class EpisodeRunner:
         video_dir: record the first episode into this folder; None: no video.
         weights: the expert's grasp-selection weights (``expert.selection.SelectionWeights``); None:
             the paper's.
+        find_table: the expert finds the table by its tag (``ExpertConfig.find_table``); False: the
+            oracle, it reads the table's frame from ``info["table"]``.
     """
 
     def __init__(self, env_id: str, env_kwargs: dict, baseline: str, video_dir: Path | None = None,
-                 weights=None) -> None:
+                 weights=None, find_table: bool = True) -> None:
         import gymnasium as gym
 
         from expert.config import ExpertConfig
@@ -108,7 +112,7 @@ class EpisodeRunner:
         cube = {"cube": float(env_kwargs["positioning_error"])} if env_kwargs.get("positioning_error") else {}
         chosen = {"weights": weights} if weights is not None else {}
         self.env, self.baseline = env, baseline
-        self.expert = GraspExpert(env, ExpertConfig(baseline=baseline, **cube, **chosen))
+        self.expert = GraspExpert(env, ExpertConfig(baseline=baseline, find_table=find_table, **cube, **chosen))
 
     def __call__(self, seed: int) -> dict:
         log = self.expert.run(seed)
@@ -121,7 +125,7 @@ class EpisodeRunner:
 
 
 def run(env_id: str, episodes: int, seed: int, out: Path, baselines: list[str], video: bool,
-        env_kwargs: dict | None = None, workers: int = 1, weights=None) -> list[dict]:
+        env_kwargs: dict | None = None, workers: int = 1, weights=None, find_table: bool = True) -> list[dict]:
     """Runs the episodes not yet in ``out/results.csv`` and returns all rows.
 
     ``env_kwargs`` go to ``gym.make`` (e.g. ``positioning_error``); the expert's uncertainty cube
@@ -130,7 +134,8 @@ def run(env_id: str, episodes: int, seed: int, out: Path, baselines: list[str], 
     row is written as its episode ends, so the file's order is the order of arrival. The rows are
     those of a run in this process (the episodes are repeatable), but for the timing columns
     (:data:`TIMING_COLUMNS`). ``weights``: the expert's ``SelectionWeights`` (None: the paper's;
-    recorded in ``run_config.json`` when given).
+    recorded in ``run_config.json`` when given). ``find_table``: see :class:`EpisodeRunner` (recorded
+    in ``run_config.json``: a folder holds episodes of one setting).
 
     Raises:
         ValueError: ``video`` with ``workers`` > 1 (the video is of one process's first episode).
@@ -143,7 +148,7 @@ def run(env_id: str, episodes: int, seed: int, out: Path, baselines: list[str], 
     fields = ["baseline", "true_kind"] + [f.name for f in dataclasses.fields(EpisodeLog)]
     env_kwargs = dict(env_kwargs or {})
     out.mkdir(parents=True, exist_ok=True)
-    config = {"env": env_id, "env_kwargs": env_kwargs}
+    config = {"env": env_id, "env_kwargs": env_kwargs, "find_table": bool(find_table)}
     if weights is not None:
         config["weights"] = dataclasses.asdict(weights)
     record_run(out / "run_config.json", config)
@@ -151,7 +156,8 @@ def run(env_id: str, episodes: int, seed: int, out: Path, baselines: list[str], 
     rows = read_rows(path)
     done = {(r["baseline"], int(r["seed"])) for r in rows}
     jobs = [(b, s) for b in baselines for s in range(seed, seed + episodes) if (b, s) not in done]
-    make = functools.partial(make_runner, env_id, env_kwargs, out if video else None, weights=weights)
+    make = functools.partial(make_runner, env_id, env_kwargs, out if video else None, weights=weights,
+                             find_table=find_table)
     new_file = not path.exists()
     with open(path, "a", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=fields)
@@ -166,11 +172,12 @@ def run(env_id: str, episodes: int, seed: int, out: Path, baselines: list[str], 
 
 
 def make_runner(env_id: str, env_kwargs: dict, video_root: Path | None, baseline: str, *,
-                weights=None) -> EpisodeRunner:
+                weights=None, find_table: bool = True) -> EpisodeRunner:
     """The :class:`EpisodeRunner` of a baseline (the ``make`` of :func:`expert.parallel.run_jobs`;
-    its video, if ``video_root``, goes to ``video_root/video_<baseline>``; ``weights``: see :func:`run`)."""
+    its video, if ``video_root``, goes to ``video_root/video_<baseline>``; ``weights``, ``find_table``: see
+    :func:`run`)."""
     return EpisodeRunner(env_id, env_kwargs, baseline, video_root / f"video_{baseline}" if video_root else None,
-                         weights)
+                         weights, find_table)
 
 
 def summarize(rows: list[dict], env_id: str, out: Path) -> dict:
@@ -264,6 +271,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--weights", type=Path, default=None,
                     help="grasp-selection weights file (JSON, expert.selection.SelectionWeights.save); "
                          "default: the paper's 0.7 capability + 0.3 closeness")
+    ap.add_argument("--find-table", action=argparse.BooleanOptionalAction, default=True,
+                    help="find the table by its AprilTag (default); --no-find-table: the oracle baseline, "
+                         "the table's frame read from info['table']")
     args = ap.parse_args(argv)
     if args.episodes < 1:
         ap.error("--episodes must be >= 1")
@@ -276,7 +286,7 @@ def main(argv: list[str] | None = None) -> None:
 
     weights = None if args.weights is None else SelectionWeights.load(args.weights)  # a bad file: ValueError naming it
     rows = run(args.env, args.episodes, args.seed, args.out, baselines, args.video, args.env_kwargs, args.workers,
-               weights)
+               weights, args.find_table)
     # The tables cover every episode of the folder (one configuration, see run_config.json), so a
     # baseline run later into the same folder joins the earlier ones instead of replacing them.
     summarize(rows, args.env, args.out)

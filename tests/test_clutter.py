@@ -10,7 +10,7 @@ import pytest
 
 import toro_envs  # noqa: F401  (registers the ids)
 from toro_envs.envs.clutter import COLOURS, NEAR_GAP
-from toro_envs.scene import CLUTTER_TABLES, OBJECT_COLOURS, OBJECT_KINDS
+from toro_envs.scene import CLUTTER_TABLES, OBJECT_COLOURS, OBJECT_KINDS, TAG_CLEARANCE
 
 
 @pytest.fixture(scope="module")
@@ -40,6 +40,10 @@ def test_reset_names_the_target_among_neighbours(env) -> None:
         inv = np.linalg.inv(table.table_frame)
         xy = np.array([(inv @ o.pose)[:2, 3] for o in (target, *others)])
         assert table.table.contains_xy(xy).all()
+        # ... and off the table's tag, so that the head camera sees it (seed 3 put one on it before)
+        radii = np.array([o.footprint_radius for o in (target, *others)])
+        assert table.table.clear_of_tag(xy, radii).all()
+        assert (table.table.tag_gap(xy) >= radii + TAG_CLEARANCE).all()
         d = u.data
         for body in (u.object_body, *u.neighbour_bodies):
             assert d.xpos[body][2] > table.table_height  # resting on it after the settle

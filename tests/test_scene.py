@@ -26,6 +26,11 @@ def test_table_semantics(name: str) -> None:
         to_centre = -np.array([x, y]) / np.hypot(x, y)
         assert to_centre @ (np.cos(yaw), np.sin(yaw)) > 0.7
     assert info.contains_xy(info.marker_in_table[:2, 3][None])[0]
+    # the tag's plate: 0.20 m square at the marker (0 on it, the clear distance beside it)
+    tag = info.marker_in_table[:2, 3]
+    assert np.allclose(info.tag_gap(np.array([tag, tag + (0.09, 0.0), tag + (0.25, 0.0), tag + (0.2, 0.2)])),
+                       [0.0, 0.0, 0.15, np.hypot(0.1, 0.1)])
+    assert not info.clear_of_tag(tag + (0.13, 0.0), 0.025)[0] and info.clear_of_tag(tag + (0.14, 0.0), 0.025)[0]
 
 
 @pytest.mark.parametrize("name", TABLES)

@@ -35,6 +35,9 @@ OBJECT_KINDS = ("sphere", "box", "cylinder")
 _TOP_THICKNESS = 0.04  # [m], as in the table XML files
 #: Thickness of the plate the table's tag is printed on [m] (its face lies this high above the top).
 TAG_PLATE_THICKNESS = 0.001
+#: Least clear gap between an object's footprint and the tag's plate (its white margin included) [m]:
+#: the scenes put no object on the tag (an object on it hides it from the head camera).
+TAG_CLEARANCE = 0.01
 #: Texture resolution of the tag [px per tag cell]: sharp at the closest view (0.8 m at 640 x 480).
 _TAG_TEXTURE_PX_PER_CELL = 16
 _OBJECT_RGBA = {"sphere": (0.75, 0.12, 0.10, 1.0), "box": (0.15, 0.45, 0.75, 1.0),
@@ -89,6 +92,19 @@ class TableInfo:
             hx, hy = self.top_size[0] / 2 - margin, self.top_size[1] / 2 - margin
             return (np.abs(xy[:, 0]) <= hx) & (np.abs(xy[:, 1]) <= hy)
         return np.linalg.norm(xy, axis=1) <= self.top_size[0] - margin
+
+    def tag_gap(self, xy: np.ndarray) -> np.ndarray:
+        """Clear distance of points (N, 2) in the table frame from the tag's plate (the printed
+        sheet, :func:`toro_envs.tags.sheet_width` square; 0 on it) [m], (N,)."""
+        xy = np.atleast_2d(np.asarray(xy, float))
+        inv = np.linalg.inv(self.marker_in_table)
+        local = xy @ inv[:2, :2].T + inv[:2, 3]
+        return np.linalg.norm(np.maximum(np.abs(local) - sheet_width(self.tag_size) / 2, 0.0), axis=1)
+
+    def clear_of_tag(self, xy: np.ndarray, radius: float | np.ndarray) -> np.ndarray:
+        """Whether footprints of ``radius`` [m] (one, or (N,)) centred at points (N, 2) in the table frame keep
+        :data:`TAG_CLEARANCE` from the tag's plate, (N,) bool."""
+        return self.tag_gap(xy) >= radius + TAG_CLEARANCE
 
 
 def _require(d: dict, key: str, where: str):

@@ -68,8 +68,9 @@ class GraspClutterEnv(GraspRepositionEnv):
     box") among 1-4 other objects on the same table. Up to two neighbours stand right beside the
     target (3-10 cm clear gap, less than a hand's width, on one side of it: their bearings within
     120 deg) and block approach directions, the others lie anywhere on the top (at least 12 cm
-    from the target), near the edges too. The tables are of three sizes (``cafe_table`` 0.60 x
-    0.80 m, ``long_table`` 0.80 x 1.60 m, ``round_cafe_table`` 0.50 m radius) with sparser
+    from the target), near the edges too, none on the table's tag (its plate and
+    ``toro_envs.scene.TAG_CLEARANCE`` around it, so the tag stays visible). The tables are of three
+    sizes (``cafe_table`` 0.60 x 0.80 m, ``long_table`` 0.80 x 1.60 m, ``round_cafe_table`` 0.50 m radius) with sparser
     candidate bases than ``rect_table``'s (6, 8 and 6; 0.40-0.55 m or 60 deg apart), so that the
     choice of base decides more. The target lies where the right hand can reach from at least one
     candidate base, possibly at its far reach (pelvis frame x 0.28-0.50 m, y -0.36-0 m). TORO
@@ -111,7 +112,9 @@ class GraspClutterEnv(GraspRepositionEnv):
     can be named).
 
     ## Version history
-    * v0: first version (relocation by ``relocate``).
+    * v0: first version (relocation by ``relocate``). Objects keep off the tag's plate since
+      session 6 (before, 27 of seeds 0-99 put one on it): other scenes than the 24-seed table of
+      the README, which was the only one published and is marked as from before.
     """
 
     goal_dim = 3 + len(COLOURS)
@@ -172,7 +175,8 @@ class GraspClutterEnv(GraspRepositionEnv):
             xy_p = np.array([rng.uniform(*TARGET_ZONE[0]), rng.uniform(*TARGET_ZONE[1])])
             xy = base_local[:2] + rot_z(base_local[2])[:2, :2] @ xy_p
             spec = self._random_object(rng, kind, colour, SIZE_RANGES, frame, xy, lying_share=0.3)
-            if info.contains_xy(xy[None], margin=spec.footprint_radius + EDGE_MARGIN)[0]:
+            if (info.contains_xy(xy[None], margin=spec.footprint_radius + EDGE_MARGIN)[0]
+                    and info.clear_of_tag(xy, spec.footprint_radius)[0]):
                 return spec
         raise RuntimeError(f"no target position on {info.name} in the target zone of its base (check the table data)")
 
@@ -229,10 +233,13 @@ class GraspClutterEnv(GraspRepositionEnv):
 
     @staticmethod
     def _free(spec: ObjectSpec, placed: list[ObjectSpec], info: TableInfo, inv: np.ndarray, near: bool) -> bool:
-        """On the top (``EDGE_MARGIN`` inside), ``MIN_GAP`` from every placed object and, unless
-        ``near``, ``FAR_GAP`` from the target (``placed[0]``)."""
+        """On the top (``EDGE_MARGIN`` inside), off the tag (:data:`toro_envs.scene.TAG_CLEARANCE`),
+        ``MIN_GAP`` from every placed object and, unless ``near``, ``FAR_GAP`` from the target
+        (``placed[0]``)."""
         xy = (inv @ spec.pose)[:2, 3]
         if not info.contains_xy(xy[None], margin=spec.footprint_radius + EDGE_MARGIN)[0]:
+            return False
+        if not info.clear_of_tag(xy, spec.footprint_radius)[0]:
             return False
         for i, other in enumerate(placed):
             gap = np.linalg.norm(xy - (inv @ other.pose)[:2, 3]) - spec.footprint_radius - other.footprint_radius

@@ -43,6 +43,8 @@ READY_IK_TOL = 0.01
 DROP_DEPTH = 0.05
 #: GraspReposition starts at a candidate base farther than this from the object [m] (out of reach).
 OUT_OF_REACH = 0.8
+#: Draws of an object's place before the scene counts as impossible.
+_PLACEMENT_TRIES = 100
 #: Randomization ranges of the objects: sizes [m] per kind, mass [kg], friction.
 SIZE_RANGES = {"sphere": ((0.030, 0.045),), "box": ((0.04, 0.07), (0.04, 0.07), (0.05, 0.10)),
                "cylinder": ((0.025, 0.040), (0.08, 0.15))}
@@ -94,16 +96,25 @@ class TableTopEnv(ToroEnv):
                                   mass=float(fixed.get("mass", 0.2)), friction=float(fixed.get("friction", 1.0)))
         kind = OBJECT_KINDS[int(rng.integers(len(OBJECT_KINDS)))]
         size = tuple(float(rng.uniform(*r)) for r in SIZE_RANGES[kind])
-        for _ in range(100):
+        for _ in range(_PLACEMENT_TRIES):
+            xy = self._reach_zone_xy(rng, table_info, table_frame, base_local)
+            lying = kind == "cylinder" and rng.uniform() < 0.3
+            spec = place_on_table(kind, size, table_frame, xy, yaw=float(rng.uniform(-np.pi, np.pi)), lying=lying,
+                                  mass=float(rng.uniform(0.1, 0.4)), friction=float(rng.uniform(0.6, 1.2)))
+            if table_info.clear_of_tag(xy, spec.footprint_radius)[0]:
+                return spec
+        raise RuntimeError(f"no object position off the tag of {table_info.name} in the reach zone "
+                           "(check the table data)")
+
+    def _reach_zone_xy(self, rng: np.random.Generator, table_info: TableInfo, table_frame: np.ndarray,
+                       base_local: np.ndarray) -> np.ndarray:
+        """A point (table frame) of the ``REACH_ZONE`` of the candidate base ``base_local``, 6 cm inside the top."""
+        for _ in range(_PLACEMENT_TRIES):
             xy_p = np.array([rng.uniform(*REACH_ZONE[0]), rng.uniform(*REACH_ZONE[1])])
             xy = self._pelvis_to_table(table_frame, base_local, xy_p)
             if table_info.contains_xy(xy[None], margin=0.06)[0]:
-                break
-        else:
-            raise RuntimeError("no object position on the table inside the reach zone (check the table data)")
-        lying = kind == "cylinder" and rng.uniform() < 0.3
-        return place_on_table(kind, size, table_frame, xy, yaw=float(rng.uniform(-np.pi, np.pi)), lying=lying,
-                              mass=float(rng.uniform(0.1, 0.4)), friction=float(rng.uniform(0.6, 1.2)))
+                return xy
+        raise RuntimeError("no object position on the table inside the reach zone (check the table data)")
 
 
 class ReachEnv(TableTopEnv):
@@ -310,7 +321,8 @@ class GraspEnv(TableTopEnv):
     ## Randomizations
     Table kind and height (0.85-0.95 m); object kind; size (sphere r 3-4.5 cm; box 4-7 x 4-7 x
     5-10 cm; cylinder r 2.5-4 cm, h 8-15 cm, 30 % lying); mass 0.1-0.4 kg; friction 0.6-1.2;
-    position in the reach zone and yaw; head-camera noise (``sensor_noise``).
+    position in the reach zone (off the table's tag, ``toro_envs.scene.TAG_CLEARANCE``) and yaw;
+    head-camera noise (``sensor_noise``).
 
     ## Success conditions
     The object's lift above its resting height >= ``lift_height`` (0.10 m) while grasped, for
