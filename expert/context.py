@@ -12,6 +12,8 @@
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -59,6 +61,12 @@ class EpisodeLog:
     # each finished walk's pelvis error against the base asked for, [distance m, yaw rad]
     # (info["walk_error"], v1: the simulator's measurement for the table, never used by the expert)
     walk_errors: list = field(default_factory=list)
+    # simulated time [s] by phase: search (the tag), walk (from afar to the table: the stand-off or the
+    # first base), perceive, reposition (moves between the table's bases), grasp
+    phase_sim_s: dict = field(default_factory=dict)
+    walk_refusals: list = field(default_factory=list)  # info["relocation_refusal"] of refused search / approach walks
+    # the table frame (x, y, yaw) the expert acted on at each grasp execution (its estimate, controller frame)
+    table_at_grasp: list = field(default_factory=list)
 
 
 @dataclass(frozen=True)
@@ -129,6 +137,7 @@ class EpisodeContext:
         gaze: the world point the head looks at, sent with every command, (3,) [m] (set at the
             start: the work area).
         home_q: the chain's angles at the start (where a retreat goes), (7,) [rad] (set at the start).
+        home_hand: the right hand's target in the pelvis frame at the start, (4, 4) (set at the start).
         done: the episode is over (the env ended it, or the step budget ran out).
         out_of_steps: the step budget (``config.max_steps``) ran out.
         steps: env steps taken.
@@ -141,6 +150,7 @@ class EpisodeContext:
         plan_failures: why candidate grasps were not executable, counts by reason.
         closed_at: the hand pose where the hand closed in the current attempt, or None.
         retreated: the arm went back to its start posture once to look again.
+        approached: the robot walked to the table's stand-off pose (:func:`expert.stages.search.approach`).
         refusals: relocations the env refused (they do not count).
         refused_bases: bases (x, y, yaw) whose walk was refused (not asked for again).
         last_refusal: the last refused walk, ``"refused: <info['relocation_refusal']>"``, or None.
@@ -159,6 +169,7 @@ class EpisodeContext:
     table: dict | None = None
     gaze: np.ndarray | None = None
     home_q: np.ndarray | None = None
+    home_hand: np.ndarray | None = None
     done: bool = False
     out_of_steps: bool = False
     steps: int = 0
@@ -170,6 +181,7 @@ class EpisodeContext:
     plan_failures: Counter = field(default_factory=Counter)
     closed_at: np.ndarray | None = None
     retreated: bool = False
+    approached: bool = False
     refusals: int = 0
     refused_bases: list = field(default_factory=list)
     last_refusal: str | None = None
@@ -177,6 +189,13 @@ class EpisodeContext:
     @property
     def config(self) -> ExpertConfig:
         return self.parts.config
+
+    @contextmanager
+    def phase(self, name: str) -> Iterator[None]:
+        """Adds the simulated time spent in the ``with`` block to ``log.phase_sim_s[name]``."""
+        t0 = self.sim_time
+        yield
+        self.log.phase_sim_s[name] = round(self.log.phase_sim_s.get(name, 0.0) + self.sim_time - t0, 6)
 
     @property
     def plane(self) -> Plane | None:

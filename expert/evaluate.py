@@ -45,6 +45,12 @@ from toro_envs.provenance import provenance
 #: Columns of ``results.csv`` that measure time spent [s]: they differ between runs of the same
 #: episodes (load, machine); every other column is the same for the same seeds.
 TIMING_COLUMNS = ("perception_s", "planning_s", "rank_bases_s", "localize_s", "wall_s")
+#: Columns the referee adds from the env's truth, for reporting only (the expert never reads them):
+#: the error of the table frame the expert acted on at each grasp execution (its estimate from the
+#: tag and the odometry) against the true one, position [mm] and heading [deg], JSON lists.
+REFEREE_COLUMNS = ("loc_error_mm", "loc_error_deg")
+#: Columns of the log that hold lists or dicts, written as JSON.
+JSON_COLUMNS = ("plan_failures", "phase_sim_s", "walk_refusals", "table_at_grasp")
 
 
 def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -117,11 +123,24 @@ class EpisodeRunner:
     def __call__(self, seed: int) -> dict:
         log = self.expert.run(seed)
         row = {"baseline": self.baseline, "true_kind": self.env.unwrapped.object_spec.kind, **dataclasses.asdict(log)}
-        row["plan_failures"] = json.dumps(row["plan_failures"])
+        row.update(localization_errors(log.table_at_grasp, self.env.unwrapped.table_info()["frame"]))
+        for key in JSON_COLUMNS:
+            row[key] = json.dumps(row[key])
         return row
 
     def close(self) -> None:
         self.env.close()
+
+
+def localization_errors(estimates: list, truth: np.ndarray) -> dict:
+    """The :data:`REFEREE_COLUMNS` of a row: each estimated table frame (x, y, yaw) against the
+    true one (4, 4), as JSON lists."""
+    from toro_envs.spatial import matrix_to_se2
+
+    true = matrix_to_se2(truth)
+    mm = [round(1000 * float(np.hypot(*(np.asarray(e[:2]) - true[:2]))), 2) for e in estimates]
+    deg = [round(abs(float(np.degrees(np.angle(np.exp(1j * (e[2] - true[2])))))), 3) for e in estimates]
+    return {"loc_error_mm": json.dumps(mm), "loc_error_deg": json.dumps(deg)}
 
 
 def run(env_id: str, episodes: int, seed: int, out: Path, baselines: list[str], video: bool,
@@ -145,7 +164,7 @@ def run(env_id: str, episodes: int, seed: int, out: Path, baselines: list[str], 
 
     if video and workers > 1:
         raise ValueError("--video records in this process: use it with --workers 1")
-    fields = ["baseline", "true_kind"] + [f.name for f in dataclasses.fields(EpisodeLog)]
+    fields = ["baseline", "true_kind"] + [f.name for f in dataclasses.fields(EpisodeLog)] + list(REFEREE_COLUMNS)
     env_kwargs = dict(env_kwargs or {})
     out.mkdir(parents=True, exist_ok=True)
     config = {"env": env_id, "env_kwargs": env_kwargs, "find_table": bool(find_table)}
@@ -153,6 +172,7 @@ def run(env_id: str, episodes: int, seed: int, out: Path, baselines: list[str], 
         config["weights"] = dataclasses.asdict(weights)
     record_run(out / "run_config.json", config)
     path = out / "results.csv"
+    check_columns(path, fields)
     rows = read_rows(path)
     done = {(r["baseline"], int(r["seed"])) for r in rows}
     jobs = [(b, s) for b in baselines for s in range(seed, seed + episodes) if (b, s) not in done]
@@ -169,6 +189,19 @@ def run(env_id: str, episodes: int, seed: int, out: Path, baselines: list[str], 
             f.flush()  # an interrupted run keeps every finished episode
             rows.append({k: str(v) for k, v in row.items()})
     return rows
+
+
+def check_columns(path: Path, fields: list[str]) -> None:
+    """Raises ValueError when ``path`` exists with other columns than ``fields`` (written by another
+    version of the expert: its rows must not mix with these)."""
+    if not path.exists():
+        return
+    with open(path, newline="") as f:
+        header = next(csv.reader(f), [])
+    if header != fields:
+        raise ValueError(f"{path} has the columns of another version of the expert "
+                         f"(missing {sorted(set(fields) - set(header))}, extra {sorted(set(header) - set(fields))}): "
+                         "use another --out")
 
 
 def make_runner(env_id: str, env_kwargs: dict, video_root: Path | None, baseline: str, *,

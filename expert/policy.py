@@ -31,6 +31,11 @@ failed from here, the plan failures, the last command sent, the log, ...):
 0. LOCALIZE (:mod:`~expert.stages.localize`; at the start and after every relocation): find the
    table by its AprilTag in the head camera's RGB image (searching with the neck where it is not
    where expected), its stored semantics placed by the tag; the odometry carries it in between.
+   ``ExpertConfig(find_table=False)`` is the oracle: the table's semantics from ``info["table"]``.
+   SEARCH and APPROACH (:mod:`~expert.stages.search`; at the start, with relocation): a tag not seen
+   where the head looks is looked for far and near, then after a step and turns; a robot away from
+   every candidate base walks to the table's stand-off pose and localizes again there
+   (``TORO/ApproachGrasp-v0``, Fig. 7 (i)).
 1. PERCEIVE (:mod:`~expert.stages.perceive`): look at the table's work area (then around the
    table top if nothing is found), fit primitives to the cloud with the robot's own body filtered
    out; the target is the one the task names (``info["task"]``, GraspClutter: kind and colour,
@@ -75,9 +80,10 @@ from expert.grasps import GraspSet, HandSpec
 from expert.hand import HandModel
 from expert.perception.tags import TagDetector
 from expert.selection import HandSpheres, Selection
-from expert.stages import act, command, localize, perceive, plan, reposition
+from expert.stages import act, command, localize, perceive, plan, reposition, search
 from expert.stages.plan import GraspPlan
 from reachability import CapabilityMap
+from toro_envs.spatial import matrix_to_se2
 
 __all__ = ["GraspExpert"]
 
@@ -123,10 +129,15 @@ class GraspExpert:
                              table_estimate=localize.TableEstimate.from_info(info), obs=obs, info=info,
                              task=info.get("task"))
         ctx.gaze, ctx.home_q = self.env.unwrapped.gaze_point(), command.chain_q(ctx)  # where the head looks
-        if self.config.find_table:
-            localize.localize(ctx)
-        else:
+        ctx.home_hand = np.linalg.inv(readout.pelvis_pose()) @ command.hand_target(ctx)
+        if not self.config.find_table:
             ctx.table = info["table"]
+            return ctx
+        with ctx.phase("search"):
+            if command.has_relocation(ctx):
+                search.search(ctx)  # where the head looks, far, near; then moves and looks again
+            else:
+                localize.localize(ctx)
         return ctx
 
     def run(self, seed: int) -> EpisodeLog:
@@ -140,17 +151,24 @@ class GraspExpert:
     def cycle(self, ctx: EpisodeContext) -> bool:
         """One perceive - plan - (reposition | act) cycle; False when the episode ends here."""
         log, cfg = ctx.log, ctx.config
-        if ctx.table is None:  # the table was not found (the failure says why)
+        if ctx.table is None or log.failure:  # the table was not found or reached (the failure says why)
             return False
         # ============================== PERCEIVE ==============================
-        primitive, scene = perceive.perceive(ctx)
+        with ctx.phase("perceive"):
+            primitive, scene = perceive.perceive(ctx)
         if ctx.done:
             return False
         if primitive is None and log.attempts and not ctx.retreated:
             # After a failed grasp the hand, at the pre-grasp above the object, hides it from
             # the head camera: take the arm out of the view and look once more.
             ctx.retreated = True
-            return act.retreat(ctx)
+            with ctx.phase("grasp"):
+                return act.retreat(ctx)
+        if primitive is None and not ctx.approached and command.has_relocation(ctx) and search.needs_approach(ctx):
+            # not seen from afar: walk to the table's stand-off pose and look again from there
+            ctx.approached = True
+            with ctx.phase("walk"):
+                return search.approach(ctx)
         if primitive is None:
             log.failure = "perception: " + (scene.reason if scene is not None else "no cloud")
             return False
@@ -163,10 +181,14 @@ class GraspExpert:
         log.grasps_executable = int(found is not None)
         if found is None:
             # ============================== REPOSITION ============================
-            return self.reposition(ctx, grasps, selection)
+            # a move from afar (the object seen before the robot is at the table) is the walk to it
+            with ctx.phase("walk" if search.needs_approach(ctx) else "reposition"):
+                return self.reposition(ctx, grasps, selection)
         # ============================== ACT ===================================
         log.attempts += 1
-        outcome = act.execute(ctx, found)
+        log.table_at_grasp.append([round(float(v), 6) for v in matrix_to_se2(ctx.table["frame"])])
+        with ctx.phase("grasp"):
+            outcome = act.execute(ctx, found)
         log.outcomes.append(outcome)
         if outcome in ("success", "ended"):
             log.success = outcome == "success"
@@ -175,7 +197,8 @@ class GraspExpert:
         if log.attempts >= cfg.max_attempts:
             log.failure = f"grasp failed ({outcome})"
             return False
-        return act.recover(ctx, found)
+        with ctx.phase("grasp"):
+            return act.recover(ctx, found)
 
     def plan_grasp(self, ctx: EpisodeContext, grasps: GraspSet, selection: Selection) -> GraspPlan | None:
         """The first executable grasp of the target (:func:`expert.stages.plan.plan_grasp`)."""

@@ -17,6 +17,7 @@ ENV_IDS = {
     "TORO/GraspReposition-v0": ("toro_envs.envs:GraspRepositionEnv", 1000, {}),
     "TORO/GraspReposition-v1": ("toro_envs.envs:GraspRepositionEnv", 3000, {"locomotion": "walk"}),
     "TORO/GraspClutter-v0": ("toro_envs.envs:GraspClutterEnv", 1000, {}),
+    "TORO/ApproachGrasp-v0": ("toro_envs.envs:ApproachGraspEnv", 5000, {}),
 }
 
 #: Ids whose env lives in ``expert`` (its episodes are the expert's decisions): registered by a

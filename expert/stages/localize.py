@@ -17,7 +17,8 @@ asked for), which is why the expert looks at the tag again after every relocatio
 Once found, the head turns back to the work area (where perception looks first). Where the tag is
 not seen, the head looks for it: first where the last sighting and the odometry
 predict it (or, at the start, where the head already looks), then at :data:`SCAN_POINTS`; still
-not seen, the episode fails with ``"table not found: <the detector's reason>"``.
+not seen, the episode fails with ``"table not found: <the detector's reason>"`` (at the start,
+:mod:`expert.stages.search` looks farther first).
 """
 
 from __future__ import annotations
@@ -132,8 +133,12 @@ def settle_neck(ctx: EpisodeContext) -> bool:
     return True
 
 
-def localize(ctx: EpisodeContext) -> bool:
+def localize(ctx: EpisodeContext, gazes: list[np.ndarray | None] | None = None) -> bool:
     """Finds the table by its tag and makes ``ctx.table`` its semantics in the controller's frame.
+
+    Args:
+        gazes: where the head looks for the tag, in turn (None: where it looks now); None:
+            :func:`search_gazes`.
 
     Returns:
         True when found; False when not (``ctx.log.failure`` says why) or the episode is over.
@@ -141,7 +146,7 @@ def localize(ctx: EpisodeContext) -> bool:
     est = ctx.table_estimate
     reasons: Counter = Counter()
     t0 = time.perf_counter()
-    for gaze in search_gazes(ctx):
+    for gaze in search_gazes(ctx) if gazes is None else gazes:
         if gaze is not None:
             ctx.gaze = gaze
             if not settle_neck(ctx):

@@ -1,0 +1,137 @@
+"""SEARCH and APPROACH (the paper's Sec. II and Fig. 7 (i), a task started away from the table,
+``TORO/ApproachGrasp-v0``): find the table's tag from afar, then walk to the table.
+
+SEARCH, at the start: the head looks where it looks, then far (:data:`FAR_BEARINGS` at
+:data:`FAR_DISTANCE`: the tag lies face up on the table and is found to about 3 m), then near
+(:data:`expert.stages.localize.SCAN_POINTS`); where it still sees none the robot moves
+(:data:`SEARCH_MOVES`: a step toward where it faces, then turns in place) and looks far again.
+Still not seen: ``"table not found: <the detector's reason>"``.
+
+APPROACH, once the table is known and the robot stands farther than :data:`AT_TABLE` from every
+candidate base: it walks to the table's stand-off pose (the paper's predefined location relative to
+the tag: :data:`STANDOFF_DISTANCE` from the tag on the robot's side, facing it, from where the head
+camera sees the whole top), the head on the tag, and localizes again there; perceive and
+reposition (Algorithm 1 over the candidate bases) follow. A walk the env refuses
+(``info["relocation_refusal"]``, kept in ``ctx.log.walk_refusals``) is asked for the nearest
+candidate bases instead, up to :data:`APPROACH_TRIES` of them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from expert.context import EpisodeContext
+from expert.stages import command, localize
+from toro_envs.spatial import matrix_to_se2, se2_to_matrix
+
+#: Bearings of the far search's gaze points from the robot's heading [rad] (the head camera sees
+#: 58 deg across, the neck turns +-90 deg).
+FAR_BEARINGS = np.radians((0.0, -25.0, 25.0, -50.0, 50.0, -75.0, 75.0))
+#: Distance of the far search's gaze points from the pelvis [m], at :data:`localize.SCAN_HEIGHT`:
+#: the image then spans the floor from about 1.5 m to the horizon.
+FAR_DISTANCE = 2.5
+#: The search's moves where the head sees no tag, in turn: (ahead [m], turn [rad]) from where the
+#: robot stands (it starts facing roughly toward the table: first a step closer, then turns).
+SEARCH_MOVES = ((1.0, 0.0), (0.0, np.pi / 2), (0.0, np.pi))
+#: Distance of the stand-off pose from the table's tag [m]: 0.6-0.85 m from the tables' edges,
+#: clear of them for walking, near enough that the head camera sees the whole top.
+STANDOFF_DISTANCE = 1.2
+#: A robot nearer than this to a candidate base stands at the table (no approach walk) [m].
+AT_TABLE = 0.3
+#: Duration of the arm's move back to its start posture after the approach walk [s].
+ARM_HOME_TIME = 0.5
+#: Candidate bases asked for, nearest first, where the walk to the stand-off pose was refused.
+APPROACH_TRIES = 3
+
+
+def far_gazes(ctx: EpisodeContext) -> list[np.ndarray]:
+    """The far search's gaze points in world (:data:`FAR_BEARINGS`, :data:`FAR_DISTANCE`)."""
+    base = se2_to_matrix(*ctx.readout.base_se2())
+    ahead = [np.array([np.cos(b), np.sin(b), 0.0]) * FAR_DISTANCE for b in FAR_BEARINGS]
+    return [base[:3, :3] @ p + base[:3, 3] * (1, 1, 0) + (0, 0, localize.SCAN_HEIGHT) for p in ahead]
+
+
+def walk(ctx: EpisodeContext, goal: np.ndarray) -> bool:
+    """Asks the env to walk to ``goal`` (x, y, yaw) holding the hand, the chain and the gaze, and
+    waits while it walks; False once the episode is over. A refusal's reason goes to
+    ``ctx.log.walk_refusals`` (``info["relocation"]`` then says ``"refused"``)."""
+    hand, posture = command.hand_target(ctx), command.chain_q(ctx)
+    if not command.step(ctx, command.setpoint(ctx, hand, posture, relocate=np.asarray(goal, float))):
+        return False
+    while ctx.info.get("relocation") == "walking":
+        if not command.hold(ctx, 1):
+            return False
+    if ctx.info.get("relocation") == "refused":
+        ctx.log.walk_refusals.append(str(ctx.info.get("relocation_refusal", "")))
+    return True
+
+
+def search(ctx: EpisodeContext) -> bool:
+    """Looks far, then moves and looks again (:data:`SEARCH_MOVES`), until the tag is found.
+
+    Returns:
+        True when found (``ctx.table`` set); False when not (``ctx.log.failure`` says why) or the
+        episode is over.
+    """
+    near = localize.search_gazes(ctx)
+    gazes = [near[0], *far_gazes(ctx), *near[1:]]
+    for move in (None, *SEARCH_MOVES):
+        if move is not None:
+            ahead, turn = move
+            goal = matrix_to_se2(se2_to_matrix(*ctx.readout.base_se2()) @ se2_to_matrix(ahead, 0.0, turn))
+            ctx.gaze = far_gazes(ctx)[0]
+            if not walk(ctx, goal):
+                return False
+            gazes = far_gazes(ctx)
+        if localize.localize(ctx, gazes):
+            ctx.log.failure = ""
+            return True
+        if ctx.done:
+            return False
+    return False
+
+
+def needs_approach(ctx: EpisodeContext) -> bool:
+    """Whether the robot stands farther than :data:`AT_TABLE` from every candidate base."""
+    here = ctx.readout.base_se2()
+    return bool(np.min(np.linalg.norm(ctx.table["base_candidates"][:, :2] - here[:2], axis=1)) > AT_TABLE)
+
+
+def tag_position(ctx: EpisodeContext) -> np.ndarray:
+    """Where the table's tag is, (3,) world, by the last sighting."""
+    return (ctx.table["frame"] @ ctx.table_estimate.stored.marker_in_table)[:3, 3].copy()
+
+
+def standoff_pose(ctx: EpisodeContext) -> np.ndarray:
+    """The stand-off pose (x, y, yaw): :data:`STANDOFF_DISTANCE` from the tag toward the robot, facing the tag."""
+    tag, here = tag_position(ctx)[:2], ctx.readout.base_se2()[:2]
+    toward = (here - tag) / max(float(np.linalg.norm(here - tag)), 1e-9)
+    return np.array([*(tag + STANDOFF_DISTANCE * toward), np.arctan2(-toward[1], -toward[0])])
+
+
+def home_arm(ctx: EpisodeContext) -> bool:
+    """Moves the hand back to its start pose relative to the pelvis and the chain to its start
+    angles (a long walk lets them drift: the next walk's body clearance is measured with them, and
+    the candidate bases leave the start posture about 6 cm); False once the episode is over."""
+    goal = ctx.readout.pelvis_pose() @ ctx.home_hand
+    return command.cartesian(ctx, command.hand_target(ctx), goal, ctx.home_q, ARM_HOME_TIME, grip=0.0)
+
+
+def approach(ctx: EpisodeContext) -> bool:
+    """Walks to the stand-off pose (where refused: to the nearest candidate bases,
+    :data:`APPROACH_TRIES`) and localizes the table again there; False when the episode ends here
+    (``ctx.log.failure`` says why)."""
+    here = ctx.readout.base_se2()
+    bases = np.asarray(ctx.table["base_candidates"])
+    nearest = bases[np.argsort(np.linalg.norm(bases[:, :2] - here[:2], axis=1))[:APPROACH_TRIES]]
+    for goal in (standoff_pose(ctx), *nearest):
+        ctx.gaze = tag_position(ctx)  # the head on the tag
+        if not walk(ctx, goal):
+            return False
+        if ctx.info.get("relocation") == "done":
+            return home_arm(ctx) and localize.localize(ctx)
+        if ctx.info.get("relocation") != "refused":
+            ctx.log.failure = f"approach walk {ctx.info.get('relocation')}"
+            return False
+    ctx.log.failure = f"approach refused: {ctx.log.walk_refusals[-1]}"
+    return False
