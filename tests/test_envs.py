@@ -19,6 +19,10 @@ from toro_envs import constants as C
 from toro_envs.spatial import quat_wxyz
 
 ENV_IDS = list(toro_envs.ENV_IDS)
+#: The ids of the long checks (the API checkers, 500 random steps): TORO/ApproachGrasp-v0 is
+#: GraspRepositionEnv with another start and a longer walk range (its start: tests/test_approach.py);
+#: GraspReposition-v1 runs these checks with the same class and walking (about 2 min saved).
+LONG_CHECK_IDS = [i for i in ENV_IDS if i != "TORO/ApproachGrasp-v0"]
 
 
 def _actions(env: gym.Env, n: int, seed: int) -> list:
@@ -26,7 +30,7 @@ def _actions(env: gym.Env, n: int, seed: int) -> list:
     return [env.action_space.sample() for _ in range(n)]
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("env_id", LONG_CHECK_IDS)
 def test_gymnasium_and_sb3_checkers(env_id: str) -> None:
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
@@ -106,7 +110,7 @@ def test_pickling(env_id: str) -> None:
     env.close()
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("env_id", LONG_CHECK_IDS)
 def test_500_random_steps(env_id: str) -> None:
     env = gym.make(env_id)
     env.reset(seed=2)

@@ -1,0 +1,75 @@
+"""TORO/ApproachGrasp-v0 (issue 15): the start away from the table, and the expert's search for its tag."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import toro_envs  # noqa: F401  (registers the ids)
+from expert.config import ExpertConfig
+from expert.policy import GraspExpert
+from expert.stages import search
+from toro_envs.envs.approach import HEADING_OFFSET, START_DISTANCE
+
+#: Tolerance of the table frame found from afar against the truth [m], [deg] (the tag at 2-3 m:
+#: bench_tags measured <= 17 mm at 2.5 m, 2-5 mm here).
+POS_TOL, YAW_TOL_DEG = 0.03, 1.0
+#: A start 2.0 m from the table, turned 43.5 deg from facing it: the head's first look misses it.
+SEARCH_SEED = 9
+
+
+def _offset(info: dict) -> tuple[float, float]:
+    """The start's distance from the table's centre [m] and its heading off facing it [rad]."""
+    centre, base = info["table"]["frame"][:2, 3], info["base_se2"]
+    to_table = centre - base[:2]
+    return float(np.hypot(*to_table)), float(np.angle(np.exp(1j * (np.arctan2(to_table[1], to_table[0]) - base[2]))))
+
+
+def test_start_is_away_from_the_table_facing_it() -> None:
+    """Over many seeds the start lies START_DISTANCE from the table's centre, heading within
+    HEADING_OFFSET of facing it, at bearings all around the table; the object rests on the top."""
+    env = gym.make("TORO/ApproachGrasp-v0")
+    dist, off, bearings = [], [], []
+    for seed in range(16):
+        _, info = env.reset(seed=seed)
+        d, o = _offset(info)
+        dist.append(d)
+        off.append(o)
+        centre = info["table"]["frame"][:2, 3]
+        bearings.append(np.arctan2(*(info["base_se2"][:2] - centre)[::-1]))
+        u = env.unwrapped
+        assert u.data.xpos[u.object_body][2] > u.episode.scene.table_height
+        assert abs(u.base_se2()[0] - info["base_se2"][0]) < 0.05  # standing where it started
+    assert START_DISTANCE[0] - 0.01 <= min(dist) and max(dist) <= START_DISTANCE[1] + 0.01
+    assert max(np.abs(off)) <= HEADING_OFFSET + 1e-6
+    assert max(dist) - min(dist) > 1.0 and max(np.abs(off)) > np.radians(30)  # drawn, not fixed
+    assert np.ptp(np.cos(bearings)) > 1.0 and np.ptp(np.sin(bearings)) > 1.0
+    env.close()
+
+
+def test_bad_arguments_give_clear_errors() -> None:
+    with pytest.raises(ValueError, match="start_distance"):
+        gym.make("TORO/ApproachGrasp-v0", start_distance=(0.5, 2.0))
+    with pytest.raises(ValueError, match="heading_offset"):
+        gym.make("TORO/ApproachGrasp-v0", heading_offset=-0.1)
+    env = gym.make("TORO/ApproachGrasp-v0")
+    with pytest.raises(ValueError, match="start_base"):
+        env.reset(seed=0, options={"start_base": 0})
+    env.close()
+
+
+def test_search_finds_the_tag_from_afar() -> None:
+    """From a start 2 m away and turned 43.5 deg, the head's search finds the tag in the real
+    renderer and detector; the table frame is within tolerance of the truth, and the robot still
+    stands away from the table (the walk comes after)."""
+    env = gym.make("TORO/ApproachGrasp-v0", obs_mode="pointcloud", action_mode="wbc_setpoint", camera_fps=None)
+    ctx = GraspExpert(env, ExpertConfig()).start(SEARCH_SEED)
+    assert ctx.table is not None and ctx.log.failure == "" and ctx.log.sightings >= 1
+    truth = env.unwrapped.table_info()
+    err = np.linalg.inv(truth["frame"]) @ ctx.table["frame"]
+    assert np.linalg.norm(err[:2, 3]) < POS_TOL
+    assert abs(np.degrees(np.arctan2(err[1, 0], err[0, 0]))) < YAW_TOL_DEG
+    assert search.needs_approach(ctx)
+    assert ctx.log.phase_sim_s["search"] > 0.1  # the neck turned to find it
+    env.close()
