@@ -182,7 +182,7 @@ class GraspExpert:
         if found is None:
             # ============================== REPOSITION ============================
             # a move from afar (the object seen before the robot is at the table) is the walk to it
-            with ctx.phase("walk" if search.needs_approach(ctx) else "reposition"):
+            with ctx.phase("walk" if not ctx.approached and search.needs_approach(ctx) else "reposition"):
                 return self.reposition(ctx, grasps, selection)
         # ============================== ACT ===================================
         log.attempts += 1

@@ -9,8 +9,9 @@ Still not seen: ``"table not found: <the detector's reason>"``.
 
 APPROACH, once the table is known and the robot stands farther than :data:`AT_TABLE` from every
 candidate base: it walks to the table's stand-off pose (the paper's predefined location relative to
-the tag: :data:`STANDOFF_DISTANCE` from the tag on the robot's side, facing it, from where the head
-camera sees the whole top), the head on the tag, and localizes again there; perceive and
+the tag: :data:`STANDOFF_BACK` behind the candidate base nearest the robot, facing the table, from
+where the head camera sees the top; the walk to a base from there is a short one along the table's
+side), the head on the tag, and localizes again there; perceive and
 reposition (Algorithm 1 over the candidate bases) follow. A walk the env refuses
 (``info["relocation_refusal"]``, kept in ``ctx.log.walk_refusals``) is asked for the nearest
 candidate bases instead, up to :data:`APPROACH_TRIES` of them.
@@ -33,9 +34,9 @@ FAR_DISTANCE = 2.5
 #: The search's moves where the head sees no tag, in turn: (ahead [m], turn [rad]) from where the
 #: robot stands (it starts facing roughly toward the table: first a step closer, then turns).
 SEARCH_MOVES = ((1.0, 0.0), (0.0, np.pi / 2), (0.0, np.pi))
-#: Distance of the stand-off pose from the table's tag [m]: 0.6-0.85 m from the tables' edges,
-#: clear of them for walking, near enough that the head camera sees the whole top.
-STANDOFF_DISTANCE = 1.2
+#: The stand-off pose lies this far behind the candidate base nearest the robot, facing the table
+#: [m] (0.75 m from the table's edge: clear of it for walking, near enough to see the top).
+STANDOFF_BACK = 0.5
 #: A robot nearer than this to a candidate base stands at the table (no approach walk) [m].
 AT_TABLE = 0.3
 #: Duration of the arm's move back to its start posture after the approach walk [s].
@@ -102,11 +103,9 @@ def tag_position(ctx: EpisodeContext) -> np.ndarray:
     return (ctx.table["frame"] @ ctx.table_estimate.stored.marker_in_table)[:3, 3].copy()
 
 
-def standoff_pose(ctx: EpisodeContext) -> np.ndarray:
-    """The stand-off pose (x, y, yaw): :data:`STANDOFF_DISTANCE` from the tag toward the robot, facing the tag."""
-    tag, here = tag_position(ctx)[:2], ctx.readout.base_se2()[:2]
-    toward = (here - tag) / max(float(np.linalg.norm(here - tag)), 1e-9)
-    return np.array([*(tag + STANDOFF_DISTANCE * toward), np.arctan2(-toward[1], -toward[0])])
+def standoff_pose(ctx: EpisodeContext, base: np.ndarray) -> np.ndarray:
+    """The stand-off pose (x, y, yaw) of a candidate base (x, y, yaw): :data:`STANDOFF_BACK` behind it."""
+    return matrix_to_se2(se2_to_matrix(*base) @ se2_to_matrix(-STANDOFF_BACK, 0.0, 0.0))
 
 
 def home_arm(ctx: EpisodeContext) -> bool:
@@ -124,7 +123,7 @@ def approach(ctx: EpisodeContext) -> bool:
     here = ctx.readout.base_se2()
     bases = np.asarray(ctx.table["base_candidates"])
     nearest = bases[np.argsort(np.linalg.norm(bases[:, :2] - here[:2], axis=1))[:APPROACH_TRIES]]
-    for goal in (standoff_pose(ctx), *nearest):
+    for goal in (standoff_pose(ctx, nearest[0]), *nearest):
         ctx.gaze = tag_position(ctx)  # the head on the tag
         if not walk(ctx, goal):
             return False
