@@ -77,7 +77,10 @@ def test_expert_perceives_the_named_target(env) -> None:
         def reset(self, *, seed=None, options=None):
             return self.env.reset(seed=seed, options=opts)
 
-    ctx = GraspExpert(Fixed(env)).start(3)
+    # the fixed objects stand at the edge of the tag's plate and hide it: the table's frame from info
+    from expert.config import ExpertConfig
+
+    ctx = GraspExpert(Fixed(env), ExpertConfig(find_table=False)).start(3)
     assert ctx.task["text"] == "the yellow box"
     target, scene = perceive.perceive(ctx)
     u = env.unwrapped
