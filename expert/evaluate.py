@@ -49,6 +49,8 @@ TIMING_COLUMNS = ("perception_s", "planning_s", "rank_bases_s", "localize_s", "w
 #: the error of the table frame the expert acted on at each grasp execution (its estimate from the
 #: tag and the odometry) against the true one, position [mm] and heading [deg], JSON lists.
 REFEREE_COLUMNS = ("loc_error_mm", "loc_error_deg")
+#: The phases of ``phase_sim_s`` (:class:`expert.context.EpisodeLog`), in the tables' order.
+PHASES = ("search", "walk", "perceive", "reposition", "grasp")
 #: Columns of the log that hold lists or dicts, written as JSON.
 JSON_COLUMNS = ("plan_failures", "phase_sim_s", "walk_refusals", "table_at_grasp")
 
@@ -237,6 +239,7 @@ def summarize(rows: list[dict], env_id: str, out: Path) -> dict:
             "wall_over_sim": float(np.sum(f("wall_s")) / max(np.sum(f("sim_s")), 1e-9)),
             "failures": {k: sum(r["failure"] == k for r in sel) for k in sorted({r["failure"] for r in sel}) if k},
         })
+        entry.update(phases_and_localization(sel))
         summary["by_baseline"][b] = entry
         summary["by_kind"][b] = {k: rate([r for r in sel if r["true_kind"] == k])
                                  for k in sorted({r["true_kind"] for r in sel})}
@@ -248,6 +251,14 @@ def summarize(rows: list[dict], env_id: str, out: Path) -> dict:
         lines.append(f"| {b} | {e['episodes']} | {100 * e['rate']:.1f} % | {100 * e['ci95'][0]:.1f}-"
                      f"{100 * e['ci95'][1]:.1f} % | {100 * e['fall_rate']:.1f} % | {e['mean_relocations']:.2f} | "
                      f"{e['mean_planning_s']:.2f} | {e['wall_over_sim']:.2f} |")
+    lines += ["", "| baseline | " + " | ".join(PHASES) + " [s simulated, mean per episode] | grasps | "
+              "localization error at the grasps, median / max [mm], [deg] |", "|---" * (len(PHASES) + 4) + "|"]
+    for b, e in summary["by_baseline"].items():
+        loc = e["localization_at_grasp"]
+        err = (f"{loc['mm_median']:.1f} / {loc['mm_max']:.1f} mm, {loc['deg_median']:.2f} / {loc['deg_max']:.2f} deg"
+               if loc["grasps"] else "-")
+        lines.append(f"| {b} | " + " | ".join(f"{e['mean_phase_sim_s'][p]:.1f}" for p in PHASES)
+                     + f" | {loc['grasps']} | {err} |")
     lines += ["", "| baseline | object | episodes | success | 95 % CI |", "|---|---|---|---|---|"]
     for b, kinds in summary["by_kind"].items():
         for k, e in kinds.items():
@@ -256,6 +267,22 @@ def summarize(rows: list[dict], env_id: str, out: Path) -> dict:
     (out / "table.md").write_text("\n".join(lines) + "\n")
     _plot(summary, out / "success_by_kind.png")
     return summary
+
+
+def phases_and_localization(sel: list[dict]) -> dict:
+    """Of a baseline's rows: the mean simulated time per phase (:data:`PHASES`, 0 where an episode
+    had none) and the localization error at the grasps (:data:`REFEREE_COLUMNS`: count, median,
+    max)."""
+    phases = [json.loads(r.get("phase_sim_s") or "{}") for r in sel]
+    mm = [v for r in sel for v in json.loads(r.get("loc_error_mm") or "[]")]
+    deg = [v for r in sel for v in json.loads(r.get("loc_error_deg") or "[]")]
+    loc = {"grasps": len(mm)}
+    if mm:
+        loc.update(mm_median=float(np.median(mm)), mm_max=float(np.max(mm)), deg_median=float(np.median(deg)),
+                   deg_max=float(np.max(deg)))
+    return {"mean_phase_sim_s": {p: float(np.mean([ph.get(p, 0.0) for ph in phases])) if phases else 0.0
+                                 for p in PHASES},
+            "localization_at_grasp": loc}
 
 
 def _plot(summary: dict, path: Path) -> None:

@@ -226,6 +226,8 @@ class GraspExpert:
             return False
         log.relocations += 1
         ctx.failed.clear()
+        if not ctx.approached and search.needs_approach(ctx) and not search.walk_in_legs(ctx, base):
+            return False  # from afar: a turn toward the base and a straight walk to before it first
         if not reposition.relocate(ctx, base):
             return False
         if ctx.info.get("relocation") == "done" and cfg.find_table:

@@ -84,7 +84,8 @@ def test_evaluate_cli_writes_tables_and_resumes(tmp_path) -> None:
     assert np.isfinite(float(rows[1]["wall_s"]))
     # Each run into the folder leaves its provenance; the configuration stays the comparable part.
     config = json.loads((out / "run_config.json").read_text())
-    assert {k: v for k, v in config.items() if k != "runs"} == {"env": "TORO/Grasp-v0", "env_kwargs": {}}
+    assert {k: v for k, v in config.items() if k != "runs"} == {"env": "TORO/Grasp-v0", "env_kwargs": {},
+                                                                 "find_table": True}
     assert len(config["runs"]) == 2 and all(r["packages"]["mujoco"] and r["date"] for r in config["runs"])
     # Another baseline run into the same folder joins the table instead of replacing it.
     evaluate_main(["--env", "TORO/Grasp-v0", "--episodes", "1", "--seed", "3", "--out", str(out),

@@ -19,7 +19,7 @@ from expert.planning import (
     time_parametrize,
 )
 from reachability import MANIPULATION_CHAIN
-from toro_envs.robot import Robot, joint_speed_limits
+from toro_envs.robot import SELF_CONTACT_PAIRS, Robot, joint_speed_limits
 from toro_envs.scene import SceneConfig, build_scene, place_on_table
 
 TABLE = dict(table="rect_table", table_pose=(0.75, 0.0, 0.0), table_height=0.80)
@@ -97,8 +97,9 @@ def test_table_collision_detected(setup) -> None:
     assert any("table" in a or "table" in b for a, b, _ in checker.collisions(q))
 
 
-def test_self_collision_detected_though_simulation_ignores_it(setup) -> None:
-    """Arm-vs-body contacts count in the checker; the simulated model itself never reports them."""
+def test_self_collision_detected_and_simulated_only_for_the_self_contact_pairs(setup) -> None:
+    """Arm-vs-body contacts count in the checker; the simulated model reports only those of its explicit
+    self-contact pairs (:data:`toro_envs.robot.SELF_CONTACT_PAIRS`), never other robot geoms touching."""
     checker = setup["planner"].checker
     m = setup["scene"].model
     rng = np.random.default_rng(2)
@@ -122,7 +123,8 @@ def test_self_collision_detected_though_simulation_ignores_it(setup) -> None:
     mujoco.mj_kinematics(m, d)
     mujoco.mj_collision(m, d)
     sim = [(m.geom(int(c.geom[0])).name, m.geom(int(c.geom[1])).name, 0.0) for c in d.contact[: d.ncon]]
-    assert not self_pairs(sim)
+    pairs = {frozenset(p) for p in SELF_CONTACT_PAIRS}
+    assert all(frozenset((m.geom(a).name, m.geom(b).name)) in pairs for a, b in self_pairs(sim))
 
 
 def test_clearance_inflates(setup) -> None:

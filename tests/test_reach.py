@@ -71,8 +71,8 @@ def _run_target_policy(env, seed: int) -> dict:
 def test_reach_v2_goals_turn_toward_the_body_and_the_controller_holds_them() -> None:
     """v2 draws goal yaws in [0, 0.6] rad (v1 in +/-0.6) and observes the goal relative to the hand target;
     moving the hand target straight to the goal ends every v2 episode inside the tolerance, while a v1 goal
-    turned outward (seed 5000, -0.51 rad) leaves the hand short with r_shoulder_abd at its lower limit, the
-    cause v2 removes."""
+    turned outward (seed 5000, -0.51 rad) leaves the hand short, the arm stopped by the body: r_shoulder_abd at
+    its lower limit or (with the self-contact pairs of issue 14) the forearm on the torso, the cause v2 removes."""
     v1, v2 = gym.make("TORO/Reach-v1"), gym.make("TORO/Reach-v2")
     yaws = {}
     for name, env in (("v1", v1), ("v2", v2)):
@@ -94,7 +94,9 @@ def test_reach_v2_goals_turn_toward_the_body_and_the_controller_holds_them() -> 
     u = v1.unwrapped
     abd = u.model.joint("r_shoulder_abd")
     assert _goal_yaw(v1) < -0.4 and not info["is_success"] and info["distance"] > 0.03
-    assert u.data.qpos[abd.qposadr[0]] - abd.range[0] < 0.01
+    touching = {frozenset((u.model.geom(int(c.geom[0])).name, u.model.geom(int(c.geom[1])).name))
+                for c in u.data.contact[: u.data.ncon]}
+    assert u.data.qpos[abd.qposadr[0]] - abd.range[0] < 0.01 or frozenset(("r_forearm_col", "torso_col")) in touching
     with pytest.raises(ValueError, match="goal_yaw"):
         gym.make("TORO/Reach-v2", goal_yaw=(0.6, 0.0))
     v1.close()

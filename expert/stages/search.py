@@ -39,6 +39,8 @@ SEARCH_MOVES = ((1.0, 0.0), (0.0, np.pi / 2), (0.0, np.pi))
 STANDOFF_BACK = 0.5
 #: A robot nearer than this to a candidate base stands at the table (no approach walk) [m].
 AT_TABLE = 0.3
+#: A goal nearer than this is walked to in one walk, farther ones in legs (:func:`walk_in_legs`) [m].
+LEG_MIN = 1.0
 #: Duration of the arm's move back to its start posture after the approach walk [s].
 ARM_HOME_TIME = 0.5
 #: Candidate bases asked for, nearest first, where the walk to the stand-off pose was refused.
@@ -116,6 +118,25 @@ def home_arm(ctx: EpisodeContext) -> bool:
     return command.cartesian(ctx, command.hand_target(ctx), goal, ctx.home_q, ARM_HOME_TIME, grip=0.0)
 
 
+def walk_in_legs(ctx: EpisodeContext, goal: np.ndarray) -> bool:
+    """Walks toward ``goal`` (x, y, yaw) as the paper's step planner does, in plain legs: a turn in
+    place toward it, then straight ahead to :data:`STANDOFF_BACK` before it (the last leg, to the
+    goal itself, is the caller's); nothing where it is nearer than :data:`LEG_MIN`. False once the
+    episode is over. (One walk of 2-4 m with a turn of 90 deg along it fell in 3 of the first 7
+    episodes: ``fall_torso_tilt`` a few steps in.)"""
+    here = ctx.readout.base_se2()
+    before = standoff_pose(ctx, goal)[:2]
+    heading = float(np.arctan2(*(before - here[:2])[::-1]))
+    if np.linalg.norm(before - here[:2]) < LEG_MIN:
+        return True
+    for leg in (np.array([*here[:2], heading]), np.array([*before, heading])):
+        if not walk(ctx, leg):
+            return False
+        if ctx.info.get("relocation") != "done":
+            return True  # refused (the reason is logged): the caller's walk tries from here
+    return True
+
+
 def approach(ctx: EpisodeContext) -> bool:
     """Walks to the stand-off pose (where refused: to the nearest candidate bases,
     :data:`APPROACH_TRIES`) and localizes the table again there; False when the episode ends here
@@ -125,7 +146,7 @@ def approach(ctx: EpisodeContext) -> bool:
     nearest = bases[np.argsort(np.linalg.norm(bases[:, :2] - here[:2], axis=1))[:APPROACH_TRIES]]
     for goal in (standoff_pose(ctx, nearest[0]), *nearest):
         ctx.gaze = tag_position(ctx)  # the head on the tag
-        if not walk(ctx, goal):
+        if not (walk_in_legs(ctx, goal) and walk(ctx, goal)):
             return False
         if ctx.info.get("relocation") == "done":
             return home_arm(ctx) and localize.localize(ctx)

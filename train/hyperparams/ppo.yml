@@ -42,6 +42,14 @@ TORO/GraspReposition-v1:  # as v0 (not tuned for walking yet)
   learning_rate: 3.0e-4
   gamma: 0.99
   env_kwargs: {terminate_on_success: true}
+TORO/ApproachGrasp-v0:  # as GraspReposition-v1 (not tuned: the task is the expert's)
+  policy: MlpPolicy
+  n_timesteps: 5000000
+  n_steps: 2048
+  batch_size: 256
+  learning_rate: 3.0e-4
+  gamma: 0.99
+  env_kwargs: {terminate_on_success: true}
 TORO/Reach-v1:  # for short runs: the shared machine gives about 15 env steps/s (README "Training")
   policy: MlpPolicy
   n_timesteps: 1000000

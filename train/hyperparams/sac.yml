@@ -39,6 +39,14 @@ TORO/GraspReposition-v1:  # as v0 (not tuned for walking yet)
   batch_size: 256
   learning_starts: 10000
   env_kwargs: {terminate_on_success: true}
+TORO/ApproachGrasp-v0:  # as GraspReposition-v1 (not tuned: the task is the expert's)
+  policy: MlpPolicy
+  n_timesteps: 1000000
+  learning_rate: 3.0e-4
+  buffer_size: 1000000
+  batch_size: 256
+  learning_starts: 10000
+  env_kwargs: {terminate_on_success: true}
 TORO/Reach-v1:  # tuned for few env steps: the machine gives about 10-15 env steps/s (see README "Training")
   policy: MlpPolicy
   n_timesteps: 1000000
