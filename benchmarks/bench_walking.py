@@ -63,6 +63,8 @@ from toro_envs.spatial import matrix_to_se2, se2_to_matrix  # noqa: E402
 
 TOUCHDOWN_WINDOW = 0.2
 """Time after a planned touchdown in which the landing foot's peak force is taken [s]."""
+TOUCHDOWN_LOAD = 0.1
+"""A landing foot has touched down once its measured normal force exceeds this share of the weight [1]."""
 STAND_AFTER = 0.5
 """Standing after a walk before its final pose is measured [s]."""
 DISTANCE = (0.5, 3.0)
@@ -136,7 +138,7 @@ def run_walk(env: ToroEnv, goal: np.ndarray, action: np.ndarray) -> dict:
     walk.trace = None
     tm = plan.timing
     n = len(plan.footsteps.steps)
-    lift, peak = _step_forces(trace, walk, plan, weight)
+    lift, peak, late = _step_forces(trace, walk, plan, weight)
     moving = n * tm.step_time - tm.double_support  # first lift-off to last touchdown
     return {"steps": n, "planner": plan.footsteps.planner, "status": walk.status, "termination": termination,
             "success": termination is None and walk.status == "done" and feet_only and clear,
@@ -148,27 +150,33 @@ def run_walk(env: ToroEnv, goal: np.ndarray, action: np.ndarray) -> dict:
             "uncorrected_pos_error": uncorrected[0], "uncorrected_yaw_error_deg": float(np.degrees(uncorrected[1])),
             "corrected": walk.planned_steps > n,
             "speed": float(np.hypot(*(goal[:2] - start[:2])) / moving) if n > 1 else 0.0,
-            "liftoff_load": lift, "touchdown_peak": peak,
+            "liftoff_load": lift, "touchdown_peak": peak, "touchdown_delay": late,
             "saturated_ticks": int(sum(r["saturated"] for r in trace)), "ticks": len(trace),
             "sim_s": len(trace) * env.wbc.dt, "wall_s": wall, "trace": trace, "plan": plan}
 
 
-def _step_forces(trace: list[dict], walk: Walk, plan, weight: float) -> tuple[list[float], list[float]]:
-    """Per step: the lifting foot's force at its planned lift-off and the landing peak, / weight."""
+def _step_forces(trace: list[dict], walk: Walk, plan, weight: float) -> tuple[list[float], list[float], list[float]]:
+    """Per step: the lifting foot's force at its planned lift-off and the landing peak, / weight, and the
+    touchdown's delay [s]: from the planned touchdown to the first tick after mid-swing at which the landing
+    foot carries :data:`TOUCHDOWN_LOAD` of the weight (negative: it landed early)."""
     t = np.array([r["t"] for r in trace])
     swing = np.array([r["swing"] for r in trace])  # plan order (left, right)
     forces = np.array([r["forces"] for r in trace])  # controller order
     ctrl_of_plan = np.argsort(walk._plan_foot)  # plan foot -> controller foot
-    lift, peak = [], []
+    lift, peak, late = [], [], []
     for f in range(2):
         c = ctrl_of_plan[f]
         starts = np.flatnonzero(swing[1:, f] & ~swing[:-1, f]) + 1
         ends = np.flatnonzero(~swing[1:, f] & swing[:-1, f]) + 1
         lift += [float(forces[i, c] / weight) for i in starts]
         for i in ends:
+            start = starts[starts < i].max()  # this swing's lift-off
             window = (t >= t[i]) & (t <= t[i] + TOUCHDOWN_WINDOW)
             peak.append(float(forces[window, c].max() / weight))
-    return lift, peak
+            after_mid = np.flatnonzero((t >= 0.5 * (t[start] + t[i])) & (forces[:, c] > TOUCHDOWN_LOAD * weight))
+            if len(after_mid):
+                late.append(float(t[after_mid[0]] - t[i]))
+    return lift, peak, late
 
 
 def figure(result: dict, path: Path) -> None:
@@ -326,6 +334,7 @@ def main() -> None:
         "self_contacts": [r["self_contact"] for r in walks if r["self_contact"]],
         "liftoff_load_of_weight": stats([x for r in walks for x in r["liftoff_load"]]),
         "touchdown_peak_of_weight": stats([x for r in walks for x in r["touchdown_peak"]]),
+        "touchdown_delay_s": stats([x for r in walks for x in r["touchdown_delay"]]),
         "saturated_ticks": int(sum(r["saturated_ticks"] for r in walks)), "ticks": int(sum(r["ticks"] for r in walks)),
         "sim_s": float(sum(r["sim_s"] for r in walks)), "walk_wall_s": float(sum(r["wall_s"] for r in walks)),
         "wall_s": time.perf_counter() - t0,
@@ -346,7 +355,7 @@ def main() -> None:
     print(f"| metric | value |\n|---|---|\n| random walks | {len(results)} ({len(refusals)} goals refused, redrawn) |")
     print(f"| success | {summary['success_rate']} {summary['success_by_kind']} |")
     for key in ("pos_error_m", "yaw_error_deg", "uncorrected_pos_error_m", "uncorrected_yaw_error_deg",
-                "liftoff_load_of_weight", "touchdown_peak_of_weight"):
+                "liftoff_load_of_weight", "touchdown_peak_of_weight", "touchdown_delay_s"):
         s = summary[key]
         print(f"| {key} median / p95 / max | {s.get('median', float('nan')):.4f} / {s.get('p95', float('nan')):.4f}"
               f" / {s.get('max', float('nan')):.4f} |")

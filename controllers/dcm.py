@@ -69,12 +69,11 @@ class WalkTiming:
             the feet [s], >= 0.
         swing_height: sole clearance above the floor at mid-swing [m], in [0, 0.15].
         swing_sink: depth below the floor at which the swing foot's height target ends [m], in
-            [0, 0.03] (:class:`~controllers.swing.SwingTrajectory`). 0.01: the landing foot touches
-            down 1-2 ms after the planned touchdown; with 0 it touched down 17-50 ms late (the foot
-            lags its target through the foot compliance), which shortened the load transfer of the
-            double support (2 m straight walk, 180 deg turn in place, a 1.7 m walk turning 132 deg;
-            the lift-off loads and touchdown peaks stayed the same, 1.5-1.8 % and 1.01-1.04 x the
-            weight at most).
+            [0, 0.03] (:class:`~controllers.swing.SwingTrajectory`: sunk over the swing's last 10 %).
+            0.01: the landing sole carries 10 % of the weight 16-31 ms before the planned touchdown
+            (1 m straight, 180 deg in place; ``benchmarks/bench_walking.py``'s touchdown delay); with 0
+            it was up to 50 ms late (the foot lags its target through the foot compliance), which
+            shortened the load transfer of the double support.
     """
 
     step_time: float = 0.7

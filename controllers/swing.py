@@ -4,9 +4,14 @@ A swing lifts the foot off its old pose, carries it at up to ``height`` above th
 straight floor line to its landing pose (yaw interpolated) and puts it down flat, with zero velocity
 and acceleration at lift-off and touchdown. Its time law is the quintic smoothstep
 ``s(u) = 10 u^3 - 15 u^4 + 6 u^5`` of the normalized time ``u`` in [0, 1]; the height adds the bump
-``64 u^3 (1 - u)^3`` (1 at mid-swing, flat at both ends), less ``sink s(u)``: the target ends
-``sink`` below the floor, so that the foot, which follows it through a compliance and lags it,
-reaches the floor at the planned touchdown (with ``sink`` 0 it landed 20-50 ms late). Because the
+``64 u^3 (1 - u)^3`` (1 at mid-swing, flat at both ends), less ``sink s((u - SINK_START) / (1 -
+SINK_START))`` over the swing's last part: the target ends ``sink`` below the floor, so that the
+foot, which follows it through a compliance and lags it, reaches the floor near the planned
+touchdown. Measured as the first tick at which the landing sole carries 10 % of the weight
+(``benchmarks/bench_walking.py``'s touchdown delay, 1 m straight and 180 deg in place): with no sink
++18 ... +50 ms late walking straight (-26 ... +14 ms turning in place); with 1 cm sunk along the
+whole swing (``s(u)``) 66-75 ms early, the foot pressed on the floor with up to 17 % of the weight
+while still outside the wrench distribution; sunk over the last 10 % -16 ... -31 ms. Because the
 floor path depends on ``s`` only, its footprint (:func:`swing_footprint`) can be checked against
 obstacles without the timing.
 
@@ -27,6 +32,9 @@ from controllers.footprints import SOLE_SIZE, convex_polygon, rectangle_corners,
 
 SIDES = ("left", "right")
 """Foot order of every per-foot array of the walking code (index 0 left, 1 right)."""
+
+SINK_START = 0.9
+"""Normalized swing time from which the height target sinks below the floor (module docstring) [1]."""
 
 SWING_FOOTPRINT_SAMPLES = 9
 """Sole poses sampled along a swing for its floor footprint (including both ends)."""
@@ -130,14 +138,16 @@ class SwingTrajectory:
         u = min(max((t - self.t0) / self.duration, 0.0), 1.0)
         s, ds = _smoothstep(u)
         h, dh = _bump(u)
+        k, dk = _smoothstep(max(u - SINK_START, 0.0) / (1.0 - SINK_START))
+        dk /= 1.0 - SINK_START
         d = self._delta
         x, y, yaw = self.start + s * d
-        pose_matrix(x, y, self.floor_z + self.height * h - self.sink * s, yaw, pose)
+        pose_matrix(x, y, self.floor_z + self.height * h - self.sink * k, yaw, pose)
         rate = 1.0 / self.duration
         twist[:] = 0.0
         twist[0] = d[0] * ds * rate
         twist[1] = d[1] * ds * rate
-        twist[2] = (self.height * dh - self.sink * ds) * rate
+        twist[2] = (self.height * dh - self.sink * dk) * rate
         twist[5] = d[2] * ds * rate
 
     def footprint(self, size=SOLE_SIZE, samples: int = SWING_FOOTPRINT_SAMPLES) -> np.ndarray:
