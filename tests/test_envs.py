@@ -470,7 +470,7 @@ def test_hand_delta_action_reaches_the_controller_as_one_command() -> None:
 
 # --- vector envs ----------------------------------------------------------------------------------------
 def _mixed_tables(env_id: str, vector_cls):
-    tables = [None, None] if env_id == "TORO/Balance-v0" else ["rect_table", "round_table"]
+    tables = [None, None] if env_id.startswith("TORO/Balance-") else ["rect_table", "round_table"]
     kwargs = [{} if t is None else {"table": t} for t in tables]
     return vector_cls([functools.partial(gym.make, env_id, **k) for k in kwargs])
 
@@ -479,7 +479,7 @@ def _mixed_tables(env_id: str, vector_cls):
 def test_sync_vector_env_with_mixed_tables(env_id: str) -> None:
     envs = _mixed_tables(env_id, gym.vector.SyncVectorEnv)
     obs, info = envs.reset(seed=3)
-    if env_id != "TORO/Balance-v0":
+    if not env_id.startswith("TORO/Balance-"):  # Balance has no table
         assert [t["name"] for t in info["table"]] == ["rect_table", "round_table"]
         assert [len(t["base_candidates"]) for t in info["table"]] == [20, 16]
     envs.action_space.seed(0)

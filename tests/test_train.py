@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import gymnasium as gym
 import pytest
 import yaml
 
@@ -115,9 +116,20 @@ def test_baselines_roll_out_on_the_evaluation_seeds(tmp_path) -> None:
     zero = json.loads(out.read_text())
     assert zero["algo"] == "baseline_zero" and zero["episodes"] == 1 and zero["seed"] == 7
     assert zero["mean_length"] > 0 and sum(zero["terminations"].values()) == 1
+    assert [e["seed"] for e in zero["per_episode"]] == [7] and zero["per_episode"][0]["length"] == zero["mean_length"]
     first, again = baseline(policy="random", **kwargs), baseline(policy="random", **kwargs)
     assert first == again and first["mean_return"] != zero["mean_return"]
     with pytest.raises(ValueError, match="valid values"):
         baseline(policy="expert", **kwargs)
     with pytest.raises(SystemExit, match="--env"):
         evaluate_main(["--baseline", "zero"])
+
+
+def test_balance_v1_pushes_make_the_zero_action_fall_and_v0_pushes_do_not() -> None:
+    """Balance-v1's premise: one push of 40 N s (the top of the sweep, 16 of 16 falls) topples the
+    zero action, one of 15 N s (v0's range; v1's bottom) does not, on the same seeds."""
+    from train.balance_pushes import fall_rate
+
+    assert fall_rate(40.0, episodes=2, seed=2000)["falls"] == 2
+    assert fall_rate(15.0, episodes=2, seed=2000)["falls"] == 0
+    assert gym.spec("TORO/Balance-v1").kwargs["push_impulse"] == (15.0, 30.0)

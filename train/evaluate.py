@@ -66,11 +66,12 @@ def evaluate(run: Path, episodes: int = 20, seed: int = 1000, model_file: str = 
 
 def rollouts(env: gym.Env, act, episodes: int, seed: int) -> dict:
     """``episodes`` episodes of ``act(obs) -> action`` on seeds ``seed, seed + 1, ...``: success rate
-    (``info["is_success"]`` at the last step) with its 95 % Wilson interval, mean return and length, fall
-    rate (terminations whose reason starts with ``fall``) and the termination reasons."""
+    (``info["is_success"]`` at the last step) with its 95 % Wilson interval, mean return and length, falls
+    (terminations whose reason starts with ``fall``) with their rate and its Wilson interval, the termination
+    reasons, and per episode its seed, return, length, ending and success (for paired comparisons)."""
     from expert.evaluate import wilson  # the suite's one Wilson interval (imports MuJoCo: not at import time)
 
-    returns, lengths, successes, reasons = [], [], 0, Counter()
+    returns, lengths, successes, reasons, per_episode = [], [], 0, Counter(), []
     for k in range(episodes):
         obs, _ = env.reset(seed=seed + k)
         total, n, info = 0.0, 0, {}
@@ -79,16 +80,20 @@ def rollouts(env: gym.Env, act, episodes: int, seed: int) -> dict:
             total += float(reward)
             n += 1
             if terminated or truncated:
-                reasons[info.get("termination") if terminated else "time_limit"] += 1
+                ending = info.get("termination") if terminated else "time_limit"
+                reasons[ending] += 1
                 break
         successes += bool(info.get("is_success", False))
         returns.append(total)
         lengths.append(n)
+        per_episode.append({"seed": seed + k, "return": total, "length": n, "ending": ending,
+                            "success": bool(info.get("is_success", False))})
     low, high = wilson(successes, episodes)
     falls = sum(v for k, v in reasons.items() if str(k).startswith("fall"))
     return {"episodes": episodes, "seed": seed, "success_rate": successes / episodes, "success_ci95": [low, high],
             "mean_return": float(np.mean(returns)), "mean_length": float(np.mean(lengths)),
-            "fall_rate": falls / episodes, "terminations": dict(reasons)}
+            "falls": falls, "fall_rate": falls / episodes, "fall_ci95": list(wilson(falls, episodes)),
+            "terminations": dict(reasons), "per_episode": per_episode}
 
 
 #: The untrained reference policies of ``--baseline``.

@@ -1,4 +1,4 @@
-"""TORO/Balance-v0: stand while random pushes hit the pelvis."""
+"""TORO/Balance-v0 and -v1: stand while random pushes hit the pelvis."""
 
 from __future__ import annotations
 
@@ -55,6 +55,9 @@ class BalanceEnv(ToroEnv):
     as upright for ``is_success``; and those of :class:`ToroEnv`.
 
     ## Version history
+    * v1: pushes of 15-30 N s (``push_impulse``), near the controller's limit: one push of 25 / 30 / 40 N s
+      makes the zero action fall in 4 / 9 / 16 of 16 episodes (``python -m train.balance_pushes``), and
+      it falls in 16 of 30 v1 episodes (seeds 1000-1029). Under v0's 5-20 N s it falls in none of 20.
     * v0: first version.
       Camera observations (``pointcloud``, ``rgbd``) come at the camera's 30 Hz with ``frame_age``
       (``camera_fps``; before the first release they were rendered every step, ``camera_period``).

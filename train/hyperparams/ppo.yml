@@ -84,3 +84,17 @@ TORO/GraspClutter-v0:  # as GraspReposition-v0 (not tuned for the cluttered task
   learning_rate: 3.0e-4
   gamma: 0.99
   env_kwargs: {terminate_on_success: true}
+TORO/Balance-v1:  # pushes near the limit (README "Training"); sized for about 60k steps on one shared core
+  policy: MlpPolicy
+  n_timesteps: 1000000
+  n_envs: 4
+  normalize: true
+  n_steps: 256
+  batch_size: 256
+  n_epochs: 10
+  learning_rate: 3.0e-4
+  gamma: 0.99
+  gae_lambda: 0.95
+  ent_coef: 0.0
+  policy_kwargs: {log_std_init: -1.0}
+  env_kwargs: {}

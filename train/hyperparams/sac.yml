@@ -77,3 +77,11 @@ TORO/GraspClutter-v0:  # as GraspReposition-v0 (not tuned for the cluttered task
   batch_size: 256
   learning_starts: 10000
   env_kwargs: {terminate_on_success: true}
+TORO/Balance-v1:  # as Balance-v0 (the pushes near the limit; PPO's entry is the one trained)
+  policy: MlpPolicy
+  n_timesteps: 300000
+  learning_rate: 3.0e-4
+  buffer_size: 300000
+  batch_size: 256
+  learning_starts: 5000
+  env_kwargs: {}
