@@ -133,3 +133,23 @@ def test_balance_v1_pushes_make_the_zero_action_fall_and_v0_pushes_do_not() -> N
     assert fall_rate(40.0, episodes=2, seed=2000)["falls"] == 2
     assert fall_rate(15.0, episodes=2, seed=2000)["falls"] == 0
     assert gym.spec("TORO/Balance-v1").kwargs["push_impulse"] == (15.0, 30.0)
+
+
+def test_compare_pairs_falls_by_seed() -> None:
+    """train.compare: falls per policy with the paired difference to the reference over common seeds."""
+    from train.compare import compare, table
+
+    def summary(endings: list[str]) -> dict:
+        return {"seed": 0, "mean_return": 1.0,
+                "per_episode": [{"seed": s, "ending": e} for s, e in enumerate(endings)]}
+
+    rows = compare({"zero": summary(["fall_torso_tilt", "fall_pelvis_height", "time_limit", "time_limit"]),
+                    "ppo": summary(["time_limit", "fall_torso_tilt", "time_limit", "time_limit"])}, "zero")
+    ppo = rows[1]
+    assert ppo["falls"] == 1 and ppo["vs_reference"]["fall_difference"] == -0.25
+    assert (ppo["vs_reference"]["falls_only_here"], ppo["vs_reference"]["falls_only_in_reference"]) == (0, 1)
+    assert "| ppo | 4 | 1 | 25 %" in table(rows)
+    with pytest.raises(ValueError, match="per_episode"):
+        compare({"old": {"seed": 0, "mean_return": 0.0}}, "old")
+    with pytest.raises(ValueError, match="reference"):
+        compare({"zero": summary(["time_limit"])}, "random")
