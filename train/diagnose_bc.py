@@ -1,0 +1,104 @@
+"""Which part of the cloned setpoint makes the robot fall: BC rollouts with one action group replaced
+by the expert's own (issue 17).
+
+    python -m train.diagnose_bc --staging runs/record/toro_grasp_expert-v0 [--demos 30] [--seeds 0 1 2]
+        [--out benchmarks/results/bc_grasp/diagnosis.json]
+
+Trains :func:`train.bc.train_bc` on the first ``--demos`` successful staged episodes of
+:mod:`expert.record`, then rolls it out on the recorded seeds ``--seeds`` (episodes it was trained on:
+a fall there is compounding error, not a lack of data) in the dataset's env (``FlatSetpoint``,
+``terminate_on_success=True``), once as it is and once per group of :data:`GROUPS` with that group's
+entries taken from the expert's recorded action of the same step (its last one after the recording
+ends). A group whose replacement removes the falls is the one the learner gets wrong.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from collections import Counter
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import toro_envs  # noqa: F401
+
+#: Slices of the flat ``wbc_setpoint`` action (the Dict's keys in sorted order, expert.record).
+GROUPS = {"com": slice(0, 7), "gaze": slice(7, 10), "grip": slice(10, 11), "hand": slice(11, 24),
+          "posture": slice(24, 31)}
+ENV_ID = "TORO/Grasp-v0"
+
+
+def rollout(policy, expert_actions: np.ndarray, seed: int, replaced: tuple[str, ...]) -> dict:
+    """One BC episode on ``seed`` with the ``replaced`` groups from the expert's actions."""
+    from expert.record import FlatSetpoint
+    from train.bc import _normalized_quats
+
+    env = FlatSetpoint(gym.make(ENV_ID, obs_mode="state", action_mode="wbc_setpoint", terminate_on_success=True))
+    dict_space = env.unwrapped.action_space
+    obs, _ = env.reset(seed=seed)
+    k = 0
+    while True:
+        a = policy.act(obs)
+        ref = expert_actions[min(k, len(expert_actions) - 1)]
+        for g in replaced:
+            a[GROUPS[g]] = ref[GROUPS[g]]
+        obs, _, terminated, truncated, info = env.step(_normalized_quats(a, dict_space))
+        k += 1
+        if terminated or truncated:
+            break
+    env.close()
+    return {"seed": seed, "replaced": list(replaced), "steps": k, "success": bool(info["is_success"]),
+            "ending": info.get("termination") or ("success" if info["is_success"] else "time_limit")}
+
+
+def main(argv: list[str] | None = None) -> None:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    import torch
+
+    from expert.record import load_staged
+    from train.bc import BCConfig, train_bc
+
+    ap = argparse.ArgumentParser(description="BC rollouts with one action group from the expert.")
+    ap.add_argument("--staging", type=Path, required=True, help="staging folder of expert.record")
+    ap.add_argument("--demos", type=int, default=30)
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="recorded seeds to roll out on")
+    ap.add_argument("--epochs", type=int, default=BCConfig.epochs)
+    ap.add_argument("--out", type=Path, default=Path("benchmarks/results/bc_grasp/diagnosis.json"))
+    args = ap.parse_args(argv)
+    torch.set_num_threads(1)
+    episodes = [e for e in load_staged(args.staging) if e["success"][-1]][: args.demos]
+    by_seed = {int(e["seed"]): e for e in episodes}
+    missing = [s for s in args.seeds if s not in by_seed]
+    if missing:
+        raise SystemExit(f"seeds {missing} are not among the {len(episodes)} successful demos used")
+    policy, losses = train_bc(np.concatenate([e["state"][:-1] for e in episodes]),
+                              np.concatenate([e["actions"] for e in episodes]), BCConfig(epochs=args.epochs))
+    rows = []
+    for replaced in [(), *[(g,) for g in GROUPS], tuple(GROUPS)]:
+        for seed in args.seeds:
+            rows.append(rollout(policy, by_seed[seed]["actions"], seed, replaced))
+            print(rows[-1], flush=True)
+    summary = {}
+    for r in rows:
+        key = "+".join(r["replaced"]) or "none"
+        s = summary.setdefault(key, {"episodes": 0, "successes": 0, "mean_steps": 0.0, "endings": Counter()})
+        s["episodes"] += 1
+        s["successes"] += r["success"]
+        s["mean_steps"] += r["steps"] / len(args.seeds)
+        s["endings"][r["ending"]] += 1
+    print("| expert's group | successes | mean steps | endings |\n|---|---|---|---|")
+    for key, s in summary.items():
+        print(f"| {key} | {s['successes']}/{s['episodes']} | {s['mean_steps']:.0f} | {dict(s['endings'])} |")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps({"demos": len(episodes), "steps": int(sum(len(e["actions"]) for e in episodes)),
+                                    "final_loss": losses[-1], "seeds": args.seeds, "rows": rows,
+                                    "summary": {k: {**v, "endings": dict(v["endings"])} for k, v in summary.items()}},
+                                   indent=2))
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
