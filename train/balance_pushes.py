@@ -30,7 +30,7 @@ WATCH = 1.4
 CONTROL_DT = 0.02
 
 
-def fall_rate(impulse: float, episodes: int, seed: int, env_id: str = "TORO/Balance-v0") -> dict:
+def fall_rate(impulse: float, episodes: int, seed: int, env_id: str = "TORO/Balance-v1") -> dict:
     """The zero action against one push of ``impulse`` N s on seeds ``seed, seed + 1, ...``."""
     from train.evaluate import rollouts
 

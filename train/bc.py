@@ -36,6 +36,16 @@ import toro_envs  # noqa: F401
 STD_FLOOR = 1e-6
 #: Seed of the first evaluation episode: far from the recorded seeds (0, 1, ...).
 EVAL_SEED = 100_000
+#: The flat ``wbc_setpoint`` action of :mod:`expert.record` (the Dict's keys in sorted order).
+ACTION_LAYOUT = {"com": slice(0, 3), "com_quat": slice(3, 7), "gaze": slice(7, 10), "grip": slice(10, 11),
+                 "hand_pos": slice(11, 14), "hand_quat": slice(14, 18), "hand_vel": slice(18, 24),
+                 "posture": slice(24, 31)}
+#: The quaternions (w, x, y, z) among them: q and -q are one rotation.
+QUAT_KEYS = ("com_quat", "hand_quat")
+#: Where the state observation holds the hand target in force, i.e. the previous step's ``hand_pos`` and
+#: ``hand_quat`` (``ToroEnv._proprio``: the target's pose after the TCP's pose and velocity; checked in tests).
+HAND_TARGET_OBS = slice(81, 84)
+HAND_TARGET_QUAT_OBS = slice(84, 88)
 
 
 @dataclass
@@ -48,6 +58,10 @@ class BCConfig:
     lr: float = 1e-3
     weight_decay: float = 1e-5
     seed: int = 0
+    #: Learn ``hand_pos`` and ``hand_quat`` as the step from the hand target in force (observed; the
+    #: rotation as the quaternion of R_action R_target^T) instead of absolute: the absolute orientation's
+    #: regression errors made TORO fall within 53-78 steps with every other entry the expert's.
+    relative_hand: bool = False
 
 
 def load_demos(dataset_id: str, demos: int | None = None, successful_only: bool = True) -> dict:
@@ -65,7 +79,7 @@ def load_demos(dataset_id: str, demos: int | None = None, successful_only: bool 
         if demos is not None and len(seeds) >= demos:
             break
         obs.append(ep.observations[:-1])
-        act.append(ep.actions)
+        act.append(continuous_quaternions(ep.actions))
         seeds.append(seed)
     if demos is not None and len(seeds) < demos:
         raise ValueError(f"{dataset_id} has {len(seeds)} usable episodes, fewer than the {demos} asked for; "
@@ -76,14 +90,64 @@ def load_demos(dataset_id: str, demos: int | None = None, successful_only: bool 
             "action_space": data.action_space, "env_spec": data.env_spec}
 
 
+def continuous_quaternions(actions: np.ndarray) -> np.ndarray:
+    """One episode's flat setpoints with each quaternion's sign chosen so that it turns continuously:
+    the first with w >= 0, each next on the side of the one before. The recorded quaternions have
+    w >= 0, so a hand turning through w = 0 flips sign within an episode (17 of the first 30 recorded
+    episodes); a regression to both signs averages them to a wrong rotation."""
+    out = np.array(actions, dtype=np.float64, copy=True)
+    for key in QUAT_KEYS:
+        q = out[:, ACTION_LAYOUT[key]]
+        q[0] *= 1.0 if q[0, 0] >= 0 else -1.0
+        for k in range(1, len(q)):
+            if q[k] @ q[k - 1] < 0:
+                q[k] = -q[k]
+        out[:, ACTION_LAYOUT[key]] = q
+    return out
+
+
+def _rotations(quats_wxyz: np.ndarray):
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_quat(np.roll(quats_wxyz, -1, axis=-1))  # scipy's are (x, y, z, w)
+
+
+def _wxyz(rotations) -> np.ndarray:
+    q = np.roll(rotations.as_quat(), 1, axis=-1)
+    return q * np.where(q[:, :1] < 0, -1.0, 1.0)
+
+
+def to_relative_hand(obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    """Flat setpoints (N, 31) with ``hand_pos``/``hand_quat`` as the step from the observed hand target in
+    force: the position difference and the quaternion of R_action R_target^T (w >= 0)."""
+    out = np.array(actions, dtype=np.float64, copy=True)
+    pos, quat = ACTION_LAYOUT["hand_pos"], ACTION_LAYOUT["hand_quat"]
+    out[:, pos] -= obs[:, HAND_TARGET_OBS]
+    out[:, quat] = _wxyz(_rotations(actions[:, quat]) * _rotations(obs[:, HAND_TARGET_QUAT_OBS]).inv())
+    return out
+
+
+def from_relative_hand(obs: np.ndarray, relative: np.ndarray) -> np.ndarray:
+    """The inverse of :func:`to_relative_hand` (the step's quaternion normalized)."""
+    out = np.array(relative, dtype=np.float64, copy=True)
+    pos, quat = ACTION_LAYOUT["hand_pos"], ACTION_LAYOUT["hand_quat"]
+    out[:, pos] += obs[:, HAND_TARGET_OBS]
+    step = relative[:, quat] / np.linalg.norm(relative[:, quat], axis=1, keepdims=True)
+    out[:, quat] = _wxyz(_rotations(step) * _rotations(obs[:, HAND_TARGET_QUAT_OBS]))
+    return out
+
+
 class BCPolicy(nn.Module):
     """MLP on standardized observations, its output the standardized action."""
 
     def __init__(self, obs_mean: np.ndarray, obs_std: np.ndarray, act_mean: np.ndarray, act_std: np.ndarray,
-                 hidden: tuple[int, ...]) -> None:
+                 hidden: tuple[int, ...], relative_hand: bool = False) -> None:
         super().__init__()
+        self.relative_hand = bool(relative_hand)
         for name, v in (("obs_mean", obs_mean), ("obs_std", obs_std), ("act_mean", act_mean), ("act_std", act_std)):
             self.register_buffer(name, torch.as_tensor(v, dtype=torch.float32))
+        #: Action entries constant in the demonstrations: :meth:`act` gives their mean (set by train_bc).
+        self.register_buffer("act_constant", torch.zeros(len(act_mean), dtype=torch.bool))
         sizes = [len(obs_mean), *hidden]
         layers: list[nn.Module] = []
         for a, b in zip(sizes[:-1], sizes[1:], strict=True):
@@ -99,7 +163,11 @@ class BCPolicy(nn.Module):
         """The action (flat setpoint, physical units) for one observation."""
         with torch.no_grad():
             x = (torch.as_tensor(obs, dtype=torch.float32) - self.obs_mean) / self.obs_std
-            return (self.net(x) * self.act_std + self.act_mean).double().numpy()
+            a = torch.where(self.act_constant, self.act_mean, self.net(x) * self.act_std + self.act_mean)
+            a = a.double().numpy()
+        if self.relative_hand:
+            a = from_relative_hand(np.asarray(obs, dtype=float)[None], a[None])[0]
+        return a
 
 
 def _standardizer(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -109,12 +177,19 @@ def _standardizer(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return x.mean(axis=0), np.where(std < STD_FLOOR, 1.0, std)
 
 
+def _constant_columns(x: np.ndarray) -> np.ndarray:
+    """Columns that do not vary in the data (std below ``STD_FLOOR``)."""
+    return x.std(axis=0) < STD_FLOOR
+
+
 def train_bc(obs: np.ndarray, actions: np.ndarray, config: BCConfig) -> tuple[BCPolicy, list[float]]:
     """Fits a :class:`BCPolicy` by mean-squared error; returns it and the mean loss per epoch."""
     if len(obs) != len(actions) or len(obs) == 0:
         raise ValueError(f"obs and actions must be non-empty and of one length, got {len(obs)} and {len(actions)}")
     torch.manual_seed(config.seed)
-    policy = BCPolicy(*_standardizer(obs), *_standardizer(actions), config.hidden)
+    if config.relative_hand:
+        actions = to_relative_hand(obs, actions)
+    policy = BCPolicy(*_standardizer(obs), *_standardizer(actions), config.hidden, config.relative_hand)
     x = (torch.as_tensor(obs, dtype=torch.float32) - policy.obs_mean) / policy.obs_std
     y = (torch.as_tensor(actions, dtype=torch.float32) - policy.act_mean) / policy.act_std
     opt = torch.optim.Adam(policy.parameters(), lr=config.lr, weight_decay=config.weight_decay)
@@ -131,6 +206,10 @@ def train_bc(obs: np.ndarray, actions: np.ndarray, config: BCConfig) -> tuple[BC
             opt.step()
             total += loss.item() * len(idx)
         losses.append(total / len(x))
+    # An action entry the demonstrations hold constant (the CoM frame's orientation in Grasp-v0) is
+    # that constant, not the net's leftover output on an unscaled column: 0.01-0.02 there tilted the
+    # CoM frame's target and TORO fell within 21 steps (train.diagnose_bc).
+    policy.act_constant.copy_(torch.as_tensor(_constant_columns(actions)))
     return policy.eval(), losses
 
 
@@ -176,14 +255,15 @@ def evaluate_bc(policy: BCPolicy, env_spec, episodes: int, seed: int = EVAL_SEED
 
 def save_policy(policy: BCPolicy, path: Path, meta: dict) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    torch.save({"state_dict": policy.state_dict(), "hidden": policy.hidden, "meta": meta}, path)
+    torch.save({"state_dict": policy.state_dict(), "hidden": policy.hidden, "relative_hand": policy.relative_hand,
+                "meta": meta}, path)
 
 
 def load_policy(path: Path) -> BCPolicy:
     blob = torch.load(path, map_location="cpu")
     sd = blob["state_dict"]
     policy = BCPolicy(sd["obs_mean"].numpy(), sd["obs_std"].numpy(), sd["act_mean"].numpy(), sd["act_std"].numpy(),
-                      tuple(blob["hidden"]))
+                      tuple(blob["hidden"]), bool(blob.get("relative_hand", False)))
     policy.load_state_dict(sd)
     return policy.eval()
 
@@ -207,8 +287,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--eval-episodes", type=int, default=20)
     ap.add_argument("--eval-seed", type=int, default=EVAL_SEED)
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/bc_grasp"))
+    ap.add_argument("--relative-hand", action="store_true", help="learn hand_pos relative to the target in force")
     args = ap.parse_args(argv)
-    config = BCConfig(epochs=args.epochs, seed=args.seed)
+    config = BCConfig(epochs=args.epochs, seed=args.seed, relative_hand=args.relative_hand)
     results = []
     for n in args.demos:
         demos = load_demos(args.dataset, n)

@@ -9,7 +9,9 @@ Trains :func:`train.bc.train_bc` on the first ``--demos`` successful staged epis
 a fall there is compounding error, not a lack of data) in the dataset's env (``FlatSetpoint``,
 ``terminate_on_success=True``), once as it is and once per group of :data:`GROUPS` with that group's
 entries taken from the expert's recorded action of the same step (its last one after the recording
-ends). A group whose replacement removes the falls is the one the learner gets wrong.
+ends), once per group with all the other groups from the expert (the learner's group alone), and once
+all from the expert (the recorded episode, open loop). A group whose replacement removes the falls, or
+that alone makes the robot fall, is the one the learner gets wrong.
 """
 
 from __future__ import annotations
@@ -25,7 +27,8 @@ import numpy as np
 
 import toro_envs  # noqa: F401
 
-#: Slices of the flat ``wbc_setpoint`` action (the Dict's keys in sorted order, expert.record).
+#: Groups of the flat ``wbc_setpoint`` action (:data:`train.bc.ACTION_LAYOUT`): the CoM frame (position
+#: and orientation), gaze, grip, the hand (position, orientation, feed-forward twist), the chain posture.
 GROUPS = {"com": slice(0, 7), "gaze": slice(7, 10), "grip": slice(10, 11), "hand": slice(11, 24),
           "posture": slice(24, 31)}
 ENV_ID = "TORO/Grasp-v0"
@@ -59,7 +62,7 @@ def main(argv: list[str] | None = None) -> None:
     import torch
 
     from expert.record import load_staged
-    from train.bc import BCConfig, train_bc
+    from train.bc import BCConfig, continuous_quaternions, train_bc
 
     ap = argparse.ArgumentParser(description="BC rollouts with one action group from the expert.")
     ap.add_argument("--staging", type=Path, required=True, help="staging folder of expert.record")
@@ -67,6 +70,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="recorded seeds to roll out on")
     ap.add_argument("--epochs", type=int, default=BCConfig.epochs)
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/bc_grasp/diagnosis.json"))
+    ap.add_argument("--relative-hand", action="store_true", help="learn hand_pos relative to the target in force")
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
     episodes = [e for e in load_staged(args.staging) if e["success"][-1]][: args.demos]
@@ -75,9 +79,11 @@ def main(argv: list[str] | None = None) -> None:
     if missing:
         raise SystemExit(f"seeds {missing} are not among the {len(episodes)} successful demos used")
     policy, losses = train_bc(np.concatenate([e["state"][:-1] for e in episodes]),
-                              np.concatenate([e["actions"] for e in episodes]), BCConfig(epochs=args.epochs))
+                              np.concatenate([continuous_quaternions(e["actions"]) for e in episodes]),
+                              BCConfig(epochs=args.epochs, relative_hand=args.relative_hand))
     rows = []
-    for replaced in [(), *[(g,) for g in GROUPS], tuple(GROUPS)]:
+    others = [tuple(h for h in GROUPS if h != g) for g in GROUPS]  # the learner's one group alone
+    for replaced in [(), *[(g,) for g in GROUPS], *others, tuple(GROUPS)]:
         for seed in args.seeds:
             rows.append(rollout(policy, by_seed[seed]["actions"], seed, replaced))
             print(rows[-1], flush=True)
@@ -93,7 +99,8 @@ def main(argv: list[str] | None = None) -> None:
     for key, s in summary.items():
         print(f"| {key} | {s['successes']}/{s['episodes']} | {s['mean_steps']:.0f} | {dict(s['endings'])} |")
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps({"demos": len(episodes), "steps": int(sum(len(e["actions"]) for e in episodes)),
+    args.out.write_text(json.dumps({"relative_hand": args.relative_hand, "demos": len(episodes),
+                                     "steps": int(sum(len(e["actions"]) for e in episodes)),
                                     "final_loss": losses[-1], "seeds": args.seeds, "rows": rows,
                                     "summary": {k: {**v, "endings": dict(v["endings"])} for k, v in summary.items()}},
                                    indent=2))

@@ -1,0 +1,90 @@
+"""train.bc's action representation on TORO/Grasp-v0: the flat setpoint's layout, the hand target it is
+relative to, quaternion signs and constant entries (issue 17)."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import torch
+from gymnasium import spaces
+
+import toro_envs  # noqa: F401
+from train.bc import (
+    ACTION_LAYOUT,
+    HAND_TARGET_OBS,
+    HAND_TARGET_QUAT_OBS,
+    BCConfig,
+    continuous_quaternions,
+    from_relative_hand,
+    to_relative_hand,
+    train_bc,
+)
+
+
+def _flat_env():
+    from expert.record import FlatSetpoint
+
+    return FlatSetpoint(gym.make("TORO/Grasp-v0", obs_mode="state", action_mode="wbc_setpoint"))
+
+
+def test_action_layout_and_the_observed_hand_target() -> None:
+    """ACTION_LAYOUT is the flattening of the env's setpoint Dict; after a step the state observation holds
+    the step's hand_pos and hand_quat at HAND_TARGET_OBS / HAND_TARGET_QUAT_OBS."""
+    env = _flat_env()
+    dict_space = env.env.action_space
+    marked = {k: np.full(s.shape, i, dtype=float) for i, (k, s) in enumerate(dict_space.spaces.items())}
+    flat = spaces.flatten(dict_space, marked)
+    for i, key in enumerate(dict_space.spaces):
+        assert np.all(flat[ACTION_LAYOUT[key]] == i), key
+    assert sum(s.stop - s.start for s in ACTION_LAYOUT.values()) == env.action_space.shape[0]
+    env.reset(seed=3)
+    u = env.unwrapped
+    hand = u.targets.hands[0].copy()
+    hand[:3, 3] += [0.01, -0.005, 0.01]
+    from toro_envs.spatial import quat_wxyz, rotvec_to_mat
+
+    hand[:3, :3] = rotvec_to_mat(np.array([0.05, 0.0, -0.05])) @ hand[:3, :3]
+    action = {"com": u.targets.com.copy(), "com_quat": quat_wxyz(u.targets.base_rot), "gaze": np.array([1.0, 0, 0.5]),
+              "grip": np.zeros(1), "hand_pos": hand[:3, 3], "hand_quat": quat_wxyz(hand[:3, :3]),
+              "hand_vel": np.zeros(6), "posture": u.data.qpos[[u.model.joint(j).qposadr[0] for j in (
+                  "waist", "r_shoulder_pitch", "r_shoulder_abd", "r_upperarm_rot", "r_elbow", "r_forearm_rot",
+                  "r_wrist")]].copy()}
+    obs, *_ = env.step(spaces.flatten(dict_space, action))
+    env.close()
+    assert np.allclose(obs[HAND_TARGET_OBS], action["hand_pos"], atol=1e-9)
+    assert abs(abs(obs[HAND_TARGET_QUAT_OBS] @ action["hand_quat"]) - 1.0) < 1e-9
+
+
+def test_relative_hand_round_trip_and_continuous_quaternions() -> None:
+    rng = np.random.default_rng(0)
+    n = 50
+    actions = rng.normal(size=(n, 31))
+    obs = rng.normal(size=(n, 100))
+    for key in ("com_quat", "hand_quat"):
+        q = np.cumsum(0.05 * rng.normal(size=(n, 4)), axis=0) + [0.1, 0.7, 0.0, 0.7]
+        q /= np.linalg.norm(q, axis=1, keepdims=True)
+        q *= np.where(q[:, :1] < 0, -1.0, 1.0)  # w >= 0, as recorded: a sign flip where w crosses 0
+        actions[:, ACTION_LAYOUT[key]] = q
+    tq = rng.normal(size=(n, 4))
+    obs[:, HAND_TARGET_QUAT_OBS] = tq / np.linalg.norm(tq, axis=1, keepdims=True)
+    fixed = continuous_quaternions(actions)
+    for key in ("com_quat", "hand_quat"):
+        q = fixed[:, ACTION_LAYOUT[key]]
+        assert np.all(np.sum(q[1:] * q[:-1], axis=1) >= 0) and q[0, 0] >= 0
+        assert np.allclose(np.abs(q), np.abs(actions[:, ACTION_LAYOUT[key]]))
+    back = from_relative_hand(obs, to_relative_hand(obs, fixed))
+    assert np.allclose(back[:, ACTION_LAYOUT["hand_pos"]], fixed[:, ACTION_LAYOUT["hand_pos"]])
+    dots = np.sum(back[:, ACTION_LAYOUT["hand_quat"]] * fixed[:, ACTION_LAYOUT["hand_quat"]], axis=1)
+    assert np.allclose(np.abs(dots), 1.0)
+    assert np.allclose(np.delete(back, np.r_[11:18], axis=1), np.delete(fixed, np.r_[11:18], axis=1))
+
+
+def test_constant_action_entries_are_reproduced_exactly() -> None:
+    """An entry the demonstrations hold constant comes out as that constant, whatever the observation."""
+    torch.set_num_threads(1)
+    rng = np.random.default_rng(1)
+    obs = rng.normal(size=(256, 5))
+    actions = np.column_stack([obs[:, 0] * 2.0, np.full(256, 0.25)])
+    policy, _ = train_bc(obs, actions, BCConfig(hidden=(16,), epochs=2, batch_size=64))
+    out = np.array([policy.act(o) for o in rng.normal(scale=5.0, size=(20, 5))])
+    assert np.all(out[:, 1] == 0.25) and np.std(out[:, 0]) > 0
