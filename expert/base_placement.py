@@ -50,3 +50,36 @@ def rank_bases(cmap, grasp_poses_world: np.ndarray, hip_frames_world: np.ndarray
     d_ij = base_dexterity(cmap, grasp_poses_world, hip_frames_world, cube)
     # Lines 7-8: the overall base dexterity of H_j, one entry of D per hip frame.
     return d_ij.sum(axis=1)
+
+
+#: How far a grasp lies from the pelvis' vertical axis, for the sweep of a yaw error [m]: the arm's
+#: work area in front of the right hand reaches about 0.6 m from the pelvis (``gaze_xy`` is 0.40 m).
+GRASP_LEVER = 0.6
+
+
+def cube_from_walk_errors(errors: np.ndarray, resolution: float, lever: float = GRASP_LEVER,
+                          quantile: float = 0.95, step: float = 0.01) -> float:
+    """The side of the uncertainty cube [m] that covers the measured walking error: a grasp lands
+    up to ``e = quantile(distance) + lever * quantile(yaw)`` from where it was planned, in any
+    direction, so the cube spans ``2 e``, rounded up to a multiple of ``step``, and at least one
+    voxel of the map (``resolution``: a smaller cube may hold no voxel centre, and every base
+    would score 0).
+
+    Args:
+        errors: final pelvis errors of walks against their goals, (N, 2): distance [m], |yaw| [rad]
+            (``info["walk_error"]``, the ``walk_errors`` column of ``expert.evaluate``).
+        resolution: the capability map's voxel side [m] (``CapabilityMap.resolution``).
+        lever: distance of a grasp from the pelvis' vertical axis [m].
+        quantile: the error's quantile that the cube covers [1].
+        step: rounding of the side [m].
+
+    Raises:
+        ValueError: no errors, a shape other than (N, 2), negative or non-finite entries.
+    """
+    e = np.asarray(errors, dtype=float)
+    if e.ndim != 2 or e.shape[1] != 2 or len(e) == 0:
+        raise ValueError(f"walk errors are (N >= 1, 2) rows of (distance [m], yaw [rad]), got shape {e.shape}")
+    if not (np.all(np.isfinite(e)) and np.all(e >= 0)):
+        raise ValueError("walk errors must be finite and >= 0 (distance [m], |yaw| [rad])")
+    reach = float(np.quantile(e[:, 0], quantile) + lever * np.quantile(e[:, 1], quantile))
+    return max(float(np.ceil(2.0 * reach / step - 1e-9) * step), float(resolution))

@@ -8,6 +8,11 @@ from expert.planning import RRT_ITERATIONS
 from expert.selection import SelectionWeights
 
 BASELINES = ("full", "no_reposition", "single_grasp", "no_cube", "nearest_base")
+#: The uncertainty cube where the robot walks to its base (v1) [m]: twice the p95 of the walks' final
+#: pelvis error plus the p95 yaw error's sweep at a grasp 0.6 m from the pelvis, rounded up to a
+#: centimetre (``python benchmarks/walk_cube.py RESULTS.csv ...`` over the ``walk_errors`` of v1 runs;
+#: the README's "The expert in v1" has the numbers). The paper's 20 cm is the ``relocate`` mode's.
+WALK_CUBE = 0.05
 
 
 @dataclass(frozen=True)
@@ -17,7 +22,10 @@ class ExpertConfig:
     Attributes:
         baseline: one of :data:`BASELINES`.
         weights: grasp quality weights (paper: 0.7 capability, 0.3 closeness).
-        cube: side of the grasping region of Algorithm 1, the positioning uncertainty [m].
+        cube: side of the grasping region of Algorithm 1, the positioning uncertainty where the
+            robot is put at its base (``relocate``, v0: the env's ``positioning_error``, the paper's 20 cm) [m].
+        walk_cube: the same where the robot walks to its base (``env.unwrapped.locomotion`` is a walk, v1):
+            the walks' measured error (:data:`WALK_CUBE`) [m].
         max_relocations: repositionings per episode before giving up.
         max_attempts: grasp executions per episode before giving up.
         candidates: best-ranked grasps that get IK and motion planning per attempt.
@@ -89,6 +97,7 @@ class ExpertConfig:
     baseline: str = "full"
     weights: SelectionWeights = field(default_factory=SelectionWeights)
     cube: float = 0.20
+    walk_cube: float = WALK_CUBE
     max_relocations: int = 3
     max_attempts: int = 3
     candidates: int = 6
@@ -127,6 +136,8 @@ class ExpertConfig:
             raise ValueError(f"baseline={self.baseline!r} is not valid; valid values: {', '.join(BASELINES)}")
         if not self.cube > 0:
             raise ValueError("cube must be positive")
+        if not self.walk_cube > 0:
+            raise ValueError(f"walk_cube must be positive [m], got {self.walk_cube!r}")
         if not (isinstance(self.plan_iterations, int) and self.plan_iterations >= 1):
             raise ValueError(f"plan_iterations must be an integer >= 1, got {self.plan_iterations!r}")
         if not (isinstance(self.ik_iterations, int) and self.ik_iterations >= 1):

@@ -18,7 +18,8 @@ The expert acts only through the env's public interface, exactly these parts of 
   controller targets in force, its own collision spheres, the sole corners, its configuration
   with objects unknown and the planning model (robot and tables; the checker ignores the objects);
 * the env's settings: ``u.action_mode``, ``u.obs_mode``, ``u.dt``, ``u.gaze_xy``,
-  ``u.positioning_error`` and,
+  ``u.positioning_error``, the locomotion mode's name (``u.locomotion.name``: a walk sets the
+  uncertainty cube to ``ExpertConfig.walk_cube``) and,
   with relocation, ``u.relocate_settle``.
 
 It never reads the object's true pose; the observations it receives are not used beyond the

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import toro_envs  # noqa: F401
-from expert.config import ExpertConfig
+from expert.config import WALK_CUBE, ExpertConfig
 from expert.evaluate import main as evaluate_main
 from expert.evaluate import wilson
 from expert.policy import GraspExpert
@@ -96,6 +96,19 @@ def test_evaluate_cli_writes_tables_and_resumes(tmp_path) -> None:
     with pytest.raises(ValueError, match="another configuration"):
         evaluate_main(["--env", "TORO/Grasp-v0", "--episodes", "2", "--seed", "3", "--out", str(out),
                        "--env-kwargs", '{"table_height": 0.9}'])
+
+
+def test_the_uncertainty_cube_follows_the_locomotion() -> None:
+    """Algorithm 1's cube: the paper's 20 cm where the robot is put at its base with that error (v0,
+    ``relocate``), the walks' measured error where it walks (v1)."""
+    for env_id, expected in (("TORO/GraspReposition-v0", 0.20), ("TORO/GraspReposition-v1", WALK_CUBE)):
+        env = gym.make(env_id, obs_mode="pointcloud", action_mode="wbc_setpoint", camera_fps=None)
+        ctx = GraspExpert(env, ExpertConfig(find_table=False)).start(0)
+        assert reposition.uncertainty_cube(ctx) == pytest.approx(expected), env_id
+        env.close()
+    assert WALK_CUBE < 0.20
+    with pytest.raises(ValueError, match="walk_cube must be positive"):
+        ExpertConfig(walk_cube=0.0)
 
 
 def test_stages_on_one_context() -> None:

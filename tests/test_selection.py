@@ -7,7 +7,7 @@ import time
 import numpy as np
 import pytest
 
-from expert.base_placement import base_dexterity, hip_frames, rank_bases
+from expert.base_placement import GRASP_LEVER, base_dexterity, cube_from_walk_errors, hip_frames, rank_bases
 from expert.grasps import HandSpec, plan_grasps
 from expert.perception.primitives import Plane, Primitive
 from expert.selection import HandSpheres, SelectionWeights, closeness, hand_collisions, select_grasps
@@ -106,6 +106,21 @@ def test_rank_bases_prefers_the_frame_that_sees_the_grasps_in_its_workspace() ->
     # A cube of one voxel only looks at the grasp's own voxel.
     one = rank_bases(cmap, grasps, hips, cube=0.05)
     assert int(np.argmax(one)) in (1, 3) and np.all(one <= d)
+
+
+def test_cube_from_walk_errors_covers_the_p95_error_and_one_voxel() -> None:
+    # 20 walks: 1, 2, ... 20 mm; p95 of 1..20 mm (linear interpolation) is 19.05 mm; no yaw error
+    errors = np.stack([np.arange(1, 21) * 1e-3, np.zeros(20)], axis=1)
+    assert cube_from_walk_errors(errors, resolution=0.0) == pytest.approx(0.04)  # 2 x 19.05 mm, up to 1 cm
+    # a yaw error sweeps the grasp by the lever: 0.01 rad x 0.6 m = 6 mm more on each side
+    errors[:, 1] = 0.01
+    assert cube_from_walk_errors(errors, resolution=0.0) == pytest.approx(
+        np.ceil(2 * (0.01905 + GRASP_LEVER * 0.01) / 0.01) * 0.01)
+    # never below one voxel of the map: a smaller cube may hold no voxel centre
+    assert cube_from_walk_errors(np.array([[0.001, 0.0]]), resolution=0.05) == pytest.approx(0.05)
+    for bad in (np.zeros((0, 2)), np.zeros((3, 3)), np.array([[np.nan, 0.0]]), np.array([[-0.01, 0.0]])):
+        with pytest.raises(ValueError, match="walk errors"):
+            cube_from_walk_errors(bad, resolution=0.05)
 
 
 def test_select_grasps_filters_and_orders(spheres: HandSpheres) -> None:

@@ -46,7 +46,7 @@ def choose_base(ctx: EpisodeContext, grasps: GraspSet, selection: Selection,
         in_base = np.einsum("mij,njk->mnik", np.linalg.inv(hips), free).reshape(-1, 4, 4)
         d = (cmap.is_reachable(in_base) * cmap.capability(in_base)).reshape(len(hips), len(free)).max(axis=1)
     else:
-        cube = cmap.resolution if rule == "no_cube" else cfg.cube
+        cube = cmap.resolution if rule == "no_cube" else uncertainty_cube(ctx)
         d = rank_bases(cmap, free, hips, cube=cube)
     ctx.log.rank_bases_s += time.perf_counter() - t0
     here = ctx.readout.base_se2()
@@ -56,6 +56,14 @@ def choose_base(ctx: EpisodeContext, grasps: GraspSet, selection: Selection,
         if not same_base(cands[j], here) and not refused(ctx, cands[j]):
             return cands[j]
     return None
+
+
+def uncertainty_cube(ctx: EpisodeContext) -> float:
+    """Side of Algorithm 1's grasping region [m]: ``walk_cube`` where the robot walks to its base
+    (the env's locomotion mode ``"walk"``, v1: the error its walks measure), else ``cube``
+    (``relocate``, v0: the positioning error the env draws)."""
+    mode = getattr(ctx.env.unwrapped, "locomotion", None)
+    return ctx.config.walk_cube if getattr(mode, "name", None) == "walk" else ctx.config.cube
 
 
 def same_base(a: np.ndarray, b: np.ndarray) -> bool:
