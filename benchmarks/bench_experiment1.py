@@ -14,16 +14,21 @@ base (its non-colliding grasps) against the 16 hip frames, median of many calls 
 100 ms; goal <= 5 ms).
 
 Fig. 6 analogue (PNG): for the start base and bases 45 and 67.5 deg further around the table
-toward the optimum, plus the optimum, the voxels of the grasping regions (cube c = 0.20 m around
-each non-colliding perceived grasp) in the hip frame, coloured by capability (left) and those
+toward the optimum, plus the optimum, the voxels of the grasping regions (the cube c the expert used, 0.20 m in v0,
+around each non-colliding perceived grasp) in the hip frame, coloured by capability (left) and those
 reachable with the grasp's orientation (right). The voxels are enumerated here and queried with
 ``CapabilityMap.capability`` / ``is_reachable``; their counts are checked against
 ``CapabilityMap.cube_query`` (what Algorithm 1 uses).
+
+``--env TORO/GraspReposition-v1`` runs the same with walking: every relocation is a walk under the
+balancing controller, the cube is the walks' (``ExpertConfig.walk_cube``; the paper's 20 cm with
+``relocate``, v0, the default).
 
 Usage::
 
     MUJOCO_GL=egl python benchmarks/bench_experiment1.py [--seeds 3] [--starts 0 1 ...]
         [--out benchmarks/results/experiment1.json] [--fig6-start 6] [--timing-calls 2000]
+        [--env TORO/GraspReposition-v1]
 """
 
 from __future__ import annotations
@@ -49,10 +54,13 @@ from expert.base_placement import hip_frames, rank_bases  # noqa: E402
 from expert.config import ExpertConfig  # noqa: E402
 from expert.grasps import HandSpec, plan_grasps  # noqa: E402
 from expert.policy import GraspExpert  # noqa: E402
+from expert.stages.reposition import uncertainty_cube  # noqa: E402
 from reachability import CapabilityMap  # noqa: E402
 from toro_envs.provenance import provenance  # noqa: E402
 
 ENV_ID = "TORO/GraspReposition-v0"
+#: The walking version (``--env``).
+WALK_ENV_ID = "TORO/GraspReposition-v1"
 PAPER_RANK_BASES_MS = 100.0
 GOAL_RANK_BASES_MS = 5.0
 
@@ -90,7 +98,9 @@ def instrument(expert: GraspExpert, record: dict) -> None:
         free = grasps.poses[selection.collision_free]
         here = nearest_candidate(cands, ctx.readout.base_se2())
         base = original(ctx, grasps, selection, rule=rule)
-        d = rank_bases(ctx.parts.cmap, free, hips, cube=ctx.config.cube) if len(free) else np.zeros(len(hips))
+        cube = uncertainty_cube(ctx)
+        d = rank_bases(ctx.parts.cmap, free, hips, cube=cube) if len(free) else np.zeros(len(hips))
+        record["cube"] = cube
         record.setdefault("calls", []).append({
             "from_base": here, "chosen": None if base is None else nearest_candidate(cands, base),
             "d": d.tolist(), "n_grasps": len(grasps), "n_free": int(len(free)),
@@ -165,7 +175,7 @@ def fig6_rows(cmap: CapabilityMap, free: np.ndarray, hips: np.ndarray, bases: li
     return rows
 
 
-def plot_fig6(rows: list[dict], angles: np.ndarray, start: int, path: Path) -> None:
+def plot_fig6(rows: list[dict], angles: np.ndarray, start: int, path: Path, cube: float = 0.20) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -205,8 +215,8 @@ def plot_fig6(rows: list[dict], angles: np.ndarray, start: int, path: Path) -> N
             ax.set_zlabel("z [m]", fontsize=7)
             ax.tick_params(labelsize=6)
             ax.view_init(elev=25, azim=-120)
-    fig.suptitle("Experiment I analogue (Fig. 6): grasping regions (20 cm cubes) of the perceived non-colliding "
-                 "grasps in the hip frame\n(x: grasp positions, red triangle: hip origin)", fontsize=9)
+    fig.suptitle(f"Experiment I analogue (Fig. 6): grasping regions ({100 * cube:.0f} cm cubes) of the perceived "
+                 "non-colliding grasps in the hip frame\n(x: grasp positions, red triangle: hip origin)", fontsize=9)
     fig.subplots_adjust(right=0.9, top=0.95, hspace=0.25)
     if sc is not None:
         fig.colorbar(sc, cax=fig.add_axes([0.93, 0.35, 0.015, 0.3]), label="capability")
@@ -248,12 +258,14 @@ def main() -> None:
     parser.add_argument("--fig6-start", type=int, default=6, help="start base of the Fig. 6 analogue")
     parser.add_argument("--timing-calls", type=int, default=2000)
     parser.add_argument("--no-figures", action="store_true")
+    parser.add_argument("--env", choices=(ENV_ID, WALK_ENV_ID), default=ENV_ID,
+                        help="v0: relocation by relocate (the default); v1: by walking")
     args = parser.parse_args()
 
     t_all = time.perf_counter()
     options = {"table": "round_table", "table_height": args.table_height,
                "object": {"kind": "box", "size": tuple(args.size), "xy": tuple(args.xy), "yaw": args.yaw}}
-    env = gym.make(ENV_ID, obs_mode="pointcloud", action_mode="wbc_setpoint", camera_fps=None)
+    env = gym.make(args.env, obs_mode="pointcloud", action_mode="wbc_setpoint", camera_fps=None)
     cmap = CapabilityMap.load()
     ref = referee_reachability(env, options, cmap)
     cands = np.asarray(ref["candidates"])
@@ -263,7 +275,7 @@ def main() -> None:
         starts = [args.fig6_start] + starts
     wrapped = FixedOptions(env, options)
     expert = GraspExpert(wrapped, ExpertConfig(), cmap=cmap)
-    episodes, fig6_call = [], None
+    episodes, fig6_call, cube = [], None, ExpertConfig().cube
     # The Fig. 6 start first, so the grasp set it perceived is at hand whatever else happens.
     for start in [args.fig6_start] + [s for s in starts if s != args.fig6_start]:
         for seed in range(args.seeds):
@@ -277,6 +289,7 @@ def main() -> None:
                 log, err = None, f"{type(exc).__name__}: {exc}"
             final = env.unwrapped.readout.base_se2()
             calls = record.get("calls", [])
+            cube = record.get("cube", cube)
             if start == args.fig6_start and fig6_call is None and calls and calls[0]["n_free"]:
                 fig6_call = calls[0]
             final_idx = nearest_candidate(cands, final)
@@ -333,7 +346,7 @@ def main() -> None:
         bases = [s, int(order[(pos + 2 * step) % n]), int(order[(pos + 3 * step) % n])]  # +45 and +67.5 deg
         if best not in bases:
             bases.append(best)
-        rows = fig6_rows(cmap, fig6_call["free_poses"], fig6_call["hips"], bases, ExpertConfig().cube)
+        rows = fig6_rows(cmap, fig6_call["free_poses"], fig6_call["hips"], bases, cube)
         fig6 = {"start_base": s, "n_grasps_perceived": fig6_call["n_grasps"], "n_free": fig6_call["n_free"],
                 "top_free": fig6_call["top_free"], "algorithm1_best": best,
                 "rows": [{"base": r["base"], "angle_from_start_deg": float((angles[r["base"]] - angles[s] + 180) % 360
@@ -344,13 +357,13 @@ def main() -> None:
         if not args.no_figures:
             path = args.out.with_name(args.out.stem + "_fig6_regions.png")
             args.out.parent.mkdir(parents=True, exist_ok=True)
-            plot_fig6(rows, angles, s, path)
+            plot_fig6(rows, angles, s, path, cube)
             fig6["figure"] = str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path)
 
     in_episode = [e["rank_bases_s"] / len(e["chosen_bases"]) for e in episodes if e["chosen_bases"]]
-    res = {"setting": {"env": ENV_ID, "table": "round_table", "table_height": args.table_height,
+    res = {"setting": {"env": args.env, "table": "round_table", "table_height": args.table_height,
                        "box_size_m": list(args.size), "box_xy_table_m": list(args.xy), "box_yaw": args.yaw,
-                       "seeds_per_start": args.seeds, "cube_m": ExpertConfig().cube,
+                       "seeds_per_start": args.seeds, "cube_m": cube,
                        "voxel_m": cmap.resolution},
            "referee": {k: v for k, v in ref.items() if k not in ("object_pose", "table_frame")},
            "summary": {"episodes": len(episodes), "successes": int(sum(e["success"] for e in episodes)),
