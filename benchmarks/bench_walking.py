@@ -18,7 +18,9 @@ before the walk's correction replanned from the measured feet, the walking speed
 over the time from the first lift-off to the last touchdown), the lifting foot's measured normal
 force at the tick its planned swing starts and the peak normal force of a landing foot within
 ``TOUCHDOWN_WINDOW`` after its planned touchdown (both
-relative to the weight), and whether any torque hit its drive limit. Writes
+relative to the weight), the touchdown's delay, how far each palm swings out sideways from where it
+was relative to the pelvis at the walk's start (the body clearance is measured with the arms there),
+and whether any torque hit its drive limit. Writes
 ``benchmarks/results/walking.json`` and ``walking.png`` (one walk: footsteps, and the DCM, CoM and
 VRP over time, measured against the plan).
 
@@ -54,6 +56,7 @@ import gymnasium as gym  # noqa: E402
 
 import toro_envs  # noqa: E402, F401
 from controllers import rectangle_corners  # noqa: E402
+from toro_envs import constants as C  # noqa: E402
 from toro_envs.command import Command  # noqa: E402
 from toro_envs.envs.base import ToroEnv  # noqa: E402
 from toro_envs.locomotion import Walk  # noqa: E402
@@ -104,6 +107,16 @@ def contacts_ok(env: ToroEnv) -> tuple[bool, bool, str]:
     return feet_only, not bool(bad[~(pairs == env.floor_geom).any(axis=1)].any()), names
 
 
+def palm_offsets(env: ToroEnv) -> np.ndarray:
+    """Each palm's sideways distance from the pelvis, (2,) [m] (left, right; in the pelvis frame, outward
+    positive): how far the arms swing out while walking."""
+    d, m = env.data, env.model
+    pelvis = m.body(C.BASE_BODY).id
+    rot, origin = d.xmat[pelvis].reshape(3, 3), d.xpos[pelvis]
+    return np.array([sign * (rot.T @ (d.geom_xpos[m.geom(f"{side}_palm_col").id] - origin))[1]
+                     for side, sign in (("l", 1.0), ("r", -1.0))])
+
+
 def run_walk(env: ToroEnv, goal: np.ndarray, action: np.ndarray) -> dict:
     """One walk to ``goal`` through the command path; its measurements (or the refusal)."""
     walk: Walk = env.locomotion
@@ -115,9 +128,12 @@ def run_walk(env: ToroEnv, goal: np.ndarray, action: np.ndarray) -> dict:
     start = env.base_se2()
     feet_only = clear = True
     termination, touched, selfc = None, "", ""
+    palms0 = palm_offsets(env)
+    palms_out = np.zeros(2)
     t0 = time.perf_counter()
     while walk.walking and termination is None:
         _, _, terminated, _, info = env.step(action)
+        palms_out = np.maximum(palms_out, palm_offsets(env) - palms0)
         termination = info["termination"]
         ok = contacts_ok(env)
         feet_only, clear, touched = feet_only and ok[0], clear and ok[1], touched or ok[2]
@@ -151,6 +167,7 @@ def run_walk(env: ToroEnv, goal: np.ndarray, action: np.ndarray) -> dict:
             "corrected": walk.planned_steps > n,
             "speed": float(np.hypot(*(goal[:2] - start[:2])) / moving) if n > 1 else 0.0,
             "liftoff_load": lift, "touchdown_peak": peak, "touchdown_delay": late,
+            "palm_swing_out": palms_out.tolist(),
             "saturated_ticks": int(sum(r["saturated"] for r in trace)), "ticks": len(trace),
             "sim_s": len(trace) * env.wbc.dt, "wall_s": wall, "trace": trace, "plan": plan}
 
@@ -335,6 +352,8 @@ def main() -> None:
         "liftoff_load_of_weight": stats([x for r in walks for x in r["liftoff_load"]]),
         "touchdown_peak_of_weight": stats([x for r in walks for x in r["touchdown_peak"]]),
         "touchdown_delay_s": stats([x for r in walks for x in r["touchdown_delay"]]),
+        "left_palm_swing_out_m": stats([r["palm_swing_out"][0] for r in walks]),
+        "right_palm_swing_out_m": stats([r["palm_swing_out"][1] for r in walks]),
         "saturated_ticks": int(sum(r["saturated_ticks"] for r in walks)), "ticks": int(sum(r["ticks"] for r in walks)),
         "sim_s": float(sum(r["sim_s"] for r in walks)), "walk_wall_s": float(sum(r["wall_s"] for r in walks)),
         "wall_s": time.perf_counter() - t0,
@@ -355,7 +374,8 @@ def main() -> None:
     print(f"| metric | value |\n|---|---|\n| random walks | {len(results)} ({len(refusals)} goals refused, redrawn) |")
     print(f"| success | {summary['success_rate']} {summary['success_by_kind']} |")
     for key in ("pos_error_m", "yaw_error_deg", "uncorrected_pos_error_m", "uncorrected_yaw_error_deg",
-                "liftoff_load_of_weight", "touchdown_peak_of_weight", "touchdown_delay_s"):
+                "liftoff_load_of_weight", "touchdown_peak_of_weight", "touchdown_delay_s",
+                "left_palm_swing_out_m", "right_palm_swing_out_m"):
         s = summary[key]
         print(f"| {key} median / p95 / max | {s.get('median', float('nan')):.4f} / {s.get('p95', float('nan')):.4f}"
               f" / {s.get('max', float('nan')):.4f} |")

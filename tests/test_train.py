@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import gymnasium as gym
+import numpy as np
 import pytest
 import yaml
 
@@ -133,6 +134,21 @@ def test_balance_v1_pushes_make_the_zero_action_fall_and_v0_pushes_do_not() -> N
     assert fall_rate(40.0, episodes=2, seed=2000)["falls"] == 2
     assert fall_rate(15.0, episodes=2, seed=2000)["falls"] == 0
     assert gym.spec("TORO/Balance-v1").kwargs["push_impulse"] == (15.0, 30.0)
+
+
+def test_a_fall_is_never_a_success() -> None:
+    """A push that topples the zero action ends the episode with a fall and ``is_success`` False (the
+    step's own check, upright with the CoM over the feet, read True at torso-tilt falls: 83 % "successes"
+    for the zero action on Balance-v1 while 53 % of its episodes fell)."""
+    env = gym.make("TORO/Balance-v0", push_impulse=(60.0, 60.0))
+    env.reset(seed=0)
+    zero = np.zeros(env.action_space.shape, dtype=np.float32)
+    for _ in range(env.spec.max_episode_steps):
+        _, _, terminated, truncated, info = env.step(zero)
+        if terminated or truncated:
+            break
+    assert terminated and info["termination"].startswith("fall_") and not info["is_success"]
+    env.close()
 
 
 def test_compare_pairs_falls_by_seed() -> None:

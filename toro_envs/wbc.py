@@ -22,11 +22,27 @@ from controllers.fingers import finger_targets
 from toro_envs import constants as C
 from toro_envs.robot import Robot, mj_to_pin_into
 
+#: Joint damping outside the null space for the free (left) arm's joints [Nm s/rad]. The arm has no
+#: Cartesian task; its joints move the CoM, so the null-space projector removes most of its posture
+#: torque and the CoM compliance uses the arm as a free mass: in a 180 deg turn in place its shoulder
+#: abduction rose from 8 to 90 deg and the palm swung 0.6 m out (beside a table it touched the top).
+#: With 20 Nm s/rad it rose to 14 deg (``benchmarks/bench_walking.py``'s palm swing, README "Walking").
+FREE_ARM_DAMPING = 20.0
+
+
+def default_joint_damping() -> np.ndarray:
+    """Per actuated joint (:data:`toro_envs.constants.BODY_JOINTS`): :data:`FREE_ARM_DAMPING` on the
+    arm that does not carry the manipulation chain's tip, 0 elsewhere [Nm s/rad]."""
+    chain_side = C.CHAIN_TIP.split("_", 1)[0]
+    free = {f"{s}_{j}" for s in C.SIDES if s != chain_side for j in C.ARM_JOINTS}
+    return np.array([FREE_ARM_DAMPING if j in free else 0.0 for j in C.BODY_JOINTS])
+
 
 def default_config(**overrides) -> BalancingConfig:
-    """The controller configuration for TORO (gains: TORO_SPEC.md ranges, damping ratio ~0.7)."""
+    """The controller configuration for TORO (gains: TORO_SPEC.md ranges, damping ratio ~0.7; the
+    free arm damped, :data:`FREE_ARM_DAMPING`)."""
     return replace(BalancingConfig(actuated_joints=C.BODY_JOINTS, feet=C.SOLE_SITES, hands=(C.CHAIN_TIP,),
-                                   base_frame=C.BASE_BODY), **overrides)
+                                   base_frame=C.BASE_BODY, joint_damping=default_joint_damping()), **overrides)
 
 
 class WholeBodyControl:

@@ -486,7 +486,9 @@ class ToroEnv(gym.Env, EzPickle):
         reward, terms = self._reward(action)
         self._fall_check = None
         termination = self._termination()
-        info = {"reward_terms": terms, "is_success": bool(self._evaluation["success"]), "termination": termination,
+        # a fall (or a subclass's failure) ends the episode unsuccessful whatever the step's evaluation
+        success = bool(self._evaluation["success"]) and termination in (None, "success")
+        info = {"reward_terms": terms, "is_success": success, "termination": termination,
                 **{k: v for k, v in self._evaluation.items() if k != "success"}}
         if self._fall_check is not None:
             info["fall_check"] = self._fall_check
