@@ -39,6 +39,8 @@ def load(dirs: list[Path], labels: list[str] | None = None) -> dict[str, dict[in
     """Success per baseline (or per folder's label) and seed from the folders' ``results.csv``."""
     if labels is not None and len(labels) != len(dirs):
         raise ValueError(f"--labels names {len(labels)} folders, but {len(dirs)} are given: one label per DIR")
+    if labels is not None and len(set(labels)) != len(labels):
+        raise ValueError(f"--labels {labels}: a label twice would merge two folders' rows; give each DIR its own")
     out: dict[str, dict[int, bool]] = {}
     for i, d in enumerate(dirs):
         path = d / "results.csv"
@@ -76,8 +78,10 @@ def main(argv: list[str] | None = None) -> None:
     if args.reference not in res:
         raise ValueError(f"no episodes of the reference {args.reference!r}; found: {sorted(res)}")
     common = set.intersection(*(set(r) for r in res.values()))
+    if not common:
+        raise ValueError(f"no seed was run by every rule ({sorted(res)}): run the same --seed and --episodes for each")
     res = {rule: {s: ok for s, ok in runs.items() if s in common} for rule, runs in res.items()}
-    print(f"{len(common)} seeds every rule ran ({min(common)}-{max(common)})" if common else "no common seeds")
+    print(f"{len(common)} seeds every rule ran ({min(common)}-{max(common)})")
     rng = np.random.default_rng(args.seed)
     table = {}
     print(f"| rule | episodes | success | 95 % CI | {args.reference} - rule (paired) | 95 % CI | only {args.reference} "

@@ -187,7 +187,8 @@ class SceneRecord:
     Attributes:
         seed: the scene's seed (``env.reset(seed=...)``).
         status: "decided", or why the expert reached no grasp decision (its failure).
-        grasp_index: (N,) the valid grasps' indices in the grasp set.
+        grasp_index: (N,) the valid grasps' indices in the grasp set, ascending (the arrays below
+            are in this order, so a position's rank among ties is its grasp index's).
         features: (N, F) their features, :data:`FEATURES` order.
         executable: (N,) int8, 1 planned and executable, 0 planned and not, -1 not tried.
         success: (N,) int8, 1 / 0 for the executed ones, -1 not executed.
@@ -355,22 +356,26 @@ def load_records(path) -> tuple[list[SceneRecord], dict]:
 
     Raises:
         ValueError: not such a file, or its features are not :data:`FEATURES` (rebuild it with
-            ``python -m expert.outcomes``).
+            ``python -m expert.record_outcomes``), or a scene's grasp indices are not ascending.
     """
     path = Path(path)
     if not path.is_file():
-        raise ValueError(f"outcomes file {str(path)!r}: no such file (record one with python -m expert.outcomes)")
+        raise ValueError(f"outcomes file {str(path)!r}: no such file "
+                         "(record one with python -m expert.record_outcomes)")
     with np.load(path, allow_pickle=False) as z:
         if "format" not in z or str(z["format"]) != OUTCOMES_FORMAT:
             raise ValueError(f"outcomes file {str(path)!r}: not a grasp-outcomes file (format {OUTCOMES_FORMAT!r})")
         if tuple(z["features_names"].tolist()) != FEATURES:
             raise ValueError(f"outcomes file {str(path)!r}: features {z['features_names'].tolist()} are not "
-                             f"{list(FEATURES)}; record it again with python -m expert.outcomes")
+                             f"{list(FEATURES)}; record it again with python -m expert.record_outcomes")
         a = {k: z[k] for k in z.files}
     records = []
     for s, seed in enumerate(a["seed"]):
         lo, hi = a["scene_start"][s], a["scene_start"][s + 1]
         slo, shi = a["state_start"][s], a["state_start"][s + 1]
+        if np.any(np.diff(a["grasp_index"][lo:hi]) <= 0):
+            raise ValueError(f"outcomes file {str(path)!r}: the grasp indices of seed {int(seed)} are not ascending; "
+                             "record it again with python -m expert.record_outcomes")
         records.append(SceneRecord(int(seed), str(a["status"][s]), a["grasp_index"][lo:hi], a["features"][lo:hi],
                                    a["executable"][lo:hi], a["success"][lo:hi], a["outcome"][lo:hi],
                                    a["named_by"][lo:hi], a["state"][slo:shi], float(a["wall_s"][s])))

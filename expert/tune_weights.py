@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from expert.outcomes import SceneRecord, load_records
+from expert.outcomes import SceneRecord, load_records, ranked
 from expert.selection import FEATURES, SelectionWeights
 from toro_envs.provenance import provenance
 
@@ -38,11 +38,10 @@ SAMPLERS = ("tpe", "cmaes")
 
 
 def ranking(record: SceneRecord, weights: SelectionWeights) -> np.ndarray:
-    """Positions (into the record's arrays) of its valid grasps, best first by ``weights``."""
+    """Positions (into the record's arrays) of its valid grasps, best first by ``weights``; ties:
+    the lower position, which is the lower grasp index (``SceneRecord.grasp_index`` is ascending)."""
     feats = {f: record.features[:, k] for k, f in enumerate(FEATURES)}
-    q = weights.quality(feats)
-    order = np.argsort(record.grasp_index, kind="stable")  # ties: the lower grasp index first
-    return order[np.argsort(-q[order], kind="stable")]
+    return ranked(np.ones(len(record.grasp_index), bool), feats, weights)
 
 
 def scene_score(record: SceneRecord, weights: SelectionWeights) -> tuple[float, bool]:
@@ -129,7 +128,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--out", type=Path, required=True, help="the weights file written (JSON)")
     args = ap.parse_args(argv)
     train, train_made_by = load_records(args.train)
-    trials = max(1, args.episodes // max(len(train), 1))
+    if not train:
+        ap.error(f"--train {args.train} holds no scenes: record some with python -m expert.record_outcomes")
+    trials = max(1, args.episodes // len(train))
     study = tune_optuna(train, trials, args.sampler, args.seed)
     weights, best = best_weights(study)
     heldout = load_records(args.heldout)[0] if args.heldout else []

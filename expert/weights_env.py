@@ -34,7 +34,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from expert.outcomes import DecisionExpert, ranked
+from expert.outcomes import DecisionExpert, load_records, ranked
 from expert.selection import FEATURES, SelectionWeights
 from expert.stages import act, plan
 from expert.tune_weights import scene_score
@@ -73,11 +73,11 @@ class GraspWeightsEnv(gym.Env):
         self.observation_space = spaces.Box(0.0, 1.0, (1,), dtype=np.float32)  # always 0
         self._records, self._expert, self._scene = [], None, None
         if mode == "record":
-            from expert.outcomes import load_records
-
-            self._records = load_records(outcomes if outcomes is not None else DEFAULT_OUTCOMES)[0]
+            path = Path(outcomes) if outcomes is not None else DEFAULT_OUTCOMES
+            self._records = load_records(path)[0]
             if not self._records:
-                raise ValueError(f"outcomes file {outcomes!r} holds no scenes")
+                raise ValueError(f"outcomes file {str(path)!r} holds no scenes: record some with "
+                                 "python -m expert.record_outcomes")
         else:
             self.seeds = list(range(1000)) if seeds is None else [int(s) for s in seeds]
             if not self.seeds:

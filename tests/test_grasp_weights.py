@@ -117,8 +117,13 @@ def test_records_round_trip_and_a_bad_file_is_named(tmp_path: Path) -> None:
     assert made_by == {"command": "test"} and [r.seed for r in back] == [3, 4] and back[1].status == "perception: no"
     np.testing.assert_array_equal(back[0].features, feats)
     np.testing.assert_array_equal(back[0].executable, [1, 0])
-    with pytest.raises(ValueError, match="no such file"):
+    with pytest.raises(ValueError, match="no such file.*python -m expert.record_outcomes"):
         load_records(tmp_path / "none.npz")
+    unsorted = _record(5, feats, [1, 1], [1, 0])
+    unsorted.grasp_index = np.array([4, 2])
+    save_records(tmp_path / "unsorted.npz", [unsorted], {"command": "test"})
+    with pytest.raises(ValueError, match="grasp indices of seed 5 are not ascending"):
+        load_records(tmp_path / "unsorted.npz")
     np.savez(tmp_path / "bad.npz", a=np.zeros(1))
     with pytest.raises(ValueError, match="bad.npz.*not a grasp-outcomes file"):
         load_records(tmp_path / "bad.npz")
@@ -141,6 +146,9 @@ def test_grasp_weights_env_through_gymnasium_make(tmp_path: Path) -> None:
     env.close()
     with pytest.raises(ValueError, match="mode"):
         gym.make("TORO/GraspWeights-v0", mode="guess", outcomes=str(path))
+    save_records(tmp_path / "empty.npz", [], {"command": "test"})
+    with pytest.raises(ValueError, match="empty.npz' holds no scenes"):
+        gym.make("TORO/GraspWeights-v0", outcomes=str(tmp_path / "empty.npz"))
 
 
 def test_weights_from_action_and_the_shipped_weights_files() -> None:
