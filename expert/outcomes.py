@@ -133,12 +133,18 @@ def object_qpos(env) -> np.ndarray:
     return np.concatenate([d.qpos[a : a + 7] for a in adr]) if adr else np.zeros(0)
 
 
+def executed_success(ctx: EpisodeContext, outcome: str) -> bool:
+    """Whether an execution that ended with ``outcome`` counts as a success: the env counted the
+    grasp (``info["is_success"]``) or the expert's stages report one."""
+    return bool(ctx.info.get("is_success")) or outcome == "success"
+
+
 def execute_candidate(ctx: EpisodeContext, grasp_plan: GraspPlan) -> CandidateResult:
     """Executes ``grasp_plan`` here (changes the simulation): transit, approach, close, lift, hold."""
     start = state_sha(physics_state(ctx.env))
     t0 = ctx.sim_time
     outcome = act.execute(ctx, grasp_plan)
-    return CandidateResult(outcome=outcome, success=bool(ctx.info.get("is_success")) or outcome == "success",
+    return CandidateResult(outcome=outcome, success=executed_success(ctx, outcome),
                            termination=str(ctx.info.get("termination") or ""),
                            object_qpos=object_qpos(ctx.env).tolist(), sim_s=float(ctx.sim_time - t0),
                            start_state_sha=start)

@@ -34,7 +34,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from expert.outcomes import DecisionExpert, load_records, ranked
+from expert.outcomes import DecisionExpert, executed_success, load_records, ranked
 from expert.selection import FEATURES, SelectionWeights
 from expert.stages import act, plan
 from expert.tune_weights import scene_score
@@ -125,7 +125,7 @@ class GraspWeightsEnv(gym.Env):
         if found is None:
             return 0.0, "no executable grasp"
         outcome = act.execute(ctx, found)
-        return float(bool(ctx.info.get("is_success")) or outcome == "success"), outcome
+        return float(executed_success(ctx, outcome)), outcome
 
     def close(self) -> None:
         if self._expert is not None:
