@@ -4,7 +4,9 @@ Every baseline runs the same seeds, so each seed is one scene seen by every rule
 that every rule given ran are used (an interrupted run leaves rules with different counts). The
 difference in success between ``full`` and a baseline is taken per seed (paired), with a bootstrap
 95 % interval over the seeds (resampled seeds, seeded). Also each rule's rate with its Wilson
-interval, and the discordant pairs (seeds where exactly one of the two succeeded).
+interval, the discordant pairs (seeds where exactly one of the two succeeded), and the seeds whose
+two episodes differ at all (``changed``: any column of the row but the timing columns and the
+rule's name, so a rule that changed the episode without changing its outcome still shows).
 
 Usage::
 
@@ -29,19 +31,21 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from expert.evaluate import wilson  # noqa: E402
+from expert.evaluate import TIMING_COLUMNS, wilson  # noqa: E402
 from toro_envs.provenance import provenance  # noqa: E402
 
 BOOTSTRAP = 10_000
+#: Columns that differ between two runs of the same episodes without the episode differing.
+NOT_COMPARED = (*TIMING_COLUMNS, "baseline")
 
 
-def load(dirs: list[Path], labels: list[str] | None = None) -> dict[str, dict[int, bool]]:
-    """Success per baseline (or per folder's label) and seed from the folders' ``results.csv``."""
+def load(dirs: list[Path], labels: list[str] | None = None) -> dict[str, dict[int, dict]]:
+    """The row per baseline (or per folder's label) and seed from the folders' ``results.csv``."""
     if labels is not None and len(labels) != len(dirs):
         raise ValueError(f"--labels names {len(labels)} folders, but {len(dirs)} are given: one label per DIR")
     if labels is not None and len(set(labels)) != len(labels):
         raise ValueError(f"--labels {labels}: a label twice would merge two folders' rows; give each DIR its own")
-    out: dict[str, dict[int, bool]] = {}
+    out: dict[str, dict[int, dict]] = {}
     for i, d in enumerate(dirs):
         path = d / "results.csv"
         if not path.is_file():
@@ -49,21 +53,32 @@ def load(dirs: list[Path], labels: list[str] | None = None) -> dict[str, dict[in
         with open(path, newline="") as f:
             for row in csv.DictReader(f):
                 rule = row["baseline"] if labels is None else labels[i]
-                out.setdefault(rule, {})[int(row["seed"])] = row["success"] == "True"
+                out.setdefault(rule, {})[int(row["seed"])] = row
     return out
 
 
-def paired(a: dict[int, bool], b: dict[int, bool], rng: np.random.Generator) -> dict:
-    """Paired difference a - b over the common seeds, with its bootstrap 95 % interval."""
+def succeeded(row: dict) -> bool:
+    return row["success"] == "True"
+
+
+def changed(a: dict, b: dict) -> bool:
+    """The two rows of one seed differ in a column other than :data:`NOT_COMPARED`."""
+    return any(a.get(k) != b.get(k) for k in set(a) | set(b) if k not in NOT_COMPARED)
+
+
+def paired(a: dict[int, dict], b: dict[int, dict], rng: np.random.Generator) -> dict:
+    """Paired difference a - b in success over the common seeds, with its bootstrap 95 % interval,
+    the discordant seeds and the seeds whose episodes differ at all (:func:`changed`)."""
     seeds = sorted(set(a) & set(b))
-    x = np.array([a[s] for s in seeds], dtype=float)
-    y = np.array([b[s] for s in seeds], dtype=float)
+    x = np.array([succeeded(a[s]) for s in seeds], dtype=float)
+    y = np.array([succeeded(b[s]) for s in seeds], dtype=float)
     d = x - y
     idx = rng.integers(0, len(d), size=(BOOTSTRAP, len(d)))
     boot = d[idx].mean(axis=1)
     lo, hi = np.quantile(boot, [0.025, 0.975])
     return {"seeds": len(seeds), "difference": float(d.mean()), "ci95": [float(lo), float(hi)],
-            "only_first": int((d > 0).sum()), "only_second": int((d < 0).sum())}
+            "only_first": int((d > 0).sum()), "only_second": int((d < 0).sum()),
+            "changed": sum(changed(a[s], b[s]) for s in seeds)}
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -80,15 +95,15 @@ def main(argv: list[str] | None = None) -> None:
     common = set.intersection(*(set(r) for r in res.values()))
     if not common:
         raise ValueError(f"no seed was run by every rule ({sorted(res)}): run the same --seed and --episodes for each")
-    res = {rule: {s: ok for s, ok in runs.items() if s in common} for rule, runs in res.items()}
+    res = {rule: {s: row for s, row in runs.items() if s in common} for rule, runs in res.items()}
     print(f"{len(common)} seeds every rule ran ({min(common)}-{max(common)})")
     rng = np.random.default_rng(args.seed)
     table = {}
     print(f"| rule | episodes | success | 95 % CI | {args.reference} - rule (paired) | 95 % CI | only {args.reference} "
-          "| only rule |")
-    print("|---|---|---|---|---|---|---|---|")
+          "| only rule | episodes changed |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for rule, runs in res.items():
-        k, n = sum(runs.values()), len(runs)
+        k, n = sum(succeeded(r) for r in runs.values()), len(runs)
         lo, hi = wilson(k, n)
         entry = {"episodes": n, "successes": k, "rate": k / n, "ci95": [lo, hi]}
         if rule != args.reference:
@@ -96,7 +111,7 @@ def main(argv: list[str] | None = None) -> None:
         table[rule] = entry
         p = entry.get("paired")
         diff = (f"{100 * p['difference']:+.1f} | {100 * p['ci95'][0]:+.1f} to {100 * p['ci95'][1]:+.1f} | "
-                f"{p['only_first']} | {p['only_second']}") if p else "- | - | - | -"
+                f"{p['only_first']} | {p['only_second']} | {p['changed']}") if p else "- | - | - | - | -"
         print(f"| {rule} | {n} | {100 * k / n:.1f} % | {100 * lo:.1f}-{100 * hi:.1f} % | {diff} |")
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
