@@ -52,7 +52,7 @@ REFEREE_COLUMNS = ("loc_error_mm", "loc_error_deg")
 #: The phases of ``phase_sim_s`` (:class:`expert.context.EpisodeLog`), in the tables' order.
 PHASES = ("search", "walk", "perceive", "reposition", "grasp")
 #: Columns of the log that hold lists or dicts, written as JSON.
-JSON_COLUMNS = ("plan_failures", "phase_sim_s", "walk_refusals", "table_at_grasp")
+JSON_COLUMNS = ("plan_failures", "phase_sim_s", "walk_refusals", "table_at_grasp", "walk_errors")
 
 
 def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
