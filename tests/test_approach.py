@@ -73,3 +73,18 @@ def test_search_finds_the_tag_from_afar() -> None:
     assert search.needs_approach(ctx)
     assert ctx.log.phase_sim_s["search"] > 0.1  # the neck turned to find it
     env.close()
+
+
+def test_far_walk_is_a_turn_in_place_then_a_straight_walk() -> None:
+    """A walk from afar is split into a turn in place toward the point STANDOFF_BACK before the
+    goal and a straight walk to it, facing along the walk; a goal within LEG_MIN gets no legs."""
+    here, goal = np.array([0.5, -1.0, 0.3]), np.array([3.0, 1.5, np.pi / 2])
+    turn, straight = search.legs(here, goal)
+    before = search.standoff_pose(goal)
+    assert np.allclose(before[:2], goal[:2] - search.STANDOFF_BACK * np.array([0.0, 1.0]))
+    assert np.allclose(turn[:2], here[:2])  # the turn stays where it stands
+    assert np.allclose(straight[:2], before[:2]) and np.isclose(straight[2], turn[2])
+    direction = before[:2] - here[:2]
+    assert np.isclose(turn[2], np.arctan2(direction[1], direction[0]))  # faces along the straight walk
+    near = np.array([*(before[:2] + 0.9 * search.LEG_MIN * np.array([np.cos(2.0), np.sin(2.0)])), 0.0])
+    assert search.legs(near, goal) == []

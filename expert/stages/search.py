@@ -105,7 +105,7 @@ def tag_position(ctx: EpisodeContext) -> np.ndarray:
     return (ctx.table["frame"] @ ctx.table_estimate.stored.marker_in_table)[:3, 3].copy()
 
 
-def standoff_pose(ctx: EpisodeContext, base: np.ndarray) -> np.ndarray:
+def standoff_pose(base: np.ndarray) -> np.ndarray:
     """The stand-off pose (x, y, yaw) of a candidate base (x, y, yaw): :data:`STANDOFF_BACK` behind it."""
     return matrix_to_se2(se2_to_matrix(*base) @ se2_to_matrix(-STANDOFF_BACK, 0.0, 0.0))
 
@@ -118,22 +118,28 @@ def home_arm(ctx: EpisodeContext) -> bool:
     return command.cartesian(ctx, command.hand_target(ctx), goal, ctx.home_q, ARM_HOME_TIME, grip=0.0)
 
 
-def walk_in_legs(ctx: EpisodeContext, goal: np.ndarray) -> bool:
-    """Walks toward ``goal`` (x, y, yaw) as the paper's step planner does, in plain legs: a turn in
-    place toward it, then straight ahead to :data:`STANDOFF_BACK` before it (the last leg, to the
-    goal itself, is the caller's); nothing where it is nearer than :data:`LEG_MIN`. False once the
-    episode is over. (One walk of 2-4 m with a turn of 90 deg along it fell in 3 of the first 7
-    episodes: ``fall_torso_tilt`` a few steps in.)"""
-    here = ctx.readout.base_se2()
-    before = standoff_pose(ctx, goal)[:2]
-    heading = float(np.arctan2(*(before - here[:2])[::-1]))
+def legs(here: np.ndarray, goal: np.ndarray) -> list[np.ndarray]:
+    """The legs (x, y, yaw) of a far walk from ``here`` toward ``goal`` (both x, y, yaw), as the
+    paper's step planner walks: a turn in place toward the point :data:`STANDOFF_BACK` before the
+    goal, then straight ahead to it (the last leg, to the goal itself, is the caller's); none where
+    that point is nearer than :data:`LEG_MIN`."""
+    here, before = np.asarray(here, float), standoff_pose(np.asarray(goal, float))[:2]
     if np.linalg.norm(before - here[:2]) < LEG_MIN:
-        return True
-    for leg in (np.array([*here[:2], heading]), np.array([*before, heading])):
+        return []
+    heading = float(np.arctan2(*(before - here[:2])[::-1]))
+    return [np.array([*here[:2], heading]), np.array([*before, heading])]
+
+
+def walk_in_legs(ctx: EpisodeContext, goal: np.ndarray) -> bool:
+    """Walks the :func:`legs` toward ``goal`` (x, y, yaw); False once the episode is over. A leg that
+    is refused (the reason is logged) ends the legs: the caller's walk tries from there. (One walk
+    of 2-4 m with a turn of 90 deg along it fell in 3 of the first 7 episodes: ``fall_torso_tilt`` a
+    few steps in.)"""
+    for leg in legs(ctx.readout.base_se2(), goal):
         if not walk(ctx, leg):
             return False
         if ctx.info.get("relocation") != "done":
-            return True  # refused (the reason is logged): the caller's walk tries from here
+            return True
     return True
 
 
@@ -144,7 +150,7 @@ def approach(ctx: EpisodeContext) -> bool:
     here = ctx.readout.base_se2()
     bases = np.asarray(ctx.table["base_candidates"])
     nearest = bases[np.argsort(np.linalg.norm(bases[:, :2] - here[:2], axis=1))[:APPROACH_TRIES]]
-    for goal in (standoff_pose(ctx, nearest[0]), *nearest):
+    for goal in (standoff_pose(nearest[0]), *nearest):
         ctx.gaze = tag_position(ctx)  # the head on the tag
         if not (walk_in_legs(ctx, goal) and walk(ctx, goal)):
             return False
