@@ -17,6 +17,8 @@ from toro_envs.envs.approach import HEADING_OFFSET, START_DISTANCE
 POS_TOL, YAW_TOL_DEG = 0.03, 1.0
 #: A start 2.0 m from the table, turned 43.5 deg from facing it: the head's first look misses it.
 SEARCH_SEED = 9
+#: A start 4.0 m from the table, turned 42 deg from facing it: the tag is seen only after both walks ahead.
+FAR_SEED = 4
 
 
 def _offset(info: dict) -> tuple[float, float]:
@@ -88,3 +90,21 @@ def test_far_walk_is_a_turn_in_place_then_a_straight_walk() -> None:
     assert np.isclose(turn[2], np.arctan2(direction[1], direction[0]))  # faces along the straight walk
     near = np.array([*(before[:2] + 0.9 * search.LEG_MIN * np.array([np.cos(2.0), np.sin(2.0)])), 0.0])
     assert search.legs(near, goal) == []
+
+
+def test_search_walks_closer_where_the_tag_is_too_far() -> None:
+    """From 4 m, the table 42 deg off the heading (seed 4), the face-up tag is not found from the
+    start (80 deg off its normal) nor after one 1.5 m walk ahead (3.0 m); the second walk ahead
+    brings it into view (2.6 m) and the search finds it, the robot still away from the table."""
+    env = gym.make("TORO/ApproachGrasp-v0", obs_mode="pointcloud", action_mode="wbc_setpoint", camera_fps=None)
+    start = env.reset(seed=FAR_SEED)[1]["base_se2"]
+    ctx = GraspExpert(env, ExpertConfig()).start(FAR_SEED)
+    assert ctx.table is not None and ctx.log.failure == ""
+    truth = env.unwrapped.table_info()
+    err = np.linalg.inv(truth["frame"]) @ ctx.table["frame"]
+    assert np.linalg.norm(err[:2, 3]) < POS_TOL
+    assert abs(np.degrees(np.arctan2(err[1, 0], err[0, 0]))) < YAW_TOL_DEG
+    walked = np.linalg.norm(ctx.readout.base_se2()[:2] - start[:2])
+    assert walked > 2.4  # both walks ahead (1.5 m + 1.0 m) before the tag was seen
+    assert search.needs_approach(ctx)
+    env.close()

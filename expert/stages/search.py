@@ -4,7 +4,7 @@
 SEARCH, at the start: the head looks where it looks, then far (:data:`FAR_BEARINGS` at
 :data:`FAR_DISTANCE`: the tag lies face up on the table and is found to about 3 m), then near
 (:data:`expert.stages.localize.SCAN_POINTS`); where it still sees none the robot moves
-(:data:`SEARCH_MOVES`: a step toward where it faces, then turns in place) and looks far again.
+(:data:`SEARCH_MOVES`: two walks toward where it faces, then turns in place) and looks far again.
 Still not seen: ``"table not found: <the detector's reason>"``.
 
 APPROACH, once the table is known and the robot stands farther than :data:`AT_TABLE` from every
@@ -32,8 +32,11 @@ FAR_BEARINGS = np.radians((0.0, -25.0, 25.0, -50.0, 50.0, -75.0, 75.0))
 #: the image then spans the floor from about 1.5 m to the horizon.
 FAR_DISTANCE = 2.5
 #: The search's moves where the head sees no tag, in turn: (ahead [m], turn [rad]) from where the
-#: robot stands (it starts facing roughly toward the table: first a step closer, then turns).
-SEARCH_MOVES = ((1.0, 0.0), (0.0, np.pi / 2), (0.0, np.pi))
+#: robot stands (it starts facing roughly toward the table: first closer, then turns). The face-up
+#: tag seen from the head (1.6 m) is found to about 3 m (2.85 m, 76 deg off its normal: found; 3.15 m,
+#: 78.4 deg: not, seed 4); from 4 m at 45 deg off the heading 1.5 m ahead leaves it 3.1 m away, 2.5 m
+#: ahead 2.85 m. An unseen tag is over 3 m away, its table's edge over 2.3 m: the walks keep clear.
+SEARCH_MOVES = ((1.5, 0.0), (1.0, 0.0), (0.0, np.pi / 2), (0.0, np.pi))
 #: The stand-off pose lies this far behind the candidate base nearest the robot, facing the table
 #: [m] (0.75 m from the table's edge: clear of it for walking, near enough to see the top).
 STANDOFF_BACK = 0.5
