@@ -221,6 +221,9 @@ class GraspExpert:
                            else f"no executable grasp; the last walk {ctx.last_refusal}")
             return False
         base = self.choose_base(ctx, grasps, selection)
+        if base is None and not ctx.approached and search.needs_approach(ctx):
+            ctx.approached = True  # the target seen from afar (seed 9: no base reaches it): look from the stand-off
+            return search.approach(ctx)
         if base is None:
             log.failure = ("no base with reachable grasps" if ctx.last_refusal is None
                            else f"no base with reachable grasps left; the last walk {ctx.last_refusal}")
