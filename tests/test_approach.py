@@ -19,6 +19,8 @@ POS_TOL, YAW_TOL_DEG = 0.03, 1.0
 SEARCH_SEED = 9
 #: A start 4.0 m from the table, turned 42 deg from facing it: the tag is seen only after both walks ahead.
 FAR_SEED = 4
+#: A start 2.0 m from the table facing it, the tag's near edge hidden behind the object.
+OCCLUDED_SEED = 15
 
 
 def _offset(info: dict) -> tuple[float, float]:
@@ -79,15 +81,19 @@ def test_search_finds_the_tag_from_afar() -> None:
 
 def test_far_walk_is_a_turn_in_place_then_a_straight_walk() -> None:
     """A walk from afar is split into a turn in place toward the point STANDOFF_BACK before the
-    goal and a straight walk to it, facing along the walk; a goal within LEG_MIN gets no legs."""
+    goal, a straight walk to it, facing along the walk, and a turn there to the goal's heading;
+    a goal within LEG_MIN gets no legs."""
     here, goal = np.array([0.5, -1.0, 0.3]), np.array([3.0, 1.5, np.pi / 2])
-    turn, straight = search.legs(here, goal)
+    turn, straight, to_goal = search.legs(here, goal)
     before = search.standoff_pose(goal)
     assert np.allclose(before[:2], goal[:2] - search.STANDOFF_BACK * np.array([0.0, 1.0]))
     assert np.allclose(turn[:2], here[:2])  # the turn stays where it stands
     assert np.allclose(straight[:2], before[:2]) and np.isclose(straight[2], turn[2])
     direction = before[:2] - here[:2]
     assert np.isclose(turn[2], np.arctan2(direction[1], direction[0]))  # faces along the straight walk
+    assert np.allclose(to_goal, [*before[:2], goal[2]])  # then turns there to the goal's heading
+    in_line = np.array([*(before[:2] - 2.0 * np.array([0.0, 1.0])), 0.0])
+    assert len(search.legs(in_line, goal)) == 2  # already facing the goal's heading: no last turn
     near = np.array([*(before[:2] + 0.9 * search.LEG_MIN * np.array([np.cos(2.0), np.sin(2.0)])), 0.0])
     assert search.legs(near, goal) == []
 
@@ -107,4 +113,20 @@ def test_search_walks_closer_where_the_tag_is_too_far() -> None:
     walked = np.linalg.norm(ctx.readout.base_se2()[:2] - start[:2])
     assert walked > 2.4  # both walks ahead (1.5 m + 1.0 m) before the tag was seen
     assert search.needs_approach(ctx)
+    env.close()
+
+
+def test_search_walks_nearer_where_the_walk_ahead_is_refused() -> None:
+    """Seed 15: the table 2.0 m ahead, its tag's near edge hidden behind the object from there, the
+    search's 1.5 m walk ahead refused (its goal in the table); the walk asked for again at half the
+    distance brings the head where it sees the tag over the object."""
+    env = gym.make("TORO/ApproachGrasp-v0", obs_mode="pointcloud", action_mode="wbc_setpoint", camera_fps=None)
+    start = env.reset(seed=OCCLUDED_SEED)[1]["base_se2"]
+    ctx = GraspExpert(env, ExpertConfig()).start(OCCLUDED_SEED)
+    assert ctx.table is not None and ctx.log.failure == ""
+    assert len(ctx.log.walk_refusals) == 1  # the 1.5 m walk
+    walked = np.linalg.norm(ctx.readout.base_se2()[:2] - start[:2])
+    assert abs(walked - search.SEARCH_MOVES[0][0] / 2) < 0.05
+    err = np.linalg.inv(env.unwrapped.table_info()["frame"]) @ ctx.table["frame"]
+    assert np.linalg.norm(err[:2, 3]) < POS_TOL
     env.close()

@@ -37,6 +37,8 @@ FAR_DISTANCE = 2.5
 #: 78.4 deg: not, seed 4); from 4 m at 45 deg off the heading 1.5 m ahead leaves it 3.1 m away, 2.5 m
 #: ahead 2.85 m. An unseen tag is over 3 m away, its table's edge over 2.3 m: the walks keep clear.
 SEARCH_MOVES = ((1.5, 0.0), (1.0, 0.0), (0.0, np.pi / 2), (0.0, np.pi))
+#: A refused walk ahead of the search is asked for again at half the distance, not below this [m].
+SEARCH_MIN_AHEAD = 0.5
 #: The stand-off pose lies this far behind the candidate base nearest the robot, facing the table
 #: [m] (0.75 m from the table's edge: clear of it for walking, near enough to see the top).
 STANDOFF_BACK = 0.5
@@ -44,6 +46,8 @@ STANDOFF_BACK = 0.5
 AT_TABLE = 0.3
 #: A goal nearer than this is walked to in one walk, farther ones in legs (:func:`walk_in_legs`) [m].
 LEG_MIN = 1.0
+#: The far walk turns in place to the goal's heading before its last leg where they differ by more than this [rad].
+LEG_TURN_MIN = np.radians(10.0)
 #: Duration of the arm's move back to its start posture after the approach walk [s].
 ARM_HOME_TIME = 0.5
 #: Candidate bases asked for, nearest first, where the walk to the stand-off pose was refused.
@@ -72,6 +76,22 @@ def walk(ctx: EpisodeContext, goal: np.ndarray) -> bool:
     return True
 
 
+def search_move(ctx: EpisodeContext, ahead: float, turn: float) -> bool:
+    """One of :data:`SEARCH_MOVES`, the head looking ahead; a walk ahead that is refused (the
+    table is near: the goal in it) is asked for again at half the distance, down to
+    :data:`SEARCH_MIN_AHEAD` (seed 15: the table 2.0 m ahead, its tag's near edge hidden by the
+    object from there, the 1.5 m walk refused; from nearer the tag is seen over the object). False
+    once the episode is over."""
+    while True:
+        goal = matrix_to_se2(se2_to_matrix(*ctx.readout.base_se2()) @ se2_to_matrix(ahead, 0.0, turn))
+        ctx.gaze = far_gazes(ctx)[0]
+        if not walk(ctx, goal):
+            return False
+        if ctx.info.get("relocation") != "refused" or ahead / 2 < SEARCH_MIN_AHEAD:
+            return True
+        ahead /= 2
+
+
 def search(ctx: EpisodeContext) -> bool:
     """Looks far, then moves and looks again (:data:`SEARCH_MOVES`), until the tag is found.
 
@@ -83,10 +103,7 @@ def search(ctx: EpisodeContext) -> bool:
     gazes = [near[0], *far_gazes(ctx), *near[1:]]
     for move in (None, *SEARCH_MOVES):
         if move is not None:
-            ahead, turn = move
-            goal = matrix_to_se2(se2_to_matrix(*ctx.readout.base_se2()) @ se2_to_matrix(ahead, 0.0, turn))
-            ctx.gaze = far_gazes(ctx)[0]
-            if not walk(ctx, goal):
+            if not search_move(ctx, *move):
                 return False
             gazes = far_gazes(ctx)
         if localize.localize(ctx, gazes):
@@ -124,26 +141,35 @@ def home_arm(ctx: EpisodeContext) -> bool:
 def legs(here: np.ndarray, goal: np.ndarray) -> list[np.ndarray]:
     """The legs (x, y, yaw) of a far walk from ``here`` toward ``goal`` (both x, y, yaw), as the
     paper's step planner walks: a turn in place toward the point :data:`STANDOFF_BACK` before the
-    goal, then straight ahead to it (the last leg, to the goal itself, is the caller's); none where
-    that point is nearer than :data:`LEG_MIN`."""
-    here, before = np.asarray(here, float), standoff_pose(np.asarray(goal, float))[:2]
+    goal, straight ahead to it, and a turn in place there to the goal's heading where it differs by
+    more than :data:`LEG_TURN_MIN` (the last leg, straight ahead to the goal, is the caller's); none
+    where that point is nearer than :data:`LEG_MIN`."""
+    here, goal = np.asarray(here, float), np.asarray(goal, float)
+    before = standoff_pose(goal)[:2]
     if np.linalg.norm(before - here[:2]) < LEG_MIN:
         return []
     heading = float(np.arctan2(*(before - here[:2])[::-1]))
-    return [np.array([*here[:2], heading]), np.array([*before, heading])]
+    out = [np.array([*here[:2], heading]), np.array([*before, heading])]
+    if abs(np.angle(np.exp(1j * (goal[2] - heading)))) > LEG_TURN_MIN:
+        out.append(np.array([*before, goal[2]]))
+    return out
 
 
 def walk_in_legs(ctx: EpisodeContext, goal: np.ndarray) -> bool:
-    """Walks the :func:`legs` toward ``goal`` (x, y, yaw); False once the episode is over. A leg that
-    is refused (the reason is logged) ends the legs: the caller's walk tries from there. (One walk
-    of 2-4 m with a turn of 90 deg along it fell in 3 of the first 7 episodes: ``fall_torso_tilt`` a
-    few steps in.)"""
-    for leg in legs(ctx.readout.base_se2(), goal):
+    """Walks the :func:`legs` toward ``goal`` (x, y, yaw), then moves the arm home
+    (:func:`home_arm`); False once the episode is over. A leg that is refused (the reason is
+    logged) ends the legs: the caller's walk tries from there. (One walk of 2-4 m with a turn of
+    90 deg along it fell in 3 of the first 7 episodes: ``fall_torso_tilt`` a few steps in. Without
+    the turn to the goal's heading and the arm's move home, the last walk, a turn of up to 180 deg
+    to a base at the table, was refused where the arm had drifted on the way, seeds 19, 27: "at the
+    goal the body ... is 0.019 m from an obstacle".)"""
+    todo = legs(ctx.readout.base_se2(), goal)
+    for leg in todo:
         if not walk(ctx, leg):
             return False
         if ctx.info.get("relocation") != "done":
             return True
-    return True
+    return home_arm(ctx) if todo else True
 
 
 def approach(ctx: EpisodeContext) -> bool:
