@@ -48,6 +48,10 @@ AT_TABLE = 0.3
 LEG_MIN = 1.0
 #: The far walk turns in place to the goal's heading before its last leg where they differ by more than this [rad].
 LEG_TURN_MIN = np.radians(10.0)
+#: Before the last walk into a base the hand moves this much nearer the body than its start pose [m]
+#: (the walk keeps the body's outline 5 cm from the table at the goal; from the start pose it was
+#: 3.6-4.4 cm at the round table's bases, seed 0, and every walk in was refused).
+TUCK_BACK = 0.04
 #: Duration of the arm's move back to its start posture after the approach walk [s].
 ARM_HOME_TIME = 0.5
 #: Candidate bases asked for, nearest first, where the walk to the stand-off pose was refused.
@@ -130,11 +134,12 @@ def standoff_pose(base: np.ndarray) -> np.ndarray:
     return matrix_to_se2(se2_to_matrix(*base) @ se2_to_matrix(-STANDOFF_BACK, 0.0, 0.0))
 
 
-def home_arm(ctx: EpisodeContext) -> bool:
-    """Moves the hand back to its start pose relative to the pelvis and the chain to its start
-    angles (a long walk lets them drift: the next walk's body clearance is measured with them, and
-    the candidate bases leave the start posture about 6 cm); False once the episode is over."""
-    goal = ctx.readout.pelvis_pose() @ ctx.home_hand
+def home_arm(ctx: EpisodeContext, back: float = 0.0) -> bool:
+    """Moves the hand back to its start pose relative to the pelvis, ``back`` [m] nearer the body
+    along the pelvis' x, and the chain to its start angles (a long walk lets them drift: the next
+    walk's body clearance is measured with them, and the candidate bases leave the start posture
+    about 6 cm); False once the episode is over."""
+    goal = ctx.readout.pelvis_pose() @ se2_to_matrix(-back, 0.0, 0.0) @ ctx.home_hand
     return command.cartesian(ctx, command.hand_target(ctx), goal, ctx.home_q, ARM_HOME_TIME, grip=0.0)
 
 
@@ -169,7 +174,7 @@ def walk_in_legs(ctx: EpisodeContext, goal: np.ndarray) -> bool:
             return False
         if ctx.info.get("relocation") != "done":
             return True
-    return home_arm(ctx) if todo else True
+    return home_arm(ctx, TUCK_BACK) if todo else True
 
 
 def approach(ctx: EpisodeContext) -> bool:
