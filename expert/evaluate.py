@@ -36,10 +36,13 @@ import json
 import os
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
+from gymnasium.envs.registration import load_env_creator
 from tqdm import tqdm
 
 import toro_envs
+from toro_envs.envs import GraspEnv
 from toro_envs.provenance import provenance
 
 #: Columns of ``results.csv`` that measure time spent [s]: they differ between runs of the same
@@ -53,6 +56,12 @@ REFEREE_COLUMNS = ("loc_error_mm", "loc_error_deg")
 PHASES = ("search", "walk", "perceive", "reposition", "grasp")
 #: Columns of the log that hold lists or dicts, written as JSON.
 JSON_COLUMNS = ("plan_failures", "phase_sim_s", "walk_refusals", "table_at_grasp", "walk_errors")
+
+
+def grasp_env_ids() -> list[str]:
+    """The registered ids whose env is a grasp task (a :class:`toro_envs.envs.GraspEnv`): the ones the
+    expert does (not Balance or Reach)."""
+    return [i for i in toro_envs.ENV_IDS if issubclass(load_env_creator(gym.spec(i).entry_point), GraspEnv)]
 
 
 def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -318,7 +327,7 @@ def main(argv: list[str] | None = None) -> None:
     from expert.config import BASELINES
 
     ap = argparse.ArgumentParser(description="Run the scripted expert and write benchmark tables.")
-    ap.add_argument("--env", default="TORO/GraspReposition-v0", choices=list(toro_envs.ENV_IDS)[2:])
+    ap.add_argument("--env", default="TORO/GraspReposition-v0", choices=grasp_env_ids())
     ap.add_argument("--episodes", type=int, default=10)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=Path("runs/eval"))

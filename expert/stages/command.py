@@ -71,6 +71,19 @@ def hold(ctx: EpisodeContext, steps: int, grip: float = 0.0) -> bool:
     return True
 
 
+def move_base(ctx: EpisodeContext, goal: np.ndarray) -> bool:
+    """Asks the env to move the base to ``goal`` (x, y, yaw) holding the hand target and the chain
+    posture, and waits while it walks; False once the episode is over. ``ctx.info["relocation"]``
+    then says how it ended (``"done"``, ``"refused"`` with ``"relocation_refusal"``)."""
+    hand, posture = hand_target(ctx), chain_q(ctx)
+    if not step(ctx, setpoint(ctx, hand, posture, relocate=np.asarray(goal, float))):
+        return False
+    while ctx.info.get("relocation") == "walking":
+        if not hold(ctx, 1):
+            return False
+    return True
+
+
 def follow(ctx: EpisodeContext, motion: PlannedMotion, grip: float = 0.0) -> bool:
     """Streams a planned motion, one setpoint per env step (its dt is the env step)."""
     hand = motion.hand

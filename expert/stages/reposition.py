@@ -115,12 +115,8 @@ def _move(ctx: EpisodeContext, base: np.ndarray) -> bool:
     """One relocation request to ``base`` (x, y, yaw), waiting while it walks; False once the
     episode is over."""
     ctx.gaze = work_point(ctx)
-    hand, posture = command.hand_target(ctx), command.chain_q(ctx)
-    if not command.step(ctx, command.setpoint(ctx, hand, posture, relocate=np.asarray(base, float))):
+    if not command.move_base(ctx, base):
         return False
-    while ctx.info.get("relocation") == "walking":
-        if not command.hold(ctx, 1):
-            return False
     if ctx.info.get("relocation") == "done" and ctx.info.get("walk_error") is not None:
         ctx.log.walk_errors.append([round(v, 5) for v in ctx.info["walk_error"]])  # for the table only
     return True

@@ -69,12 +69,8 @@ def walk(ctx: EpisodeContext, goal: np.ndarray) -> bool:
     """Asks the env to walk to ``goal`` (x, y, yaw) holding the hand, the chain and the gaze, and
     waits while it walks; False once the episode is over. A refusal's reason goes to
     ``ctx.log.walk_refusals`` (``info["relocation"]`` then says ``"refused"``)."""
-    hand, posture = command.hand_target(ctx), command.chain_q(ctx)
-    if not command.step(ctx, command.setpoint(ctx, hand, posture, relocate=np.asarray(goal, float))):
+    if not command.move_base(ctx, goal):
         return False
-    while ctx.info.get("relocation") == "walking":
-        if not command.hold(ctx, 1):
-            return False
     if ctx.info.get("relocation") == "refused":
         ctx.log.walk_refusals.append(str(ctx.info.get("relocation_refusal", "")))
     return True
