@@ -66,19 +66,24 @@ def changed(a: dict, b: dict) -> bool:
     return any(a.get(k) != b.get(k) for k in set(a) | set(b) if k not in NOT_COMPARED)
 
 
-def paired(a: dict[int, dict], b: dict[int, dict], rng: np.random.Generator) -> dict:
-    """Paired difference a - b in success over the common seeds, with its bootstrap 95 % interval,
-    the discordant seeds and the seeds whose episodes differ at all (:func:`changed`)."""
+def paired_outcomes(a: dict[int, bool], b: dict[int, bool], rng: np.random.Generator) -> dict:
+    """Paired difference a - b of two per-seed outcomes (True counts 1) over the common seeds, with
+    its bootstrap 95 % interval and the discordant seeds (also ``train.compare``'s falls)."""
     seeds = sorted(set(a) & set(b))
-    x = np.array([succeeded(a[s]) for s in seeds], dtype=float)
-    y = np.array([succeeded(b[s]) for s in seeds], dtype=float)
-    d = x - y
+    d = np.array([float(a[s]) - float(b[s]) for s in seeds])
     idx = rng.integers(0, len(d), size=(BOOTSTRAP, len(d)))
     boot = d[idx].mean(axis=1)
     lo, hi = np.quantile(boot, [0.025, 0.975])
     return {"seeds": len(seeds), "difference": float(d.mean()), "ci95": [float(lo), float(hi)],
-            "only_first": int((d > 0).sum()), "only_second": int((d < 0).sum()),
-            "changed": sum(changed(a[s], b[s]) for s in seeds)}
+            "only_first": int((d > 0).sum()), "only_second": int((d < 0).sum())}
+
+
+def paired(a: dict[int, dict], b: dict[int, dict], rng: np.random.Generator) -> dict:
+    """:func:`paired_outcomes` of two folders' success by seed, and the seeds whose episodes differ
+    at all (:func:`changed`)."""
+    out = paired_outcomes({s: succeeded(r) for s, r in a.items()}, {s: succeeded(r) for s, r in b.items()}, rng)
+    seeds = sorted(set(a) & set(b))
+    return out | {"changed": sum(changed(a[s], b[s]) for s in seeds)}
 
 
 def main(argv: list[str] | None = None) -> None:

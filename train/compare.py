@@ -27,7 +27,7 @@ def _falls(summary: dict) -> dict[int, bool]:
 
 def compare(summaries: dict[str, dict], reference: str) -> list[dict]:
     """One row per policy: falls, their Wilson interval, return, and the paired difference to ``reference``."""
-    from benchmarks.paired_baselines import paired
+    from benchmarks.paired_baselines import paired_outcomes
     from expert.evaluate import wilson
 
     if reference not in summaries:
@@ -37,7 +37,7 @@ def compare(summaries: dict[str, dict], reference: str) -> list[dict]:
     for label, s in summaries.items():
         falls = _falls(s)
         n, k = len(falls), sum(falls.values())
-        diff = paired(falls, ref, np.random.default_rng(0))
+        diff = paired_outcomes(falls, ref, np.random.default_rng(0))
         rows.append({"policy": label, "episodes": n, "falls": k, "fall_ci95": list(wilson(k, n)),
                      "mean_return": s["mean_return"], "seed": s["seed"],
                      "vs_reference": {"reference": reference, "fall_difference": diff["difference"],
