@@ -46,7 +46,7 @@ import numpy as np
 from expert.context import EpisodeContext
 from expert.grasps import GraspSet
 from expert.policy import GraspExpert
-from expert.selection import FEATURES, Selection, SelectionWeights, grasp_features
+from expert.selection import FEATURES, Selection, SelectionWeights, best_first, grasp_features
 from expert.stages import act, plan
 from expert.stages.plan import GraspPlan
 from toro_envs import constants as C
@@ -167,11 +167,8 @@ def all_features(ctx: EpisodeContext, grasps: GraspSet, selection: Selection) ->
 
 
 def ranked(valid: np.ndarray, features: dict[str, np.ndarray], weights: SelectionWeights) -> np.ndarray:
-    """Indices of the valid grasps best first by ``weights`` (ties: the lower index first, as
-    :func:`expert.selection.select_grasps` breaks them)."""
-    order = np.flatnonzero(valid)
-    q = weights.quality(features)
-    return order[np.argsort(-q[order], kind="stable")]
+    """Indices of the valid grasps best first by ``weights`` (:func:`expert.selection.best_first`)."""
+    return best_first(valid, weights.quality(features))
 
 
 def rankings(seed: int) -> dict[str, SelectionWeights]:

@@ -343,6 +343,13 @@ def grasp_features(grasps, names: tuple[str, ...], spheres: HandSpheres, plane=N
     return out
 
 
+def best_first(valid: np.ndarray, quality: np.ndarray) -> np.ndarray:
+    """Indices of the ``valid`` grasps, highest ``quality`` first; ties keep the lower index first
+    (the one ranking rule of the expert, its records and its weight tuning)."""
+    order = np.flatnonzero(valid)
+    return order[np.argsort(-quality[order], kind="stable")]
+
+
 def select_grasps(grasps, cmap, base_pose: np.ndarray, current_tcp: np.ndarray, spheres: HandSpheres,
                   plane=None, neighbours=(), obstacles: np.ndarray | None = None,
                   weights: SelectionWeights = SelectionWeights(), max_opening: float | None = None) -> Selection:
@@ -376,8 +383,7 @@ def select_grasps(grasps, cmap, base_pose: np.ndarray, current_tcp: np.ndarray, 
     quality = weights.quality(features)
     valid = free & reachable
     quality = np.where(valid, quality, np.nan)
-    order = np.flatnonzero(valid)
-    order = order[np.argsort(-quality[order], kind="stable")]
+    order = best_first(valid, quality)
     reason = ""
     if len(order) == 0:
         reason = "every grasp collides" if not free.any() else "no collision-free grasp is reachable"

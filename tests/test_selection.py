@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 
 from expert.base_placement import GRASP_LEVER, base_dexterity, cube_from_walk_errors, hip_frames, rank_bases
 from expert.grasps import HandSpec, plan_grasps
 from expert.perception.primitives import Plane, Primitive
-from expert.selection import HandSpheres, SelectionWeights, closeness, hand_collisions, select_grasps
+from expert.selection import HandSpheres, SelectionWeights, best_first, closeness, hand_collisions, select_grasps
 from reachability import CapabilityMap, OrientationSet
 from toro_envs.spatial import se2_to_matrix
 
@@ -123,6 +121,13 @@ def test_cube_from_walk_errors_covers_the_p95_error_and_one_voxel() -> None:
             cube_from_walk_errors(bad, resolution=0.05)
 
 
+def test_best_first_ranks_valid_grasps_and_breaks_ties_by_index() -> None:
+    valid = np.array([True, False, True, True, True, True])
+    quality = np.array([0.5, 0.9, 0.7, 0.5, 0.1, 0.7])
+    assert best_first(valid, quality).tolist() == [2, 5, 0, 3, 4]
+    assert best_first(np.zeros(3, bool), np.ones(3)).tolist() == []
+
+
 def test_select_grasps_filters_and_orders(spheres: HandSpheres) -> None:
     cmap = CapabilityMap.load()
     hand = HandSpec.ilimb()
@@ -131,9 +136,7 @@ def test_select_grasps_filters_and_orders(spheres: HandSpheres) -> None:
     plane = _table_plane(0.90)
     grasps = plan_grasps(obj, hand, support_plane=plane)
     tcp = _pose([0.25, -0.3, 0.85], np.diag([1.0, -1.0, -1.0]))
-    t0 = time.perf_counter()
     sel = select_grasps(grasps, cmap, base, tcp, spheres, plane=plane)
-    elapsed = time.perf_counter() - t0
     assert len(sel.order) > 0, sel.reason
     valid = sel.collision_free & sel.reachable
     assert set(sel.order) == set(np.flatnonzero(valid))
@@ -144,7 +147,6 @@ def test_select_grasps_filters_and_orders(spheres: HandSpheres) -> None:
     assert sel.collisions["table"] > 0
     chosen = spheres.in_world(grasps.poses[sel.order])
     assert np.all(chosen[..., 2] - spheres.radii > 0.90 - 1e-9)
-    assert elapsed < 5.0  # generous: the benchmark measures speed
     # Far from the robot nothing is reachable, and the result says why.
     far = Primitive(kind="sphere", pose=_pose([2.5, 0.0, 0.94]), size=np.array([0.04]))
     sel_far = select_grasps(plan_grasps(far, hand, support_plane=plane), cmap, base, tcp, spheres, plane=plane)
