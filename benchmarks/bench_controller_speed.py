@@ -19,6 +19,12 @@ Each time is taken by the wall clock and by this process's CPU time (``time.proc
 the latter leaves out the time other processes hold the core, so it is the steadier one on a
 loaded machine; both ratios are written.
 
+The DCM walk (``dcm_walk``, the floor scene of :class:`toro_envs.envs.base.ToroEnv`): a 1 m
+forward walk of the ``walk`` locomotion mode (:class:`toro_envs.locomotion.Walk`: footstep plan,
+DCM and swing references, the DCM tracking law, the contact plan), each tick's
+``Walk.before_substep`` (the walk's Python per tick), ``wbc.apply`` and ``mj_step`` timed alone
+(``step`` is their sum: what the env's substep costs), against bare blocks from the same states.
+
 Each scene is measured in quiet standing, in the second after a 15 N s hip push (where the
 closed-form wrench distribution may not suffice and piqp runs), and walking: one scripted step
 under a contact plan (:func:`toro_envs.stepping.single_step`: CoM shift with the load ramp, swing,
@@ -166,6 +172,51 @@ def measure_walking(model: mujoco.MjModel, steps: int) -> dict:
     return out
 
 
+def measure_dcm_walk(steps: int, forward: float = 1.0) -> dict:
+    """The ``walk`` mode's 1 m forward walk on the floor, tick by tick: ``Walk.before_substep``
+    (``walk_us``), ``wbc.apply`` (``apply_us``) and ``mj_step``, their sum as ``step``, against a bare
+    block of ``mj_step`` from each block's first state; per-step CPU and wall times and the ratio."""
+    from toro_envs.command import Command
+    from toro_envs.envs.base import ToroEnv
+    from toro_envs.locomotion import Walk
+    from toro_envs.spatial import matrix_to_se2, se2_to_matrix
+
+    env = ToroEnv()
+    env.locomotion = Walk()
+    env.reset(seed=0)
+    env.before_step(Command(env.targets, base_goal=matrix_to_se2(se2_to_matrix(*env.base_se2())
+                                                                 @ se2_to_matrix(forward, 0.0, 0.0))))
+    walk, wbc, model, d = env.locomotion, env.wbc, env.model, env.data
+    bare = mujoco.MjData(model)
+    rows = {k: [] for k in ("bare_wall", "bare_cpu", "step_wall", "step_cpu", "walk_cpu", "apply_cpu")}
+    methods: dict[str, int] = {}
+    acc = np.zeros(4)  # this block's step wall, step CPU, walk CPU, apply CPU
+    n = 0
+    while walk.walking:
+        if n == 0:
+            mujoco.mj_copyData(bare, model, d)
+        w0, c0 = time.perf_counter(), time.process_time()
+        walk.before_substep(env)
+        c1 = time.process_time()
+        wbc.apply(env.targets)
+        c2 = time.process_time()
+        mujoco.mj_step(model, d)
+        acc += (time.perf_counter() - w0, time.process_time() - c0, c1 - c0, c2 - c1)
+        m = wbc.controller.last.solution.method
+        methods[m] = methods.get(m, 0) + 1
+        n += 1
+        if n == steps:
+            bw, bc = _timed(_bare_steps, model, bare, steps)
+            for key, value in zip(("bare_wall", "bare_cpu", "step_wall", "step_cpu", "walk_cpu", "apply_cpu"),
+                                  (bw, bc, *acc), strict=True):
+                rows[key].append(value / steps)
+            acc[:] = 0.0
+            n = 0
+    out = _summary(rows)
+    out.update(blocks=len(rows["bare_wall"]), steps=steps, qp_method_counts=methods, status=walk.status)
+    return out
+
+
 def self_contact_cost(config: SceneConfig, blocks: int, steps: int) -> dict:
     """Per-step CPU times [us] of the scene compiled with and without the self-contact pairs, in
     interleaved blocks from the same states: bare ``mj_step`` and ``wbc.step``, in quiet standing and
@@ -289,6 +340,7 @@ def main() -> None:
             "walking": measure_walking(model, args.steps),
             "qp_usage": qp_usage(model),
         }
+    results["dcm_walk"] = measure_dcm_walk(args.steps)
     results["self_contacts"] = {name: self_contact_cost(cfg, args.blocks, args.steps) for name, cfg in SCENES.items()}
     print("Controller speed: medians over interleaved blocks, per physics step; ratio = wbc.step / bare mj_step "
           "(goals: standing <= 1.6, walking <= 2.2), by wall clock and by this process's CPU time")
@@ -307,6 +359,13 @@ def main() -> None:
                   f"{iqr[0]:>7.2f}-{iqr[1]:<6.2f}")
         print(f"{'':<11} walking wrench-distribution paths per tick: {r['walking']['qp_method_counts']}")
         print(f"{'':<11} wrench-distribution paths per tick: {r['qp_usage']}")
+    x = results["dcm_walk"]
+    print(f"{'floor':<11} {'DCM walk':<9} {x['bare_cpu_us']:>10.1f} {x['step_cpu_us']:>14.1f} "
+          f"{'walk ' + format(x['walk_cpu_us'], '.1f'):>13} {x['apply_cpu_us']:>11.1f} {'-':>16} "
+          f"{x['ratio_wall_median']:>11.2f} {x['ratio_cpu_median']:>10.2f} "
+          f"{x['ratio_cpu_iqr'][0]:>7.2f}-{x['ratio_cpu_iqr'][1]:<6.2f}")
+    print(f"{'':<11} DCM walk ({x['status']}): Walk.before_substep in the compute column; wrench-distribution "
+          f"paths per tick: {x['qp_method_counts']}")
     print("(times: CPU time per step)")
     _print_self_contacts(results["self_contacts"])
     args.out.parent.mkdir(parents=True, exist_ok=True)

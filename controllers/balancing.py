@@ -30,7 +30,9 @@ Control law.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 import pinocchio as pin
@@ -198,7 +200,7 @@ class ControllerInfo:
         com: CoM position (3,) [m]; com_vel: (3,) [m/s].
         f_c: CoM compliance wrench (6,); f_int: hand compliance wrenches (h, 6).
         foot_wrenches: sole-frame foot wrenches (k, 6) from the QP.
-        qp: the wrench-distribution problem of this tick; solution: its solution.
+        qp: the wrench-distribution problem of this tick (:attr:`qp`); solution: its solution.
         tau_unclipped: torques before the drive limits (n,); saturated: whether any was clipped.
         in_qp: (k,) bool, the feet in the wrench distribution this tick.
     """
@@ -208,11 +210,21 @@ class ControllerInfo:
     f_c: np.ndarray
     f_int: np.ndarray
     foot_wrenches: np.ndarray
-    qp: WrenchQP
+    qp_source: WrenchQP | Callable[[], WrenchQP] = field(repr=False)
     solution: WrenchSolution
     tau_unclipped: np.ndarray
     saturated: bool
     in_qp: np.ndarray | None = None
+
+    @property
+    def qp(self) -> WrenchQP:
+        """The wrench-distribution problem of this tick. Built on first access from copies of the
+        tick's buffers (``qp_source`` a function of them): the walking loop reads ``com`` and
+        ``in_qp`` every tick, and assembling the QP's matrices then cost more than the rest of the
+        tick's Python (benchmarks/bench_controller_speed.py, the DCM walk)."""
+        if callable(self.qp_source):
+            self.qp_source = self.qp_source()
+        return self.qp_source
 
 
 class BalancingController:
@@ -448,8 +460,10 @@ class BalancingController:
             or self._pattern(contacts, bounds is not None)
         pat = pattern["pat"] if bounds is None else self._bounded_pattern(pattern, contacts, bounds)
         code = _kernels.tick(q, v, contacts, jac, jcom, com, poses, ld, *t, self._ws, self._iws, pat)
+        qp = None
         if code == _kernels.TICK_NEEDS_QP:
-            qp = self._qp_from_buffers(pattern, pat)
+            wk = self._views
+            qp = self._qp_from_buffers(pattern, pat, wk.default, wk.grasp, wk.rhs)
             solution = self.solver.solve(qp, closed_form=False)
             self._x[:] = solution.x
             _kernels.finish(q, v, contacts, poses, ld, t[-1], self._ws, self._iws)
@@ -461,7 +475,7 @@ class BalancingController:
             raise ValueError("targets contain NaN or inf")
         else:
             solution = None
-        self._tick = (com.copy(), pattern, pat, solution, contacts.copy())
+        self._tick = (com.copy(), pattern, pat, solution, contacts.copy(), qp)
         self._last = None
         return self._tau.copy()
 
@@ -613,15 +627,18 @@ class BalancingController:
         if self._tick is None:
             return None
         if self._last is None:
-            com, pattern, pat, solution, in_qp = self._tick
+            com, pattern, pat, solution, in_qp, qp = self._tick
             wk = self._views
             if solution is None:
                 solution = WrenchSolution(wk.x.copy(), "closed_form", 0.0)
+            if qp is None:  # the buffers the QP is built from, copied now: the next tick rewrites them
+                qp = partial(self._qp_from_buffers, pattern, pat if pat is pattern["pat"] else pat.copy(),
+                             wk.default.copy(), wk.grasp.copy(), wk.rhs.copy())
             k = self._k
             self._last = ControllerInfo(com=com, com_vel=wk.com_vel.copy(), f_c=wk.f_c.copy(),
                                         f_int=wk.wrenches[WRENCH * k :].reshape(self._h, WRENCH).copy(),
                                         foot_wrenches=wk.x.reshape(k, WRENCH).copy(),
-                                        qp=self._qp_from_buffers(pattern, pat), solution=solution,
+                                        qp_source=qp, solution=solution,
                                         tau_unclipped=wk.tau_raw.copy(), saturated=bool((wk.tau_raw != wk.tau).any()),
                                         in_qp=in_qp)
         return self._last
@@ -660,12 +677,13 @@ class BalancingController:
             self._patterns[key] = pattern
         return pattern
 
-    def _qp_from_buffers(self, pattern: dict, pat: np.ndarray) -> WrenchQP:
-        """The wrench QP of the last tick (grasp map, right-hand side and default distribution of
-        the kernel, constant parts of the contact pattern, bounds of its constants ``pat``), copied."""
-        wk = self._views
+    def _qp_from_buffers(self, pattern: dict, pat: np.ndarray, default: np.ndarray, grasp: np.ndarray,
+                         rhs: np.ndarray) -> WrenchQP:
+        """The wrench QP of a tick from its default distribution, grasp map and right-hand side (the
+        kernel's buffers or copies of them), the constant parts of the contact pattern and the bounds of
+        its constants ``pat``; every array copied."""
         qp0 = pattern["qp0"]
-        default = wk.default.copy()
+        default = default.copy()
         x_l, x_u, stacked, weights, p = qp0.x_l, qp0.x_u, qp0.stacked, self.qp_weights, qp0.P
         if pat is not pattern["pat"]:  # this tick's normal force bounds and weights (a contact plan)
             m = WRENCH * self._k
@@ -675,8 +693,8 @@ class BalancingController:
             for i in np.flatnonzero(pattern["contacts"]):
                 x_l[WRENCH * i + 2] = -pat[3 + pattern["bound_rows"][0, i], m]
                 x_u[WRENCH * i + 2] = pat[3 + pattern["bound_rows"][1, i], m]
-            stacked = (pat[3:, :m], pat[3:, m])
-        return WrenchQP(P=p, c=-2.0 * weights * default, A=wk.grasp.copy(), b=wk.rhs.copy(), G=qp0.G, h=qp0.h,
+            stacked = (pat[3:, :m].copy(), pat[3:, m].copy())  # pat is rewritten every tick
+        return WrenchQP(P=p, c=-2.0 * weights * default, A=grasp.copy(), b=rhs.copy(), G=qp0.G, h=qp0.h,
                         x_l=x_l, x_u=x_u, default=default, weights=weights, stacked=stacked)
 
 
