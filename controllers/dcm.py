@@ -28,9 +28,10 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from controllers.footsteps import FootstepPlan
-from controllers.swing import SwingTrajectory, load_share, pose_matrix
+from controllers.swing import SWING_PARAMS, SwingTrajectory, load_share, load_share_of, pose_matrix, swing_into
 
 GRAVITY = 9.81
 """Gravitational acceleration [m/s^2]."""
@@ -317,6 +318,11 @@ class WalkPlan:
         self._swing = [p.swing for p in pieces]
         self._pair = [p.pair for p in pieces]
         self._centres = np.stack([p.feet[:, :2] for p in pieces])
+        # the swings and contact pairs as arrays, for the compiled sample (_sample_into)
+        self._swing_foot = np.array([-1 if p.swing is None else p.pair[1] for p in pieces], dtype=np.int64)
+        self._swing_params = np.stack([np.zeros(SWING_PARAMS) if p.swing is None else p.swing.params()
+                                       for p in pieces])
+        self._pairs = np.array([p.pair for p in pieces], dtype=np.int64)
         self._poses = np.empty((m, 2, 4, 4))
         for i, p in enumerate(pieces):
             for f in range(2):
@@ -349,7 +355,9 @@ class WalkPlan:
 
     def _build_lookup(self) -> None:
         grid = np.arange(int(math.ceil(self.duration / LOOKUP_STEP)) + 1) * LOOKUP_STEP
-        self._lookup = np.searchsorted(self._t0, grid, side="right") - 1
+        self._lookup = (np.searchsorted(self._t0, grid, side="right") - 1).astype(np.int64)
+        self._sample_args = (self.b, self._t0, self._lookup, self._coef, self._poses, self._swing_foot,
+                             self._swing_params, self._pairs, self._centres)
 
     # ------------------------------------------------------------------ evaluation
     def piece_at(self, t: float) -> int:
@@ -363,10 +371,25 @@ class WalkPlan:
     def sample(self, t: float, out: WalkSample | None = None) -> WalkSample:
         """The plan at time ``t`` [s] (clamped to >= 0; after ``duration`` the robot stands).
 
+        One compiled call (:func:`_sample_into`) per tick; :meth:`sample_reference` is the same
+        evaluation in numpy (tests/test_dcm.py compares the two).
+
         Args:
             t: time since the start of the walk [s].
             out: a :class:`WalkSample` to fill in place (reuse one per tick); None makes a new one.
         """
+        out = WalkSample() if out is None else out
+        t = max(float(t), 0.0)
+        i = _sample_into(t, *self._sample_args, out.dcm, out.dcm_vel, out.vrp, out.com, out.com_vel, out.foot_poses,
+                         out.foot_twists, out.swing, out.load_share)
+        out.t = t
+        out.phase = self._kind[i]
+        out.step = self._step[i]
+        return out
+
+    def sample_reference(self, t: float, out: WalkSample | None = None) -> WalkSample:
+        """:meth:`sample` in numpy and the swings' :meth:`~controllers.swing.SwingTrajectory.evaluate`
+        (the reference form of the compiled evaluation)."""
         out = WalkSample() if out is None else out
         t = max(float(t), 0.0)
         i = self.piece_at(t)
@@ -407,4 +430,52 @@ class WalkPlan:
     def vrp_waypoints(self) -> np.ndarray:
         """The constant VRPs of the steps and the final rest point, (n + 1, 3) [m]."""
         return self.vrps.copy()
+
+
+@njit(cache=True, nogil=True)
+def _sample_into(t: float, b: float, t0: np.ndarray, lookup: np.ndarray, coef: np.ndarray, poses: np.ndarray,
+                 swing_foot: np.ndarray, swing_params: np.ndarray, pairs: np.ndarray, centres: np.ndarray,
+                 dcm: np.ndarray, dcm_vel: np.ndarray, vrp: np.ndarray, com: np.ndarray, com_vel: np.ndarray,
+                 foot_poses: np.ndarray, foot_twists: np.ndarray, swing: np.ndarray, share: np.ndarray) -> int:
+    """:meth:`WalkPlan.sample_reference` compiled: the plan's piece at time t >= 0 [s] (returned) and
+    its values written into the sample's arrays (the plan's arrays: ``WalkPlan._store``,
+    ``_stack_coefficients``, ``_build_lookup``)."""
+    cell = min(max(int(t / LOOKUP_STEP), 0), lookup.shape[0] - 1)
+    i = lookup[cell]
+    while i + 1 < t0.shape[0] and t >= t0[i + 1]:
+        i += 1
+    tau = min(t - t0[i], _TAU_MAX * b)
+    grow, decay = math.exp(tau / b), math.exp(-tau / b)
+    basis = (1.0, tau, tau * tau, tau * tau * tau, grow, decay)
+    slope = (0.0, 1.0, 2.0 * tau, 3.0 * tau * tau, grow / b, -decay / b)
+    for c in range(6):
+        value = 0.0
+        rate = 0.0
+        for r in range(6):
+            value += basis[r] * coef[i, r, c]
+            rate += slope[r] * coef[i, r, c]
+        if c < 3:
+            dcm[c], dcm_vel[c] = value, rate
+        else:
+            com[c - 3], com_vel[c - 3] = value, rate
+    for a in range(3):
+        vrp[a] = dcm_vel[a] * -b + dcm[a]
+    foot_poses[:] = poses[i]
+    foot_twists[:] = 0.0
+    swing[:] = False
+    foot = swing_foot[i]
+    if foot >= 0:
+        swing_into(swing_params[i], t, foot_poses[foot], foot_twists[foot])
+        swing[foot] = True
+        share[foot] = 0.0
+        share[1 - foot] = 1.0
+    else:
+        a, f = pairs[i, 0], pairs[i, 1]
+        ca, cb = centres[i, a], centres[i, f]
+        if (cb[0] - ca[0]) ** 2 + (cb[1] - ca[1]) ** 2 <= 0.0:
+            raise ValueError("the two sole centres coincide; the feet must be apart to share a load")
+        s = load_share_of(vrp[0], vrp[1], ca[0], ca[1], cb[0], cb[1])
+        share[f] = s
+        share[a] = 1.0 - s
+    return i
 

@@ -24,9 +24,11 @@ continuously from 0 after touchdown and to 0 before lift-off.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from controllers.footprints import SOLE_SIZE, convex_polygon, rectangle_corners, wrap_angle
 
@@ -150,9 +152,52 @@ class SwingTrajectory:
         twist[2] = (self.height * dh - self.sink * dk) * rate
         twist[5] = d[2] * ds * rate
 
+    def params(self) -> np.ndarray:
+        """The swing as the compiled evaluation's row (:data:`SWING_PARAMS` floats): start (3), the
+        wrapped change start -> end (3), t0, duration, height, floor_z, sink."""
+        return np.array([*self.start, *self._delta, self.t0, self.duration, self.height, self.floor_z, self.sink])
+
     def footprint(self, size=SOLE_SIZE, samples: int = SWING_FOOTPRINT_SAMPLES) -> np.ndarray:
         """Convex floor footprint (V, 2) [m] of this swing (:func:`swing_footprint`)."""
         return swing_footprint(self.start, self.end, size, samples)
+
+
+SWING_PARAMS = 11
+"""Length of a swing's row for :func:`swing_into` (:meth:`SwingTrajectory.params`)."""
+
+
+@njit(cache=True, nogil=True)
+def swing_into(p: np.ndarray, t: float, pose: np.ndarray, twist: np.ndarray) -> None:
+    """:meth:`SwingTrajectory.evaluate` compiled, for the swing of row ``p`` (:meth:`SwingTrajectory.params`):
+    the same operations in the same order (tests/test_dcm.py compares the two)."""
+    u = min(max((t - p[6]) / p[7], 0.0), 1.0)
+    u2 = u * u
+    s, ds = u2 * u * (10.0 - 15.0 * u + 6.0 * u2), 30.0 * u2 * (1.0 - u) ** 2
+    w = u * (1.0 - u)
+    h, dh = 64.0 * w**3, 192.0 * w * w * (1.0 - 2.0 * u)
+    v = max(u - SINK_START, 0.0) / (1.0 - SINK_START)
+    v2 = v * v
+    k, dk = v2 * v * (10.0 - 15.0 * v + 6.0 * v2), 30.0 * v2 * (1.0 - v) ** 2
+    dk /= 1.0 - SINK_START
+    x, y, yaw = p[0] + s * p[3], p[1] + s * p[4], p[2] + s * p[5]
+    c, sn = math.cos(yaw), math.sin(yaw)
+    pose[:] = 0.0
+    pose[0, 0], pose[0, 1], pose[1, 0], pose[1, 1], pose[2, 2], pose[3, 3] = c, -sn, sn, c, 1.0, 1.0
+    pose[0, 3], pose[1, 3], pose[2, 3] = x, y, p[9] + p[8] * h - p[10] * k
+    rate = 1.0 / p[7]
+    twist[:] = 0.0
+    twist[0] = p[3] * ds * rate
+    twist[1] = p[4] * ds * rate
+    twist[2] = (p[8] * dh - p[10] * dk) * rate
+    twist[5] = p[5] * ds * rate
+
+
+@njit(cache=True, nogil=True)
+def load_share_of(vx: float, vy: float, ax: float, ay: float, bx: float, by: float) -> float:
+    """:func:`load_share` compiled (floats: the VRP, then the centres of feet a and b; the feet apart)."""
+    abx, aby = bx - ax, by - ay
+    share = ((vx - ax) * abx + (vy - ay) * aby) / (abx * abx + aby * aby)
+    return min(max(share, 0.0), 1.0)
 
 
 def load_share(vrp_xy: np.ndarray, centre_a: np.ndarray, centre_b: np.ndarray) -> float:

@@ -277,3 +277,33 @@ def test_tracking_law_makes_the_dcm_error_decay_at_rate_k(plans):
     np.testing.assert_allclose(f, mass / b**2 * (s.com - s.vrp) + [0, 0, mass * GRAVITY], atol=1e-9)
     with pytest.raises(ValueError, match="gain"):
         dcm_tracking_force(s.com, s.com_vel, s.dcm, s.dcm_vel, b, mass, 0.0)
+
+
+@pytest.mark.parametrize("index", range(5))
+def test_compiled_sample_equals_the_reference(plans, index):
+    """WalkPlan.sample (one compiled call) against sample_reference (numpy and SwingTrajectory.evaluate)
+    on the 1 ms grid and between its points, past the end too: every field within 1e-12."""
+    plan = plans[index]
+    ts = np.concatenate([np.arange(0.0, plan.duration + 0.5, 1e-3), np.random.default_rng(index).uniform(
+        0.0, plan.duration, 500), [plan.duration + 1e4]])
+    a, b = WalkSample(), WalkSample()
+    for t in ts:
+        plan.sample(t, a)
+        plan.sample_reference(t, b)
+        for key in ("dcm", "dcm_vel", "vrp", "com", "com_vel", "foot_poses", "foot_twists", "load_share"):
+            np.testing.assert_allclose(getattr(a, key), getattr(b, key), rtol=0, atol=1e-12, err_msg=f"{key} at {t}")
+        assert np.array_equal(a.swing, b.swing) and (a.phase, a.step, a.t) == (b.phase, b.step, b.t)
+
+
+def test_compiled_swing_equals_evaluate():
+    """controllers.swing.swing_into against SwingTrajectory.evaluate, before, along and after a turning swing."""
+    from controllers.swing import swing_into
+
+    sw = SwingTrajectory(np.array([0.1, 0.2, 3.0]), np.array([0.3, 0.1, -3.0]), 0.5, 0.6, 0.05, 0.01, 0.01)
+    p = sw.params()
+    for t in np.linspace(0.3, 1.3, 1001):
+        pose_a, twist_a, pose_b, twist_b = np.empty((4, 4)), np.empty(6), np.empty((4, 4)), np.empty(6)
+        swing_into(p, t, pose_a, twist_a)
+        sw.evaluate(t, pose_b, twist_b)
+        np.testing.assert_allclose(pose_a, pose_b, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(twist_a, twist_b, rtol=0, atol=1e-15)
