@@ -622,6 +622,21 @@ class BalancingController:
         return out
 
     @property
+    def last_com(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The CoM (3,) [m] and CoM velocity (3,) [m/s] of the last :meth:`compute`, as ``last.com``
+        and ``last.com_vel`` without assembling the rest of :attr:`last` (the walking loop reads them
+        every tick); copies, None before the first."""
+        if self._tick is None:
+            return None
+        return self._tick[0].copy(), self._views.com_vel.copy()
+
+    @property
+    def last_in_qp(self) -> np.ndarray | None:
+        """``last.in_qp`` (k,) bool of the last :meth:`compute` without assembling :attr:`last`; None before
+        the first."""
+        return None if self._tick is None else self._tick[4].copy()
+
+    @property
     def last(self) -> ControllerInfo | None:
         """Diagnostics of the last :meth:`compute` (copies; None before the first)."""
         if self._tick is None:

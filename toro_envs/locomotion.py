@@ -537,6 +537,13 @@ class Walk:
         self._rot0, self._yaw0 = env.targets.base_rot.copy(), self._plan_yaw(self.plan.sample(0.0, self._sample))
         self._landed = np.ones(2, dtype=bool)
         self._settle_ticks = 0
+        # the targets' arrays of every tick of this leg (before_substep), new for each leg: targets held
+        # from an earlier walk keep their values
+        self._buffers = {"com": np.zeros(3), "com_vel": np.zeros(3), "com_acc": np.zeros(3),
+                         "base_rot": np.eye(3), "base_omega": np.zeros(3),
+                         "hands": tuple(np.zeros((4, 4)) for _ in env.targets.hands),
+                         "foot_poses": np.zeros((len(self._soles), 4, 4)),
+                         "foot_twists": np.zeros((len(self._soles), 6))}
         self.planned_steps += len(steps.steps)
         return "walking"
 
@@ -547,30 +554,38 @@ class Walk:
         a, b = (np.arctan2(p[1, 0], p[0, 0]) for p in s.foot_poses)
         return float(a + 0.5 * np.arctan2(np.sin(b - a), np.cos(b - a)))
 
-    def _frame_matrix(self) -> np.ndarray:
-        """The walking frame (4, 4) now: midway between the planned feet, turned by their mean yaw."""
+    def _frame_matrix(self, yaw: float | None = None) -> np.ndarray:
+        """The walking frame (4, 4) now: midway between the planned feet, turned by their mean yaw
+        (``yaw``: :meth:`_plan_yaw` of the sample, if known)."""
         s = self._sample
         mid = 0.5 * (s.foot_poses[0, :3, 3] + s.foot_poses[1, :3, 3])
-        return se2_to_matrix(mid[0], mid[1], self._plan_yaw(s))
+        return se2_to_matrix(mid[0], mid[1], self._plan_yaw(s) if yaw is None else yaw)
 
     def before_substep(self, env: ToroEnv) -> None:
-        """Samples the plan and sets the controller's targets for this physics step."""
+        """Samples the plan and sets the controller's targets for this physics step.
+
+        The targets' arrays are this walk's own buffers, rewritten in place every tick (the
+        controller then reuses its checks of the last tick's arrays, and no arrays are allocated)."""
         if not self.walking:
             return
-        plan, s, ctrl = self.plan, self._sample, env.wbc.controller
+        plan, s, ctrl, buf = self.plan, self._sample, env.wbc.controller, self._buffers
         plan.sample(self._t, s)
-        last = ctrl.last
-        force = dcm_tracking_force(last.com, last.com_vel, s.dcm, s.dcm_vel, plan.b, ctrl.mass, self.dcm_gain)
-        acc = force / ctrl.mass
+        com, com_vel = ctrl.last_com
+        force = dcm_tracking_force(com, com_vel, s.dcm, s.dcm_vel, plan.b, ctrl.mass, self.dcm_gain)
+        acc = buf["com_acc"]
+        np.divide(force, ctrl.mass, out=acc)
         acc[2] -= GRAVITY
         yaw = self._plan_yaw(s)
-        rot = rot_z(yaw - self._yaw0) @ self._rot0
-        omega = np.array([0.0, 0.0, 0.5 * (s.foot_twists[0, 5] + s.foot_twists[1, 5])])
-        frame = self._frame_matrix()
-        hands = tuple(frame @ rel for rel in self._hands_rel)
-        feet = tuple(self._foot_target(env, c, s) for c in range(len(self._soles)))
-        env.targets = replace(env.targets, com=s.com.copy(), com_vel=s.com_vel.copy(), com_acc=acc, base_rot=rot,
-                              base_omega=omega, hands=hands, feet=feet)
+        np.matmul(rot_z(yaw - self._yaw0), self._rot0, out=buf["base_rot"])
+        buf["base_omega"][2] = 0.5 * (s.foot_twists[0, 5] + s.foot_twists[1, 5])
+        frame = self._frame_matrix(yaw)
+        for rel, hand in zip(self._hands_rel, buf["hands"], strict=True):
+            np.matmul(frame, rel, out=hand)
+        buf["com"][:], buf["com_vel"][:] = s.com, s.com_vel
+        in_qp = ctrl.last_in_qp
+        feet = tuple(self._foot_target(env, c, s, in_qp) for c in range(len(self._soles)))
+        env.targets = replace(env.targets, com=buf["com"], com_vel=buf["com_vel"], com_acc=acc,
+                              base_rot=buf["base_rot"], base_omega=buf["base_omega"], hands=buf["hands"], feet=feet)
         if self.trace is not None:
             self._record(env)
         self._ticks += 1
@@ -578,19 +593,22 @@ class Walk:
         if self._t > plan.duration:
             self._end_of_leg(env)
 
-    def _foot_target(self, env: ToroEnv, c: int, s: WalkSample) -> FootTarget:
-        """Controller foot ``c``'s part of the contact plan now; counts a confirmed touchdown."""
+    def _foot_target(self, env: ToroEnv, c: int, s: WalkSample, in_qp: np.ndarray) -> FootTarget:
+        """Controller foot ``c``'s part of the contact plan now (``in_qp``: the feet in the wrench
+        distribution last tick); counts a confirmed touchdown."""
         f = self._plan_foot[c]
-        in_qp = bool(env.wbc.controller.last.in_qp[c]) if env.wbc.controller.last.in_qp is not None else True
         if s.swing[f]:
             self._landed[c] = False
-            return FootTarget(swing=True, load=0.0, pose=s.foot_poses[f].copy(), twist=s.foot_twists[f].copy())
-        if not self._landed[c] and in_qp:
+            pose, twist = self._buffers["foot_poses"][c], self._buffers["foot_twists"][c]
+            pose[:], twist[:] = s.foot_poses[f], s.foot_twists[f]
+            return FootTarget(swing=True, load=0.0, pose=pose, twist=twist)
+        if not self._landed[c] and in_qp[c]:
             self._landed[c] = True
             self.touchdowns += 1
         share = float(s.load_share[f])
         f_min = env.wbc.controller.config.contact.f_min * min(1.0, 2.0 * share)
-        pose = s.foot_poses[f].copy()
+        pose = self._buffers["foot_poses"][c]
+        pose[:] = s.foot_poses[f]
         if not self._landed[c]:
             pose[2, 3] -= self.land_depth  # pressed on until the controller confirms the touchdown
             share = max(share, LANDING_LOAD)
