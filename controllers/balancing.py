@@ -296,6 +296,7 @@ class BalancingController:
         self._landed = np.ones(k, dtype=bool)  # contact plan: which feet have landed (FootTarget)
         self._planned = False  # whether the last tick ran under a contact plan
         self._bounds = np.zeros((2, k))  # the plan's normal force bounds of this tick (f_min, f_max) [N]
+        self._in_qp = np.zeros(k, dtype=bool)  # the plan's feet in the wrench distribution this tick
         self._zero_vels = np.zeros((self._h, WRENCH))
         self._target_shapes = ((3,), (3,), (3, 3), (3,), (3,), (self.n,))
         self._patterns: dict[bytes, dict] = {}
@@ -493,36 +494,40 @@ class BalancingController:
         k, cm, wk = self._k, self.config.contact, self._views
         if len(feet) != k:
             raise ValueError(f"targets.feet must hold {k} FootTarget(s), one per config.feet, got {len(feet)}")
-        if all(f.swing for f in feet):
+        for f in feet:
+            if not f.swing:
+                break
+        else:
             raise ValueError("targets.feet plans every foot in swing: at least one foot must stand")
-        in_qp = np.zeros(k, dtype=bool)
-        bounds = self._bounds
+        in_qp, bounds, landed = self._in_qp, self._bounds, self._landed
+        mode, target, target_twist = wk.foot_mode, wk.foot_target, wk.foot_twist
+        f_min_default, f_max_full = cm.f_min, cm.f_max
         for i, f in enumerate(feet):
             load = f.load
             if not 0.0 <= load <= 1.0:  # NaN fails too
                 raise ValueError(f"targets.feet[{i}].load must lie in [0, 1], got {f.load!r}")
-            f_min = cm.f_min if f.f_min is None else f.f_min
+            f_min = f_min_default if f.f_min is None else f.f_min
             if not (f_min >= 0.0 and math.isfinite(f_min)):
                 raise ValueError(f"targets.feet[{i}].f_min must be a finite force >= 0 N or None, got {f.f_min!r}")
             # shapes here, finiteness in the kernel (TICK_BAD_TARGETS names them through _validate_feet)
             pose, twist = f.pose, f.twist
             if pose is None:
-                wk.foot_mode[i] = 0.0
+                mode[i] = 0.0
             else:
-                wk.foot_mode[i] = 1.0
-                wk.foot_target[i] = pose if type(pose) is np.ndarray and pose.shape == _S44 else \
+                mode[i] = 1.0
+                target[i] = pose if type(pose) is np.ndarray and pose.shape == _S44 else \
                     _finite(pose, _S44, f"targets.feet[{i}].pose")
             if twist is None:
-                wk.foot_twist[i] = 0.0
+                target_twist[i] = 0.0
             else:
-                wk.foot_twist[i] = twist if type(twist) is np.ndarray and twist.shape == _S6 else \
+                target_twist[i] = twist if type(twist) is np.ndarray and twist.shape == _S6 else \
                     _finite(twist, _S6, f"targets.feet[{i}].twist")
             if f.swing:
-                self._landed[i] = False
-            elif not self._landed[i]:
-                self._landed[i] = self._touchdown(i, state, touching, f.pose)
-            in_qp[i] = self._landed[i] and touching[i] and load > 0.0
-            f_max = load * cm.f_max
+                landed[i] = False
+            elif not landed[i]:
+                landed[i] = self._touchdown(i, state, touching, pose)
+            in_qp[i] = landed[i] and touching[i] and load > 0.0
+            f_max = load * f_max_full
             bounds[1, i] = f_max
             bounds[0, i] = f_min if f_min < f_max else f_max
         self._planned = True
