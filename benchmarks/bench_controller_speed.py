@@ -172,6 +172,14 @@ def measure_walking(model: mujoco.MjModel, steps: int) -> dict:
     return out
 
 
+def _last_method(ctrl) -> str:
+    """The wrench-distribution path of the controller's last tick, read without ``controller.last``: the
+    walk reads ``last`` in its next tick (in code before its ``last_com``), and would find it assembled
+    by the benchmark, for free."""
+    solution = ctrl._tick[3]
+    return "closed_form" if solution is None else solution.method
+
+
 def measure_dcm_walk(steps: int, forward: float = 1.0) -> dict:
     """The ``walk`` mode's 1 m forward walk on the floor, tick by tick: ``Walk.before_substep``
     (``walk_us``), ``wbc.apply`` (``apply_us``) and ``mj_step``, their sum as ``step``, against a bare
@@ -202,7 +210,7 @@ def measure_dcm_walk(steps: int, forward: float = 1.0) -> dict:
         c2 = time.process_time()
         mujoco.mj_step(model, d)
         acc += (time.perf_counter() - w0, time.process_time() - c0, c1 - c0, c2 - c1)
-        m = wbc.controller.last.solution.method
+        m = _last_method(wbc.controller)
         methods[m] = methods.get(m, 0) + 1
         n += 1
         if n == steps:

@@ -25,11 +25,13 @@ the step (:class:`Relocate`, the fast approximation) and for one that runs acros
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from controllers import (
     BodyClearance,
@@ -45,7 +47,7 @@ from controllers import (
 from controllers.dcm import GRAVITY
 from controllers.footsteps import mid_pose
 from controllers.swing import SIDES
-from toro_envs.spatial import matrix_to_se2, rot_z, se2_to_matrix
+from toro_envs.spatial import matrix_to_se2, se2_to_matrix
 
 if TYPE_CHECKING:
     from toro_envs.envs.base import ToroEnv
@@ -209,6 +211,37 @@ _BOX, _CAPSULE, _SPHERE, _CYLINDER = (int(t) for t in (mujoco.mjtGeom.mjGEOM_BOX
                                                          mujoco.mjtGeom.mjGEOM_SPHERE, mujoco.mjtGeom.mjGEOM_CYLINDER))
 #: Vertices of the polygon circumscribing a capsule's or sphere's disc in the body's outline.
 DISC_VERTICES = 8
+
+
+@njit(cache=True, nogil=True)
+def _walk_frame_into(foot_poses: np.ndarray, foot_twists: np.ndarray, yaw0: float, rot0: np.ndarray,
+                     hands_rel: np.ndarray, base_rot: np.ndarray, base_omega: np.ndarray, hands: np.ndarray) -> None:
+    """The walking frame's part of a walk's tick, compiled (:meth:`Walk.before_substep`; the reference
+    forms are :meth:`Walk._plan_yaw`, :meth:`Walk._frame_matrix`, :func:`toro_envs.spatial.rot_z`; tests
+    compare them): from the planned sole poses (2, 4, 4) and twists (2, 6), the pelvis orientation
+    ``rot_z(yaw - yaw0) rot0`` into base_rot (3, 3), its yaw rate (the feet's mean) into base_omega[2],
+    and each hand's target (frame @ hands_rel[j]) into hands (h, 4, 4), for the plan yaw and frame."""
+    a = math.atan2(foot_poses[0, 1, 0], foot_poses[0, 0, 0])
+    b = math.atan2(foot_poses[1, 1, 0], foot_poses[1, 0, 0])
+    yaw = a + 0.5 * math.atan2(math.sin(b - a), math.cos(b - a))
+    c, s = math.cos(yaw - yaw0), math.sin(yaw - yaw0)
+    for j in range(3):
+        base_rot[0, j] = c * rot0[0, j] - s * rot0[1, j]
+        base_rot[1, j] = s * rot0[0, j] + c * rot0[1, j]
+        base_rot[2, j] = rot0[2, j]
+    base_omega[2] = 0.5 * (foot_twists[0, 5] + foot_twists[1, 5])
+    frame = np.eye(4)
+    c, s = math.cos(yaw), math.sin(yaw)
+    frame[0, 0], frame[0, 1], frame[1, 0], frame[1, 1] = c, -s, s, c
+    frame[0, 3] = 0.5 * (foot_poses[0, 0, 3] + foot_poses[1, 0, 3])
+    frame[1, 3] = 0.5 * (foot_poses[0, 1, 3] + foot_poses[1, 1, 3])
+    for h in range(hands.shape[0]):
+        for r in range(4):
+            for col in range(4):
+                t = 0.0
+                for k in range(4):
+                    t += frame[r, k] * hands_rel[h, k, col]
+                hands[h, r, col] = t
 
 
 def _disc(centre: np.ndarray, radius: float, vertices: int) -> np.ndarray:
@@ -466,7 +499,7 @@ class Walk:
                 self.status, self.refusal, self.plan = "refused", self.status[len(_REFUSED):], None
         if self.walking:
             frame = self._frame_matrix()
-            self._hands_rel = [np.linalg.solve(frame, h) for h in env.targets.hands]
+            self._hands_rel = np.stack([np.linalg.solve(frame, h) for h in env.targets.hands])
 
     def info(self) -> dict[str, Any]:
         progress = 0.0 if self.plan is None else min(self._t / self.plan.duration, 1.0)
@@ -541,9 +574,10 @@ class Walk:
         # from an earlier walk keep their values
         self._buffers = {"com": np.zeros(3), "com_vel": np.zeros(3), "com_acc": np.zeros(3),
                          "base_rot": np.eye(3), "base_omega": np.zeros(3),
-                         "hands": tuple(np.zeros((4, 4)) for _ in env.targets.hands),
+                         "hand_array": np.zeros((len(env.targets.hands), 4, 4)),
                          "foot_poses": np.zeros((len(self._soles), 4, 4)),
                          "foot_twists": np.zeros((len(self._soles), 6))}
+        self._buffers["hands"] = tuple(self._buffers["hand_array"])  # one (4, 4) view per hand
         self.planned_steps += len(steps.steps)
         return "walking"
 
@@ -575,12 +609,8 @@ class Walk:
         acc = buf["com_acc"]
         np.divide(force, ctrl.mass, out=acc)
         acc[2] -= GRAVITY
-        yaw = self._plan_yaw(s)
-        np.matmul(rot_z(yaw - self._yaw0), self._rot0, out=buf["base_rot"])
-        buf["base_omega"][2] = 0.5 * (s.foot_twists[0, 5] + s.foot_twists[1, 5])
-        frame = self._frame_matrix(yaw)
-        for rel, hand in zip(self._hands_rel, buf["hands"], strict=True):
-            np.matmul(frame, rel, out=hand)
+        _walk_frame_into(s.foot_poses, s.foot_twists, self._yaw0, self._rot0, self._hands_rel, buf["base_rot"],
+                         buf["base_omega"], buf["hand_array"])
         buf["com"][:], buf["com_vel"][:] = s.com, s.com_vel
         in_qp = ctrl.last_in_qp
         feet = tuple(self._foot_target(env, c, s, in_qp) for c in range(len(self._soles)))
