@@ -52,6 +52,7 @@ import json
 import pstats
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import mujoco
@@ -250,7 +251,7 @@ def self_contact_cost(config: SceneConfig, blocks: int, steps: int) -> dict:
     for tick in single_step(source, hold):
         if not block:
             start = _snapshot(source.data)
-        block.append(tick.targets)
+        block.append(_frozen(tick.targets))
         source.step(tick.targets)
         if len(block) == steps:
             walking.append((start, block))
@@ -271,6 +272,18 @@ def self_contact_cost(config: SceneConfig, blocks: int, steps: int) -> dict:
                      "bare_ratio": float(np.median(r["bare_with"] / r["bare_without"])),
                      "step_ratio": float(np.median(r["step_with"] / r["step_without"])), "blocks": len(starts)}
     return out
+
+
+def _frozen(targets):
+    """A copy of one tick's targets that later ticks cannot change: :func:`single_step` rewrites its CoM,
+    velocity, acceleration and swing pose arrays in place, so that recorded targets would all hold the
+    last tick's values (the replayed step then had every swing target at the landing pose and every
+    CoM target at the end of the step)."""
+    feet = None if targets.feet is None else tuple(
+        replace(f, pose=None if f.pose is None else f.pose.copy(), twist=None if f.twist is None else f.twist.copy())
+        for f in targets.feet)
+    return replace(targets, com=targets.com.copy(), com_vel=targets.com_vel.copy(), com_acc=targets.com_acc.copy(),
+                   feet=feet)
 
 
 _STATE = mujoco.mjtState.mjSTATE_INTEGRATION
