@@ -23,7 +23,8 @@ The DCM walk (``dcm_walk``, the floor scene of :class:`toro_envs.envs.base.ToroE
 forward walk of the ``walk`` locomotion mode (:class:`toro_envs.locomotion.Walk`: footstep plan,
 DCM and swing references, the DCM tracking law, the contact plan), each tick's
 ``Walk.before_substep`` (the walk's Python per tick), ``wbc.apply`` and ``mj_step`` timed alone
-(``step`` is their sum: what the env's substep costs), against bare blocks from the same states.
+(``step`` is their sum: what the env's substep costs), against bare blocks from the same states; the
+median ``wbc.apply`` per wrench-distribution path (closed form, QP, softened QP) beside.
 
 Each scene is measured in quiet standing, in the second after a 15 N s hip push (where the
 closed-form wrench distribution may not suffice and piqp runs), and walking: one scripted step
@@ -199,6 +200,7 @@ def measure_dcm_walk(steps: int, forward: float = 1.0) -> dict:
     bare = mujoco.MjData(model)
     rows = {k: [] for k in ("bare_wall", "bare_cpu", "step_wall", "step_cpu", "walk_cpu", "apply_cpu")}
     methods: dict[str, int] = {}
+    apply_by_method: dict[str, list[float]] = {}  # CPU time of each tick's wbc.apply, by wrench-distribution path
     acc = np.zeros(4)  # this block's step wall, step CPU, walk CPU, apply CPU
     n = 0
     while walk.walking:
@@ -213,6 +215,7 @@ def measure_dcm_walk(steps: int, forward: float = 1.0) -> dict:
         acc += (time.perf_counter() - w0, time.process_time() - c0, c1 - c0, c2 - c1)
         m = _last_method(wbc.controller)
         methods[m] = methods.get(m, 0) + 1
+        apply_by_method.setdefault(m, []).append(c2 - c1)
         n += 1
         if n == steps:
             bw, bc = _timed(_bare_steps, model, bare, steps)
@@ -222,7 +225,8 @@ def measure_dcm_walk(steps: int, forward: float = 1.0) -> dict:
             acc[:] = 0.0
             n = 0
     out = _summary(rows)
-    out.update(blocks=len(rows["bare_wall"]), steps=steps, qp_method_counts=methods, status=walk.status)
+    out.update(blocks=len(rows["bare_wall"]), steps=steps, qp_method_counts=methods, status=walk.status,
+               apply_cpu_us_by_method={m: float(np.median(v) * 1e6) for m, v in apply_by_method.items()})
     return out
 
 
@@ -386,7 +390,8 @@ def main() -> None:
           f"{x['ratio_wall_median']:>11.2f} {x['ratio_cpu_median']:>10.2f} "
           f"{x['ratio_cpu_iqr'][0]:>7.2f}-{x['ratio_cpu_iqr'][1]:<6.2f}")
     print(f"{'':<11} DCM walk ({x['status']}): Walk.before_substep in the compute column; wrench-distribution "
-          f"paths per tick: {x['qp_method_counts']}")
+          f"paths per tick: {x['qp_method_counts']}; median apply [us] by path: "
+          + ", ".join(f"{m} {t:.1f}" for m, t in x["apply_cpu_us_by_method"].items()))
     print("(times: CPU time per step)")
     _print_self_contacts(results["self_contacts"])
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -131,7 +131,7 @@ def single_step(wbc: WholeBodyControl, hold: Targets, script: StepScript = StepS
     for k in ticks(script.max_land_time):
         s, ds, _ = min_jerk(k * dt / script.land_time)
         pose[:3, 3], twist[:3] = begin + (goal - begin) * s, (goal - begin) * ds / script.land_time
-        if landed_at is None and ctrl.last.in_qp[sw]:
+        if landed_at is None and ctrl.last_in_qp[sw]:
             landed_at = k
         if landed_at is not None and (k - landed_at) * dt >= script.load_time:
             break
