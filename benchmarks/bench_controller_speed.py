@@ -160,7 +160,7 @@ def measure_walking(model: mujoco.MjModel, steps: int) -> dict:
         wbc.step(tick.targets)
         wall += time.perf_counter() - w0
         cpu += time.process_time() - c0
-        m = ctrl.last.solution.method
+        m = _last_method(ctrl)
         methods[m] = methods.get(m, 0) + 1
         n += 1
         if n == steps:
