@@ -499,7 +499,7 @@ class Walk:
                 self.status, self.refusal, self.plan = "refused", self.status[len(_REFUSED):], None
         if self.walking:
             frame = self._frame_matrix()
-            self._hands_rel = np.stack([np.linalg.solve(frame, h) for h in env.targets.hands])
+            self._hands_rel = np.array([np.linalg.solve(frame, h) for h in env.targets.hands]).reshape(-1, 4, 4)
 
     def info(self) -> dict[str, Any]:
         progress = 0.0 if self.plan is None else min(self._t / self.plan.duration, 1.0)
