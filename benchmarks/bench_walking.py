@@ -30,7 +30,7 @@ replanned from the measured feet), straight speed >= 0.25 m/s.
 Usage::
 
     python benchmarks/bench_walking.py [--walks 200] [--chain 3] [--far-share 0.25] [--workers 1]
-                                       [--no-special] [--seed 0] [--out benchmarks/results]
+                                       [--no-special] [--scenes I ...] [--seed 0] [--out benchmarks/results]
 """
 
 from __future__ import annotations
@@ -301,6 +301,8 @@ def main() -> None:
                     help=f"share of the scenes on the bare floor {FAR:.0f} m from the world origin (others: tables)")
     ap.add_argument("--workers", type=int, default=1, help="processes running scenes in parallel")
     ap.add_argument("--no-special", action="store_true", help="skip the 2 m straight walk and the 180 deg turn")
+    ap.add_argument("--scenes", type=int, nargs="+", default=None,
+                    help="run only these scene indices of the seeded draw (the same goals as in the full run)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     args = ap.parse_args()
@@ -311,6 +313,11 @@ def main() -> None:
     far = rng.random(scenes) < args.far_share
     tasks = [(i, int(rng.integers(2**31)), min(args.chain, args.walks - i * args.chain), bool(far[i]))
              for i in range(scenes)]
+    if args.scenes is not None:
+        unknown = sorted(set(args.scenes) - set(range(scenes)))
+        if unknown:
+            ap.error(f"--scenes {unknown} not among the {scenes} scenes of --walks {args.walks} --chain {args.chain}")
+        tasks = [t for t in tasks if t[0] in set(args.scenes)]
     t0 = time.perf_counter()
     if args.workers > 1:
         with ProcessPoolExecutor(args.workers) as pool:

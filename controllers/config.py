@@ -26,7 +26,15 @@ class ContactModel:
         mu: Coulomb friction used by the controller (half the simulated 1.0, for margin: the
             controller is quasi-static and the real tangential forces overshoot the planned
             ones while the robot moves).
-        mu_torsion: torsional friction, |tau_z| <= mu_torsion f_z [m].
+        mu_torsion: torsional friction, |tau_z| <= mu_torsion f_z [m]. 0.03: half of what the
+            simulated sole holds (friction 1.0 over its 0.20 x 0.10 m, mean distance 0.059 m from
+            the centre, pressed evenly), the same margin as ``mu``. With 0.02 (15 N m at the weight)
+            the yaw moment a swing leg's late deceleration asks of the stance foot could not be met:
+            the QP left it to the pelvis compliance, the pelvis and torso yawed up to 9 deg in the
+            first stride of a 2.7 m walk, and walks with longer or turning steps drove the hip and
+            knee drives to their limits and fell (benchmarks/bench_walking.py: all 7 falls of the
+            200 walks); with 0.03 the pelvis yawed 0.3 deg and a stance sole turned at most 0.04 deg
+            in a single support (``tests/test_gait.py``).
         half_length: X, half the sole length along its x axis [m]; |tau_y| <= X f_z.
         half_width: Y, half the sole width along its y axis [m]; |tau_x| <= Y f_z.
         f_min: minimum normal force of a foot in contact [N] (unilaterality with margin). About
@@ -43,7 +51,7 @@ class ContactModel:
     """
 
     mu: float = 0.5
-    mu_torsion: float = 0.02
+    mu_torsion: float = 0.03
     half_length: float = 0.10
     half_width: float = 0.05
     f_min: float = 80.0

@@ -44,3 +44,33 @@ def test_walk_one_metre_at_the_ends_of_the_step_time_range(step_time: float) -> 
     assert not any(tick["saturated"] for tick in walk.trace)
     assert np.hypot(*(env.base_se2()[:2] - goal[:2])) < POS_TOL
     assert env.wbc.contacts().all() and env.data.qpos[2] > env.fall_height
+
+
+#: Largest pelvis yaw [rad] on a straight walk (the walking frame keeps yaw 0). With the stance foot's
+#: torsion bound at 0.02 m (``ContactModel.mu_torsion``) the first stride of this walk yawed the
+#: pelvis 8.9 deg (the QP could not give the stance foot the swing leg's yaw moment); with 0.03 m, 0.3 deg.
+STRAIGHT_YAW_TOL = np.radians(2.0)
+
+
+def test_straight_walk_holds_the_pelvis_yaw() -> None:
+    """The stance foot resists the swing leg's yaw moment: on 1.2 m straight ahead (default gait:
+    0.20 m steps of 0.7 s) the pelvis keeps its heading and no torque reaches its limit."""
+    env = ToroEnv()
+    env.locomotion = Walk()
+    env.reset(seed=0)
+    yaw0 = env.base_se2()[2]
+    goal = matrix_to_se2(se2_to_matrix(*env.base_se2()) @ se2_to_matrix(1.2, 0.0, 0.0))
+    env.before_step(Command(env.targets, base_goal=goal))
+    walk = env.locomotion
+    walk.trace = []
+    action = np.zeros(7, dtype=np.float32)
+    worst = 0.0
+    for _ in range(int(np.ceil((2 * walk.plan.duration + 2 * WALK_SETTLE_MAX) / env.dt))):
+        if walk.ready:
+            break
+        _, _, terminated, _, _ = env.step(action)
+        assert not terminated
+        worst = max(worst, abs(float(np.angle(np.exp(1j * (env.base_se2()[2] - yaw0))))))
+    assert walk.status == "done"
+    assert worst < STRAIGHT_YAW_TOL, np.degrees(worst)
+    assert not any(tick["saturated"] for tick in walk.trace)
