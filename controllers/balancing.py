@@ -265,7 +265,8 @@ class BalancingController:
         k = len(self.foot_ids)
         self.qp_weights = np.tile([config.force_weight] * 3 + [config.torque_weight] * 3, k)
         self.solver = WrenchSolver(soften_weight=config.soften_weight,
-                                   soften_moment_weights=config.soften_moment_weights)
+                                   soften_moment_weights=config.soften_moment_weights,
+                                   single_support_moment_weights=config.single_support_moment_weights)
         self._block = np.ix_(self.v_idx, self.v_idx)
         self._lower = np.tril_indices(self.n, -1)
         # Buffers of the compiled tick (controllers._kernels), allocated once.

@@ -108,7 +108,13 @@ class BalancingConfig:
             bends, a hip strategy) rather than both giving way alike. 0.01 about y raised the
             survived sagittal push by about 10 %; giving way in roll (about x) made lateral
             pushes fail earlier, hence 1 there (benchmarks/bench_push_limit.py).
-        contact: the foot contact model.
+        single_support_moment_weights: the same weights while one foot alone is in the wrench
+            distribution (a walk's single support), each in (0, 1]. There the CoP has only the
+            stance sole's 10 cm width laterally, and an outward hip push at mid single support
+            put it on the sole's edge for the rest of the step; with roll held (1) the DCM
+            error stayed and the robot fell from 6.3 N s (the planned next step is on the other
+            side and cannot catch it). 0.01 about x lets the trunk roll (a hip strategy in roll):
+            lateral 10 N s survived, sagittal unchanged (benchmarks/bench_push_limit.py).
         dynamic_projector: use the dynamically consistent null-space projector (else the static one).
         max_hand_force: clamp of the hand compliance force (safety) [N].
         foot_stiffness, foot_damping, foot_rot_stiffness, foot_rot_damping: the Cartesian compliance
@@ -141,6 +147,7 @@ class BalancingConfig:
     torque_weight: float = 20.0
     soften_weight: float = 1e4
     soften_moment_weights: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.01, 1.0]))
+    single_support_moment_weights: np.ndarray = field(default_factory=lambda: np.array([0.01, 0.01, 1.0]))
     contact: ContactModel = field(default_factory=ContactModel)
     dynamic_projector: bool = True
     max_hand_force: float = 200.0
@@ -175,7 +182,8 @@ class BalancingConfig:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ControllerConfigError(f"{name} must be positive, got {v!r}")
-        smw = _vec3("soften_moment_weights", self.soften_moment_weights)
-        if np.any(smw <= 0) or np.any(smw > 1):
-            raise ControllerConfigError(f"soften_moment_weights must lie in (0, 1], got {smw}")
-        object.__setattr__(self, "soften_moment_weights", smw)
+        for name in ("soften_moment_weights", "single_support_moment_weights"):
+            smw = _vec3(name, getattr(self, name))
+            if np.any(smw <= 0) or np.any(smw > 1):
+                raise ControllerConfigError(f"{name} must lie in (0, 1], got {smw}")
+            object.__setattr__(self, name, smw)

@@ -168,13 +168,18 @@ class WrenchSolver:
             (3,) (the force rows have 1). Below 1, a demand that the contacts cannot meet is met in
             its force (the CoM is caught) at the cost of its moment (the trunk rotates: a hip
             strategy).
+        single_support_moment_weights: those weights when the problem has one foot in contact (a
+            walk's single support); None: ``soften_moment_weights``.
     """
 
     def __init__(self, tol: float = 1e-9, soften_weight: float = 1e4,
-                 soften_moment_weights: float | np.ndarray = 1.0) -> None:
+                 soften_moment_weights: float | np.ndarray = 1.0,
+                 single_support_moment_weights: float | np.ndarray | None = None) -> None:
         self.tol = tol
         self.soften_weight = soften_weight
         self.soften_moment_weights = np.broadcast_to(np.asarray(soften_moment_weights, dtype=float), (3,)).copy()
+        single = soften_moment_weights if single_support_moment_weights is None else single_support_moment_weights
+        self.single_support_moment_weights = np.broadcast_to(np.asarray(single, dtype=float), (3,)).copy()
         self._qp: piqp.DenseSolver | None = None
         self._soft: piqp.DenseSolver | None = None
         self._shape: tuple[int, int] | None = None
@@ -275,9 +280,11 @@ class WrenchSolver:
 
     def _softened(self, qp: WrenchQP) -> WrenchSolution:
         """Closest feasible distribution: eq. (7) moved into the cost with a large weight,
-        ``min (6) + (A x - b)^T S (A x - b)``, S = soften_weight diag(1, 1, 1, m_x, m_y, m_z)."""
+        ``min (6) + (A x - b)^T S (A x - b)``, S = soften_weight diag(1, 1, 1, m_x, m_y, m_z) (the
+        single-support weights when one foot alone can carry load: its normal force is not fixed at 0)."""
         rows = np.full(qp.A.shape[0], self.soften_weight)
-        rows[3:] *= self.soften_moment_weights
+        loaded = int(np.count_nonzero(qp.x_u[2::WRENCH] > 0.0))
+        rows[3:] *= self.single_support_moment_weights if loaded == 1 else self.soften_moment_weights
         ats = qp.A.T * rows
         p = np.asfortranarray(qp.P + 2.0 * ats @ qp.A)
         c = qp.c - 2.0 * ats @ qp.b

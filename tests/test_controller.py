@@ -318,7 +318,8 @@ def _reference_tau(ctrl, state, targets) -> np.ndarray:
             rhs -= ctrl.adjoint_transpose(d.oMf[fid].translation) @ w
             rows.append(ji)
             wrenches.append(w)
-    sol = WrenchSolver(soften_weight=c.soften_weight, soften_moment_weights=c.soften_moment_weights).solve(
+    sol = WrenchSolver(soften_weight=c.soften_weight, soften_moment_weights=c.soften_moment_weights,
+                       single_support_moment_weights=c.single_support_moment_weights).solve(
         ctrl.wrench_problem(rhs, contacts, bounds))
     foot_w = sol.x.reshape(-1, 6)
     tau = np.zeros(ctrl.n)
@@ -396,6 +397,28 @@ def test_softening_keeps_the_force_and_gives_up_the_moment() -> None:
     assert res[0.01][0] < res[1.0][0]
     with pytest.raises(ControllerConfigError, match="soften_moment_weights"):
         BalancingConfig(actuated_joints=("a",), soften_moment_weights=(1.0, 0.0, 1.0))
+
+
+def test_single_support_softening_uses_its_own_moment_weights() -> None:
+    """One foot in contact: an outward roll moment beyond the sole's edge is given up for the force
+    with the single-support weights (roll 0.01), kept like the two-foot weights (roll 1) otherwise;
+    with two feet the two-foot weights apply."""
+    rng = np.random.default_rng(3)
+    one = _random_problem(rng, contacts=(True, False))
+    one.b[:] = (0.0, 120.0, 750.0, 60.0, 0.0, 0.0)  # sideways force and roll: the CoP beyond the sole
+    two = _random_problem(rng)
+    two.b[:] = (400.0, 0.0, 750.0, 0.0, 0.0, 0.0)  # more horizontal force than friction gives
+    both = WrenchSolver(soften_moment_weights=(1.0, 0.01, 1.0), single_support_moment_weights=(0.01, 0.01, 1.0))
+    for qp, weights in ((one, (0.01, 0.01, 1.0)), (two, (1.0, 0.01, 1.0))):
+        sol = both.solve(qp)
+        alone = WrenchSolver(soften_moment_weights=weights).solve(qp)
+        assert sol.softened and alone.softened
+        np.testing.assert_allclose(sol.x, alone.x, atol=1e-6)
+    held = WrenchSolver(soften_moment_weights=(1.0, 0.01, 1.0)).solve(one)
+    residual = {k: np.linalg.norm((one.A @ s.x - one.b)[:3]) for k, s in (("held", held), ("given", both.solve(one)))}
+    assert residual["given"] < residual["held"]
+    with pytest.raises(ControllerConfigError, match="single_support_moment_weights"):
+        BalancingConfig(actuated_joints=("a",), single_support_moment_weights=(0.0, 0.01, 1.0))
 
 
 def test_targets_as_lists_and_contact_flags(floor_model: mujoco.MjModel) -> None:
