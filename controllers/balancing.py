@@ -394,7 +394,7 @@ class BalancingController:
             return build_wrench_qp(grasp, rhs, default, self.qp_weights, self.config.contact, contacts)
         scale = np.where(contacts, bounds[1][contacts].max() / bounds[1], 1.0) if contacts.any() else np.ones(k)
         return build_wrench_qp(grasp, rhs, default, self.qp_weights * np.repeat(scale, WRENCH), self.config.contact,
-                               contacts, *bounds)
+                               contacts, *bounds, single_support=n_contact == 1 and bool(contacts.any()))
 
     # --- step 5: torques ----------------------------------------------------------------------
     def project_null(self, jac: np.ndarray, tau0: np.ndarray) -> np.ndarray:
@@ -466,7 +466,7 @@ class BalancingController:
         if code == _kernels.TICK_NEEDS_QP:
             wk = self._views
             qp = self._qp_from_buffers(pattern, pat, wk.default, wk.grasp, wk.rhs)
-            solution = self.solver.solve(qp, closed_form=False)
+            solution = self.solver.solve(qp, closed_form=False, single_support=pattern["single_support"])
             self._x[:] = solution.x
             _kernels.finish(q, v, contacts, poses, ld, t[-1], self._ws, self._iws)
         elif code == _kernels.TICK_BAD_STATE:
@@ -669,7 +669,9 @@ class BalancingController:
 
         bounded: under a contact plan: every foot in contact gets an upper normal force bound, and
         ``bound_rows`` (2, k) holds the rows of the stacked inequalities that carry each foot's
-        f_z lower and upper bound (filled per tick by :meth:`_bounded_pattern`).
+        f_z lower and upper bound (filled per tick by :meth:`_bounded_pattern`); with one foot in
+        contact it is a walk's single support (``single_support``: its torsion bound and softening
+        weights, :class:`controllers.config.ContactModel`, :class:`controllers.config.BalancingConfig`).
         """
         key = contacts.tobytes() + (b"b" if bounded else b"")
         pattern = self._patterns.get(key)
@@ -677,8 +679,9 @@ class BalancingController:
             k, m = self._k, WRENCH * self._k
             n_contact = max(int(np.count_nonzero(contacts)), 1)
             f_max = np.full(k, self.config.contact.f_max) if bounded else None
+            single = bounded and int(np.count_nonzero(contacts)) == 1  # a walk's single support
             qp0 = build_wrench_qp(np.zeros((6, m)), np.zeros(6), np.zeros(m), self.qp_weights, self.config.contact,
-                                  contacts, f_max=f_max)
+                                  contacts, f_max=f_max, single_support=single)
             # F_def: each foot in contact carries m g / n_contact as a pure normal force, which in
             # its sole frame is R_i^T (0, 0, m g / n) = (m g / n) (row 3 of R_i)
             share = np.where(contacts, self.mass * self.g0[2] / n_contact, 0.0)
@@ -688,7 +691,7 @@ class BalancingController:
             pat[1, :m] = qp0.x_l != qp0.x_u  # free entries (a lifted foot's are fixed to zero)
             pat[2, :m] = np.repeat(share, WRENCH)
             pat[3:, :m], pat[3:, m] = g_all, h_all
-            pattern = {"contacts": contacts.copy(), "qp0": qp0, "pat": pat}
+            pattern = {"contacts": contacts.copy(), "qp0": qp0, "pat": pat, "single_support": single}
             if bounded:  # stacked rows: G (10 k), then -I on the finite x_l, then I on the finite x_u
                 lo, up = np.isfinite(qp0.x_l), np.isfinite(qp0.x_u)
                 fz = WRENCH * np.arange(k) + 2

@@ -26,15 +26,20 @@ class ContactModel:
         mu: Coulomb friction used by the controller (half the simulated 1.0, for margin: the
             controller is quasi-static and the real tangential forces overshoot the planned
             ones while the robot moves).
-        mu_torsion: torsional friction, |tau_z| <= mu_torsion f_z [m]. 0.03: half of what the
-            simulated sole holds (friction 1.0 over its 0.20 x 0.10 m, mean distance 0.059 m from
+        mu_torsion: torsional friction, |tau_z| <= mu_torsion f_z [m].
+        mu_torsion_single_support: the torsional friction of the stance foot in a walk's single
+            support (a contact plan with one foot in the wrench distribution) [m]. 0.03: half of what
+            the simulated sole holds (friction 1.0 over its 0.20 x 0.10 m, mean distance 0.059 m from
             the centre, pressed evenly), the same margin as ``mu``. With 0.02 (15 N m at the weight)
             the yaw moment a swing leg's late deceleration asks of the stance foot could not be met:
             the QP left it to the pelvis compliance, the pelvis and torso yawed up to 9 deg in the
             first stride of a 2.7 m walk, and walks with longer or turning steps drove the hip and
             knee drives to their limits and fell (benchmarks/bench_walking.py: all 7 falls of the
             200 walks); with 0.03 the pelvis yawed 0.3 deg and a stance sole turned at most 0.04 deg
-            in a single support (``tests/test_gait.py``).
+            in a single support (``tests/test_gait.py``). Standing keeps ``mu_torsion``: 0.03 there
+            let the soles slide 9 mm under a 32 N s lateral hip push (the survived push fell from 33.2
+            to 31.2 N s, benchmarks/bench_push_limit.py); with two feet down a yaw moment comes from
+            the feet's tangential forces.
         half_length: X, half the sole length along its x axis [m]; |tau_y| <= X f_z.
         half_width: Y, half the sole width along its y axis [m]; |tau_x| <= Y f_z.
         f_min: minimum normal force of a foot in contact [N] (unilaterality with margin). About
@@ -51,7 +56,8 @@ class ContactModel:
     """
 
     mu: float = 0.5
-    mu_torsion: float = 0.03
+    mu_torsion: float = 0.02
+    mu_torsion_single_support: float = 0.03
     half_length: float = 0.10
     half_width: float = 0.05
     f_min: float = 80.0
@@ -61,7 +67,8 @@ class ContactModel:
     touchdown_height: float = 0.02
 
     def __post_init__(self) -> None:
-        for name in ("mu", "mu_torsion", "half_length", "half_width", "f_max", "touchdown_force", "touchdown_height"):
+        for name in ("mu", "mu_torsion", "mu_torsion_single_support", "half_length", "half_width", "f_max",
+                     "touchdown_force", "touchdown_height"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ControllerConfigError(f"ContactModel.{name} must be positive, got {v!r}")
@@ -108,13 +115,15 @@ class BalancingConfig:
             bends, a hip strategy) rather than both giving way alike. 0.01 about y raised the
             survived sagittal push by about 10 %; giving way in roll (about x) made lateral
             pushes fail earlier, hence 1 there (benchmarks/bench_push_limit.py).
-        single_support_moment_weights: the same weights while one foot alone is in the wrench
-            distribution (a walk's single support), each in (0, 1]. There the CoP has only the
+        single_support_moment_weights: the same weights in a walk's single support (a contact plan
+            with one foot in the wrench distribution), each in (0, 1]. There the CoP has only the
             stance sole's 10 cm width laterally, and an outward hip push at mid single support
             put it on the sole's edge for the rest of the step; with roll held (1) the DCM
             error stayed and the robot fell from 6.3 N s (the planned next step is on the other
             side and cannot catch it). 0.01 about x lets the trunk roll (a hip strategy in roll):
-            lateral 10 N s survived, sagittal unchanged (benchmarks/bench_push_limit.py).
+            lateral 10 N s survived, sagittal unchanged (benchmarks/bench_push_limit.py). Standing
+            keeps ``soften_moment_weights``: there, with one foot lifted by a 32 N s lateral push,
+            giving way in roll tipped the other sole 8 mm.
         dynamic_projector: use the dynamically consistent null-space projector (else the static one).
         max_hand_force: clamp of the hand compliance force (safety) [N].
         foot_stiffness, foot_damping, foot_rot_stiffness, foot_rot_damping: the Cartesian compliance

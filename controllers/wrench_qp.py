@@ -90,18 +90,20 @@ class WrenchSolution:
 
 
 def contact_inequalities(contact: ContactModel, in_contact: np.ndarray, f_min: np.ndarray | None = None,
-                         f_max: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
+                         f_max: np.ndarray | None = None, single_support: bool = False) -> tuple[np.ndarray, ...]:
     """Contact model of eq. (8) for k feet: ``(G, h, x_l, x_u)``, G of shape (10 k, 6 k).
 
     f_min, f_max: per-foot normal force bounds (k,) [N] of the feet in contact (a contact plan's
-    load ramp); None: ``contact.f_min`` and no upper bound.
+    load ramp); None: ``contact.f_min`` and no upper bound. single_support: a walk's single support
+    (the torsion bound is ``contact.mu_torsion_single_support``).
     """
     k = len(in_contact)
     mu = contact.mu / np.sqrt(2.0)  # inner pyramid of the friction cone
     shrink = 1.0 - contact.cop_margin
     row = np.zeros((10, WRENCH))
+    torsion = contact.mu_torsion_single_support if single_support else contact.mu_torsion
     for i, (axis, coef) in enumerate(((0, mu), (1, mu), (3, contact.half_width * shrink),
-                                      (4, contact.half_length * shrink), (5, contact.mu_torsion))):
+                                      (4, contact.half_length * shrink), (5, torsion))):
         row[2 * i, axis], row[2 * i, 2] = 1.0, -coef
         row[2 * i + 1, axis], row[2 * i + 1, 2] = -1.0, -coef
     g = np.zeros((10 * k, WRENCH * k))
@@ -124,7 +126,7 @@ _CACHE: dict = {}  # contact pattern -> constant parts of the QP (they change on
 
 def build_wrench_qp(grasp_map: np.ndarray, rhs: np.ndarray, default: np.ndarray, weights: np.ndarray,
                     contact: ContactModel, in_contact: np.ndarray, f_min: np.ndarray | None = None,
-                    f_max: np.ndarray | None = None) -> WrenchQP:
+                    f_max: np.ndarray | None = None, single_support: bool = False) -> WrenchQP:
     """Builds the QP of eqs. (6)-(8).
 
     Args:
@@ -135,12 +137,13 @@ def build_wrench_qp(grasp_map: np.ndarray, rhs: np.ndarray, default: np.ndarray,
         contact: the foot contact model.
         in_contact: (k,) bool, which feet carry load.
         f_min, f_max: per-foot normal force bounds (k,) [N], see :func:`contact_inequalities`.
+        single_support: a walk's single support, see :func:`contact_inequalities`.
     """
     bounds = tuple(None if b is None else np.asarray(b, dtype=float).tobytes() for b in (f_min, f_max))
-    key = (contact, tuple(bool(c) for c in in_contact), weights.tobytes(), bounds)
+    key = (contact, tuple(bool(c) for c in in_contact), weights.tobytes(), bounds, single_support)
     cached = _CACHE.get(key)
     if cached is None:
-        g, h, x_l, x_u = contact_inequalities(contact, np.asarray(in_contact, dtype=bool), f_min, f_max)
+        g, h, x_l, x_u = contact_inequalities(contact, np.asarray(in_contact, dtype=bool), f_min, f_max, single_support)
         eye = np.eye(len(x_l))
         lo, up = np.isfinite(x_l), np.isfinite(x_u)
         stacked = (np.vstack([g, -eye[lo], eye[up]]), np.concatenate([h, -x_l[lo], x_u[up]]))
@@ -168,8 +171,8 @@ class WrenchSolver:
             (3,) (the force rows have 1). Below 1, a demand that the contacts cannot meet is met in
             its force (the CoM is caught) at the cost of its moment (the trunk rotates: a hip
             strategy).
-        single_support_moment_weights: those weights when the problem has one foot in contact (a
-            walk's single support); None: ``soften_moment_weights``.
+        single_support_moment_weights: those weights for a walk's single support (``solve(...,
+            single_support=True)``); None: ``soften_moment_weights``.
     """
 
     def __init__(self, tol: float = 1e-9, soften_weight: float = 1e4,
@@ -201,12 +204,14 @@ class WrenchSolver:
         s.settings.max_iter = 100
         return s
 
-    def solve(self, qp: WrenchQP, closed_form: bool = True) -> WrenchSolution:
+    def solve(self, qp: WrenchQP, closed_form: bool = True, single_support: bool = False) -> WrenchSolution:
         """Closed form if it meets the inequalities, else piqp, else the softened problem.
 
         Args:
             qp: the problem.
             closed_form: False skips the closed-form try (the caller already found it infeasible).
+            single_support: a walk's single support: a softened problem weights its moment rows by
+                ``single_support_moment_weights``.
         """
         if closed_form:
             x = self._closed_form(qp)
@@ -236,7 +241,7 @@ class WrenchSolver:
         status = self._qp.solve()
         if status == piqp.PIQP_SOLVED:
             return WrenchSolution(np.array(self._qp.result.x), "qp", 0.0)
-        return self._softened(qp)
+        return self._softened(qp, single_support)
 
     def _h_l(self, qp: WrenchQP) -> np.ndarray:
         """The (absent) lower bounds of G x <= h: -inf, one array per length."""
@@ -278,13 +283,12 @@ class WrenchSolver:
             x[free] += winv * (y @ a)
         return x
 
-    def _softened(self, qp: WrenchQP) -> WrenchSolution:
+    def _softened(self, qp: WrenchQP, single_support: bool = False) -> WrenchSolution:
         """Closest feasible distribution: eq. (7) moved into the cost with a large weight,
-        ``min (6) + (A x - b)^T S (A x - b)``, S = soften_weight diag(1, 1, 1, m_x, m_y, m_z) (the
-        single-support weights when one foot alone can carry load: its normal force is not fixed at 0)."""
+        ``min (6) + (A x - b)^T S (A x - b)``, S = soften_weight diag(1, 1, 1, m_x, m_y, m_z) (m: the
+        single-support weights in a walk's single support)."""
         rows = np.full(qp.A.shape[0], self.soften_weight)
-        loaded = int(np.count_nonzero(qp.x_u[2::WRENCH] > 0.0))
-        rows[3:] *= self.single_support_moment_weights if loaded == 1 else self.soften_moment_weights
+        rows[3:] *= self.single_support_moment_weights if single_support else self.soften_moment_weights
         ats = qp.A.T * rows
         p = np.asfortranarray(qp.P + 2.0 * ats @ qp.A)
         c = qp.c - 2.0 * ats @ qp.b

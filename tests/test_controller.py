@@ -22,6 +22,7 @@ from controllers import (
     support_margin,
     support_polygon,
 )
+from controllers.wrench_qp import contact_inequalities
 from toro_envs import constants as C
 from toro_envs.scene import SceneConfig, build_scene
 from toro_envs.stepping import StepScript, single_step
@@ -320,7 +321,7 @@ def _reference_tau(ctrl, state, targets) -> np.ndarray:
             wrenches.append(w)
     sol = WrenchSolver(soften_weight=c.soften_weight, soften_moment_weights=c.soften_moment_weights,
                        single_support_moment_weights=c.single_support_moment_weights).solve(
-        ctrl.wrench_problem(rhs, contacts, bounds))
+        ctrl.wrench_problem(rhs, contacts, bounds), single_support=bounds is not None and int(contacts.sum()) == 1)
     foot_w = sol.x.reshape(-1, 6)
     tau = np.zeros(ctrl.n)
     for i, ji in contact_rows:
@@ -399,24 +400,26 @@ def test_softening_keeps_the_force_and_gives_up_the_moment() -> None:
         BalancingConfig(actuated_joints=("a",), soften_moment_weights=(1.0, 0.0, 1.0))
 
 
-def test_single_support_softening_uses_its_own_moment_weights() -> None:
-    """One foot in contact: an outward roll moment beyond the sole's edge is given up for the force
-    with the single-support weights (roll 0.01), kept like the two-foot weights (roll 1) otherwise;
-    with two feet the two-foot weights apply."""
+def test_a_walks_single_support_has_its_own_torsion_bound_and_softening() -> None:
+    """In a walk's single support (``single_support=True``) the stance foot's torsion bound is
+    ``mu_torsion_single_support`` and an outward roll moment beyond the sole is given up for the
+    force (roll weight 0.01); otherwise the standing bound and weights (roll 1) apply."""
+    cm = ContactModel()
+    for single, torsion in ((False, cm.mu_torsion), (True, cm.mu_torsion_single_support)):
+        g, _, _, _ = contact_inequalities(cm, np.array([True, False]), single_support=single)
+        assert np.isclose(-g[8, 2], torsion) and g[8, 5] == 1.0  # row: tau_z - torsion f_z <= 0
     rng = np.random.default_rng(3)
     one = _random_problem(rng, contacts=(True, False))
     one.b[:] = (0.0, 120.0, 750.0, 60.0, 0.0, 0.0)  # sideways force and roll: the CoP beyond the sole
-    two = _random_problem(rng)
-    two.b[:] = (400.0, 0.0, 750.0, 0.0, 0.0, 0.0)  # more horizontal force than friction gives
-    both = WrenchSolver(soften_moment_weights=(1.0, 0.01, 1.0), single_support_moment_weights=(0.01, 0.01, 1.0))
-    for qp, weights in ((one, (0.01, 0.01, 1.0)), (two, (1.0, 0.01, 1.0))):
-        sol = both.solve(qp)
-        alone = WrenchSolver(soften_moment_weights=weights).solve(qp)
+    solver = WrenchSolver(soften_moment_weights=(1.0, 0.01, 1.0), single_support_moment_weights=(0.01, 0.01, 1.0))
+    for single, weights in ((True, (0.01, 0.01, 1.0)), (False, (1.0, 0.01, 1.0))):
+        sol = solver.solve(one, single_support=single)
+        alone = WrenchSolver(soften_moment_weights=weights).solve(one)
         assert sol.softened and alone.softened
         np.testing.assert_allclose(sol.x, alone.x, atol=1e-6)
-    held = WrenchSolver(soften_moment_weights=(1.0, 0.01, 1.0)).solve(one)
-    residual = {k: np.linalg.norm((one.A @ s.x - one.b)[:3]) for k, s in (("held", held), ("given", both.solve(one)))}
-    assert residual["given"] < residual["held"]
+    force_residual = [np.linalg.norm((one.A @ solver.solve(one, single_support=s).x - one.b)[:3])
+                      for s in (True, False)]
+    assert force_residual[0] < force_residual[1]
     with pytest.raises(ControllerConfigError, match="single_support_moment_weights"):
         BalancingConfig(actuated_joints=("a",), single_support_moment_weights=(0.0, 0.01, 1.0))
 
