@@ -85,3 +85,45 @@ def test_hidden_tag_gives_table_not_found() -> None:
     assert not log.success and log.sightings == 0 and log.attempts == 0
     assert log.failure == "table not found: no tag36h11 tag in the image", log.failure
     env.close()
+
+
+
+def _clutter_start(seed: int, backend: str):
+    """GraspClutter-v0 at ``seed``: the expert's start (the search for the tag) with the ``backend``
+    detector; its context and the true table frame."""
+    from expert.perception.tags import TagDetector
+
+    env = gym.make("TORO/GraspClutter-v0", obs_mode="pointcloud", action_mode="wbc_setpoint", camera_fps=None)
+    try:
+        expert = GraspExpert(env, ExpertConfig(find_table=True))
+        expert.parts = dataclasses.replace(expert.parts, tags=TagDetector(backend))
+        return expert.start(seed), env.unwrapped.table_info()["frame"]
+    finally:
+        env.close()
+
+
+def test_tag_beside_an_object_is_found_by_the_second_detector() -> None:
+    """GraspClutter-v0 seed 402: from the start, an object stands at the tag's outline in the image;
+    pupil finds no tag (the episode failed "table not found"), opencv on the same images does, and
+    the table frame is within 5 mm."""
+    ctx, _ = _clutter_start(402, "pupil")
+    assert ctx.table is None and ctx.log.failure.startswith("table not found")
+    ctx, truth = _clutter_start(402, "pupil+opencv")
+    assert ctx.table is not None, ctx.log.failure
+    assert np.linalg.norm(ctx.table["frame"][:3, 3] - truth[:3, 3]) < 0.005
+
+
+
+def test_partly_hidden_tag_is_not_used(monkeypatch) -> None:
+    """GraspClutter-v0 seed 392: at the search's 9th look a sphere hides a corner of the tag; opencv
+    decodes it, but its quad closes along the sphere. Without the face-up fit's residual check the
+    table frame is taken from it, centimetres off; with it that sighting is rejected (no other look
+    of the search sees the tag whole: "table not found")."""
+    from expert.perception import tags
+
+    ctx, truth = _clutter_start(392, "pupil+opencv")
+    assert ctx.table is None and ctx.log.failure.startswith("table not found"), ctx.log.failure
+    monkeypatch.setattr(tags, "MAX_REPROJECTION_PX", np.inf)
+    ctx, truth = _clutter_start(392, "pupil+opencv")
+    assert ctx.table is not None
+    assert np.linalg.norm(ctx.table["frame"][:3, 3] - truth[:3, 3]) > 0.02

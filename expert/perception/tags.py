@@ -32,7 +32,7 @@ from toro_envs.scene import TableInfo
 from toro_envs.spatial import rot_z
 from toro_envs.tags import TAG_FAMILY, check_tag_id
 
-BACKENDS = ("pupil", "opencv")
+BACKENDS = ("pupil", "opencv", "pupil+opencv")
 #: A detected tag with a corner closer than this to the image border is treated as partly visible
 #: (its quad may be cut by the border) [px].
 BORDER_MARGIN_PX = 2.0
@@ -43,6 +43,16 @@ MIN_DECISION_MARGIN = 20.0
 #: (the flipped solution of a far, oblique tag), not a tilted table [deg]. In benchmarks/bench_tags.py
 #: right poses were at most 6 deg off up to 2.5 m and 7 deg at 4 m; the rejected ones 29 and 60 deg.
 MAX_TAG_TILT_DEG = 15.0
+#: Corner refinement of the ``opencv`` backend. ``CORNER_REFINE_APRILTAG`` lost every tag that
+#: pupil missed in GraspClutter-v0 (0 of 13 images of 8 seeds where an object stands at the tag's
+#: outline in the image); subpixel refinement, as no refinement, found them all.
+OPENCV_CORNER_REFINEMENT = cv2.aruco.CORNER_REFINE_SUBPIX
+#: Largest RMS reprojection error [px] of the black square's corners under the face-up fit
+#: (:func:`face_up_fit`): a larger one means a corner is not the tag's (hidden by an object, the
+#: quad closed along the object's outline), and the pose is rejected rather than used. In
+#: GraspClutter-v0 (seeds 314-447) whole tags fitted to 0.01-0.22 px (table frame within 2.5 mm);
+#: tags with an object at a corner to 0.79 px (5.3 mm off), 1.45 px (55 mm), 1.9 and 2.2 px (10-11 mm).
+MAX_REPROJECTION_PX = 1.0
 #: OpenCV camera frame (x right, y down, z forward) in MuJoCo's camera frame (x right, y up, -z forward).
 _CV_IN_MJ_CAMERA = np.diag([1.0, -1.0, -1.0, 1.0])
 
@@ -112,21 +122,22 @@ class TagDetector:
     """Finds ``tag36h11`` tags in RGB or grey images and estimates their poses.
 
     Args:
-        backend: ``"pupil"`` or ``"opencv"`` (see the module docstring).
+        backend: ``"pupil"``, ``"opencv"`` or ``"pupil+opencv"`` (pupil, then opencv on the same
+            image where pupil does not find the tag; see the module docstring).
         quad_decimate: pupil's image decimation for quad finding; 1.0 (none) keeps small, far tags.
         threads: pupil's worker threads.
     """
 
-    def __init__(self, backend: str = "pupil", quad_decimate: float = 1.0, threads: int = 1) -> None:
+    def __init__(self, backend: str = "pupil+opencv", quad_decimate: float = 1.0, threads: int = 1) -> None:
         if backend not in BACKENDS:
             raise ValueError(f"unknown tag detector backend {backend!r}; valid backends: {', '.join(BACKENDS)}")
         self.backend = backend
-        if backend == "pupil":
+        if "pupil" in backend:
             # pupil_apriltags registers only the first family of a list: give exactly one
             self._pupil = _PupilDetector(families=TAG_FAMILY, nthreads=threads, quad_decimate=quad_decimate)
-        else:
+        if "opencv" in backend:
             params = cv2.aruco.DetectorParameters()
-            params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_APRILTAG
+            params.cornerRefinementMethod = OPENCV_CORNER_REFINEMENT
             family = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11)
             self._aruco = cv2.aruco.ArucoDetector(family, params)
 
@@ -153,7 +164,7 @@ class TagDetector:
         tag_id = check_tag_id(tag_id)
         if not (np.isfinite(tag_size) and tag_size > 0):
             raise ValueError(f"tag_size is the black square's width in metres (> 0), got {tag_size!r}")
-        found = self._pupil_detect(grey) if self.backend == "pupil" else self._cv_detect(grey)
+        found = self._found(grey, tag_id)
         ids = tuple(sorted(d[0] for d in found))
         if not found:
             return TagDetection(False, f"no {TAG_FAMILY} tag in the image")
@@ -175,6 +186,17 @@ class TagDetector:
         if camera_pose is not None:
             pose = np.asarray(camera_pose, dtype=float) @ pose
         return TagDetection(True, "", pose=pose, corners=corners, decision_margin=margin, ids_seen=ids)
+
+    def _found(self, grey: np.ndarray, tag_id: int) -> list[tuple]:
+        """The detections of the backend; ``"pupil+opencv"``: pupil's, and where they lack
+        ``tag_id`` (an object touching the tag's outline in the image, seed 392 of GraspClutter-v0)
+        those of opencv on the same image."""
+        if self.backend == "opencv":
+            return self._cv_detect(grey)
+        found = self._pupil_detect(grey)
+        if self.backend == "pupil" or any(d[0] == tag_id for d in found):
+            return found
+        return self._cv_detect(grey) or found
 
     def _pupil_detect(self, grey: np.ndarray) -> list[tuple]:
         """(id, corners (4, 2) in the order of :func:`square_corners`, decision margin) per detection.
@@ -256,7 +278,10 @@ def locate_table(detector: TagDetector, image: np.ndarray, intrinsics: np.ndarra
     if tilt > MAX_TAG_TILT_DEG:
         return TableLocation(False, f"tag {table.tag_id} measured {tilt:.0f} deg from face up "
                              f"(> {MAX_TAG_TILT_DEG:.0f}): an unreliable pose", None, tag)
-    face_up = fit_face_up(tag.corners, intrinsics, camera_pose, table.tag_size, tag.pose)
+    face_up, rms = face_up_fit(tag.corners, intrinsics, camera_pose, table.tag_size, tag.pose)
+    if rms > MAX_REPROJECTION_PX:
+        return TableLocation(False, f"tag {table.tag_id}'s corners do not fit a face-up square (RMS {rms:.1f} px "
+                             f"> {MAX_REPROJECTION_PX}): partly hidden", None, tag)
     return TableLocation(True, "", table.table_from_tag(face_up), tag)
 
 
@@ -270,6 +295,12 @@ def _face_up(x: np.ndarray) -> np.ndarray:
 
 def fit_face_up(corners: np.ndarray, intrinsics: np.ndarray, camera_pose: np.ndarray, tag_size: float,
                 start: np.ndarray) -> np.ndarray:
+    """The pose of :func:`face_up_fit` (its arguments), without the residual."""
+    return face_up_fit(corners, intrinsics, camera_pose, tag_size, start)[0]
+
+
+def face_up_fit(corners: np.ndarray, intrinsics: np.ndarray, camera_pose: np.ndarray, tag_size: float,
+                start: np.ndarray) -> tuple[np.ndarray, float]:
     """The pose (4, 4, world) of a tag lying face up (z = world up), fitted to its image corners.
 
     Position and heading (4 unknowns, 8 measurements) minimize the reprojection error [px] of the
@@ -283,6 +314,9 @@ def fit_face_up(corners: np.ndarray, intrinsics: np.ndarray, camera_pose: np.nda
         camera_pose: the camera frame (MuJoCo convention) in world, (4, 4).
         tag_size: the black square's width [m].
         start: the pose to start from, (4, 4, world).
+
+    Returns:
+        The pose, and the RMS distance of the fitted corners from the detected ones [px].
     """
     world_in_cv = np.linalg.inv(np.asarray(camera_pose, dtype=float) @ _CV_IN_MJ_CAMERA)
     square = square_corners(tag_size)
@@ -293,4 +327,6 @@ def fit_face_up(corners: np.ndarray, intrinsics: np.ndarray, camera_pose: np.nda
         return (uvw[:, :2] / uvw[:, 2:] - corners).ravel()
 
     x0 = np.array([*start[:3, 3], np.arctan2(start[1, 0], start[0, 0])])
-    return _face_up(least_squares(residual, x0, x_scale=[0.01, 0.01, 0.01, 0.01]).x)
+    fit = least_squares(residual, x0, x_scale=[0.01, 0.01, 0.01, 0.01])
+    corner_errors = np.linalg.norm(fit.fun.reshape(4, 2), axis=1)
+    return _face_up(fit.x), float(np.sqrt(np.mean(corner_errors ** 2)))
