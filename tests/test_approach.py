@@ -130,3 +130,26 @@ def test_search_walks_nearer_where_the_walk_ahead_is_refused() -> None:
     err = np.linalg.inv(env.unwrapped.table_info()["frame"]) @ ctx.table["frame"]
     assert np.linalg.norm(err[:2, 3]) < POS_TOL
     env.close()
+
+
+def test_walk_refused_at_the_goal_is_asked_again_farther_back() -> None:
+    """GraspReposition-v1 seed 0 with the hand 8 cm ahead of its start pose (as the free arm creeps
+    forward over long walks): the walk to the nearest other base is refused for the body's clearance
+    at the goal; ``reposition.relocate`` asks again with the goal moved back (``GOAL_BACK``), the
+    robot walks there, and the base itself counts as refused."""
+    from expert.stages import command, reposition
+    from toro_envs.spatial import se2_to_matrix
+
+    env = gym.make("TORO/GraspReposition-v1", obs_mode="pointcloud", action_mode="wbc_setpoint", camera_fps=None)
+    ctx = GraspExpert(env, ExpertConfig(find_table=False)).start(0)
+    ahead = ctx.readout.pelvis_pose() @ se2_to_matrix(0.08, 0.0, 0.0) @ ctx.home_hand
+    assert command.cartesian(ctx, command.hand_target(ctx), ahead, ctx.home_q, 0.5, grip=0.0)
+    here, bases = ctx.readout.base_se2(), np.asarray(ctx.table["base_candidates"])
+    dist = np.linalg.norm(bases[:, :2] - here[:2], axis=1)
+    base = bases[np.argsort(dist)[1]]
+    assert reposition.relocate(ctx, base)
+    assert ctx.info["relocation"] == "done", ctx.info.get("relocation_refusal")
+    back = np.linalg.inv(se2_to_matrix(*base)) @ se2_to_matrix(*ctx.readout.base_se2())
+    assert -max(reposition.GOAL_BACK) - 0.02 < back[0, 3] < -min(reposition.GOAL_BACK) + 0.02
+    assert reposition.refused(ctx, base)
+    env.close()
