@@ -11,12 +11,16 @@ forward), converted here and nowhere else. Tag frame: :mod:`toro_envs.tags`. Int
 :func:`toro_envs.sensors.camera_intrinsics` from a MuJoCo camera's ``fovy`` and the image size.
 
 Two detectors are wrapped: ``"pupil"`` (``pupil_apriltags``, the AprilTag 3 library) and
-``"opencv"`` (``cv2.aruco`` with the AprilTag dictionary and AprilTag corner refinement); both
+``"opencv"`` (``cv2.aruco`` with the AprilTag dictionary and subpixel corner refinement); both
 give the tag's corners, and the pose comes from them in one way: ``cv2.solvePnP`` with
-``SOLVEPNP_IPPE_SQUARE``, then :func:`fit_face_up` for a table's tag. ``benchmarks/bench_tags.py`` compares them on the
-same rendered images (640 x 480, 0.8-4 m, up to 60 deg off the normal): the default, ``pupil``,
-found the tag in 120 of 120 views (opencv 113), with position errors at 1.5 m of at most 2.0 mm
-(opencv 5.6 mm), in less time per image (median 79 vs 121 ms on a loaded machine).
+``SOLVEPNP_IPPE_SQUARE``, then :func:`fit_face_up` for a table's tag. ``benchmarks/bench_tags.py``
+compares them on the same rendered images (640 x 480, 0.8-4 m, up to 60 deg off the normal): pupil
+found the tag in 120 of 120 views with position errors at 1.5 m of at most 2.0 mm (opencv 118,
+11.4 mm). The expert's default, ``"pupil+opencv"``, is pupil, and opencv on the same image where
+pupil misses the tag: an object standing at the tag's outline in the image merges with its black
+square in pupil's segmentation (GraspClutter-v0), where opencv's contours still close around it;
+its pose is used for near tags only (:data:`FALLBACK_MAX_DISTANCE`), and a quad closed along an
+object (a corner hidden) is rejected by its residual (:data:`MAX_REPROJECTION_PX`).
 """
 
 from __future__ import annotations
@@ -45,8 +49,15 @@ MIN_DECISION_MARGIN = 20.0
 MAX_TAG_TILT_DEG = 15.0
 #: Corner refinement of the ``opencv`` backend. ``CORNER_REFINE_APRILTAG`` lost every tag that
 #: pupil missed in GraspClutter-v0 (0 of 13 images of 8 seeds where an object stands at the tag's
-#: outline in the image); subpixel refinement, as no refinement, found them all.
+#: outline in the image); subpixel refinement found them all, and is the most accurate of the
+#: others (table frame at 1.5 m, 6 views: median 6.6 mm; none 23 mm, contour 26 mm; AprilTag's 0.3 mm).
 OPENCV_CORNER_REFINEMENT = cv2.aruco.CORNER_REFINE_SUBPIX
+#: The fallback's (opencv's, where pupil misses the tag) pose is used only for a tag this near [m]:
+#: its corners are biased by the subpixel refinement, the table frame's error growing with the
+#: distance (``benchmarks/bench_tags.py``, 30 views each: median / max 1.6 / 3.5 mm at 0.8 m,
+#: 6.5 / 11.4 mm at 1.5 m, 27 / 49 mm at 2.5 m; pupil's 0.4 / 2.0 mm at 1.5 m). The clutter's
+#: failed looks were 0.8-1.2 m from the tag.
+FALLBACK_MAX_DISTANCE = 1.2
 #: Largest RMS reprojection error [px] of the black square's corners under the face-up fit
 #: (:func:`face_up_fit`): a larger one means a corner is not the tag's (hidden by an object, the
 #: quad closed along the object's outline), and the pose is rejected rather than used. In
@@ -164,7 +175,7 @@ class TagDetector:
         tag_id = check_tag_id(tag_id)
         if not (np.isfinite(tag_size) and tag_size > 0):
             raise ValueError(f"tag_size is the black square's width in metres (> 0), got {tag_size!r}")
-        found = self._found(grey, tag_id)
+        found, fallback = self._found(grey, tag_id)
         ids = tuple(sorted(d[0] for d in found))
         if not found:
             return TagDetection(False, f"no {TAG_FAMILY} tag in the image")
@@ -182,21 +193,25 @@ class TagDetector:
         pose_cv = _square_pose(corners, k, tag_size)
         if pose_cv is None:
             return TagDetection(False, f"tag {tag_id}: no pose fits its corners", ids_seen=ids)
+        if fallback and np.linalg.norm(pose_cv[:3, 3]) > FALLBACK_MAX_DISTANCE:
+            return TagDetection(False, f"tag {tag_id} found only by opencv, {np.linalg.norm(pose_cv[:3, 3]):.1f} m "
+                                f"away (its pose is used up to {FALLBACK_MAX_DISTANCE} m)", ids_seen=ids)
         pose = _CV_IN_MJ_CAMERA @ pose_cv
         if camera_pose is not None:
             pose = np.asarray(camera_pose, dtype=float) @ pose
         return TagDetection(True, "", pose=pose, corners=corners, decision_margin=margin, ids_seen=ids)
 
-    def _found(self, grey: np.ndarray, tag_id: int) -> list[tuple]:
-        """The detections of the backend; ``"pupil+opencv"``: pupil's, and where they lack
-        ``tag_id`` (an object touching the tag's outline in the image, seed 392 of GraspClutter-v0)
-        those of opencv on the same image."""
+    def _found(self, grey: np.ndarray, tag_id: int) -> tuple[list[tuple], bool]:
+        """The detections of the backend, and whether they are the fallback's: ``"pupil+opencv"``
+        gives pupil's, and where they lack ``tag_id`` (an object at the tag's outline in the image,
+        GraspClutter-v0 seed 402) those of opencv on the same image."""
         if self.backend == "opencv":
-            return self._cv_detect(grey)
+            return self._cv_detect(grey), False
         found = self._pupil_detect(grey)
         if self.backend == "pupil" or any(d[0] == tag_id for d in found):
-            return found
-        return self._cv_detect(grey) or found
+            return found, False
+        other = self._cv_detect(grey)
+        return (other, True) if other else (found, False)
 
     def _pupil_detect(self, grey: np.ndarray) -> list[tuple]:
         """(id, corners (4, 2) in the order of :func:`square_corners`, decision margin) per detection.
