@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from expert.context import EpisodeContext
-from expert.perception.tags import TableLocation, locate_table
+from expert.perception.tags import TableLocation, locate_table, square_corners
 from expert.stages import command
 from expert.stages.perceive import work_point
 from toro_envs import constants as C
@@ -47,6 +47,9 @@ SCAN_HEIGHT = 0.9
 NECK_STILL = 2e-3
 #: ... or after this many env steps.
 NECK_SETTLE_STEPS = 40
+#: A perceived object hides the tag from a camera where the line of sight to a corner of the tag's
+#: black square passes within the object's bounding sphere grown by this [m].
+SIGHT_MARGIN = 0.01
 
 
 @dataclass
@@ -164,3 +167,34 @@ def localize(ctx: EpisodeContext, gazes: list[np.ndarray | None] | None = None) 
     ctx.log.localize_s += time.perf_counter() - t0
     ctx.log.failure = "table not found: " + reasons.most_common(1)[0][0]
     return False
+
+
+def tag_hidden_from(ctx: EpisodeContext, base: np.ndarray) -> bool:
+    """Whether an object that perception found (``ctx.scene``) would hide the tag from the head
+    camera with the robot at ``base`` (x, y, yaw), as the last sighting and the odometry put the
+    tag: a line of sight from the camera (where it is now relative to the pelvis) to a corner of the
+    black square passes within an object's bounding sphere (:data:`SIGHT_MARGIN`). False where
+    nothing is known yet. (GraspClutter-v0: after a relocation the tag was hidden behind a
+    neighbour at 6 of 17 seeds, the episode then "table not found".)"""
+    predicted = predicted_table(ctx)
+    if predicted is None or ctx.scene is None or not ctx.scene.objects:
+        return False
+    stored = ctx.table_estimate.stored
+    tag = predicted["frame"] @ stored.marker_in_table
+    corners = square_corners(stored.tag_size) @ tag[:3, :3].T + tag[:3, 3]
+    r = ctx.readout
+    planar = se2_to_matrix(*r.base_se2())
+    camera_in_base = (np.linalg.inv(planar) @ r.camera_pose())[:3, 3]
+    camera = (se2_to_matrix(*base) @ np.append(camera_in_base, 1.0))[:3]
+    for obj in ctx.scene.objects:
+        reach = obj.bounding_sphere_diameter / 2 + SIGHT_MARGIN
+        if np.any(_segment_distance(camera, corners, obj.center) < reach):
+            return True
+    return False
+
+
+def _segment_distance(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Distance of point ``p`` (3,) from the segments from ``a`` (3,) to each of ``b`` (N, 3), (N,)."""
+    ab = b - a
+    u = np.clip((p - a) @ ab.T / np.einsum("ij,ij->i", ab, ab), 0.0, 1.0)
+    return np.linalg.norm(a + u[:, None] * ab - p, axis=1)

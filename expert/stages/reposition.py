@@ -13,7 +13,7 @@ from expert.config import BASELINES
 from expert.context import EpisodeContext
 from expert.grasps import GraspSet
 from expert.selection import Selection
-from expert.stages import command
+from expert.stages import command, localize
 from expert.stages.perceive import work_point
 from toro_envs.spatial import matrix_to_se2, se2_to_matrix
 
@@ -37,7 +37,9 @@ def choose_base(ctx: EpisodeContext, grasps: GraspSet, selection: Selection,
                 rule: str | None = None) -> np.ndarray | None:
     """The candidate base of the table to go to, (x, y, yaw) world, by Algorithm 1 or a baseline's
     rule (``rule``, one of :data:`~expert.config.BASELINES` but ``"no_reposition"``; None: the
-    configured one); None when no base other than the current one has a reachable grasp."""
+    configured one); None when no base other than the current one has a reachable grasp. Of the
+    bases with reachable grasps the best from which no perceived object hides the table's tag
+    (:func:`expert.stages.localize.tag_hidden_from`) is chosen, else the best."""
     cfg, cmap = ctx.config, ctx.parts.cmap
     rule = cfg.baseline if rule is None else rule
     if rule not in BASELINES or rule == "no_reposition":
@@ -58,12 +60,11 @@ def choose_base(ctx: EpisodeContext, grasps: GraspSet, selection: Selection,
         d = rank_bases(cmap, free, hips, cube=cube)
     ctx.log.rank_bases_s += time.perf_counter() - t0
     here = ctx.readout.base_se2()
-    for j in np.argsort(-d):  # the best frame that is not where the robot already stands
-        if d[j] <= 0:
-            return None
-        if not same_base(cands[j], here) and not refused(ctx, cands[j]):
-            return cands[j]
-    return None
+    # the best frames that are not where the robot already stands; of them the best one from which
+    # no perceived object hides the table's tag (it is looked for again there), else the best
+    order = [j for j in np.argsort(-d) if d[j] > 0 and not same_base(cands[j], here) and not refused(ctx, cands[j])]
+    seen = [j for j in order if not localize.tag_hidden_from(ctx, cands[j])]
+    return cands[(seen or order)[0]] if order else None
 
 
 def uncertainty_cube(ctx: EpisodeContext) -> float:
