@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from expert.context import EpisodeContext
-from expert.perception.tags import TableLocation, locate_table, square_corners
+from expert.perception.tags import TableLocation, locate_table
 from expert.stages import command
 from expert.stages.perceive import work_point
 from toro_envs import constants as C
@@ -47,9 +47,15 @@ SCAN_HEIGHT = 0.9
 NECK_STILL = 2e-3
 #: ... or after this many env steps.
 NECK_SETTLE_STEPS = 40
-#: A perceived object hides the tag from a camera where the line of sight to a corner of the tag's
-#: black square passes within the object's bounding sphere grown by this [m].
+#: A perceived object hides the tag from a camera where a line of sight to the tag's black square
+#: passes within this of the object's fitted shape [m] ...
 SIGHT_MARGIN = 0.01
+#: ... sampled along the line of sight this often [m] ...
+SIGHT_STEP = 0.005
+#: ... to each point of a grid of this many points a side over the black square (its edges and
+#: data cells: the detector needs them all; GraspClutter-v0 seed 362: a bottle hid the middle of
+#: the square's near side, the lines of sight to its corners passed beside it).
+SIGHT_GRID = 5
 
 
 @dataclass
@@ -172,29 +178,36 @@ def localize(ctx: EpisodeContext, gazes: list[np.ndarray | None] | None = None) 
 def tag_hidden_from(ctx: EpisodeContext, base: np.ndarray) -> bool:
     """Whether an object that perception found (``ctx.scene``) would hide the tag from the head
     camera with the robot at ``base`` (x, y, yaw), as the last sighting and the odometry put the
-    tag: a line of sight from the camera (where it is now relative to the pelvis) to a corner of the
-    black square passes within an object's bounding sphere (:data:`SIGHT_MARGIN`). False where
-    nothing is known yet. (GraspClutter-v0: after a relocation the tag was hidden behind a
-    neighbour at 6 of 17 seeds, the episode then "table not found".)"""
+    tag: a line of sight from the camera (where it is now relative to the pelvis) to a point of the
+    black square (:data:`SIGHT_GRID`) passes within :data:`SIGHT_MARGIN` of an object's fitted
+    shape, extended down to the top (sampled every :data:`SIGHT_STEP`). False where nothing is
+    known yet. (GraspClutter-v0: after a relocation the tag was hidden behind a neighbour at 11 of
+    17 "table not found" seeds of ``benchmarks/results/grasp_weights_e2e/paper``.)"""
     predicted = predicted_table(ctx)
     if predicted is None or ctx.scene is None or not ctx.scene.objects:
         return False
     stored = ctx.table_estimate.stored
     tag = predicted["frame"] @ stored.marker_in_table
-    corners = square_corners(stored.tag_size) @ tag[:3, :3].T + tag[:3, 3]
+    g = np.linspace(-0.5, 0.5, SIGHT_GRID) * stored.tag_size
+    square = np.stack([*np.meshgrid(g, g), np.zeros((SIGHT_GRID, SIGHT_GRID))], axis=-1).reshape(-1, 3)
+    points = square @ tag[:3, :3].T + tag[:3, 3]
     r = ctx.readout
-    planar = se2_to_matrix(*r.base_se2())
-    camera_in_base = (np.linalg.inv(planar) @ r.camera_pose())[:3, 3]
+    camera_in_base = (np.linalg.inv(se2_to_matrix(*r.base_se2())) @ r.camera_pose())[:3, 3]
     camera = (se2_to_matrix(*base) @ np.append(camera_in_base, 1.0))[:3]
-    for obj in ctx.scene.objects:
-        reach = obj.bounding_sphere_diameter / 2 + SIGHT_MARGIN
-        if np.any(_segment_distance(camera, corners, obj.center) < reach):
-            return True
-    return False
+    n = int(np.ceil(np.max(np.linalg.norm(points - camera, axis=1)) / SIGHT_STEP)) + 1
+    u = np.linspace(0.0, 1.0, n)[:, None, None]
+    sight = (camera + u * (points - camera)).reshape(-1, 3)
+    return any(np.any(obj.signed_distance(_down_to_top(sight, obj, predicted["height"])) < SIGHT_MARGIN)
+               for obj in ctx.scene.objects)
 
 
-def _segment_distance(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Distance of point ``p`` (3,) from the segments from ``a`` (3,) to each of ``b`` (N, 3), (N,)."""
-    ab = b - a
-    u = np.clip((p - a) @ ab.T / np.einsum("ij,ij->i", ab, ab), 0.0, 1.0)
-    return np.linalg.norm(a + u[:, None] * ab - p, axis=1)
+def _down_to_top(points: np.ndarray, obj, top: float) -> np.ndarray:
+    """``points`` (N, 3) with those between the table top (height ``top``) and the bottom of the
+    object's fitted shape moved up to its bottom: the object stands on the top, and a shape fitted
+    to the part of it that the camera saw may end above it."""
+    half_z = 0.5 * float(np.abs(obj.pose[2, :3]) @ obj.extents)
+    bottom = obj.pose[2, 3] - half_z
+    out = points.copy()
+    below = (out[:, 2] > top) & (out[:, 2] < bottom)
+    out[below, 2] = bottom
+    return out
