@@ -127,3 +127,28 @@ def test_partly_hidden_tag_is_not_used(monkeypatch) -> None:
     ctx, truth = _clutter_start(392, "pupil+opencv")
     assert ctx.table is not None
     assert np.linalg.norm(ctx.table["frame"][:3, 3] - truth[:3, 3]) > 0.02
+
+
+def test_tag_hidden_from_a_base_behind_a_perceived_object() -> None:
+    """GraspClutter-v0 seed 362: seen from the start, a bottle (cylinder 0.20 m tall) stands 0.15 m
+    from the tag toward the base at the table's other side (y = +0.65 m); from there the bottle
+    hides the tag (the episode failed "table not found" there), from the bases at the table's end
+    x = -0.55 m it does not."""
+    from expert.stages import localize, perceive
+
+    env = gym.make("TORO/GraspClutter-v0", obs_mode="pointcloud", action_mode="wbc_setpoint", camera_fps=None)
+    try:
+        ctx = GraspExpert(env, ExpertConfig(find_table=True)).start(362)
+        assert ctx.table is not None, ctx.log.failure
+        ctx.target, ctx.scene = perceive.perceive(ctx)
+        assert ctx.scene is not None and any(o.kind == "cylinder" for o in ctx.scene.objects)
+        bases = np.asarray(ctx.table["base_candidates"])
+        here = ctx.readout.base_se2()
+        far = bases[np.argmax(np.linalg.norm(bases[:, :2] - here[:2], axis=1))]  # across the table
+        assert localize.tag_hidden_from(ctx, far)
+        ends = bases[bases[:, 0] - ctx.table["frame"][0, 3] < -0.4]
+        assert len(ends) and not any(localize.tag_hidden_from(ctx, b) for b in ends)
+        ctx.scene = None  # nothing perceived: nothing known to hide it
+        assert not localize.tag_hidden_from(ctx, far)
+    finally:
+        env.close()
