@@ -1,13 +1,14 @@
-"""Benchmark of the tables' AprilTag: detection rate, pose error and time, two detectors side by side.
+"""Benchmark of the tables' AprilTag: detection rate, pose error and time, the detectors side by side.
 
 The real scenes (``rect_table``, ``round_table`` at their default height, the robot standing
 beside them, the scene's light) are rendered by the robot's head camera ``head_rgbd`` at the
 Xtion's RGB resolution (640 x 480, MuJoCo's fovy of that camera), the camera placed by
 ``toro_envs.sensors.place_camera`` at ``distance`` from the tag centre and ``angle`` off the tag's
 normal, on the side of the table away from the robot (azimuth within +-60 deg), rolled by up to
-+-15 deg and aimed up to half the field of view beside the tag (seeded). Each image goes to both
++-15 deg and aimed up to half the field of view beside the tag (seeded). Each image goes to the
 detectors of ``expert.perception.tags`` (``pupil``: pupil_apriltags; ``opencv``: cv2.aruco with
-AprilTag corner refinement and IPPE pose), then ``locate_table`` gives the table frame in world
+subpixel corner refinement; ``pupil+opencv``, the expert's: opencv only where pupil misses the tag;
+all with IPPE pose), then ``locate_table`` gives the table frame in world
 with the true camera pose (``TableInfo.table_from_tag`` of the detection, as ``locate_table`` does).
 
 Measured per view and detector: found or not (and whether the tag was seen at all, before
