@@ -160,7 +160,7 @@ def measure_walking(model: mujoco.MjModel, steps: int) -> dict:
         wbc.step(tick.targets)
         wall += time.perf_counter() - w0
         cpu += time.process_time() - c0
-        m = _last_method(ctrl)
+        m = ctrl.last_method  # not ctrl.last: code that reads it in its tick would then find it assembled, for free
         methods[m] = methods.get(m, 0) + 1
         n += 1
         if n == steps:
@@ -172,14 +172,6 @@ def measure_walking(model: mujoco.MjModel, steps: int) -> dict:
     out = _summary(rows)
     out.update(blocks=len(rows["bare_wall"]), steps=steps, qp_method_counts=methods)
     return out
-
-
-def _last_method(ctrl) -> str:
-    """The wrench-distribution path of the controller's last tick, read without ``controller.last``: the
-    walk reads ``last`` in its next tick (in code before its ``last_com``), and would find it assembled
-    by the benchmark, for free."""
-    solution = ctrl._tick[3]
-    return "closed_form" if solution is None else solution.method
 
 
 def measure_dcm_walk(steps: int, forward: float = 1.0) -> dict:
@@ -213,7 +205,7 @@ def measure_dcm_walk(steps: int, forward: float = 1.0) -> dict:
         c2 = time.process_time()
         mujoco.mj_step(model, d)
         acc += (time.perf_counter() - w0, time.process_time() - c0, c1 - c0, c2 - c1)
-        m = _last_method(wbc.controller)
+        m = wbc.controller.last_method  # not ctrl.last (as above)
         methods[m] = methods.get(m, 0) + 1
         apply_by_method.setdefault(m, []).append(c2 - c1)
         n += 1

@@ -200,7 +200,9 @@ class ControllerInfo:
         com: CoM position (3,) [m]; com_vel: (3,) [m/s].
         f_c: CoM compliance wrench (6,); f_int: hand compliance wrenches (h, 6).
         foot_wrenches: sole-frame foot wrenches (k, 6) from the QP.
-        qp: the wrench-distribution problem of this tick (:attr:`qp`); solution: its solution.
+        qp: the wrench-distribution problem of this tick (a property); solution: its solution.
+        qp_source: that problem, or a function without arguments that builds it (from copies of its
+            tick's buffers; :attr:`qp` calls it once, on first access, and keeps the result).
         tau_unclipped: torques before the drive limits (n,); saturated: whether any was clipped.
         in_qp: (k,) bool, the feet in the wrench distribution this tick.
     """
@@ -394,7 +396,7 @@ class BalancingController:
             return build_wrench_qp(grasp, rhs, default, self.qp_weights, self.config.contact, contacts)
         scale = np.where(contacts, bounds[1][contacts].max() / bounds[1], 1.0) if contacts.any() else np.ones(k)
         return build_wrench_qp(grasp, rhs, default, self.qp_weights * np.repeat(scale, WRENCH), self.config.contact,
-                               contacts, *bounds, single_support=n_contact == 1 and bool(contacts.any()))
+                               contacts, *bounds, single_support=_single_support(contacts, bounded=True))
 
     # --- step 5: torques ----------------------------------------------------------------------
     def project_null(self, jac: np.ndarray, tau0: np.ndarray) -> np.ndarray:
@@ -495,7 +497,7 @@ class BalancingController:
         k, cm, wk = self._k, self.config.contact, self._views
         if len(feet) != k:
             raise ValueError(f"targets.feet must hold {k} FootTarget(s), one per config.feet, got {len(feet)}")
-        for f in feet:
+        for f in feet:  # all(f.swing ...) without a generator: this runs every tick
             if not f.swing:
                 break
         else:
@@ -643,6 +645,15 @@ class BalancingController:
         return None if self._tick is None else self._tick[4].copy()
 
     @property
+    def last_method(self) -> str | None:
+        """``last.solution.method`` of the last :meth:`compute` (``"closed_form"``, ``"qp"`` or
+        ``"softened"``) without assembling :attr:`last`; None before the first."""
+        if self._tick is None:
+            return None
+        solution = self._tick[3]
+        return "closed_form" if solution is None else solution.method
+
+    @property
     def last(self) -> ControllerInfo | None:
         """Diagnostics of the last :meth:`compute` (copies; None before the first)."""
         if self._tick is None:
@@ -679,7 +690,7 @@ class BalancingController:
             k, m = self._k, WRENCH * self._k
             n_contact = max(int(np.count_nonzero(contacts)), 1)
             f_max = np.full(k, self.config.contact.f_max) if bounded else None
-            single = bounded and int(np.count_nonzero(contacts)) == 1  # a walk's single support
+            single = _single_support(contacts, bounded)
             qp0 = build_wrench_qp(np.zeros((6, m)), np.zeros(6), np.zeros(m), self.qp_weights, self.config.contact,
                                   contacts, f_max=f_max, single_support=single)
             # F_def: each foot in contact carries m g / n_contact as a pure normal force, which in
@@ -720,6 +731,14 @@ class BalancingController:
             stacked = (pat[3:, :m].copy(), pat[3:, m].copy())  # pat is rewritten every tick
         return WrenchQP(P=p, c=-2.0 * weights * default, A=grasp.copy(), b=rhs.copy(), G=qp0.G, h=qp0.h,
                         x_l=x_l, x_u=x_u, default=default, weights=weights, stacked=stacked)
+
+
+def _single_support(contacts: np.ndarray, bounded: bool) -> bool:
+    """Whether a tick is a walk's single support: under a contact plan (``bounded``) with exactly one
+    foot in the wrench distribution (``contacts`` (k,) bool). There the stance foot's torsion bound is
+    :attr:`ContactModel.mu_torsion_single_support` and a softened problem weights its moment rows by
+    :attr:`BalancingConfig.single_support_moment_weights`."""
+    return bounded and int(np.count_nonzero(contacts)) == 1
 
 
 def _spring_damper(pose: pin.SE3, twist: np.ndarray, target: np.ndarray, target_twist: np.ndarray,

@@ -567,6 +567,54 @@ def test_com_acceleration_feedforward_enters_the_demand(floor_model: mujoco.MjMo
     np.testing.assert_allclose(ctrl.last.qp.b - b0, np.r_[ctrl.mass * acc, 0, 0, 0], atol=1e-9)
 
 
+_QP_FIELDS = ("P", "c", "A", "b", "x_l", "x_u", "default", "weights")
+
+
+def _late_read_run(model: mujoco.MjModel, read_at_once: bool) -> tuple[list, list]:
+    """Ticks under contact plans (random loads and CoM accelerations, single and double support)
+    and without one; each tick's wrench QP arrays, read at once or after the last tick, and each
+    tick's ``last_method``."""
+    wbc, hold = _standing(model)
+    ctrl, state = wbc.controller, wbc.state()
+    state.foot_forces = np.full(2, 400.0)
+    rng = np.random.default_rng(11)
+    infos, methods = [], []
+    for trial in range(12):
+        loads = rng.uniform(0.05, 1.0, 2)
+        feet = None if trial % 4 == 3 else (FootTarget(swing=trial % 4 == 1, load=float(loads[0])),
+                                           FootTarget(load=float(loads[1])))
+        ctrl.compute(state, replace(hold, com_acc=rng.normal(0.0, 1.0, 3), feet=feet))
+        info = ctrl.last
+        com, com_vel = ctrl.last_com
+        np.testing.assert_array_equal(com, info.com)
+        np.testing.assert_array_equal(com_vel, info.com_vel)
+        np.testing.assert_array_equal(ctrl.last_in_qp, info.in_qp)
+        assert ctrl.last_method == info.solution.method
+        methods.append(ctrl.last_method)
+        infos.append(info)
+        if read_at_once:
+            infos[-1] = _qp_arrays(info.qp)
+    return [i if read_at_once else _qp_arrays(i.qp) for i in infos], methods
+
+
+def _qp_arrays(qp) -> list[np.ndarray]:
+    return [np.array(getattr(qp, f)) for f in _QP_FIELDS] + [np.array(a) for a in qp.stacked]
+
+
+def test_last_read_after_later_ticks_is_its_own_tick(floor_model: mujoco.MjModel) -> None:
+    """``last_com``, ``last_in_qp`` and ``last_method`` equal :attr:`last`'s fields; ``last.qp`` (built on
+    first access from copies of its tick's buffers) read after eleven more ticks is the problem of its
+    own tick, the same as read at once: closed-form, QP and plan-free ticks."""
+    at_once, methods = _late_read_run(floor_model, read_at_once=True)
+    late, methods_late = _late_read_run(floor_model, read_at_once=False)
+    assert methods == methods_late
+    assert "closed_form" in methods and {"qp", "softened"} & set(methods)
+    for tick, (a, b) in enumerate(zip(at_once, late, strict=True)):
+        for name, x, y in zip(_QP_FIELDS + ("G stacked", "h stacked"), a, b, strict=True):
+            np.testing.assert_array_equal(x, y, err_msg=f"tick {tick}: {name}")
+    assert any(not np.array_equal(a[3], at_once[0][3]) for a in at_once[1:])  # the ticks' problems differ
+
+
 def test_bad_plans_raise(floor_model: mujoco.MjModel) -> None:
     wbc, hold = _standing(floor_model)
     ctrl, state = wbc.controller, wbc.state()
