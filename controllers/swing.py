@@ -153,8 +153,9 @@ class SwingTrajectory:
         twist[5] = d[2] * ds * rate
 
     def params(self) -> np.ndarray:
-        """The swing as the compiled evaluation's row (:data:`SWING_PARAMS` floats): start (3), the
-        wrapped change start -> end (3), t0, duration, height, floor_z, sink."""
+        """The swing as the compiled evaluation's row (:data:`SWING_PARAMS` floats): start (x, y, yaw)
+        [m, m, rad], the wrapped change start -> end (3) [m, m, rad], t0 and duration [s], height,
+        floor_z and sink [m]."""
         return np.array([*self.start, *self._delta, self.t0, self.duration, self.height, self.floor_z, self.sink])
 
     def footprint(self, size=SOLE_SIZE, samples: int = SWING_FOOTPRINT_SAMPLES) -> np.ndarray:
@@ -194,7 +195,8 @@ def swing_into(p: np.ndarray, t: float, pose: np.ndarray, twist: np.ndarray) -> 
 
 @njit(cache=True, nogil=True)
 def load_share_of(vx: float, vy: float, ax: float, ay: float, bx: float, by: float) -> float:
-    """:func:`load_share` compiled (floats: the VRP, then the centres of feet a and b; the feet apart)."""
+    """:func:`load_share` compiled: foot b's share in [0, 1] from the VRP (vx, vy) and the sole centres of
+    feet a (ax, ay) and b (bx, by) [m], floats (the caller checks that the centres are apart)."""
     abx, aby = bx - ax, by - ay
     share = ((vx - ax) * abx + (vy - ay) * aby) / (abx * abx + aby * aby)
     return min(max(share, 0.0), 1.0)

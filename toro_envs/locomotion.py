@@ -218,8 +218,9 @@ def _walk_frame_into(foot_poses: np.ndarray, foot_twists: np.ndarray, yaw0: floa
                      hands_rel: np.ndarray, base_rot: np.ndarray, base_omega: np.ndarray, hands: np.ndarray) -> None:
     """The walking frame's part of a walk's tick, compiled (:meth:`Walk.before_substep`; the reference
     forms are :meth:`Walk._plan_yaw`, :meth:`Walk._frame_matrix`, :func:`toro_envs.spatial.rot_z`; tests
-    compare them): from the planned sole poses (2, 4, 4) and twists (2, 6), the pelvis orientation
-    ``rot_z(yaw - yaw0) rot0`` into base_rot (3, 3), its yaw rate (the feet's mean) into base_omega[2],
+    compare them): from the planned sole poses (2, 4, 4) [m] and twists (2, 6) [m/s, rad/s], the pelvis
+    orientation ``rot_z(yaw - yaw0) rot0`` (yaw0 [rad], rot0 (3, 3)) into base_rot (3, 3), its yaw rate
+    (the feet's mean) [rad/s] into base_omega[2] (the rest of base_omega left as it is),
     and each hand's target (frame @ hands_rel[j]) into hands (h, 4, 4), for the plan yaw and frame."""
     a = math.atan2(foot_poses[0, 1, 0], foot_poses[0, 0, 0])
     b = math.atan2(foot_poses[1, 1, 0], foot_poses[1, 0, 0])
@@ -588,12 +589,11 @@ class Walk:
         a, b = (np.arctan2(p[1, 0], p[0, 0]) for p in s.foot_poses)
         return float(a + 0.5 * np.arctan2(np.sin(b - a), np.cos(b - a)))
 
-    def _frame_matrix(self, yaw: float | None = None) -> np.ndarray:
-        """The walking frame (4, 4) now: midway between the planned feet, turned by their mean yaw
-        (``yaw``: :meth:`_plan_yaw` of the sample, if known)."""
+    def _frame_matrix(self) -> np.ndarray:
+        """The walking frame (4, 4) now: midway between the planned feet, turned by their mean yaw."""
         s = self._sample
         mid = 0.5 * (s.foot_poses[0, :3, 3] + s.foot_poses[1, :3, 3])
-        return se2_to_matrix(mid[0], mid[1], self._plan_yaw(s) if yaw is None else yaw)
+        return se2_to_matrix(mid[0], mid[1], self._plan_yaw(s))
 
     def before_substep(self, env: ToroEnv) -> None:
         """Samples the plan and sets the controller's targets for this physics step.
