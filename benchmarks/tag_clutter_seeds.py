@@ -60,7 +60,9 @@ def main(argv: list[str] | None = None) -> None:
     runner.close()
     counts = Counter(r["after"] for r in rows)
     print(f"\n{len(rows)} seeds: " + ", ".join(f"{n} {k}" for k, n in counts.most_common()))
-    args.out.write_text(json.dumps({"env": env_id, "before": str(args.before.relative_to(ROOT)), "seeds": rows,
+    before = args.before.resolve()
+    before = before.relative_to(ROOT) if before.is_relative_to(ROOT) else before  # a folder outside the repo too
+    args.out.write_text(json.dumps({"env": env_id, "before": str(before), "seeds": rows,
                                     "counts": dict(counts)}, indent=1) + "\n")
     print(f"wrote {args.out}")
 

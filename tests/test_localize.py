@@ -17,6 +17,11 @@ from toro_envs.spatial import matrix_to_se2, se2_to_matrix
 
 #: Tolerance of the localized table frame against the truth [m], [deg] (bench_tags: <= 2 mm at 1.5 m).
 POS_TOL, YAW_TOL_DEG = 0.01, 1.0
+#: The fallback detector's table frame near the tag (GraspClutter-v0 seed 402, 0.8-1.2 m) [m]
+#: (bench_tags: opencv's at most 3.5 mm at 0.8 m).
+FALLBACK_POS_TOL = 0.005
+#: A table frame taken from a partly hidden tag is at least this far off [m] (seed 392: centimetres).
+HIDDEN_TAG_POS_ERROR = 0.02
 #: Timing columns of a log (they differ between runs).
 TIMES = ("perception_s", "planning_s", "rank_bases_s", "localize_s", "wall_s")
 
@@ -87,7 +92,6 @@ def test_hidden_tag_gives_table_not_found() -> None:
     env.close()
 
 
-
 def _clutter_start(seed: int, backend: str):
     """GraspClutter-v0 at ``seed``: the expert's start (the search for the tag) with the ``backend``
     detector; its context and the true table frame."""
@@ -110,8 +114,7 @@ def test_tag_beside_an_object_is_found_by_the_second_detector() -> None:
     assert ctx.table is None and ctx.log.failure.startswith("table not found")
     ctx, truth = _clutter_start(402, "pupil+opencv")
     assert ctx.table is not None, ctx.log.failure
-    assert np.linalg.norm(ctx.table["frame"][:3, 3] - truth[:3, 3]) < 0.005
-
+    assert np.linalg.norm(ctx.table["frame"][:3, 3] - truth[:3, 3]) < FALLBACK_POS_TOL
 
 
 def test_partly_hidden_tag_is_not_used(monkeypatch) -> None:
@@ -126,7 +129,7 @@ def test_partly_hidden_tag_is_not_used(monkeypatch) -> None:
     monkeypatch.setattr(tags, "MAX_REPROJECTION_PX", np.inf)
     ctx, truth = _clutter_start(392, "pupil+opencv")
     assert ctx.table is not None
-    assert np.linalg.norm(ctx.table["frame"][:3, 3] - truth[:3, 3]) > 0.02
+    assert np.linalg.norm(ctx.table["frame"][:3, 3] - truth[:3, 3]) > HIDDEN_TAG_POS_ERROR
 
 
 def test_tag_hidden_from_a_base_behind_a_perceived_object() -> None:

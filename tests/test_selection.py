@@ -122,6 +122,7 @@ def test_cube_from_walk_errors_covers_the_p95_error_and_one_voxel() -> None:
 
 
 def test_best_first_ranks_valid_grasps_and_breaks_ties_by_index() -> None:
+    """Only valid grasps, highest quality first, equal qualities in index order; none valid: empty."""
     valid = np.array([True, False, True, True, True, True])
     quality = np.array([0.5, 0.9, 0.7, 0.5, 0.1, 0.7])
     assert best_first(valid, quality).tolist() == [2, 5, 0, 3, 4]

@@ -13,7 +13,7 @@ forward), converted here and nowhere else. Tag frame: :mod:`toro_envs.tags`. Int
 Two detectors are wrapped: ``"pupil"`` (``pupil_apriltags``, the AprilTag 3 library) and
 ``"opencv"`` (``cv2.aruco`` with the AprilTag dictionary and subpixel corner refinement); both
 give the tag's corners, and the pose comes from them in one way: ``cv2.solvePnP`` with
-``SOLVEPNP_IPPE_SQUARE``, then :func:`fit_face_up` for a table's tag. ``benchmarks/bench_tags.py``
+``SOLVEPNP_IPPE_SQUARE``, then :func:`face_up_fit` for a table's tag. ``benchmarks/bench_tags.py``
 compares them on the same rendered images (640 x 480, 0.8-4 m, up to 60 deg off the normal): pupil
 found the tag in 120 of 120 views with position errors at 1.5 m of at most 2.0 mm (opencv 118,
 11.4 mm). The expert's default, ``"pupil+opencv"``, is pupil, and opencv on the same image where
@@ -281,7 +281,7 @@ def locate_table(detector: TagDetector, image: np.ndarray, intrinsics: np.ndarra
     Returns:
         A :class:`TableLocation`: found with the table frame in world, or not found with the reason.
         Tables stand level and their tags lie face up, so the frame comes from
-        :func:`fit_face_up` (level, z = world up): the tilt is the least well measured part of a
+        :func:`face_up_fit` (level, z = world up): the tilt is the least well measured part of a
         tag's full pose (up to 5.5 deg face on at 1.5 m, ``benchmarks/bench_tags.py``), and
         knowing it also improves the position. A tag whose full pose is more than
         :data:`MAX_TAG_TILT_DEG` from face up gives "not found".
@@ -310,7 +310,8 @@ def _face_up(x: np.ndarray) -> np.ndarray:
 
 def fit_face_up(corners: np.ndarray, intrinsics: np.ndarray, camera_pose: np.ndarray, tag_size: float,
                 start: np.ndarray) -> np.ndarray:
-    """The pose of :func:`face_up_fit` (its arguments), without the residual."""
+    """The pose of :func:`face_up_fit` (its arguments), without the residual (the name the README
+    uses; the code calls :func:`face_up_fit`)."""
     return face_up_fit(corners, intrinsics, camera_pose, tag_size, start)[0]
 
 

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from expert.context import EpisodeContext
+from expert.perception.primitives import Primitive
 from expert.perception.tags import TableLocation, locate_table
 from expert.stages import command
 from expert.stages.perceive import work_point
@@ -177,7 +178,7 @@ def localize(ctx: EpisodeContext, gazes: list[np.ndarray | None] | None = None) 
 
 def tag_hidden_from(ctx: EpisodeContext, base: np.ndarray) -> bool:
     """Whether an object that perception found (``ctx.scene``) would hide the tag from the head
-    camera with the robot at ``base`` (x, y, yaw), as the last sighting and the odometry put the
+    camera with the robot at ``base`` (x, y, yaw) [m, m, rad], as the last sighting and the odometry put the
     tag: a line of sight from the camera (where it is now relative to the pelvis) to a point of the
     black square (:data:`SIGHT_GRID`) passes within :data:`SIGHT_MARGIN` of an object's fitted
     shape, extended down to the top (sampled every :data:`SIGHT_STEP`). False where nothing is
@@ -201,8 +202,8 @@ def tag_hidden_from(ctx: EpisodeContext, base: np.ndarray) -> bool:
                for obj in ctx.scene.objects)
 
 
-def _down_to_top(points: np.ndarray, obj, top: float) -> np.ndarray:
-    """``points`` (N, 3) with those between the table top (height ``top``) and the bottom of the
+def _down_to_top(points: np.ndarray, obj: Primitive, top: float) -> np.ndarray:
+    """``points`` (N, 3) [m] with those between the table top (height ``top`` [m]) and the bottom of the
     object's fitted shape moved up to its bottom: the object stands on the top, and a shape fitted
     to the part of it that the camera saw may end above it."""
     half_z = 0.5 * float(np.abs(obj.pose[2, :3]) @ obj.extents)

@@ -63,8 +63,9 @@ def choose_base(ctx: EpisodeContext, grasps: GraspSet, selection: Selection,
     # the best frames that are not where the robot already stands; of them the best one from which
     # no perceived object hides the table's tag (it is looked for again there), else the best
     order = [j for j in np.argsort(-d) if d[j] > 0 and not same_base(cands[j], here) and not refused(ctx, cands[j])]
-    seen = [j for j in order if not localize.tag_hidden_from(ctx, cands[j])]
-    return cands[(seen or order)[0]] if order else None
+    if not order:
+        return None
+    return cands[next((j for j in order if not localize.tag_hidden_from(ctx, cands[j])), order[0])]
 
 
 def uncertainty_cube(ctx: EpisodeContext) -> float:
