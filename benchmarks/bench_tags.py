@@ -15,7 +15,7 @@ Measured per view and detector: found or not (and whether the tag was seen at al
 ``locate_table``'s face-up check); the located (level) table frame's position error [mm] and
 rotation error [deg] against the scene's true table frame (the truth is level, so this is the
 heading error); the same errors of the detector's full pose (tilt included, before
-``fit_face_up``) [mm, deg]; the time
+``face_up_fit``) [mm, deg]; the time
 of ``locate_table`` on the image [ms] (detection and pose; one call, single thread, on a possibly
 shared machine: load only ever adds time). Summaries per distance: detection rate, median / p90 /
 max errors over the found views, median / p90 time.
@@ -105,7 +105,7 @@ class Rig:
         ms = (time.perf_counter() - t0) * 1e3
         row = {"backend": backend, "found": loc.found, "tag_found": loc.tag.found, "reason": loc.reason,
                "detect_ms": ms}
-        if loc.tag.found:  # the detector's full pose, tilt included, before fit_face_up
+        if loc.tag.found:  # the detector's full pose, tilt included, before face_up_fit
             full = table.table_from_tag(loc.tag.pose)
             row["tag_rot_err_deg"] = _angle_deg(full, truth)
             row["tag_pos_err_mm"] = float(np.linalg.norm(full[:3, 3] - truth[:3, 3]) * 1e3)

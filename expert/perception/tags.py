@@ -308,13 +308,6 @@ def _face_up(x: np.ndarray) -> np.ndarray:
     return pose
 
 
-def fit_face_up(corners: np.ndarray, intrinsics: np.ndarray, camera_pose: np.ndarray, tag_size: float,
-                start: np.ndarray) -> np.ndarray:
-    """The pose of :func:`face_up_fit` (its arguments), without the residual (the name the README
-    uses; the code calls :func:`face_up_fit`)."""
-    return face_up_fit(corners, intrinsics, camera_pose, tag_size, start)[0]
-
-
 def face_up_fit(corners: np.ndarray, intrinsics: np.ndarray, camera_pose: np.ndarray, tag_size: float,
                 start: np.ndarray) -> tuple[np.ndarray, float]:
     """The pose (4, 4, world) of a tag lying face up (z = world up), fitted to its image corners.
