@@ -25,6 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from expert.evaluate import EpisodeRunner  # noqa: E402
+from toro_envs.provenance import provenance  # noqa: E402
 
 BEFORE = ROOT / "benchmarks/results/grasp_weights_e2e/paper"
 NOT_FOUND = "table not found"
@@ -63,7 +64,7 @@ def main(argv: list[str] | None = None) -> None:
     before = args.before.resolve()
     before = before.relative_to(ROOT) if before.is_relative_to(ROOT) else before  # a folder outside the repo too
     args.out.write_text(json.dumps({"env": env_id, "before": str(before), "seeds": rows,
-                                    "counts": dict(counts)}, indent=1) + "\n")
+                                    "counts": dict(counts), "provenance": provenance()}, indent=1) + "\n")
     print(f"wrote {args.out}")
 
 
