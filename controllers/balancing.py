@@ -468,7 +468,7 @@ class BalancingController:
         if code == _kernels.TICK_NEEDS_QP:
             wk = self._views
             qp = self._qp_from_buffers(pattern, pat, wk.default, wk.grasp, wk.rhs)
-            solution = self.solver.solve(qp, closed_form=False, single_support=pattern["single_support"])
+            solution = self.solver.solve(qp, closed_form=False)
             self._x[:] = solution.x
             _kernels.finish(q, v, contacts, poses, ld, t[-1], self._ws, self._iws)
         elif code == _kernels.TICK_BAD_STATE:
@@ -730,7 +730,8 @@ class BalancingController:
                 x_u[WRENCH * i + 2] = pat[3 + pattern["bound_rows"][1, i], m]
             stacked = (pat[3:, :m].copy(), pat[3:, m].copy())  # pat is rewritten every tick
         return WrenchQP(P=p, c=-2.0 * weights * default, A=grasp.copy(), b=rhs.copy(), G=qp0.G, h=qp0.h,
-                        x_l=x_l, x_u=x_u, default=default, weights=weights, stacked=stacked)
+                        x_l=x_l, x_u=x_u, default=default, weights=weights, stacked=stacked,
+                        single_support=pattern["single_support"])
 
 
 def _single_support(contacts: np.ndarray, bounded: bool) -> bool:

@@ -47,6 +47,8 @@ class WrenchQP:
             system ``G_all x <= h_all``, derived from G, h, x_l, x_u by :func:`build_wrench_qp` so
             that :meth:`violation` is one product per tick. Derived data: build a new problem
             rather than editing G or the bounds of one in place.
+        single_support: a walk's single support (its G holds the single-support torsion bound, and
+            :meth:`WrenchSolver.solve` softens it with the single-support moment weights).
     """
 
     P: np.ndarray
@@ -60,6 +62,7 @@ class WrenchQP:
     default: np.ndarray
     weights: np.ndarray
     stacked: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
+    single_support: bool = False
 
     def violation(self, x: np.ndarray) -> float:
         """Largest violation of the inequalities and bounds at x [N or N m] (0 when all hold)."""
@@ -153,7 +156,7 @@ def build_wrench_qp(grasp_map: np.ndarray, rhs: np.ndarray, default: np.ndarray,
         _CACHE[key] = cached
     g, h, x_l, x_u, p, stacked = cached
     return WrenchQP(P=p, c=-2.0 * weights * default, A=grasp_map, b=rhs, G=g, h=h, x_l=x_l, x_u=x_u,
-                    default=default, weights=weights, stacked=stacked)
+                    default=default, weights=weights, stacked=stacked, single_support=single_support)
 
 
 def _same(a: tuple | None, b: tuple | None) -> bool:
@@ -204,15 +207,17 @@ class WrenchSolver:
         s.settings.max_iter = 100
         return s
 
-    def solve(self, qp: WrenchQP, closed_form: bool = True, single_support: bool = False) -> WrenchSolution:
+    def solve(self, qp: WrenchQP, closed_form: bool = True, single_support: bool | None = None) -> WrenchSolution:
         """Closed form if it meets the inequalities, else piqp, else the softened problem.
 
         Args:
             qp: the problem.
             closed_form: False skips the closed-form try (the caller already found it infeasible).
             single_support: a walk's single support: a softened problem weights its moment rows by
-                ``single_support_moment_weights``.
+                ``single_support_moment_weights``; None: the problem's own ``qp.single_support``.
         """
+        if single_support is None:
+            single_support = qp.single_support
         if closed_form:
             x = self._closed_form(qp)
             if x is not None and qp.violation(x) <= self.tol:

@@ -321,7 +321,7 @@ def _reference_tau(ctrl, state, targets) -> np.ndarray:
             wrenches.append(w)
     sol = WrenchSolver(soften_weight=c.soften_weight, soften_moment_weights=c.soften_moment_weights,
                        single_support_moment_weights=c.single_support_moment_weights).solve(
-        ctrl.wrench_problem(rhs, contacts, bounds), single_support=bounds is not None and int(contacts.sum()) == 1)
+        ctrl.wrench_problem(rhs, contacts, bounds))
     foot_w = sol.x.reshape(-1, 6)
     tau = np.zeros(ctrl.n)
     for i, ji in contact_rows:
