@@ -17,15 +17,17 @@ Layout of the packed gains (float64), see :func:`pack_gains`::
     [12:15] hand_stiffness [15:18] hand_damping [18:21] hand_rot_stiffness [21:24] hand_rot_damping
     [24] max_hand_force  [25] dynamic projector (1/0)  [26] closed-form tolerance
     [27:39] foot_stiffness, foot_damping, foot_rot_stiffness, foot_rot_damping  [39] max_foot_force
-    [40] mass
-    [41 : 41 + n] null_stiffness, then null_damping (n), then joint_damping (n)
+    [40] mass  [41] infeasibility margin (:data:`controllers.wrench_qp.INFEASIBLE_MARGIN`)
+    [42 : 42 + n] null_stiffness, then null_damping (n), then joint_damping (n)
 
 A compliance block (hand: offset 12, swing foot: offset 27) is stiffness, damping, rotational
 stiffness, rotational damping (3 each) and the force cap.
 
 Return codes of :func:`tick`: ``TICK_DONE`` (closed form met the contact model; torques written),
-``TICK_NEEDS_QP`` (call a QP solver, then :func:`finish`), ``TICK_BAD_STATE``, ``TICK_BAD_TARGETS``
-(non-finite input; nothing was written).
+``TICK_NEEDS_QP`` (call a QP solver, then :func:`finish`), ``TICK_INFEASIBLE`` (as ``TICK_NEEDS_QP``,
+and the QP has no solution: six free entries, so the closed form is eq. (7)'s only solution, and it
+violates the contact model by more than the infeasibility margin: solve the softened problem),
+``TICK_BAD_STATE``, ``TICK_BAD_TARGETS`` (non-finite input; nothing was written).
 """
 
 from __future__ import annotations
@@ -38,21 +40,21 @@ from numba import njit
 
 from controllers._dynamics import solve_lt_scaled
 
-TICK_DONE, TICK_NEEDS_QP, TICK_BAD_STATE, TICK_BAD_TARGETS = 0, 1, 2, 3
-N_GAINS_FIXED = 41
-HAND_GAINS, FOOT_GAINS, MASS = 12, 27, 40  # offsets in the packed gains
+TICK_DONE, TICK_NEEDS_QP, TICK_BAD_STATE, TICK_BAD_TARGETS, TICK_INFEASIBLE = 0, 1, 2, 3, 4
+N_GAINS_FIXED = 42
+HAND_GAINS, FOOT_GAINS, MASS, INFEASIBLE = 12, 27, 40, 41  # offsets in the packed gains
 _JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
 
 
-def pack_gains(config, closed_form_tol: float, mass: float) -> np.ndarray:
-    """The configuration's gains and the robot's mass [kg] in the layout of the module docstring,
-    (41 + 3 n,)."""
+def pack_gains(config, closed_form_tol: float, mass: float, infeasible_margin: float) -> np.ndarray:
+    """The configuration's gains, the robot's mass [kg] and the wrench QP's infeasibility margin [N or N m]
+    in the layout of the module docstring, (42 + 3 n,)."""
     c = config
     return np.concatenate([c.com_stiffness, c.com_damping, c.base_rot_stiffness, c.base_rot_damping,
                            c.hand_stiffness, c.hand_damping, c.hand_rot_stiffness, c.hand_rot_damping,
                            [c.max_hand_force, 1.0 if c.dynamic_projector else 0.0, closed_form_tol],
                            c.foot_stiffness, c.foot_damping, c.foot_rot_stiffness, c.foot_rot_damping,
-                           [c.max_foot_force, mass], c.null_stiffness, c.null_damping,
+                           [c.max_foot_force, mass, infeasible_margin], c.null_stiffness, c.null_damping,
                            c.joint_damping]).astype(np.float64)
 
 
@@ -338,7 +340,7 @@ def tick(q: np.ndarray, v: np.ndarray, contacts: np.ndarray, jfull: np.ndarray, 
             t += pt.g_all[r, c] * x[c]
         worst = max(worst, t)
     if worst > wk.gains[26]:
-        return TICK_NEEDS_QP
+        return TICK_INFEASIBLE if n_free == 6 and worst > wk.gains[INFEASIBLE] else TICK_NEEDS_QP
     finish(q, v, contacts, poses, ld, t_posture, ws, iws)
     return TICK_DONE
 

@@ -39,7 +39,7 @@ import pinocchio as pin
 
 from controllers import _dynamics, _kernels
 from controllers.config import BalancingConfig
-from controllers.wrench_qp import WRENCH, WrenchQP, WrenchSolution, WrenchSolver, build_wrench_qp
+from controllers.wrench_qp import INFEASIBLE_MARGIN, WRENCH, WrenchQP, WrenchSolution, WrenchSolver, build_wrench_qp
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -280,7 +280,7 @@ class BalancingController:
         self._views = wk = _kernels.ws_views(self._ws, self.n, k, n_ee, model.nv)
         self._tau, self._x, self._foot_hold = wk.tau, wk.x, wk.hold
         wk.tau_lo[:], wk.tau_up[:], wk.mg0[:] = -self.torque_limits, self.torque_limits, self.mass * self.g0
-        wk.gains[:] = _kernels.pack_gains(config, self.solver.tol, self.mass)
+        wk.gains[:] = _kernels.pack_gains(config, self.solver.tol, self.mass, INFEASIBLE_MARGIN)
         self._iws = np.zeros(2 * self.n + n_ee * model.nv + model.nv, dtype=np.int64)
         iw = _kernels.iws_views(self._iws, self.n, n_ee, model.nv)
         iw.idx[:] = np.concatenate([self.v_idx, self.q_idx])
@@ -465,10 +465,11 @@ class BalancingController:
         pat = pattern["pat"] if bounds is None else self._bounded_pattern(pattern, contacts, bounds)
         code = _kernels.tick(q, v, contacts, jac, jcom, com, poses, ld, *t, self._ws, self._iws, pat)
         qp = None
-        if code == _kernels.TICK_NEEDS_QP:
+        if code == _kernels.TICK_NEEDS_QP or code == _kernels.TICK_INFEASIBLE:
             wk = self._views
             qp = self._qp_from_buffers(pattern, pat, wk.default, wk.grasp, wk.rhs)
-            solution = self.solver.solve(qp, closed_form=False)
+            solution = self.solver.solve(qp, closed_form=False,
+                                         feasible=False if code == _kernels.TICK_INFEASIBLE else None)
             self._x[:] = solution.x
             _kernels.finish(q, v, contacts, poses, ld, t[-1], self._ws, self._iws)
         elif code == _kernels.TICK_BAD_STATE:

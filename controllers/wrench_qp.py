@@ -12,6 +12,12 @@ A foot out of contact has its wrench fixed to zero. :func:`build_wrench_qp` buil
 (inspectable in tests); :func:`solve_wrench_qp` solves it: first the equality-constrained
 minimum in closed form (most ticks of quiet standing need nothing more), then piqp, then - if no
 foot wrench can satisfy (7) - the closest feasible distribution with (7) softened.
+
+With exactly as many free entries as equations (one foot in contact: its six wrench entries, the
+other's fixed to zero), eq. (7) has one solution, the closed-form point; when it violates (8) by
+more than :data:`INFEASIBLE_MARGIN`, no foot wrench meets (7) and (8) and the softened problem is
+solved directly: piqp's hard attempt could only report it infeasible (in a walk it did, on every
+such tick, after 8-53 iterations: 40 % of a softened tick's time).
 """
 
 from __future__ import annotations
@@ -25,6 +31,10 @@ from scipy.linalg.lapack import dposv
 from controllers.config import ContactModel
 
 WRENCH = 6
+INFEASIBLE_MARGIN = 1e-6
+"""[N or N m] A violation of (8) by the only solution of (7) above which the hard QP is known
+infeasible without asking piqp (below it, piqp's tolerances might still accept the point; the
+closed-form points of a walk's softened ticks violate (8) by 0.01-10 N)."""
 _MAX = np.maximum.reduce  # without ndarray.max's Python wrapper (called every tick)
 
 
@@ -207,7 +217,8 @@ class WrenchSolver:
         s.settings.max_iter = 100
         return s
 
-    def solve(self, qp: WrenchQP, closed_form: bool = True, single_support: bool | None = None) -> WrenchSolution:
+    def solve(self, qp: WrenchQP, closed_form: bool = True, single_support: bool | None = None,
+              feasible: bool | None = None) -> WrenchSolution:
         """Closed form if it meets the inequalities, else piqp, else the softened problem.
 
         Args:
@@ -215,13 +226,22 @@ class WrenchSolver:
             closed_form: False skips the closed-form try (the caller already found it infeasible).
             single_support: a walk's single support: a softened problem weights its moment rows by
                 ``single_support_moment_weights``; None: the problem's own ``qp.single_support``.
+            feasible: False: the caller knows that no x meets (7) and (8) (the only solution of (7)
+                violates (8) by more than :data:`INFEASIBLE_MARGIN`): the softened problem at once;
+                None: unknown.
         """
         if single_support is None:
             single_support = qp.single_support
+        if feasible is False:
+            return self._softened(qp, single_support)
         if closed_form:
             x = self._closed_form(qp)
-            if x is not None and qp.violation(x) <= self.tol:
-                return WrenchSolution(x, "closed_form", 0.0)
+            if x is not None:
+                worst = qp.violation(x)
+                if worst <= self.tol:
+                    return WrenchSolution(x, "closed_form", 0.0)
+                if self._free[3] == qp.A.shape[0] and worst > INFEASIBLE_MARGIN:  # x is (7)'s only solution
+                    return self._softened(qp, single_support)
         shape = (qp.A.shape[0], qp.G.shape[0])
         a = np.asfortranarray(qp.A)
         fixed = (qp.P, qp.G, qp.h, qp.x_l, qp.x_u)

@@ -22,9 +22,13 @@ from controllers import (
     support_margin,
     support_polygon,
 )
-from controllers.wrench_qp import contact_inequalities
+from controllers.wrench_qp import INFEASIBLE_MARGIN, contact_inequalities
 from toro_envs import constants as C
+from toro_envs.command import Command
+from toro_envs.envs.base import ToroEnv
+from toro_envs.locomotion import Walk
 from toro_envs.scene import SceneConfig, build_scene
+from toro_envs.spatial import matrix_to_se2, se2_to_matrix
 from toro_envs.stepping import StepScript, single_step
 from toro_envs.wbc import WholeBodyControl, default_config
 
@@ -109,6 +113,56 @@ def test_infeasible_qp_falls_back_and_reports() -> None:
     sol = WrenchSolver().solve(qp)
     assert sol.softened and sol.residual > 100
     assert np.all(np.isfinite(sol.x)) and qp.violation(sol.x) <= 1e-6
+
+
+def _walk_wrench_problems() -> list[tuple]:
+    """The wrench QPs the controller hands to its solver in a real 1 m walk (``walk`` locomotion,
+    ``ToroEnv`` seed 0, to its end), with the ``feasible`` argument it passed: its own solver called
+    as always, each problem recorded."""
+    env = ToroEnv()
+    env.locomotion = Walk()
+    env.reset(seed=0)
+    ctrl = env.wbc.controller
+    solve, problems = ctrl.solver.solve, []
+
+    def recorded(qp, closed_form=True, single_support=None, feasible=None):
+        problems.append((qp, feasible))
+        return solve(qp, closed_form, single_support, feasible)
+
+    ctrl.solver.solve = recorded
+    goal = matrix_to_se2(se2_to_matrix(*env.base_se2()) @ se2_to_matrix(1.0, 0.0, 0.0))
+    env.before_step(Command(env.targets, base_goal=goal))
+    while env.locomotion.walking:
+        env.locomotion.before_substep(env)
+        env.wbc.apply(env.targets)
+        mujoco.mj_step(env.model, env.data)
+    assert env.locomotion.status == "done"
+    return problems
+
+
+def test_a_walks_infeasible_ticks_skip_the_hard_qp() -> None:
+    """In single support eq. (7) has one solution (six free entries, six equations): where it
+    violates the contact model by more than INFEASIBLE_MARGIN the tick goes straight to the softened
+    problem. On a real walk's problems: the kernel flags exactly those ticks, piqp's hard attempt
+    fails on each (the reference path: hard QP, then softened), and the direct softened solve and the
+    solver's own certificate (closed form first) give the reference's solutions."""
+    problems = _walk_wrench_problems()
+    assert len(problems) > 100
+    config = BalancingConfig(actuated_joints=("a",))
+    solvers = [WrenchSolver(soften_weight=config.soften_weight, soften_moment_weights=config.soften_moment_weights,
+                            single_support_moment_weights=config.single_support_moment_weights) for _ in range(3)]
+    for qp, feasible in problems:
+        free = qp.x_l != qp.x_u
+        unique = WrenchSolver()._closed_form(qp)
+        flagged = np.count_nonzero(free) == 6 and unique is not None and qp.violation(unique) > INFEASIBLE_MARGIN
+        assert (feasible is False) == flagged
+        ref = solvers[0].solve(qp, closed_form=False)  # the hard QP first
+        direct = solvers[1].solve(qp, closed_form=False, feasible=feasible)
+        certified = solvers[2].solve(qp)
+        assert ref.method == direct.method == certified.method == "softened"
+        for sol in (direct, certified):
+            np.testing.assert_allclose(sol.x, ref.x, rtol=1e-9, atol=1e-9 * np.abs(ref.x).max())
+    assert sum(f is False for _, f in problems) > 100
 
 
 # --- the controller on the robot ----------------------------------------------------------------
