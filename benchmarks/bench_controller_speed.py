@@ -25,6 +25,11 @@ DCM and swing references, the DCM tracking law, the contact plan), each tick's
 ``Walk.before_substep`` (the walk's Python per tick), ``wbc.apply`` and ``mj_step`` timed alone
 (``step`` is their sum: what the env's substep costs), against bare blocks from the same states; the
 median ``wbc.apply`` per wrench-distribution path (closed form, QP, softened QP) beside.
+``--only-infeasibility-ab N``: N pairs of that walk in this process, alternating the committed code
+with the code before the infeasibility certificate (:data:`controllers.wrench_qp.INFEASIBLE_MARGIN`
+set to infinity in the controller's compiled tick: every infeasible single-support tick asks piqp
+for the hard QP first): per-tick step and softened-tick ``wbc.apply`` medians, and whether the two
+walks end at the same pelvis position.
 
 Each scene is measured in quiet standing, in the second after a 15 N s hip push (where the
 closed-form wrench distribution may not suffice and piqp runs), and walking: one scripted step
@@ -42,7 +47,7 @@ Usage::
 
     python benchmarks/bench_controller_speed.py [--out benchmarks/results/controller_speed.json]
                                                 [--blocks 40] [--steps 200] [--profile]
-                                                [--only-self-contacts]
+                                                [--only-self-contacts] [--only-infeasibility-ab N]
 """
 
 from __future__ import annotations
@@ -174,10 +179,12 @@ def measure_walking(model: mujoco.MjModel, steps: int) -> dict:
     return out
 
 
-def measure_dcm_walk(steps: int, forward: float = 1.0) -> dict:
+def measure_dcm_walk(steps: int, forward: float = 1.0, hard_first: bool = False) -> dict:
     """The ``walk`` mode's 1 m forward walk on the floor, tick by tick: ``Walk.before_substep``
     (``walk_us``), ``wbc.apply`` (``apply_us``) and ``mj_step``, their sum as ``step``, against a bare
-    block of ``mj_step`` from each block's first state; per-step CPU and wall times and the ratio."""
+    block of ``mj_step`` from each block's first state; per-step CPU and wall times and the ratio.
+    hard_first: the code before the infeasibility certificate (see the module docstring)."""
+    from controllers import _kernels
     from toro_envs.command import Command
     from toro_envs.envs.base import ToroEnv
     from toro_envs.locomotion import Walk
@@ -189,6 +196,8 @@ def measure_dcm_walk(steps: int, forward: float = 1.0) -> dict:
     env.before_step(Command(env.targets, base_goal=matrix_to_se2(se2_to_matrix(*env.base_se2())
                                                                  @ se2_to_matrix(forward, 0.0, 0.0))))
     walk, wbc, model, d = env.locomotion, env.wbc, env.model, env.data
+    if hard_first:  # the kernel's margin (packed gains, controllers._kernels): no tick is flagged infeasible
+        wbc.controller._views.gains[_kernels.INFEASIBLE] = np.inf
     bare = mujoco.MjData(model)
     rows = {k: [] for k in ("bare_wall", "bare_cpu", "step_wall", "step_cpu", "walk_cpu", "apply_cpu")}
     methods: dict[str, int] = {}
@@ -218,7 +227,24 @@ def measure_dcm_walk(steps: int, forward: float = 1.0) -> dict:
             n = 0
     out = _summary(rows)
     out.update(blocks=len(rows["bare_wall"]), steps=steps, qp_method_counts=methods, status=walk.status,
-               apply_cpu_us_by_method={m: float(np.median(v) * 1e6) for m, v in apply_by_method.items()})
+               apply_cpu_us_by_method={m: float(np.median(v) * 1e6) for m, v in apply_by_method.items()},
+               final_pelvis=d.qpos[:3].tolist())
+    return out
+
+
+def infeasibility_ab(pairs: int, steps: int) -> dict:
+    """``pairs`` DCM walks of each code (hard QP first, then the committed certificate), alternating."""
+    runs = {"hard_first": [], "certificate": []}
+    for _ in range(pairs):
+        for name in runs:
+            runs[name].append(measure_dcm_walk(steps, hard_first=name == "hard_first"))
+    out = {name: {"step_cpu_us": float(np.median([r["step_cpu_us"] for r in rs])),
+                  "ratio_cpu_median": float(np.median([r["ratio_cpu_median"] for r in rs])),
+                  "softened_apply_cpu_us": float(np.median([r["apply_cpu_us_by_method"].get("softened", np.nan)
+                                                            for r in rs])),
+                  "qp_method_counts": rs[0]["qp_method_counts"], "runs": rs} for name, rs in runs.items()}
+    pelvis = np.array([r["final_pelvis"] for rs in runs.values() for r in rs])
+    out["final_pelvis_spread_m"] = float(np.abs(pelvis - pelvis[0]).max())
     return out
 
 
@@ -337,7 +363,21 @@ def main() -> None:
     parser.add_argument("--profile", action="store_true", help="print the cProfile table of the controlled loop")
     parser.add_argument("--only-self-contacts", action="store_true",
                         help="measure only the cost of the self-contact pairs (into --out)")
+    parser.add_argument("--only-infeasibility-ab", type=int, default=0, metavar="N",
+                        help="only N pairs of the DCM walk before / after the infeasibility certificate (into --out)")
     args = parser.parse_args()
+    if args.only_infeasibility_ab:
+        ab = infeasibility_ab(args.only_infeasibility_ab, args.steps)
+        print("DCM walk, the infeasibility certificate: medians over walks (CPU time)")
+        for name in ("hard_first", "certificate"):
+            x = ab[name]
+            print(f"{name:<12} step {x['step_cpu_us']:6.1f} us  ratio {x['ratio_cpu_median']:.2f}  softened-tick apply "
+                  f"{x['softened_apply_cpu_us']:6.1f} us  paths {x['qp_method_counts']}")
+        print(f"final pelvis positions agree within {ab['final_pelvis_spread_m']:.2e} m")
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps({"infeasibility_ab": ab, "provenance": provenance()}, indent=2))
+        print(f"wrote {args.out}")
+        return
     if args.only_self_contacts:
         results = {"self_contacts": {name: self_contact_cost(cfg, args.blocks, args.steps)
                                      for name, cfg in SCENES.items()}, "provenance": provenance()}
