@@ -17,7 +17,7 @@ With exactly as many free entries as equations (one foot in contact: its six wre
 other's fixed to zero), eq. (7) has one solution, the closed-form point; when it violates (8) by
 more than :data:`INFEASIBLE_MARGIN`, no foot wrench meets (7) and (8) and the softened problem is
 solved directly: piqp's hard attempt could only report it infeasible (in a walk it did, on every
-such tick, after 8-53 iterations: 40 % of a softened tick's time).
+such tick, after 8-53 iterations: 40 % of the solver's time on such a tick).
 """
 
 from __future__ import annotations
@@ -228,7 +228,7 @@ class WrenchSolver:
                 ``single_support_moment_weights``; None: the problem's own ``qp.single_support``.
             feasible: False: the caller knows that no x meets (7) and (8) (the only solution of (7)
                 violates (8) by more than :data:`INFEASIBLE_MARGIN`): the softened problem at once;
-                None: unknown.
+                None or True: the hard QP is tried first, as without the argument.
         """
         if single_support is None:
             single_support = qp.single_support
