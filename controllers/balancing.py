@@ -202,7 +202,8 @@ class ControllerInfo:
         foot_wrenches: sole-frame foot wrenches (k, 6) from the QP.
         qp: the wrench-distribution problem of this tick (a property); solution: its solution.
         qp_source: that problem, or a function without arguments that builds it (from copies of its
-            tick's buffers; :attr:`qp` calls it once, on first access, and keeps the result).
+            tick's buffers; :attr:`qp` calls it once, on first access, and keeps the result). It holds
+            no reference to the controller: a kept info does not keep the controller alive.
         tau_unclipped: torques before the drive limits (n,); saturated: whether any was clipped.
         in_qp: (k,) bool, the feet in the wrench distribution this tick.
     """
@@ -665,8 +666,8 @@ class BalancingController:
             if solution is None:
                 solution = WrenchSolution(wk.x.copy(), "closed_form", 0.0)
             if qp is None:  # the buffers the QP is built from, copied now: the next tick rewrites them
-                qp = partial(self._qp_from_buffers, pattern, pat if pat is pattern["pat"] else pat.copy(),
-                             wk.default.copy(), wk.grasp.copy(), wk.rhs.copy())
+                qp = partial(_wrench_qp_from_buffers, pattern, pat if pat is pattern["pat"] else pat.copy(),
+                             wk.default.copy(), wk.grasp.copy(), wk.rhs.copy(), self.qp_weights)
             k = self._k
             self._last = ControllerInfo(com=com, com_vel=wk.com_vel.copy(), f_c=wk.f_c.copy(),
                                         f_int=wk.wrenches[WRENCH * k :].reshape(self._h, WRENCH).copy(),
@@ -715,24 +716,32 @@ class BalancingController:
 
     def _qp_from_buffers(self, pattern: dict, pat: np.ndarray, default: np.ndarray, grasp: np.ndarray,
                          rhs: np.ndarray) -> WrenchQP:
-        """The wrench QP of a tick from its default distribution, grasp map and right-hand side (the
-        kernel's buffers or copies of them), the constant parts of the contact pattern and the bounds of
-        its constants ``pat``; every array copied."""
-        qp0 = pattern["qp0"]
-        default = default.copy()
-        x_l, x_u, stacked, weights, p = qp0.x_l, qp0.x_u, qp0.stacked, self.qp_weights, qp0.P
-        if pat is not pattern["pat"]:  # this tick's normal force bounds and weights (a contact plan)
-            m = WRENCH * self._k
-            weights = pat[0, :m].copy()
-            p = np.diag(2.0 * weights)
-            x_l, x_u = x_l.copy(), x_u.copy()
-            for i in np.flatnonzero(pattern["contacts"]):
-                x_l[WRENCH * i + 2] = -pat[3 + pattern["bound_rows"][0, i], m]
-                x_u[WRENCH * i + 2] = pat[3 + pattern["bound_rows"][1, i], m]
-            stacked = (pat[3:, :m].copy(), pat[3:, m].copy())  # pat is rewritten every tick
-        return WrenchQP(P=p, c=-2.0 * weights * default, A=grasp.copy(), b=rhs.copy(), G=qp0.G, h=qp0.h,
-                        x_l=x_l, x_u=x_u, default=default, weights=weights, stacked=stacked,
-                        single_support=pattern["single_support"])
+        """The wrench QP of a tick from the kernel's buffers (:func:`_wrench_qp_from_buffers`)."""
+        return _wrench_qp_from_buffers(pattern, pat, default, grasp, rhs, self.qp_weights)
+
+
+def _wrench_qp_from_buffers(pattern: dict, pat: np.ndarray, default: np.ndarray, grasp: np.ndarray,
+                            rhs: np.ndarray, qp_weights: np.ndarray) -> WrenchQP:
+    """The wrench QP of a tick from its default distribution, grasp map and right-hand side (the
+    kernel's buffers or copies of them), the constant parts of the contact pattern and the bounds of
+    its constants ``pat``, and the controller's weights ``qp_weights`` (6 k,); every array copied. A
+    function, not a method: a kept :class:`ControllerInfo` builds its QP with it lazily and must not
+    keep the controller alive."""
+    qp0 = pattern["qp0"]
+    default = default.copy()
+    x_l, x_u, stacked, weights, p = qp0.x_l, qp0.x_u, qp0.stacked, qp_weights, qp0.P
+    if pat is not pattern["pat"]:  # this tick's normal force bounds and weights (a contact plan)
+        m = len(qp_weights)
+        weights = pat[0, :m].copy()
+        p = np.diag(2.0 * weights)
+        x_l, x_u = x_l.copy(), x_u.copy()
+        for i in np.flatnonzero(pattern["contacts"]):
+            x_l[WRENCH * i + 2] = -pat[3 + pattern["bound_rows"][0, i], m]
+            x_u[WRENCH * i + 2] = pat[3 + pattern["bound_rows"][1, i], m]
+        stacked = (pat[3:, :m].copy(), pat[3:, m].copy())  # pat is rewritten every tick
+    return WrenchQP(P=p, c=-2.0 * weights * default, A=grasp.copy(), b=rhs.copy(), G=qp0.G, h=qp0.h,
+                    x_l=x_l, x_u=x_u, default=default, weights=weights, stacked=stacked,
+                    single_support=pattern["single_support"])
 
 
 def _single_support(contacts: np.ndarray, bounded: bool) -> bool:

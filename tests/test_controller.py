@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import gc
+import weakref
 from dataclasses import replace
 
 import mujoco
@@ -667,6 +669,29 @@ def test_last_read_after_later_ticks_is_its_own_tick(floor_model: mujoco.MjModel
         for name, x, y in zip(_QP_FIELDS + ("G stacked", "h stacked"), a, b, strict=True):
             np.testing.assert_array_equal(x, y, err_msg=f"tick {tick}: {name}")
     assert any(not np.array_equal(a[3], at_once[0][3]) for a in at_once[1:])  # the ticks' problems differ
+
+
+def test_a_kept_info_does_not_keep_the_controller_alive(floor_model: mujoco.MjModel) -> None:
+    """A :class:`ControllerInfo` kept after its controller is gone holds no reference to it, and its
+    lazily built ``qp`` still works: the tick's solution meets the QP's wrench balance A x = b, on a
+    closed-form tick and on one under a contact plan (its own bounds and weights)."""
+    wbc, hold = _standing(floor_model)
+    ctrl, state = wbc.controller, wbc.state()
+    state.foot_forces = np.full(2, 400.0)
+    ctrl.compute(state, hold)
+    plain = ctrl.last
+    ctrl.compute(state, replace(hold, feet=(FootTarget(load=0.3), FootTarget(load=0.7))))
+    planned = ctrl.last
+    assert callable(plain.qp_source) and callable(planned.qp_source)  # not built yet
+    alive = weakref.ref(ctrl)
+    del wbc, ctrl
+    gc.collect()
+    assert alive() is None
+    for info in (plain, planned):
+        qp = info.qp
+        np.testing.assert_allclose(qp.A @ info.solution.x, qp.b, atol=1e-6)
+    assert not np.array_equal(planned.qp.weights, plain.qp.weights) or not np.array_equal(planned.qp.x_u,
+                                                                                           plain.qp.x_u)
 
 
 def test_bad_plans_raise(floor_model: mujoco.MjModel) -> None:
