@@ -25,7 +25,8 @@ keeping that orientation. Here:
 Every landing sole and every swing footprint is checked against the obstacles (``clearance``), and
 every landing against the stance sole (the step limits and the sole-to-sole gap, whatever the
 yaw). Refusals (goal in an obstacle, too many steps, no path) come back as a :class:`FootstepPlan`
-with ``ok`` False and a ``reason``; malformed input raises ``ValueError``.
+with ``ok`` False, a ``reason`` for people and a ``refusal_kind`` for programs (:data:`REFUSAL_KINDS`);
+malformed input raises ``ValueError``.
 
 The defaults are estimates for TORO, not measured limits (TORO_SPEC.md, Walking).
 """
@@ -58,6 +59,20 @@ from controllers.swing import SIDES, SWING_FOOTPRINT_SAMPLES, swing_footprint, s
 
 _TOL = 1e-9
 """Slack on the exact step-limit comparisons (floating point) [m or rad]."""
+
+#: A plan's ``refusal_kind`` (:class:`FootstepPlan`): the goal's pelvis point is inside an obstacle;
+GOAL_INSIDE = "goal_inside_obstacle"
+#: a sole of the goal stance is nearer than ``clearance`` to an obstacle;
+GOAL_SOLE = "goal_sole_clearance"
+#: a body (:class:`BodyClearance`) at the goal is nearer than its clearance to its obstacles;
+GOAL_BODY = "goal_body_clearance"
+#: no footsteps from this start (straight stages and OMPL blocked, no path, more than ``max_steps``).
+NO_PATH = "no_path"
+#: The refusals of the goal itself: they do not depend on the start (asking again from elsewhere is
+#: refused the same way; a body's outline is the robot's as it stands, carried with the walking frame).
+GOAL_REFUSALS = (GOAL_INSIDE, GOAL_SOLE, GOAL_BODY)
+#: Every ``refusal_kind`` of a plan ("" when it is ``ok``).
+REFUSAL_KINDS = (*GOAL_REFUSALS, NO_PATH)
 
 _PATH_RESOLUTION = 0.02
 """Spacing of the OMPL path's validity checks along a motion [m] (the disc keeps a margin anyway)."""
@@ -207,6 +222,8 @@ class FootstepPlan:
             waypoints, intermediate pose, goal).
         planner: ``"stages"`` (the paper's straight stages) or ``"ompl"`` (around obstacles).
         plan_s: wall time spent planning [s].
+        refusal_kind: what was refused, one of :data:`REFUSAL_KINDS` (empty when ``ok``): for programs,
+            ``reason`` is for people.
     """
 
     ok: bool
@@ -217,6 +234,7 @@ class FootstepPlan:
     path: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     planner: str = "stages"
     plan_s: float = 0.0
+    refusal_kind: str = ""
 
     def feet(self) -> np.ndarray:
         """Poses of both feet after each step, (len(steps) + 1, 2, 3); row 0 is ``start``."""
@@ -364,7 +382,7 @@ class FootstepPlanner:
         obstacles = ConvexSet([convex_polygon(o, f"obstacle {i}") for i, o in enumerate(obstacles)])
         plan = self._plan(start, goal, obstacles, tuple(bodies))
         return FootstepPlan(plan.ok, plan.reason, plan.steps, start, goal, plan.path, plan.planner,
-                            time.perf_counter() - t0)
+                            time.perf_counter() - t0, refusal_kind=plan.kind)
 
     def goal_feet(self, goal: np.ndarray) -> np.ndarray:
         """Sole poses (2, 3) of both feet side by side about a pelvis pose (3,), ``SIDES`` order."""
@@ -421,9 +439,9 @@ class FootstepPlanner:
     # ------------------------------------------------------------------ stages
     def _plan(self, start: np.ndarray, goal: np.ndarray, obstacles: ConvexSet,
               bodies: tuple[BodyClearance, ...]) -> _Draft:
-        refusal = self._goal_refusal(goal, obstacles, bodies)
+        kind, refusal = self._goal_refusal(goal, obstacles, bodies)
         if refusal:
-            return _Draft.refused(refusal)
+            return _Draft.refused(refusal, kind=kind)
         intermediate = self._intermediate(start, goal, obstacles, bodies)
         variants = ((self.omni_distance, 0.0), (self.omni_distance, _CURVE), (math.inf, 0.0))
         first = last = None
@@ -446,22 +464,23 @@ class FootstepPlanner:
             return first
         return _Draft.refused(f"straight stages blocked ({first.reason}); {last.reason}", planner="ompl")
 
-    def _goal_refusal(self, goal: np.ndarray, obstacles: ConvexSet, bodies: tuple[BodyClearance, ...] = ()) -> str:
-        """Why the goal cannot be a stance ("" if it can)."""
+    def _goal_refusal(self, goal: np.ndarray, obstacles: ConvexSet,
+                      bodies: tuple[BodyClearance, ...] = ()) -> tuple[str, str]:
+        """Why the goal cannot be a stance: (kind, one of :data:`GOAL_REFUSALS`; reason), ("", "") if it can."""
         for i, obs in enumerate(obstacles.polygons):
             if point_polygon_distance(goal[:2], obs) == 0.0:
-                return f"goal ({goal[0]:.2f}, {goal[1]:.2f}) is inside obstacle {i}"
+                return GOAL_INSIDE, f"goal ({goal[0]:.2f}, {goal[1]:.2f}) is inside obstacle {i}"
         for side, sole in zip(SIDES, self.goal_feet(goal), strict=True):
             gap = clearance(rectangle_corners(sole, self.limits.sole_size), obstacles)
             if gap < self.clearance:
-                return (f"goal {side} sole is {gap:.3f} m from an obstacle, below the clearance "
-                        f"{self.clearance} m; move the goal away from it")
+                return GOAL_SOLE, (f"goal {side} sole is {gap:.3f} m from an obstacle, below the clearance "
+                                   f"{self.clearance} m; move the goal away from it")
         for body in bodies:
             gap = body.gap(goal)
             if gap < body.clearance:
-                return (f"at the goal {body.name} is {gap:.3f} m from an obstacle, below its clearance "
-                        f"{body.clearance} m; move the goal away from it (or the hands closer to the body)")
-        return ""
+                return GOAL_BODY, (f"at the goal {body.name} is {gap:.3f} m from an obstacle, below its clearance "
+                                   f"{body.clearance} m; move the goal away from it (or the hands closer to the body)")
+        return "", ""
 
     def _intermediate(self, start: np.ndarray, goal: np.ndarray, obstacles: ConvexSet,
                       bodies: tuple[BodyClearance, ...] = ()) -> np.ndarray:
@@ -483,7 +502,7 @@ class FootstepPlanner:
         behind = min(self.approach, max(-_relative(goal, mid_pose(start))[0], 0.0))
         for share in _APPROACH_SHARES:
             pose = _compose(goal, np.array([-share * behind, 0.0, 0.0]))
-            if not self._goal_refusal(pose, obstacles, bodies):
+            if not self._goal_refusal(pose, obstacles, bodies)[1]:
                 break
         return pose
 
@@ -601,10 +620,11 @@ class _Draft:
     path: np.ndarray
     planner: str = "stages"
     blocked_by: str = ""
+    kind: str = ""  # FootstepPlan.refusal_kind
 
     @classmethod
-    def refused(cls, reason: str, planner: str = "stages") -> _Draft:
-        return cls(False, reason, (), np.zeros((0, 2)), planner)
+    def refused(cls, reason: str, planner: str = "stages", kind: str = NO_PATH) -> _Draft:
+        return cls(False, reason, (), np.zeros((0, 2)), planner, kind=kind)
 
 
 class _Walk:
@@ -644,7 +664,7 @@ class _Walk:
 
     def draft(self, reason: str, path: list[np.ndarray], planner: str = "stages") -> _Draft:
         return _Draft(not reason, reason, tuple(self.steps) if not reason else (), np.array(path), planner,
-                      blocked_by=self.blocked_by)
+                      blocked_by=self.blocked_by, kind=NO_PATH if reason else "")
 
     def body_violation(self, frame: np.ndarray, stance: np.ndarray, landing: np.ndarray) -> str:
         """Which body the walking frame's move to ``frame`` brings too close to its obstacles ("" if none):

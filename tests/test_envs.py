@@ -16,6 +16,7 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 import toro_envs
 import toro_envs.envs.base
 from toro_envs import constants as C
+from toro_envs.locomotion import GOAL_CONTACT
 from toro_envs.spatial import quat_wxyz
 
 ENV_IDS = list(toro_envs.ENV_IDS)
@@ -258,6 +259,7 @@ def test_grasp_reposition_starts_out_of_reach_and_relocates() -> None:
     _, _, _, _, info = env.step(action)
     assert info["relocation"] == "refused" and info["relocations"] == 1
     assert "table" in info["relocation_refusal"]  # the reason names what the robot would touch
+    assert info["relocation_refusal_kind"] == GOAL_CONTACT  # and its kind, for programs
     env.close()
 
 

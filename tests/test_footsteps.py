@@ -14,7 +14,15 @@ from controllers.footprints import (
     polygon_distance,
     rectangle_corners,
 )
-from controllers.footsteps import FootstepPlanner, StepLimits
+from controllers.footsteps import (
+    GOAL_BODY,
+    GOAL_INSIDE,
+    GOAL_SOLE,
+    NO_PATH,
+    REFUSAL_KINDS,
+    FootstepPlanner,
+    StepLimits,
+)
 from controllers.swing import swing_footprint
 
 LEFT = np.array([0.0, 0.113, 0.0])
@@ -210,6 +218,8 @@ def test_too_many_steps_is_refused_with_a_reason():
     planner = FootstepPlanner(StepLimits(max_steps=10))
     plan = planner.plan(LEFT, RIGHT, np.array([3.0, 0.0, 0.0]))
     assert not plan.ok and "max_steps" in plan.reason and plan.steps == ()
+    assert plan.refusal_kind == NO_PATH  # from this start: not the goal's fault
+    assert planner.plan(LEFT, RIGHT, np.array([1.0, 0.0, 0.0])).refusal_kind == ""  # ok
 
 
 # ---------------------------------------------------------------------- obstacles
@@ -248,9 +258,9 @@ def test_goal_inside_a_table_is_refused_with_a_reason():
     planner = FootstepPlanner()
     plan = planner.plan(LEFT, RIGHT, np.array([1.4, 0.0, 0.0]), [TABLE_TOP])
     assert not plan.ok and plan.steps == ()
-    assert "inside obstacle 0" in plan.reason
+    assert "inside obstacle 0" in plan.reason and plan.refusal_kind == GOAL_INSIDE
     close = planner.plan(LEFT, RIGHT, np.array([0.95, 0.0, 0.0]), [TABLE_TOP])
-    assert not close.ok and "from an obstacle" in close.reason
+    assert not close.ok and "from an obstacle" in close.reason and close.refusal_kind == GOAL_SOLE
 
 
 def test_a_walk_can_start_next_to_a_table():
@@ -328,6 +338,7 @@ def test_the_body_at_table_height_keeps_its_clearance():
     assert bare.ok and min(body.gap(f) for f in _frames(bare)) < 0.05
     too_close = planner.plan(left, right, np.array([0.75, 0.0, 0.0]), [top], bodies=[body])
     assert not too_close.ok and "the arms" in too_close.reason and "goal" in too_close.reason
+    assert too_close.refusal_kind == GOAL_BODY and set(REFUSAL_KINDS) >= {GOAL_BODY, GOAL_INSIDE, GOAL_SOLE, NO_PATH}
 
 
 # ---------------------------------------------------------------------- repeatability

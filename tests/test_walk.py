@@ -11,7 +11,7 @@ import pytest
 import toro_envs  # noqa: F401  (registers the ids)
 from toro_envs.command import Command
 from toro_envs.envs.base import FALL_TILT, FALL_WHILE_WALKING, ToroEnv
-from toro_envs.locomotion import WALK_SETTLE_MAX, Walk
+from toro_envs.locomotion import BEYOND_RANGE, GOAL_INSIDE, WALK_SETTLE_MAX, Walk
 from toro_envs.spatial import matrix_to_se2, quat_wxyz, se2_to_matrix
 
 #: Tolerance of a finished walk's pelvis pose against its goal [m], [rad] (the issue's goal for
@@ -100,10 +100,12 @@ def test_v1_refuses_a_goal_inside_the_table(v1: gym.Env) -> None:
     _, _, terminated, _, info = v1.step(action)
     assert info["locomotion"] == "walk" and info["relocation"] == "refused"  # one form with Relocate's
     assert "obstacle" in info["relocation_refusal"] and info["relocations"] == 0 and not terminated
+    assert info["relocation_refusal_kind"] == GOAL_INSIDE
     assert np.abs(u.base_se2() - start).max() < 0.01  # the robot stays
     action["base_pose"] = start + (5.0, 0.0, 0.0)  # beyond walk_range
     _, _, _, _, info = v1.step(action)
     assert info["relocation"] == "refused" and "beyond the allowed" in info["relocation_refusal"]
+    assert info["relocation_refusal_kind"] == BEYOND_RANGE
 
 
 def test_v1_walk_in_one_macro_step(v1: gym.Env) -> None:
@@ -116,6 +118,7 @@ def test_v1_walk_in_one_macro_step(v1: gym.Env) -> None:
     t0 = u.data.time
     _, reward, terminated, _, info = v1.step(action)
     assert info["relocation"] == "done" and info["relocations"] == 1 and not terminated
+    assert info["relocation_refusal"] == info["relocation_refusal_kind"] == ""
     assert info["reward_terms"]["relocation"] == -u.w_relocation
     assert u.data.time - t0 >= u.locomotion.plan.duration - 1e-6  # the whole walk in one env step (float time)
     pos, yaw = _pose_error(u, goal)

@@ -15,10 +15,12 @@ the step (:class:`Relocate`, the fast approximation) and for one that runs acros
 * ``status``: None before the first request, then ``"walking"`` (a walk under way), ``"done"``,
   ``"refused"`` (the goal is not admissible, the robot stays; the same form for both modes) or
   ``"fell"`` (a walk's fall);
-* ``refusal``: why the last request was refused, "" if it was not;
+* ``refusal``: why the last request was refused, "" if it was not; ``refusal_kind``: the same for
+  programs, one of :data:`REFUSAL_KINDS` ("" if it was not refused);
 * ``info()``: the entries the env adds to ``info``: ``locomotion`` (the mode's name),
-  ``relocations`` (moves finished), ``relocation`` (``status``) and ``relocation_refusal``
-  (``refusal`` while ``status`` is ``"refused"``, else ""); ``Walk`` adds ``walk_progress`` and
+  ``relocations`` (moves finished), ``relocation`` (``status``), ``relocation_refusal``
+  (``refusal`` while ``status`` is ``"refused"``, else "") and ``relocation_refusal_kind``
+  (``refusal_kind`` likewise); ``Walk`` adds ``walk_progress`` and
   ``walk_error`` (the last finished walk's pelvis error against its goal, [distance m, yaw rad],
   measured by the simulator when it was done; None before: a measurement for tables, not a sensor).
 """
@@ -45,12 +47,31 @@ from controllers import (
     dcm_tracking_force,
 )
 from controllers.dcm import GRAVITY
-from controllers.footsteps import mid_pose
+from controllers.footsteps import (  # noqa: F401  (the planner's kinds, re-exported: info's vocabulary)
+    GOAL_BODY,
+    GOAL_INSIDE,
+    GOAL_REFUSALS,
+    GOAL_SOLE,
+    NO_PATH,
+    mid_pose,
+)
+from controllers.footsteps import REFUSAL_KINDS as PLAN_REFUSAL_KINDS
 from controllers.swing import SIDES
 from toro_envs.spatial import matrix_to_se2, se2_to_matrix
 
 if TYPE_CHECKING:
     from toro_envs.envs.base import ToroEnv
+
+
+#: ``refusal_kind`` of a walk whose goal is farther than its ``max_distance`` from the pelvis.
+BEYOND_RANGE = "beyond_range"
+#: ``refusal_kind`` of a relocation (``relocate``) whose goal would have the robot touch the table or
+#: the object.
+GOAL_CONTACT = "goal_contact"
+#: Every ``refusal_kind`` of a locomotion mode (``info["relocation_refusal_kind"]``): the footstep
+#: planner's (:data:`controllers.footsteps.REFUSAL_KINDS`: ``GOAL_INSIDE``, ``GOAL_SOLE``, ``GOAL_BODY``,
+#: ``NO_PATH``), :data:`BEYOND_RANGE` and :data:`GOAL_CONTACT`.
+REFUSAL_KINDS = (*PLAN_REFUSAL_KINDS, BEYOND_RANGE, GOAL_CONTACT)
 
 
 def draw_positioning_error(rng: np.random.Generator, positioning_error: float, yaw_error: float) -> np.ndarray:
@@ -89,8 +110,8 @@ class Relocate:
         self.positioning_error, self.yaw_error = positioning_error, yaw_error
         self.settle_time, self.cooldown = settle_time, int(cooldown)
         self.status: str | None = None
-        #: Why the last request was refused ("" if it was not).
-        self.refusal = ""
+        #: Why the last request was refused ("" if it was not); ``refusal_kind``: :data:`GOAL_CONTACT` then.
+        self.refusal = self.refusal_kind = ""
         self.count = 0
         self.relocated = False
         self._cooldown_left = 0
@@ -103,6 +124,7 @@ class Relocate:
     def reset(self, env: ToroEnv) -> None:
         """A new episode in a newly compiled scene: counters cleared, the robot's qpos looked up."""
         self.status, self.refusal, self.count, self.relocated, self._cooldown_left = None, "", 0, False, 0
+        self.refusal_kind = ""
         m, scene = env.model, env.episode.scene
         self._robot_q = np.ones(m.nq, dtype=bool)  # the qpos entries of the robot (not the objects')
         for body in scene.object_bodies:
@@ -131,8 +153,10 @@ class Relocate:
         return False
 
     def info(self) -> dict[str, Any]:
+        refused = self.status == "refused"
         return {"locomotion": self.name, "relocations": self.count, "relocation": self.status,
-                "relocation_refusal": self.refusal if self.status == "refused" else ""}
+                "relocation_refusal": self.refusal if refused else "",
+                "relocation_refusal_kind": self.refusal_kind if refused else ""}
 
     def _relocate(self, env: ToroEnv, goal: np.ndarray) -> str:
         m, d = env.model, env.data
@@ -144,7 +168,7 @@ class Relocate:
         if clash:  # the robot would stand in the table or on the object: refuse, restore
             d.qpos[:], d.qvel[:] = saved
             mujoco.mj_forward(m, d)
-            self.refusal = f"at the goal the robot would touch {clash}"
+            self.refusal, self.refusal_kind = f"at the goal the robot would touch {clash}", GOAL_CONTACT
             return "refused"
         env.wbc.fingers["r"].reset(0.0)
         env._hold()
@@ -451,8 +475,9 @@ class Walk:
         self.planned_steps = 0
         self.one_step = bool(one_step)
         self.status: str | None = None
-        #: Why the last request was refused ("" if it was not).
-        self.refusal = ""
+        #: Why the last request was refused ("" if it was not); ``refusal_kind``: one of
+        #: :data:`REFUSAL_KINDS` then (:data:`BEYOND_RANGE` or the footstep plan's ``refusal_kind``).
+        self.refusal = self.refusal_kind = self._leg_refusal_kind = ""
         self.count = 0
         self.relocated = False
         self.plan: WalkPlan | None = None
@@ -479,7 +504,7 @@ class Walk:
     def reset(self, env: ToroEnv) -> None:
         """A new episode: counters cleared, obstacles and the controller's foot order looked up."""
         self.status, self.count, self.relocated, self.plan, self.touchdowns = None, 0, False, None, 0
-        self.refusal = ""
+        self.refusal = self.refusal_kind = ""
         self.planned_steps, self.corrections_left, self.uncorrected_error, self.correction_refusal = 0, 0, None, ""
         self.final_error = None
         self._obstacles = table_footprints(env.episode.scene, self.obstacle_margin)
@@ -495,9 +520,10 @@ class Walk:
         self.relocated = False
         if goal is not None and not self.walking:
             self.status = self._start(env, np.asarray(goal, dtype=float))
-            self.refusal = ""
+            self.refusal = self.refusal_kind = ""
             if self.status.startswith(_REFUSED):  # no walk, no progress; the reason goes to relocation_refusal
                 self.status, self.refusal, self.plan = "refused", self.status[len(_REFUSED):], None
+                self.refusal_kind = self._leg_refusal_kind
         if self.walking:
             frame = self._frame_matrix()
             self._hands_rel = np.array([np.linalg.solve(frame, h) for h in env.targets.hands]).reshape(-1, 4, 4)
@@ -506,8 +532,10 @@ class Walk:
         progress = 0.0 if self.plan is None else min(self._t / self.plan.duration, 1.0)
         if self.plan is not None and self.corrections_left < self.corrections:
             progress = 1.0  # the correcting steps after the planned walk
+        refused = self.status == "refused"
         return {"locomotion": self.name, "relocations": self.count, "relocation": self.status,
-                "relocation_refusal": self.refusal if self.status == "refused" else "",
+                "relocation_refusal": self.refusal if refused else "",
+                "relocation_refusal_kind": self.refusal_kind if refused else "",
                 "walk_progress": progress if self.status is not None else 0.0,
                 "walk_error": None if self.final_error is None else [float(v) for v in self.final_error]}
 
@@ -533,6 +561,7 @@ class Walk:
         base = env.base_se2()
         dist = float(np.hypot(*(goal[:2] - base[:2])))
         if dist > self.max_distance:
+            self._leg_refusal_kind = BEYOND_RANGE
             return f"refused: the goal is {dist:.2f} m away, beyond the allowed {self.max_distance:.2f} m"
         self.goal, self.corrections_left = goal.copy(), self.corrections
         self.uncorrected_error: tuple[float, float] | None = None
@@ -561,6 +590,7 @@ class Walk:
     def _plan_leg(self, env: ToroEnv) -> str:
         """Plans footsteps from the measured soles to :attr:`goal` and starts them ("walking"), or why not."""
         steps = self.plan_footsteps(env, self.goal)
+        self._leg_refusal_kind = steps.refusal_kind
         if not steps.ok:
             return f"refused: {steps.reason}"
         ctrl = env.wbc.controller

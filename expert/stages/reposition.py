@@ -15,13 +15,15 @@ from expert.grasps import GraspSet
 from expert.selection import Selection
 from expert.stages import command, localize
 from expert.stages.perceive import work_point
+from toro_envs.locomotion import GOAL_BODY
 from toro_envs.spatial import matrix_to_se2, se2_to_matrix
 
 #: A candidate base nearer than this to the robot's base is where it stands [m].
 SAME_BASE_DISTANCE = 0.05
 #: ... and so is one turned less than this from it, as 1 - cos(yaw difference) [1].
 SAME_BASE_TURN = 0.01
-#: A walk refused where the robot stands is asked for again after a walk this far back [m].
+#: A walk refused where the robot stands (no footsteps from there) is asked for again after a walk
+#: this far back [m].
 BACK_OFF = 0.3
 #: A walk into a base refused for the body's clearance at the goal is asked for again with the goal
 #: this much farther back along the base's heading, in turn [m]. The free left arm creeps forward
@@ -29,8 +31,6 @@ BACK_OFF = 0.3
 #: top's height 0.178 m at the start, 0.21-0.27 m after 3-8 walks; the trunk's 0.15 m), and the walks
 #: into the bases were refused with the body 0.005-0.039 m from the top (the trunk 0.10 m).
 GOAL_BACK = (0.03, 0.06)
-#: How the walk's refusal for the body's clearance at its goal begins (``toro_envs.locomotion``).
-GOAL_CLEARANCE_REFUSAL = "at the goal the body"
 
 
 def choose_base(ctx: EpisodeContext, grasps: GraspSet, selection: Selection,
@@ -106,14 +106,14 @@ def relocate(ctx: EpisodeContext, base: np.ndarray) -> bool:
     """Asks the env to relocate the base to ``base`` (x, y, yaw), holding the hand and the chain, and
     waits while it walks (``info["relocation"] == "walking"``, v1); False once the episode is over
     (``info["relocation"]`` says whether the env moved: ``"done"``, ``"refused..."``, ``"fell"``).
-    A walk refused for the body's clearance at the goal is asked for with the goal moved back
-    (:data:`GOAL_BACK`; the base then counts as refused: not asked for again). A refused walk (v1;
-    the reason in ``info["relocation_refusal"]``) is asked for again once after a walk of
-    :data:`BACK_OFF` back."""
+    A walk refused for the body's clearance at the goal (``info["relocation_refusal_kind"]``
+    ``toro_envs.locomotion.GOAL_BODY``) is asked for with the goal moved back (:data:`GOAL_BACK`; the
+    base then counts as refused: not asked for again). A refused walk (v1; the reason in
+    ``info["relocation_refusal"]``) is asked for again once after a walk of :data:`BACK_OFF` back."""
     if not _move(ctx, base):
         return False
     for back in GOAL_BACK:
-        if not _refused_at_goal(ctx):
+        if _refusal_kind(ctx) != GOAL_BODY:
             break
         if not _move(ctx, matrix_to_se2(se2_to_matrix(*base) @ se2_to_matrix(-back, 0.0, 0.0))):
             return False
@@ -130,10 +130,10 @@ def relocate(ctx: EpisodeContext, base: np.ndarray) -> bool:
     return True
 
 
-def _refused_at_goal(ctx: EpisodeContext) -> bool:
-    """Whether the last walk was refused for the body's clearance at its goal."""
-    return (ctx.info.get("relocation") == "refused"
-            and str(ctx.info.get("relocation_refusal", "")).startswith(GOAL_CLEARANCE_REFUSAL))
+def _refusal_kind(ctx: EpisodeContext) -> str:
+    """What the last relocation request refused (``toro_envs.locomotion.REFUSAL_KINDS``), "" if it
+    was not refused."""
+    return str(ctx.info.get("relocation_refusal_kind", "")) if ctx.info.get("relocation") == "refused" else ""
 
 
 def _move(ctx: EpisodeContext, base: np.ndarray) -> bool:
