@@ -74,6 +74,23 @@ def test_walk_one_metre_and_a_quarter_turn() -> None:
     assert env.wbc.contacts().all() and env.data.qpos[2] > env.fall_height
 
 
+def test_a_walk_before_the_controllers_first_compute_is_a_clear_error() -> None:
+    """Reset with ``settle_time=0`` (no controller tick yet), a walk asked for at the first step raises
+    an error naming the problem and the fix; after one env step (the controller has run) it walks."""
+    env = ToroEnv(settle_time=0.0)
+    env.locomotion = Walk()
+    env.reset(seed=0)
+    goal = _relative_goal(env, 0.3, 0.0, 0.0)
+    with pytest.raises(RuntimeError, match="before the balancing controller's first compute.*settle_time > 0"):
+        env.before_step(Command(env.targets, base_goal=goal))
+        env.step(np.zeros(7, dtype=np.float32))  # where the tick would otherwise fail, unclearly
+    assert env.locomotion.status is None  # nothing started
+    env.step(np.zeros(7, dtype=np.float32))
+    env.before_step(Command(env.targets, base_goal=goal))
+    assert env.locomotion.status == "walking"
+    env.close()
+
+
 @pytest.fixture(scope="module")
 def v1() -> gym.Env:
     env = gym.make("TORO/GraspReposition-v1", action_mode="wbc_setpoint", walk_in_one_step=True)

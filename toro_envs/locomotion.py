@@ -516,7 +516,13 @@ class Walk:
 
     def before_step(self, env: ToroEnv, goal: np.ndarray | None) -> None:
         """Starts a walk to ``goal`` (x, y, yaw) [m, m, rad] unless one is under way; reads the hand
-        targets of this step's command in the walking frame."""
+        targets of this step's command in the walking frame.
+
+        Raises:
+            ValueError: a goal that is not a finite (3,) pose.
+            RuntimeError: a goal before the controller's first compute (an env reset with
+                ``settle_time=0``, before its first step).
+        """
         self.relocated = False
         if goal is not None and not self.walking:
             self.status = self._start(env, np.asarray(goal, dtype=float))
@@ -558,6 +564,10 @@ class Walk:
     def _start(self, env: ToroEnv, goal: np.ndarray) -> str:
         if goal.shape != (3,) or not np.all(np.isfinite(goal)):
             raise ValueError(f"a walk's goal must be a finite pelvis pose (x, y, yaw), got {goal!r}")
+        if env.wbc.controller.last_com is None:  # every tick tracks the CoM the controller last measured
+            raise RuntimeError("a walk was asked for before the balancing controller's first compute (its ticks "
+                               "track the CoM the controller measured last tick): run the controller first, e.g. "
+                               "reset the env with settle_time > 0 or call env.wbc.step(env.targets) once")
         base = env.base_se2()
         dist = float(np.hypot(*(goal[:2] - base[:2])))
         if dist > self.max_distance:
@@ -595,7 +605,7 @@ class Walk:
             return f"refused: {steps.reason}"
         ctrl = env.wbc.controller
         floor_z = float(np.mean([s.xpos[2] for s in self._soles]))
-        com = ctrl.last.com if ctrl.last is not None else env.data.subtree_com[env._pelvis]
+        com = ctrl.last_com[0]  # not None: checked when the walk started
         self.plan = WalkPlan(steps, float(com[2] - floor_z), self.timing, com_xy=com[:2], floor_z=floor_z)
         self._t, self._ticks, self._dt = 0.0, 0, env.wbc.dt
         self._rot0, self._yaw0 = env.targets.base_rot.copy(), self._plan_yaw(self.plan.sample(0.0, self._sample))
