@@ -153,3 +153,25 @@ def test_walk_refused_at_the_goal_is_asked_again_farther_back() -> None:
     assert -max(reposition.GOAL_BACK) - 0.02 < back[0, 3] < -min(reposition.GOAL_BACK) + 0.02
     assert reposition.refused(ctx, base)
     env.close()
+
+
+def test_walk_refused_for_its_goal_is_not_asked_again_from_elsewhere() -> None:
+    """GraspReposition-v1 seed 0 with the hand 30 cm ahead of its start pose: the walk to the nearest
+    other base is refused for the body's clearance at the goal, and so are both farther goals
+    (``GOAL_BACK``). A refusal of the goal does not depend on the start, so ``reposition.relocate``
+    ends there, refused, its kind in ``info``: the robot has not walked ``BACK_OFF`` back to ask again."""
+    from expert.stages import command, reposition
+    from toro_envs.locomotion import GOAL_BODY
+    from toro_envs.spatial import se2_to_matrix
+
+    env = gym.make("TORO/GraspReposition-v1", obs_mode="pointcloud", action_mode="wbc_setpoint", camera_fps=None)
+    ctx = GraspExpert(env, ExpertConfig(find_table=False)).start(0)
+    ahead = ctx.readout.pelvis_pose() @ se2_to_matrix(0.30, 0.0, 0.0) @ ctx.home_hand
+    assert command.cartesian(ctx, command.hand_target(ctx), ahead, ctx.home_q, 0.5, grip=0.0)
+    here, bases = ctx.readout.base_se2(), np.asarray(ctx.table["base_candidates"])
+    base = bases[np.argsort(np.linalg.norm(bases[:, :2] - here[:2], axis=1))[1]]
+    assert reposition.relocate(ctx, base)
+    assert ctx.info["relocation"] == "refused" and ctx.info["relocation_refusal_kind"] == GOAL_BODY
+    assert ctx.info["relocations"] == 0  # no walk: neither the farther goals nor a step back
+    assert np.linalg.norm(ctx.readout.base_se2()[:2] - here[:2]) < 0.01
+    env.close()

@@ -15,7 +15,7 @@ from expert.grasps import GraspSet
 from expert.selection import Selection
 from expert.stages import command, localize
 from expert.stages.perceive import work_point
-from toro_envs.locomotion import GOAL_BODY
+from toro_envs.locomotion import GOAL_BODY, GOAL_REFUSALS
 from toro_envs.spatial import matrix_to_se2, se2_to_matrix
 
 #: A candidate base nearer than this to the robot's base is where it stands [m].
@@ -108,8 +108,11 @@ def relocate(ctx: EpisodeContext, base: np.ndarray) -> bool:
     (``info["relocation"]`` says whether the env moved: ``"done"``, ``"refused..."``, ``"fell"``).
     A walk refused for the body's clearance at the goal (``info["relocation_refusal_kind"]``
     ``toro_envs.locomotion.GOAL_BODY``) is asked for with the goal moved back (:data:`GOAL_BACK`; the
-    base then counts as refused: not asked for again). A refused walk (v1; the reason in
-    ``info["relocation_refusal"]``) is asked for again once after a walk of :data:`BACK_OFF` back."""
+    base then counts as refused: not asked for again). A walk refused from where the robot stands
+    (v1; the reason in ``info["relocation_refusal"]``, its kind not one of
+    ``toro_envs.locomotion.GOAL_REFUSALS``) is asked for again once after a walk of :data:`BACK_OFF`
+    back; one refused for its goal (inside or too near the table, for the soles or the body, the
+    farther goals included) is refused from anywhere, so it ends there, refused."""
     if not _move(ctx, base):
         return False
     for back in GOAL_BACK:
@@ -119,7 +122,8 @@ def relocate(ctx: EpisodeContext, base: np.ndarray) -> bool:
             return False
         if ctx.info.get("relocation") == "done":
             ctx.refused_bases.append(np.asarray(base, float))  # the base itself stays refused
-    if ctx.info.get("relocation") == "refused" and not ctx.env.unwrapped.positioning_error > 0:
+    if (ctx.info.get("relocation") == "refused" and _refusal_kind(ctx) not in GOAL_REFUSALS
+            and not ctx.env.unwrapped.positioning_error > 0):
         # A walk refused at the table (no first step clear of it): step back from the table first,
         # then ask again from there (the footstep planner routes around the table).
         back = matrix_to_se2(se2_to_matrix(*ctx.readout.base_se2()) @ se2_to_matrix(-BACK_OFF, 0.0, 0.0))
