@@ -151,6 +151,11 @@ def test_tag_hidden_from_a_base_behind_a_perceived_object() -> None:
         assert localize.tag_hidden_from(ctx, far)
         ends = bases[bases[:, 0] - ctx.table["frame"][0, 3] < -0.4]
         assert len(ends) and not any(localize.tag_hidden_from(ctx, b) for b in ends)
+        # nor from the table's other end (x = +0.55 m, facing back): the camera placed where it sits now
+        # (looking at the work area) passed 8 mm from the bottle, under SIGHT_MARGIN; turned to the
+        # tag from there, as the neck is when it looks for it, 20 mm
+        others = bases[bases[:, 0] - ctx.table["frame"][0, 3] > 0.4]
+        assert len(others) and not any(localize.tag_hidden_from(ctx, b) for b in others)
         ctx.scene = None  # nothing perceived: nothing known to hide it
         assert not localize.tag_hidden_from(ctx, far)
     finally:

@@ -103,3 +103,31 @@ def test_readout_setpoints_are_copies_and_follow_the_actions(env) -> None:
     np.testing.assert_allclose(after.com, com, atol=1e-15)
     with pytest.raises(ValueError, match="unknown joint names"):
         r.joint_positions(["r_elbow", "elbow"])
+
+
+def test_camera_pose_looking_at_is_where_the_neck_puts_the_camera() -> None:
+    """``camera_pose_looking_at(p)`` predicts the camera once the neck servos have turned to look at
+    ``p`` (the controller and the physics in the loop for 1 s): within 3 mm and 1.5 deg (the pitch
+    servo, kp 40 Nm/rad, sags about 1 deg under the head's weight), where the camera before the turn
+    is more than 3 cm away; the simulation is not touched by the prediction."""
+    from toro_envs.envs.base import ToroEnv
+
+    env = ToroEnv()
+    env.reset(seed=0)
+    r, wbc = env.readout, env.wbc
+    point = (r.pelvis_pose() @ np.array([0.9, 0.6, 0.0, 1.0]))[:3]  # ahead, to the left, at the pelvis' height
+    before, qpos = r.camera_pose(), env.data.qpos.copy()
+    predicted = r.camera_pose_looking_at(point)
+    np.testing.assert_array_equal(env.data.qpos, qpos)
+    np.testing.assert_array_equal(r.camera_pose(), before)
+    wbc.look_at(point)
+    wbc.step(env.targets, 1000)
+    after = r.camera_pose()
+    assert np.linalg.norm(before[:3, 3] - after[:3, 3]) > 0.03
+    # against the prediction made now (the body sways a little while the head turns)
+    predicted_now = r.camera_pose_looking_at(point)
+    assert np.linalg.norm(predicted_now[:3, 3] - after[:3, 3]) < 0.003
+    angle = np.arccos(np.clip((np.trace(predicted_now[:3, :3].T @ after[:3, :3]) - 1) / 2, -1, 1))
+    assert np.degrees(angle) < 1.5
+    assert np.linalg.norm(predicted[:3, 3] - after[:3, 3]) < 0.01  # made before the turn
+    env.close()

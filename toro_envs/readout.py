@@ -24,7 +24,7 @@ import numpy as np
 
 from controllers import Targets
 from toro_envs import constants as C
-from toro_envs.spatial import matrix_to_se2
+from toro_envs.spatial import matrix_to_se2, neck_angles
 
 #: Corner sites of each sole (front/back, left/right), in this order per foot.
 SOLE_CORNERS = ("fl", "fr", "bl", "br")
@@ -85,6 +85,10 @@ class RobotReadout:
         self._pelvis = m.body(C.BASE_BODY).id
         self._tcp = m.site(C.CHAIN_TIP).id
         self._camera = m.camera(C.HEAD_CAMERA).id
+        self._torso, self._neck = m.body(C.TORSO_BODY).id, m.body(C.NECK_BODY).id
+        neck_joints = [m.joint(j).id for j in C.NECK_JOINTS]
+        self._neck_qpos, self._neck_range = m.jnt_qposadr[neck_joints].copy(), m.jnt_range[neck_joints].copy()
+        self._scratch: mujoco.MjData | None = None  # for camera_pose_looking_at (made on first use)
         self._corners = np.array([m.site(s).id for s in SOLE_CORNER_SITES])
         self._joint_qpos = {m.joint(j).name: int(m.jnt_qposadr[j]) for j in range(m.njnt) if m.joint(j).name}
         self._fingers = np.array([self._joint_qpos[f"r_{f}_flex"] for f in C.FINGERS[1:]])
@@ -156,6 +160,25 @@ class RobotReadout:
     def camera_pose(self) -> np.ndarray:
         """Pose of the head RGB-D camera in world, (4, 4) (MuJoCo camera frame: -z is the view axis)."""
         d = self._data
+        return _pose(d.cam_xmat[self._camera], d.cam_xpos[self._camera])
+
+    def camera_pose_looking_at(self, point: np.ndarray) -> np.ndarray:
+        """Pose (4, 4) in world the head camera would have with the neck turned to look at the world
+        point ``point`` (3,) [m] (the look-at law of the neck servos, :func:`toro_envs.spatial.neck_angles`),
+        the rest of the robot as it stands: forward kinematics of :meth:`configuration` on a scratch
+        copy of the model's data (the simulation is not touched). The neck servo reaches it once it
+        has settled."""
+        m = self._model
+        if self._scratch is None:
+            self._scratch = mujoco.MjData(m)
+        d = self._scratch
+        d.qpos[:] = self.configuration()
+        mujoco.mj_kinematics(m, d)
+        d.qpos[self._neck_qpos] = neck_angles(d.xmat[self._torso].reshape(3, 3), d.xpos[self._neck],
+                                              np.asarray(point, float), self._neck_range)
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_camlight(m, d)  # the cameras' poses (not set by mj_kinematics)
         return _pose(d.cam_xmat[self._camera], d.cam_xpos[self._camera])
 
     def finger_closure(self) -> float:

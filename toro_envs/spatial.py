@@ -72,6 +72,18 @@ def rot_z(theta: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
+def neck_angles(torso_rot: np.ndarray, neck_pos: np.ndarray, point: np.ndarray, ranges: np.ndarray) -> np.ndarray:
+    """The look-at law of the head: neck yaw and pitch (2,) [rad] that point the head at ``point`` (3,)
+    [m] (world), from the torso's orientation (3, 3) and the neck's origin (3,) [m] in world (yaw
+    about the torso's z, then pitch down), clipped to the joints' ``ranges`` (2, 2) [rad]. The one
+    place of the law: :meth:`toro_envs.wbc.WholeBodyControl.look_at` commands it, and
+    :meth:`toro_envs.readout.RobotReadout.camera_pose_looking_at` predicts where it puts the camera."""
+    rel = torso_rot.T @ (point - neck_pos)
+    yaw = np.arctan2(rel[1], rel[0])
+    pitch = np.arctan2(-rel[2], np.hypot(rel[0], rel[1]))
+    return np.clip([yaw, pitch], ranges[:, 0], ranges[:, 1])
+
+
 def se2_to_matrix(x: float, y: float, yaw: float, z: float = 0.0) -> np.ndarray:
     """4x4 pose of a planar (x [m], y [m], yaw [rad]) at height z [m]."""
     c, s = math.cos(yaw), math.sin(yaw)

@@ -21,6 +21,7 @@ from controllers import BalancingConfig, BalancingController, FingerController, 
 from controllers.fingers import finger_targets
 from toro_envs import constants as C
 from toro_envs.robot import Robot, mj_to_pin_into
+from toro_envs.spatial import neck_angles
 
 #: Joint damping outside the null space for the free (left) arm's joints [Nm s/rad]. The arm has no
 #: Cartesian task; its joints move the CoM, so the null-space projector removes most of its posture
@@ -171,11 +172,8 @@ class WholeBodyControl:
         if point.shape != (3,) or not np.all(np.isfinite(point)):
             raise ValueError(f"the gaze point must be a finite world point of shape (3,) [m], got {point!r}")
         d = self.data
-        torso = d.xmat[self._torso_body].reshape(3, 3)
-        rel = torso.T @ (point - d.xpos[self._neck_body])
-        yaw = np.arctan2(rel[1], rel[0])
-        pitch = np.arctan2(-rel[2], np.hypot(rel[0], rel[1]))
-        self.neck_target = np.clip([yaw, pitch], self._neck_range[:, 0], self._neck_range[:, 1])
+        self.neck_target = neck_angles(d.xmat[self._torso_body].reshape(3, 3), d.xpos[self._neck_body], point,
+                                       self._neck_range)
 
     # --- one physics step ---------------------------------------------------------------------
     def apply(self, targets: Targets) -> np.ndarray:

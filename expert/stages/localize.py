@@ -179,8 +179,8 @@ def localize(ctx: EpisodeContext, gazes: list[np.ndarray | None] | None = None) 
 def tag_hidden_from(ctx: EpisodeContext, base: np.ndarray) -> bool:
     """Whether an object that perception found (``ctx.scene``) would hide the tag from the head
     camera with the robot at ``base`` (x, y, yaw) [m, m, rad], as the last sighting and the odometry put the
-    tag: a line of sight from the camera (where it is now relative to the pelvis) to a point of the
-    black square (:data:`SIGHT_GRID`) passes within :data:`SIGHT_MARGIN` of an object's fitted
+    tag: a line of sight from the camera (where it is when it looks for the tag there: :func:`camera_at`)
+    to a point of the black square (:data:`SIGHT_GRID`) passes within :data:`SIGHT_MARGIN` of an object's fitted
     shape, extended down to the top (sampled every :data:`SIGHT_STEP`). False where nothing is
     known yet. (GraspClutter-v0: after a relocation the tag was hidden behind a neighbour at 11 of
     17 "table not found" seeds of ``benchmarks/results/grasp_weights_e2e/paper``.)"""
@@ -192,14 +192,25 @@ def tag_hidden_from(ctx: EpisodeContext, base: np.ndarray) -> bool:
     g = np.linspace(-0.5, 0.5, SIGHT_GRID) * stored.tag_size
     square = np.stack([*np.meshgrid(g, g), np.zeros((SIGHT_GRID, SIGHT_GRID))], axis=-1).reshape(-1, 3)
     points = square @ tag[:3, :3].T + tag[:3, 3]
-    r = ctx.readout
-    camera_in_base = (np.linalg.inv(se2_to_matrix(*r.base_se2())) @ r.camera_pose())[:3, 3]
-    camera = (se2_to_matrix(*base) @ np.append(camera_in_base, 1.0))[:3]
+    camera = camera_at(ctx, base, tag[:3, 3])
     n = int(np.ceil(np.max(np.linalg.norm(points - camera, axis=1)) / SIGHT_STEP)) + 1
     u = np.linspace(0.0, 1.0, n)[:, None, None]
     sight = (camera + u * (points - camera)).reshape(-1, 3)
     return any(np.any(obj.signed_distance(_down_to_top(sight, obj, predicted["height"])) < SIGHT_MARGIN)
                for obj in ctx.scene.objects)
+
+
+def camera_at(ctx: EpisodeContext, base: np.ndarray, point: np.ndarray) -> np.ndarray:
+    """Position (3,) [m] in world of the head camera with the robot at ``base`` (x, y, yaw) [m, m, rad]
+    looking at the world point ``point`` (3,) (the head's first look for the tag after a walk is at
+    the predicted tag: :func:`search_gazes`): the robot moved rigidly in the floor plane from where it
+    stands, its neck turned by the look-at law (``RobotReadout.camera_pose_looking_at``). The camera
+    as it sits now is 1.5-10 cm from there, the neck looking elsewhere (GraspClutter-v0, 12 seeds with
+    relocations: this prediction within 3 mm of the camera at the look)."""
+    r = ctx.readout
+    move = se2_to_matrix(*base) @ np.linalg.inv(se2_to_matrix(*r.base_se2()))  # from here to the base
+    camera = r.camera_pose_looking_at((np.linalg.inv(move) @ np.append(point, 1.0))[:3])
+    return (move @ camera)[:3, 3]
 
 
 def _down_to_top(points: np.ndarray, obj: Primitive, top: float) -> np.ndarray:
