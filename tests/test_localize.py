@@ -136,8 +136,8 @@ def test_tag_hidden_from_a_base_behind_a_perceived_object() -> None:
     """GraspClutter-v0 seed 362: seen from the start, a bottle (cylinder 0.20 m tall) stands 0.15 m
     from the tag toward the base at the table's other side (y = +0.65 m); from there the bottle
     hides the tag (the episode failed "table not found" there), from the bases at the table's end
-    x = -0.55 m it does not."""
-    from expert.stages import localize, perceive
+    x = -0.55 m it does not; the ``nearest_base`` rule keeps off the hidden base."""
+    from expert.stages import localize, perceive, reposition
 
     env = gym.make("TORO/GraspClutter-v0", obs_mode="pointcloud", action_mode="wbc_setpoint", camera_fps=None)
     try:
@@ -156,6 +156,13 @@ def test_tag_hidden_from_a_base_behind_a_perceived_object() -> None:
         # tag from there, as the neck is when it looks for it, 20 mm
         others = bases[bases[:, 0] - ctx.table["frame"][0, 3] > 0.4]
         assert len(others) and not any(localize.tag_hidden_from(ctx, b) for b in others)
+        # the nearest_base rule keeps off a base where the tag would be hidden, as every rule: with the
+        # target placed at the far base's work area (nearest there), it chooses the end's base
+        work = se2_to_matrix(*far)[:2, :2] @ np.array(env.unwrapped.gaze_xy) + far[:2]
+        pose = ctx.target.pose.copy()
+        pose[:2, 3] = work
+        ctx.target = dataclasses.replace(ctx.target, pose=pose)
+        np.testing.assert_array_equal(reposition.nearest_base(ctx, np.stack([far, ends[0]])), ends[0])
         ctx.scene = None  # nothing perceived: nothing known to hide it
         assert not localize.tag_hidden_from(ctx, far)
     finally:

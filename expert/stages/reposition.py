@@ -38,8 +38,8 @@ def choose_base(ctx: EpisodeContext, grasps: GraspSet, selection: Selection,
     """The candidate base of the table to go to, (x, y, yaw) world, by Algorithm 1 or a baseline's
     rule (``rule``, one of :data:`~expert.config.BASELINES` but ``"no_reposition"``; None: the
     configured one); None when no base other than the current one has a reachable grasp. Of the
-    bases with reachable grasps the best from which no perceived object hides the table's tag
-    (:func:`expert.stages.localize.tag_hidden_from`) is chosen, else the best."""
+    bases with reachable grasps the best from which no perceived object hides the table's tag is
+    chosen, else the best (:func:`seeing_the_tag`; for ``nearest_base`` too)."""
     cfg, cmap = ctx.config, ctx.parts.cmap
     rule = cfg.baseline if rule is None else rule
     if rule not in BASELINES or rule == "no_reposition":
@@ -60,9 +60,16 @@ def choose_base(ctx: EpisodeContext, grasps: GraspSet, selection: Selection,
         d = rank_bases(cmap, free, hips, cube=cube)
     ctx.log.rank_bases_s += time.perf_counter() - t0
     here = ctx.readout.base_se2()
-    # the best frames that are not where the robot already stands; of them the best one from which
-    # no perceived object hides the table's tag (it is looked for again there), else the best
+    # the best frames that are not where the robot already stands
     order = [j for j in np.argsort(-d) if d[j] > 0 and not same_base(cands[j], here) and not refused(ctx, cands[j])]
+    return seeing_the_tag(ctx, cands, order)
+
+
+def seeing_the_tag(ctx: EpisodeContext, cands: np.ndarray, order: list[int]) -> np.ndarray | None:
+    """Of the candidate bases ``cands[order]`` (M, 3) (best first), the best one from which no perceived
+    object hides the table's tag (:func:`expert.stages.localize.tag_hidden_from`; it is looked for
+    again there), else the best; None when ``order`` is empty. Every rule chooses so: a rule that
+    walks to where it cannot see the tag would fail for a reason that is not the rule's."""
     if not order:
         return None
     return cands[next((j for j in order if not localize.tag_hidden_from(ctx, cands[j])), order[0])]
@@ -89,17 +96,18 @@ def refused(ctx: EpisodeContext, base: np.ndarray) -> bool:
 def nearest_base(ctx: EpisodeContext, cands: np.ndarray) -> np.ndarray | None:
     """The candidate base (not the current one) whose work area in front of the right hand is
     nearest the perceived target: the ``nearest_base`` rule, and every rule's move when no grasp
-    is usable from here (a far, single view fits the object poorly), to look again closer."""
+    is usable from here (a far, single view fits the object poorly), to look again closer. Of those
+    nearest first, the first from which the tag is not hidden (:func:`seeing_the_tag`), as for
+    every rule."""
     if ctx.target is None:
         return None
     here = ctx.readout.base_se2()
     gaze_xy = np.array(ctx.env.unwrapped.gaze_xy)
     work = np.array([se2_to_matrix(*c)[:2, :2] @ gaze_xy + c[:2] for c in cands])
     dist = np.linalg.norm(work - ctx.target.pose[:2, 3], axis=1)
-    for j in np.argsort(dist):
-        if np.linalg.norm(cands[j, :2] - here[:2]) > SAME_BASE_DISTANCE and not refused(ctx, cands[j]):
-            return cands[j]
-    return None
+    order = [j for j in np.argsort(dist)
+             if np.linalg.norm(cands[j, :2] - here[:2]) > SAME_BASE_DISTANCE and not refused(ctx, cands[j])]
+    return seeing_the_tag(ctx, cands, order)
 
 
 def relocate(ctx: EpisodeContext, base: np.ndarray) -> bool:
