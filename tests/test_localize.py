@@ -156,6 +156,12 @@ def test_tag_hidden_from_a_base_behind_a_perceived_object() -> None:
         # tag from there, as the neck is when it looks for it, 20 mm
         others = bases[bases[:, 0] - ctx.table["frame"][0, 3] > 0.4]
         assert len(others) and not any(localize.tag_hidden_from(ctx, b) for b in others)
+        def as_now(base: np.ndarray) -> float:  # the sight clearance with the camera as it sits now
+            move = se2_to_matrix(*base) @ np.linalg.inv(se2_to_matrix(*here))
+            return localize.sight_clearance(ctx, base, camera=(move @ ctx.readout.camera_pose())[:3, 3])
+
+        nearest = min(others, key=as_now)
+        assert as_now(nearest) < localize.SIGHT_MARGIN < localize.sight_clearance(ctx, nearest) - 0.005
         # the nearest_base rule keeps off a base where the tag would be hidden, as every rule: with the
         # target placed at the far base's work area (nearest there), it chooses the end's base
         work = se2_to_matrix(*far)[:2, :2] @ np.array(env.unwrapped.gaze_xy) + far[:2]

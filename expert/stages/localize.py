@@ -178,25 +178,34 @@ def localize(ctx: EpisodeContext, gazes: list[np.ndarray | None] | None = None) 
 
 def tag_hidden_from(ctx: EpisodeContext, base: np.ndarray) -> bool:
     """Whether an object that perception found (``ctx.scene``) would hide the tag from the head
-    camera with the robot at ``base`` (x, y, yaw) [m, m, rad], as the last sighting and the odometry put the
-    tag: a line of sight from the camera (where it is when it looks for the tag there: :func:`camera_at`)
-    to a point of the black square (:data:`SIGHT_GRID`) passes within :data:`SIGHT_MARGIN` of an object's fitted
-    shape, extended down to the top (sampled every :data:`SIGHT_STEP`). False where nothing is
-    known yet. (GraspClutter-v0: after a relocation the tag was hidden behind a neighbour at 11 of
-    17 "table not found" seeds of ``benchmarks/results/grasp_weights_e2e/paper``.)"""
+    camera with the robot at ``base`` (x, y, yaw) [m, m, rad]: :func:`sight_clearance` below
+    :data:`SIGHT_MARGIN`. False where nothing is known yet. (GraspClutter-v0: after a relocation the
+    tag was hidden behind a neighbour at 11 of 17 "table not found" seeds of
+    ``benchmarks/results/grasp_weights_e2e/paper``.)"""
+    clearance = sight_clearance(ctx, base)
+    return clearance is not None and clearance < SIGHT_MARGIN
+
+
+def sight_clearance(ctx: EpisodeContext, base: np.ndarray, camera: np.ndarray | None = None) -> float | None:
+    """Smallest distance [m] (negative: inside) of the lines of sight to the tag, as the last sighting
+    and the odometry put it, from the objects that perception found (``ctx.scene``), with the robot
+    at ``base`` (x, y, yaw) [m, m, rad]: the lines from the head camera (at ``camera`` (3,) [m] in
+    world; None: where it is when it looks for the tag there, :func:`camera_at`) to a grid of points
+    of the black square (:data:`SIGHT_GRID`), sampled every :data:`SIGHT_STEP`, against each object's
+    fitted shape extended down to the top. None where nothing is known yet."""
     predicted = predicted_table(ctx)
     if predicted is None or ctx.scene is None or not ctx.scene.objects:
-        return False
+        return None
     stored = ctx.table_estimate.stored
     tag = predicted["frame"] @ stored.marker_in_table
     g = np.linspace(-0.5, 0.5, SIGHT_GRID) * stored.tag_size
     square = np.stack([*np.meshgrid(g, g), np.zeros((SIGHT_GRID, SIGHT_GRID))], axis=-1).reshape(-1, 3)
     points = square @ tag[:3, :3].T + tag[:3, 3]
-    camera = camera_at(ctx, base, tag[:3, 3])
+    camera = camera_at(ctx, base, tag[:3, 3]) if camera is None else np.asarray(camera, float)
     n = int(np.ceil(np.max(np.linalg.norm(points - camera, axis=1)) / SIGHT_STEP)) + 1
     u = np.linspace(0.0, 1.0, n)[:, None, None]
     sight = (camera + u * (points - camera)).reshape(-1, 3)
-    return any(np.any(obj.signed_distance(_down_to_top(sight, obj, predicted["height"])) < SIGHT_MARGIN)
+    return min(float(np.min(obj.signed_distance(_down_to_top(sight, obj, predicted["height"]))))
                for obj in ctx.scene.objects)
 
 
