@@ -214,8 +214,9 @@ def camera_at(ctx: EpisodeContext, base: np.ndarray, point: np.ndarray) -> np.nd
     looking at the world point ``point`` (3,) (the head's first look for the tag after a walk is at
     the predicted tag: :func:`search_gazes`): the robot moved rigidly in the floor plane from where it
     stands, its neck turned by the look-at law (``RobotReadout.camera_pose_looking_at``). The camera
-    as it sits now is 1.5-10 cm from there, the neck looking elsewhere (GraspClutter-v0, 12 seeds with
-    relocations: this prediction within 3 mm of the camera at the look)."""
+    as it sits now is 1.5-10.4 cm from there, the neck looking elsewhere; this prediction is within
+    2-3 mm of the camera at the look (``benchmarks/tag_sight_camera.py``: GraspClutter-v0, 12 seeds,
+    20 relocations)."""
     r = ctx.readout
     move = se2_to_matrix(*base) @ np.linalg.inv(se2_to_matrix(*r.base_se2()))  # from here to the base
     camera = r.camera_pose_looking_at((np.linalg.inv(move) @ np.append(point, 1.0))[:3])
