@@ -467,7 +467,8 @@ class GraspRepositionEnv(GraspEnv):
       near the table, no path) or ``"fell"`` (the episode ends as ``"fall_while_walking"``). With
       ``walk_in_one_step`` the request's env step lasts until the walk ends (a macro step). A
       request while walking is ignored.
-    * Both: a refusal's reason is in ``info["relocation_refusal"]`` ("" otherwise).
+    * Both: a refusal's reason is in ``info["relocation_refusal"]`` ("" otherwise), its kind for programs in
+      ``info["relocation_refusal_kind"]`` (one of :data:`toro_envs.locomotion.REFUSAL_KINDS`, "" otherwise).
 
     ``info["locomotion"]`` names the mode, ``info["relocations"]`` counts the finished moves.
 
@@ -499,7 +500,8 @@ class GraspRepositionEnv(GraspEnv):
       with the pelvis up (torso tilt, CoM outside the support polygon; in every version). Walks keep
       the arms clear of the table and correct their last steps from the measured feet
       (:class:`toro_envs.locomotion.Walk`; measured by ``benchmarks/bench_walking.py``). Refusals of
-      both modes are ``"refused"`` with the reason in ``info["relocation_refusal"]``.
+      both modes are ``"refused"`` with the reason in ``info["relocation_refusal"]`` and its kind in
+      ``info["relocation_refusal_kind"]``.
     """
 
     extra_action_dim = 4
