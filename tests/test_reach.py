@@ -101,3 +101,24 @@ def test_reach_v2_goals_turn_toward_the_body_and_the_controller_holds_them() -> 
         gym.make("TORO/Reach-v2", goal_yaw=(0.6, 0.0))
     v1.close()
     v2.close()
+
+
+def test_reach_v3_is_v2_with_a_steeper_orientation_reward() -> None:
+    """v3 has v2's goals and observations; its orientation term is ``w_rot (1 - tanh(angle / 0.2 rad))`` with
+    ``w_rot`` = 1 (v2: ``0.5 (1 - angle / pi)``), read back from the step's reward terms."""
+    v2, v3 = gym.make("TORO/Reach-v2"), gym.make("TORO/Reach-v3")
+    obs2, _ = v2.reset(seed=4)
+    obs3, _ = v3.reset(seed=4)
+    np.testing.assert_allclose(obs3, obs2, atol=1e-12)
+    action = np.zeros(v2.action_space.shape)
+    _, r2, _, _, info2 = v2.step(action)
+    _, r3, _, _, info3 = v3.step(action)
+    angle = info3["angle"]
+    assert angle == pytest.approx(info2["angle"], abs=1e-12) and angle > 0.05
+    assert info2["reward_terms"]["orientation"] == pytest.approx(0.5 * (1 - angle / np.pi), rel=1e-12)
+    assert info3["reward_terms"]["orientation"] == pytest.approx(1 - np.tanh(angle / 0.2), rel=1e-12)
+    assert r3 - info3["reward_terms"]["orientation"] == pytest.approx(r2 - info2["reward_terms"]["orientation"])
+    with pytest.raises(ValueError, match="rot_scale"):
+        gym.make("TORO/Reach-v3", rot_scale=0.0)
+    v2.close()
+    v3.close()

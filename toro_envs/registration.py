@@ -13,6 +13,9 @@ ENV_IDS = {
     "TORO/Reach-v2": ("toro_envs.envs:ReachEnv", 100,
                       {"start": "ready", "goal_error_obs": True, "target_leash": 0.05, "w_rot": 0.5,
                        "goal_yaw": (0.0, 0.6), "target_error_obs": True}),
+    "TORO/Reach-v3": ("toro_envs.envs:ReachEnv", 100,  # v2 with a steeper orientation reward
+                      {"start": "ready", "goal_error_obs": True, "target_leash": 0.05, "w_rot": 1.0,
+                       "goal_yaw": (0.0, 0.6), "target_error_obs": True, "rot_scale": 0.2}),
     "TORO/Grasp-v0": ("toro_envs.envs:GraspEnv", 500, {}),
     "TORO/GraspReposition-v0": ("toro_envs.envs:GraspRepositionEnv", 1000, {}),
     "TORO/GraspReposition-v1": ("toro_envs.envs:GraspRepositionEnv", 3000, {"locomotion": "walk"}),

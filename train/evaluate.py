@@ -64,11 +64,17 @@ def evaluate(run: Path, episodes: int = 20, seed: int = 1000, model_file: str = 
             "n_timesteps": config["n_timesteps"], "model": model_file, "deterministic": deterministic, **summary}
 
 
+#: The last step's task errors kept per episode where the env's info has them (Reach: the TCP's distance [m] and
+#: angle [rad] to the goal), so that a success rate can be read against how far the misses ended.
+FINAL_ERRORS = ("distance", "angle")
+
+
 def rollouts(env: gym.Env, act, episodes: int, seed: int) -> dict:
     """``episodes`` episodes of ``act(obs) -> action`` on seeds ``seed, seed + 1, ...``: success rate
     (``info["is_success"]`` at the last step) with its 95 % Wilson interval, mean return and length, falls
     (terminations whose reason starts with ``fall``) with their rate and its Wilson interval, the termination
-    reasons, and per episode its seed, return, length, ending and success (for paired comparisons)."""
+    reasons, and per episode its seed, return, length, ending and success (for paired comparisons) and the last
+    step's :data:`FINAL_ERRORS` where the info has them (with their medians)."""
     from expert.evaluate import wilson  # the suite's one Wilson interval (imports MuJoCo: not at import time)
 
     returns, lengths, successes, reasons, per_episode = [], [], 0, Counter(), []
@@ -86,14 +92,18 @@ def rollouts(env: gym.Env, act, episodes: int, seed: int) -> dict:
         successes += bool(info.get("is_success", False))
         returns.append(total)
         lengths.append(n)
-        per_episode.append({"seed": seed + k, "return": total, "length": n, "ending": ending,
-                            "success": bool(info.get("is_success", False))})
+        row = {"seed": seed + k, "return": total, "length": n, "ending": ending,
+               "success": bool(info.get("is_success", False))}
+        row.update({f"final_{key}": float(info[key]) for key in FINAL_ERRORS if key in info})
+        per_episode.append(row)
     low, high = wilson(successes, episodes)
+    finals = {f"median_final_{key}": float(np.median([r[f"final_{key}"] for r in per_episode]))
+              for key in FINAL_ERRORS if all(f"final_{key}" in r for r in per_episode)}
     falls = sum(v for k, v in reasons.items() if str(k).startswith("fall"))
     return {"episodes": episodes, "seed": seed, "success_rate": successes / episodes, "success_ci95": [low, high],
             "mean_return": float(np.mean(returns)), "mean_length": float(np.mean(lengths)),
             "falls": falls, "fall_rate": falls / episodes, "fall_ci95": list(wilson(falls, episodes)),
-            "terminations": dict(reasons), "per_episode": per_episode}
+            "terminations": dict(reasons), **finals, "per_episode": per_episode}
 
 
 #: The untrained reference policies of ``--baseline``.

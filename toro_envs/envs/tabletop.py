@@ -134,7 +134,8 @@ class ReachEnv(TableTopEnv):
 
     ## Rewards
     ``reward = distance + orientation + success + alive`` with ``distance = w_dist * (1 -
-    tanh(|p - p*| / 0.2 m))``, ``orientation = w_rot * (1 - angle(R, R*) / pi)``, ``success =
+    tanh(|p - p*| / 0.2 m))``, ``orientation = w_rot * (1 - angle(R, R*) / pi)`` (with ``rot_scale``:
+    ``w_rot * (1 - tanh(angle / rot_scale))``, v3), ``success =
     w_success`` inside the tolerance (``pos_tol`` = 0.02 m and ``rot_tol`` = 0.2 rad), ``alive =
     w_alive``. Every term is >= 0, so ending the episode early (a fall) never pays: with
     distance penalties instead, PPO learned to fall within 150k steps.
@@ -156,10 +157,15 @@ class ReachEnv(TableTopEnv):
     ## Arguments
     ``table`` (None: random), ``table_height``, ``pos_tol``, ``rot_tol``, ``w_dist`` = 1,
     ``w_rot`` = 0.1, ``w_success`` = 1, ``w_alive`` = 0.1, ``start`` ("stand" or "ready"),
-    ``goal_error_obs`` (False), ``goal_yaw`` (``GOAL_YAW``), ``target_error_obs`` (False); and those of
+    ``goal_error_obs`` (False), ``goal_yaw`` (``GOAL_YAW``), ``target_error_obs`` (False), ``rot_scale`` [rad]
+    (None: the linear orientation term); and those of
     :class:`ToroEnv`.
 
     ## Version history
+    * v3: v2 with a steeper orientation term: ``w_rot * (1 - tanh(angle / rot_scale))``, ``rot_scale`` =
+      0.2 rad (the tolerance), ``w_rot`` = 1. Measured (README "Training"): PPO on v2 brought the TCP within
+      the 2 cm tolerance (median 1.0 cm at the last step) but left the hand 0.30 rad (median) from the goal's
+      orientation: v2's term gives 0.16 per rad and step, so closing the last 0.1 rad paid 0.016 a step.
     * v2: v1 with the goal's yaw from the robot's heading in [0, 0.6] rad (was +/-0.6) and the goal
       relative to the hand target in the observation (``target_error_obs``, 19 goal entries). Measured
       (README "Training"): the right arm cannot turn the palm-down hand outward (negative yaw) from
@@ -183,12 +189,16 @@ class ReachEnv(TableTopEnv):
 
     def __init__(self, pos_tol: float = 0.02, rot_tol: float = 0.2, w_dist: float = 1.0, w_rot: float = 0.1,
                  w_success: float = 1.0, w_alive: float = 0.1, start: str = "stand", goal_error_obs: bool = False,
-                 goal_yaw: tuple[float, float] = GOAL_YAW, target_error_obs: bool = False, **kwargs: Any) -> None:
+                 goal_yaw: tuple[float, float] = GOAL_YAW, target_error_obs: bool = False,
+                 rot_scale: float | None = None, **kwargs: Any) -> None:
         if start not in self.starts:
             raise ValueError(f"start={start!r} is not valid; valid values: {', '.join(self.starts)}")
         if not (len(goal_yaw) == 2 and -np.pi <= goal_yaw[0] <= goal_yaw[1] <= np.pi):
             raise ValueError(f"goal_yaw must be (lo, hi) with -pi <= lo <= hi <= pi [rad], got {goal_yaw!r}")
+        if rot_scale is not None and not rot_scale > 0:
+            raise ValueError(f"rot_scale must be > 0 [rad] (None: the linear orientation term), got {rot_scale!r}")
         self.goal_yaw = (float(goal_yaw[0]), float(goal_yaw[1]))
+        self.rot_scale = None if rot_scale is None else float(rot_scale)
         self.pos_tol, self.rot_tol = pos_tol, rot_tol
         self.w_dist, self.w_rot, self.w_success, self.w_alive = w_dist, w_rot, w_success, w_alive
         self.start, self.goal_error_obs = start, bool(goal_error_obs)
@@ -197,7 +207,7 @@ class ReachEnv(TableTopEnv):
         super().__init__(**kwargs)
         EzPickle.__init__(self, pos_tol=pos_tol, rot_tol=rot_tol, w_dist=w_dist, w_rot=w_rot, w_success=w_success,
                           w_alive=w_alive, start=start, goal_error_obs=goal_error_obs, goal_yaw=goal_yaw,
-                          target_error_obs=target_error_obs, **kwargs)
+                          target_error_obs=target_error_obs, rot_scale=rot_scale, **kwargs)
 
     def _scene_config(self, rng: np.random.Generator) -> tuple[SceneConfig, np.ndarray]:
         name, height, pose = self._sample_table(rng)
@@ -277,9 +287,16 @@ class ReachEnv(TableTopEnv):
     def _reward(self, action: Any) -> tuple[float, dict[str, float]]:
         ev = self._evaluation
         terms = {"distance": self.w_dist * (1.0 - math.tanh(ev["distance"] / REWARD_LENGTH)),
-                 "orientation": self.w_rot * (1.0 - ev["angle"] / math.pi),
+                 "orientation": self.w_rot * self._orientation_score(ev["angle"]),
                  "success": self.w_success * float(ev["success"]), "alive": self.w_alive}
         return sum(terms.values()), terms
+
+    def _orientation_score(self, angle: float) -> float:
+        """The orientation term's shape in [0, 1] at ``angle`` [rad] from the goal: linear over [0, pi] (v0-v2),
+        or ``1 - tanh(angle / rot_scale)``."""
+        if self.rot_scale is None:
+            return 1.0 - angle / math.pi
+        return 1.0 - math.tanh(angle / self.rot_scale)
 
 
 def _pose_error(goal: np.ndarray, pos: np.ndarray, rot: np.ndarray) -> list[np.ndarray]:
