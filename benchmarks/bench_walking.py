@@ -20,7 +20,8 @@ force at the tick its planned swing starts and the peak normal force of a landin
 ``TOUCHDOWN_WINDOW`` after its planned touchdown (both
 relative to the weight), the touchdown's delay, how far each palm swings out sideways from where it
 was relative to the pelvis at the walk's start (the body clearance is measured with the arms there),
-and whether any torque hit its drive limit. Writes
+each palm's creep (the change of its reach ahead of the pelvis from the walk's start to its end) and
+largest distance from its start position in the pelvis frame, and whether any torque hit its drive limit. Writes
 ``benchmarks/results/walking.json`` and ``walking.png`` (one walk: footsteps, and the DCM, CoM and
 VRP over time, measured against the plan).
 
@@ -117,6 +118,15 @@ def palm_offsets(env: ToroEnv) -> np.ndarray:
                      for side, sign in (("l", 1.0), ("r", -1.0))])
 
 
+def palm_in_pelvis(env: ToroEnv) -> np.ndarray:
+    """Each palm's position in the pelvis frame, (2, 3) [m] (left, right): x is its reach ahead of the
+    pelvis, whose change over a walk is the palm's creep."""
+    d, m = env.data, env.model
+    pelvis = m.body(C.BASE_BODY).id
+    rot, origin = d.xmat[pelvis].reshape(3, 3), d.xpos[pelvis]
+    return np.array([rot.T @ (d.geom_xpos[m.geom(f"{side}_palm_col").id] - origin) for side in ("l", "r")])
+
+
 def run_walk(env: ToroEnv, goal: np.ndarray, action: np.ndarray) -> dict:
     """One walk to ``goal`` through the command path; its measurements (or the refusal)."""
     walk: Walk = env.locomotion
@@ -130,10 +140,13 @@ def run_walk(env: ToroEnv, goal: np.ndarray, action: np.ndarray) -> dict:
     termination, touched, selfc = None, "", ""
     palms0 = palm_offsets(env)
     palms_out = np.zeros(2)
+    reach0 = palm_in_pelvis(env)
+    palm_dev = np.zeros(2)  # each palm's largest distance from its start position in the pelvis frame [m]
     t0 = time.perf_counter()
     while walk.walking and termination is None:
         _, _, terminated, _, info = env.step(action)
         palms_out = np.maximum(palms_out, palm_offsets(env) - palms0)
+        palm_dev = np.maximum(palm_dev, np.linalg.norm(palm_in_pelvis(env) - reach0, axis=1))
         termination = info["termination"]
         ok = contacts_ok(env)
         feet_only, clear, touched = feet_only and ok[0], clear and ok[1], touched or ok[2]
@@ -147,6 +160,7 @@ def run_walk(env: ToroEnv, goal: np.ndarray, action: np.ndarray) -> dict:
         feet_only, clear, touched = feet_only and ok[0], clear and ok[1], touched or ok[2]
         selfc = selfc or self_contact(env)
     wall = time.perf_counter() - t0
+    reach1 = palm_in_pelvis(env)
     base = env.base_se2()
     # the error after the planned steps, before the correction replanned from the measured feet
     uncorrected = walk.uncorrected_error or walk.pose_error(env)
@@ -168,6 +182,8 @@ def run_walk(env: ToroEnv, goal: np.ndarray, action: np.ndarray) -> dict:
             "speed": float(np.hypot(*(goal[:2] - start[:2])) / moving) if n > 1 else 0.0,
             "liftoff_load": lift, "touchdown_peak": peak, "touchdown_delay": late,
             "palm_swing_out": palms_out.tolist(),
+            "palm_reach": [reach0[:, 0].tolist(), reach1[:, 0].tolist()],  # start, end; (left, right)
+            "palm_creep": (reach1[:, 0] - reach0[:, 0]).tolist(), "palm_deviation": palm_dev.tolist(),
             "saturated_ticks": int(sum(r["saturated"] for r in trace)), "ticks": len(trace),
             "sim_s": len(trace) * env.wbc.dt, "wall_s": wall, "trace": trace, "plan": plan}
 
@@ -361,6 +377,11 @@ def main() -> None:
         "touchdown_delay_s": stats([x for r in walks for x in r["touchdown_delay"]]),
         "left_palm_swing_out_m": stats([r["palm_swing_out"][0] for r in walks]),
         "right_palm_swing_out_m": stats([r["palm_swing_out"][1] for r in walks]),
+        "left_palm_creep_m": stats([r["palm_creep"][0] for r in walks]),
+        "left_palm_abs_creep_m": stats([abs(r["palm_creep"][0]) for r in walks]),
+        "left_palm_reach_end_m": stats([r["palm_reach"][1][0] for r in walks]),
+        "left_palm_deviation_m": stats([r["palm_deviation"][0] for r in walks]),
+        "right_palm_deviation_m": stats([r["palm_deviation"][1] for r in walks]),
         "saturated_ticks": int(sum(r["saturated_ticks"] for r in walks)), "ticks": int(sum(r["ticks"] for r in walks)),
         "sim_s": float(sum(r["sim_s"] for r in walks)), "walk_wall_s": float(sum(r["wall_s"] for r in walks)),
         "wall_s": time.perf_counter() - t0,
@@ -382,7 +403,8 @@ def main() -> None:
     print(f"| success | {summary['success_rate']} {summary['success_by_kind']} |")
     for key in ("pos_error_m", "yaw_error_deg", "uncorrected_pos_error_m", "uncorrected_yaw_error_deg",
                 "liftoff_load_of_weight", "touchdown_peak_of_weight", "touchdown_delay_s",
-                "left_palm_swing_out_m", "right_palm_swing_out_m"):
+                "left_palm_swing_out_m", "right_palm_swing_out_m", "left_palm_creep_m", "left_palm_abs_creep_m",
+                "left_palm_reach_end_m", "left_palm_deviation_m", "right_palm_deviation_m"):
         s = summary[key]
         print(f"| {key} median / p95 / max | {s.get('median', float('nan')):.4f} / {s.get('p95', float('nan')):.4f}"
               f" / {s.get('max', float('nan')):.4f} |")
