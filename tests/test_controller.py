@@ -118,9 +118,10 @@ def test_infeasible_qp_falls_back_and_reports() -> None:
 
 
 def _walk_wrench_problems() -> list[tuple]:
-    """The wrench QPs the controller hands to its solver in a real 1 m walk (``walk`` locomotion,
-    ``ToroEnv`` seed 0, to its end), with the ``feasible`` argument it passed: its own solver called
-    as always, each problem recorded."""
+    """The wrench QPs the controller hands to its solver in a real walk of 1 m and a quarter turn (``walk``
+    locomotion, ``ToroEnv`` seed 0, to its end), with the ``feasible`` argument it passed: its own solver
+    called as always, each problem recorded. (A straight 1 m walk gave 386 such problems before the free
+    hand had its Cartesian task in walking envs, and none since; this walk gives 771, 550 of them flagged.)"""
     env = ToroEnv()
     env.locomotion = Walk()
     env.reset(seed=0)
@@ -132,7 +133,7 @@ def _walk_wrench_problems() -> list[tuple]:
         return solve(qp, closed_form, single_support, feasible)
 
     ctrl.solver.solve = recorded
-    goal = matrix_to_se2(se2_to_matrix(*env.base_se2()) @ se2_to_matrix(1.0, 0.0, 0.0))
+    goal = matrix_to_se2(se2_to_matrix(*env.base_se2()) @ se2_to_matrix(1.0, 0.0, np.pi / 2))
     env.before_step(Command(env.targets, base_goal=goal))
     while env.locomotion.walking:
         env.locomotion.before_substep(env)
@@ -161,7 +162,10 @@ def test_a_walks_infeasible_ticks_skip_the_hard_qp() -> None:
         ref = solvers[0].solve(qp, closed_form=False)  # the hard QP first
         direct = solvers[1].solve(qp, closed_form=False, feasible=feasible)
         certified = solvers[2].solve(qp)
-        assert ref.method == direct.method == certified.method == "softened"
+        if feasible is not False:  # two feet in the QP, or a feasible single support (turning): the reference's
+            assert direct.method == certified.method == ref.method  # way (piqp's warm starts differ: no 1e-9)
+            continue
+        assert ref.method == direct.method == certified.method == "softened"  # the hard attempt fails on each
         for sol in (direct, certified):
             np.testing.assert_allclose(sol.x, ref.x, rtol=1e-9, atol=1e-9 * np.abs(ref.x).max())
     assert sum(f is False for _, f in problems) > 100

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import toro_envs  # noqa: F401  (registers the ids)
+from toro_envs import constants as C
 from toro_envs.command import Command
 from toro_envs.envs.base import FALL_TILT, FALL_WHILE_WALKING, ToroEnv
 from toro_envs.locomotion import BEYOND_RANGE, GOAL_INSIDE, WALK_SETTLE_MAX, Walk
@@ -89,6 +90,40 @@ def test_a_walk_before_the_controllers_first_compute_is_a_clear_error() -> None:
     env.before_step(Command(env.targets, base_goal=goal))
     assert env.locomotion.status == "walking"
     env.close()
+
+
+#: How far each hand's TCP may move from its place in the pelvis frame during a 1 m walk [m] (largest
+#: distance; measured 3.3 cm left and 3.2 cm right: the pelvis sways and rolls about the planned CoM
+#: that the hands' frame follows), and where it must end after it [m] (measured 1 mm). Without the
+#: free hand's Cartesian task the left TCP moved up to 6.8 cm and ended 6.2 cm from its place.
+HAND_HOLD_TOL, HAND_END_TOL = 0.05, 0.01
+
+
+def test_hands_hold_their_place_relative_to_the_pelvis_while_walking() -> None:
+    """1 m straight on the bare floor: both TCPs (the free left hand has a Cartesian task too) stay
+    within HAND_HOLD_TOL of where they were in the pelvis frame and end within HAND_END_TOL of it."""
+    env = ToroEnv()
+    env.locomotion = Walk()
+    env.reset(seed=0)
+    d = env.data
+    pelvis, tips = env.model.body("pelvis").id, [env.model.site(s).id for s in C.TCP_SITES]
+
+    def in_pelvis() -> np.ndarray:
+        rot = d.xmat[pelvis].reshape(3, 3)
+        return (d.site_xpos[tips] - d.xpos[pelvis]) @ rot
+
+    start = in_pelvis()
+    env.before_step(Command(env.targets, base_goal=_relative_goal(env, 1.0, 0.0, 0.0)))
+    walk, action, largest = env.locomotion, np.zeros(7, dtype=np.float32), np.zeros(2)
+    for _ in range(int(np.ceil((2 * walk.plan.duration + 2 * WALK_SETTLE_MAX) / env.dt))):
+        if walk.ready:
+            break
+        _, _, terminated, _, _ = env.step(action)
+        assert not terminated
+        largest = np.maximum(largest, np.linalg.norm(in_pelvis() - start, axis=1))
+    assert walk.status == "done"
+    end = np.linalg.norm(in_pelvis() - start, axis=1)
+    assert np.all(largest < HAND_HOLD_TOL) and np.all(end < HAND_END_TOL), (largest, end)
 
 
 @pytest.fixture(scope="module")

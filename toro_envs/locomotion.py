@@ -100,6 +100,8 @@ class Relocate:
     """
 
     name = "relocate"
+    #: No Cartesian task for the free hand (:attr:`Walk.holds_free_hand`): the robot does not walk.
+    holds_free_hand = False
 
     def __init__(self, positioning_error: float = 0.2, yaw_error: float = 0.1, settle_time: float = 0.5,
                  cooldown: int = 25) -> None:
@@ -238,14 +240,16 @@ DISC_VERTICES = 8
 
 
 @njit(cache=True, nogil=True)
-def _walk_frame_into(foot_poses: np.ndarray, foot_twists: np.ndarray, yaw0: float, rot0: np.ndarray,
+def _walk_frame_into(foot_poses: np.ndarray, foot_twists: np.ndarray, com: np.ndarray, yaw0: float, rot0: np.ndarray,
                      hands_rel: np.ndarray, base_rot: np.ndarray, base_omega: np.ndarray, hands: np.ndarray) -> None:
     """The walking frame's part of a walk's tick, compiled (:meth:`Walk.before_substep`; the reference
-    forms are :meth:`Walk._plan_yaw`, :meth:`Walk._frame_matrix`, :func:`toro_envs.spatial.rot_z`; tests
-    compare them): from the planned sole poses (2, 4, 4) [m] and twists (2, 6) [m/s, rad/s], the pelvis
+    forms are :meth:`Walk._plan_yaw`, :meth:`Walk._hand_frame`, :func:`toro_envs.spatial.rot_z`; tests
+    compare them): from the planned sole poses (2, 4, 4) [m] and twists (2, 6) [m/s, rad/s] and the planned
+    CoM (3,) [m], the pelvis
     orientation ``rot_z(yaw - yaw0) rot0`` (yaw0 [rad], rot0 (3, 3)) into base_rot (3, 3), its yaw rate
     (the feet's mean) [rad/s] into base_omega[2] (the rest of base_omega left as it is),
-    and each hand's target (frame @ hands_rel[j]) into hands (h, 4, 4), for the plan yaw and frame."""
+    and each hand's target (frame @ hands_rel[j]) into hands (h, 4, 4), for the hands' frame (at the
+    planned CoM's floor point, turned by the plan yaw)."""
     a = math.atan2(foot_poses[0, 1, 0], foot_poses[0, 0, 0])
     b = math.atan2(foot_poses[1, 1, 0], foot_poses[1, 0, 0])
     yaw = a + 0.5 * math.atan2(math.sin(b - a), math.cos(b - a))
@@ -258,8 +262,7 @@ def _walk_frame_into(foot_poses: np.ndarray, foot_twists: np.ndarray, yaw0: floa
     frame = np.eye(4)
     c, s = math.cos(yaw), math.sin(yaw)
     frame[0, 0], frame[0, 1], frame[1, 0], frame[1, 1] = c, -s, s, c
-    frame[0, 3] = 0.5 * (foot_poses[0, 0, 3] + foot_poses[1, 0, 3])
-    frame[1, 3] = 0.5 * (foot_poses[0, 1, 3] + foot_poses[1, 1, 3])
+    frame[0, 3], frame[1, 3] = com[0], com[1]
     for h in range(hands.shape[0]):
         for r in range(4):
             for col in range(4):
@@ -397,11 +400,13 @@ class Walk:
     planned feet, and per foot the planned swing flag, load bound (the plan's load share) and
     swing-foot pose and twist. A landing foot's target is pressed ``LAND_DEPTH`` below the floor
     until the controller confirms its touchdown (sole force and height); the touchdowns are
-    counted. The hand targets and the posture of each command keep applying: the hand targets are
-    read in the walking frame at the env step's start and move with it during the step.
+    counted. The hand targets and the posture of each command keep applying: the hand targets (both
+    hands have a Cartesian task, :attr:`holds_free_hand`) are read at the env step's
+    start in the frame at the planned CoM turned by the walking frame's yaw (:meth:`_hand_frame`) and
+    move with it during the step.
 
     The whole body keeps clear, not only the soles: at the walk's start the robot's collision geoms
-    as they stand (arms and hands at their current targets, which then move with the walking frame)
+    as they stand (arms and hands at their current targets, which then move with the planned CoM)
     are measured at the height of each fixed geom of the scene (the table's top, its legs)
     (:func:`body_clearances`), and the planner keeps each outline ``body_clearance`` from those
     geoms at every walking-frame pose (:class:`controllers.BodyClearance`); a walk that starts at
@@ -436,6 +441,9 @@ class Walk:
     """
 
     name = "walk"
+    #: The env's controller gives the free hand a Cartesian task (``toro_envs.wbc.default_config(free_hand=True)``,
+    #: read when the env builds its controller at reset), held while walking in :meth:`_hand_frame`.
+    holds_free_hand = True
 
     def __init__(self, timing: WalkTiming | None = None, planner: FootstepPlanner | None = None,
                  max_distance: float = WALK_MAX_DISTANCE, obstacle_margin: float = OBSTACLE_MARGIN,
@@ -531,7 +539,7 @@ class Walk:
                 self.status, self.refusal, self.plan = "refused", self.status[len(_REFUSED):], None
                 self.refusal_kind = self._leg_refusal_kind
         if self.walking:
-            frame = self._frame_matrix()
+            frame = self._hand_frame()
             self._hands_rel = np.array([np.linalg.solve(frame, h) for h in env.targets.hands]).reshape(-1, 4, 4)
 
     def info(self) -> dict[str, Any]:
@@ -629,11 +637,14 @@ class Walk:
         a, b = (np.arctan2(p[1, 0], p[0, 0]) for p in s.foot_poses)
         return float(a + 0.5 * np.arctan2(np.sin(b - a), np.cos(b - a)))
 
-    def _frame_matrix(self) -> np.ndarray:
-        """The walking frame (4, 4) now: midway between the planned feet, turned by their mean yaw."""
+    def _hand_frame(self) -> np.ndarray:
+        """The frame the hand targets move with while walking (4, 4): at the planned CoM's floor point,
+        turned by the planned feet's mean yaw. The pelvis follows the CoM, so a hand held in this frame
+        stays where it was relative to the pelvis; in the frame midway between the planned feet (the
+        footstep planner's walking frame), which moves at half the swing foot's speed, both hands swung
+        up to 9.6 cm about their place relative to the pelvis on a 1 m walk."""
         s = self._sample
-        mid = 0.5 * (s.foot_poses[0, :3, 3] + s.foot_poses[1, :3, 3])
-        return se2_to_matrix(mid[0], mid[1], self._plan_yaw(s))
+        return se2_to_matrix(s.com[0], s.com[1], self._plan_yaw(s))
 
     def before_substep(self, env: ToroEnv) -> None:
         """Samples the plan and sets the controller's targets for this physics step.
@@ -649,7 +660,7 @@ class Walk:
         acc = buf["com_acc"]
         np.divide(force, ctrl.mass, out=acc)
         acc[2] -= GRAVITY
-        _walk_frame_into(s.foot_poses, s.foot_twists, self._yaw0, self._rot0, self._hands_rel, buf["base_rot"],
+        _walk_frame_into(s.foot_poses, s.foot_twists, s.com, self._yaw0, self._rot0, self._hands_rel, buf["base_rot"],
                          buf["base_omega"], buf["hand_array"])
         buf["com"][:], buf["com_vel"][:] = s.com, s.com_vel
         in_qp = ctrl.last_in_qp

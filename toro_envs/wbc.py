@@ -23,12 +23,18 @@ from toro_envs import constants as C
 from toro_envs.robot import Robot, mj_to_pin_into
 from toro_envs.spatial import neck_angles
 
-#: Joint damping outside the null space for the free (left) arm's joints [Nm s/rad]. The arm has no
-#: Cartesian task; its joints move the CoM, so the null-space projector removes most of its posture
-#: torque and the CoM compliance uses the arm as a free mass: in a 180 deg turn in place its shoulder
-#: abduction rose from 8 to 90 deg and the palm swung 0.6 m out (beside a table it touched the top).
-#: With 20 Nm s/rad it rose to 14 deg (``benchmarks/bench_walking.py``'s palm swing, README "Walking").
+#: Joint damping outside the null space for the free (left) arm's joints [Nm s/rad]. Without a
+#: Cartesian task for the free hand (``default_config(free_hand=True)``) its joints only move the CoM, so the null-space
+#: projector removed most of its posture torque and the CoM compliance used the arm as a free mass: in a
+#: 180 deg turn in place its shoulder abduction rose from 8 to 90 deg and the palm swung 0.6 m out (beside
+#: a table it touched the top). With 20 Nm s/rad it rose to 14 deg (``benchmarks/bench_walking.py``'s
+#: palm swing, README "Walking"); with the task it stays as damping of the arm's internal motion.
 FREE_ARM_DAMPING = 20.0
+
+
+def free_hand_tip() -> str:
+    """The TCP site of the hand that does not carry the manipulation chain (``l_hand_tcp``)."""
+    return next(tip for tip in C.TCP_SITES if tip != C.CHAIN_TIP)
 
 
 def default_joint_damping() -> np.ndarray:
@@ -39,10 +45,22 @@ def default_joint_damping() -> np.ndarray:
     return np.array([FREE_ARM_DAMPING if j in free else 0.0 for j in C.BODY_JOINTS])
 
 
-def default_config(**overrides) -> BalancingConfig:
+def default_config(free_hand: bool = False, **overrides) -> BalancingConfig:
     """The controller configuration for TORO (gains: TORO_SPEC.md ranges, damping ratio ~0.7; the
-    free arm damped, :data:`FREE_ARM_DAMPING`)."""
-    return replace(BalancingConfig(actuated_joints=C.BODY_JOINTS, feet=C.SOLE_SITES, hands=(C.CHAIN_TIP,),
+    free arm damped, :data:`FREE_ARM_DAMPING`).
+
+    With ``free_hand`` the hand that does not carry the chain has the interaction compliance too
+    (``hands``: the chain's tip first, then :func:`free_hand_tip`; the same gains), as the envs whose
+    locomotion walks ask for it (:attr:`toro_envs.locomotion.Walk.holds_free_hand`). While walking it is
+    held where it was relative to the body (:class:`toro_envs.locomotion.Walk`), so that it neither
+    swings out nor creeps forward while the CoM compliance moves the body; standing, the env sets its
+    target to where it is at each env step (:meth:`WholeBodyControl.free_hand_poses`), so that there it
+    damps the hand and leaves the waist to the carrying arm. Without a walk there is no such task:
+    standing, even re-anchored, it took the right hand of a 20 cm reach 9.4 mm from the goal against
+    6.8 mm without it (held in world: 20 mm), and behaviour cloning on ``TORO/Reach-v2`` no longer beat
+    the baselines (tests/test_learning.py)."""
+    hands = (C.CHAIN_TIP, free_hand_tip()) if free_hand else (C.CHAIN_TIP,)
+    return replace(BalancingConfig(actuated_joints=C.BODY_JOINTS, feet=C.SOLE_SITES, hands=hands,
                                    base_frame=C.BASE_BODY, joint_damping=default_joint_damping()), **overrides)
 
 
@@ -78,6 +96,7 @@ class WholeBodyControl:
         self._neck_range = model.jnt_range[[model.joint(j).id for j in C.NECK_JOINTS]].copy()
         self.thumb_rot = {s: 0.0 for s in C.SIDES}
         self.last_tau = np.zeros(len(C.BODY_JOINTS))
+        self._free_tcps = [model.site(h).id for h in self.controller.config.hands[1:]]  # the hands beyond the chain's
         # what the compiled tick writes: ctrl addresses (body, neck, then each hand's fingers) and the
         # finger law's constants (open targets, span, largest level change per physics step)
         self._ctrl_idx = np.concatenate([self.robot.body_actuator_ids, self.robot.neck_actuator_ids,
@@ -152,6 +171,17 @@ class WholeBodyControl:
         return Targets(com=d.com[0].copy(), base_rot=d.oMi[1].rotation.copy(),
                        hands=tuple(d.oMf[f].homogeneous.copy() for f in ctrl.hand_ids),
                        posture=st.q[ctrl.q_idx].copy())
+
+    def free_hand_poses(self) -> tuple[np.ndarray, ...]:
+        """World poses (4, 4) of the TCPs of the controller's hands beyond the first (the free hand,
+        :func:`default_config`), as MuJoCo placed them in the last step."""
+        d = self.data
+        out = []
+        for site in self._free_tcps:
+            pose = np.eye(4)
+            pose[:3, :3], pose[:3, 3] = d.site_xmat[site].reshape(3, 3), d.site_xpos[site]
+            out.append(pose)
+        return tuple(out)
 
     # --- commands to the servos (written once per env step by the env's before_step) -----------
     def set_grip(self, grip: dict[str, float]) -> None:

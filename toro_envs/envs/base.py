@@ -28,7 +28,7 @@ from toro_envs.readout import RobotReadout
 from toro_envs.scene import Scene, SceneConfig, build_scene
 from toro_envs.sensors import CLOUD_RENDERINGS, XTION_FPS, DepthNoise, FrameClock, HeadCamera, LegOdometry, fixed_size
 from toro_envs.spatial import matrix_to_se2, quat_to_mat, quat_wxyz, rotvec_to_mat, se2_to_matrix
-from toro_envs.wbc import WholeBodyControl
+from toro_envs.wbc import WholeBodyControl, default_config
 
 OBS_MODES = ("state", "pointcloud", "rgbd")
 ACTION_MODES = ("hand_delta", "wbc_setpoint")
@@ -375,7 +375,8 @@ class ToroEnv(gym.Env, EzPickle):
         self._look_up_ids()
         mujoco.mj_resetDataKeyframe(m, d, m.key(C.KEYFRAME).id)
         self._place_robot(base_se2)
-        self.wbc = WholeBodyControl(m, d)
+        # the free hand's Cartesian task where the locomotion walks (toro_envs.wbc.default_config)
+        self.wbc = WholeBodyControl(m, d, default_config(free_hand=getattr(self.locomotion, "holds_free_hand", False)))
         self.robot_geoms = np.flatnonzero(m.body_rootid[m.geom_bodyid] == self._pelvis)
         self.foot_geoms = self.wbc.foot_geoms
         self.floor_geom = m.geom("floor").id
@@ -585,8 +586,16 @@ class ToroEnv(gym.Env, EzPickle):
             pos = tcp + offset * (self.target_leash / dist)
         target[:3, 3] = self._clip_to_workspace(pos)
         target[:3, :3] = rotvec_to_mat(a[3:6] * self.hand_rot_step) @ target[:3, :3]
-        return Command(replace(self.targets, hands=(target,)), grip={"r": 0.5 * (a[6] + 1.0)},
-                       base_goal=self._base_goal(a[7:]))
+        return Command(replace(self.targets, hands=(target, *self._free_hand_targets())),
+                       grip={"r": 0.5 * (a[6] + 1.0)}, base_goal=self._base_goal(a[7:]))
+
+    def _free_hand_targets(self) -> tuple[np.ndarray, ...]:
+        """The targets of the hands beyond the chain's (the free hand, :func:`toro_envs.wbc.default_config`):
+        while a walk is under way the walk's (held where the hand was relative to the body), standing
+        where the hand is now (its compliance then damps it and leaves the waist to the chain)."""
+        if getattr(self.locomotion, "walking", False):
+            return tuple(self.targets.hands[1:])
+        return self.wbc.free_hand_poses()
 
     def _clip_to_workspace(self, pos: np.ndarray) -> np.ndarray:
         """Keeps a hand target in ``workspace_box`` around the pelvis (pelvis yaw frame) [m]."""
@@ -621,7 +630,8 @@ class ToroEnv(gym.Env, EzPickle):
         lo, hi = self._chain_ranges.T
         posture[self._chain_idx] = np.clip(vals["posture"], lo, hi)
         targets = replace(self.targets, com=vals["com"].copy(), base_rot=quat_to_mat(vals["com_quat"]),
-                          hands=(hand,), hand_vels=(vals["hand_vel"].copy(),), posture=posture)
+                          hands=(hand, *self._free_hand_targets()), posture=posture,
+                          hand_vels=(vals["hand_vel"].copy(), *(np.zeros(6) for _ in self.targets.hands[1:])))
         return Command(targets, grip={"r": float(np.clip(vals["grip"][0], 0.0, 1.0))}, gaze=vals["gaze"],
                        base_goal=self._base_goal(vals))
 
