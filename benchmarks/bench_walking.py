@@ -11,17 +11,18 @@ action until the walk ends and 0.5 s of standing):
   ``FAR`` m from the world origin; ``--workers`` processes run the scenes;
 - a straight 2 m walk and a 180 deg turn in place on the bare floor.
 
-Per walk: success (no fall check fired, only the soles ever touch the floor, no robot contact with
-the table or the object; contacts checked every env step; robot self-contacts are reported, not
-failed), the final pelvis pose error against the goal and the error after the planned steps
-before the walk's correction replanned from the measured feet, the walking speed (goal distance
-over the time from the first lift-off to the last touchdown), the lifting foot's measured normal
-force at the tick its planned swing starts and the peak normal force of a landing foot within
-``TOUCHDOWN_WINDOW`` after its planned touchdown (both
-relative to the weight), the touchdown's delay, how far each palm swings out sideways from where it
-was relative to the pelvis at the walk's start (the body clearance is measured with the arms there),
-each palm's creep (the change of its reach ahead of the pelvis from the walk's start to its end) and
-largest distance from its start position in the pelvis frame, and whether any torque hit its drive limit. Writes
+Per walk: success (no fall check fired, only the soles ever touch the floor, no robot contact with the
+table or the object; contacts checked every env step; robot self-contacts are reported, not failed), the
+final pelvis pose error against the goal and the error after the planned steps before the walk's
+correction replanned from the measured feet, the walking speed (goal distance over the time from the
+first lift-off to the last touchdown), the lifting foot's measured normal force at the tick its planned
+swing starts and the peak normal force of a landing foot within ``TOUCHDOWN_WINDOW`` after its planned
+touchdown (both relative to the weight), the touchdown's delay (by the sole's load) and the delay of its
+detection (the first tick with the landing foot in the wrench distribution; negative: before the planned
+swing end), how far each palm swings out sideways from where it was relative to the pelvis at the walk's
+start (the body clearance is measured with the arms there), each palm's creep (the change of its reach
+ahead of the pelvis from the walk's start to its end) and largest distance from its start position in
+the pelvis frame, and whether any torque hit its drive limit. Writes
 ``benchmarks/results/walking.json`` and ``walking.png`` (one walk: footsteps, and the DCM, CoM and
 VRP over time, measured against the plan).
 
@@ -168,7 +169,7 @@ def run_walk(env: ToroEnv, goal: np.ndarray, action: np.ndarray) -> dict:
     walk.trace = None
     tm = plan.timing
     n = len(plan.footsteps.steps)
-    lift, peak, late = _step_forces(trace, walk, plan, weight)
+    lift, peak, late, detect = _step_forces(trace, walk, plan, weight)
     moving = n * tm.step_time - tm.double_support  # first lift-off to last touchdown
     return {"steps": n, "planner": plan.footsteps.planner, "status": walk.status, "termination": termination,
             "success": termination is None and walk.status == "done" and feet_only and clear,
@@ -180,7 +181,8 @@ def run_walk(env: ToroEnv, goal: np.ndarray, action: np.ndarray) -> dict:
             "uncorrected_pos_error": uncorrected[0], "uncorrected_yaw_error_deg": float(np.degrees(uncorrected[1])),
             "corrected": walk.planned_steps > n,
             "speed": float(np.hypot(*(goal[:2] - start[:2])) / moving) if n > 1 else 0.0,
-            "liftoff_load": lift, "touchdown_peak": peak, "touchdown_delay": late,
+            "liftoff_load": lift, "touchdown_peak": peak, "touchdown_delay": late, "touchdown_detect_delay": detect,
+            "early_touchdowns": int(getattr(walk, "early_touchdowns", 0)), "touchdowns": int(walk.touchdowns),
             "palm_swing_out": palms_out.tolist(),
             "palm_reach": [reach0[:, 0].tolist(), reach1[:, 0].tolist()],  # start, end; (left, right)
             "palm_creep": (reach1[:, 0] - reach0[:, 0]).tolist(), "palm_deviation": palm_dev.tolist(),
@@ -188,15 +190,18 @@ def run_walk(env: ToroEnv, goal: np.ndarray, action: np.ndarray) -> dict:
             "sim_s": len(trace) * env.wbc.dt, "wall_s": wall, "trace": trace, "plan": plan}
 
 
-def _step_forces(trace: list[dict], walk: Walk, plan, weight: float) -> tuple[list[float], list[float], list[float]]:
-    """Per step: the lifting foot's force at its planned lift-off and the landing peak, / weight, and the
+def _step_forces(trace: list[dict], walk: Walk, plan, weight: float) -> tuple[list[float], ...]:
+    """Per step: the lifting foot's force at its planned lift-off and the landing peak, / weight, the
     touchdown's delay [s]: from the planned touchdown to the first tick after mid-swing at which the landing
-    foot carries :data:`TOUCHDOWN_LOAD` of the weight (negative: it landed early)."""
+    foot carries :data:`TOUCHDOWN_LOAD` of the weight (negative: it landed early), and the detection's delay
+    [s]: from the planned touchdown to the first tick after mid-swing with the foot in the wrench
+    distribution (its touchdown confirmed by the controller)."""
     t = np.array([r["t"] for r in trace])
     swing = np.array([r["swing"] for r in trace])  # plan order (left, right)
     forces = np.array([r["forces"] for r in trace])  # controller order
+    in_qp = np.array([r["in_qp"] for r in trace])  # controller order
     ctrl_of_plan = np.argsort(walk._plan_foot)  # plan foot -> controller foot
-    lift, peak, late = [], [], []
+    lift, peak, late, detect = [], [], [], []
     for f in range(2):
         c = ctrl_of_plan[f]
         starts = np.flatnonzero(swing[1:, f] & ~swing[:-1, f]) + 1
@@ -206,10 +211,14 @@ def _step_forces(trace: list[dict], walk: Walk, plan, weight: float) -> tuple[li
             start = starts[starts < i].max()  # this swing's lift-off
             window = (t >= t[i]) & (t <= t[i] + TOUCHDOWN_WINDOW)
             peak.append(float(forces[window, c].max() / weight))
-            after_mid = np.flatnonzero((t >= 0.5 * (t[start] + t[i])) & (forces[:, c] > TOUCHDOWN_LOAD * weight))
+            mid = t >= 0.5 * (t[start] + t[i])
+            after_mid = np.flatnonzero(mid & (forces[:, c] > TOUCHDOWN_LOAD * weight))
             if len(after_mid):
                 late.append(float(t[after_mid[0]] - t[i]))
-    return lift, peak, late
+            confirmed = np.flatnonzero(mid & in_qp[:, c])
+            if len(confirmed):
+                detect.append(float(t[confirmed[0]] - t[i]))
+    return lift, peak, late, detect
 
 
 def figure(result: dict, path: Path) -> None:
@@ -375,6 +384,9 @@ def main() -> None:
         "liftoff_load_of_weight": stats([x for r in walks for x in r["liftoff_load"]]),
         "touchdown_peak_of_weight": stats([x for r in walks for x in r["touchdown_peak"]]),
         "touchdown_delay_s": stats([x for r in walks for x in r["touchdown_delay"]]),
+        "touchdown_detect_delay_s": stats([x for r in walks for x in r["touchdown_detect_delay"]]),
+        "early_touchdowns": int(sum(r["early_touchdowns"] for r in walks)),
+        "touchdowns": int(sum(r["touchdowns"] for r in walks)),
         "left_palm_swing_out_m": stats([r["palm_swing_out"][0] for r in walks]),
         "right_palm_swing_out_m": stats([r["palm_swing_out"][1] for r in walks]),
         "left_palm_creep_m": stats([r["palm_creep"][0] for r in walks]),
@@ -402,7 +414,7 @@ def main() -> None:
     print(f"| metric | value |\n|---|---|\n| random walks | {len(results)} ({len(refusals)} goals refused, redrawn) |")
     print(f"| success | {summary['success_rate']} {summary['success_by_kind']} |")
     for key in ("pos_error_m", "yaw_error_deg", "uncorrected_pos_error_m", "uncorrected_yaw_error_deg",
-                "liftoff_load_of_weight", "touchdown_peak_of_weight", "touchdown_delay_s",
+                "liftoff_load_of_weight", "touchdown_peak_of_weight", "touchdown_delay_s", "touchdown_detect_delay_s",
                 "left_palm_swing_out_m", "right_palm_swing_out_m", "left_palm_creep_m", "left_palm_abs_creep_m",
                 "left_palm_reach_end_m", "left_palm_deviation_m", "right_palm_deviation_m"):
         s = summary[key]
@@ -411,6 +423,8 @@ def main() -> None:
     if special:
         print(f"| straight speed | {summary['straight_speed_mps']:.3f} m/s |")
         print(f"| 180 deg turn in place | {summary['turn_180_steps']} steps |")
+    print(f"| touchdowns confirmed before the planned swing end | {summary['early_touchdowns']} of "
+          f"{summary['touchdowns']} |")
     print(f"| ticks at a torque limit | {summary['saturated_ticks']} of {summary['ticks']} |")
     print(f"| simulated / wall | {summary['sim_s']:.1f} s / {summary['wall_s']:.1f} s |")
     print(f"wrote {args.out / 'walking.json'}, {args.out / 'walking.png'}")

@@ -13,6 +13,7 @@ from toro_envs import constants as C
 from toro_envs.command import Command
 from toro_envs.envs.base import FALL_TILT, FALL_WHILE_WALKING, ToroEnv
 from toro_envs.locomotion import BEYOND_RANGE, GOAL_INSIDE, WALK_SETTLE_MAX, Walk
+from toro_envs.scene import ObjectSpec, SceneConfig
 from toro_envs.spatial import matrix_to_se2, quat_wxyz, se2_to_matrix
 
 #: Tolerance of a finished walk's pelvis pose against its goal [m], [rad] (the issue's goal for
@@ -124,6 +125,57 @@ def test_hands_hold_their_place_relative_to_the_pelvis_while_walking() -> None:
     assert walk.status == "done"
     end = np.linalg.norm(in_pelvis() - start, axis=1)
     assert np.all(largest < HAND_HOLD_TOL) and np.all(end < HAND_END_TOL), (largest, end)
+
+
+#: Height of the floor patch under one landing in the early-touchdown test [m], and how long before its
+#: planned swing end that foot's touchdown must be confirmed [s] (measured 95 ms; 14-19 ms for the
+#: landings on the floor). Before the early detection the landing target was pressed 1.5 cm below the
+#: planned floor, the foot on the patch stood 3 cm above it, beyond ``touchdown_height``, its touchdown
+#: was never confirmed and the robot fell two steps later.
+PATCH_HEIGHT, PATCH_EARLY = 0.015, 0.05
+
+
+class _PatchEnv(ToroEnv):
+    """The bare floor with a heavy plate ``PATCH_HEIGHT`` thick under the sole pose ``patch`` (x, y, yaw)."""
+
+    patch = np.zeros(3)
+
+    def _scene_config(self, rng: np.random.Generator) -> tuple[SceneConfig, np.ndarray]:
+        plate = ObjectSpec("box", (0.26, 0.14, PATCH_HEIGHT), mass=20.0,
+                           pose=se2_to_matrix(*self.patch, z=PATCH_HEIGHT / 2))
+        return SceneConfig(table=None, objects=(plate,)), np.zeros(3)
+
+
+def test_a_foot_that_lands_early_on_a_raised_patch_is_confirmed_before_its_swing_ends() -> None:
+    """A 0.8 m walk whose second step lands on a 1.5 cm plate: that foot touches down before the plan's
+    swing end, the controller confirms it then (the foot is in the wrench distribution while the plan
+    still swings it, PATCH_EARLY before the end at least), and the walk ends standing."""
+    env = _PatchEnv()
+    env.locomotion = Walk()
+    env.reset(seed=0)
+    goal = _relative_goal(env, 0.8, 0.0, 0.0)
+    step = env.locomotion.plan_footsteps(env, goal).steps[1]
+    env.patch = step.pose
+    env.reset(seed=0)  # the same start, now with the plate under the second landing
+    walk = env.locomotion
+    walk.trace = []
+    env.before_step(Command(env.targets, base_goal=goal))
+    action = np.zeros(7, dtype=np.float32)
+    for _ in range(int(np.ceil((2 * walk.plan.duration + 2 * WALK_SETTLE_MAX) / env.dt))):
+        if walk.ready:
+            break
+        _, _, terminated, _, _ = env.step(action)
+        assert not terminated and np.all(np.isfinite(env.wbc.last_tau))
+    assert walk.status == "done" and walk.touchdowns == walk.planned_steps
+    f = step.foot  # plan order
+    c = list(walk._plan_foot).index(f)  # controller order
+    t = np.array([r["t"] for r in walk.trace])
+    swing = np.array([r["swing"][f] for r in walk.trace])
+    in_qp = np.array([r["in_qp"][c] for r in walk.trace])
+    first_swing_end = np.flatnonzero(swing[:-1] & ~swing[1:])[0] + 1  # this foot's first landing: the plate
+    confirmed = np.flatnonzero(swing[:first_swing_end] & in_qp[:first_swing_end])
+    assert len(confirmed) and t[first_swing_end] - t[confirmed[0]] >= PATCH_EARLY, "no early touchdown confirmed"
+    assert walk.early_touchdowns >= 1
 
 
 @pytest.fixture(scope="module")

@@ -396,14 +396,16 @@ class Walk:
     ``obstacle_margin``) and times them as a DCM walk (:class:`controllers.WalkPlan`). Then every
     physics substep (:meth:`before_substep`) samples the plan and sets the controller's targets: the
     plan's CoM and velocity, a CoM acceleration feedforward from the DCM tracking law
-    (:func:`controllers.dcm_tracking_force` on the measured CoM), the pelvis yaw between the
-    planned feet, and per foot the planned swing flag, load bound (the plan's load share) and
-    swing-foot pose and twist. A landing foot's target is pressed ``LAND_DEPTH`` below the floor
-    until the controller confirms its touchdown (sole force and height); the touchdowns are
-    counted. The hand targets and the posture of each command keep applying: the hand targets (both
-    hands have a Cartesian task, :attr:`holds_free_hand`) are read at the env step's
-    start in the frame at the planned CoM turned by the walking frame's yaw (:meth:`_hand_frame`) and
-    move with it during the step.
+    (:func:`controllers.dcm_tracking_force` on the measured CoM), the pelvis yaw between the planned
+    feet, and per foot the planned swing flag, load bound (the plan's load share) and swing-foot pose
+    and twist. A landing foot's target is pressed ``LAND_DEPTH`` below the floor until the controller
+    confirms its touchdown (sole force and height); a swing foot on its way down within
+    ``touchdown_height`` of the floor is a landing foot too, so that one that lands early is confirmed
+    by the same test and enters the wrench distribution before the planned swing end (the touchdowns,
+    and the early ones, are counted). The hand targets and the posture of each command keep applying:
+    the hand targets (both hands have a Cartesian task, :attr:`holds_free_hand`) are read
+    at the env step's start in the frame at the planned CoM turned by the walking frame's yaw
+    (:meth:`_hand_frame`) and move with it during the step.
 
     The whole body keeps clear, not only the soles: at the walk's start the robot's collision geoms
     as they stand (arms and hands at their current targets, which then move with the planned CoM)
@@ -490,6 +492,8 @@ class Walk:
         self.relocated = False
         self.plan: WalkPlan | None = None
         self.touchdowns = 0
+        #: Of those, the touchdowns confirmed before the plan's swing end (:meth:`_foot_target`).
+        self.early_touchdowns = 0
         #: Set to a list to record every tick of a walk (:meth:`_record`; benchmarks); None: nothing.
         self.trace: list[dict[str, Any]] | None = None
         self._sample = WalkSample()
@@ -512,6 +516,7 @@ class Walk:
     def reset(self, env: ToroEnv) -> None:
         """A new episode: counters cleared, obstacles and the controller's foot order looked up."""
         self.status, self.count, self.relocated, self.plan, self.touchdowns = None, 0, False, None, 0
+        self.early_touchdowns = 0
         self.refusal = self.refusal_kind = ""
         self.planned_steps, self.corrections_left, self.uncorrected_error, self.correction_refusal = 0, 0, None, ""
         self.final_error = None
@@ -583,7 +588,7 @@ class Walk:
             return f"refused: the goal is {dist:.2f} m away, beyond the allowed {self.max_distance:.2f} m"
         self.goal, self.corrections_left = goal.copy(), self.corrections
         self.uncorrected_error: tuple[float, float] | None = None
-        self.touchdowns = self.planned_steps = 0
+        self.touchdowns = self.planned_steps = self.early_touchdowns = 0
         return self._plan_leg(env)
 
     def pose_error(self, env: ToroEnv) -> tuple[float, float]:
@@ -618,6 +623,7 @@ class Walk:
         self._t, self._ticks, self._dt = 0.0, 0, env.wbc.dt
         self._rot0, self._yaw0 = env.targets.base_rot.copy(), self._plan_yaw(self.plan.sample(0.0, self._sample))
         self._landed = np.ones(2, dtype=bool)
+        self._early = np.zeros(2, dtype=bool)  # landed before the plan's swing end, share not yet past LANDING_LOAD
         self._settle_ticks = 0
         # the targets' arrays of every tick of this leg (before_substep), new for each leg: targets held
         # from an earlier walk keep their values
@@ -676,24 +682,47 @@ class Walk:
 
     def _foot_target(self, env: ToroEnv, c: int, s: WalkSample, in_qp: np.ndarray) -> FootTarget:
         """Controller foot ``c``'s part of the contact plan now (``in_qp``: the feet in the wrench
-        distribution last tick); counts a confirmed touchdown."""
+        distribution last tick); counts a confirmed touchdown.
+
+        A swing foot whose planned sole is on its way down within the controller's
+        ``touchdown_height`` of the planned floor is a landing foot (:meth:`_landing`): the controller
+        confirms its touchdown by the same test as a late one (sole force and height), and a foot that
+        lands before the planned swing end enters the wrench distribution there, bounded by
+        ``LANDING_LOAD`` until the plan's double support ramps its share. The DCM plan keeps its clock:
+        the early touchdowns measured were 20-30 ms (benchmarks/bench_walking.py)."""
         f = self._plan_foot[c]
+        buf = self._buffers
         if s.swing[f]:
-            self._landed[c] = False
-            pose, twist = self._buffers["foot_poses"][c], self._buffers["foot_twists"][c]
+            pose, twist = buf["foot_poses"][c], buf["foot_twists"][c]
             pose[:], twist[:] = s.foot_poses[f], s.foot_twists[f]
-            return FootTarget(swing=True, load=0.0, pose=pose, twist=twist)
+            if not self._landing(env, pose, twist):
+                self._landed[c] = self._early[c] = False
+                return FootTarget(swing=True, load=0.0, pose=pose, twist=twist)
+            if not self._landed[c] and in_qp[c]:
+                self._landed[c] = True
+                self.touchdowns += 1
+                self.early_touchdowns += 1
+                self._early[c] = True
+            return FootTarget(load=LANDING_LOAD, f_min=0.0, pose=pose, twist=None if self._landed[c] else twist)
         if not self._landed[c] and in_qp[c]:
             self._landed[c] = True
             self.touchdowns += 1
         share = float(s.load_share[f])
         f_min = env.wbc.controller.config.contact.f_min * min(1.0, 2.0 * share)
-        pose = self._buffers["foot_poses"][c]
+        pose = buf["foot_poses"][c]
         pose[:] = s.foot_poses[f]
         if not self._landed[c]:
             pose[2, 3] -= self.land_depth  # pressed on until the controller confirms the touchdown
             share = max(share, LANDING_LOAD)
+        elif self._early[c]:  # landed before the plan's swing end: held in the distribution until its share
+            self._early[c] = share < LANDING_LOAD  # ramps past LANDING_LOAD
+            share = max(share, LANDING_LOAD)
         return FootTarget(load=share, f_min=f_min, pose=pose)
+
+    def _landing(self, env: ToroEnv, pose: np.ndarray, twist: np.ndarray) -> bool:
+        """Whether a swing foot's planned sole (pose (4, 4), twist (6,)) is on its way down within the
+        controller's ``touchdown_height`` [m] of the plan's floor: from there a touch may be its landing."""
+        return twist[2] < 0.0 and pose[2, 3] - self.plan.floor_z <= env.wbc.controller.config.contact.touchdown_height
 
     def _record(self, env: ToroEnv) -> None:
         """Appends this tick to :attr:`trace`: the plan's DCM, CoM and VRP, the measured CoM and DCM
