@@ -302,6 +302,7 @@ class BalancingController:
         self._bounds = np.zeros((2, k))  # the plan's normal force bounds of this tick (f_min, f_max) [N]
         self._in_qp = np.zeros(k, dtype=bool)  # the plan's feet in the wrench distribution this tick
         self._zero_vels = np.zeros((self._h, WRENCH))
+        self._hand_stack, self._vel_stack = np.zeros((self._h, 4, 4)), np.zeros((self._h, WRENCH))  # h > 1
         self._target_shapes = ((3,), (3,), (3, 3), (3,), (3,), (self.n,))
         self._patterns: dict[bytes, dict] = {}
         self._tick: tuple | None = None
@@ -597,6 +598,10 @@ class BalancingController:
         if (last is not None and arrays[0] is last[0] and arrays[1] is last[1] and arrays[2] is last[2]
                 and arrays[3] is last[3] and arrays[4] is last[4] and arrays[5] is last[5] and hands is last[6]
                 and vels is last[7]):
+            if self._h > 1:  # the same arrays as last tick, whose values may differ: copied into the stacks
+                _copy_rows(hands, self._hand_stack)
+                if vels is not None:
+                    _copy_rows(vels, self._vel_stack)
             return self._targets_arrays  # the same arrays as last tick (their values may differ: views)
         ok = len(hands) == self._h and (vels is None or len(vels) == self._h)
         if ok:
@@ -619,15 +624,16 @@ class BalancingController:
             arrays = tuple(np.asarray(a, dtype=float) for a in arrays)
             hands = tuple(np.asarray(a, dtype=float) for a in hands)
             vels = None if vels is None else tuple(np.asarray(a, dtype=float) for a in vels)
-        hand_arr = hands[0][None] if self._h == 1 else np.stack(hands)
+        hand_arr = hands[0][None] if self._h == 1 else _copy_rows(hands, self._hand_stack)
         if vels is None:
             vel_arr = self._zero_vels
         else:
-            vel_arr = vels[0][None] if self._h == 1 else np.stack(vels)
+            vel_arr = vels[0][None] if self._h == 1 else _copy_rows(vels, self._vel_stack)
         com, com_vel, base_rot, base_omega, com_acc, posture = arrays
         out = com, com_vel, base_rot, base_omega, com_acc, hand_arr, vel_arr, posture
-        # reusable next tick only if every array is the caller's own (not a converted or stacked copy)
-        self._targets_key = (*arrays, hands, vels) if ok and self._h == 1 else None
+        # reusable next tick only if every array is the caller's own (not a converted copy); with several
+        # hands the stacks are refreshed from the caller's arrays every tick
+        self._targets_key = (*arrays, hands, vels) if ok else None
         self._targets_arrays = out
         return out
 
@@ -742,6 +748,13 @@ def _wrench_qp_from_buffers(pattern: dict, pat: np.ndarray, default: np.ndarray,
     return WrenchQP(P=p, c=-2.0 * weights * default, A=grasp.copy(), b=rhs.copy(), G=qp0.G, h=qp0.h,
                     x_l=x_l, x_u=x_u, default=default, weights=weights, stacked=stacked,
                     single_support=pattern["single_support"])
+
+
+def _copy_rows(rows: tuple[np.ndarray, ...], out: np.ndarray) -> np.ndarray:
+    """out[j] = rows[j] for each j; returns out (a stack of the targets of several hands, no allocation)."""
+    for j, row in enumerate(rows):
+        out[j] = row
+    return out
 
 
 def _single_support(contacts: np.ndarray, bounded: bool) -> bool:
