@@ -63,6 +63,15 @@ import toro_envs  # noqa: F401  (registers the env ids; imports no simulator)
 DATASET_POINTS = 512
 #: Rewards of a random policy are not measured (minari would run 100 episodes); the floor of the reward.
 REF_MIN_SCORE = 0.0
+#: DART noise at ``noise=1`` (:class:`ActionNoise`): std of the executed hand target's position offset [m],
+#: of its rotation offset [rad] and of the chain posture's offset [rad]; the controller tolerates a constant
+#: 0.2 rad hand-orientation offset on the expert's actions (3 of 3 seeds, ``benchmarks/results/bc_grasp``).
+DART_HAND_POS = 0.01
+DART_HAND_ROT = 0.05
+DART_POSTURE = 0.02
+#: Correlation time of the DART offsets [env steps] (an AR(1) process: the learner's errors drift, they
+#: are not white).
+DART_CORRELATION_STEPS = 10.0
 _SEED_FILE = re.compile(r"seed_(\d+)\.npz$")
 
 
@@ -107,15 +116,49 @@ class Episode:
                 "truncations": np.array(truncations, dtype=bool), "success": np.array(self.success, dtype=bool)}
 
 
+class ActionNoise:
+    """DART-style perturbation of the executed action (the stored label stays the expert's): offsets of
+    the hand target's position and orientation and of the chain posture, each an AR(1) process with
+    stationary std ``scale`` times :data:`DART_HAND_POS` / :data:`DART_HAND_ROT` / :data:`DART_POSTURE`
+    and correlation time :data:`DART_CORRELATION_STEPS`, seeded per episode. The expert's targets are
+    absolute (a plan), so its label at a perturbed state is still the right one, and the learner sees
+    states off the expert's path with the target that leads back to it."""
+
+    def __init__(self, scale: float, seed: int) -> None:
+        if not (scale >= 0.0 and np.isfinite(scale)):
+            raise ValueError(f"noise scale must be a finite number >= 0, got {scale!r}")
+        self.scale = float(scale)
+        self._rng = np.random.default_rng([int(seed), 17])
+        self._keep = float(np.exp(-1.0 / DART_CORRELATION_STEPS))
+        self._std = self.scale * np.array([DART_HAND_POS] * 3 + [DART_HAND_ROT] * 3 + [DART_POSTURE] * 7)
+        self._offset = self._rng.normal(size=13) * self._std
+
+    def __call__(self, action: dict) -> dict:
+        """The perturbed copy of a ``wbc_setpoint`` dict."""
+        from scipy.spatial.transform import Rotation
+
+        from toro_envs.spatial import quat_to_mat, quat_wxyz
+
+        innovation = self._rng.normal(size=13) * self._std * np.sqrt(1.0 - self._keep**2)
+        self._offset = self._keep * self._offset + innovation
+        out = {k: np.array(v, dtype=np.float64, copy=True) for k, v in action.items()}
+        out["hand_pos"] = out["hand_pos"] + self._offset[:3]
+        turn = Rotation.from_rotvec(self._offset[3:6]).as_matrix()
+        out["hand_quat"] = quat_wxyz(turn @ quat_to_mat(out["hand_quat"]))
+        out["posture"] = out["posture"] + self._offset[6:]
+        return out
+
+
 class Recorder(gym.Wrapper):
     """Keeps the expert's steps with the learner's observations (see the module docs).
 
     Args:
         env: a ``wbc_setpoint`` / ``pointcloud`` env (with its TimeLimit).
         points: size of the stored point-cloud subsample.
+        noise: DART noise scale (:class:`ActionNoise`): 0 executes the expert's actions as they are.
     """
 
-    def __init__(self, env: gym.Env, points: int = DATASET_POINTS) -> None:
+    def __init__(self, env: gym.Env, points: int = DATASET_POINTS, noise: float = 0.0) -> None:
         super().__init__(env)
         u = env.unwrapped
         if u.action_mode != "wbc_setpoint" or u.obs_mode != "pointcloud":
@@ -123,8 +166,10 @@ class Recorder(gym.Wrapper):
         if points < 1:
             raise ValueError(f"points must be >= 1, got {points!r}")
         self.points = points
+        self.noise = float(noise)
         self.episode: Episode | None = None
         self._rng = np.random.default_rng()
+        self._noise: ActionNoise | None = None
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         if seed is None:
@@ -132,11 +177,13 @@ class Recorder(gym.Wrapper):
         obs, info = self.env.reset(seed=seed, options=options)
         self.episode = Episode(seed=int(seed))
         self._rng = np.random.default_rng(seed)
+        self._noise = ActionNoise(self.noise, seed) if self.noise > 0 else None
         self._keep_obs(obs)
         return obs, info
 
     def step(self, action: dict):
-        obs, reward, terminated, truncated, info = self.env.step(action)
+        executed = action if self._noise is None else self._noise(action)
+        obs, reward, terminated, truncated, info = self.env.step(executed)
         ep = self.episode
         ep.actions.append(spaces.flatten(self.env.action_space, action))
         ep.rewards.append(float(reward))
@@ -171,11 +218,11 @@ class EpisodeRecorder:
     """The expert on a :class:`Recorder` env in one process; ``recorder(seed)`` runs that episode
     and returns its arrays (:meth:`Episode.arrays`), the work of a worker (:mod:`expert.parallel`)."""
 
-    def __init__(self, env_id: str, points: int = DATASET_POINTS) -> None:
+    def __init__(self, env_id: str, points: int = DATASET_POINTS, noise: float = 0.0) -> None:
         from expert.policy import GraspExpert
 
         self.env = Recorder(gym.make(env_id, obs_mode="pointcloud", action_mode="wbc_setpoint", camera_fps=None),
-                            points)
+                            points, noise)
         self.expert = GraspExpert(self.env)
 
     def __call__(self, seed: int) -> dict[str, np.ndarray]:
@@ -186,8 +233,8 @@ class EpisodeRecorder:
         self.env.close()
 
 
-def _make_recorder(env_id: str, points: int, key: None) -> EpisodeRecorder:
-    return EpisodeRecorder(env_id, points)
+def _make_recorder(env_id: str, points: int, noise: float, key: None) -> EpisodeRecorder:
+    return EpisodeRecorder(env_id, points, noise)
 
 
 def stage(staging: Path, episode: dict[str, np.ndarray]) -> None:
@@ -199,16 +246,19 @@ def stage(staging: Path, episode: dict[str, np.ndarray]) -> None:
     tmp.replace(staging / f"seed_{seed:06d}.npz")
 
 
-def record(env_id: str, seeds: list[int], staging: Path, points: int = DATASET_POINTS, workers: int = 1) -> list[int]:
+def record(env_id: str, seeds: list[int], staging: Path, points: int = DATASET_POINTS, workers: int = 1,
+           noise: float = 0.0) -> list[int]:
     """Records the seeds not yet staged, in this process (``workers`` = 1) or on ``workers`` Ray
     actors (:mod:`expert.parallel`), staging each episode as it arrives; returns the seeds
-    recorded now, sorted."""
+    recorded now, sorted. ``noise``: DART noise scale of :class:`ActionNoise` (0: none); a staging
+    folder should hold episodes of one noise scale."""
     from expert.parallel import run_jobs
 
     todo = sorted(set(seeds) - staged_seeds(staging))
     staging.mkdir(parents=True, exist_ok=True)
     done = []
-    for episode in run_jobs(functools.partial(_make_recorder, env_id, points), [(None, s) for s in todo], workers):
+    make = functools.partial(_make_recorder, env_id, points, noise)
+    for episode in run_jobs(make, [(None, s) for s in todo], workers):
         stage(staging, episode)
         done.append(int(episode["seed"]))
     return sorted(done)
@@ -351,6 +401,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--staging", type=Path, default=None, help="folder of the staged episodes (resume)")
     ap.add_argument("--points", type=int, default=DATASET_POINTS, help="points per step of the point-cloud variant")
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--noise", type=float, default=0.0,
+                    help="DART noise scale: the executed hand target and posture perturbed (1: 1 cm, 0.05 rad, "
+                         "0.02 rad std, correlated over 10 steps), the expert's clean action stored")
     ap.add_argument("--replay", type=int, default=0, metavar="K",
                     help="also replay the first K staged successes as flat setpoints and as hand_delta increments")
     args = ap.parse_args(argv)
@@ -358,7 +411,7 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit("--episodes must be >= 1")
     staging = args.staging or Path("runs/record") / args.dataset.replace("/", "_")
     seeds = list(range(args.seed, args.seed + args.episodes))
-    done = record(args.env, seeds, staging, args.points, args.workers)
+    done = record(args.env, seeds, staging, args.points, args.workers, args.noise)
     state, cloud = build_datasets(args.env, args.dataset, staging, seeds)
     wins = sum(bool(ep.infos["is_success"][-1]) for ep in state.iterate_episodes())
     print(f"recorded {len(done)} new episodes into {staging}; {args.dataset} and {pointcloud_id(args.dataset)}: "

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
+import pytest
 import torch
 from gymnasium import spaces
 
@@ -88,3 +89,58 @@ def test_constant_action_entries_are_reproduced_exactly() -> None:
     policy, _ = train_bc(obs, actions, BCConfig(hidden=(16,), epochs=2, batch_size=64))
     out = np.array([policy.act(o) for o in rng.normal(scale=5.0, size=(20, 5))])
     assert np.all(out[:, 1] == 0.25) and np.std(out[:, 0]) > 0
+
+
+def _hold_setpoint(u) -> dict:
+    from toro_envs.spatial import quat_wxyz
+
+    hand = u.targets.hands[0]
+    chain = [u.model.joint(j).qposadr[0] for j in ("waist", "r_shoulder_pitch", "r_shoulder_abd", "r_upperarm_rot",
+                                                   "r_elbow", "r_forearm_rot", "r_wrist")]
+    return {"com": u.targets.com.copy(), "com_quat": quat_wxyz(u.targets.base_rot), "gaze": np.array([1.0, 0, 0.5]),
+            "grip": np.zeros(1), "hand_pos": hand[:3, 3].copy(), "hand_quat": quat_wxyz(hand[:3, :3]),
+            "hand_vel": np.zeros(6), "posture": u.data.qpos[chain].copy()}
+
+
+def test_dart_noise_is_correlated_with_the_named_std_and_leaves_the_rest() -> None:
+    from scipy.spatial.transform import Rotation
+
+    from expert.record import DART_CORRELATION_STEPS, DART_HAND_POS, DART_HAND_ROT, DART_POSTURE, ActionNoise
+
+    clean = {"com": np.array([0.1, 0.0, 0.9]), "com_quat": np.array([1.0, 0, 0, 0]), "gaze": np.ones(3),
+             "grip": np.zeros(1), "hand_pos": np.array([0.3, -0.2, 1.0]), "hand_quat": np.array([0.5, 0.5, 0.5, 0.5]),
+             "hand_vel": np.zeros(6), "posture": np.linspace(-0.5, 0.5, 7)}
+    noise = ActionNoise(2.0, seed=5)
+    out = [noise(clean) for _ in range(4000)]
+    dpos = np.array([o["hand_pos"] for o in out]) - clean["hand_pos"]
+    rot = Rotation.from_quat(np.roll(np.array([o["hand_quat"] for o in out]), -1, axis=1))
+    drot = (rot * Rotation.from_quat(np.roll(clean["hand_quat"], -1)).inv()).as_rotvec()
+    dq = np.array([o["posture"] for o in out]) - clean["posture"]
+    for d, std in ((dpos, DART_HAND_POS), (drot, DART_HAND_ROT), (dq, DART_POSTURE)):
+        assert np.allclose(d.std(axis=0), 2.0 * std, rtol=0.25)
+        lag1 = np.mean([np.corrcoef(d[1:, i], d[:-1, i])[0, 1] for i in range(d.shape[1])])
+        assert abs(lag1 - np.exp(-1.0 / DART_CORRELATION_STEPS)) < 0.05
+    for key in ("com", "com_quat", "gaze", "grip", "hand_vel"):
+        assert all(np.array_equal(o[key], clean[key]) for o in out)
+    assert np.array_equal(clean["hand_pos"], [0.3, -0.2, 1.0])  # the expert's dict is not touched
+    again = ActionNoise(2.0, seed=5)
+    assert np.array_equal(again(clean)["hand_pos"], out[0]["hand_pos"])
+    with pytest.raises(ValueError, match="noise scale"):
+        ActionNoise(-1.0, seed=0)
+
+
+def test_recorder_executes_the_noisy_action_and_stores_the_clean_one() -> None:
+    """With DART noise the env's hand target in force is the perturbed one, the stored label the expert's."""
+    from expert.record import Recorder
+
+    env = Recorder(gym.make("TORO/Grasp-v0", obs_mode="pointcloud", action_mode="wbc_setpoint", camera_fps=None),
+                   points=16, noise=1.0)
+    env.reset(seed=2)
+    u = env.unwrapped
+    clean = _hold_setpoint(u)
+    env.step(clean)
+    stored = spaces.unflatten(env.env.action_space, env.episode.actions[-1])
+    env.close()
+    assert np.array_equal(stored["hand_pos"], clean["hand_pos"])
+    offset = np.linalg.norm(u.targets.hands[0][:3, 3] - clean["hand_pos"])
+    assert 1e-5 < offset < 0.1

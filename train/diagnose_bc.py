@@ -12,6 +12,13 @@ entries taken from the expert's recorded action of the same step (its last one a
 ends), once per group with all the other groups from the expert (the learner's group alone), and once
 all from the expert (the recorded episode, open loop). A group whose replacement removes the falls, or
 that alone makes the robot fall, is the one the learner gets wrong.
+
+    python -m train.diagnose_bc --staging STAGE --seeds 0 1 2 --hand-rotation 0.05 0.1 0.2 0.4 \
+        [--out benchmarks/results/bc_grasp/hand_rotation_tolerance.json]
+
+instead replays the expert's recorded actions (no learner) with their hand orientation turned by each
+angle [rad]: once by a constant offset about an axis drawn per seed ("bias"), once by a fresh axis every
+step ("white"); what orientation error the controller tolerates before TORO falls or misses.
 """
 
 from __future__ import annotations
@@ -36,10 +43,9 @@ ENV_ID = "TORO/Grasp-v0"
 
 def rollout(policy, expert_actions: np.ndarray, seed: int, replaced: tuple[str, ...]) -> dict:
     """One BC episode on ``seed`` with the ``replaced`` groups from the expert's actions."""
-    from expert.record import FlatSetpoint
     from train.bc import _normalized_quats
 
-    env = FlatSetpoint(gym.make(ENV_ID, obs_mode="state", action_mode="wbc_setpoint", terminate_on_success=True))
+    env = _grasp_env()
     dict_space = env.unwrapped.action_space
     obs, _ = env.reset(seed=seed)
     k = 0
@@ -57,6 +63,63 @@ def rollout(policy, expert_actions: np.ndarray, seed: int, replaced: tuple[str, 
             "ending": info.get("termination") or ("success" if info["is_success"] else "time_limit")}
 
 
+def _grasp_env():
+    from expert.record import FlatSetpoint
+
+    return FlatSetpoint(gym.make(ENV_ID, obs_mode="state", action_mode="wbc_setpoint", terminate_on_success=True))
+
+
+def _ending(info: dict, ended: bool) -> str:
+    if info["is_success"]:
+        return "success"
+    return info.get("termination") or ("time_limit" if ended else "actions_ran_out")
+
+
+def turned_hand_replay(expert_actions: np.ndarray, seed: int, angle: float, kind: str) -> dict:
+    """The expert's recorded actions on ``seed`` with ``hand_quat`` turned by ``angle`` [rad]: about one
+    axis drawn from the seed (``kind="bias"``) or about a fresh random axis each step (``"white"``)."""
+    from scipy.spatial.transform import Rotation
+
+    from train.bc import ACTION_LAYOUT, _rotations, _wxyz
+
+    if kind not in ("bias", "white"):
+        raise ValueError(f"kind must be 'bias' or 'white', got {kind!r}")
+    rng = np.random.default_rng(seed)
+    axis = rng.normal(size=3)
+    env = _grasp_env()
+    env.reset(seed=seed)
+    quat = ACTION_LAYOUT["hand_quat"]
+    k, ended, info = 0, False, {}
+    for a in expert_actions:
+        a = np.array(a, dtype=np.float64, copy=True)
+        v = axis if kind == "bias" else rng.normal(size=3)
+        turn = Rotation.from_rotvec(angle * v / np.linalg.norm(v))
+        a[quat] = _wxyz(turn * _rotations(a[None, quat]))[0]
+        _, _, terminated, truncated, info = env.step(a)
+        k += 1
+        if terminated or truncated:
+            ended = True
+            break
+    env.close()
+    return {"seed": seed, "angle": angle, "kind": kind, "steps": k, "success": bool(info["is_success"]),
+            "ending": _ending(info, ended)}
+
+
+def hand_rotation_tolerance(by_seed: dict, seeds: list[int], angles: list[float], out: Path) -> None:
+    """Runs :func:`turned_hand_replay` for every kind, angle and seed; prints a table, writes ``out``."""
+    rows = [turned_hand_replay(by_seed[s]["actions"], s, a, kind) for kind in ("bias", "white")
+            for a in angles for s in seeds]
+    print("| offset | angle [rad] | successes | endings |\n|---|---|---|---|")
+    for kind in ("bias", "white"):
+        for a in angles:
+            got = [r for r in rows if r["kind"] == kind and r["angle"] == a]
+            print(f"| {kind} | {a} | {sum(r['success'] for r in got)}/{len(got)} | "
+                  f"{dict(Counter(r['ending'] for r in got))} |")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps({"seeds": seeds, "angles": angles, "rows": rows}, indent=2))
+    print(f"wrote {out}")
+
+
 def main(argv: list[str] | None = None) -> None:
     os.environ.setdefault("MUJOCO_GL", "egl")
     import torch
@@ -71,6 +134,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--epochs", type=int, default=BCConfig.epochs)
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/bc_grasp/diagnosis.json"))
     ap.add_argument("--relative-hand", action="store_true", help="learn hand_pos relative to the target in force")
+    ap.add_argument("--hand-rotation", type=float, nargs="+", default=None, metavar="RAD",
+                    help="replay the expert's actions with the hand orientation turned by these angles instead")
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
     episodes = [e for e in load_staged(args.staging) if e["success"][-1]][: args.demos]
@@ -78,6 +143,9 @@ def main(argv: list[str] | None = None) -> None:
     missing = [s for s in args.seeds if s not in by_seed]
     if missing:
         raise SystemExit(f"seeds {missing} are not among the {len(episodes)} successful demos used")
+    if args.hand_rotation is not None:
+        hand_rotation_tolerance(by_seed, args.seeds, args.hand_rotation, args.out)
+        return
     policy, losses = train_bc(np.concatenate([e["state"][:-1] for e in episodes]),
                               np.concatenate([continuous_quaternions(e["actions"]) for e in episodes]),
                               BCConfig(epochs=args.epochs, relative_hand=args.relative_hand))
