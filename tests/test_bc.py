@@ -144,3 +144,48 @@ def test_recorder_executes_the_noisy_action_and_stores_the_clean_one() -> None:
     assert np.array_equal(stored["hand_pos"], clean["hand_pos"])
     offset = np.linalg.norm(u.targets.hands[0][:3, 3] - clean["hand_pos"])
     assert 1e-5 < offset < 0.1
+
+
+def test_velocity_columns_are_the_robots_velocities() -> None:
+    """VELOCITY_OBS are exactly the robot's entries of the state observation that change with qvel alone."""
+    import mujoco
+
+    from train.bc import VELOCITY_OBS
+
+    env = gym.make("TORO/Grasp-v0", obs_mode="state", action_mode="wbc_setpoint")
+    env.reset(seed=4)
+    u = env.unwrapped
+    u.data.qvel[:] = np.random.default_rng(0).normal(scale=0.3, size=u.model.nv)
+    mujoco.mj_forward(u.model, u.data)
+    moving = u._get_obs()
+    u.data.qvel[:] = 0.0
+    mujoco.mj_forward(u.model, u.data)
+    still = u._get_obs()
+    env.close()
+    cols = np.zeros(len(still), dtype=bool)
+    for c in VELOCITY_OBS:
+        cols[c] = True
+    changed = ~np.isclose(moving, still, atol=1e-12)
+    robot = np.arange(len(still)) < 91  # the proprioception; after it the object's state (its velocity too)
+    assert np.array_equal(changed & robot, cols) and np.all(still[cols] == 0.0)
+
+
+def test_chunk_targets_stay_in_their_episode_and_the_actor_replays_chunks() -> None:
+    from train.bc import ChunkedActor, chunk_targets
+
+    actions = np.arange(7.0)[:, None] * [1.0, 10.0]  # two episodes: steps 0-3 and 0-2
+    times = np.array([0.0, 0.1, 0.2, 0.3, 0.0, 0.1, 0.2])
+    later = chunk_targets(actions, times, 3)
+    assert np.array_equal(later[0], actions)
+    assert np.array_equal(later[2][:, 0], [2, 3, 3, 3, 6, 6, 6])  # clipped at each episode's last step
+    with pytest.raises(ValueError, match="start each episode"):
+        chunk_targets(actions, times[1:].tolist() + [0.4], 2)
+    torch.set_num_threads(1)
+    obs = np.random.default_rng(2).normal(size=(7, 3))
+    policy, _ = train_bc(obs, actions, BCConfig(hidden=(8,), epochs=1, chunk=3), times)
+    chunk = policy.act_chunk(obs[0])
+    assert chunk.shape == (3, 2)
+    actor = ChunkedActor(policy, dt=0.1)
+    got = [actor(obs[k], k) for k in range(4)]  # a new chunk only at step 3
+    assert np.allclose(got[:3], chunk) and np.allclose(got[3], policy.act_chunk(obs[3])[0])
+    assert np.allclose(policy.act(obs[0]), chunk[0])

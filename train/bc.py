@@ -46,6 +46,17 @@ QUAT_KEYS = ("com_quat", "hand_quat")
 #: ``hand_quat`` (``ToroEnv._proprio``: the target's pose after the TCP's pose and velocity; checked in tests).
 HAND_TARGET_OBS = slice(81, 84)
 HAND_TARGET_QUAT_OBS = slice(84, 88)
+#: The robot's velocities in the state observation (``ToroEnv._proprio``): the 25 body joints', the pelvis's
+#: linear and angular, the CoM's and the TCP's (checked in tests). They tell the previous action (the hand
+#: follows its target), so a net that reads them copies it: the hand's error grew ~10 mm per step from step 0.
+VELOCITY_OBS = (slice(27, 52), slice(59, 65), slice(68, 71), slice(78, 81))
+#: The arm's and hand's own state in the state observation: the joint angles (body 25, neck 2), the CoM, the
+#: TCP's pose and the fingers' closure level. An absolute hand target regressed from them copies them back (the
+#: hand follows its target): the learner's hand orientation drifted 19 degrees in 15 steps.
+ARM_STATE_OBS = (slice(0, 27), slice(65, 68), slice(71, 78), slice(88, 89))
+#: Groups of observation entries that can be left out of the net's input (``BCConfig.drop``).
+OBS_GROUPS = {"velocities": VELOCITY_OBS, "hand_target": (HAND_TARGET_OBS, HAND_TARGET_QUAT_OBS),
+              "arm_state": ARM_STATE_OBS}
 
 
 @dataclass
@@ -62,6 +73,13 @@ class BCConfig:
     #: rotation as the quaternion of R_action R_target^T) instead of absolute: the absolute orientation's
     #: regression errors made TORO fall within 53-78 steps with every other entry the expert's.
     relative_hand: bool = False
+    #: Groups of :data:`OBS_GROUPS` left out of the net's input (they enter as their mean).
+    drop: tuple[str, ...] = ()
+    #: Give the net the time since the reset [s] as one more input (the expert streams a plan in time).
+    clock: bool = False
+    #: Action chunks: the net predicts the next ``chunk`` setpoints from one observation, executed open loop
+    #: before the next prediction (1: one setpoint per observation).
+    chunk: int = 1
 
 
 def load_demos(dataset_id: str, demos: int | None = None, successful_only: bool = True) -> dict:
@@ -72,7 +90,8 @@ def load_demos(dataset_id: str, demos: int | None = None, successful_only: bool 
     from expert.record import episode_seeds
 
     data = minari.load_dataset(dataset_id)
-    obs, act, seeds = [], [], []
+    dt = env_dt(data.env_spec)
+    obs, act, seeds, times = [], [], [], []
     for ep, seed in zip(data.iterate_episodes(), episode_seeds(data), strict=True):
         if successful_only and not bool(ep.infos["is_success"][-1]):
             continue
@@ -80,14 +99,23 @@ def load_demos(dataset_id: str, demos: int | None = None, successful_only: bool 
             break
         obs.append(ep.observations[:-1])
         act.append(continuous_quaternions(ep.actions))
+        times.append(np.arange(len(ep.actions)) * dt)  # step k observed k dt after the reset
         seeds.append(seed)
     if demos is not None and len(seeds) < demos:
         raise ValueError(f"{dataset_id} has {len(seeds)} usable episodes, fewer than the {demos} asked for; "
                          "record more with python -m expert.record")
     if not seeds:
         raise ValueError(f"{dataset_id} has no usable episodes")
-    return {"obs": np.concatenate(obs), "actions": np.concatenate(act), "seeds": seeds,
+    return {"obs": np.concatenate(obs), "actions": np.concatenate(act), "times": np.concatenate(times), "seeds": seeds,
             "action_space": data.action_space, "env_spec": data.env_spec}
+
+
+def env_dt(env_spec) -> float:
+    """The env step [s] of a dataset's env."""
+    env = gym.make(env_spec.id, **env_spec.kwargs)
+    dt = float(env.unwrapped.dt)
+    env.close()
+    return dt
 
 
 def continuous_quaternions(actions: np.ndarray) -> np.ndarray:
@@ -141,11 +169,26 @@ class BCPolicy(nn.Module):
     """MLP on standardized observations, its output the standardized action."""
 
     def __init__(self, obs_mean: np.ndarray, obs_std: np.ndarray, act_mean: np.ndarray, act_std: np.ndarray,
-                 hidden: tuple[int, ...], relative_hand: bool = False) -> None:
+                 hidden: tuple[int, ...], relative_hand: bool = False, drop: tuple[str, ...] = (),
+                 clock: bool = False, chunk: int = 1) -> None:
         super().__init__()
+        if chunk < 1 or len(act_mean) % chunk:
+            raise ValueError(f"chunk must be >= 1 and divide the action size {len(act_mean)}, got {chunk}")
+        self.chunk = int(chunk)
+        unknown = set(drop) - set(OBS_GROUPS)
+        if unknown:
+            raise ValueError(f"unknown observation groups {sorted(unknown)}; valid: {', '.join(OBS_GROUPS)}")
         self.relative_hand = bool(relative_hand)
+        self.drop = tuple(drop)
+        self.clock = bool(clock)
         for name, v in (("obs_mean", obs_mean), ("obs_std", obs_std), ("act_mean", act_mean), ("act_std", act_std)):
             self.register_buffer(name, torch.as_tensor(v, dtype=torch.float32))
+        used = np.ones(len(obs_mean), dtype=bool)
+        for group in self.drop:
+            for cols in OBS_GROUPS[group]:
+                used[cols] = False
+        #: Observation entries the net reads; the others enter as 0 (their standardized mean).
+        self.register_buffer("obs_used", torch.as_tensor(used))
         #: Action entries constant in the demonstrations: :meth:`act` gives their mean (set by train_bc).
         self.register_buffer("act_constant", torch.zeros(len(act_mean), dtype=torch.bool))
         sizes = [len(obs_mean), *hidden]
@@ -157,17 +200,53 @@ class BCPolicy(nn.Module):
         self.hidden = tuple(hidden)
 
     def forward(self, obs_norm: torch.Tensor) -> torch.Tensor:
-        return self.net(obs_norm)
+        return self.net(torch.where(self.obs_used, obs_norm, 0.0))
 
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        """The action (flat setpoint, physical units) for one observation."""
+    def act(self, obs: np.ndarray, time: float | None = None) -> np.ndarray:
+        """The action (flat setpoint, physical units) for one observation, ``time`` [s] since the reset
+        (needed with ``clock``): the first of :meth:`act_chunk`."""
+        return self.act_chunk(obs, time)[0]
+
+    def act_chunk(self, obs: np.ndarray, time: float | None = None) -> np.ndarray:
+        """The next ``chunk`` actions (chunk, action size) for one observation."""
+        net_in = np.asarray(obs, dtype=float)
+        if self.clock:
+            if time is None:
+                raise ValueError("this policy reads the time since the reset: call act(obs, time)")
+            net_in = np.append(net_in, time)
         with torch.no_grad():
-            x = (torch.as_tensor(obs, dtype=torch.float32) - self.obs_mean) / self.obs_std
-            a = torch.where(self.act_constant, self.act_mean, self.net(x) * self.act_std + self.act_mean)
-            a = a.double().numpy()
+            x = (torch.as_tensor(net_in, dtype=torch.float32) - self.obs_mean) / self.obs_std
+            a = torch.where(self.act_constant, self.act_mean, self(x) * self.act_std + self.act_mean)
+            a = a.double().numpy().reshape(self.chunk, -1)
         if self.relative_hand:
-            a = from_relative_hand(np.asarray(obs, dtype=float)[None], a[None])[0]
+            a = from_relative_hand(np.repeat(np.asarray(obs, dtype=float)[None], self.chunk, axis=0), a)
         return a
+
+
+class ChunkedActor:
+    """Runs a :class:`BCPolicy` in an episode: a new chunk every ``policy.chunk`` steps, its setpoints
+    one per step in between. ``actor(obs, k)`` is the action of step ``k`` (0 after the reset)."""
+
+    def __init__(self, policy: BCPolicy, dt: float) -> None:
+        self.policy, self.dt = policy, float(dt)
+        self._chunk: np.ndarray | None = None
+
+    def __call__(self, obs: np.ndarray, k: int) -> np.ndarray:
+        if k % self.policy.chunk == 0 or self._chunk is None:
+            self._chunk = self.policy.act_chunk(obs, k * self.dt)
+        return self._chunk[k % self.policy.chunk].copy()
+
+
+def chunk_targets(actions: np.ndarray, times: np.ndarray, chunk: int) -> list[np.ndarray]:
+    """For each sample, the actions 0 .. chunk - 1 steps later in its episode (the episode's last one
+    after its end): ``chunk`` arrays like ``actions``. Episodes start where ``times`` is 0."""
+    starts = np.flatnonzero(np.asarray(times) == 0.0)
+    if len(starts) == 0 or starts[0] != 0:
+        raise ValueError("times must start each episode at 0 (load_demos gives them)")
+    ends = np.append(starts[1:], len(actions)) - 1
+    last = np.repeat(ends, np.diff(np.append(starts, len(actions))))
+    k = np.arange(len(actions))
+    return [actions[np.minimum(k + j, last)] for j in range(chunk)]
 
 
 def _standardizer(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -182,14 +261,25 @@ def _constant_columns(x: np.ndarray) -> np.ndarray:
     return x.std(axis=0) < STD_FLOOR
 
 
-def train_bc(obs: np.ndarray, actions: np.ndarray, config: BCConfig) -> tuple[BCPolicy, list[float]]:
-    """Fits a :class:`BCPolicy` by mean-squared error; returns it and the mean loss per epoch."""
+def train_bc(obs: np.ndarray, actions: np.ndarray, config: BCConfig,
+             times: np.ndarray | None = None) -> tuple[BCPolicy, list[float]]:
+    """Fits a :class:`BCPolicy` by mean-squared error; returns it and the mean loss per epoch. ``times``:
+    each sample's time since its episode's reset [s], needed with ``config.clock``."""
     if len(obs) != len(actions) or len(obs) == 0:
         raise ValueError(f"obs and actions must be non-empty and of one length, got {len(obs)} and {len(actions)}")
     torch.manual_seed(config.seed)
+    if config.chunk > 1 and times is None:
+        raise ValueError("BCConfig(chunk > 1) needs times, one per observation (load_demos gives them)")
+    parts = chunk_targets(actions, times, config.chunk) if config.chunk > 1 else [actions]
     if config.relative_hand:
-        actions = to_relative_hand(obs, actions)
-    policy = BCPolicy(*_standardizer(obs), *_standardizer(actions), config.hidden, config.relative_hand)
+        parts = [to_relative_hand(obs, a) for a in parts]
+    actions = np.concatenate(parts, axis=1)
+    if config.clock:
+        if times is None or len(times) != len(obs):
+            raise ValueError("BCConfig(clock=True) needs times, one per observation (load_demos gives them)")
+        obs = np.column_stack([obs, times])
+    policy = BCPolicy(*_standardizer(obs), *_standardizer(actions), config.hidden, config.relative_hand,
+                      config.drop, config.clock, config.chunk)
     x = (torch.as_tensor(obs, dtype=torch.float32) - policy.obs_mean) / policy.obs_std
     y = (torch.as_tensor(actions, dtype=torch.float32) - policy.act_mean) / policy.act_std
     opt = torch.optim.Adam(policy.parameters(), lr=config.lr, weight_decay=config.weight_decay)
@@ -235,12 +325,13 @@ def evaluate_bc(policy: BCPolicy, env_spec, episodes: int, seed: int = EVAL_SEED
 
     env = make_eval_env(env_spec)
     dict_space = env.unwrapped.action_space
+    actor = ChunkedActor(policy, env.unwrapped.dt)
     successes, reasons, lengths = 0, Counter(), []
     for k in range(episodes):
         obs, _ = env.reset(seed=seed + k)
         n = 0
         while True:
-            obs, _, terminated, truncated, info = env.step(_normalized_quats(policy.act(obs), dict_space))
+            obs, _, terminated, truncated, info = env.step(_normalized_quats(actor(obs, n), dict_space))
             n += 1
             if terminated or truncated:
                 reasons[info.get("termination") or ("success" if info["is_success"] else "time_limit")] += 1
@@ -256,14 +347,16 @@ def evaluate_bc(policy: BCPolicy, env_spec, episodes: int, seed: int = EVAL_SEED
 def save_policy(policy: BCPolicy, path: Path, meta: dict) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     torch.save({"state_dict": policy.state_dict(), "hidden": policy.hidden, "relative_hand": policy.relative_hand,
-                "meta": meta}, path)
+                "drop": policy.drop, "clock": policy.clock, "chunk": policy.chunk, "meta": meta}, path)
 
 
 def load_policy(path: Path) -> BCPolicy:
     blob = torch.load(path, map_location="cpu")
     sd = blob["state_dict"]
     policy = BCPolicy(sd["obs_mean"].numpy(), sd["obs_std"].numpy(), sd["act_mean"].numpy(), sd["act_std"].numpy(),
-                      tuple(blob["hidden"]), bool(blob.get("relative_hand", False)))
+                      tuple(blob["hidden"]), bool(blob.get("relative_hand", False)), tuple(blob.get("drop", ())),
+                      bool(blob.get("clock", False)), int(blob.get("chunk", 1)))
+    sd.setdefault("obs_used", policy.obs_used)  # saved before drop existed: every entry read
     policy.load_state_dict(sd)
     return policy.eval()
 
@@ -288,12 +381,18 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--eval-seed", type=int, default=EVAL_SEED)
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/bc_grasp"))
     ap.add_argument("--relative-hand", action="store_true", help="learn hand_pos relative to the target in force")
+    ap.add_argument("--drop", nargs="+", default=[], choices=list(OBS_GROUPS),
+                    help="observation groups left out of the net's input")
+    ap.add_argument("--clock", action="store_true", help="give the net the time since the reset")
+    ap.add_argument("--chunk", type=int, default=1, help="setpoints predicted per observation (open loop)")
     args = ap.parse_args(argv)
-    config = BCConfig(epochs=args.epochs, seed=args.seed, relative_hand=args.relative_hand)
+    torch.set_num_threads(1)
+    config = BCConfig(epochs=args.epochs, seed=args.seed, relative_hand=args.relative_hand, drop=tuple(args.drop),
+                      clock=args.clock, chunk=args.chunk)
     results = []
     for n in args.demos:
         demos = load_demos(args.dataset, n)
-        policy, losses = train_bc(demos["obs"], demos["actions"], config)
+        policy, losses = train_bc(demos["obs"], demos["actions"], config, demos["times"])
         meta = {"dataset": args.dataset, "demos": n, "seeds": demos["seeds"], "config": asdict(config)}
         save_policy(policy, args.out / f"demos{n}" / "policy.pt", meta)
         ev = evaluate_bc(policy, demos["env_spec"], args.eval_episodes, args.eval_seed)

@@ -43,14 +43,14 @@ ENV_ID = "TORO/Grasp-v0"
 
 def rollout(policy, expert_actions: np.ndarray, seed: int, replaced: tuple[str, ...]) -> dict:
     """One BC episode on ``seed`` with the ``replaced`` groups from the expert's actions."""
-    from train.bc import _normalized_quats
+    from train.bc import ChunkedActor, _normalized_quats
 
     env = _grasp_env()
-    dict_space = env.unwrapped.action_space
+    dict_space, actor = env.unwrapped.action_space, ChunkedActor(policy, env.unwrapped.dt)
     obs, _ = env.reset(seed=seed)
     k = 0
     while True:
-        a = policy.act(obs)
+        a = actor(obs, k)
         ref = expert_actions[min(k, len(expert_actions) - 1)]
         for g in replaced:
             a[GROUPS[g]] = ref[GROUPS[g]]
@@ -134,6 +134,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--epochs", type=int, default=BCConfig.epochs)
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/bc_grasp/diagnosis.json"))
     ap.add_argument("--relative-hand", action="store_true", help="learn hand_pos relative to the target in force")
+    ap.add_argument("--drop", nargs="+", default=[], help="observation groups left out (train.bc.OBS_GROUPS)")
+    ap.add_argument("--clock", action="store_true", help="give the net the time since the reset")
+    ap.add_argument("--chunk", type=int, default=1, help="setpoints predicted per observation (open loop)")
     ap.add_argument("--hand-rotation", type=float, nargs="+", default=None, metavar="RAD",
                     help="replay the expert's actions with the hand orientation turned by these angles instead")
     args = ap.parse_args(argv)
@@ -146,9 +149,14 @@ def main(argv: list[str] | None = None) -> None:
     if args.hand_rotation is not None:
         hand_rotation_tolerance(by_seed, args.seeds, args.hand_rotation, args.out)
         return
+    env = _grasp_env()
+    dt = float(env.unwrapped.dt)
+    env.close()
     policy, losses = train_bc(np.concatenate([e["state"][:-1] for e in episodes]),
                               np.concatenate([continuous_quaternions(e["actions"]) for e in episodes]),
-                              BCConfig(epochs=args.epochs, relative_hand=args.relative_hand))
+                              BCConfig(epochs=args.epochs, relative_hand=args.relative_hand, drop=tuple(args.drop),
+                                       clock=args.clock, chunk=args.chunk),
+                              np.concatenate([np.arange(len(e["actions"])) * dt for e in episodes]))
     rows = []
     others = [tuple(h for h in GROUPS if h != g) for g in GROUPS]  # the learner's one group alone
     for replaced in [(), *[(g,) for g in GROUPS], *others, tuple(GROUPS)]:
@@ -167,7 +175,8 @@ def main(argv: list[str] | None = None) -> None:
     for key, s in summary.items():
         print(f"| {key} | {s['successes']}/{s['episodes']} | {s['mean_steps']:.0f} | {dict(s['endings'])} |")
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps({"relative_hand": args.relative_hand, "demos": len(episodes),
+    args.out.write_text(json.dumps({"relative_hand": args.relative_hand, "drop": args.drop, "clock": args.clock,
+                                     "demos": len(episodes),
                                      "steps": int(sum(len(e["actions"]) for e in episodes)),
                                     "final_loss": losses[-1], "seeds": args.seeds, "rows": rows,
                                     "summary": {k: {**v, "endings": dict(v["endings"])} for k, v in summary.items()}},
