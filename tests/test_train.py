@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import pickle
 import subprocess
 import sys
 from pathlib import Path
@@ -86,6 +87,14 @@ def test_train_vector_envs_normalization_and_evaluation(tmp_path) -> None:
     assert list((run / "checkpoints").glob("model_vecnormalize_*_steps.pkl"))
     evaluate_main(["--run", str(run), "--episodes", "1"])
     assert json.loads((run / "eval.json").read_text())["mean_length"] == 8
+    # the best model's statistics are those of its time (the first evaluation, 32 steps), not the final ones
+    with (run / "best_model_vecnormalize.pkl").open("rb") as f, (run / "vecnormalize.pkl").open("rb") as g:
+        best, final = pickle.load(f), pickle.load(g)
+    assert best.obs_rms.count < final.obs_rms.count
+    evaluate_main(["--run", str(run), "--episodes", "1", "--model", "best_model.zip"])
+    (run / "vecnormalize.pkl").unlink()  # an interrupted run: its model.zip has no statistics
+    with pytest.raises(FileNotFoundError, match="normalize: true"):
+        evaluate_main(["--run", str(run), "--episodes", "1"])
     evaluate_main(["--curves", str(run), "--out", str(tmp_path / "curves.png")])
     assert (tmp_path / "curves.png").stat().st_size > 1000
 

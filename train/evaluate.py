@@ -6,7 +6,7 @@
     python -m train.evaluate --baseline zero --env TORO/Balance-v0 [--episodes 20] [--seed 1000] [--out-json F]
 
 Reads the run folder that :mod:`train.train` wrote (``config.yml``, ``model.zip``, the Monitor
-files, ``vecnormalize.pkl`` whose observation statistics it applies), runs ``--episodes`` seeded
+files, the observation statistics saved with the model, which it applies), runs ``--episodes`` seeded
 episodes (seeds ``seed, seed + 1, ...``; keep them apart from the training seed) with the
 deterministic policy unless ``--stochastic``, and writes into the run folder:
 
@@ -52,7 +52,7 @@ def evaluate(run: Path, episodes: int = 20, seed: int = 1000, model_file: str = 
     config = yaml.safe_load(config_path.read_text())
     cls = {"ppo": PPO, "sac": SAC}[config["algo"]]
     model = cls.load(run / model_file, device="cpu")
-    normalize = _normalization(run, model_file)
+    normalize = _normalization(run, model_file, trained_normalized=bool(config.get("normalize", False)))
     env = gym.make(config["env"], **config["env_kwargs"])
 
     def act(obs: np.ndarray) -> np.ndarray:
@@ -128,17 +128,27 @@ def baseline(env_id: str, policy: str, episodes: int, seed: int) -> dict:
     return {"env": env_id, "algo": f"baseline_{policy}", **summary}
 
 
-def _normalization(run: Path, model_file: str):
-    """The observation normalization of the model (VecNormalize statistics saved with it), or None.
+def _normalization(run: Path, model_file: str, trained_normalized: bool = True):
+    """The observation normalization of the model (VecNormalize statistics saved with it), or None for a run
+    trained without it.
 
-    A checkpoint ``checkpoints/model_N_steps.zip`` has its own ``model_vecnormalize_N_steps.pkl``;
-    ``model.zip`` and ``best_model.zip`` use the final ``vecnormalize.pkl``."""
+    A checkpoint ``checkpoints/model_N_steps.zip`` has its own ``model_vecnormalize_N_steps.pkl``,
+    ``best_model.zip`` its ``best_model_vecnormalize.pkl`` (saved with it by :mod:`train.train`), ``model.zip``
+    the final ``vecnormalize.pkl``. A normalized run without its model's statistics is an error: another
+    time's statistics (or none) feed the policy inputs it was never trained on (an interrupted run's
+    ``best_model.zip`` without them scored 0 % where its checkpoints score 75 %)."""
     model = run / model_file
-    stats = model.with_name(model.name.replace("model_", "model_vecnormalize_").replace(".zip", ".pkl"))
-    if model.parent.name != "checkpoints" or not stats.exists():
-        stats = run / "vecnormalize.pkl"
-    if not stats.exists():
+    if model.parent.name == "checkpoints":
+        stats = model.with_name(model.name.replace("model_", "model_vecnormalize_").replace(".zip", ".pkl"))
+    else:
+        stats = run / ("best_model_vecnormalize.pkl" if model.name == "best_model.zip" else "vecnormalize.pkl")
+    if not trained_normalized:
         return None
+    if not stats.exists():
+        raise FileNotFoundError(f"{stats} not found: {run} was trained with normalize: true and {model_file} needs "
+                                "the observation statistics saved with it; evaluate a checkpoint "
+                                "(--model checkpoints/model_N_steps.zip, saved with its statistics) or the final "
+                                "model.zip of a run that finished")
     with stats.open("rb") as f:
         vec_normalize = pickle.load(f)  # written by train.train (VecNormalize.save)
     return vec_normalize.normalize_obs

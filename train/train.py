@@ -10,7 +10,8 @@ run in a ``DummyVecEnv`` (``--vec-env subproc``: one process each), ``normalize:
 ``VecNormalize`` (observations and rewards; its statistics are saved as ``vecnormalize.pkl``).
 Every run saves its resolved config (``config.yml``) next to the model, evaluates the deterministic
 policy every ``--eval-every`` steps on ``--eval-episodes`` episodes of a separately seeded env
-(``EvalCallback``: ``evaluations.npz`` with the success flags, ``best_model.zip``), checkpoints every
+(``EvalCallback``: ``evaluations.npz`` with the success flags, ``best_model.zip`` with its normalization
+statistics ``best_model_vecnormalize.pkl``), checkpoints every
 ``--checkpoint-every`` steps (an interrupted run keeps them; ``--resume`` continues from the newest),
 logs to TensorBoard (``tb/``), shows a progress bar (``--progress``) and saves the final model as
 ``model.zip``. Image and point-cloud observations need a custom feature extractor; these scripts use
@@ -92,7 +93,8 @@ def train(env_id: str, algo: str, seed: int, out: Path, timesteps: int | None = 
     callbacks = [CheckpointCallback(save_freq=max(checkpoint_every // n_envs, 1), save_path=str(run / "checkpoints"),
                                     name_prefix="model", save_vecnormalize=normalize),
                  EvalCallback(eval_env, n_eval_episodes=eval_episodes, eval_freq=max(eval_every // n_envs, 1),
-                              log_path=str(run), best_model_save_path=str(run), verbose=0)]
+                              log_path=str(run), best_model_save_path=str(run), verbose=0,
+                              callback_on_new_best=_best_statistics_saver(run) if normalize else None)]
     model.learn(total_timesteps=n_timesteps, callback=callbacks, reset_num_timesteps=not resume,
                 progress_bar=progress)
     model.save(run / "model.zip")
@@ -101,6 +103,19 @@ def train(env_id: str, algo: str, seed: int, out: Path, timesteps: int | None = 
     env.close()
     eval_env.close()
     return run
+
+
+def _best_statistics_saver(run: Path):
+    """A callback for EvalCallback's new best model: saves the training env's VecNormalize statistics beside
+    ``best_model.zip`` as ``best_model_vecnormalize.pkl`` (the final ``vecnormalize.pkl`` is another time's)."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class SaveBestStatistics(BaseCallback):
+        def _on_step(self) -> bool:
+            self.model.get_vec_normalize_env().save(str(run / "best_model_vecnormalize.pkl"))
+            return True
+
+    return SaveBestStatistics()
 
 
 def main(argv: list[str] | None = None) -> None:
