@@ -31,6 +31,7 @@ import csv
 import json
 import os
 import pickle
+import re
 from collections import Counter
 from pathlib import Path
 
@@ -61,7 +62,14 @@ def evaluate(run: Path, episodes: int = 20, seed: int = 1000, model_file: str = 
     summary = rollouts(env, act, episodes, seed)
     env.close()
     return {"env": config["env"], "algo": config["algo"], "train_seed": config["seed"],
-            "n_timesteps": config["n_timesteps"], "model": model_file, "deterministic": deterministic, **summary}
+            "n_timesteps": config["n_timesteps"], "model": model_file, "model_steps": _checkpoint_steps(model_file),
+            "deterministic": deterministic, **summary}
+
+
+def _checkpoint_steps(model_file: str) -> int | None:
+    """The env steps of a checkpoint ``checkpoints/model_N_steps.zip`` (N), None for other model files."""
+    match = re.fullmatch(r"model_(\d+)_steps\.zip", Path(model_file).name)
+    return int(match.group(1)) if match else None
 
 
 #: The last step's task errors kept per episode where the env's info has them (Reach: the TCP's distance [m] and
@@ -256,7 +264,8 @@ def main(argv: list[str] | None = None) -> None:
     (args.run / "eval.json").write_text(json.dumps(summary, indent=2))
     curve = learning_curve(args.run, args.run / "learning_curve.png")
     low, high = summary["success_ci95"]
-    print(f"{summary['env']} {summary['algo']} ({summary['n_timesteps']} steps): success "
+    steps = summary["model_steps"] or summary["n_timesteps"]
+    print(f"{summary['env']} {summary['algo']} ({args.model}, {steps} steps): success "
           f"{100 * summary['success_rate']:.0f} % (95 % CI {100 * low:.0f}-{100 * high:.0f} %) over "
           f"{summary['episodes']} episodes, mean return {summary['mean_return']:.1f}, "
           f"falls {100 * summary['fall_rate']:.0f} %")
