@@ -104,7 +104,7 @@ def test_hands_hold_their_place_relative_to_the_pelvis_while_walking() -> None:
     """1 m straight on the bare floor: both TCPs (the free left hand has a Cartesian task too) stay
     within HAND_HOLD_TOL of where they were in the pelvis frame and end within HAND_END_TOL of it."""
     env = ToroEnv()
-    env.locomotion = Walk()
+    env.locomotion = Walk(free_hand=True)
     env.reset(seed=0)
     d = env.data
     pelvis, tips = env.model.body("pelvis").id, [env.model.site(s).id for s in C.TCP_SITES]

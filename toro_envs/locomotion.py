@@ -403,7 +403,7 @@ class Walk:
     ``touchdown_height`` of the floor is a landing foot too, so that one that lands early is confirmed
     by the same test and enters the wrench distribution before the planned swing end (the touchdowns,
     and the early ones, are counted). The hand targets and the posture of each command keep applying:
-    the hand targets (both hands have a Cartesian task, :attr:`holds_free_hand`) are read
+    the hand targets (with ``free_hand`` both hands have a Cartesian task, :attr:`holds_free_hand`) are read
     at the env step's start in the frame at the planned CoM turned by the walking frame's yaw
     (:meth:`_hand_frame`) and move with it during the step.
 
@@ -440,18 +440,23 @@ class Walk:
             geom's height, :func:`body_clearances`) to those geoms along the walk [m].
         one_step: a walk as one macro step: the env step of the request lasts until the walk ends
             (or the robot falls), so the next observation is at the goal.
+        free_hand: the free hand's Cartesian task (:attr:`holds_free_hand`).
     """
 
     name = "walk"
-    #: The env's controller gives the free hand a Cartesian task (``toro_envs.wbc.default_config(free_hand=True)``,
-    #: read when the env builds its controller at reset), held while walking in :meth:`_hand_frame`.
-    holds_free_hand = True
+    #: With ``free_hand=True`` the env's controller gives the free hand a Cartesian task
+    #: (``toro_envs.wbc.default_config(free_hand=True)``, read when the env builds its controller at reset), held
+    #: while walking in :meth:`_hand_frame`. Off by default: standing, the task holds the free hand wherever the
+    #: reach moved it, and on GraspReposition-v1 (100 episodes, seed 0) 3 walks were then refused at their
+    #: goal for the body's clearance, 88 % against 94 % without it (README "Walking").
+    holds_free_hand = False
 
     def __init__(self, timing: WalkTiming | None = None, planner: FootstepPlanner | None = None,
                  max_distance: float = WALK_MAX_DISTANCE, obstacle_margin: float = OBSTACLE_MARGIN,
                  dcm_gain: float = DCM_GAIN, land_depth: float = LAND_DEPTH, one_step: bool = False,
                  body_clearance: float = BODY_CLEARANCE, corrections: int = WALK_CORRECTIONS,
-                 correct_tolerance: tuple[float, float] = CORRECT_TOLERANCE, settle_time: float = WALK_SETTLE) -> None:
+                 correct_tolerance: tuple[float, float] = CORRECT_TOLERANCE, settle_time: float = WALK_SETTLE,
+                 free_hand: bool = False) -> None:
         for key, value in (("max_distance", max_distance), ("obstacle_margin", obstacle_margin),
                            ("dcm_gain", dcm_gain), ("land_depth", land_depth), ("body_clearance", body_clearance)):
             if not (np.isfinite(value) and value >= 0):
@@ -459,6 +464,7 @@ class Walk:
         if dcm_gain <= 0:
             raise ValueError(f"Walk dcm_gain must be > 0 [1/s], got {dcm_gain!r}")
         self.timing = timing if timing is not None else WalkTiming()
+        self.holds_free_hand = bool(free_hand)
         self.planner = planner if planner is not None else FootstepPlanner(StepLimits(forward=WALK_STEP_LENGTH))
         self.max_distance, self.obstacle_margin = float(max_distance), float(obstacle_margin)
         self.dcm_gain, self.land_depth = float(dcm_gain), float(land_depth)

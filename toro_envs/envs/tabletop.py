@@ -506,8 +506,8 @@ class GraspRepositionEnv(GraspEnv):
     ## Arguments
     ``locomotion`` = ``"relocate"`` (``"walk"`` in v1), ``positioning_error`` = 0.2 m (the paper's
     cube), ``yaw_error`` = 0.1 rad, ``relocate_settle`` = 0.5 s, ``relocate_cooldown`` = 25 (these
-    four: ``relocate`` only), ``walk_range`` = 3.0 m, ``walk_in_one_step`` = False (these two:
-    ``walk`` only), ``base_range`` = 1.2 m, ``w_relocation`` = 0.5; and those of :class:`GraspEnv`.
+    four: ``relocate`` only), ``walk_range`` = 3.0 m, ``walk_in_one_step`` = False, ``walk_free_hand`` =
+    False (the free hand's Cartesian task, :class:`toro_envs.locomotion.Walk`; these three: ``walk`` only), ``base_range`` = 1.2 m, ``w_relocation`` = 0.5; and those of :class:`GraspEnv`.
 
     ## Version history
     * v0: first version (``relocate`` locomotion mode).
@@ -526,11 +526,11 @@ class GraspRepositionEnv(GraspEnv):
     def __init__(self, positioning_error: float = 0.2, yaw_error: float = 0.1, relocate_settle: float = 0.5,
                  base_range: float = 1.2, relocate_cooldown: int = 25, w_relocation: float = 0.5,
                  locomotion: str = "relocate", walk_range: float = 3.0, walk_in_one_step: bool = False,
-                 **kwargs: Any) -> None:
+                 walk_free_hand: bool = False, **kwargs: Any) -> None:
         if locomotion == "relocate":
             mode = Relocate(positioning_error, yaw_error, relocate_settle, relocate_cooldown)
         elif locomotion == "walk":
-            mode = Walk(max_distance=walk_range, one_step=walk_in_one_step)
+            mode = Walk(max_distance=walk_range, one_step=walk_in_one_step, free_hand=walk_free_hand)
         else:
             raise ValueError(f"locomotion={locomotion!r} is not valid; valid values: 'relocate', 'walk'")
         self.base_range, self.w_relocation = base_range, w_relocation
@@ -539,7 +539,8 @@ class GraspRepositionEnv(GraspEnv):
         EzPickle.__init__(self, positioning_error=positioning_error, yaw_error=yaw_error,
                           relocate_settle=relocate_settle, base_range=base_range,
                           relocate_cooldown=relocate_cooldown, w_relocation=w_relocation, locomotion=locomotion,
-                          walk_range=walk_range, walk_in_one_step=walk_in_one_step, **kwargs)
+                          walk_range=walk_range, walk_in_one_step=walk_in_one_step, walk_free_hand=walk_free_hand,
+                          **kwargs)
 
     def _setpoint_space(self) -> dict[str, spaces.Space]:
         sp = super()._setpoint_space()
