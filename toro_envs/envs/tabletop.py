@@ -507,7 +507,8 @@ class GraspRepositionEnv(GraspEnv):
     ``locomotion`` = ``"relocate"`` (``"walk"`` in v1), ``positioning_error`` = 0.2 m (the paper's
     cube), ``yaw_error`` = 0.1 rad, ``relocate_settle`` = 0.5 s, ``relocate_cooldown`` = 25 (these
     four: ``relocate`` only), ``walk_range`` = 3.0 m, ``walk_in_one_step`` = False, ``walk_free_hand`` =
-    False (the free hand's Cartesian task, :class:`toro_envs.locomotion.Walk`; these three: ``walk`` only), ``base_range`` = 1.2 m, ``w_relocation`` = 0.5; and those of :class:`GraspEnv`.
+    False (the free hand's Cartesian task, :class:`toro_envs.locomotion.Walk`; these three: ``walk`` only),
+    ``base_range`` = 1.2 m, ``w_relocation`` = 0.5; and those of :class:`GraspEnv`.
 
     ## Version history
     * v0: first version (``relocate`` locomotion mode).
