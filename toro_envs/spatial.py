@@ -107,3 +107,10 @@ def compose_se2(outer: np.ndarray, poses: np.ndarray) -> np.ndarray:
     c, s = math.cos(outer[2]), math.sin(outer[2])
     x, y = poses[:, 0], poses[:, 1]
     return np.stack([outer[0] + c * x - s * y, outer[1] + s * x + c * y, outer[2] + poses[:, 2]], axis=1)
+
+
+def site_pose(data: mujoco.MjData, site: int) -> np.ndarray:
+    """World pose (4, 4) of site ``site`` (its id) as MuJoCo placed it at the last forward pass."""
+    pose = np.eye(4)
+    pose[:3, :3], pose[:3, 3] = data.site_xmat[site].reshape(3, 3), data.site_xpos[site]
+    return pose

@@ -21,7 +21,7 @@ from controllers import BalancingConfig, BalancingController, FingerController, 
 from controllers.fingers import finger_targets
 from toro_envs import constants as C
 from toro_envs.robot import Robot, mj_to_pin_into
-from toro_envs.spatial import neck_angles
+from toro_envs.spatial import neck_angles, site_pose
 
 #: Joint damping outside the null space for the free (left) arm's joints [Nm s/rad]. Without a
 #: Cartesian task for the free hand (``default_config(free_hand=True)``) its joints only move the CoM, so the null-space
@@ -175,13 +175,7 @@ class WholeBodyControl:
     def free_hand_poses(self) -> tuple[np.ndarray, ...]:
         """World poses (4, 4) of the TCPs of the controller's hands beyond the first (the free hand,
         :func:`default_config`), as MuJoCo placed them in the last step."""
-        d = self.data
-        out = []
-        for site in self._free_tcps:
-            pose = np.eye(4)
-            pose[:3, :3], pose[:3, 3] = d.site_xmat[site].reshape(3, 3), d.site_xpos[site]
-            out.append(pose)
-        return tuple(out)
+        return tuple(site_pose(self.data, site) for site in self._free_tcps)
 
     # --- commands to the servos (written once per env step by the env's before_step) -----------
     def set_grip(self, grip: dict[str, float]) -> None:

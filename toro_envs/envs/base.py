@@ -27,7 +27,7 @@ from toro_envs.command import Command
 from toro_envs.readout import RobotReadout
 from toro_envs.scene import Scene, SceneConfig, build_scene
 from toro_envs.sensors import CLOUD_RENDERINGS, XTION_FPS, DepthNoise, FrameClock, HeadCamera, LegOdometry, fixed_size
-from toro_envs.spatial import matrix_to_se2, quat_to_mat, quat_wxyz, rotvec_to_mat, se2_to_matrix
+from toro_envs.spatial import matrix_to_se2, quat_to_mat, quat_wxyz, rotvec_to_mat, se2_to_matrix, site_pose
 from toro_envs.wbc import WholeBodyControl, default_config
 
 OBS_MODES = ("state", "pointcloud", "rgbd")
@@ -445,13 +445,8 @@ class ToroEnv(gym.Env, EzPickle):
     def _odometry_reading(self) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray], np.ndarray]:
         """What the leg odometry reads: the pelvis pose (its IMU's roll and pitch), the soles' poses
         (right, left; used relative to the pelvis: the joint kinematics) and their normal forces [N]."""
-        d = self.data
-        feet = []
-        for site in self._sole_sites:
-            t = np.eye(4)
-            t[:3, :3], t[:3, 3] = d.site_xmat[site].reshape(3, 3), d.site_xpos[site]
-            feet.append(t)
-        return self.readout.pelvis_pose(), (feet[0], feet[1]), self.wbc.sole_forces()
+        right, left = (site_pose(self.data, site) for site in self._sole_sites)
+        return self.readout.pelvis_pose(), (right, left), self.wbc.sole_forces()
 
     def base_se2(self) -> np.ndarray:
         """Current pelvis pose (x, y, yaw) in world."""
