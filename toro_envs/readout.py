@@ -24,7 +24,7 @@ import numpy as np
 
 from controllers import Targets
 from toro_envs import constants as C
-from toro_envs.spatial import matrix_to_se2, neck_angles
+from toro_envs.spatial import matrix_to_se2, neck_angles, pose_matrix
 
 #: Corner sites of each sole (front/back, left/right), in this order per foot.
 SOLE_CORNERS = ("fl", "fr", "bl", "br")
@@ -60,12 +60,6 @@ class PlanningModel:
 
     model: mujoco.MjModel
     ignore_bodies: tuple[str, ...]
-
-
-def _pose(rot: np.ndarray, pos: np.ndarray) -> np.ndarray:
-    t = np.eye(4)
-    t[:3, :3], t[:3, 3] = np.asarray(rot).reshape(3, 3), pos
-    return t
 
 
 class RobotReadout:
@@ -117,7 +111,7 @@ class RobotReadout:
         state estimate the controller runs on (its frame is the one of the commands, the head cloud
         and the planning model). The robot's own drifting estimate is :meth:`odometry_pose`."""
         d = self._data
-        return _pose(d.xmat[self._pelvis], d.xpos[self._pelvis])
+        return pose_matrix(d.xmat[self._pelvis], d.xpos[self._pelvis])
 
     def odometry_pose(self) -> np.ndarray:
         """The robot's own estimate of its pelvis pose in world, (4, 4): leg odometry and the IMU with
@@ -155,12 +149,12 @@ class RobotReadout:
     def tcp_pose(self) -> np.ndarray:
         """Pose of the right hand's TCP site in world, (4, 4)."""
         d = self._data
-        return _pose(d.site_xmat[self._tcp], d.site_xpos[self._tcp])
+        return pose_matrix(d.site_xmat[self._tcp], d.site_xpos[self._tcp])
 
     def camera_pose(self) -> np.ndarray:
         """Pose of the head RGB-D camera in world, (4, 4) (MuJoCo camera frame: -z is the view axis)."""
         d = self._data
-        return _pose(d.cam_xmat[self._camera], d.cam_xpos[self._camera])
+        return pose_matrix(d.cam_xmat[self._camera], d.cam_xpos[self._camera])
 
     def camera_pose_looking_at(self, point: np.ndarray) -> np.ndarray:
         """Pose (4, 4) in world the head camera would have with the neck turned to look at the world
@@ -179,7 +173,7 @@ class RobotReadout:
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
         mujoco.mj_camlight(m, d)  # the cameras' poses (not set by mj_kinematics)
-        return _pose(d.cam_xmat[self._camera], d.cam_xpos[self._camera])
+        return pose_matrix(d.cam_xmat[self._camera], d.cam_xpos[self._camera])
 
     def finger_closure(self) -> float:
         """Mean flexion of the right hand's four fingers (thumb excluded) relative to their closed

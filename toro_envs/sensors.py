@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from toro_envs.spatial import matrix_to_se2, rot_z, se2_to_matrix
+from toro_envs.spatial import matrix_to_se2, pose_matrix, rot_z, se2_to_matrix
 
 #: Axial noise sigma_z = A + B (z - Z0)^2 [m] (Nguyen et al. 2012, TORO_SPEC.md).
 XTION_AXIAL_A, XTION_AXIAL_B, XTION_AXIAL_Z0 = 0.0012, 0.0019, 0.4
@@ -271,10 +271,7 @@ def camera_intrinsics(model: mujoco.MjModel, camera: int | str, width: int, heig
 
 def camera_pose(data: mujoco.MjData, camera_id: int) -> np.ndarray:
     """A camera's frame in world (MuJoCo convention: x right, y up, looking along -z), (4, 4)."""
-    pose = np.eye(4)
-    pose[:3, :3] = data.cam_xmat[camera_id].reshape(3, 3)
-    pose[:3, 3] = data.cam_xpos[camera_id]
-    return pose
+    return pose_matrix(data.cam_xmat[camera_id], data.cam_xpos[camera_id])
 
 
 def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray = (0.0, 0.0, 1.0)) -> np.ndarray:

@@ -109,8 +109,9 @@ def compose_se2(outer: np.ndarray, poses: np.ndarray) -> np.ndarray:
     return np.stack([outer[0] + c * x - s * y, outer[1] + s * x + c * y, outer[2] + poses[:, 2]], axis=1)
 
 
-def site_pose(data: mujoco.MjData, site: int) -> np.ndarray:
-    """World pose (4, 4) of site ``site`` (its id) as MuJoCo placed it at the last forward pass."""
+def pose_matrix(rot: np.ndarray, pos: np.ndarray) -> np.ndarray:
+    """Pose (4, 4) from a rotation (3, 3, or MuJoCo's flat (9,) ``xmat`` rows) and a position (3,) [m]:
+    the one place that turns MuJoCo's ``xmat`` / ``xpos`` pairs (bodies, sites, cameras) into poses."""
     pose = np.eye(4)
-    pose[:3, :3], pose[:3, 3] = data.site_xmat[site].reshape(3, 3), data.site_xpos[site]
+    pose[:3, :3], pose[:3, 3] = np.asarray(rot).reshape(3, 3), pos
     return pose

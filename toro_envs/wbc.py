@@ -21,7 +21,7 @@ from controllers import BalancingConfig, BalancingController, FingerController, 
 from controllers.fingers import finger_targets
 from toro_envs import constants as C
 from toro_envs.robot import Robot, mj_to_pin_into
-from toro_envs.spatial import neck_angles, site_pose
+from toro_envs.spatial import neck_angles, pose_matrix
 
 #: Joint damping outside the null space for the free (left) arm's joints [Nm s/rad]. Without a
 #: Cartesian task for the free hand (``default_config(free_hand=True)``) its joints only move the CoM, so the null-space
@@ -175,7 +175,7 @@ class WholeBodyControl:
     def free_hand_poses(self) -> tuple[np.ndarray, ...]:
         """World poses (4, 4) of the TCPs of the controller's hands beyond the first (the free hand,
         :func:`default_config`), as MuJoCo placed them in the last step."""
-        return tuple(site_pose(self.data, site) for site in self._free_tcps)
+        return tuple(pose_matrix(self.data.site_xmat[s], self.data.site_xpos[s]) for s in self._free_tcps)
 
     # --- commands to the servos (written once per env step by the env's before_step) -----------
     def set_grip(self, grip: dict[str, float]) -> None:

@@ -27,7 +27,7 @@ from toro_envs.command import Command
 from toro_envs.readout import RobotReadout
 from toro_envs.scene import Scene, SceneConfig, build_scene
 from toro_envs.sensors import CLOUD_RENDERINGS, XTION_FPS, DepthNoise, FrameClock, HeadCamera, LegOdometry, fixed_size
-from toro_envs.spatial import matrix_to_se2, quat_to_mat, quat_wxyz, rotvec_to_mat, se2_to_matrix, site_pose
+from toro_envs.spatial import matrix_to_se2, pose_matrix, quat_to_mat, quat_wxyz, rotvec_to_mat, se2_to_matrix
 from toro_envs.wbc import WholeBodyControl, default_config
 
 OBS_MODES = ("state", "pointcloud", "rgbd")
@@ -445,16 +445,12 @@ class ToroEnv(gym.Env, EzPickle):
     def _odometry_reading(self) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray], np.ndarray]:
         """What the leg odometry reads: the pelvis pose (its IMU's roll and pitch), the soles' poses
         (right, left; used relative to the pelvis: the joint kinematics) and their normal forces [N]."""
-        right, left = (site_pose(self.data, site) for site in self._sole_sites)
+        right, left = (pose_matrix(self.data.site_xmat[s], self.data.site_xpos[s]) for s in self._sole_sites)
         return self.readout.pelvis_pose(), (right, left), self.wbc.sole_forces()
 
     def base_se2(self) -> np.ndarray:
         """Current pelvis pose (x, y, yaw) in world."""
-        d = self.data
-        t = np.eye(4)
-        t[:3, :3] = d.xmat[self._pelvis].reshape(3, 3)
-        t[:3, 3] = d.xpos[self._pelvis]
-        return matrix_to_se2(t)
+        return matrix_to_se2(pose_matrix(self.data.xmat[self._pelvis], self.data.xpos[self._pelvis]))
 
     def table_info(self) -> TableSemantics | None:
         """The table's stored semantic information in world (what the paper stores offline): ``name``,
