@@ -99,6 +99,35 @@ def test_train_vector_envs_normalization_and_evaluation(tmp_path) -> None:
     assert (tmp_path / "curves.png").stat().st_size > 1000
 
 
+def test_resume_continues_an_interrupted_run_to_its_total(tmp_path) -> None:
+    """``--resume`` loads the checkpoint with the most steps and that step's VecNormalize statistics, learns
+    up to ``--timesteps`` in all, and keeps the evaluations and monitor rows made before; a run without its
+    checkpoint statistics is a clear error."""
+    import numpy as np
+
+    args = ["--env", "TORO/Reach-v1", "--algo", "ppo", "--out", str(tmp_path), "--eval-every", "32",
+            "--eval-episodes", "1", "--checkpoint-every", "32", "--env-kwargs", '{"max_episode_steps": 8}']
+    main([*args, "--timesteps", "512"])  # one PPO rollout: 4 envs x 128 steps
+    run = tmp_path / "TORO_Reach-v1" / "ppo_seed0"
+    (run / "vecnormalize.pkl").unlink()  # interrupted before the end: only the checkpoints' statistics
+    rows_before = sum(len(f.read_text().splitlines()) for f in (run / "monitor").glob("*.monitor.csv"))
+    main([*args, "--timesteps", "1024", "--resume"])
+    steps = list(range(32, 1025, 32))
+    assert sorted(int(p.name.split("_")[1]) for p in (run / "checkpoints").glob("model_*_steps.zip")) == steps
+    assert list(np.load(run / "evaluations.npz")["timesteps"]) == steps
+    rows_after = sum(len(f.read_text().splitlines()) for f in (run / "monitor").glob("*.monitor.csv"))
+    assert rows_after > rows_before
+    with (run / "checkpoints" / "model_vecnormalize_512_steps.pkl").open("rb") as f, \
+            (run / "vecnormalize.pkl").open("rb") as g:
+        at_checkpoint, final = pickle.load(f), pickle.load(g)
+    assert final.obs_rms.count > 1.5 * at_checkpoint.obs_rms.count  # continued, not started afresh
+    (run / "checkpoints" / "model_vecnormalize_1024_steps.pkl").unlink()
+    with pytest.raises(FileNotFoundError, match="model_vecnormalize_1024_steps.pkl"):
+        main([*args, "--timesteps", "1536", "--resume"])
+    with pytest.raises(FileNotFoundError, match="without --resume"):
+        main([*args, "--seed", "1", "--timesteps", "64", "--resume"])
+
+
 def test_rl_zoo3_trains_from_our_yaml(tmp_path) -> None:
     """`python -m rl_zoo3.train --algo sac --env TORO/Reach-v1 --gym-packages toro_envs -conf
     train/hyperparams/sac.yml` reads our file as is and saves a model."""

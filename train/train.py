@@ -12,7 +12,8 @@ Every run saves its resolved config (``config.yml``) next to the model, evaluate
 policy every ``--eval-every`` steps on ``--eval-episodes`` episodes of a separately seeded env
 (``EvalCallback``: ``evaluations.npz`` with the success flags, ``best_model.zip`` with its normalization
 statistics ``best_model_vecnormalize.pkl``), checkpoints every
-``--checkpoint-every`` steps (an interrupted run keeps them; ``--resume`` continues from the newest),
+``--checkpoint-every`` steps (an interrupted run keeps them; ``--resume`` continues from the one with the most
+steps, with its statistics and the evaluations so far, up to ``--timesteps`` in all),
 logs to TensorBoard (``tb/``), shows a progress bar (``--progress``) and saves the final model as
 ``model.zip``. Image and point-cloud observations need a custom feature extractor; these scripts use
 the flat ``state`` observation.
@@ -23,6 +24,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 from importlib.resources import files
 from pathlib import Path
 
@@ -75,34 +77,74 @@ def train(env_id: str, algo: str, seed: int, out: Path, timesteps: int | None = 
     config = {"env": env_id, "algo": algo, "seed": seed, "n_timesteps": n_timesteps, "policy": policy,
               "n_envs": n_envs, "normalize": normalize, "hyperparams": algo_kwargs, "env_kwargs": kwargs}
     (run / "config.yml").write_text(yaml.safe_dump(config, sort_keys=False))
+    checkpoint = newest_checkpoint(run, normalize) if resume else None
     vec_cls = {"dummy": DummyVecEnv, "subproc": SubprocVecEnv}[vec_env]
     env = make_vec_env(env_id, n_envs, seed=seed, monitor_dir=str(run / "monitor"), env_kwargs=kwargs,
-                       vec_env_cls=vec_cls)
+                       vec_env_cls=vec_cls, monitor_kwargs={"override_existing": not resume})
     eval_env = make_vec_env(env_id, 1, seed=seed + EVAL_SEED_OFFSET, env_kwargs=kwargs)
     stats = run / "vecnormalize.pkl"
     if normalize:
         gamma = float(algo_kwargs.get("gamma", 0.99))  # the discount of the normalized returns
-        env = VecNormalize.load(str(stats), env) if resume and stats.exists() else VecNormalize(env, gamma=gamma)
+        env = VecNormalize.load(str(checkpoint[1]), env) if checkpoint else VecNormalize(env, gamma=gamma)
         eval_env = VecNormalize(eval_env, training=False, norm_reward=False)  # EvalCallback syncs the statistics
     cls = {"ppo": PPO, "sac": SAC}[algo]
-    checkpoints = sorted((run / "checkpoints").glob("*.zip"), key=lambda p: p.stat().st_mtime)
-    if resume and checkpoints:
-        model = cls.load(checkpoints[-1], env=env, tensorboard_log=str(run / "tb"))
+    if checkpoint:
+        model = cls.load(checkpoint[0], env=env, device="cpu", tensorboard_log=str(run / "tb"))
     else:
         model = cls(policy, env, seed=seed, verbose=0, device="cpu", tensorboard_log=str(run / "tb"), **algo_kwargs)
-    callbacks = [CheckpointCallback(save_freq=max(checkpoint_every // n_envs, 1), save_path=str(run / "checkpoints"),
-                                    name_prefix="model", save_vecnormalize=normalize),
-                 EvalCallback(eval_env, n_eval_episodes=eval_episodes, eval_freq=max(eval_every // n_envs, 1),
+    evaluation = EvalCallback(eval_env, n_eval_episodes=eval_episodes, eval_freq=max(eval_every // n_envs, 1),
                               log_path=str(run), best_model_save_path=str(run), verbose=0,
-                              callback_on_new_best=_best_statistics_saver(run) if normalize else None)]
-    model.learn(total_timesteps=n_timesteps, callback=callbacks, reset_num_timesteps=not resume,
-                progress_bar=progress)
+                              callback_on_new_best=_best_statistics_saver(run) if normalize else None)
+    if checkpoint:
+        _restore_evaluations(evaluation, run / "evaluations.npz", model.num_timesteps)
+    callbacks = [CheckpointCallback(save_freq=max(checkpoint_every // n_envs, 1), save_path=str(run / "checkpoints"),
+                                    name_prefix="model", save_vecnormalize=normalize), evaluation]
+    # --timesteps is the run's total: a resumed run learns what its checkpoint lacks
+    model.learn(total_timesteps=max(n_timesteps - model.num_timesteps, 0), callback=callbacks,
+                reset_num_timesteps=not checkpoint, progress_bar=progress)
     model.save(run / "model.zip")
     if normalize:
         env.save(str(stats))
     env.close()
     eval_env.close()
     return run
+
+
+def newest_checkpoint(run: Path, normalize: bool) -> tuple[Path, Path | None]:
+    """The checkpoint with the most steps in ``run/checkpoints`` and its VecNormalize statistics (``None``
+    without normalization). A run to resume needs both: a model normalized with other statistics acts on
+    observations it was not trained on."""
+    steps = {int(m.group(1)): p for p in (run / "checkpoints").glob("model_*_steps.zip")
+             if (m := re.fullmatch(r"model_(\d+)_steps\.zip", p.name))}
+    if not steps:
+        raise FileNotFoundError(f"--resume: no checkpoint (model_<steps>_steps.zip) in {run / 'checkpoints'}; "
+                                "train without --resume to start this run")
+    n = max(steps)
+    if not normalize:
+        return steps[n], None
+    stats = run / "checkpoints" / f"model_vecnormalize_{n}_steps.pkl"
+    if not stats.exists():
+        raise FileNotFoundError(f"--resume: {stats.name} is missing beside {steps[n].name}; the run has "
+                                "normalize: true, and its statistics at that step are needed to continue it")
+    return steps[n], stats
+
+
+def _restore_evaluations(evaluation, path: Path, up_to_steps: int) -> None:
+    """Gives a resumed run's EvalCallback the evaluations made up to its checkpoint (``evaluations.npz``
+    keeps the whole curve) and their best mean reward (``best_model.zip`` is replaced only by a better one)."""
+    import numpy as np
+
+    if not path.exists():
+        return
+    saved = np.load(path)
+    keep = saved["timesteps"] <= up_to_steps
+    evaluation.evaluations_timesteps = [int(t) for t in saved["timesteps"][keep]]
+    evaluation.evaluations_results = [list(r) for r in saved["results"][keep]]
+    evaluation.evaluations_length = [list(n) for n in saved["ep_lengths"][keep]]
+    if "successes" in saved:
+        evaluation.evaluations_successes = [list(s) for s in saved["successes"][keep]]
+    if keep.any():
+        evaluation.best_mean_reward = float(np.max(np.mean(saved["results"][keep], axis=1)))
 
 
 def _best_statistics_saver(run: Path):
