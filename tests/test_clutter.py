@@ -105,3 +105,29 @@ def test_bad_neighbour_options_raise() -> None:
     with pytest.raises(ValueError, match="unknown object colour"):
         e.reset(seed=0, options={"neighbours": [{"kind": "box", "size": [0.05] * 3, "xy": [0, 0], "colour": "teal"}]})
     e.close()
+
+
+def test_v1_is_v0_with_walking() -> None:
+    """GraspClutter-v1: v0's scenes for the same seeds, 3000 steps, and its relocation requests go to the walk
+    (a goal in the table's top is refused by the walk's planner, as in GraspReposition-v1)."""
+    from toro_envs.locomotion import GOAL_INSIDE
+    from toro_envs.spatial import quat_wxyz
+
+    v0 = gym.make("TORO/GraspClutter-v0", action_mode="wbc_setpoint")
+    v1 = gym.make("TORO/GraspClutter-v1", action_mode="wbc_setpoint")
+    _, info0 = v0.reset(seed=7)
+    _, info1 = v1.reset(seed=7)
+    assert info1["task"] == info0["task"] and v1.spec.max_episode_steps == 3000
+    np.testing.assert_array_equal(v1.unwrapped.data.qpos, v0.unwrapped.data.qpos)
+    u = v1.unwrapped
+    assert u.locomotion.name == "walk" and v0.unwrapped.locomotion.name == "relocate"
+    targets, hand = u.targets, u.targets.hands[0]
+    action = {"com": targets.com.copy(), "com_quat": quat_wxyz(targets.base_rot), "hand_pos": hand[:3, 3].copy(),
+              "hand_quat": quat_wxyz(hand[:3, :3]), "hand_vel": np.zeros(6), "posture": targets.posture[u._chain_idx],
+              "grip": np.zeros(1), "gaze": u.gaze_point(), "relocate": np.ones(1),
+              "base_pose": np.array([*info1["table"]["frame"][:2, 3], 0.0])}  # the table's centre
+    _, _, terminated, _, info = v1.step(action)
+    assert info["locomotion"] == "walk" and info["relocation"] == "refused" and not terminated
+    assert info["relocation_refusal_kind"] == GOAL_INSIDE
+    v0.close()
+    v1.close()

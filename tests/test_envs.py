@@ -23,7 +23,8 @@ ENV_IDS = list(toro_envs.ENV_IDS)
 #: The ids of the long checks (the API checkers, 500 random steps): TORO/ApproachGrasp-v0 is
 #: GraspRepositionEnv with another start and a longer walk range (its start: tests/test_approach.py);
 #: GraspReposition-v1 runs these checks with the same class and walking (about 2 min saved).
-LONG_CHECK_IDS = [i for i in ENV_IDS if i != "TORO/ApproachGrasp-v0"]
+#: TORO/GraspClutter-v1 is GraspClutter-v0 with GraspReposition-v1's walking (tests/test_clutter.py).
+LONG_CHECK_IDS = [i for i in ENV_IDS if i not in ("TORO/ApproachGrasp-v0", "TORO/GraspClutter-v1")]
 
 
 def _actions(env: gym.Env, n: int, seed: int) -> list:

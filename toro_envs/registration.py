@@ -20,6 +20,7 @@ ENV_IDS = {
     "TORO/GraspReposition-v0": ("toro_envs.envs:GraspRepositionEnv", 1000, {}),
     "TORO/GraspReposition-v1": ("toro_envs.envs:GraspRepositionEnv", 3000, {"locomotion": "walk"}),
     "TORO/GraspClutter-v0": ("toro_envs.envs:GraspClutterEnv", 1000, {}),
+    "TORO/GraspClutter-v1": ("toro_envs.envs:GraspClutterEnv", 3000, {"locomotion": "walk"}),  # v0, walking
     "TORO/ApproachGrasp-v0": ("toro_envs.envs:ApproachGraspEnv", 5000, {}),
     "TORO/Balance-v1": ("toro_envs.envs:BalanceEnv", 500, {"push_impulse": (15.0, 30.0)}),  # pushes near the limit
 }

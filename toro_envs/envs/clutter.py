@@ -75,7 +75,7 @@ class GraspClutterEnv(GraspRepositionEnv):
     choice of base decides more. The target lies where the right hand can reach from at least one
     candidate base, possibly at its far reach (pelvis frame x 0.28-0.50 m, y -0.36-0 m). TORO
     starts at a candidate base far from the target and relocates as in
-    :class:`GraspRepositionEnv` (v0: ``relocate``). Pick up the target: lifted 10 cm and held
+    :class:`GraspRepositionEnv` (v0: ``relocate``; v1: it walks). Pick up the target: lifted 10 cm and held
     for 1 s. Knocking a neighbour off the table ends the episode with its own reason.
 
     Every object has a distinct (kind, colour) pair; neighbours may share the target's kind or its
@@ -99,7 +99,7 @@ class GraspClutterEnv(GraspRepositionEnv):
     ## Episode end
     As :class:`GraspRepositionEnv` (``object_dropped`` for the target), and
     ``"neighbour_dropped"`` when a neighbour is this far below the top (``DROP_DEPTH``, 5 cm):
-    knocked off the table. ``info["neighbours_dropped"]`` counts them. Truncated after 1000 steps.
+    knocked off the table. ``info["neighbours_dropped"]`` counts them. Truncated after 1000 steps (v1: 3000).
 
     ## Reset options
     Those of :class:`GraspRepositionEnv` (``object`` takes a ``colour`` too) and ``neighbours``: a
@@ -115,6 +115,8 @@ class GraspClutterEnv(GraspRepositionEnv):
     * v0: first version (relocation by ``relocate``). Objects keep off the tag's plate since
       session 6 (before, 27 of seeds 0-99 put one on it): other scenes than the 24-seed table of
       the README, which was the only one published and is marked as from before.
+    * v1: v0 with every relocation a walk (``locomotion="walk"``, as ``TORO/GraspReposition-v1``),
+      3000 steps; the same scenes for the same seeds.
     """
 
     goal_dim = 3 + len(COLOURS)

@@ -97,6 +97,14 @@ TORO/GraspClutter-v0:  # as GraspReposition-v0 (not tuned for the cluttered task
   learning_rate: 3.0e-4
   gamma: 0.99
   env_kwargs: {terminate_on_success: true}
+TORO/GraspClutter-v1:  # as GraspClutter-v0 (not tuned for walking)
+  policy: MlpPolicy
+  n_timesteps: 5000000
+  n_steps: 2048
+  batch_size: 256
+  learning_rate: 3.0e-4
+  gamma: 0.99
+  env_kwargs: {terminate_on_success: true}
 TORO/Balance-v1:  # pushes near the limit (README "Training"); sized for about 60k steps on one shared core
   policy: MlpPolicy
   n_timesteps: 1000000

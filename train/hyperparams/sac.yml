@@ -88,6 +88,14 @@ TORO/GraspClutter-v0:  # as GraspReposition-v0 (not tuned for the cluttered task
   batch_size: 256
   learning_starts: 10000
   env_kwargs: {terminate_on_success: true}
+TORO/GraspClutter-v1:  # as GraspClutter-v0 (not tuned for walking)
+  policy: MlpPolicy
+  n_timesteps: 1000000
+  learning_rate: 3.0e-4
+  buffer_size: 1000000
+  batch_size: 256
+  learning_starts: 10000
+  env_kwargs: {terminate_on_success: true}
 TORO/Balance-v1:  # as Balance-v0 (the pushes near the limit; PPO's entry is the one trained)
   policy: MlpPolicy
   n_timesteps: 300000
