@@ -1,7 +1,7 @@
 """toro-envs: Gymnasium environments for bipedal humanoid grasping with a simulated DLR TORO.
 
-Importing the package registers the environment ids ``TORO/Balance-v0``, ``TORO/Reach-v0``,
-``TORO/Grasp-v0`` and ``TORO/GraspReposition-v0`` (see :mod:`toro_envs.registration`);
+Importing the package registers the environment ids of :data:`toro_envs.registration.ENV_IDS` (Balance,
+Reach, Grasp, GraspReposition, GraspClutter, ApproachGrasp, in their versions) and ``TORO/GraspWeights-v0``;
 ``gymnasium.make("toro_envs:TORO/Grasp-v0")`` works without the import.
 """
 
