@@ -100,35 +100,64 @@ class WalkTiming:
         return self.step_time - self.double_support
 
 
+#: Layout of :attr:`WalkSample.values`: (start, stop) of each field, flattened (C order).
+SAMPLE_FIELDS = {"dcm": (0, 3), "dcm_vel": (3, 6), "vrp": (6, 9), "com": (9, 12), "com_vel": (12, 15),
+                 "foot_poses": (15, 47), "foot_twists": (47, 59), "load_share": (59, 61)}
+SAMPLE_SIZE = 61
+_SAMPLE_SHAPES = {"foot_poses": (2, 4, 4), "foot_twists": (2, 6)}
+
+
+def _sample_values() -> np.ndarray:
+    """A fresh :attr:`WalkSample.values`: at rest, feet at the origin, even shares."""
+    v = np.zeros(SAMPLE_SIZE)
+    v[slice(*SAMPLE_FIELDS["foot_poses"])] = np.tile(np.eye(4), (2, 1, 1)).ravel()
+    v[slice(*SAMPLE_FIELDS["load_share"])] = 0.5
+    return v
+
+
 @dataclass
 class WalkSample:
     """The plan at one time; :meth:`WalkPlan.sample` fills one in place (no allocation per tick).
 
+    The arrays are views of one buffer, :attr:`values` (layout :data:`SAMPLE_FIELDS`), so that the
+    compiled evaluation takes the sample as one argument; write them in place (``s.com[:] = ...``).
+
     Attributes:
         t: time since the start of the walk [s].
+        step: index of the step swinging now or last (-1 before the first lift-off).
+        phase: "start", "single", "double" or "stand" (after the last double support).
+        values: every float of the sample, (:data:`SAMPLE_SIZE`,).
         dcm, dcm_vel: desired DCM (3,) [m] and its velocity (3,) [m/s], world frame.
         vrp: desired VRP (3,) [m] (``z_com`` above the floor).
         com, com_vel: CoM (3,) [m] and velocity (3,) [m/s] integrated from the DCM.
         foot_poses: desired sole poses (2, 4, 4), ``SIDES`` order (left, right).
         foot_twists: desired sole twists (2, 6) = (v, omega) in world [m/s, rad/s].
-        swing: planned swing flag per foot (2,) (True: the foot is off the floor by plan).
         load_share: each foot's share of the normal load (2,) in [0, 1], summing to 1.
-        step: index of the step swinging now or last (-1 before the first lift-off).
-        phase: "start", "single", "double" or "stand" (after the last double support).
+        swing: planned swing flag per foot (2,) (True: the foot is off the floor by plan).
     """
 
     t: float = 0.0
-    dcm: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    dcm_vel: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    vrp: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    com: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    com_vel: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    foot_poses: np.ndarray = field(default_factory=lambda: np.tile(np.eye(4), (2, 1, 1)))
-    foot_twists: np.ndarray = field(default_factory=lambda: np.zeros((2, 6)))
-    swing: np.ndarray = field(default_factory=lambda: np.zeros(2, dtype=bool))
-    load_share: np.ndarray = field(default_factory=lambda: np.full(2, 0.5))
     step: int = -1
     phase: str = "start"
+    values: np.ndarray = field(default_factory=_sample_values, repr=False)
+    swing: np.ndarray = field(default_factory=lambda: np.zeros(2, dtype=bool))
+    dcm: np.ndarray = field(init=False)
+    dcm_vel: np.ndarray = field(init=False)
+    vrp: np.ndarray = field(init=False)
+    com: np.ndarray = field(init=False)
+    com_vel: np.ndarray = field(init=False)
+    foot_poses: np.ndarray = field(init=False)
+    foot_twists: np.ndarray = field(init=False)
+    load_share: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        if not (type(self.values) is np.ndarray and self.values.shape == (SAMPLE_SIZE,)
+                and self.values.dtype == np.float64 and self.values.flags.c_contiguous):
+            raise ValueError(f"WalkSample.values must be a contiguous float64 array ({SAMPLE_SIZE},), "
+                             f"got {self.values!r}")
+        for name, (a, b) in SAMPLE_FIELDS.items():
+            view = self.values[a:b]
+            setattr(self, name, view.reshape(_SAMPLE_SHAPES[name]) if name in _SAMPLE_SHAPES else view)
 
 
 def dcm_recursion(vrps: np.ndarray, durations: np.ndarray, b: float) -> np.ndarray:
@@ -318,11 +347,10 @@ class WalkPlan:
         self._swing = [p.swing for p in pieces]
         self._pair = [p.pair for p in pieces]
         self._centres = np.stack([p.feet[:, :2] for p in pieces])
-        # the swings and contact pairs as arrays, for the compiled sample (_sample_into)
-        self._swing_foot = np.array([-1 if p.swing is None else p.pair[1] for p in pieces], dtype=np.int64)
+        # the swings and contact pairs as arrays, for the compiled sample (_sample_into, PIECE_INDEX)
+        self._index = np.array([(-1 if p.swing is None else p.pair[1], *p.pair) for p in pieces], dtype=np.int64)
         self._swing_params = np.stack([np.zeros(SWING_PARAMS) if p.swing is None else p.swing.params()
                                        for p in pieces])
-        self._pairs = np.array([p.pair for p in pieces], dtype=np.int64)
         self._poses = np.empty((m, 2, 4, 4))
         for i, p in enumerate(pieces):
             for f in range(2):
@@ -356,8 +384,13 @@ class WalkPlan:
     def _build_lookup(self) -> None:
         grid = np.arange(int(math.ceil(self.duration / LOOKUP_STEP)) + 1) * LOOKUP_STEP
         self._lookup = (np.searchsorted(self._t0, grid, side="right") - 1).astype(np.int64)
-        self._sample_args = (self.b, self._t0, self._lookup, self._coef, self._poses, self._swing_foot,
-                             self._swing_params, self._pairs, self._centres)
+        # one row of floats per piece (PIECE_TABLE), so that the compiled sample takes the plan as three arrays
+        m = len(self._t0)
+        self._table = np.concatenate([self._t0[:, None], self._coef.reshape(m, -1), self._poses.reshape(m, -1),
+                                      self._swing_params, self._centres.reshape(m, -1)], axis=1)
+        assert self._table.shape[1] == PIECE_WIDTH
+        #: The plan's arguments of the compiled sample (:func:`_sample_into`): b, lookup, table, index.
+        self.sample_args = (self.b, self._lookup, self._table, self._index)
 
     # ------------------------------------------------------------------ evaluation
     def piece_at(self, t: float) -> int:
@@ -380,8 +413,7 @@ class WalkPlan:
         """
         out = WalkSample() if out is None else out
         t = max(float(t), 0.0)
-        i = _sample_into(t, *self._sample_args, out.dcm, out.dcm_vel, out.vrp, out.com, out.com_vel, out.foot_poses,
-                         out.foot_twists, out.swing, out.load_share)
+        i = _sample_into(t, *self.sample_args, out.values, out.swing)
         out.t = t
         out.phase = self._kind[i]
         out.step = self._step[i]
@@ -432,19 +464,31 @@ class WalkPlan:
         return self.vrps.copy()
 
 
+#: Columns of a plan's piece table (``WalkPlan._table``, one row per piece): t0 [s], the (6, 6) coefficients
+#: (``_stack_coefficients``), the two sole poses (2, 4, 4), the swing's row (:data:`SWING_PARAMS`, zeros
+#: without a swing) and the two sole centres (2, 2) [m]; (start, stop) per block.
+PIECE_TABLE = {"t0": (0, 1), "coef": (1, 37), "poses": (37, 69), "swing": (69, 69 + SWING_PARAMS),
+               "centres": (69 + SWING_PARAMS, 73 + SWING_PARAMS)}
+PIECE_WIDTH = 73 + SWING_PARAMS
+#: Columns of a plan's piece index (``WalkPlan._index``): the swing foot (-1: none) and the contact pair (a, b).
+PIECE_INDEX = ("swing_foot", "pair_a", "pair_b")
+_COEF, _POSES, _SWING, _CENTRES = (PIECE_TABLE[k][0] for k in ("coef", "poses", "swing", "centres"))
+_DCM, _DCM_VEL, _VRP, _COM, _COM_VEL, _FOOT_POSES, _FOOT_TWISTS, _SHARE = (
+    SAMPLE_FIELDS[k][0] for k in ("dcm", "dcm_vel", "vrp", "com", "com_vel", "foot_poses", "foot_twists",
+                                  "load_share"))
+
+
 @njit(cache=True, nogil=True)
-def _sample_into(t: float, b: float, t0: np.ndarray, lookup: np.ndarray, coef: np.ndarray, poses: np.ndarray,
-                 swing_foot: np.ndarray, swing_params: np.ndarray, pairs: np.ndarray, centres: np.ndarray,
-                 dcm: np.ndarray, dcm_vel: np.ndarray, vrp: np.ndarray, com: np.ndarray, com_vel: np.ndarray,
-                 foot_poses: np.ndarray, foot_twists: np.ndarray, swing: np.ndarray, share: np.ndarray) -> int:
+def _sample_into(t: float, b: float, lookup: np.ndarray, table: np.ndarray, index: np.ndarray, values: np.ndarray,
+                 swing: np.ndarray) -> int:
     """:meth:`WalkPlan.sample_reference` compiled: the plan's piece at time t >= 0 [s] (returned) and
-    its values written into the sample's arrays (the plan's arrays: ``WalkPlan._store``,
-    ``_stack_coefficients``, ``_build_lookup``)."""
+    its values written into a sample's ``values`` (:data:`SAMPLE_FIELDS`) and ``swing`` (the plan's
+    arrays: ``WalkPlan.sample_args``, :data:`PIECE_TABLE`, :data:`PIECE_INDEX`)."""
     cell = min(max(int(t / LOOKUP_STEP), 0), lookup.shape[0] - 1)
     i = lookup[cell]
-    while i + 1 < t0.shape[0] and t >= t0[i + 1]:
+    while i + 1 < table.shape[0] and t >= table[i + 1, 0]:
         i += 1
-    tau = min(t - t0[i], _TAU_MAX * b)
+    tau = min(t - table[i, 0], _TAU_MAX * b)
     grow, decay = math.exp(tau / b), math.exp(-tau / b)
     basis = (1.0, tau, tau * tau, tau * tau * tau, grow, decay)
     slope = (0.0, 1.0, 2.0 * tau, 3.0 * tau * tau, grow / b, -decay / b)
@@ -452,30 +496,35 @@ def _sample_into(t: float, b: float, t0: np.ndarray, lookup: np.ndarray, coef: n
         value = 0.0
         rate = 0.0
         for r in range(6):
-            value += basis[r] * coef[i, r, c]
-            rate += slope[r] * coef[i, r, c]
+            coef = table[i, _COEF + 6 * r + c]
+            value += basis[r] * coef
+            rate += slope[r] * coef
         if c < 3:
-            dcm[c], dcm_vel[c] = value, rate
+            values[_DCM + c], values[_DCM_VEL + c] = value, rate
         else:
-            com[c - 3], com_vel[c - 3] = value, rate
+            values[_COM + c - 3], values[_COM_VEL + c - 3] = value, rate
     for a in range(3):
-        vrp[a] = dcm_vel[a] * -b + dcm[a]
-    foot_poses[:] = poses[i]
-    foot_twists[:] = 0.0
+        values[_VRP + a] = values[_DCM_VEL + a] * -b + values[_DCM + a]
+    for j in range(32):
+        values[_FOOT_POSES + j] = table[i, _POSES + j]
+    for j in range(12):
+        values[_FOOT_TWISTS + j] = 0.0
     swing[:] = False
-    foot = swing_foot[i]
+    foot = index[i, 0]
     if foot >= 0:
-        swing_into(swing_params[i], t, foot_poses[foot], foot_twists[foot])
+        poses = values[_FOOT_POSES : _FOOT_POSES + 32].reshape(2, 4, 4)
+        twists = values[_FOOT_TWISTS : _FOOT_TWISTS + 12].reshape(2, 6)
+        swing_into(table[i, _SWING : _SWING + SWING_PARAMS], t, poses[foot], twists[foot])
         swing[foot] = True
-        share[foot] = 0.0
-        share[1 - foot] = 1.0
+        values[_SHARE + foot] = 0.0
+        values[_SHARE + 1 - foot] = 1.0
     else:
-        a, f = pairs[i, 0], pairs[i, 1]
-        ca, cb = centres[i, a], centres[i, f]
-        if (cb[0] - ca[0]) ** 2 + (cb[1] - ca[1]) ** 2 <= 0.0:
+        a, f = index[i, 1], index[i, 2]
+        ax, ay = table[i, _CENTRES + 2 * a], table[i, _CENTRES + 2 * a + 1]
+        bx, by = table[i, _CENTRES + 2 * f], table[i, _CENTRES + 2 * f + 1]
+        if (bx - ax) ** 2 + (by - ay) ** 2 <= 0.0:
             raise ValueError("the two sole centres coincide; the feet must be apart to share a load")
-        s = load_share_of(vrp[0], vrp[1], ca[0], ca[1], cb[0], cb[1])
-        share[f] = s
-        share[a] = 1.0 - s
+        s = load_share_of(values[_VRP], values[_VRP + 1], ax, ay, bx, by)
+        values[_SHARE + f] = s
+        values[_SHARE + a] = 1.0 - s
     return i
-

@@ -35,3 +35,81 @@ def test_compiled_walk_frame_equals_the_reference() -> None:
         assert abs(omega[2] - 0.5 * (s.foot_twists[0, 5] + s.foot_twists[1, 5])) <= 1e-15 and not omega[:2].any()
         for j in range(2):
             np.testing.assert_allclose(hands[j], walk._hand_frame() @ rel[j], rtol=0, atol=1e-12)
+
+
+def _foot_form(f) -> tuple:
+    """A FootTarget as comparable values (its arrays copied: the walk rewrites them in place)."""
+    return (f.swing, f.load, f.f_min, None if f.pose is None else f.pose.copy(),
+            None if f.twist is None else f.twist.copy())
+
+
+def _targets_values(env) -> dict:
+    t = env.targets
+    return {"com": t.com.copy(), "com_vel": t.com_vel.copy(), "com_acc": t.com_acc.copy(),
+            "base_rot": t.base_rot.copy(), "base_omega": t.base_omega.copy(),
+            "hands": np.array(t.hands), "posture": t.posture.copy(), "feet": [_foot_form(f) for f in t.feet]}
+
+
+def test_compiled_walk_tick_equals_the_python_tick_on_a_real_walk() -> None:
+    """A real walk (ToroEnv seed 0, 0.6 m forward, 0.2 m left and a 90 deg turn, to its end, the correction
+    included): before every tick the Python tick (Walk._tick_python: the plan's sample, dcm_tracking_force,
+    the walking frame, Walk._foot_target, a new Targets) runs on the walk's state and is undone; the
+    compiled tick (_walk_tick) then gives the same targets (CoM, its velocity and acceleration
+    feedforward, pelvis orientation and yaw rate, hands, and every foot's swing flag, load, f_min, pose
+    and twist or None) within 1e-12, the same touchdown counts and landed flags; the plan's compiled
+    sample equals WalkPlan.sample_reference (DCM, CoM, VRP, feet) within 1e-12; both kinds of landing
+    (before and at the plan's swing end) and every contact-plan form occur."""
+    import mujoco
+
+    from toro_envs.command import Command
+    from toro_envs.envs.base import ToroEnv
+    from toro_envs.locomotion import FOOT_LANDED, FOOT_LANDING, FOOT_STANCE, FOOT_SWING
+    from toro_envs.spatial import matrix_to_se2, se2_to_matrix
+
+    env = ToroEnv()
+    env.locomotion = walk = Walk()
+    env.reset(seed=0)
+    env.before_step(Command(env.targets, base_goal=matrix_to_se2(se2_to_matrix(*env.base_se2())
+                                                                 @ se2_to_matrix(0.6, 0.2, np.pi / 2))))
+    wbc = env.wbc
+    reference = WalkSample()
+    worst = {"targets": 0.0, "sample": 0.0}
+    codes, ticks = set(), 0
+    while walk.walking:
+        if walk._t <= walk.plan.duration:  # a tick of the plan (after it the robot holds its final stance)
+            saved = (walk._feet_state.copy(), walk.touchdowns, walk.early_touchdowns, env.targets, walk._targets)
+            walk._tick_python(env)
+            expected = _targets_values(env)
+            after = (walk._feet_state.copy(), walk.touchdowns, walk.early_touchdowns)
+            walk._feet_state[:], walk.touchdowns, walk.early_touchdowns, env.targets, walk._targets = saved
+            walk._tick_compiled(env)
+            got = _targets_values(env)
+            assert (walk.touchdowns, walk.early_touchdowns) == after[1:] and np.array_equal(walk._feet_state, after[0])
+            for key in ("com", "com_vel", "com_acc", "base_rot", "base_omega", "hands", "posture"):
+                worst["targets"] = max(worst["targets"], float(np.abs(got[key] - expected[key]).max()))
+            for a, b in zip(got["feet"], expected["feet"], strict=True):
+                assert a[0] == b[0] and (a[2] is None) == (b[2] is None)
+                assert (a[3] is None) == (b[3] is None) and (a[4] is None) == (b[4] is None)
+                worst["targets"] = max(worst["targets"], abs(a[1] - b[1]), 0.0 if a[2] is None else abs(a[2] - b[2]))
+                for x, y in ((a[3], b[3]), (a[4], b[4])):
+                    if x is not None:
+                        worst["targets"] = max(worst["targets"], float(np.abs(x - y).max()))
+            codes.update(walk._codes.tolist())
+            walk.plan.sample_reference(walk._t, reference)
+            for key in ("dcm", "dcm_vel", "vrp", "com", "com_vel", "foot_poses", "foot_twists", "load_share"):
+                worst["sample"] = max(worst["sample"], float(np.abs(getattr(walk._sample, key)
+                                                                    - getattr(reference, key)).max()))
+            assert np.array_equal(walk._sample.swing, reference.swing)
+            walk._ticks += 1
+            walk._t = walk._ticks * walk._dt
+            if walk._t > walk.plan.duration:
+                walk._end_of_leg(env)
+        else:
+            walk.before_substep(env)
+        wbc.apply(env.targets)
+        mujoco.mj_step(env.model, env.data)
+        ticks += 1
+    assert walk.status == "done" and walk.touchdowns == walk.planned_steps and walk.early_touchdowns >= 1
+    assert codes == {FOOT_SWING, FOOT_LANDING, FOOT_LANDED, FOOT_STANCE}, codes
+    assert worst["targets"] <= 1e-12 and worst["sample"] <= 1e-12, worst
+    assert ticks > 5000

@@ -46,7 +46,7 @@ from controllers import (
     WalkTiming,
     dcm_tracking_force,
 )
-from controllers.dcm import GRAVITY
+from controllers.dcm import GRAVITY, SAMPLE_FIELDS, _sample_into
 from controllers.footsteps import (  # noqa: F401  (the planner's kinds, re-exported: info's vocabulary)
     GOAL_BODY,
     GOAL_INSIDE,
@@ -270,6 +270,110 @@ def _walk_frame_into(foot_poses: np.ndarray, foot_twists: np.ndarray, com: np.nd
                 for k in range(4):
                     t += frame[r, k] * hands_rel[h, k, col]
                 hands[h, r, col] = t
+
+#: A controller foot's part of the contact plan in a compiled tick (:func:`_walk_tick`'s ``codes``), one
+#: :class:`controllers.FootTarget` form each (:meth:`Walk._foot_target`): planned in swing (pose and twist);
+#: landing before its touchdown is confirmed (load ``LANDING_LOAD``, pose and twist); landing, confirmed
+#: (the same without the twist); planned in stance (the tick's load and f_min, the pose).
+FOOT_SWING, FOOT_LANDING, FOOT_LANDED, FOOT_STANCE = range(4)
+#: Layout of a walk's constants for :func:`_walk_tick` (``Walk._consts``, set per leg): index of each, then
+#: the walking frame's start orientation (3, 3) from ``_ROT0``; ``WALK_CONSTS`` floats in all.
+(_MASS, _MASS_G, _FORCE_GAIN, _DCM_FEEDBACK, _B, _YAW0, _LAND_DEPTH, _FLOOR_Z, _TOUCHDOWN_HEIGHT, _F_MIN,
+ _LANDING_LOAD, _ROT0) = range(12)
+WALK_CONSTS = _ROT0 + 9
+
+
+def walk_out_fields(k: int) -> dict[str, tuple[int, int]]:
+    """(start, stop) of each target array in a walk's flat buffer of targets (``Walk._out``) for k feet:
+    com, com_vel, com_acc (3 each), base_rot (9), base_omega (3), the feet's poses (16 k) and twists
+    (6 k), their loads and f_min (k each)."""
+    sizes = {"com": 3, "com_vel": 3, "com_acc": 3, "base_rot": 9, "base_omega": 3, "foot_poses": 16 * k,
+             "foot_twists": 6 * k, "loads": k, "f_mins": k}
+    out, a = {}, 0
+    for name, n in sizes.items():
+        out[name] = (a, a + n)
+        a += n
+    return out
+
+
+_S_DCM, _S_DCM_VEL, _S_COM, _S_COM_VEL, _S_POSES, _S_TWISTS, _S_SHARE = (
+    SAMPLE_FIELDS[k][0] for k in ("dcm", "dcm_vel", "com", "com_vel", "foot_poses", "foot_twists", "load_share"))
+
+
+@njit(cache=True, nogil=True)
+def _walk_tick(t: float, lookup: np.ndarray, table: np.ndarray, index: np.ndarray, values: np.ndarray,
+               swing: np.ndarray, com: np.ndarray, com_vel: np.ndarray, in_qp: np.ndarray, consts: np.ndarray,
+               hands_rel: np.ndarray, feet: np.ndarray, out: np.ndarray, hands: np.ndarray,
+               codes: np.ndarray) -> tuple[int, int]:
+    """One tick of a walk's targets, compiled (:meth:`Walk.before_substep`; the reference form is
+    :meth:`Walk._tick_python`, the tick in numpy and Python, which tests compare with it).
+
+    The plan's sample at ``t`` [s] into ``values`` / ``swing`` (:func:`controllers.dcm._sample_into`,
+    the plan's ``sample_args`` after b), the DCM tracking law on the measured CoM (3,) [m] and velocity
+    (3,) [m/s] (:func:`controllers.dcm_tracking_force`'s operations, its per-leg products in ``consts``)
+    as the CoM acceleration feedforward, the walking frame (:func:`_walk_frame_into`) and each controller
+    foot's part of the contact plan (:meth:`Walk._foot_target`; ``feet`` (3, k) int: the plan foot of
+    each controller foot, landed, landed early; updated) into the targets buffer ``out``
+    (:func:`walk_out_fields`), ``hands`` (h, 4, 4) and ``codes`` (k,) (:data:`FOOT_SWING` ...).
+    ``in_qp`` (k,) bool: the feet in the wrench distribution last tick.
+
+    Returns:
+        the touchdowns confirmed this tick, and of them those before the plan's swing end.
+    """
+    b = consts[_B]
+    _sample_into(t, b, lookup, table, index, values, swing)
+    for a in range(3):  # dcm_tracking_force's operations in its order, then / mass - g
+        xi = com[a] + b * com_vel[a]
+        vrp_cmd = xi + consts[_DCM_FEEDBACK] * (xi - values[_S_DCM + a]) - b * values[_S_DCM_VEL + a]
+        force = consts[_FORCE_GAIN] * (com[a] - vrp_cmd)
+        if a == 2:
+            force += consts[_MASS_G]
+        out[6 + a] = force / consts[_MASS]
+        out[a] = values[_S_COM + a]
+        out[3 + a] = values[_S_COM_VEL + a]
+    out[8] -= GRAVITY
+    k = feet.shape[1]
+    poses = values[_S_POSES : _S_POSES + 32].reshape(2, 4, 4)
+    twists = values[_S_TWISTS : _S_TWISTS + 12].reshape(2, 6)
+    rot0 = consts[_ROT0 : _ROT0 + 9].reshape(3, 3)
+    _walk_frame_into(poses, twists, values[_S_COM : _S_COM + 3], consts[_YAW0], rot0, hands_rel,
+                     out[9:18].reshape(3, 3), out[18:21], hands)
+    foot_poses = out[21 : 21 + 16 * k].reshape(k, 4, 4)
+    foot_twists = out[21 + 16 * k : 21 + 22 * k].reshape(k, 6)
+    loads, f_mins = out[21 + 22 * k : 21 + 23 * k], out[21 + 23 * k : 21 + 24 * k]
+    touchdowns = early_touchdowns = 0
+    for c in range(k):
+        f = feet[0, c]
+        pose = foot_poses[c]
+        if swing[f]:
+            twist = foot_twists[c]
+            pose[:] = poses[f]
+            twist[:] = twists[f]
+            if not (twist[2] < 0.0 and pose[2, 3] - consts[_FLOOR_Z] <= consts[_TOUCHDOWN_HEIGHT]):
+                feet[1, c] = feet[2, c] = 0
+                codes[c] = FOOT_SWING
+                continue
+            if not feet[1, c] and in_qp[c]:
+                feet[1, c] = feet[2, c] = 1
+                touchdowns += 1
+                early_touchdowns += 1
+            codes[c] = FOOT_LANDED if feet[1, c] else FOOT_LANDING
+            continue
+        if not feet[1, c] and in_qp[c]:
+            feet[1, c] = 1
+            touchdowns += 1
+        share = values[_S_SHARE + f]
+        f_mins[c] = consts[_F_MIN] * min(1.0, 2.0 * share)
+        pose[:] = poses[f]
+        if not feet[1, c]:
+            pose[2, 3] -= consts[_LAND_DEPTH]
+            share = max(share, consts[_LANDING_LOAD])
+        elif feet[2, c]:
+            feet[2, c] = share < consts[_LANDING_LOAD]
+            share = max(share, consts[_LANDING_LOAD])
+        loads[c] = share
+        codes[c] = FOOT_STANCE
+    return touchdowns, early_touchdowns
 
 
 def _disc(centre: np.ndarray, radius: float, vertices: int) -> np.ndarray:
@@ -628,17 +732,42 @@ class Walk:
         self.plan = WalkPlan(steps, float(com[2] - floor_z), self.timing, com_xy=com[:2], floor_z=floor_z)
         self._t, self._ticks, self._dt = 0.0, 0, env.wbc.dt
         self._rot0, self._yaw0 = env.targets.base_rot.copy(), self._plan_yaw(self.plan.sample(0.0, self._sample))
-        self._landed = np.ones(2, dtype=bool)
-        self._early = np.zeros(2, dtype=bool)  # landed before the plan's swing end, share not yet past LANDING_LOAD
+        k = len(self._soles)
+        # per controller foot: its plan foot, landed, landed before the plan's swing end with its share not
+        # yet past LANDING_LOAD (ints, rewritten by the compiled tick)
+        self._feet_state = np.zeros((3, k), dtype=np.int64)
+        self._feet_state[0], self._feet_state[1] = self._plan_foot, 1
+        self._landed, self._early = self._feet_state[1], self._feet_state[2]
         self._settle_ticks = 0
         # the targets' arrays of every tick of this leg (before_substep), new for each leg: targets held
-        # from an earlier walk keep their values
-        self._buffers = {"com": np.zeros(3), "com_vel": np.zeros(3), "com_acc": np.zeros(3),
-                         "base_rot": np.eye(3), "base_omega": np.zeros(3),
-                         "hand_array": np.zeros((len(env.targets.hands), 4, 4)),
-                         "foot_poses": np.zeros((len(self._soles), 4, 4)),
-                         "foot_twists": np.zeros((len(self._soles), 6))}
+        # from an earlier walk keep their values; views of one buffer, the compiled tick's output
+        fields = walk_out_fields(k)
+        self._out = np.zeros(fields["f_mins"][1])
+        shapes = {"base_rot": (3, 3), "foot_poses": (k, 4, 4), "foot_twists": (k, 6)}
+        self._buffers = {name: self._out[a:b].reshape(shapes.get(name, (b - a,))) for name, (a, b) in fields.items()}
+        self._buffers["base_rot"][:] = np.eye(3)
+        self._buffers["hand_array"] = np.zeros((len(env.targets.hands), 4, 4))
         self._buffers["hands"] = tuple(self._buffers["hand_array"])  # one (4, 4) view per hand
+        # the per-leg constants of the compiled tick (WALK_CONSTS): the tracking law's products as
+        # dcm_tracking_force forms them, the landing test's heights, the walking frame's start
+        cm, b = ctrl.config.contact, self.plan.b
+        self._consts = np.zeros(WALK_CONSTS)
+        self._consts[:_ROT0] = (ctrl.mass, ctrl.mass * GRAVITY, ctrl.mass / b**2, self.dcm_gain * b, b, self._yaw0,
+                                self.land_depth, self.plan.floor_z, cm.touchdown_height, cm.f_min, LANDING_LOAD)
+        self._consts[_ROT0:] = self._rot0.ravel()
+        self._plan_args = self.plan.sample_args[1:]
+        # the contact plan's forms per controller foot (FOOT_SWING ...), on this leg's buffers; the stance
+        # form's load and f_min are rewritten every tick
+        buf = self._buffers
+        self._foot_forms = [(FootTarget(swing=True, load=0.0, pose=buf["foot_poses"][c], twist=buf["foot_twists"][c]),
+                             FootTarget(load=LANDING_LOAD, f_min=0.0, pose=buf["foot_poses"][c],
+                                        twist=buf["foot_twists"][c]),
+                             FootTarget(load=LANDING_LOAD, f_min=0.0, pose=buf["foot_poses"][c]),
+                             FootTarget(load=1.0, f_min=0.0, pose=buf["foot_poses"][c])) for c in range(k)]
+        self._codes = np.full(k, -1, dtype=np.int64)
+        self._feet_codes: list[int] = []
+        self._feet: tuple[FootTarget, ...] = ()
+        self._targets = None  # the Targets this leg's compiled ticks set (updated in place while env.targets is it)
         self.planned_steps += len(steps.steps)
         return "walking"
 
@@ -658,13 +787,65 @@ class Walk:
         s = self._sample
         return se2_to_matrix(s.com[0], s.com[1], self._plan_yaw(s))
 
+    #: The walk's tick in numpy and Python (:meth:`_tick_python`, the reference form of the compiled
+    #: :func:`_walk_tick`) instead of the compiled one: for tests and benchmarks/bench_controller_speed.py's A/B.
+    python_tick = False
+
     def before_substep(self, env: ToroEnv) -> None:
         """Samples the plan and sets the controller's targets for this physics step.
 
         The targets' arrays are this walk's own buffers, rewritten in place every tick (the
-        controller then reuses its checks of the last tick's arrays, and no arrays are allocated)."""
+        controller then reuses its checks of the last tick's arrays, and no arrays are allocated).
+        One compiled call (:func:`_walk_tick`) computes them; while ``env.targets`` is the
+        :class:`controllers.Targets` that this leg's ticks set, it is updated in place (its ``feet``;
+        their :class:`controllers.FootTarget` objects are this leg's own, the stance form's load and
+        f_min rewritten), else it is replaced by one with the walk's targets (the env's command set new
+        targets: their hands and posture keep applying)."""
         if not self.walking:
             return
+        if self.python_tick:
+            self._tick_python(env)
+        else:
+            self._tick_compiled(env)
+        if self.trace is not None:
+            self._record(env)
+        self._ticks += 1
+        self._t = self._ticks * self._dt
+        if self._t > self.plan.duration:
+            self._end_of_leg(env)
+
+    def _tick_compiled(self, env: ToroEnv) -> None:
+        """This tick's targets by :func:`_walk_tick` (see :meth:`before_substep`)."""
+        ctrl, s, buf = env.wbc.controller, self._sample, self._buffers
+        com, com_vel = ctrl.last_com
+        touchdowns, early = _walk_tick(self._t, *self._plan_args, s.values, s.swing, com, com_vel, ctrl.last_in_qp,
+                                       self._consts, self._hands_rel, self._feet_state, self._out, buf["hand_array"],
+                                       self._codes)
+        if touchdowns:
+            self.touchdowns += touchdowns
+            self.early_touchdowns += early
+        codes = self._codes.tolist()
+        if FOOT_STANCE in codes:
+            loads, f_mins = buf["loads"].tolist(), buf["f_mins"].tolist()
+            for c, code in enumerate(codes):
+                if code == FOOT_STANCE:
+                    form = self._foot_forms[c][FOOT_STANCE]
+                    form.load, form.f_min = loads[c], f_mins[c]
+        if codes != self._feet_codes:
+            self._feet_codes = codes
+            self._feet = tuple(forms[code] for forms, code in zip(self._foot_forms, codes, strict=True))
+        targets = env.targets
+        if targets is not self._targets:
+            env.targets = self._targets = replace(
+                targets, com=buf["com"], com_vel=buf["com_vel"], com_acc=buf["com_acc"], base_rot=buf["base_rot"],
+                base_omega=buf["base_omega"], hands=buf["hands"], feet=self._feet)
+        elif targets.feet is not self._feet:
+            targets.feet = self._feet
+
+    def _tick_python(self, env: ToroEnv) -> None:
+        """This tick's targets in numpy and Python: the reference form of :meth:`_tick_compiled` (the
+        plan's compiled sample, :func:`controllers.dcm_tracking_force`, :func:`_walk_frame_into`,
+        :meth:`_foot_target`, a new :class:`controllers.Targets` each tick)."""
         plan, s, ctrl, buf = self.plan, self._sample, env.wbc.controller, self._buffers
         plan.sample(self._t, s)
         com, com_vel = ctrl.last_com
@@ -679,12 +860,7 @@ class Walk:
         feet = tuple(self._foot_target(env, c, s, in_qp) for c in range(len(self._soles)))
         env.targets = replace(env.targets, com=buf["com"], com_vel=buf["com_vel"], com_acc=acc,
                               base_rot=buf["base_rot"], base_omega=buf["base_omega"], hands=buf["hands"], feet=feet)
-        if self.trace is not None:
-            self._record(env)
-        self._ticks += 1
-        self._t = self._ticks * self._dt
-        if self._t > plan.duration:
-            self._end_of_leg(env)
+        self._targets = None
 
     def _foot_target(self, env: ToroEnv, c: int, s: WalkSample, in_qp: np.ndarray) -> FootTarget:
         """Controller foot ``c``'s part of the contact plan now (``in_qp``: the feet in the wrench
