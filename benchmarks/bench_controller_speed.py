@@ -29,7 +29,10 @@ median ``wbc.apply`` per wrench-distribution path (closed form, QP, softened QP)
 with the code before the infeasibility certificate (:data:`controllers.wrench_qp.INFEASIBLE_MARGIN`
 set to infinity in the controller's compiled tick: every infeasible single-support tick asks piqp
 for the hard QP first): per-tick step and softened-tick ``wbc.apply`` medians, and whether the two
-walks end at the same pelvis position.
+walks end at the same pelvis position. ``--only-walk-tick-ab N``: the same for the walk's own tick,
+its reference form in numpy and Python (``Walk.python_tick = True``: :meth:`Walk._tick_python`, the
+code before it was compiled) against the compiled tick (:func:`toro_envs.locomotion._walk_tick`):
+per-step bare, step, ``Walk.before_substep`` and ``wbc.apply`` medians and the ratio per walk.
 
 Each scene is measured in quiet standing, in the second after a 15 N s hip push (where the
 closed-form wrench distribution may not suffice and piqp runs), and walking: one scripted step
@@ -48,6 +51,7 @@ Usage::
     python benchmarks/bench_controller_speed.py [--out benchmarks/results/controller_speed.json]
                                                 [--blocks 40] [--steps 200] [--profile]
                                                 [--only-self-contacts] [--only-infeasibility-ab N]
+                                                [--only-walk-tick-ab N]
 """
 
 from __future__ import annotations
@@ -179,11 +183,12 @@ def measure_walking(model: mujoco.MjModel, steps: int) -> dict:
     return out
 
 
-def measure_dcm_walk(steps: int, forward: float = 1.0, hard_first: bool = False) -> dict:
+def measure_dcm_walk(steps: int, forward: float = 1.0, hard_first: bool = False, python_tick: bool = False) -> dict:
     """The ``walk`` mode's 1 m forward walk on the floor, tick by tick: ``Walk.before_substep``
     (``walk_us``), ``wbc.apply`` (``apply_us``) and ``mj_step``, their sum as ``step``, against a bare
     block of ``mj_step`` from each block's first state; per-step CPU and wall times and the ratio.
-    hard_first: the code before the infeasibility certificate (see the module docstring)."""
+    hard_first: the code before the infeasibility certificate; python_tick: the walk's tick in numpy and
+    Python (``Walk.python_tick``) instead of compiled (see the module docstring)."""
     from controllers import _kernels
     from toro_envs.command import Command
     from toro_envs.envs.base import ToroEnv
@@ -192,6 +197,7 @@ def measure_dcm_walk(steps: int, forward: float = 1.0, hard_first: bool = False)
 
     env = ToroEnv()
     env.locomotion = Walk()
+    env.locomotion.python_tick = python_tick
     env.reset(seed=0)
     env.before_step(Command(env.targets, base_goal=matrix_to_se2(se2_to_matrix(*env.base_se2())
                                                                  @ se2_to_matrix(forward, 0.0, 0.0))))
@@ -242,6 +248,22 @@ def infeasibility_ab(pairs: int, steps: int) -> dict:
                   "ratio_cpu_median": float(np.median([r["ratio_cpu_median"] for r in rs])),
                   "softened_apply_cpu_us": float(np.median([r["apply_cpu_us_by_method"].get("softened", np.nan)
                                                             for r in rs])),
+                  "qp_method_counts": rs[0]["qp_method_counts"], "runs": rs} for name, rs in runs.items()}
+    pelvis = np.array([r["final_pelvis"] for rs in runs.values() for r in rs])
+    out["final_pelvis_spread_m"] = float(np.abs(pelvis - pelvis[0]).max())
+    return out
+
+
+def walk_tick_ab(pairs: int, steps: int) -> dict:
+    """``pairs`` DCM walks of each walk tick (``Walk.python_tick``: numpy and Python; compiled), alternating."""
+    runs = {"python_tick": [], "compiled_tick": []}
+    for _ in range(pairs):
+        for name in runs:
+            runs[name].append(measure_dcm_walk(steps, python_tick=name == "python_tick"))
+    keys = ("step_cpu_us", "bare_cpu_us", "walk_cpu_us", "apply_cpu_us", "ratio_cpu_median", "ratio_wall_median")
+    out = {name: {**{k: float(np.median([r[k] for r in rs])) for k in keys},
+                  "closed_form_apply_cpu_us": float(np.median([r["apply_cpu_us_by_method"]["closed_form"]
+                                                               for r in rs])),
                   "qp_method_counts": rs[0]["qp_method_counts"], "runs": rs} for name, rs in runs.items()}
     pelvis = np.array([r["final_pelvis"] for rs in runs.values() for r in rs])
     out["final_pelvis_spread_m"] = float(np.abs(pelvis - pelvis[0]).max())
@@ -365,7 +387,23 @@ def main() -> None:
                         help="measure only the cost of the self-contact pairs (into --out)")
     parser.add_argument("--only-infeasibility-ab", type=int, default=0, metavar="N",
                         help="only N pairs of the DCM walk before / after the infeasibility certificate (into --out)")
+    parser.add_argument("--only-walk-tick-ab", type=int, default=0, metavar="N",
+                        help="only N pairs of the DCM walk, the walk tick in Python / compiled (into --out)")
     args = parser.parse_args()
+    if args.only_walk_tick_ab:
+        ab = walk_tick_ab(args.only_walk_tick_ab, args.steps)
+        print("DCM walk, the walk's tick in Python / compiled: medians over walks (CPU time per physics step)")
+        for name in ("python_tick", "compiled_tick"):
+            x = ab[name]
+            print(f"{name:<14} bare {x['bare_cpu_us']:5.1f} us  step {x['step_cpu_us']:6.1f} us  Walk.before_substep "
+                  f"{x['walk_cpu_us']:5.1f} us  wbc.apply {x['apply_cpu_us']:5.1f} us (closed form "
+                  f"{x['closed_form_apply_cpu_us']:5.1f} us)  ratio {x['ratio_cpu_median']:.2f}  per walk "
+                  + " / ".join(f"{r['ratio_cpu_median']:.2f}" for r in x["runs"]))
+        print(f"final pelvis positions agree within {ab['final_pelvis_spread_m']:.2e} m")
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps({"walk_tick_ab": ab, "provenance": provenance()}, indent=2))
+        print(f"wrote {args.out}")
+        return
     if args.only_infeasibility_ab:
         ab = infeasibility_ab(args.only_infeasibility_ab, args.steps)
         print("DCM walk, the infeasibility certificate: medians over walks (CPU time)")
