@@ -347,7 +347,7 @@ class WalkPlan:
         self._swing = [p.swing for p in pieces]
         self._pair = [p.pair for p in pieces]
         self._centres = np.stack([p.feet[:, :2] for p in pieces])
-        # the swings and contact pairs as arrays, for the compiled sample (_sample_into, PIECE_INDEX)
+        # the swings and contact pairs as arrays, for the compiled sample (sample_into, PIECE_INDEX)
         self._index = np.array([(-1 if p.swing is None else p.pair[1], *p.pair) for p in pieces], dtype=np.int64)
         self._swing_params = np.stack([np.zeros(SWING_PARAMS) if p.swing is None else p.swing.params()
                                        for p in pieces])
@@ -389,7 +389,7 @@ class WalkPlan:
         self._table = np.concatenate([self._t0[:, None], self._coef.reshape(m, -1), self._poses.reshape(m, -1),
                                       self._swing_params, self._centres.reshape(m, -1)], axis=1)
         assert self._table.shape[1] == PIECE_WIDTH
-        #: The plan's arguments of the compiled sample (:func:`_sample_into`): b, lookup, table, index.
+        #: The plan's arguments of the compiled sample (:func:`sample_into`): b, lookup, table, index.
         self.sample_args = (self.b, self._lookup, self._table, self._index)
 
     # ------------------------------------------------------------------ evaluation
@@ -404,7 +404,7 @@ class WalkPlan:
     def sample(self, t: float, out: WalkSample | None = None) -> WalkSample:
         """The plan at time ``t`` [s] (clamped to >= 0; after ``duration`` the robot stands).
 
-        One compiled call (:func:`_sample_into`) per tick; :meth:`sample_reference` is the same
+        One compiled call (:func:`sample_into`) per tick; :meth:`sample_reference` is the same
         evaluation in numpy (tests/test_dcm.py compares the two).
 
         Args:
@@ -413,7 +413,7 @@ class WalkPlan:
         """
         out = WalkSample() if out is None else out
         t = max(float(t), 0.0)
-        i = _sample_into(t, *self.sample_args, out.values, out.swing)
+        i = sample_into(t, *self.sample_args, out.values, out.swing)
         out.t = t
         out.phase = self._kind[i]
         out.step = self._step[i]
@@ -479,7 +479,7 @@ _DCM, _DCM_VEL, _VRP, _COM, _COM_VEL, _FOOT_POSES, _FOOT_TWISTS, _SHARE = (
 
 
 @njit(cache=True, nogil=True)
-def _sample_into(t: float, b: float, lookup: np.ndarray, table: np.ndarray, index: np.ndarray, values: np.ndarray,
+def sample_into(t: float, b: float, lookup: np.ndarray, table: np.ndarray, index: np.ndarray, values: np.ndarray,
                  swing: np.ndarray) -> int:
     """:meth:`WalkPlan.sample_reference` compiled: the plan's piece at time t >= 0 [s] (returned) and
     its values written into a sample's ``values`` (:data:`SAMPLE_FIELDS`) and ``swing`` (the plan's

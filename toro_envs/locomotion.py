@@ -46,7 +46,7 @@ from controllers import (
     WalkTiming,
     dcm_tracking_force,
 )
-from controllers.dcm import GRAVITY, SAMPLE_FIELDS, _sample_into
+from controllers.dcm import GRAVITY, SAMPLE_FIELDS, sample_into
 from controllers.footsteps import (  # noqa: F401  (the planner's kinds, re-exported: info's vocabulary)
     GOAL_BODY,
     GOAL_INSIDE,
@@ -308,7 +308,7 @@ def _walk_tick(t: float, lookup: np.ndarray, table: np.ndarray, index: np.ndarra
     """One tick of a walk's targets, compiled (:meth:`Walk.before_substep`; the reference form is
     :meth:`Walk._tick_python`, the tick in numpy and Python, which tests compare with it).
 
-    The plan's sample at ``t`` [s] into ``values`` / ``swing`` (:func:`controllers.dcm._sample_into`,
+    The plan's sample at ``t`` [s] into ``values`` / ``swing`` (:func:`controllers.dcm.sample_into`,
     the plan's ``sample_args`` after b), the DCM tracking law on the measured CoM (3,) [m] and velocity
     (3,) [m/s] (:func:`controllers.dcm_tracking_force`'s operations, its per-leg products in ``consts``)
     as the CoM acceleration feedforward, the walking frame (:func:`_walk_frame_into`) and each controller
@@ -321,7 +321,7 @@ def _walk_tick(t: float, lookup: np.ndarray, table: np.ndarray, index: np.ndarra
         the touchdowns confirmed this tick, and of them those before the plan's swing end.
     """
     b = consts[_B]
-    _sample_into(t, b, lookup, table, index, values, swing)
+    sample_into(t, b, lookup, table, index, values, swing)
     for a in range(3):  # dcm_tracking_force's operations in its order, then / mass - g
         xi = com[a] + b * com_vel[a]
         vrp_cmd = xi + consts[_DCM_FEEDBACK] * (xi - values[_S_DCM + a]) - b * values[_S_DCM_VEL + a]
@@ -864,7 +864,8 @@ class Walk:
 
     def _foot_target(self, env: ToroEnv, c: int, s: WalkSample, in_qp: np.ndarray) -> FootTarget:
         """Controller foot ``c``'s part of the contact plan now (``in_qp``: the feet in the wrench
-        distribution last tick); counts a confirmed touchdown.
+        distribution last tick); counts a confirmed touchdown. The reference form of the contact plan
+        in the compiled tick (:func:`_walk_tick`, its forms :data:`FOOT_SWING` ...).
 
         A swing foot whose planned sole is on its way down within the controller's
         ``touchdown_height`` of the planned floor is a landing foot (:meth:`_landing`): the controller
