@@ -4,7 +4,7 @@ This package never imports ``toro_envs`` or ``expert``: it takes a pinocchio mod
 and numbers as arguments (DESIGN.md, direction of imports).
 """
 
-from controllers.balancing import BalancingController, ControllerInfo, FootTarget, RobotState, Targets
+from controllers.balancing import BalancingController, ContactPlan, ControllerInfo, FootTarget, RobotState, Targets
 from controllers.config import BalancingConfig, ContactModel, ControllerConfigError
 from controllers.dcm import WalkPlan, WalkSample, WalkTiming, dcm_recursion, dcm_tracking_force
 from controllers.fingers import FingerController
@@ -21,6 +21,7 @@ __all__ = [
     "ControllerConfigError",
     "ControllerInfo",
     "FingerController",
+    "ContactPlan",
     "FootTarget",
     "RobotState",
     "Targets",

@@ -544,3 +544,65 @@ def pattern_views(pat: np.ndarray, k: int) -> Pattern:
     free mask and shares; then the m stacked inequalities as rows [g_all | h_all]."""
     m = 6 * k
     return Pattern(pat[0, :m], pat[1, :m], pat[2, :m], pat[3:, :m], pat[3:, m])
+
+
+#: Columns of a :class:`controllers.balancing.ContactPlan` row (one per foot): swing (0/1), load in [0, 1],
+#: f_min [N], has_pose (0/1), has_twist (0/1), the pose (16, the 4 x 4 row by row), the twist (6).
+PLAN_SWING, PLAN_LOAD, PLAN_F_MIN, PLAN_HAS_POSE, PLAN_HAS_TWIST, PLAN_POSE = range(6)
+PLAN_TWIST = PLAN_POSE + 16
+PLAN_WIDTH = PLAN_TWIST + 6
+#: What :func:`plan_feet` returns first: the plan was applied, or the first problem found (the foot second).
+PLAN_OK, PLAN_ALL_SWING, PLAN_BAD_LOAD, PLAN_BAD_F_MIN, PLAN_NEEDS_FORCES = range(5)
+
+
+@njit(**_JIT)
+def plan_feet(rows: np.ndarray, touching: np.ndarray, forces: np.ndarray, has_forces: bool, poses: np.ndarray,
+              touchdown_force: float, touchdown_height: float, f_max_full: float, landed: np.ndarray,
+              in_qp: np.ndarray, bounds: np.ndarray, mode: np.ndarray, target: np.ndarray,
+              target_twist: np.ndarray) -> tuple[int, int]:
+    """``BalancingController._plan`` compiled, for a :class:`~controllers.balancing.ContactPlan`'s rows
+    (k, :data:`PLAN_WIDTH`): the feet in the wrench distribution (``in_qp``, (k,) bool), their normal force
+    bounds (``bounds`` (2, k): f_min, f_max [N]), ``landed`` (k,) updated (touchdown: touching, the measured
+    normal force ``forces`` (k,) [N] at least ``touchdown_force`` and the sole ``poses[i]`` (4, 4) within
+    ``touchdown_height`` [m] of its target's height), and the feet's compliance targets (``mode`` (k,),
+    ``target`` (k, 4, 4), ``target_twist`` (k, 6)). The same operations in the same order as the Python
+    form (tests/test_contact_plan.py compares the two).
+
+    Returns:
+        (:data:`PLAN_OK`, -1), or the first problem (:data:`PLAN_ALL_SWING`, :data:`PLAN_BAD_LOAD`,
+        :data:`PLAN_BAD_F_MIN`, :data:`PLAN_NEEDS_FORCES`) and its foot (the caller raises).
+    """
+    k = rows.shape[0]
+    stands = False
+    for i in range(k):
+        if rows[i, PLAN_SWING] == 0.0:
+            stands = True
+            break
+    if not stands:
+        return PLAN_ALL_SWING, -1
+    for i in range(k):
+        load, f_min = rows[i, PLAN_LOAD], rows[i, PLAN_F_MIN]
+        if not 0.0 <= load <= 1.0:
+            return PLAN_BAD_LOAD, i
+        if not (f_min >= 0.0 and math.isfinite(f_min)):
+            return PLAN_BAD_F_MIN, i
+        has_pose = rows[i, PLAN_HAS_POSE] != 0.0
+        mode[i] = 1.0 if has_pose else 0.0
+        if has_pose:
+            for r in range(4):
+                for c in range(4):
+                    target[i, r, c] = rows[i, PLAN_POSE + 4 * r + c]
+        for c in range(6):
+            target_twist[i, c] = rows[i, PLAN_TWIST + c] if rows[i, PLAN_HAS_TWIST] != 0.0 else 0.0
+        if rows[i, PLAN_SWING] != 0.0:
+            landed[i] = False
+        elif not landed[i] and touching[i]:
+            if not has_forces:
+                return PLAN_NEEDS_FORCES, i
+            if forces[i] >= touchdown_force:
+                landed[i] = not has_pose or abs(poses[i, 2, 3] - rows[i, PLAN_POSE + 11]) <= touchdown_height
+        in_qp[i] = landed[i] and touching[i] and load > 0.0
+        f_max = load * f_max_full
+        bounds[1, i] = f_max
+        bounds[0, i] = f_min if f_min < f_max else f_max
+    return PLAN_OK, -1

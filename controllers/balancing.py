@@ -105,6 +105,44 @@ class FootTarget:
     twist: np.ndarray | None = None
 
 
+@dataclass(frozen=True)
+class ContactPlan:
+    """A contact plan for one tick as one array: the same plan as a tuple of :class:`FootTarget` (one per
+    foot of ``config.feet``, the same rules), in the form the compiled contact plan reads
+    (:func:`controllers._kernels.plan_feet`), so that a walk's compiled tick can write it and the
+    controller read it without Python per foot. ``Targets.feet`` takes either; a walk keeps one and
+    rewrites its values in place every tick.
+
+    Attributes:
+        values: (k, :data:`controllers._kernels.PLAN_WIDTH`) float64, one row per foot: swing (0 or 1),
+            load in [0, 1], f_min [N] (a :class:`FootTarget`'s None is ``ContactModel.f_min`` here),
+            has_pose and has_twist (0 or 1), the pose (4, 4) row by row, the twist (6,) (columns
+            :data:`controllers._kernels.PLAN_SWING` ...).
+    """
+
+    values: np.ndarray
+
+    def __post_init__(self) -> None:
+        v = self.values
+        if not (type(v) is np.ndarray and v.ndim == 2 and v.shape[1] == _kernels.PLAN_WIDTH
+                and v.dtype == np.float64 and v.flags.c_contiguous):
+            raise ValueError(f"ContactPlan.values must be a contiguous float64 array (k, {_kernels.PLAN_WIDTH}), "
+                             f"got {getattr(v, 'shape', v)!r}")
+
+    @classmethod
+    def from_feet(cls, feet: tuple[FootTarget, ...], f_min: float) -> ContactPlan:
+        """The plan of these foot targets (``f_min``: ``ContactModel.f_min`` [N], for a foot's None)."""
+        rows = np.zeros((len(feet), _kernels.PLAN_WIDTH))
+        for i, f in enumerate(feet):
+            rows[i, : _kernels.PLAN_POSE] = (float(f.swing), f.load, f_min if f.f_min is None else f.f_min,
+                                             f.pose is not None, f.twist is not None)
+            if f.pose is not None:
+                rows[i, _kernels.PLAN_POSE : _kernels.PLAN_TWIST] = np.asarray(f.pose, dtype=float).reshape(16)
+            if f.twist is not None:
+                rows[i, _kernels.PLAN_TWIST :] = np.asarray(f.twist, dtype=float).reshape(6)
+        return cls(rows)
+
+
 @dataclass
 class Targets:
     """The planner-controller interface (paper Sec. V-C): Cartesian goals for C and the hands,
@@ -121,8 +159,9 @@ class Targets:
         com_acc: CoM acceleration feedforward (3,) [m/s^2]: the feet provide m (g + com_acc) minus
             the compliance wrench, so that a walking controller's desired CoM force (e.g. a DCM
             tracking law's) is realized by the wrench distribution.
-        feet: the contact plan, one :class:`FootTarget` per foot of ``config.feet``; None (standing):
-            every foot the simulator reports in contact is in the wrench distribution.
+        feet: the contact plan, one :class:`FootTarget` per foot of ``config.feet`` or a
+            :class:`ContactPlan`; None (standing): every foot the simulator reports in contact is in the
+            wrench distribution.
     """
 
     com: np.ndarray
@@ -133,7 +172,7 @@ class Targets:
     base_omega: np.ndarray = field(default_factory=lambda: np.zeros(3))
     hand_vels: tuple[np.ndarray, ...] | None = None
     com_acc: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    feet: tuple[FootTarget, ...] | None = None
+    feet: tuple[FootTarget, ...] | ContactPlan | None = None
 
     def validate(self, n_hands: int, n_joints: int) -> None:
         """Raises ValueError naming the first target of wrong shape or with NaN/inf."""
@@ -301,6 +340,7 @@ class BalancingController:
         self._planned = False  # whether the last tick ran under a contact plan
         self._bounds = np.zeros((2, k))  # the plan's normal force bounds of this tick (f_min, f_max) [N]
         self._in_qp = np.zeros(k, dtype=bool)  # the plan's feet in the wrench distribution this tick
+        self._no_forces = np.zeros(k)  # ContactPlan: the compiled plan's foot forces argument without forces
         self._zero_vels = np.zeros((self._h, WRENCH))
         self._hand_stack, self._vel_stack = np.zeros((self._h, 4, 4)), np.zeros((self._h, WRENCH))  # h > 1
         self._target_shapes = ((3,), (3,), (3, 3), (3,), (3,), (self.n,))
@@ -459,7 +499,10 @@ class BalancingController:
         _dynamics.terms(q, *self._terms_args)
         bounds = None
         if targets.feet is not None:
-            contacts, bounds = self._plan(targets.feet, state, contacts)
+            if type(targets.feet) is ContactPlan:
+                contacts, bounds = self._plan_rows(targets.feet, state, contacts)
+            else:
+                contacts, bounds = self._plan(targets.feet, state, contacts)
         elif self._planned:
             self._end_plan()
         pattern = self._patterns.get(contacts.tobytes() + (b"" if bounds is None else b"b")) \
@@ -539,17 +582,57 @@ class BalancingController:
         self._planned = True
         return in_qp, bounds
 
-    def _validate_feet(self, feet: tuple[FootTarget, ...]) -> None:
+    def _plan_rows(self, plan: ContactPlan, state: RobotState, touching: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_plan` for a :class:`ContactPlan`: one compiled call (:func:`controllers._kernels.plan_feet`),
+        the same errors."""
+        k, cm, wk = self._k, self.config.contact, self._views
+        rows = plan.values
+        if len(rows) != k:
+            raise ValueError(f"targets.feet must hold {k} foot row(s), one per config.feet, got {len(rows)}")
+        forces = state.foot_forces
+        has_forces = forces is not None and np.shape(forces) == (k,)
+        forces = np.asarray(forces, dtype=float) if has_forces else self._no_forces
+        code, i = _kernels.plan_feet(rows, touching, forces, has_forces, self._poses, cm.touchdown_force,
+                                     cm.touchdown_height, cm.f_max, self._landed, self._in_qp, self._bounds,
+                                     wk.foot_mode, wk.foot_target, wk.foot_twist)
+        if code != _kernels.PLAN_OK:
+            if code == _kernels.PLAN_ALL_SWING:
+                raise ValueError("targets.feet plans every foot in swing: at least one foot must stand")
+            if code == _kernels.PLAN_BAD_LOAD:
+                raise ValueError(f"targets.feet[{i}].load must lie in [0, 1], got {rows[i, _kernels.PLAN_LOAD]!r}")
+            if code == _kernels.PLAN_BAD_F_MIN:
+                raise ValueError(f"targets.feet[{i}].f_min must be a finite force >= 0 N, "
+                                 f"got {rows[i, _kernels.PLAN_F_MIN]!r}")
+            raise ValueError(f"a landing foot needs state.foot_forces, the measured normal forces ({k},) [N], "
+                             "to detect its touchdown")
+        self._planned = True
+        return self._in_qp, self._bounds
+
+    def _validate_feet(self, feet: tuple[FootTarget, ...] | ContactPlan) -> None:
         """Raises ValueError naming a foot target with NaN or inf."""
+        if type(feet) is ContactPlan:
+            feet = tuple(FootTarget(pose=r[_kernels.PLAN_POSE : _kernels.PLAN_TWIST].reshape(4, 4)
+                                    if r[_kernels.PLAN_HAS_POSE] else None,
+                                    twist=r[_kernels.PLAN_TWIST :] if r[_kernels.PLAN_HAS_TWIST] else None)
+                         for r in feet.values)
         for i, f in enumerate(feet):
             if f.pose is not None:
                 _finite(f.pose, _S44, f"targets.feet[{i}].pose")
             if f.twist is not None:
                 _finite(f.twist, _S6, f"targets.feet[{i}].twist")
 
-    def needs_foot_forces(self, feet: tuple[FootTarget, ...] | None) -> bool:
+    def needs_foot_forces(self, feet: tuple[FootTarget, ...] | ContactPlan | None) -> bool:
         """Whether a tick under this plan may detect a touchdown (a foot planned in stance that has
         not landed), so that its state must carry ``foot_forces``."""
+        if type(feet) is ContactPlan:
+            feet = feet.values
+            if len(feet) != self._k:
+                return False
+            landed = self._landed
+            for i in range(self._k):
+                if not (feet[i, _kernels.PLAN_SWING] or landed[i]):
+                    return True
+            return False
         if feet is None or len(feet) != self._k:
             return False  # no plan, or a malformed one that compute() rejects by name
         landed = self._landed

@@ -37,17 +37,17 @@ def test_compiled_walk_frame_equals_the_reference() -> None:
             np.testing.assert_allclose(hands[j], walk._hand_frame() @ rel[j], rtol=0, atol=1e-12)
 
 
-def _foot_form(f) -> tuple:
-    """A FootTarget as comparable values (its arrays copied: the walk rewrites them in place)."""
-    return (f.swing, f.load, f.f_min, None if f.pose is None else f.pose.copy(),
-            None if f.twist is None else f.twist.copy())
-
-
 def _targets_values(env) -> dict:
+    """The targets' values, copied, the contact plan as ContactPlan rows (a FootTarget's None f_min as the
+    contact model's f_min)."""
+    from controllers import ContactPlan
+
     t = env.targets
+    f_min = env.wbc.controller.config.contact.f_min
+    feet = t.feet if type(t.feet) is ContactPlan else ContactPlan.from_feet(t.feet, f_min)
     return {"com": t.com.copy(), "com_vel": t.com_vel.copy(), "com_acc": t.com_acc.copy(),
             "base_rot": t.base_rot.copy(), "base_omega": t.base_omega.copy(),
-            "hands": np.array(t.hands), "posture": t.posture.copy(), "feet": [_foot_form(f) for f in t.feet]}
+            "hands": np.array(t.hands), "posture": t.posture.copy(), "feet": feet.values.copy()}
 
 
 def test_compiled_walk_tick_equals_the_python_tick_on_a_real_walk() -> None:
@@ -55,10 +55,11 @@ def test_compiled_walk_tick_equals_the_python_tick_on_a_real_walk() -> None:
     included): before every tick the Python tick (Walk._tick_python: the plan's sample, dcm_tracking_force,
     the walking frame, Walk._foot_target, a new Targets) runs on the walk's state and is undone; the
     compiled tick (_walk_tick) then gives the same targets (CoM, its velocity and acceleration
-    feedforward, pelvis orientation and yaw rate, hands, and every foot's swing flag, load, f_min, pose
-    and twist or None) within 1e-12, the same touchdown counts and landed flags; the plan's compiled
-    sample equals WalkPlan.sample_reference (DCM, CoM, VRP, feet) within 1e-12; both kinds of landing
-    (before and at the plan's swing end) and every contact-plan form occur."""
+    feedforward, pelvis orientation and yaw rate, hands, and the contact plan: every foot's swing flag,
+    load, f_min, pose and twist or None, as ContactPlan rows) within 1e-12, the same touchdown counts
+    and landed flags; the plan's compiled sample equals WalkPlan.sample_reference (DCM, CoM, VRP, feet)
+    within 1e-12; both kinds of landing (before and at the plan's swing end) and every contact-plan
+    form occur."""
     import mujoco
 
     from toro_envs.command import Command
@@ -85,15 +86,8 @@ def test_compiled_walk_tick_equals_the_python_tick_on_a_real_walk() -> None:
             walk._tick_compiled(env)
             got = _targets_values(env)
             assert (walk.touchdowns, walk.early_touchdowns) == after[1:] and np.array_equal(walk._feet_state, after[0])
-            for key in ("com", "com_vel", "com_acc", "base_rot", "base_omega", "hands", "posture"):
+            for key in ("com", "com_vel", "com_acc", "base_rot", "base_omega", "hands", "posture", "feet"):
                 worst["targets"] = max(worst["targets"], float(np.abs(got[key] - expected[key]).max()))
-            for a, b in zip(got["feet"], expected["feet"], strict=True):
-                assert a[0] == b[0] and (a[2] is None) == (b[2] is None)
-                assert (a[3] is None) == (b[3] is None) and (a[4] is None) == (b[4] is None)
-                worst["targets"] = max(worst["targets"], abs(a[1] - b[1]), 0.0 if a[2] is None else abs(a[2] - b[2]))
-                for x, y in ((a[3], b[3]), (a[4], b[4])):
-                    if x is not None:
-                        worst["targets"] = max(worst["targets"], float(np.abs(x - y).max()))
             codes.update(walk._codes.tolist())
             walk.plan.sample_reference(walk._t, reference)
             for key in ("dcm", "dcm_vel", "vrp", "com", "com_vel", "foot_poses", "foot_twists", "load_share"):

@@ -37,6 +37,7 @@ from numba import njit
 
 from controllers import (
     BodyClearance,
+    ContactPlan,
     FootstepPlan,
     FootstepPlanner,
     FootTarget,
@@ -45,6 +46,16 @@ from controllers import (
     WalkSample,
     WalkTiming,
     dcm_tracking_force,
+)
+from controllers._kernels import (
+    PLAN_F_MIN,
+    PLAN_HAS_POSE,
+    PLAN_HAS_TWIST,
+    PLAN_LOAD,
+    PLAN_POSE,
+    PLAN_SWING,
+    PLAN_TWIST,
+    PLAN_WIDTH,
 )
 from controllers.dcm import GRAVITY, SAMPLE_FIELDS, sample_into
 from controllers.footsteps import (  # noqa: F401  (the planner's kinds, re-exported: info's vocabulary)
@@ -271,10 +282,10 @@ def _walk_frame_into(foot_poses: np.ndarray, foot_twists: np.ndarray, com: np.nd
                     t += frame[r, k] * hands_rel[h, k, col]
                 hands[h, r, col] = t
 
-#: A controller foot's part of the contact plan in a compiled tick (:func:`_walk_tick`'s ``codes``), one
-#: :class:`controllers.FootTarget` form each (:meth:`Walk._foot_target`): planned in swing (pose and twist);
-#: landing before its touchdown is confirmed (load ``LANDING_LOAD``, pose and twist); landing, confirmed
-#: (the same without the twist); planned in stance (the tick's load and f_min, the pose).
+#: The form of a controller foot's part of the contact plan in a compiled tick (:func:`_walk_tick`'s
+#: ``codes``; :meth:`Walk._foot_target`): planned in swing (pose and twist); landing before its touchdown is
+#: confirmed (load ``LANDING_LOAD``, f_min 0, pose and twist); landing, confirmed (the same without the
+#: twist); planned in stance (the tick's load and f_min, the pose).
 FOOT_SWING, FOOT_LANDING, FOOT_LANDED, FOOT_STANCE = range(4)
 #: Layout of a walk's constants for :func:`_walk_tick` (``Walk._consts``, set per leg): index of each, then
 #: the walking frame's start orientation (3, 3) from ``_ROT0``; ``WALK_CONSTS`` floats in all.
@@ -283,17 +294,8 @@ FOOT_SWING, FOOT_LANDING, FOOT_LANDED, FOOT_STANCE = range(4)
 WALK_CONSTS = _ROT0 + 9
 
 
-def walk_out_fields(k: int) -> dict[str, tuple[int, int]]:
-    """(start, stop) of each target array in a walk's flat buffer of targets (``Walk._out``) for k feet:
-    com, com_vel, com_acc (3 each), base_rot (9), base_omega (3), the feet's poses (16 k) and twists
-    (6 k), their loads and f_min (k each)."""
-    sizes = {"com": 3, "com_vel": 3, "com_acc": 3, "base_rot": 9, "base_omega": 3, "foot_poses": 16 * k,
-             "foot_twists": 6 * k, "loads": k, "f_mins": k}
-    out, a = {}, 0
-    for name, n in sizes.items():
-        out[name] = (a, a + n)
-        a += n
-    return out
+#: Layout of a walk's targets buffer (``Walk._out``): (start, stop) of each target array.
+WALK_OUT_FIELDS = {"com": (0, 3), "com_vel": (3, 6), "com_acc": (6, 9), "base_rot": (9, 18), "base_omega": (18, 21)}
 
 
 _S_DCM, _S_DCM_VEL, _S_COM, _S_COM_VEL, _S_POSES, _S_TWISTS, _S_SHARE = (
@@ -303,7 +305,7 @@ _S_DCM, _S_DCM_VEL, _S_COM, _S_COM_VEL, _S_POSES, _S_TWISTS, _S_SHARE = (
 @njit(cache=True, nogil=True)
 def _walk_tick(t: float, lookup: np.ndarray, table: np.ndarray, index: np.ndarray, values: np.ndarray,
                swing: np.ndarray, com: np.ndarray, com_vel: np.ndarray, in_qp: np.ndarray, consts: np.ndarray,
-               hands_rel: np.ndarray, feet: np.ndarray, out: np.ndarray, hands: np.ndarray,
+               hands_rel: np.ndarray, feet: np.ndarray, out: np.ndarray, hands: np.ndarray, rows: np.ndarray,
                codes: np.ndarray) -> tuple[int, int]:
     """One tick of a walk's targets, compiled (:meth:`Walk.before_substep`; the reference form is
     :meth:`Walk._tick_python`, the tick in numpy and Python, which tests compare with it).
@@ -314,7 +316,9 @@ def _walk_tick(t: float, lookup: np.ndarray, table: np.ndarray, index: np.ndarra
     as the CoM acceleration feedforward, the walking frame (:func:`_walk_frame_into`) and each controller
     foot's part of the contact plan (:meth:`Walk._foot_target`; ``feet`` (3, k) int: the plan foot of
     each controller foot, landed, landed early; updated) into the targets buffer ``out``
-    (:func:`walk_out_fields`), ``hands`` (h, 4, 4) and ``codes`` (k,) (:data:`FOOT_SWING` ...).
+    (:data:`WALK_OUT_FIELDS`), ``hands`` (h, 4, 4), the contact plan's ``rows``
+    (:class:`controllers.ContactPlan`'s values, (k, PLAN_WIDTH)) and ``codes`` (k,) (the form of each
+    foot's part, :data:`FOOT_SWING` ...).
     ``in_qp`` (k,) bool: the feet in the wrench distribution last tick.
 
     Returns:
@@ -338,40 +342,49 @@ def _walk_tick(t: float, lookup: np.ndarray, table: np.ndarray, index: np.ndarra
     rot0 = consts[_ROT0 : _ROT0 + 9].reshape(3, 3)
     _walk_frame_into(poses, twists, values[_S_COM : _S_COM + 3], consts[_YAW0], rot0, hands_rel,
                      out[9:18].reshape(3, 3), out[18:21], hands)
-    foot_poses = out[21 : 21 + 16 * k].reshape(k, 4, 4)
-    foot_twists = out[21 + 16 * k : 21 + 22 * k].reshape(k, 6)
-    loads, f_mins = out[21 + 22 * k : 21 + 23 * k], out[21 + 23 * k : 21 + 24 * k]
     touchdowns = early_touchdowns = 0
     for c in range(k):
         f = feet[0, c]
-        pose = foot_poses[c]
+        row = rows[c]
+        for j in range(16):
+            row[PLAN_POSE + j] = values[_S_POSES + 16 * f + j]
+        row[PLAN_HAS_POSE] = 1.0
         if swing[f]:
-            twist = foot_twists[c]
-            pose[:] = poses[f]
-            twist[:] = twists[f]
-            if not (twist[2] < 0.0 and pose[2, 3] - consts[_FLOOR_Z] <= consts[_TOUCHDOWN_HEIGHT]):
+            for j in range(6):
+                row[PLAN_TWIST + j] = values[_S_TWISTS + 6 * f + j]
+            row[PLAN_HAS_TWIST] = 1.0
+            if not (row[PLAN_TWIST + 2] < 0.0 and row[PLAN_POSE + 11] - consts[_FLOOR_Z] <= consts[_TOUCHDOWN_HEIGHT]):
                 feet[1, c] = feet[2, c] = 0
+                row[PLAN_SWING], row[PLAN_LOAD], row[PLAN_F_MIN] = 1.0, 0.0, consts[_F_MIN]
                 codes[c] = FOOT_SWING
                 continue
             if not feet[1, c] and in_qp[c]:
                 feet[1, c] = feet[2, c] = 1
                 touchdowns += 1
                 early_touchdowns += 1
-            codes[c] = FOOT_LANDED if feet[1, c] else FOOT_LANDING
+            row[PLAN_SWING], row[PLAN_LOAD], row[PLAN_F_MIN] = 0.0, consts[_LANDING_LOAD], 0.0
+            if feet[1, c]:
+                row[PLAN_HAS_TWIST] = 0.0
+                for j in range(6):
+                    row[PLAN_TWIST + j] = 0.0
+                codes[c] = FOOT_LANDED
+            else:
+                codes[c] = FOOT_LANDING
             continue
         if not feet[1, c] and in_qp[c]:
             feet[1, c] = 1
             touchdowns += 1
         share = values[_S_SHARE + f]
-        f_mins[c] = consts[_F_MIN] * min(1.0, 2.0 * share)
-        pose[:] = poses[f]
+        row[PLAN_F_MIN] = consts[_F_MIN] * min(1.0, 2.0 * share)
         if not feet[1, c]:
-            pose[2, 3] -= consts[_LAND_DEPTH]
+            row[PLAN_POSE + 11] -= consts[_LAND_DEPTH]
             share = max(share, consts[_LANDING_LOAD])
         elif feet[2, c]:
             feet[2, c] = share < consts[_LANDING_LOAD]
             share = max(share, consts[_LANDING_LOAD])
-        loads[c] = share
+        row[PLAN_SWING], row[PLAN_LOAD], row[PLAN_HAS_TWIST] = 0.0, share, 0.0
+        for j in range(6):
+            row[PLAN_TWIST + j] = 0.0
         codes[c] = FOOT_STANCE
     return touchdowns, early_touchdowns
 
@@ -741,13 +754,16 @@ class Walk:
         self._settle_ticks = 0
         # the targets' arrays of every tick of this leg (before_substep), new for each leg: targets held
         # from an earlier walk keep their values; views of one buffer, the compiled tick's output
-        fields = walk_out_fields(k)
-        self._out = np.zeros(fields["f_mins"][1])
-        shapes = {"base_rot": (3, 3), "foot_poses": (k, 4, 4), "foot_twists": (k, 6)}
-        self._buffers = {name: self._out[a:b].reshape(shapes.get(name, (b - a,))) for name, (a, b) in fields.items()}
+        self._out = np.zeros(WALK_OUT_FIELDS["base_omega"][1])
+        self._buffers = {name: self._out[a:b].reshape((3, 3) if name == "base_rot" else (b - a,))
+                         for name, (a, b) in WALK_OUT_FIELDS.items()}
         self._buffers["base_rot"][:] = np.eye(3)
         self._buffers["hand_array"] = np.zeros((len(env.targets.hands), 4, 4))
         self._buffers["hands"] = tuple(self._buffers["hand_array"])  # one (4, 4) view per hand
+        # the Python tick's (_tick_python) sole targets, controller order
+        self._buffers["foot_poses"], self._buffers["foot_twists"] = np.zeros((k, 4, 4)), np.zeros((k, 6))
+        # the compiled tick's contact plan, rewritten in place every tick
+        self._contact_plan = ContactPlan(np.zeros((k, PLAN_WIDTH)))
         # the per-leg constants of the compiled tick (WALK_CONSTS): the tracking law's products as
         # dcm_tracking_force forms them, the landing test's heights, the walking frame's start
         cm, b = ctrl.config.contact, self.plan.b
@@ -756,17 +772,7 @@ class Walk:
                                 self.land_depth, self.plan.floor_z, cm.touchdown_height, cm.f_min, LANDING_LOAD)
         self._consts[_ROT0:] = self._rot0.ravel()
         self._plan_args = self.plan.sample_args[1:]
-        # the contact plan's forms per controller foot (FOOT_SWING ...), on this leg's buffers; the stance
-        # form's load and f_min are rewritten every tick
-        buf = self._buffers
-        self._foot_forms = [(FootTarget(swing=True, load=0.0, pose=buf["foot_poses"][c], twist=buf["foot_twists"][c]),
-                             FootTarget(load=LANDING_LOAD, f_min=0.0, pose=buf["foot_poses"][c],
-                                        twist=buf["foot_twists"][c]),
-                             FootTarget(load=LANDING_LOAD, f_min=0.0, pose=buf["foot_poses"][c]),
-                             FootTarget(load=1.0, f_min=0.0, pose=buf["foot_poses"][c])) for c in range(k)]
         self._codes = np.full(k, -1, dtype=np.int64)
-        self._feet_codes: list[int] = []
-        self._feet: tuple[FootTarget, ...] = ()
         self._targets = None  # the Targets this leg's compiled ticks set (updated in place while env.targets is it)
         self.planned_steps += len(steps.steps)
         return "walking"
@@ -796,11 +802,11 @@ class Walk:
 
         The targets' arrays are this walk's own buffers, rewritten in place every tick (the
         controller then reuses its checks of the last tick's arrays, and no arrays are allocated).
-        One compiled call (:func:`_walk_tick`) computes them; while ``env.targets`` is the
-        :class:`controllers.Targets` that this leg's ticks set, it is updated in place (its ``feet``;
-        their :class:`controllers.FootTarget` objects are this leg's own, the stance form's load and
-        f_min rewritten), else it is replaced by one with the walk's targets (the env's command set new
-        targets: their hands and posture keep applying)."""
+        One compiled call (:func:`_walk_tick`) computes them, the contact plan as this leg's
+        :class:`controllers.ContactPlan` (rewritten in place, read by the controller's compiled
+        contact plan); while ``env.targets`` is the :class:`controllers.Targets` that this leg's ticks
+        set, nothing else changes, else it is replaced by one with the walk's arrays (the env's command
+        set new targets: their hands and posture keep applying)."""
         if not self.walking:
             return
         if self.python_tick:
@@ -820,27 +826,15 @@ class Walk:
         com, com_vel = ctrl.last_com
         touchdowns, early = _walk_tick(self._t, *self._plan_args, s.values, s.swing, com, com_vel, ctrl.last_in_qp,
                                        self._consts, self._hands_rel, self._feet_state, self._out, buf["hand_array"],
-                                       self._codes)
+                                       self._contact_plan.values, self._codes)
         if touchdowns:
             self.touchdowns += touchdowns
             self.early_touchdowns += early
-        codes = self._codes.tolist()
-        if FOOT_STANCE in codes:
-            loads, f_mins = buf["loads"].tolist(), buf["f_mins"].tolist()
-            for c, code in enumerate(codes):
-                if code == FOOT_STANCE:
-                    form = self._foot_forms[c][FOOT_STANCE]
-                    form.load, form.f_min = loads[c], f_mins[c]
-        if codes != self._feet_codes:
-            self._feet_codes = codes
-            self._feet = tuple(forms[code] for forms, code in zip(self._foot_forms, codes, strict=True))
         targets = env.targets
         if targets is not self._targets:
             env.targets = self._targets = replace(
                 targets, com=buf["com"], com_vel=buf["com_vel"], com_acc=buf["com_acc"], base_rot=buf["base_rot"],
-                base_omega=buf["base_omega"], hands=buf["hands"], feet=self._feet)
-        elif targets.feet is not self._feet:
-            targets.feet = self._feet
+                base_omega=buf["base_omega"], hands=buf["hands"], feet=self._contact_plan)
 
     def _tick_python(self, env: ToroEnv) -> None:
         """This tick's targets in numpy and Python: the reference form of :meth:`_tick_compiled` (the
