@@ -282,6 +282,7 @@ def _walk_frame_into(foot_poses: np.ndarray, foot_twists: np.ndarray, com: np.nd
                     t += frame[r, k] * hands_rel[h, k, col]
                 hands[h, r, col] = t
 
+
 #: The form of a controller foot's part of the contact plan in a compiled tick (:func:`_walk_tick`'s
 #: ``codes``; :meth:`Walk._foot_target`): planned in swing (pose and twist); landing before its touchdown is
 #: confirmed (load ``LANDING_LOAD``, f_min 0, pose and twist); landing, confirmed (the same without the
@@ -292,12 +293,8 @@ FOOT_SWING, FOOT_LANDING, FOOT_LANDED, FOOT_STANCE = range(4)
 (_MASS, _MASS_G, _FORCE_GAIN, _DCM_FEEDBACK, _B, _YAW0, _LAND_DEPTH, _FLOOR_Z, _TOUCHDOWN_HEIGHT, _F_MIN,
  _LANDING_LOAD, _ROT0) = range(12)
 WALK_CONSTS = _ROT0 + 9
-
-
 #: Layout of a walk's targets buffer (``Walk._out``): (start, stop) of each target array.
 WALK_OUT_FIELDS = {"com": (0, 3), "com_vel": (3, 6), "com_acc": (6, 9), "base_rot": (9, 18), "base_omega": (18, 21)}
-
-
 _S_DCM, _S_DCM_VEL, _S_COM, _S_COM_VEL, _S_POSES, _S_TWISTS, _S_SHARE = (
     SAMPLE_FIELDS[k][0] for k in ("dcm", "dcm_vel", "com", "com_vel", "foot_poses", "foot_twists", "load_share"))
 
