@@ -11,6 +11,7 @@ and the rendering stays a small part of the demo's time.
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 
 import gymnasium as gym
@@ -79,6 +80,7 @@ def record(path: Path, seed: int = 0) -> tuple[Path, int, bool]:
 
 
 def main() -> None:
+    os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen, unless the caller chose a backend (before MuJoCo's import)
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("out/demo"))
     ap.add_argument("--episodes", type=int, default=2)

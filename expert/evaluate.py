@@ -42,7 +42,6 @@ from gymnasium.envs.registration import load_env_creator
 from tqdm import tqdm
 
 import toro_envs
-from toro_envs.envs import GraspEnv
 from toro_envs.provenance import provenance
 
 #: Columns of ``results.csv`` that measure time spent [s]: they differ between runs of the same
@@ -56,11 +55,16 @@ REFEREE_COLUMNS = ("loc_error_mm", "loc_error_deg")
 PHASES = ("search", "walk", "perceive", "reposition", "grasp")
 #: Columns of the log that hold lists or dicts, written as JSON.
 JSON_COLUMNS = ("plan_failures", "phase_sim_s", "walk_refusals", "table_at_grasp", "walk_errors")
+#: The env arguments the expert sets itself: its interface (setpoint actions, the head camera's cloud
+#: taken on demand), not a setting of the run, so ``--env-kwargs`` may not change them.
+EXPERT_ENV_KWARGS = {"obs_mode": "pointcloud", "action_mode": "wbc_setpoint", "camera_fps": None}
 
 
 def grasp_env_ids() -> list[str]:
     """The registered ids whose env is a grasp task (a :class:`toro_envs.envs.GraspEnv`): the ones the
     expert does (not Balance or Reach)."""
+    from toro_envs.envs import GraspEnv  # imports MuJoCo, which fixes its GL backend: after main() chose it
+
     return [i for i in toro_envs.ENV_IDS if issubclass(load_env_creator(gym.spec(i).entry_point), GraspEnv)]
 
 
@@ -122,7 +126,7 @@ class EpisodeRunner:
         from expert.config import ExpertConfig
         from expert.policy import GraspExpert
 
-        kwargs = dict(obs_mode="pointcloud", action_mode="wbc_setpoint", camera_fps=None, **env_kwargs)
+        kwargs = expert_env_kwargs(env_kwargs)
         env = gym.make(env_id, **kwargs, **({"render_mode": "rgb_array"} if video_dir else {}))
         if video_dir:
             env = gym.wrappers.RecordVideo(env, str(video_dir), episode_trigger=_first_episode, disable_logger=True)
@@ -141,6 +145,37 @@ class EpisodeRunner:
 
     def close(self) -> None:
         self.env.close()
+
+
+def expert_env_kwargs(env_kwargs: dict) -> dict:
+    """The ``gym.make`` arguments of the expert's env: ``env_kwargs`` and :data:`EXPERT_ENV_KWARGS`.
+
+    Raises:
+        ValueError: ``env_kwargs`` is not a dict, or sets an argument of :data:`EXPERT_ENV_KWARGS`.
+    """
+    if not isinstance(env_kwargs, dict):
+        raise ValueError(f"env_kwargs must be a JSON object of gym.make arguments, e.g. "
+                         f"'{{\"positioning_error\": 0.4}}', got {env_kwargs!r}")
+    fixed = sorted(set(env_kwargs) & set(EXPERT_ENV_KWARGS))
+    if fixed:
+        raise ValueError(f"env_kwargs may not set {', '.join(fixed)}: the expert's interface is "
+                         f"{EXPERT_ENV_KWARGS}")
+    return {**EXPERT_ENV_KWARGS, **env_kwargs}
+
+
+def check_env_kwargs(env_id: str, env_kwargs: dict) -> None:
+    """Makes (and closes) the expert's env with ``env_kwargs``, so that an argument the env does not
+    take or a bad value fails before anything is written into the output folder.
+
+    Raises:
+        ValueError: see :func:`expert_env_kwargs`; or the env rejects the arguments (its message).
+    """
+    kwargs = expert_env_kwargs(env_kwargs)
+    try:
+        env = gym.make(env_id, **kwargs)
+    except TypeError as err:  # an argument that the env's constructor does not take
+        raise ValueError(f"env_kwargs {env_kwargs}: {err}") from None
+    env.close()
 
 
 def localization_errors(estimates: list, truth: np.ndarray) -> dict:
@@ -168,7 +203,8 @@ def run(env_id: str, episodes: int, seed: int, out: Path, baselines: list[str], 
     in ``run_config.json``: a folder holds episodes of one setting).
 
     Raises:
-        ValueError: ``video`` with ``workers`` > 1 (the video is of one process's first episode).
+        ValueError: ``video`` with ``workers`` > 1 (the video is of one process's first episode); env
+            arguments the env rejects (:func:`check_env_kwargs`, before anything is written).
     """
     from expert.context import EpisodeLog
     from expert.parallel import run_jobs
@@ -176,7 +212,8 @@ def run(env_id: str, episodes: int, seed: int, out: Path, baselines: list[str], 
     if video and workers > 1:
         raise ValueError("--video records in this process: use it with --workers 1")
     fields = ["baseline", "true_kind"] + [f.name for f in dataclasses.fields(EpisodeLog)] + list(REFEREE_COLUMNS)
-    env_kwargs = dict(env_kwargs or {})
+    env_kwargs = {} if env_kwargs is None else env_kwargs
+    check_env_kwargs(env_id, env_kwargs)
     out.mkdir(parents=True, exist_ok=True)
     config = {"env": env_id, "env_kwargs": env_kwargs, "find_table": bool(find_table)}
     if weights is not None:
@@ -353,7 +390,11 @@ def main(argv: list[str] | None = None) -> None:
     baselines = list(BASELINES) if args.baseline == "all" else [args.baseline]
     from expert.selection import SelectionWeights
 
-    weights = None if args.weights is None else SelectionWeights.load(args.weights)  # a bad file: ValueError naming it
+    try:  # the two arguments read here: a bad file or argument is a usage error that names it
+        weights = None if args.weights is None else SelectionWeights.load(args.weights)
+        check_env_kwargs(args.env, args.env_kwargs)
+    except ValueError as err:
+        ap.error(str(err))
     rows = run(args.env, args.episodes, args.seed, args.out, baselines, args.video, args.env_kwargs, args.workers,
                weights, args.find_table)
     # The tables cover every episode of the folder (one configuration, see run_config.json), so a

@@ -12,6 +12,7 @@ import pytest
 import toro_envs  # noqa: F401
 from expert.config import WALK_CUBE, ExpertConfig
 from expert.evaluate import main as evaluate_main
+from expert.evaluate import run as evaluate_run
 from expert.evaluate import wilson
 from expert.policy import GraspExpert
 from expert.stages import act, command, perceive, plan, reposition
@@ -95,7 +96,29 @@ def test_evaluate_cli_writes_tables_and_resumes(tmp_path) -> None:
     # Episodes of another env configuration never mix into the same folder.
     with pytest.raises(ValueError, match="another configuration"):
         evaluate_main(["--env", "TORO/Grasp-v0", "--episodes", "2", "--seed", "3", "--out", str(out),
-                       "--env-kwargs", '{"table_height": 0.9}'])
+                       "--env-kwargs", '{"table_height": [0.9, 0.9]}'])
+
+
+def test_evaluate_cli_rejects_bad_arguments_before_writing(tmp_path, capsys) -> None:
+    """A bad --env-kwargs, --weights or --baseline is a usage error that names it, and the output folder
+    stays unwritten (a run_config.json of a run that never started would refuse the corrected rerun)."""
+    out = tmp_path / "eval"
+    weights = tmp_path / "weights.json"
+    weights.write_text('{"format": "something else"}')
+    cases = [(["--env-kwargs", '{"not_an_argument": 1}'], "not_an_argument"),
+             (["--env-kwargs", '{"obs_mode": "state"}'], "may not set obs_mode"),
+             (["--env-kwargs", "[0.4]"], "JSON object"),
+             (["--env-kwargs", '{"table": "kitchen"}'], "table='kitchen' is not valid"),
+             (["--weights", str(tmp_path / "missing.json")], "no such file"),
+             (["--weights", str(weights)], "not a weights file"),
+             (["--baseline", "nonsense"], "invalid choice: 'nonsense'")]
+    for args, message in cases:
+        with pytest.raises(SystemExit):
+            evaluate_main(["--env", "TORO/Grasp-v0", "--episodes", "1", "--out", str(out), *args])
+        assert message in capsys.readouterr().err, args
+    with pytest.raises(ValueError, match="not_an_argument"):
+        evaluate_run("TORO/Grasp-v0", 1, 0, out, ["full"], False, {"not_an_argument": 1})
+    assert not out.exists()
 
 
 def test_the_uncertainty_cube_follows_the_locomotion() -> None:

@@ -54,7 +54,8 @@ def test_evaluate_a_trained_run(tmp_path) -> None:
         evaluate_main(["--run", str(tmp_path / "nothing")])
 
 
-@pytest.mark.parametrize("module", ["train.train", "train.evaluate", "train.bc", "expert.record", "toro_envs.demo"])
+@pytest.mark.parametrize("module", ["train.train", "train.evaluate", "train.bc", "expert.record", "expert.evaluate",
+                                    "expert.demo"])
 def test_entry_points_choose_the_gl_backend_in_main_not_on_import(module: str) -> None:
     """Importing a program's module neither sets MUJOCO_GL nor imports MuJoCo (which fixes its GL
     backend on import), so that main() can choose the backend."""
