@@ -28,6 +28,14 @@ def test_train_smoke(algo: str, tmp_path) -> None:
     config = yaml.safe_load((run / "config.yml").read_text())
     assert config["n_timesteps"] == 64 and config["env_kwargs"]["obs_mode"] == "state"
     assert list((run / "checkpoints").glob("*.zip"))
+    # The same command again does not write over the run; a resume with other env arguments is refused.
+    before = {p: p.stat().st_mtime_ns for p in run.rglob("*") if p.is_file()}
+    with pytest.raises(FileExistsError, match="--resume"):
+        main(["--env", "TORO/Reach-v0", "--algo", algo, "--timesteps", "64", "--out", str(tmp_path)])
+    with pytest.raises(ValueError, match="env_kwargs"):
+        main(["--env", "TORO/Reach-v0", "--algo", algo, "--timesteps", "128", "--out", str(tmp_path), "--resume",
+              "--env-kwargs", '{"control_dt": 0.04}'])
+    assert {p: p.stat().st_mtime_ns for p in run.rglob("*") if p.is_file()} == before
 
 
 def test_hyperparams_cover_every_env() -> None:

@@ -13,7 +13,8 @@ policy every ``--eval-every`` steps on ``--eval-episodes`` episodes of a separat
 (``EvalCallback``: ``evaluations.npz`` with the success flags, ``best_model.zip`` with its normalization
 statistics ``best_model_vecnormalize.pkl``), checkpoints every
 ``--checkpoint-every`` steps (an interrupted run keeps them; ``--resume`` continues from the one with the most
-steps, with its statistics and the evaluations so far, up to ``--timesteps`` in all),
+steps, with its statistics and the evaluations so far, up to ``--timesteps`` in all, with the run's own env
+arguments and hyperparameters; without it, a folder that holds a run is an error, not overwritten),
 logs to TensorBoard (``tb/``), shows a progress bar (``--progress``) and saves the final model as
 ``model.zip``. Image and point-cloud observations need a custom feature extractor; these scripts use
 the flat ``state`` observation.
@@ -73,9 +74,13 @@ def train(env_id: str, algo: str, seed: int, out: Path, timesteps: int | None = 
     n_envs, normalize, policy = int(hp.get("n_envs", 1)), bool(hp.get("normalize", False)), hp["policy"]
     algo_kwargs = {k: v for k, v in hp.items() if k not in ENV_KEYS}
     run = out / env_id.replace("/", "_") / f"{algo}_seed{seed}"
-    run.mkdir(parents=True, exist_ok=True)
     config = {"env": env_id, "algo": algo, "seed": seed, "n_timesteps": n_timesteps, "policy": policy,
               "n_envs": n_envs, "normalize": normalize, "hyperparams": algo_kwargs, "env_kwargs": kwargs}
+    if resume:
+        check_same_config(run, config)
+    else:
+        check_no_run(run)
+    run.mkdir(parents=True, exist_ok=True)
     (run / "config.yml").write_text(yaml.safe_dump(config, sort_keys=False))
     checkpoint = newest_checkpoint(run, normalize) if resume else None
     vec_cls = {"dummy": DummyVecEnv, "subproc": SubprocVecEnv}[vec_env]
@@ -108,6 +113,39 @@ def train(env_id: str, algo: str, seed: int, out: Path, timesteps: int | None = 
     env.close()
     eval_env.close()
     return run
+
+
+def check_no_run(run: Path) -> None:
+    """A new run must not write over an earlier one in its folder (its monitor rows, evaluations and
+    checkpoints would be replaced as the new run goes).
+
+    Raises:
+        FileExistsError: ``run`` holds a trained model, checkpoints or evaluations.
+    """
+    found = [p.relative_to(run).as_posix() for p in (run / "model.zip", run / "evaluations.npz") if p.exists()]
+    found += sorted(p.relative_to(run).as_posix() for p in (run / "checkpoints").glob("model_*_steps.zip"))[:1]
+    if found:
+        raise FileExistsError(f"{run} holds a run ({', '.join(found)}): pass --resume to continue it, or another "
+                              "--seed or --out for a new run")
+
+
+def check_same_config(run: Path, config: dict) -> None:
+    """A resumed run continues the saved one: the same env, env arguments and hyperparameters (``config.yml``;
+    only ``n_timesteps``, the run's total, may change). The checkpoint's model keeps its own hyperparameters,
+    so a changed file would make ``config.yml`` describe another run than the one trained.
+
+    Raises:
+        ValueError: ``run/config.yml`` differs in another entry.
+    """
+    path = run / "config.yml"
+    if not path.exists():
+        return  # newest_checkpoint says what is missing
+    saved = yaml.safe_load(path.read_text())
+    changed = sorted(k for k in {*saved, *config} - {"n_timesteps"} if saved.get(k) != config.get(k))
+    if changed:
+        raise ValueError(f"--resume: {path} was trained with other {', '.join(changed)} "
+                         f"({ {k: saved.get(k) for k in changed} }, now { {k: config.get(k) for k in changed} }); "
+                         "resume with the run's own --env-kwargs and hyperparameters, or start a new run")
 
 
 def newest_checkpoint(run: Path, normalize: bool) -> tuple[Path, Path | None]:
