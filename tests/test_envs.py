@@ -138,6 +138,57 @@ def test_unknown_kwarg_values_list_the_valid_ones() -> None:
         gym.make("TORO/Balance-v0", not_an_argument=1)
 
 
+def test_bad_numbers_and_reset_options_name_the_argument() -> None:
+    """A NaN, a wrong sign or a non-integer index is an error naming the argument (they passed before: a
+    NaN leash was no leash, a NaN weight a NaN reward, start_base 2.5 the base 2, a NaN table height an
+    error about the object's pose)."""
+    for env_id, kwargs, match in [
+            ("TORO/Reach-v0", {"settle_time": float("nan")}, r"settle_time must be a finite number >= 0 \[s\]"),
+            ("TORO/Reach-v0", {"hand_step": float("nan")}, "hand_step"),
+            ("TORO/Reach-v0", {"target_leash": -1.0}, r"target_leash must be a finite number > 0 \[m\]"),
+            ("TORO/Reach-v0", {"width": 0}, "width"),
+            ("TORO/Reach-v0", {"pos_tol": -0.02}, "pos_tol"),
+            ("TORO/Balance-v0", {"w_com": float("nan")}, "w_com must be a finite number >= 0"),
+            ("TORO/Grasp-v0", {"lift_height": 0.0}, "lift_height"),
+            ("TORO/GraspReposition-v0", {"base_range": float("nan")}, "base_range")]:
+        with pytest.raises(ValueError, match=match):
+            gym.make(env_id, **kwargs)
+    env = gym.make("TORO/Grasp-v0")
+    for options, match in [({"table_height": float("nan")}, r"options\['table_height'\] must be a height within"),
+                           ({"table_height": 3.0}, r"within \[0.5, 1.2\] m, got 3.0"),
+                           ({"start_base": 2.5}, r"an int\) in \[0, \d+\], got 2.5"),
+                           ({"start_base": "1"}, "an int")]:
+        with pytest.raises(ValueError, match=match):
+            env.reset(seed=0, options=options)
+    env.reset(seed=0, options={"table_height": 0.9, "start_base": np.int64(0)})
+    assert env.unwrapped.episode.scene.table_height == 0.9
+    env.close()
+
+
+def test_bad_setpoint_actions_raise_and_change_nothing() -> None:
+    env = gym.make("TORO/Grasp-v0", action_mode="wbc_setpoint")
+    env.reset(seed=0)
+    u = env.unwrapped
+    t = u.targets
+    hold = {"com": t.com.copy(), "com_quat": quat_wxyz(t.base_rot), "hand_pos": t.hands[0][:3, 3].copy(),
+            "hand_quat": quat_wxyz(t.hands[0][:3, :3]), "hand_vel": np.zeros(6), "posture": t.posture[u._chain_idx],
+            "grip": np.zeros(1), "gaze": u.gaze_point()}
+    qpos = u.data.qpos.copy()
+    for change, match in [({"base_pose": np.zeros(3), "relocate": np.ones(1)}, r"\['base_pose', 'relocate'\] that "
+                                                                              "GraspEnv does not take"),
+                          ({"com": np.array([np.nan, 0.0, 1.0])}, r"action\['com'\] contains NaN"),
+                          ({"hand_quat": np.zeros(4)}, "quaternion must not be zero"),
+                          ({"posture": np.zeros(6)}, "shape")]:
+        with pytest.raises(ValueError, match=match):
+            env.step({**hold, **change})
+        assert u.targets is t and np.array_equal(u.data.qpos, qpos)
+    with pytest.raises(ValueError, match=r"misses keys \['grip'\]"):
+        env.step({k: v for k, v in hold.items() if k != "grip"})
+    env.step(hold)
+    assert np.all(np.isfinite(u.data.ctrl))
+    env.close()
+
+
 def test_make_without_import_and_registration() -> None:
     env = gym.make("toro_envs:TORO/Grasp-v0")
     assert env.spec.max_episode_steps == 500

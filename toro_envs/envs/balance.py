@@ -11,7 +11,7 @@ from gymnasium.utils import EzPickle
 
 from controllers import support_margin, support_polygon
 from toro_envs.command import Command
-from toro_envs.envs.base import PHYSICS_DT, ToroEnv
+from toro_envs.envs.base import PHYSICS_DT, ToroEnv, check_number
 from toro_envs.scene import SceneConfig
 
 #: Default pelvis height above which the robot counts as upright [m] (``upright_height``).
@@ -43,8 +43,10 @@ class BalanceEnv(ToroEnv):
     The ``stand`` keyframe at the origin, settled for ``settle_time`` under the controller.
 
     ## Episode end
-    Terminated on a fall (pelvis below ``fall_height`` = 0.7 m, or a body other than the feet touching the floor;
-    ``info["termination"]`` names it); truncated after ``max_episode_steps`` (500 = 10 s).
+    Terminated on a fall (the fall checks of :class:`ToroEnv`: the pelvis below ``fall_height`` = 0.7 m, a
+    body other than the feet touching the floor, the torso tilted beyond ``FALL_TILT``, the CoM beyond
+    ``FALL_COM_OUTSIDE`` outside the support polygon; ``info["termination"]`` names it); truncated after
+    ``max_episode_steps`` (500 = 10 s).
     ``info["is_success"]``: upright (pelvis above ``upright_height`` = 0.9 m) with the CoM inside the
     support polygon.
 
@@ -72,6 +74,8 @@ class BalanceEnv(ToroEnv):
         if not (0 < push_interval[0] <= push_interval[1]) or not push_duration > 0:
             raise ValueError("push_interval must be (min, max) > 0 and push_duration > 0")
         self.push_impulse, self.push_duration, self.push_interval = push_impulse, push_duration, push_interval
+        for name, w in (("w_alive", w_alive), ("w_com", w_com), ("w_posture", w_posture), ("w_action", w_action)):
+            check_number(name, w, "(a reward weight)", low=0.0)
         self.w_alive, self.w_com, self.w_posture, self.w_action = w_alive, w_com, w_posture, w_action
         if not (np.isfinite(upright_height) and upright_height >= 0):
             raise ValueError(f"upright_height must be a height >= 0 m, got {upright_height!r}")

@@ -63,6 +63,18 @@ def _check_choice(name: str, value: Any, valid: tuple) -> None:
         raise ValueError(f"{name}={value!r} is not valid; valid values: {', '.join(map(repr, valid))}")
 
 
+def check_number(name: str, value: Any, unit: str, low: float | None = None, strict: bool = False) -> None:
+    """Raises ValueError naming ``name`` unless ``value`` is a finite real number, and, with ``low``, at least
+    ``low`` (above it with ``strict``); ``unit`` names its unit in the message (e.g. ``"m"``, ``"(a reward
+    weight)"``). A NaN or a wrong sign would otherwise pass the comparisons that use it silently."""
+    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool) and np.isfinite(value)
+    if ok and low is not None:
+        ok = value > low if strict else value >= low
+    if not ok:
+        bound = "" if low is None else f" {'>' if strict else '>='} {low:g}"
+        raise ValueError(f"{name} must be a finite number{bound} {unit}, got {value!r}")
+
+
 class TableSemantics(Mapping):
     """The table's stored semantic information, a read-only mapping with the entries of
     :meth:`ToroEnv.table_info`.
@@ -212,6 +224,11 @@ class ToroEnv(gym.Env, EzPickle):
             raise ValueError(f"pointcloud_size must be >= 1, got {pointcloud_size!r}")
         if not (np.isfinite(sensor_noise) and sensor_noise >= 0):
             raise ValueError(f"sensor_noise must be >= 0, got {sensor_noise!r}")
+        check_number("settle_time", settle_time, "[s]", low=0.0)
+        for name, value, unit in (("hand_step", hand_step, "[m]"), ("hand_rot_step", hand_rot_step, "[rad]"),
+                                  ("target_leash", target_leash, "[m]"), ("width", width, "[px]"),
+                                  ("height", height, "[px]")):
+            check_number(name, value, unit, low=0.0, strict=True)
         self.obs_mode, self.action_mode, self.render_mode = obs_mode, action_mode, render_mode
         self._dt = float(control_dt)
         self.pointcloud_size = pointcloud_size
@@ -602,6 +619,10 @@ class ToroEnv(gym.Env, EzPickle):
         missing = set(self.action_space.spaces) - set(action)
         if missing:
             raise ValueError(f"wbc_setpoint action misses keys {sorted(missing)}")
+        unknown = set(action) - set(self.action_space.spaces)
+        if unknown:  # e.g. a relocation request to an env without a locomotion layer: never silently dropped
+            raise ValueError(f"wbc_setpoint action has keys {sorted(map(str, unknown))} that {type(self).__name__} "
+                             f"does not take; its keys: {sorted(self.action_space.spaces)}")
         vals = {}
         for key, space in self.action_space.spaces.items():
             v = np.asarray(action[key], dtype=np.float64)

@@ -11,7 +11,7 @@ from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
 from toro_envs import constants as C
-from toro_envs.envs.base import PHYSICS_DT, ToroEnv
+from toro_envs.envs.base import PHYSICS_DT, ToroEnv, check_number
 from toro_envs.locomotion import Relocate, Walk
 from toro_envs.scene import (
     KNOWN_TABLES,
@@ -39,6 +39,8 @@ READY_XY = (0.28, -0.22)
 READY_IK_ITERATIONS = 60
 READY_IK_DAMPING = 0.05
 READY_IK_TOL = 0.01
+#: The table heights a table-top env takes, (lo, hi) [m] (``table_height`` and ``options["table_height"]``).
+TABLE_HEIGHT_LIMITS = (0.5, 1.2)
 #: The object this far below the table top [m] has fallen off the table (``"object_dropped"``).
 DROP_DEPTH = 0.05
 #: GraspReposition starts at a candidate base farther than this from the object [m] (out of reach).
@@ -60,8 +62,9 @@ class TableTopEnv(ToroEnv):
                  **kwargs: Any) -> None:
         if table is not None and table not in KNOWN_TABLES:
             raise ValueError(f"table={table!r} is not valid; valid values: None (random), {', '.join(KNOWN_TABLES)}")
-        if not (0.5 <= table_height[0] <= table_height[1] <= 1.2):
-            raise ValueError(f"table_height must be (min, max) within [0.5, 1.2] m, got {table_height!r}")
+        lo, hi = TABLE_HEIGHT_LIMITS
+        if not (lo <= table_height[0] <= table_height[1] <= hi):
+            raise ValueError(f"table_height must be (min, max) within [{lo}, {hi}] m, got {table_height!r}")
         self.table_choice, self.table_height_range = table, table_height
         super().__init__(**kwargs)
 
@@ -72,9 +75,13 @@ class TableTopEnv(ToroEnv):
         name = self._options.get("table") or self.table_choice or pool[int(rng.integers(len(pool)))]
         if name not in KNOWN_TABLES:
             raise ValueError(f"options['table']={name!r} is not valid; valid values: {', '.join(KNOWN_TABLES)}")
-        height = float(rng.uniform(*self.table_height_range))
-        height = float(self._options.get("table_height", height))
-        return name, height, (0.0, 0.0, 0.0)
+        height = float(rng.uniform(*self.table_height_range))  # drawn either way: the same stream of draws
+        if "table_height" in self._options:
+            height = self._options["table_height"]
+            lo, hi = TABLE_HEIGHT_LIMITS
+            if not (isinstance(height, (int, float, np.number)) and lo <= height <= hi):  # NaN fails the bounds
+                raise ValueError(f"options['table_height'] must be a height within [{lo}, {hi}] m, got {height!r}")
+        return name, float(height), (0.0, 0.0, 0.0)
 
     @staticmethod
     def _pelvis_to_table(table_frame: np.ndarray, base_local: np.ndarray, xy_pelvis: np.ndarray) -> np.ndarray:
@@ -199,6 +206,10 @@ class ReachEnv(TableTopEnv):
             raise ValueError(f"rot_scale must be > 0 [rad] (None: the linear orientation term), got {rot_scale!r}")
         self.goal_yaw = (float(goal_yaw[0]), float(goal_yaw[1]))
         self.rot_scale = None if rot_scale is None else float(rot_scale)
+        check_number("pos_tol", pos_tol, "[m]", low=0.0, strict=True)
+        check_number("rot_tol", rot_tol, "[rad]", low=0.0, strict=True)
+        for name, w in (("w_dist", w_dist), ("w_rot", w_rot), ("w_success", w_success), ("w_alive", w_alive)):
+            check_number(name, w, "(a reward weight)", low=0.0)
         self.pos_tol, self.rot_tol = pos_tol, rot_tol
         self.w_dist, self.w_rot, self.w_success, self.w_alive = w_dist, w_rot, w_success, w_alive
         self.start, self.goal_error_obs = start, bool(goal_error_obs)
@@ -346,8 +357,10 @@ class GraspEnv(TableTopEnv):
     ``hold_time`` (1 s) in a row.
 
     ## Episode end
-    Terminated on a fall (``fall_pelvis_height``, ``fall_body_contact``) or when the object falls
-    off the table (``object_dropped``); truncated after 500 steps (10 s).
+    Terminated on a fall (the fall checks of :class:`ToroEnv`: ``fall_pelvis_height``,
+    ``fall_body_contact``, ``fall_torso_tilt``, ``fall_com_outside_support``), when the object falls
+    off the table (``object_dropped``), or with ``terminate_on_success`` on success (``"success"``);
+    ``info["termination"]`` names it. Truncated after 500 steps (10 s).
 
     ## Reset options
     ``env.reset(options=...)`` fixes what is otherwise random: ``table`` (name), ``table_height``
@@ -375,7 +388,11 @@ class GraspEnv(TableTopEnv):
     def __init__(self, lift_height: float = 0.10, hold_time: float = 1.0, w_reach: float = 1.0,
                  w_grasp: float = 0.5, w_lift: float = 2.0, w_success: float = 5.0,
                  terminate_on_success: bool = False, **kwargs: Any) -> None:
+        check_number("lift_height", lift_height, "[m]", low=0.0, strict=True)
+        check_number("hold_time", hold_time, "[s]", low=0.0)
         self.lift_height, self.hold_time = lift_height, hold_time
+        for name, w in (("w_reach", w_reach), ("w_grasp", w_grasp), ("w_lift", w_lift), ("w_success", w_success)):
+            check_number(name, w, "(a reward weight)", low=0.0)
         self.w_reach, self.w_grasp, self.w_lift, self.w_success = w_reach, w_grasp, w_lift, w_success
         self.terminate_on_success = terminate_on_success
         super().__init__(**kwargs)
@@ -396,9 +413,11 @@ class GraspEnv(TableTopEnv):
         bases = np.array([matrix_to_se2(frame @ se2_to_matrix(*b)) for b in info.base_candidates])
         start = self._choose_start(rng, bases, object_base)
         if "start_base" in self._options:
-            start = int(self._options["start_base"])
-            if not 0 <= start < len(bases):
-                raise ValueError(f"options['start_base'] must be a candidate index in [0, {len(bases) - 1}]")
+            start = self._options["start_base"]
+            if not (isinstance(start, (int, np.integer)) and not isinstance(start, bool) and 0 <= start < len(bases)):
+                raise ValueError(f"options['start_base'] must be a candidate index (an int) in [0, {len(bases) - 1}], "
+                                 f"got {start!r}")
+            start = int(start)
         config = SceneConfig(table=name, table_pose=pose, table_height=height, objects=objects)
         return config, bases[start]
 
@@ -534,6 +553,8 @@ class GraspRepositionEnv(GraspEnv):
             mode = Walk(max_distance=walk_range, one_step=walk_in_one_step, free_hand=walk_free_hand)
         else:
             raise ValueError(f"locomotion={locomotion!r} is not valid; valid values: 'relocate', 'walk'")
+        check_number("base_range", base_range, "[m]", low=0.0, strict=True)
+        check_number("w_relocation", w_relocation, "(a reward weight)", low=0.0)
         self.base_range, self.w_relocation = base_range, w_relocation
         super().__init__(**kwargs)
         self.locomotion = mode
