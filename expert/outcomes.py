@@ -36,6 +36,7 @@ import os
 import sys
 import time
 import traceback
+import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -365,7 +366,15 @@ def load_records(path) -> tuple[list[SceneRecord], dict]:
     if not path.is_file():
         raise ValueError(f"outcomes file {str(path)!r}: no such file "
                          "(record one with python -m expert.record_outcomes)")
-    with np.load(path, allow_pickle=False) as z:
+    try:
+        z = np.load(path, allow_pickle=False)
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:  # not an .npz (np.load's own message)
+        raise ValueError(f"outcomes file {str(path)!r}: not a grasp-outcomes file ({err}); record one with "
+                         "python -m expert.record_outcomes") from None
+    if not isinstance(z, np.lib.npyio.NpzFile):
+        raise ValueError(f"outcomes file {str(path)!r}: one array, not a grasp-outcomes file (format "
+                         f"{OUTCOMES_FORMAT!r}); record one with python -m expert.record_outcomes")
+    with z:
         if "format" not in z or str(z["format"]) != OUTCOMES_FORMAT:
             raise ValueError(f"outcomes file {str(path)!r}: not a grasp-outcomes file (format {OUTCOMES_FORMAT!r})")
         if tuple(z["features_names"].tolist()) != FEATURES:

@@ -45,10 +45,17 @@ MODES = ("record", "simulate")
 
 
 def weights_from_action(action) -> SelectionWeights:
-    """``max(paper + a, 0)`` (the paper's where that zeroes every weight), ``a`` clipped to [-1, 1]."""
-    a = np.clip(np.asarray(action, dtype=float).reshape(-1), -1.0, 1.0)
+    """``max(paper + a, 0)`` (the paper's where that zeroes every weight), ``a`` clipped to [-1, 1].
+
+    Raises:
+        ValueError: ``a`` is not of shape (6,) or not finite.
+    """
+    a = np.asarray(action, dtype=float).reshape(-1)
     if a.shape != (len(FEATURES),):
         raise ValueError(f"the action has one entry per feature ({', '.join(FEATURES)}), got shape {a.shape}")
+    if not np.all(np.isfinite(a)):  # NaN passes the clip and the sum test: it read as the paper's weights
+        raise ValueError(f"the action contains NaN or inf: {a}")
+    a = np.clip(a, -1.0, 1.0)
     w = np.maximum(SelectionWeights().vector() + a, 0.0)
     return SelectionWeights.from_vector(w) if w.sum() > 0 else SelectionWeights()
 

@@ -127,6 +127,12 @@ def test_records_round_trip_and_a_bad_file_is_named(tmp_path: Path) -> None:
     np.savez(tmp_path / "bad.npz", a=np.zeros(1))
     with pytest.raises(ValueError, match="bad.npz.*not a grasp-outcomes file"):
         load_records(tmp_path / "bad.npz")
+    (tmp_path / "text.npz").write_text("not an npz")  # np.load's own error named neither the file nor the fix
+    with pytest.raises(ValueError, match="text.npz.*not a grasp-outcomes file.*python -m expert.record_outcomes"):
+        load_records(tmp_path / "text.npz")
+    np.save(tmp_path / "array.npy", np.zeros(3))
+    with pytest.raises(ValueError, match="array.npy.*one array"):
+        load_records(tmp_path / "array.npy")
 
 
 def test_grasp_weights_env_through_gymnasium_make(tmp_path: Path) -> None:
@@ -158,6 +164,8 @@ def test_weights_from_action_and_the_shipped_weights_files() -> None:
     np.testing.assert_allclose(w.vector(), [1.2, 0.0, 0.2, 0, 0, 0])
     with pytest.raises(ValueError, match="one entry per feature"):
         weights_from_action(np.zeros(3))
+    with pytest.raises(ValueError, match="NaN or inf"):  # it read as the paper's weights
+        weights_from_action([np.nan, 0, 0, 0, 0, 0])
     files = sorted((ROOT / "expert" / "weights").glob("*.json"))
     assert files
     for f in files:
