@@ -150,6 +150,7 @@ def test_bad_numbers_and_reset_options_name_the_argument() -> None:
             ("TORO/Reach-v0", {"pos_tol": -0.02}, "pos_tol"),
             ("TORO/Balance-v0", {"w_com": float("nan")}, "w_com must be a finite number >= 0"),
             ("TORO/Grasp-v0", {"lift_height": 0.0}, "lift_height"),
+            ("TORO/Grasp-v0", {"table_height": 0.9}, r"table_height must be \(min, max\)"),  # was a TypeError
             ("TORO/GraspReposition-v0", {"base_range": float("nan")}, "base_range")]:
         with pytest.raises(ValueError, match=match):
             gym.make(env_id, **kwargs)

@@ -109,6 +109,7 @@ def test_evaluate_cli_rejects_bad_arguments_before_writing(tmp_path, capsys) -> 
              (["--env-kwargs", '{"obs_mode": "state"}'], "may not set obs_mode"),
              (["--env-kwargs", "[0.4]"], "JSON object"),
              (["--env-kwargs", '{"table": "kitchen"}'], "table='kitchen' is not valid"),
+             (["--env-kwargs", '{"table_height": 0.9}'], r"table_height must be (min, max)"),
              (["--weights", str(tmp_path / "missing.json")], "no such file"),
              (["--weights", str(weights)], "not a weights file"),
              (["--baseline", "nonsense"], "invalid choice: 'nonsense'")]

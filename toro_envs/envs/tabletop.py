@@ -63,7 +63,7 @@ class TableTopEnv(ToroEnv):
         if table is not None and table not in KNOWN_TABLES:
             raise ValueError(f"table={table!r} is not valid; valid values: None (random), {', '.join(KNOWN_TABLES)}")
         lo, hi = TABLE_HEIGHT_LIMITS
-        if not (lo <= table_height[0] <= table_height[1] <= hi):
+        if not (np.shape(table_height) == (2,) and lo <= table_height[0] <= table_height[1] <= hi):
             raise ValueError(f"table_height must be (min, max) within [{lo}, {hi}] m, got {table_height!r}")
         self.table_choice, self.table_height_range = table, table_height
         super().__init__(**kwargs)
@@ -151,14 +151,14 @@ class ReachEnv(TableTopEnv):
     ``stand`` at the table's first candidate base (facing it); rectangular or round table, height
     in ``table_height``; target: position in the pelvis frame x in [0.30, 0.45] m, y in
     [-0.30, -0.08] m, 5-25 cm above the table; palm down, yaw from the robot's heading uniform in
-    ``goal_yaw`` (v0, v1: +/-0.6 rad; v2: 0 to 0.6 rad, turned toward the body). The hand:
+    ``goal_yaw`` (v0, v1: +/-0.6 rad; v2, v3: 0 to 0.6 rad, turned toward the body). The hand:
     ``start="stand"`` (v0) hangs beside the thigh, below the table top and about 1.9 rad from the
     target's orientation; ``start="ready"`` (v1) is raised above the table (``READY_XY``,
     ``READY_CLEARANCE``), palm down facing ahead, the arm placed by inverse kinematics before the
     settling.
 
     ## Episode end
-    Terminated on a fall; truncated after 150 steps (3 s; v1: 100 steps, 2 s). ``info["is_success"]``
+    Terminated on a fall; truncated after 150 steps (3 s; v1-v3: 100 steps, 2 s). ``info["is_success"]``
     inside the tolerance.
 
     ## Arguments
