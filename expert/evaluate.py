@@ -173,7 +173,7 @@ def check_env_kwargs(env_id: str, env_kwargs: dict) -> None:
     kwargs = expert_env_kwargs(env_kwargs)
     try:
         env = gym.make(env_id, **kwargs)
-    except TypeError as err:  # an argument that the env's constructor does not take
+    except TypeError as err:  # e.g. an argument that the env's constructor does not take
         raise ValueError(f"env_kwargs {env_kwargs}: {err}") from None
     env.close()
 
@@ -298,7 +298,7 @@ def summarize(rows: list[dict], env_id: str, out: Path) -> dict:
                      f"{100 * e['ci95'][1]:.1f} % | {100 * e['fall_rate']:.1f} % | {e['mean_relocations']:.2f} | "
                      f"{e['mean_planning_s']:.2f} | {e['wall_over_sim']:.2f} |")
     lines += ["", "| baseline | " + " | ".join(PHASES) + " [s simulated, mean per episode] | grasps | "
-              "localization error at the grasps, median / max [mm], [deg] |", "|---" * (len(PHASES) + 4) + "|"]
+              "localization error at the grasps, median / max [mm], [deg] |", "|---" * (len(PHASES) + 3) + "|"]
     for b, e in summary["by_baseline"].items():
         loc = e["localization_at_grasp"]
         err = (f"{loc['mm_median']:.1f} / {loc['mm_max']:.1f} mm, {loc['deg_median']:.2f} / {loc['deg_max']:.2f} deg"

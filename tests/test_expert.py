@@ -77,6 +77,9 @@ def test_evaluate_cli_writes_tables_and_resumes(tmp_path) -> None:
     summary = json.loads((out / "summary.json").read_text())
     assert summary["by_baseline"]["full"]["episodes"] == 1
     assert "| full |" in (out / "table.md").read_text()
+    for table in (out / "table.md").read_text().split("\n\n"):  # every row as wide as its header (Markdown)
+        widths = {line.count("|") for line in table.splitlines() if line.startswith("|")}
+        assert len(widths) <= 1, table
     assert (out / "success_by_kind.png").stat().st_size > 1000
     # A second run with one more episode keeps the finished one and adds only the new seed.
     evaluate_main(["--env", "TORO/Grasp-v0", "--episodes", "2", "--seed", "3", "--out", str(out)])
