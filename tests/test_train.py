@@ -60,6 +60,9 @@ def test_evaluate_a_trained_run(tmp_path) -> None:
     assert summary["mean_length"] > 0 and sum(summary["terminations"].values()) == 1
     with pytest.raises(FileNotFoundError, match="train.train"):
         evaluate_main(["--run", str(tmp_path / "nothing")])
+    # no evaluation ran in 64 steps: no best_model.zip (SB3's error named best_model.zip.zip)
+    with pytest.raises(FileNotFoundError, match=r"--model best_model.zip: no such file .*its models: model.zip"):
+        evaluate_main(["--run", str(run), "--episodes", "1", "--model", "best_model.zip"])
 
 
 @pytest.mark.parametrize("module", ["train.train", "train.evaluate", "train.bc", "expert.record", "expert.evaluate",

@@ -52,6 +52,10 @@ def evaluate(run: Path, episodes: int = 20, seed: int = 1000, model_file: str = 
         raise FileNotFoundError(f"{config_path} not found: --run must be a folder written by train.train")
     config = yaml.safe_load(config_path.read_text())
     cls = {"ppo": PPO, "sac": SAC}[config["algo"]]
+    if not (run / model_file).is_file():  # SB3's own error names the path with a second .zip appended
+        saved = sorted(p.relative_to(run).as_posix() for p in (*run.glob("*.zip"), *run.glob("checkpoints/*.zip")))
+        raise FileNotFoundError(f"--model {model_file}: no such file in {run}; its models: "
+                                f"{', '.join(saved) or 'none'}")
     model = cls.load(run / model_file, device="cpu")
     normalize = _normalization(run, model_file, trained_normalized=bool(config.get("normalize", False)))
     env = gym.make(config["env"], **config["env_kwargs"])
