@@ -11,6 +11,7 @@ import toro_envs
 from toro_envs import constants as C
 from toro_envs.envs.base import PROPRIO_DIM
 from toro_envs.envs.tabletop import READY_CLEARANCE
+from toro_envs.spatial import se2_to_matrix
 from train.diagnose_reach import target_action
 
 
@@ -122,3 +123,34 @@ def test_reach_v3_is_v2_with_a_steeper_orientation_reward() -> None:
         gym.make("TORO/Reach-v3", rot_scale=0.0)
     v2.close()
     v3.close()
+
+
+def _goal_in_pelvis(env) -> np.ndarray:
+    """The goal's position in the frame of the robot's base (x ahead, y left) [m]."""
+    u = env.unwrapped
+    return (np.linalg.inv(se2_to_matrix(*u.episode.base_se2)) @ u.goal)[:3, 3]
+
+
+def test_reach_v4_keeps_goals_where_the_forearm_clears_the_torso() -> None:
+    """v4 is v3 with goals at least 15 cm right of the midline: v3's seed 1001 (10 cm right of it, palm down)
+    leaves the hand target at the goal but the hand 2.7 cm short, the right forearm pressed on the torso; v4's goal
+    of the same seed lies farther right and the same policy reaches it."""
+    v3, v4 = gym.make("TORO/Reach-v3"), gym.make("TORO/Reach-v4")
+    ys = []
+    for seed in range(8):
+        v4.reset(seed=seed)
+        ys.append(_goal_in_pelvis(v4)[1])
+    assert -0.30 <= min(ys) and max(ys) <= -0.15 and v4.observation_space == v3.observation_space
+    info = _run_target_policy(v3, 1001)
+    u = v3.unwrapped
+    touching = {frozenset((u.model.geom(int(c.geom[0])).name, u.model.geom(int(c.geom[1])).name))
+                for c in u.data.contact[: u.data.ncon]}
+    assert _goal_in_pelvis(v3)[1] > -0.15 and not info["is_success"] and info["distance"] > 0.02
+    assert frozenset(("r_forearm_col", "torso_col")) in touching
+    info = _run_target_policy(v4, 1001)
+    assert info["is_success"] and info["termination"] is None, (info["distance"], info["angle"])
+    for zone in (((0.30, 0.45), (-0.30, 0.0)), ((0.45, 0.30), (-0.30, -0.15)), "x"):
+        with pytest.raises(ValueError, match="goal_zone"):
+            gym.make("TORO/Reach-v4", goal_zone=zone)
+    v3.close()
+    v4.close()

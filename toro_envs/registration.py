@@ -16,6 +16,10 @@ ENV_IDS = {
     "TORO/Reach-v3": ("toro_envs.envs:ReachEnv", 100,  # v2 with a steeper orientation reward
                       {"start": "ready", "goal_error_obs": True, "target_leash": 0.05, "w_rot": 1.0,
                        "goal_yaw": (0.0, 0.6), "target_error_obs": True, "rot_scale": 0.2}),
+    "TORO/Reach-v4": ("toro_envs.envs:ReachEnv", 100,  # v3 with goals that keep the forearm off the torso
+                      {"start": "ready", "goal_error_obs": True, "target_leash": 0.05, "w_rot": 1.0,
+                       "goal_yaw": (0.0, 0.6), "target_error_obs": True, "rot_scale": 0.2,
+                       "goal_zone": ((0.30, 0.45), (-0.30, -0.15))}),
     "TORO/Grasp-v0": ("toro_envs.envs:GraspEnv", 500, {}),
     "TORO/GraspReposition-v0": ("toro_envs.envs:GraspRepositionEnv", 1000, {}),
     "TORO/GraspReposition-v1": ("toro_envs.envs:GraspRepositionEnv", 3000, {"locomotion": "walk"}),

@@ -27,6 +27,10 @@ from toro_envs.spatial import mat_to_rotvec, matrix_to_se2, quat_wxyz, rot_z, se
 
 #: Where the right hand works well at table height, in the pelvis frame [m] (x ahead, y left).
 REACH_ZONE = ((0.30, 0.45), (-0.30, -0.08))
+#: Reach-v4's goal zone (``goal_zone``, pelvis frame [m]): REACH_ZONE kept 15 cm right of the midline. Nearer the
+#: midline a palm-down goal puts the right forearm on the torso (26-82 N): moving the hand target straight to
+#: the goal missed 16 of 100 Reach-v3 goals, all at y > -0.19 m and 14 at y > -0.15 (README "Training").
+CLEAR_OF_BODY_ZONE = ((0.30, 0.45), (-0.30, -0.15))
 #: Reach's default goal yaw range from the robot's heading, (lo, hi) [rad] (v0, v1; ``goal_yaw``).
 GOAL_YAW = (-0.6, 0.6)
 #: length scale of the bounded distance rewards, 1 - tanh(d / REWARD_LENGTH) [m]
@@ -124,6 +128,18 @@ class TableTopEnv(ToroEnv):
         raise RuntimeError("no object position on the table inside the reach zone (check the table data)")
 
 
+def _check_zone(zone) -> tuple[tuple[float, float], tuple[float, float]]:
+    """``goal_zone`` as ((x lo, x hi), (y lo, y hi)) [m], pelvis frame, inside ``REACH_ZONE``."""
+    try:
+        (x0, x1), (y0, y1) = ((float(a), float(b)) for a, b in zone)
+    except (TypeError, ValueError):
+        raise ValueError(f"goal_zone must be ((x lo, x hi), (y lo, y hi)) [m], got {zone!r}") from None
+    (zx0, zx1), (zy0, zy1) = REACH_ZONE
+    if not (zx0 <= x0 <= x1 <= zx1 and zy0 <= y0 <= y1 <= zy1):
+        raise ValueError(f"goal_zone must lie inside REACH_ZONE {REACH_ZONE} with lo <= hi [m], got {zone!r}")
+    return (x0, x1), (y0, y1)
+
+
 class ReachEnv(TableTopEnv):
     """## Description
     Bring TORO's right hand (TCP ``r_hand_tcp``) to a random target pose above the table, in the
@@ -150,9 +166,9 @@ class ReachEnv(TableTopEnv):
     ## Starting state
     ``stand`` at the table's first candidate base (facing it); rectangular or round table, height
     in ``table_height``; target: position in the pelvis frame x in [0.30, 0.45] m, y in
-    [-0.30, -0.08] m, 5-25 cm above the table; palm down, yaw from the robot's heading uniform in
-    ``goal_yaw`` (v0, v1: +/-0.6 rad; v2, v3: 0 to 0.6 rad, turned toward the body). The hand:
-    ``start="stand"`` (v0) hangs beside the thigh, below the table top and about 1.9 rad from the
+    [-0.30, -0.08] m (``goal_zone``; v4: y in [-0.30, -0.15] m), 5-25 cm above the table; palm down, yaw from
+    the robot's heading uniform in ``goal_yaw`` (v0, v1: +/-0.6 rad; v2-v4: 0 to 0.6 rad, turned toward the
+    body). The hand: ``start="stand"`` (v0) hangs beside the thigh, below the table top and about 1.9 rad from the
     target's orientation; ``start="ready"`` (v1) is raised above the table (``READY_XY``,
     ``READY_CLEARANCE``), palm down facing ahead, the arm placed by inverse kinematics before the
     settling.
@@ -165,10 +181,15 @@ class ReachEnv(TableTopEnv):
     ``table`` (None: random), ``table_height``, ``pos_tol``, ``rot_tol``, ``w_dist`` = 1,
     ``w_rot`` = 0.1, ``w_success`` = 1, ``w_alive`` = 0.1, ``start`` ("stand" or "ready"),
     ``goal_error_obs`` (False), ``goal_yaw`` (``GOAL_YAW``), ``target_error_obs`` (False), ``rot_scale`` [rad]
-    (None: the linear orientation term); and those of
+    (None: the linear orientation term), ``goal_zone`` (``REACH_ZONE``: the goals' x and y ranges in the
+    base frame [m], inside it); and those of
     :class:`ToroEnv`.
 
     ## Version history
+    * v4: v3 with the goals' lateral range y in [-0.30, -0.15] m (``goal_zone`` = ``CLEAR_OF_BODY_ZONE``; was
+      [-0.30, -0.08]). Measured (README "Training"): moving the hand target straight to the goal missed 16 of
+      100 v3 goals, each with the right forearm pressed on the torso (26-82 N) and all at y > -0.19 m; PPO missed
+      all 16 too. On v4's goals the same policy succeeds in 97 of 100.
     * v3: v2 with a steeper orientation term: ``w_rot * (1 - tanh(angle / rot_scale))``, ``rot_scale`` =
       0.2 rad (the tolerance), ``w_rot`` = 1. Measured (README "Training"): PPO on v2 brought the TCP within
       the 2 cm tolerance (median 1.0 cm at the last step) but left the hand 0.30 rad (median) from the goal's
@@ -197,7 +218,7 @@ class ReachEnv(TableTopEnv):
     def __init__(self, pos_tol: float = 0.02, rot_tol: float = 0.2, w_dist: float = 1.0, w_rot: float = 0.1,
                  w_success: float = 1.0, w_alive: float = 0.1, start: str = "stand", goal_error_obs: bool = False,
                  goal_yaw: tuple[float, float] = GOAL_YAW, target_error_obs: bool = False,
-                 rot_scale: float | None = None, **kwargs: Any) -> None:
+                 rot_scale: float | None = None, goal_zone: tuple = REACH_ZONE, **kwargs: Any) -> None:
         if start not in self.starts:
             raise ValueError(f"start={start!r} is not valid; valid values: {', '.join(self.starts)}")
         if not (len(goal_yaw) == 2 and -np.pi <= goal_yaw[0] <= goal_yaw[1] <= np.pi):
@@ -205,6 +226,7 @@ class ReachEnv(TableTopEnv):
         if rot_scale is not None and not rot_scale > 0:
             raise ValueError(f"rot_scale must be > 0 [rad] (None: the linear orientation term), got {rot_scale!r}")
         self.goal_yaw = (float(goal_yaw[0]), float(goal_yaw[1]))
+        self.goal_zone = _check_zone(goal_zone)
         self.rot_scale = None if rot_scale is None else float(rot_scale)
         check_number("pos_tol", pos_tol, "[m]", low=0.0, strict=True)
         check_number("rot_tol", rot_tol, "[rad]", low=0.0, strict=True)
@@ -218,7 +240,7 @@ class ReachEnv(TableTopEnv):
         super().__init__(**kwargs)
         EzPickle.__init__(self, pos_tol=pos_tol, rot_tol=rot_tol, w_dist=w_dist, w_rot=w_rot, w_success=w_success,
                           w_alive=w_alive, start=start, goal_error_obs=goal_error_obs, goal_yaw=goal_yaw,
-                          target_error_obs=target_error_obs, rot_scale=rot_scale, **kwargs)
+                          target_error_obs=target_error_obs, rot_scale=rot_scale, goal_zone=goal_zone, **kwargs)
 
     def _scene_config(self, rng: np.random.Generator) -> tuple[SceneConfig, np.ndarray]:
         name, height, pose = self._sample_table(rng)
@@ -228,7 +250,7 @@ class ReachEnv(TableTopEnv):
 
     def _reset_task(self, rng: np.random.Generator) -> None:
         base = se2_to_matrix(*self.episode.base_se2)
-        xy = np.array([rng.uniform(*REACH_ZONE[0]), rng.uniform(*REACH_ZONE[1])])
+        xy = np.array([rng.uniform(*self.goal_zone[0]), rng.uniform(*self.goal_zone[1])])
         pos = base[:3, :3] @ np.array([xy[0], xy[1], 0.0]) + base[:3, 3]
         pos[2] = self.episode.scene.table_height + rng.uniform(0.05, 0.25)
         yaw = self.episode.base_se2[2] + rng.uniform(*self.goal_yaw)

@@ -89,6 +89,19 @@ TORO/Reach-v3:  # as Reach-v2 (the orientation reward v3 changes; README "Traini
   gae_lambda: 0.9
   ent_coef: 0.0
   env_kwargs: {}
+TORO/Reach-v4:  # as Reach-v3 (the goals v4 keeps clear of the body; README "Training")
+  policy: MlpPolicy
+  n_timesteps: 1000000
+  n_envs: 4
+  normalize: true
+  n_steps: 128
+  batch_size: 128
+  n_epochs: 10
+  learning_rate: 3.0e-4
+  gamma: 0.95
+  gae_lambda: 0.9
+  ent_coef: 0.0
+  env_kwargs: {}
 TORO/GraspClutter-v0:  # as GraspReposition-v0 (not tuned for the cluttered task)
   policy: MlpPolicy
   n_timesteps: 5000000

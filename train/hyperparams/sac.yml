@@ -80,6 +80,17 @@ TORO/Reach-v3:  # as Reach-v2
   gamma: 0.95
   tau: 0.02
   env_kwargs: {}
+TORO/Reach-v4:  # as Reach-v3 (the goals v4 keeps clear of the body; README "Training")
+  policy: MlpPolicy
+  n_timesteps: 1000000
+  normalize: true
+  learning_rate: 1.0e-3
+  buffer_size: 300000
+  batch_size: 256
+  learning_starts: 1000
+  gamma: 0.95
+  tau: 0.02
+  env_kwargs: {}
 TORO/GraspClutter-v0:  # as GraspReposition-v0 (not tuned for the cluttered task)
   policy: MlpPolicy
   n_timesteps: 1000000
