@@ -63,6 +63,24 @@ def test_evaluate_a_trained_run(tmp_path) -> None:
     # no evaluation ran in 64 steps: no best_model.zip (SB3's error named best_model.zip.zip)
     with pytest.raises(FileNotFoundError, match=r"--model best_model.zip: no such file .*its models: model.zip"):
         evaluate_main(["--run", str(run), "--episodes", "1", "--model", "best_model.zip"])
+    with pytest.raises(ValueError, match="spaces differ"):  # v1 observes the goal's error too
+        evaluate_main(["--run", str(run), "--episodes", "1", "--env", "TORO/Reach-v1"])
+
+
+def test_evaluate_a_run_on_another_id_with_its_spaces(tmp_path) -> None:
+    """``train.evaluate --run RUN --env ID``: a Reach-v3 policy rolled out on Reach-v4's goals (the same spaces),
+    written to eval_TORO_Reach-v4.json with the id it was trained on; the run's eval.json is not touched."""
+    import json
+
+    from train.evaluate import main as evaluate_main
+
+    main(["--env", "TORO/Reach-v3", "--algo", "ppo", "--timesteps", "64", "--out", str(tmp_path),
+          "--env-kwargs", '{"max_episode_steps": 8}'])
+    run = tmp_path / "TORO_Reach-v3" / "ppo_seed0"
+    evaluate_main(["--run", str(run), "--episodes", "2", "--env", "TORO/Reach-v4"])
+    summary = json.loads((run / "eval_TORO_Reach-v4.json").read_text())
+    assert summary["env"] == "TORO/Reach-v4" and summary["trained_on"] == "TORO/Reach-v3"
+    assert summary["episodes"] == 2 and summary["mean_length"] == 8 and not (run / "eval.json").exists()
 
 
 @pytest.mark.parametrize("module", ["train.train", "train.evaluate", "train.bc", "expert.record", "expert.evaluate",

@@ -4,6 +4,7 @@
         [--model model.zip] [--stochastic]
     python -m train.evaluate --curves runs/train/TORO_Reach-v1/sac_seed* --out curves.png
     python -m train.evaluate --baseline zero --env TORO/Balance-v0 [--episodes 20] [--seed 1000] [--out-json F]
+    python -m train.evaluate --run runs/train/TORO_Reach-v3/ppo_seed0 --env TORO/Reach-v4   # another id's episodes
 
 Reads the run folder that :mod:`train.train` wrote (``config.yml``, ``model.zip``, the Monitor
 files, the observation statistics saved with the model, which it applies), runs ``--episodes`` seeded
@@ -43,8 +44,9 @@ import toro_envs  # noqa: F401
 
 
 def evaluate(run: Path, episodes: int = 20, seed: int = 1000, model_file: str = "model.zip",
-             deterministic: bool = True) -> dict:
-    """Rolls out the run's policy for ``episodes`` seeded episodes; returns the summary of eval.json."""
+             deterministic: bool = True, env_id: str | None = None) -> dict:
+    """Rolls out the run's policy for ``episodes`` seeded episodes; returns the summary of eval.json.
+    ``env_id``: in that id instead of the run's (with the run's env arguments), whose spaces must be the run's."""
     from stable_baselines3 import PPO, SAC
 
     config_path = run / "config.yml"
@@ -58,14 +60,19 @@ def evaluate(run: Path, episodes: int = 20, seed: int = 1000, model_file: str = 
                                 f"{', '.join(saved) or 'none'}")
     model = cls.load(run / model_file, device="cpu")
     normalize = _normalization(run, model_file, trained_normalized=bool(config.get("normalize", False)))
-    env = gym.make(config["env"], **config["env_kwargs"])
+    env = gym.make(env_id or config["env"], **config["env_kwargs"])
+    if env.observation_space != model.observation_space or env.action_space != model.action_space:
+        env.close()
+        raise ValueError(f"--env {env_id}: its spaces differ from those {config['env']} trained the policy on; "
+                         "give an id with the same observation and action spaces")
 
     def act(obs: np.ndarray) -> np.ndarray:
         return model.predict(obs if normalize is None else normalize(obs), deterministic=deterministic)[0]
 
     summary = rollouts(env, act, episodes, seed)
     env.close()
-    return {"env": config["env"], "algo": config["algo"], "train_seed": config["seed"],
+    return {"env": env_id or config["env"], "trained_on": config["env"], "algo": config["algo"],
+            "train_seed": config["seed"],
             "n_timesteps": config["n_timesteps"], "model": model_file, "model_steps": _checkpoint_steps(model_file),
             "deterministic": deterministic, **summary}
 
@@ -242,8 +249,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--model", default="model.zip", help="model file in the run folder (or checkpoints/...)")
     ap.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
     ap.add_argument("--baseline", choices=BASELINES, help="roll out this untrained policy in --env instead")
-    ap.add_argument("--env", help="env id of --baseline")
-    ap.add_argument("--out-json", type=Path, help="summary file of --baseline")
+    ap.add_argument("--env", help="env id of --baseline; with --run: roll the policy out in this id instead of its "
+                    "own (the same spaces; writes eval_<id>.json)")
+    ap.add_argument("--out-json", type=Path, help="summary file of --baseline or of --run with --env")
     args = ap.parse_args(argv)
     if args.baseline:
         if args.env is None:
@@ -264,8 +272,9 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit("give --run RUN_FOLDER (or --curves RUN_FOLDER ...)")
     if args.episodes < 1:
         raise SystemExit("--episodes must be >= 1")
-    summary = evaluate(args.run, args.episodes, args.seed, args.model, not args.stochastic)
-    (args.run / "eval.json").write_text(json.dumps(summary, indent=2))
+    summary = evaluate(args.run, args.episodes, args.seed, args.model, not args.stochastic, args.env)
+    out = args.out_json or args.run / ("eval.json" if args.env is None else f"eval_{args.env.replace('/', '_')}.json")
+    out.write_text(json.dumps(summary, indent=2))
     curve = learning_curve(args.run, args.run / "learning_curve.png")
     low, high = summary["success_ci95"]
     steps = summary["model_steps"] or summary["n_timesteps"]
@@ -273,7 +282,7 @@ def main(argv: list[str] | None = None) -> None:
           f"{100 * summary['success_rate']:.0f} % (95 % CI {100 * low:.0f}-{100 * high:.0f} %) over "
           f"{summary['episodes']} episodes, mean return {summary['mean_return']:.1f}, "
           f"falls {100 * summary['fall_rate']:.0f} %")
-    print(f"wrote {args.run / 'eval.json'}" + (f" and {curve}" if curve else ""))
+    print(f"wrote {out}" + (f" and {curve}" if curve else ""))
 
 
 if __name__ == "__main__":
