@@ -14,7 +14,8 @@ from toro_envs.command import Command
 from toro_envs.envs.base import FALL_TILT, FALL_WHILE_WALKING, ToroEnv
 from toro_envs.locomotion import BEYOND_RANGE, GOAL_INSIDE, WALK_SETTLE_MAX, Walk
 from toro_envs.scene import ObjectSpec, SceneConfig
-from toro_envs.spatial import matrix_to_se2, quat_wxyz, se2_to_matrix
+from toro_envs.spatial import matrix_to_se2, pose_matrix, quat_wxyz, se2_to_matrix
+from toro_envs.wbc import FREE_HAND_ANCHOR_BODY, WholeBodyControl, default_config, free_hand_tip
 
 #: Tolerance of a finished walk's pelvis pose against its goal [m], [rad] (the issue's goal for
 #: walks whose last steps are replanned from the measured feet is 5 cm / 3 deg; these walks are not
@@ -125,6 +126,54 @@ def test_hands_hold_their_place_relative_to_the_pelvis_while_walking() -> None:
     assert walk.status == "done"
     end = np.linalg.norm(in_pelvis() - start, axis=1)
     assert np.all(largest < HAND_HOLD_TOL) and np.all(end < HAND_END_TOL), (largest, end)
+
+
+#: A push on the free (left) hand standing: force on its body [N] for PUSH_STEPS env steps, then
+#: STAND_STEPS env steps without it; the push must move the TCP at least PUSH_MOVES [m] from its anchor
+#: (measured 2.0 cm) and the TCP must then be back within BACK_TOL [m] (measured 1.1 mm; with the
+#: target re-anchored on the hand every env step, session 9's standing target, it stayed 8.8 cm off).
+PUSH_FORCE, PUSH_STEPS, STAND_STEPS, PUSH_MOVES, BACK_TOL = (30.0, 0.0, 20.0), 25, 50, 0.01, 0.01
+
+
+def test_the_free_hands_standing_anchor_does_not_follow_a_drift() -> None:
+    """Standing with the free hand's task: a push moves the left TCP, its target stays at the anchor
+    taken at reset (the same pose relative to the torso) and the hand goes back there."""
+    env = ToroEnv()
+    env.locomotion = Walk(free_hand=True)
+    env.reset(seed=0)
+    m, d = env.model, env.data
+    tcp, torso = m.site(free_hand_tip()).id, m.body(FREE_HAND_ANCHOR_BODY).id
+    hand = int(m.site_bodyid[tcp])
+
+    def on_torso(pose: np.ndarray) -> np.ndarray:
+        return np.linalg.solve(pose_matrix(d.xmat[torso], d.xpos[torso]), pose)
+
+    def tcp_pose() -> np.ndarray:
+        return pose_matrix(d.site_xmat[tcp], d.site_xpos[tcp])
+
+    anchor = on_torso(tcp_pose())
+    action, pushed = np.zeros(7, dtype=np.float32), 0.0
+    for k in range(PUSH_STEPS + STAND_STEPS):
+        d.xfrc_applied[hand, :3] = PUSH_FORCE if k < PUSH_STEPS else 0.0
+        _, _, terminated, _, _ = env.step(action)
+        assert not terminated
+        pushed = max(pushed, float(np.linalg.norm(on_torso(tcp_pose())[:3, 3] - anchor[:3, 3])))
+        np.testing.assert_allclose(on_torso(env.wbc.free_hand_targets()[0]), anchor, atol=1e-9)
+    back = float(np.linalg.norm(on_torso(tcp_pose())[:3, 3] - anchor[:3, 3]))
+    assert pushed > PUSH_MOVES and back < BACK_TOL, (pushed, back)
+    env.close()
+
+
+def test_a_free_hand_without_its_anchor_is_a_clear_error() -> None:
+    """A controller with the free hand's task asked for its targets before the anchor was taken."""
+    env = ToroEnv()
+    env.reset(seed=0)
+    wbc = WholeBodyControl(env.model, env.data, default_config(free_hand=True))
+    with pytest.raises(RuntimeError, match="anchor_free_hands"):
+        wbc.free_hand_targets()
+    wbc.anchor_free_hands()
+    assert len(wbc.free_hand_targets()) == 1
+    env.close()
 
 
 #: Height of the floor patch under one landing in the early-touchdown test [m], and how long before its

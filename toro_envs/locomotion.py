@@ -560,9 +560,10 @@ class Walk:
     name = "walk"
     #: With ``free_hand=True`` the env's controller gives the free hand a Cartesian task
     #: (``toro_envs.wbc.default_config(free_hand=True)``, read when the env builds its controller at reset), held
-    #: while walking in :meth:`_hand_frame`. Off by default: standing, the task holds the free hand wherever the
-    #: reach moved it, and on GraspReposition-v1 (100 episodes, seed 0) 3 walks were then refused at their
-    #: goal for the body's clearance, 88 % against 94 % without it (README "Walking").
+    #: while walking in :meth:`_hand_frame` and standing at its anchor on the torso, taken at :meth:`reset`
+    #: (:meth:`toro_envs.wbc.WholeBodyControl.free_hand_targets`). Off by default until a 100-episode
+    #: GraspReposition-v1 table decides: re-anchored on the hand every env step (session 9) it gave 88 % against
+    #: 94 % without the task, 3 walks refused at their goal for the body's clearance (docs/walking.md).
     holds_free_hand = False
 
     def __init__(self, timing: WalkTiming | None = None, planner: FootstepPlanner | None = None,
@@ -646,6 +647,7 @@ class Walk:
         self._plan_foot = np.array([SIDES.index("right" if f.startswith("r") else "left") for f in feet])
         self._root_dof = int(env.model.joint(env.model.body_jntadr[env._pelvis]).dofadr[0])
         self._soles = [env.data.site(f) for f in feet]
+        env.wbc.anchor_free_hands()  # the free hand's standing anchor, once the episode has settled
 
     def before_step(self, env: ToroEnv, goal: np.ndarray | None) -> None:
         """Starts a walk to ``goal`` (x, y, yaw) [m, m, rad] unless one is under way; reads the hand

@@ -32,6 +32,12 @@ from toro_envs.spatial import neck_angles, pose_matrix
 FREE_ARM_DAMPING = 20.0
 
 
+#: The body the free hand's standing anchor moves with (:meth:`WholeBodyControl.anchor_free_hands`): the
+#: torso, above the waist, so that the free hand's task holds the free arm's joints and leaves the waist,
+#: which the carrying arm's reach uses, free.
+FREE_HAND_ANCHOR_BODY = C.TORSO_BODY
+
+
 def free_hand_tip() -> str:
     """The TCP site of the hand that does not carry the manipulation chain (``l_hand_tcp``)."""
     return next(tip for tip in C.TCP_SITES if tip != C.CHAIN_TIP)
@@ -53,12 +59,11 @@ def default_config(free_hand: bool = False, **overrides) -> BalancingConfig:
     (``hands``: the chain's tip first, then :func:`free_hand_tip`; the same gains), as the envs whose
     locomotion walks ask for it (:attr:`toro_envs.locomotion.Walk.holds_free_hand`). While walking it is
     held where it was relative to the body (:class:`toro_envs.locomotion.Walk`), so that it neither
-    swings out nor creeps forward while the CoM compliance moves the body; standing, the env sets its
-    target to where it is at each env step (:meth:`WholeBodyControl.free_hand_poses`), so that there it
-    damps the hand and leaves the waist to the carrying arm. Without a walk there is no such task:
-    standing, even re-anchored, it took the right hand of a 20 cm reach 9.4 mm from the goal against
-    6.8 mm without it (held in world: 20 mm), and behaviour cloning on ``TORO/Reach-v2`` no longer beat
-    the baselines (tests/test_learning.py)."""
+    swings out nor creeps forward while the CoM compliance moves the body; standing, its target is its
+    standing anchor (:meth:`WholeBodyControl.free_hand_targets`: where it was relative to the torso when
+    the episode had settled), which the reach of the carrying arm does not move. Without a walk there is
+    no such task: behaviour cloning on ``TORO/Reach-v2`` no longer beat the baselines with it in every
+    env (tests/test_learning.py)."""
     hands = (C.CHAIN_TIP, free_hand_tip()) if free_hand else (C.CHAIN_TIP,)
     return replace(BalancingConfig(actuated_joints=C.BODY_JOINTS, feet=C.SOLE_SITES, hands=hands,
                                    base_frame=C.BASE_BODY, joint_damping=default_joint_damping()), **overrides)
@@ -97,6 +102,8 @@ class WholeBodyControl:
         self.thumb_rot = {s: 0.0 for s in C.SIDES}
         self.last_tau = np.zeros(len(C.BODY_JOINTS))
         self._free_tcps = [model.site(h).id for h in self.controller.config.hands[1:]]  # the hands beyond the chain's
+        self._anchor_body = model.body(FREE_HAND_ANCHOR_BODY).id
+        self._free_anchor: np.ndarray | None = None  # (k, 4, 4) in the anchor body's frame: anchor_free_hands
         # what the compiled tick writes: ctrl addresses (body, neck, then each hand's fingers) and the
         # finger law's constants (open targets, span, largest level change per physics step)
         self._ctrl_idx = np.concatenate([self.robot.body_actuator_ids, self.robot.neck_actuator_ids,
@@ -172,10 +179,35 @@ class WholeBodyControl:
                        hands=tuple(d.oMf[f].homogeneous.copy() for f in ctrl.hand_ids),
                        posture=st.q[ctrl.q_idx].copy())
 
-    def free_hand_poses(self) -> tuple[np.ndarray, ...]:
-        """World poses (4, 4) of the TCPs of the controller's hands beyond the first (the free hand,
-        :func:`default_config`), as MuJoCo placed them in the last step."""
-        return tuple(pose_matrix(self.data.site_xmat[s], self.data.site_xpos[s]) for s in self._free_tcps)
+    def anchor_free_hands(self) -> None:
+        """Takes the standing anchor of the hands beyond the first (the free hand, :func:`default_config`):
+        their TCP poses relative to the torso (:data:`FREE_HAND_ANCHOR_BODY`) as MuJoCo placed them in the
+        last step. Called once per episode after the settling (:meth:`toro_envs.locomotion.Walk.reset`)."""
+        body = pose_matrix(self.data.xmat[self._anchor_body], self.data.xpos[self._anchor_body])
+        self._free_anchor = np.array([np.linalg.solve(body, pose_matrix(self.data.site_xmat[s], self.data.site_xpos[s]))
+                                      for s in self._free_tcps]).reshape(-1, 4, 4)
+
+    def free_hand_targets(self) -> tuple[np.ndarray, ...]:
+        """World poses (4, 4) that hold the hands beyond the first at their standing anchor
+        (:meth:`anchor_free_hands`) on the torso as it stands now: the anchor moves with the torso, not with
+        the hand, so that a hand that the body's motion pushed off its place is pulled back to it.
+
+        Anchoring on the torso keeps the waist to the carrying arm: on 20 cm reaches of the right hand
+        standing (benchmarks/bench_free_hand_anchor.py) the torso anchor left the right TCP as far from
+        its goal as one hand task does, the pelvis anchor (the free hand held against the waist) 3x as far
+        forward; re-anchoring on the hand itself every env step (session 9) let the hand creep with each
+        push, until after grasp attempts it stood over the table top and every walk was refused.
+
+        Raises:
+            RuntimeError: the controller has a free hand and no anchor was taken yet.
+        """
+        if not self._free_tcps:
+            return ()
+        if self._free_anchor is None:
+            raise RuntimeError("the free hand has no standing anchor: call WholeBodyControl.anchor_free_hands() "
+                               "once the robot has settled (toro_envs.locomotion.Walk.reset does)")
+        body = pose_matrix(self.data.xmat[self._anchor_body], self.data.xpos[self._anchor_body])
+        return tuple(body @ rel for rel in self._free_anchor)
 
     # --- commands to the servos (written once per env step by the env's before_step) -----------
     def set_grip(self, grip: dict[str, float]) -> None:

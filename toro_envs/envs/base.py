@@ -600,10 +600,10 @@ class ToroEnv(gym.Env, EzPickle):
     def _free_hand_targets(self) -> tuple[np.ndarray, ...]:
         """The targets of the hands beyond the chain's (the free hand, :func:`toro_envs.wbc.default_config`):
         while a walk is under way the walk's (held where the hand was relative to the body), standing
-        where the hand is now (its compliance then damps it and leaves the waist to the chain)."""
+        its standing anchor on the torso (:meth:`toro_envs.wbc.WholeBodyControl.free_hand_targets`)."""
         if getattr(self.locomotion, "walking", False):
             return tuple(self.targets.hands[1:])
-        return self.wbc.free_hand_poses()
+        return self.wbc.free_hand_targets()
 
     def _clip_to_workspace(self, pos: np.ndarray) -> np.ndarray:
         """Keeps a hand target in ``workspace_box`` around the pelvis (pelvis yaw frame) [m]."""
