@@ -22,7 +22,9 @@ detection (the first tick with the landing foot in the wrench distribution; nega
 swing end), how far each palm swings out sideways from where it was relative to the pelvis at the walk's
 start (the body clearance is measured with the arms there), each palm's creep (the change of its reach
 ahead of the pelvis from the walk's start to its end) and largest distance from its start position in
-the pelvis frame, and whether any torque hit its drive limit. Writes
+the pelvis frame, the ticks whose wrench distribution was softened (its QP infeasible), and whether any
+torque hit its drive limit. ``--free-hand``: the free hand's Cartesian task on (``Walk(free_hand=True)``,
+``walk_free_hand=True``; standing at its anchor on the torso). Writes
 ``benchmarks/results/walking.json`` and ``walking.png`` (one walk: footsteps, and the DCM, CoM and
 VRP over time, measured against the plan).
 
@@ -32,7 +34,8 @@ replanned from the measured feet), straight speed >= 0.25 m/s.
 Usage::
 
     python benchmarks/bench_walking.py [--walks 200] [--chain 3] [--far-share 0.25] [--workers 1]
-                                       [--no-special] [--scenes I ...] [--seed 0] [--out benchmarks/results]
+                                       [--no-special] [--scenes I ...] [--free-hand] [--seed 0]
+                                       [--out benchmarks/results]
 """
 
 from __future__ import annotations
@@ -187,6 +190,7 @@ def run_walk(env: ToroEnv, goal: np.ndarray, action: np.ndarray) -> dict:
             "palm_reach": [reach0[:, 0].tolist(), reach1[:, 0].tolist()],  # start, end; (left, right)
             "palm_creep": (reach1[:, 0] - reach0[:, 0]).tolist(), "palm_deviation": palm_dev.tolist(),
             "saturated_ticks": int(sum(r["saturated"] for r in trace)), "ticks": len(trace),
+            "softened_ticks": int(sum(r["method"] == "softened" for r in trace)),
             "sim_s": len(trace) * env.wbc.dt, "wall_s": wall, "trace": trace, "plan": plan}
 
 
@@ -278,19 +282,19 @@ def _row(r: dict) -> dict:
     return {k: v for k, v in r.items() if k not in ("trace", "plan")}
 
 
-def run_chain(task: tuple[int, int, int, bool]) -> tuple[list[dict], list[str], dict | None]:
-    """One scene (``index``, its seed, walks in it, far floor or table scene): the chain of random
-    walks without a reset; (rows, refusal reasons, the longest successful walk with its trace)."""
-    index, seed, chain, far = task
+def run_chain(task: tuple[int, int, int, bool, bool]) -> tuple[list[dict], list[str], dict | None]:
+    """One scene (``index``, its seed, walks in it, far floor or table scene, the free hand's task): the
+    chain of random walks without a reset; (rows, refusal reasons, the longest successful walk with its trace)."""
+    index, seed, chain, far, free_hand = task
     rng = np.random.default_rng(seed)
     if far:
         env = FarFloorEnv()
         angle = rng.uniform(-math.pi, math.pi)
         env.start = np.array([FAR * math.cos(angle), FAR * math.sin(angle), rng.uniform(-math.pi, math.pi)])
-        env.locomotion = Walk()
+        env.locomotion = Walk(free_hand=free_hand)
         zero = np.zeros(7, dtype=np.float32)
     else:
-        env = gym.make("TORO/GraspReposition-v1").unwrapped
+        env = gym.make("TORO/GraspReposition-v1", walk_free_hand=free_hand).unwrapped
         zero = np.zeros(env.action_space.shape, dtype=np.float32)
     env.reset(seed=int(rng.integers(2**31)))
     rows, refusals, best = [], [], None
@@ -328,6 +332,8 @@ def main() -> None:
     ap.add_argument("--no-special", action="store_true", help="skip the 2 m straight walk and the 180 deg turn")
     ap.add_argument("--scenes", type=int, nargs="+", default=None,
                     help="run only these scene indices of the seeded draw (the same goals as in the full run)")
+    ap.add_argument("--free-hand", action="store_true",
+                    help="the free hand's Cartesian task on (Walk(free_hand=True), walk_free_hand=True)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     args = ap.parse_args()
@@ -336,7 +342,7 @@ def main() -> None:
     rng = np.random.default_rng(args.seed)
     scenes = math.ceil(args.walks / args.chain)
     far = rng.random(scenes) < args.far_share
-    tasks = [(i, int(rng.integers(2**31)), min(args.chain, args.walks - i * args.chain), bool(far[i]))
+    tasks = [(i, int(rng.integers(2**31)), min(args.chain, args.walks - i * args.chain), bool(far[i]), args.free_hand)
              for i in range(scenes)]
     if args.scenes is not None:
         unknown = sorted(set(args.scenes) - set(range(scenes)))
@@ -355,7 +361,7 @@ def main() -> None:
     special = {}
     if not args.no_special:
         floor = ToroEnv()
-        floor.locomotion = Walk()
+        floor.locomotion = Walk(free_hand=args.free_hand)
         zero7 = np.zeros(7, dtype=np.float32)
         for kind, rel in (("straight_2m", (2.0, 0.0, 0.0)), ("turn_180", (0.0, 0.0, math.pi))):
             floor.reset(seed=args.seed)
@@ -395,6 +401,7 @@ def main() -> None:
         "left_palm_deviation_m": stats([r["palm_deviation"][0] for r in walks]),
         "right_palm_deviation_m": stats([r["palm_deviation"][1] for r in walks]),
         "saturated_ticks": int(sum(r["saturated_ticks"] for r in walks)), "ticks": int(sum(r["ticks"] for r in walks)),
+        "softened_ticks": int(sum(r["softened_ticks"] for r in walks)),
         "sim_s": float(sum(r["sim_s"] for r in walks)), "walk_wall_s": float(sum(r["wall_s"] for r in walks)),
         "wall_s": time.perf_counter() - t0,
         "walks": walks, "args": vars(args) | {"out": str(args.out)}, "provenance": provenance(),
@@ -426,6 +433,7 @@ def main() -> None:
     print(f"| touchdowns confirmed before the planned swing end | {summary['early_touchdowns']} of "
           f"{summary['touchdowns']} |")
     print(f"| ticks at a torque limit | {summary['saturated_ticks']} of {summary['ticks']} |")
+    print(f"| ticks with a softened wrench QP | {summary['softened_ticks']} of {summary['ticks']} |")
     print(f"| simulated / wall | {summary['sim_s']:.1f} s / {summary['wall_s']:.1f} s |")
     print(f"wrote {args.out / 'walking.json'}, {args.out / 'walking.png'}")
 

@@ -903,13 +903,15 @@ class Walk:
     def _record(self, env: ToroEnv) -> None:
         """Appends this tick to :attr:`trace`: the plan's DCM, CoM and VRP, the measured CoM and DCM
         (of the last physics step), the sole normal forces (controller foot order), the planned
-        swing flags (plan order: left, right), the feet in the wrench distribution and whether the
-        torques hit their limits."""
+        swing flags (plan order: left, right), the feet in the wrench distribution, the wrench
+        distribution's method (``controllers.BalancingController.last_method``) and whether the torques
+        hit their limits."""
         s, last = self._sample, env.wbc.controller.last
         self.trace.append(dict(t=self._t, dcm=s.dcm.copy(), com=s.com.copy(), vrp=s.vrp.copy(),
                                com_meas=last.com.copy(), dcm_meas=last.com + self.plan.b * last.com_vel,
                                forces=env.wbc.sole_forces(),
-                               swing=s.swing.copy(), in_qp=last.in_qp.copy(), saturated=bool(last.saturated),
+                               swing=s.swing.copy(), in_qp=last.in_qp.copy(), method=env.wbc.controller.last_method,
+                               saturated=bool(last.saturated),
                                tau=env.wbc.last_tau.copy()))
 
     def _hold_final_stance(self, env: ToroEnv) -> None:
