@@ -192,11 +192,12 @@ class WholeBodyControl:
         (:meth:`anchor_free_hands`) on the torso as it stands now: the anchor moves with the torso, not with
         the hand, so that a hand that the body's motion pushed off its place is pulled back to it.
 
-        Anchoring on the torso keeps the waist to the carrying arm: on 20 cm reaches of the right hand
-        standing (benchmarks/bench_free_hand_anchor.py) the torso anchor left the right TCP as far from
-        its goal as one hand task does, the pelvis anchor (the free hand held against the waist) 3x as far
-        forward; re-anchoring on the hand itself every env step (session 9) let the hand creep with each
-        push, until after grasp attempts it stood over the table top and every walk was refused.
+        Anchoring on the torso keeps the waist to the carrying arm: on a 20 cm forward reach of the right
+        hand standing (benchmarks/bench_free_hand_anchor.py) the torso anchor left the right TCP about as far
+        from its goal as one hand task does (7.3 against 6.9 mm), the pelvis anchor (the free hand then held
+        against the waist) 21 mm. Re-anchoring on the hand itself every env step (session 9) let the hand
+        creep with every push: after a 0.5 s push it stood 8.8 cm from its place, with the anchor 1.1 mm
+        (tests/test_walk.py).
 
         Raises:
             RuntimeError: the controller has a free hand and no anchor was taken yet.
