@@ -563,7 +563,8 @@ class Walk:
     #: while walking in :meth:`_hand_frame` and standing at its anchor on the torso, taken at :meth:`reset`
     #: (:meth:`toro_envs.wbc.WholeBodyControl.free_hand_targets`). Off by default until a 100-episode
     #: GraspReposition-v1 table decides: re-anchored on the hand every env step (session 9) it gave 88 % against
-    #: 94 % without the task, 3 walks refused at their goal for the body's clearance (docs/walking.md).
+    #: 94 % without the task: 5 grasps stopped short (none in 300 episodes without it), 3 of them followed by
+    #: walks refused at their goal for the body's clearance (seed 33 with the anchor: for the right arm still out).
     holds_free_hand = False
 
     def __init__(self, timing: WalkTiming | None = None, planner: FootstepPlanner | None = None,

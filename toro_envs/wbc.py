@@ -61,7 +61,7 @@ def default_config(free_hand: bool = False, **overrides) -> BalancingConfig:
     held where it was relative to the body (:class:`toro_envs.locomotion.Walk`), so that it neither
     swings out nor creeps forward while the CoM compliance moves the body; standing, its target is its
     standing anchor (:meth:`WholeBodyControl.free_hand_targets`: where it was relative to the torso when
-    the episode had settled), which the reach of the carrying arm does not move. Without a walk there is
+    the episode had settled), which moves with the torso, not with the hand. Without a walk there is
     no such task: behaviour cloning on ``TORO/Reach-v2`` no longer beat the baselines with it in every
     env (tests/test_learning.py)."""
     hands = (C.CHAIN_TIP, free_hand_tip()) if free_hand else (C.CHAIN_TIP,)
