@@ -151,7 +151,9 @@ def test_bad_numbers_and_reset_options_name_the_argument() -> None:
             ("TORO/Balance-v0", {"w_com": float("nan")}, "w_com must be a finite number >= 0"),
             ("TORO/Grasp-v0", {"lift_height": 0.0}, "lift_height"),
             ("TORO/Grasp-v0", {"table_height": 0.9}, r"table_height must be \(min, max\)"),  # was a TypeError
-            ("TORO/GraspReposition-v0", {"base_range": float("nan")}, "base_range")]:
+            ("TORO/GraspReposition-v0", {"base_range": float("nan")}, "base_range"),
+            ("TORO/GraspReposition-v0", {"positioning_error": float("nan")}, "positioning_error must be a finite"),
+            ("TORO/GraspReposition-v0", {"relocate_settle": -0.5}, "relocate_settle must be a finite")]:
         with pytest.raises(ValueError, match=match):
             gym.make(env_id, **kwargs)
     env = gym.make("TORO/Grasp-v0")

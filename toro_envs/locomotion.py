@@ -116,8 +116,10 @@ class Relocate:
 
     def __init__(self, positioning_error: float = 0.2, yaw_error: float = 0.1, settle_time: float = 0.5,
                  cooldown: int = 25) -> None:
-        if positioning_error < 0 or yaw_error < 0 or settle_time < 0:
-            raise ValueError("positioning_error, yaw_error and relocate_settle must be >= 0")
+        for name, value in (("positioning_error", positioning_error), ("yaw_error", yaw_error),
+                            ("relocate_settle", settle_time)):
+            if not (np.isfinite(value) and value >= 0):  # a NaN passes "< 0" and would make the landing NaN
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
         if int(cooldown) != cooldown or cooldown < 0:
             raise ValueError(f"relocate_cooldown must be an integer >= 0 (env steps), got {cooldown!r}")
         self.positioning_error, self.yaw_error = positioning_error, yaw_error
