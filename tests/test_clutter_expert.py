@@ -119,13 +119,16 @@ def test_weights_file_round_trip_and_validation(tmp_path) -> None:
         SelectionWeights.load(tmp_path / "none.json")
 
 
-def test_evaluate_rejects_a_bad_weights_file(tmp_path) -> None:
+def test_evaluate_rejects_a_bad_weights_file(tmp_path, capsys) -> None:
+    """A weights file that is not one is a usage error naming it, before anything is written into --out."""
     from expert.evaluate import main
 
     p = tmp_path / "weights.json"
     p.write_text("[1, 2]")
-    with pytest.raises(ValueError, match="weights.json"):
-        main(["--env", "TORO/GraspClutter-v0", "--episodes", "1", "--weights", str(p), "--out", str(tmp_path)])
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit):
+        main(["--env", "TORO/GraspClutter-v0", "--episodes", "1", "--weights", str(p), "--out", str(out)])
+    assert "weights.json" in capsys.readouterr().err and not out.exists()
 
 
 def test_features_and_quality(env) -> None:
