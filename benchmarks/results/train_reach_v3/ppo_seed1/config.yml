@@ -1,7 +1,7 @@
 env: TORO/Reach-v3
 algo: ppo
 seed: 1
-n_timesteps: 300000
+n_timesteps: 1000000
 policy: MlpPolicy
 n_envs: 4
 normalize: true
