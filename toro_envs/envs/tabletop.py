@@ -28,7 +28,7 @@ from toro_envs.spatial import mat_to_rotvec, matrix_to_se2, quat_wxyz, rot_z, se
 #: Where the right hand works well at table height, in the pelvis frame [m] (x ahead, y left).
 REACH_ZONE = ((0.30, 0.45), (-0.30, -0.08))
 #: Reach-v4's goal zone (``goal_zone``, pelvis frame [m]): REACH_ZONE kept 15 cm right of the midline. Nearer the
-#: midline a palm-down goal puts the right forearm on the torso (26-82 N): moving the hand target straight to
+#: midline a palm-down goal puts the right forearm on the torso (19-82 N): moving the hand target straight to
 #: the goal missed 16 of 100 Reach-v3 goals, all at y > -0.19 m and 14 at y > -0.15 (README "Training").
 CLEAR_OF_BODY_ZONE = ((0.30, 0.45), (-0.30, -0.15))
 #: Reach's default goal yaw range from the robot's heading, (lo, hi) [rad] (v0, v1; ``goal_yaw``).
@@ -188,7 +188,7 @@ class ReachEnv(TableTopEnv):
     ## Version history
     * v4: v3 with the goals' lateral range y in [-0.30, -0.15] m (``goal_zone`` = ``CLEAR_OF_BODY_ZONE``; was
       [-0.30, -0.08]). Measured (README "Training"): moving the hand target straight to the goal missed 16 of
-      100 v3 goals, each with the right forearm pressed on the torso (26-82 N) and all at y > -0.19 m; PPO missed
+      100 v3 goals, each with the right forearm pressed on the torso (19-82 N) and all at y > -0.19 m; PPO missed
       all 16 too. On v4's goals the same policy succeeds in 97 of 100.
     * v3: v2 with a steeper orientation term: ``w_rot * (1 - tanh(angle / rot_scale))``, ``rot_scale`` =
       0.2 rad (the tolerance), ``w_rot`` = 1. Measured (README "Training"): PPO on v2 brought the TCP within
