@@ -90,8 +90,11 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seed", type=int, default=1000)
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/reach_goal_contacts.json"))
     args = ap.parse_args(argv)
+    from toro_envs.provenance import provenance
+
     rows = run(args.env, args.episodes, args.seed)
-    result = {"env": args.env, "seed": args.seed, "pressed_threshold_n": PRESSED, **summary(rows), "rows": rows}
+    result = {"env": args.env, "seed": args.seed, "pressed_threshold_n": PRESSED, **summary(rows), "rows": rows,
+              "provenance": provenance()}
     print(f"{args.env}, target policy, seeds {args.seed}-{args.seed + args.episodes - 1}: "
           f"{result['success']} of {result['episodes']} succeed; {result['misses']} misses, "
           f"{result['misses_forearm_pressed']} with the forearm on the torso ({result['pressed_force_range']} N), "
