@@ -80,9 +80,9 @@ def train(env_id: str, algo: str, seed: int, out: Path, timesteps: int | None = 
         check_same_config(run, config)
     else:
         check_no_run(run)
+    checkpoint = newest_checkpoint(run, normalize) if resume else None  # before anything in run is written
     run.mkdir(parents=True, exist_ok=True)
     (run / "config.yml").write_text(yaml.safe_dump(config, sort_keys=False))
-    checkpoint = newest_checkpoint(run, normalize) if resume else None
     vec_cls = {"dummy": DummyVecEnv, "subproc": SubprocVecEnv}[vec_env]
     env = make_vec_env(env_id, n_envs, seed=seed, monitor_dir=str(run / "monitor"), env_kwargs=kwargs,
                        vec_env_cls=vec_cls, monitor_kwargs={"override_existing": not resume})
